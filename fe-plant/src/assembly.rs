@@ -1,0 +1,451 @@
+//! Assembly of the webbing mesh and the global Newton-Raphson solver.
+//!
+//! Unknowns are `(u, v, theta)` per node, node 0 at the held eyelet (`s = 0`, clamped) and node
+//! `n` at the bent one (`s = L`). A solve finds the free displacements with
+//! `f_int(d) = f_ext` for given prescribed values and nodal loads, by Newton-Raphson on the
+//! free partition, `K_ff delta = -(f_int - f_ext)_f`. The mesh is a chain, so the tangent is
+//! block tridiagonal in 3x3 node blocks and is factorised by block Gaussian elimination in
+//! `O(n)` with fixed-size blocks (no dense global matrix). Clamped and prescribed dofs are
+//! eliminated by replacing their rows and columns with the identity. Fiber states are committed only when the
+//! increment has converged; a failed attempt leaves the committed state untouched.
+//!
+//! The residual is measured in units of a reference moment `M_ref = min(M_y, EI / L)` (the
+//! first-yield moment, or that of a 1 rad elastic bend) and `M_ref / L` for forces, so the
+//! tolerance is dimensionless.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::config::PlantConfig;
+use crate::element::{basic_element, gauss_point, Corotational, Vec6, GAUSS_POINTS};
+use crate::material::FiberState;
+use crate::section::Section;
+
+/// Degrees of freedom per node.
+pub const DOF_PER_NODE: usize = 3;
+
+/// Halvings tried by the line search before a step is taken as it is.
+const LINE_SEARCH_STEPS: usize = 6;
+
+/// A failed Newton attempt: iterations done and the last scaled residual.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Diverged {
+    pub iterations: usize,
+    pub residual: f64,
+}
+
+/// The discretised webbing with its committed state.
+#[derive(Debug, Clone)]
+pub(crate) struct Beam {
+    nodes: Vec<[f64; 2]>,
+    sections: Vec<[Section; GAUSS_POINTS]>,
+    fibers_per_element: usize,
+    committed: Vec<FiberState>,
+    trial: Vec<FiberState>,
+    /// Committed nodal displacements.
+    pub disp: Vec<f64>,
+    /// Internal force at the committed state.
+    pub f_int: Vec<f64>,
+    force_scale: f64,
+    moment_scale: f64,
+}
+
+impl Beam {
+    /// Builds the straight, stress-free mesh along `x` from a validated config.
+    pub fn new(cfg: &PlantConfig) -> Self {
+        let ne = cfg.elements;
+        let le = cfg.length / ne as f64;
+        let nodes = (0..=ne).map(|i| [i as f64 * le, 0.0]).collect();
+        let sections = (0..ne)
+            .map(|e| {
+                std::array::from_fn(|g| {
+                    let xi = (e as f64 + gauss_point(g)) / ne as f64;
+                    Section {
+                        material: cfg.material,
+                        kind: cfg.section,
+                        width: cfg.width.at(xi),
+                        thickness: cfg.thickness,
+                        fibers: cfg.fibers,
+                    }
+                })
+            })
+            .collect();
+        let fpe = GAUSS_POINTS * cfg.fibers;
+        // Reference moment: the first-yield moment, or the moment of a 1 rad elastic bend if
+        // that is smaller (a nearly elastic material must not get a huge tolerance).
+        let b = cfg.width.min();
+        let t = cfg.thickness;
+        let my = cfg.material.first_yield_stress(cfg.section) * b * t * t / 6.0;
+        let m_elastic =
+            cfg.material.effective_modulus(cfg.section) * b * t.powi(3) / 12.0 / cfg.length;
+        let my = my.min(m_elastic);
+        let ndof = DOF_PER_NODE * (ne + 1);
+        Self {
+            nodes,
+            sections,
+            fibers_per_element: fpe,
+            committed: vec![FiberState::default(); ne * fpe],
+            trial: vec![FiberState::default(); ne * fpe],
+            disp: vec![0.0; ndof],
+            f_int: vec![0.0; ndof],
+            force_scale: my / cfg.length,
+            moment_scale: my,
+        }
+    }
+
+    /// Number of global unknowns.
+    pub fn ndof(&self) -> usize {
+        self.disp.len()
+    }
+
+    /// Index of the end node's first dof.
+    pub fn end_dof(&self) -> usize {
+        self.ndof() - DOF_PER_NODE
+    }
+
+    /// Initial coordinates of the end node.
+    pub fn end_node(&self) -> [f64; 2] {
+        self.nodes[self.nodes.len() - 1]
+    }
+
+    /// Committed fiber states, `[element][gauss point][fiber]`.
+    pub fn fiber_states(&self) -> &[FiberState] {
+        &self.committed
+    }
+
+    fn element_dofs(e: usize) -> std::ops::Range<usize> {
+        DOF_PER_NODE * e..DOF_PER_NODE * e + 6
+    }
+
+    /// Assembles `f_int(d)` (and `K(d)` when `k` is given), writing the fiber trial states.
+    fn assemble(&mut self, d: &[f64], f: &mut [f64], mut k: Option<&mut BlockTri>) {
+        f.fill(0.0);
+        if let Some(k) = k.as_deref_mut() {
+            k.clear();
+        }
+        let fpe = self.fibers_per_element;
+        for (e, secs) in self.sections.iter().enumerate() {
+            let r = Self::element_dofs(e);
+            let de = Vec6::from_column_slice(&d[r.clone()]);
+            let cr = Corotational::new(self.nodes[e], self.nodes[e + 1], &de);
+            let l0 = self.nodes[e + 1][0] - self.nodes[e][0];
+            let st = &self.committed[e * fpe..(e + 1) * fpe];
+            let tr = &mut self.trial[e * fpe..(e + 1) * fpe];
+            let b = basic_element(secs, l0, cr.v, st, Some(tr));
+            let fe = cr.force(&b.q);
+            for i in 0..6 {
+                f[r.start + i] += fe[i];
+            }
+            if let Some(k) = k.as_deref_mut() {
+                let ke = cr.tangent(&b.q, &b.k);
+                k.diag[e] += ke.fixed_view::<3, 3>(0, 0);
+                k.upper[e] += ke.fixed_view::<3, 3>(0, 3);
+                k.lower[e] += ke.fixed_view::<3, 3>(3, 0);
+                k.diag[e + 1] += ke.fixed_view::<3, 3>(3, 3);
+            }
+        }
+    }
+
+    fn scale(&self, dof: usize) -> f64 {
+        if dof % DOF_PER_NODE == 2 {
+            self.moment_scale
+        } else {
+            self.force_scale
+        }
+    }
+
+    fn residual_max(&self, free: &[usize], f: &[f64], f_ext: &[f64]) -> f64 {
+        free.iter()
+            .map(|&i| ((f[i] - f_ext[i]) / self.scale(i)).abs())
+            .fold(0.0, f64::max)
+    }
+
+    fn residual_l2(&self, free: &[usize], f: &[f64], f_ext: &[f64]) -> f64 {
+        free.iter()
+            .map(|&i| ((f[i] - f_ext[i]) / self.scale(i)).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    /// Basic forces `(N, M1, M2)` of element `e` at the committed state.
+    pub fn basic_forces(&self, e: usize) -> Vector3<f64> {
+        let de = Vec6::from_column_slice(&self.disp[Self::element_dofs(e)]);
+        let cr = Corotational::new(self.nodes[e], self.nodes[e + 1], &de);
+        let l0 = self.nodes[e + 1][0] - self.nodes[e][0];
+        let fpe = self.fibers_per_element;
+        let st = &self.committed[e * fpe..(e + 1) * fpe];
+        basic_element(&self.sections[e], l0, cr.v, st, None).q
+    }
+
+    /// Solves one increment: dofs of node 0 clamped, `prescribed` set to their values, nodal
+    /// `loads` applied, every other dof free, starting from `guess` if given (else from the
+    /// committed state with a tangent predictor). Commits on convergence and returns the number of
+    /// Newton iterations.
+    pub fn solve(
+        &mut self,
+        prescribed: &[(usize, f64)],
+        loads: &[(usize, f64)],
+        guess: Option<&[f64]>,
+        tolerance: f64,
+        max_iterations: usize,
+    ) -> Result<usize, Diverged> {
+        let n = self.ndof();
+        let mut d = self.disp.clone();
+        let mut is_free = vec![true; n];
+        is_free[..DOF_PER_NODE].fill(false);
+        // Increments of the prescribed values, applied through the tangent predictor.
+        let mut jump = vec![0.0; n];
+        for &(i, v) in prescribed {
+            jump[i] = v - d[i];
+            is_free[i] = false;
+        }
+        let mut predictor = jump.iter().any(|&x| x != 0.0);
+        if let Some(g) = guess {
+            // An extrapolated start (from the previous increments) replaces the tangent predictor.
+            d.copy_from_slice(g);
+            for &(i, v) in prescribed {
+                d[i] = v;
+            }
+            predictor = false;
+        }
+        let free: Vec<usize> = (0..n).filter(|&i| is_free[i]).collect();
+        let mut f_ext = vec![0.0; n];
+        for &(i, p) in loads {
+            f_ext[i] += p;
+        }
+        let mut f = vec![0.0; n];
+        let mut k = BlockTri::new(n / DOF_PER_NODE);
+        let mut rhs = vec![0.0; n];
+        let mut delta = vec![0.0; n];
+        let mut residual = f64::NAN;
+        self.assemble(&d, &mut f, Some(&mut k));
+        if predictor {
+            // Tangent predictor from the converged state: the prescribed increment enters as a
+            // load, K_ff delta_f = f_ext - f - K_fp delta_p, so the free dofs follow the imposed
+            // motion instead of one element absorbing all of it.
+            k.mul_vec(&jump, &mut rhs);
+            for i in 0..n {
+                rhs[i] = if is_free[i] {
+                    f_ext[i] - f[i] - rhs[i]
+                } else {
+                    0.0
+                };
+            }
+            if !k.solve_constrained(&is_free, &mut rhs, &mut delta) {
+                return Err(Diverged {
+                    iterations: 0,
+                    residual,
+                });
+            }
+            for i in 0..n {
+                d[i] += delta[i] + jump[i];
+            }
+            self.assemble(&d, &mut f, Some(&mut k));
+        }
+        let mut d_try = d.clone();
+        for it in 0..=max_iterations {
+            residual = self.residual_max(&free, &f, &f_ext);
+            if !residual.is_finite() {
+                break;
+            }
+            if residual <= tolerance {
+                self.committed.copy_from_slice(&self.trial);
+                self.disp = d;
+                self.f_int = f;
+                return Ok(it + usize::from(predictor));
+            }
+            if it == max_iterations {
+                break;
+            }
+            for i in 0..n {
+                rhs[i] = if is_free[i] { f_ext[i] - f[i] } else { 0.0 };
+            }
+            if !k.solve_constrained(&is_free, &mut rhs, &mut delta) {
+                break;
+            }
+            // Backtracking line search on the scaled residual 2-norm: the EPP tangent is exact
+            // only on one side of every fiber's kink, so a full Newton step can overshoot.
+            let r0 = self.residual_l2(&free, &f, &f_ext);
+            let mut alpha = 1.0;
+            for ls in 0..LINE_SEARCH_STEPS {
+                for i in 0..n {
+                    d_try[i] = d[i] + alpha * delta[i];
+                }
+                self.assemble(&d_try, &mut f, Some(&mut k));
+                let r = self.residual_l2(&free, &f, &f_ext);
+                if r < (1.0 - 1e-4 * alpha) * r0 || ls + 1 == LINE_SEARCH_STEPS {
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            std::mem::swap(&mut d, &mut d_try);
+        }
+        Err(Diverged {
+            iterations: max_iterations,
+            residual,
+        })
+    }
+}
+
+/// A block-tridiagonal matrix of 3x3 node blocks: `diag[i] = K[i,i]`, `upper[i] = K[i,i+1]`,
+/// `lower[i] = K[i+1,i]`.
+#[derive(Debug, Clone)]
+pub(crate) struct BlockTri {
+    diag: Vec<Matrix3<f64>>,
+    upper: Vec<Matrix3<f64>>,
+    lower: Vec<Matrix3<f64>>,
+    /// Scratch: inverses of the eliminated diagonal blocks.
+    pivots: Vec<Matrix3<f64>>,
+}
+
+impl BlockTri {
+    fn new(nodes: usize) -> Self {
+        Self {
+            diag: vec![Matrix3::zeros(); nodes],
+            upper: vec![Matrix3::zeros(); nodes - 1],
+            lower: vec![Matrix3::zeros(); nodes - 1],
+            pivots: vec![Matrix3::zeros(); nodes],
+        }
+    }
+
+    fn clear(&mut self) {
+        for m in self
+            .diag
+            .iter_mut()
+            .chain(&mut self.upper)
+            .chain(&mut self.lower)
+        {
+            m.fill(0.0);
+        }
+    }
+
+    fn block(v: &[f64], i: usize) -> Vector3<f64> {
+        Vector3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2])
+    }
+
+    /// `y = K x`.
+    fn mul_vec(&self, x: &[f64], y: &mut [f64]) {
+        let n = self.diag.len();
+        for i in 0..n {
+            let mut yi = self.diag[i] * Self::block(x, i);
+            if i > 0 {
+                yi += self.lower[i - 1] * Self::block(x, i - 1);
+            }
+            if i + 1 < n {
+                yi += self.upper[i] * Self::block(x, i + 1);
+            }
+            y[3 * i..3 * i + 3].copy_from_slice(yi.as_slice());
+        }
+    }
+
+    /// Solves `K_ff x_f = b_f` with `x = 0` on the constrained dofs (`free[i] == false`): the
+    /// constrained rows and columns are replaced by the identity (and `b` must be zero there),
+    /// then block forward elimination and back substitution. `false` if a pivot block is
+    /// singular.
+    fn solve_constrained(&mut self, free: &[bool], b: &mut [f64], x: &mut [f64]) -> bool {
+        let n = self.diag.len();
+        let mask = |i: usize| Vector3::new(free[3 * i], free[3 * i + 1], free[3 * i + 2]);
+        let apply = |m: &mut Matrix3<f64>, rows: Vector3<bool>, cols: Vector3<bool>| {
+            for r in 0..3 {
+                for c in 0..3 {
+                    if !rows[r] || !cols[c] {
+                        m[(r, c)] = 0.0;
+                    }
+                }
+            }
+        };
+        for i in 0..n {
+            let mi = mask(i);
+            apply(&mut self.diag[i], mi, mi);
+            for r in 0..3 {
+                if !mi[r] {
+                    self.diag[i][(r, r)] = 1.0;
+                }
+            }
+            if i + 1 < n {
+                let mj = mask(i + 1);
+                apply(&mut self.upper[i], mi, mj);
+                apply(&mut self.lower[i], mj, mi);
+            }
+        }
+        // Forward elimination: D'_i = D_i - L_{i-1} D'_{i-1}^-1 U_{i-1}, y_i likewise.
+        let mut prev_y = Vector3::zeros();
+        for i in 0..n {
+            let mut di = self.diag[i];
+            let mut yi = Self::block(b, i);
+            if i > 0 {
+                let w = self.lower[i - 1] * self.pivots[i - 1];
+                di -= w * self.upper[i - 1];
+                yi -= w * prev_y;
+            }
+            let Some(inv) = di.try_inverse() else {
+                return false;
+            };
+            if !inv.iter().all(|v| v.is_finite()) {
+                return false;
+            }
+            self.pivots[i] = inv;
+            b[3 * i..3 * i + 3].copy_from_slice(yi.as_slice());
+            prev_y = yi;
+        }
+        // Back substitution: x_i = D'_i^-1 (y_i - U_i x_{i+1}).
+        let mut next = Vector3::zeros();
+        for i in (0..n).rev() {
+            let mut yi = Self::block(b, i);
+            if i + 1 < n {
+                yi -= self.upper[i] * next;
+            }
+            let xi = self.pivots[i] * yi;
+            x[3 * i..3 * i + 3].copy_from_slice(xi.as_slice());
+            next = xi;
+        }
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn block_tridiagonal_solve_works() {
+        // Random diagonally dominant block-tridiagonal system against a dense solve.
+        let nodes = 7;
+        let n = 3 * nodes;
+        let mut k = BlockTri::new(nodes);
+        let mut dense = nalgebra::DMatrix::<f64>::zeros(n, n);
+        let mut seed = 12345u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for i in 0..nodes {
+            for r in 0..3 {
+                for c in 0..3 {
+                    k.diag[i][(r, c)] = rnd() + if r == c { 4.0 } else { 0.0 };
+                    dense[(3 * i + r, 3 * i + c)] = k.diag[i][(r, c)];
+                    if i + 1 < nodes {
+                        k.upper[i][(r, c)] = rnd();
+                        k.lower[i][(r, c)] = rnd();
+                        dense[(3 * i + r, 3 * i + 3 + c)] = k.upper[i][(r, c)];
+                        dense[(3 * i + 3 + r, 3 * i + c)] = k.lower[i][(r, c)];
+                    }
+                }
+            }
+        }
+        let x_true: Vec<f64> = (0..n).map(|_| rnd()).collect();
+        let mut b = vec![0.0; n];
+        k.mul_vec(&x_true, &mut b);
+        let bd = &dense * nalgebra::DVector::from_column_slice(&x_true);
+        for i in 0..n {
+            assert!((b[i] - bd[i]).abs() < 1e-12);
+        }
+        let free = vec![true; n];
+        let mut x = vec![0.0; n];
+        assert!(k.solve_constrained(&free, &mut b, &mut x));
+        for i in 0..n {
+            assert!((x[i] - x_true[i]).abs() < 1e-12, "{i}");
+        }
+    }
+}

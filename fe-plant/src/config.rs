@@ -1,0 +1,234 @@
+//! Plant configuration: material, geometry, mesh, fibers, gripper and solver settings, with one
+//! validation pass that names the offending field.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::FeError;
+use crate::material::{Material, SectionKind};
+
+/// Width of the webbing along its axis `s in [0, L]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum WidthProfile {
+    /// Constant width `b` [m].
+    Uniform {
+        /// Width [m].
+        width: f64,
+    },
+    /// Width varying linearly from `start` at the held eyelet (`s = 0`) to `end` at the bent one.
+    Linear {
+        /// Width at `s = 0` [m].
+        start: f64,
+        /// Width at `s = L` [m].
+        end: f64,
+    },
+}
+
+impl WidthProfile {
+    /// Width at arc-length fraction `xi = s / L`.
+    pub fn at(&self, xi: f64) -> f64 {
+        match *self {
+            WidthProfile::Uniform { width } => width,
+            WidthProfile::Linear { start, end } => start + (end - start) * xi,
+        }
+    }
+
+    /// Smallest width along the axis.
+    pub fn min(&self) -> f64 {
+        match *self {
+            WidthProfile::Uniform { width } => width,
+            WidthProfile::Linear { start, end } => start.min(end),
+        }
+    }
+}
+
+/// How the bending gripper moves the end `s = L` (see DESIGN.md).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "mode", rename_all = "kebab-case")]
+pub enum GripperMode {
+    /// Only the end rotation is prescribed; its translations are free (pure moment).
+    Free,
+    /// The end rotates rigidly about a pivot fixed in space for the bend, on the end tangent a
+    /// distance `distance` behind the end, located afresh at every grip.
+    Pivot {
+        /// Pivot distance `d` behind the end [m].
+        distance: f64,
+    },
+}
+
+/// Newton-Raphson and stepping settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverSettings {
+    /// Largest gripper rotation per loading increment [rad].
+    pub max_increment: f64,
+    /// Number of equal increments of the release ramp.
+    pub release_increments: usize,
+    /// Convergence tolerance on the scaled residual (moments by `M_ref = min(M_y, EI/L)`,
+    /// forces by `M_ref / L`).
+    pub tolerance: f64,
+    /// Newton iterations per attempt before the step is cut.
+    pub max_iterations: usize,
+    /// Number of successive halvings of a step before giving up.
+    pub max_cutbacks: usize,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        Self {
+            max_increment: 1.25f64.to_radians(),
+            release_increments: 2,
+            tolerance: 1e-8,
+            max_iterations: 25,
+            max_cutbacks: 12,
+        }
+    }
+}
+
+/// Everything that defines a [`crate::BendingPlant`]. Defaults: the paper's Al 6061 webbing,
+/// `L = 6 mm`, `b = 2.5 mm`, `t = 1 mm`, `pivot` gripper with `d = L/2`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantConfig {
+    /// Material constants.
+    pub material: Material,
+    /// Fiber law.
+    pub section: SectionKind,
+    /// Free length `L` between the jaws [m].
+    pub length: f64,
+    /// Width along the axis.
+    pub width: WidthProfile,
+    /// Thickness `t` [m].
+    pub thickness: f64,
+    /// Number of beam elements along `L`.
+    pub elements: usize,
+    /// Number of fibers (layers) through the thickness.
+    pub fibers: usize,
+    /// Gripper kinematics.
+    pub gripper: GripperMode,
+    /// Solver settings.
+    pub solver: SolverSettings,
+}
+
+/// Default number of elements (see the convergence study in the README and issue note).
+pub const DEFAULT_ELEMENTS: usize = 8;
+/// Default number of fibers (see the convergence study in the README and issue note).
+pub const DEFAULT_FIBERS: usize = 24;
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        let length = 6.0e-3;
+        Self {
+            material: Material::AL6061,
+            section: SectionKind::Uniaxial,
+            length,
+            width: WidthProfile::Uniform { width: 2.5e-3 },
+            thickness: 1.0e-3,
+            elements: DEFAULT_ELEMENTS,
+            fibers: DEFAULT_FIBERS,
+            gripper: GripperMode::Pivot {
+                distance: 0.5 * length,
+            },
+            solver: SolverSettings::default(),
+        }
+    }
+}
+
+fn positive(field: &'static str, v: f64) -> Result<(), FeError> {
+    if !v.is_finite() {
+        return Err(FeError::InvalidConfig {
+            field,
+            reason: format!("must be a finite number, got {v}"),
+        });
+    }
+    if v <= 0.0 {
+        return Err(FeError::InvalidConfig {
+            field,
+            reason: format!("must be positive, got {v}"),
+        });
+    }
+    Ok(())
+}
+
+impl PlantConfig {
+    /// The same config with the `free` (pure moment) gripper.
+    pub fn free(mut self) -> Self {
+        self.gripper = GripperMode::Free;
+        self
+    }
+
+    /// Gardiner constant `c = S L / (E t)` [rad], with the effective modulus and flow stress of
+    /// the section kind (`E/(1-nu^2)` and `2S/sqrt(3)` in plane strain).
+    pub fn gardiner_c(&self) -> f64 {
+        self.material.flow_stress(self.section) * self.length
+            / (self.material.effective_modulus(self.section) * self.thickness)
+    }
+
+    /// Checks every field; the error names the first invalid one.
+    pub fn validate(&self) -> Result<(), FeError> {
+        let m = &self.material;
+        positive("youngs_modulus", m.youngs_modulus)?;
+        positive("yield_stress", m.yield_stress)?;
+        if !m.poisson.is_finite() || m.poisson <= -1.0 || m.poisson >= 0.5 {
+            return Err(FeError::InvalidConfig {
+                field: "poisson",
+                reason: format!("must lie in (-1, 0.5), got {}", m.poisson),
+            });
+        }
+        positive("length", self.length)?;
+        positive("thickness", self.thickness)?;
+        match self.width {
+            WidthProfile::Uniform { width } => positive("width", width)?,
+            WidthProfile::Linear { start, end } => {
+                positive("width.start", start)?;
+                positive("width.end", end)?;
+            }
+        }
+        if self.elements == 0 || self.elements > 2000 {
+            return Err(FeError::InvalidConfig {
+                field: "elements",
+                reason: format!("must be between 1 and 2000, got {}", self.elements),
+            });
+        }
+        if self.fibers < 2 || self.fibers > 10_000 {
+            return Err(FeError::InvalidConfig {
+                field: "fibers",
+                reason: format!("must be between 2 and 10000, got {}", self.fibers),
+            });
+        }
+        if let GripperMode::Pivot { distance } = self.gripper {
+            positive("pivot_distance", distance)?;
+            if distance > self.length {
+                return Err(FeError::InvalidConfig {
+                    field: "pivot_distance",
+                    reason: format!(
+                        "the pivot must lie on the strip, 0 < d <= L = {} m, got {distance}",
+                        self.length
+                    ),
+                });
+            }
+        }
+        let s = &self.solver;
+        positive("solver.max_increment", s.max_increment)?;
+        positive("solver.tolerance", s.tolerance)?;
+        if s.release_increments == 0 {
+            return Err(FeError::InvalidConfig {
+                field: "solver.release_increments",
+                reason: "must be at least 1".into(),
+            });
+        }
+        if s.max_iterations == 0 {
+            return Err(FeError::InvalidConfig {
+                field: "solver.max_iterations",
+                reason: "must be at least 1".into(),
+            });
+        }
+        if s.max_cutbacks > 40 {
+            return Err(FeError::InvalidConfig {
+                field: "solver.max_cutbacks",
+                reason: format!("must be at most 40, got {}", s.max_cutbacks),
+            });
+        }
+        Ok(())
+    }
+}

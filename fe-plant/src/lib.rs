@@ -1,0 +1,32 @@
+//! # fe-plant
+//!
+//! A reduced-order, geometrically nonlinear finite-element plant of one webbing of a
+//! craniomaxillofacial fixation plate: 2-D corotational Euler-Bernoulli beam elements with fiber
+//! integration through the thickness and an elastic-perfectly plastic J2 law at every fiber.
+//!
+//! Layers, one responsibility each (DESIGN.md): [`material`] (fiber law, trial/commit) →
+//! [`section`] (fiber integration) → [`element`] (basic system and corotational transformation)
+//! → `assembly` (global Newton-Raphson) → [`plant`] (gripper kinematics, bend/release/measure).
+//!
+//! ```
+//! use fe_plant::{BendingPlant, PlantConfig};
+//! let mut plant = BendingPlant::new(PlantConfig::default()).unwrap();
+//! let out = plant.bend(10f64.to_radians()).unwrap();
+//! assert!(out.x_after > 0.0 && out.x_after < out.loaded_angle);
+//! ```
+//!
+//! Internally everything is SI (m, Pa, rad).
+
+pub mod analytic;
+mod assembly;
+pub mod config;
+pub mod element;
+pub mod error;
+pub mod material;
+pub mod plant;
+pub mod section;
+
+pub use config::{GripperMode, PlantConfig, SolverSettings, WidthProfile};
+pub use error::{FeError, Phase};
+pub use material::{Material, SectionKind};
+pub use plant::{BendOutcome, BendingPlant, EndLoad, EndPose, PathPoint};

@@ -1,0 +1,310 @@
+//! Fiber laws: elastic-perfectly plastic J2 plasticity for one fiber of the section.
+//!
+//! A fiber sees one total axial strain `eps` (along the beam). Each law is a *pure* trial
+//! function: from the committed state and a total strain it returns the stress, the algorithmic
+//! (consistent) tangent `d sigma / d eps` and the trial state. Nothing is mutated; the caller
+//! commits the trial state only once the whole load increment has converged, and reverting is
+//! dropping the trial (the OpenSees trial/commit discipline, without hidden mutable state).
+//!
+//! Two variants, chosen by [`SectionKind`]:
+//!
+//! * **uniaxial** (narrow strip, `sigma_y = sigma_z = 0`): `sigma = E (eps - eps_p)`,
+//!   `|sigma| <= S`; the return map is exact for a monotone strain path within a step.
+//! * **plane strain** (wide webbing, `eps_y = 0` across the width, `sigma_z = 0` through the
+//!   thickness): von Mises `sigma_x^2 - sigma_x sigma_y + sigma_y^2 <= S^2` in the 2-D stress
+//!   space `(sigma_x, sigma_y)`, backward-Euler radial return (Simo & Hughes, *Computational
+//!   Inelasticity*, sec. 3.4, plane-stress return written in the eigenbasis shared by the
+//!   elastic matrix and the projection `P`).
+
+use serde::{Deserialize, Serialize};
+
+/// Which fiber law the section uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum SectionKind {
+    /// Narrow strip: uniaxial stress in every fiber (the default; Gardiner's assumption).
+    #[default]
+    Uniaxial,
+    /// Wide webbing: `eps_y = 0` across the width, 2-D J2 return map at every fiber.
+    PlaneStrain,
+}
+
+impl std::str::FromStr for SectionKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "uniaxial" => Ok(Self::Uniaxial),
+            "plane-strain" => Ok(Self::PlaneStrain),
+            other => Err(format!(
+                "unknown section kind '{other}' (expected 'uniaxial' or 'plane-strain')"
+            )),
+        }
+    }
+}
+
+/// Isotropic elastic-perfectly plastic material constants (SI: Pa).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Material {
+    /// Young's modulus `E` [Pa].
+    pub youngs_modulus: f64,
+    /// Poisson's ratio `nu` [-].
+    pub poisson: f64,
+    /// Uniaxial yield stress `S` [Pa].
+    pub yield_stress: f64,
+}
+
+impl Material {
+    /// Al 6061 as in the paper: `E = 68.9 GPa`, `nu = 0.33`, `S = 276 MPa`.
+    pub const AL6061: Material = Material {
+        youngs_modulus: 68.9e9,
+        poisson: 0.33,
+        yield_stress: 276e6,
+    };
+
+    /// Effective axial modulus of a fiber: `E` (uniaxial) or `E / (1 - nu^2)` (plane strain).
+    pub fn effective_modulus(&self, kind: SectionKind) -> f64 {
+        match kind {
+            SectionKind::Uniaxial => self.youngs_modulus,
+            SectionKind::PlaneStrain => self.youngs_modulus / (1.0 - self.poisson * self.poisson),
+        }
+    }
+
+    /// Axial stress at first yield of a virgin fiber: `S` (uniaxial) or, in plane strain where
+    /// the elastic `sigma_y = nu sigma_x`, `S / sqrt(1 - nu + nu^2)`.
+    pub fn first_yield_stress(&self, kind: SectionKind) -> f64 {
+        match kind {
+            SectionKind::Uniaxial => self.yield_stress,
+            SectionKind::PlaneStrain => {
+                let nu = self.poisson;
+                self.yield_stress / (1.0 - nu + nu * nu).sqrt()
+            }
+        }
+    }
+
+    /// Axial stress of a fiber in steady plastic flow: `S` (uniaxial) or `2 S / sqrt(3)` in
+    /// plane strain (plastic incompressibility makes `sigma_y -> sigma_x / 2`).
+    pub fn flow_stress(&self, kind: SectionKind) -> f64 {
+        match kind {
+            SectionKind::Uniaxial => self.yield_stress,
+            SectionKind::PlaneStrain => 2.0 * self.yield_stress / 3f64.sqrt(),
+        }
+    }
+}
+
+/// Committed plastic state of one fiber: the plastic strains `(eps_p_x, eps_p_y)`
+/// (`eps_p_y` is zero for the uniaxial law). A small `Copy` value.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FiberState {
+    /// Plastic strain along the beam axis.
+    pub eps_p_x: f64,
+    /// Plastic strain across the width (plane strain only).
+    pub eps_p_y: f64,
+}
+
+/// Result of a trial evaluation of one fiber.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FiberResponse {
+    /// Axial stress `sigma_x` [Pa].
+    pub stress: f64,
+    /// Algorithmic tangent `d sigma_x / d eps_x` [Pa].
+    pub tangent: f64,
+    /// Trial state, to be committed when the increment converges.
+    pub state: FiberState,
+}
+
+/// Trial evaluation of one fiber: total axial strain `eps` from the committed state `committed`.
+#[inline]
+pub fn fiber_trial(
+    mat: &Material,
+    kind: SectionKind,
+    committed: FiberState,
+    eps: f64,
+) -> FiberResponse {
+    match kind {
+        SectionKind::Uniaxial => uniaxial_trial(mat, committed, eps),
+        SectionKind::PlaneStrain => plane_strain_trial(mat, committed, eps),
+    }
+}
+
+/// Uniaxial EPP: `sigma_tr = E (eps - eps_p)`; if `|sigma_tr| > S` return to `S sign(sigma_tr)`
+/// with `eps_p += (|sigma_tr| - S)/E sign(sigma_tr)` and tangent 0, else tangent `E`.
+#[inline]
+fn uniaxial_trial(mat: &Material, committed: FiberState, eps: f64) -> FiberResponse {
+    let e = mat.youngs_modulus;
+    let s = mat.yield_stress;
+    let trial = e * (eps - committed.eps_p_x);
+    if trial.abs() <= s {
+        FiberResponse {
+            stress: trial,
+            tangent: e,
+            state: committed,
+        }
+    } else {
+        let sign = trial.signum();
+        let d_gamma = (trial.abs() - s) / e;
+        FiberResponse {
+            stress: s * sign,
+            tangent: 0.0,
+            state: FiberState {
+                eps_p_x: committed.eps_p_x + d_gamma * sign,
+                eps_p_y: 0.0,
+            },
+        }
+    }
+}
+
+/// Plane strain (`eps_y = 0`, `sigma_z = 0`) J2 return map.
+///
+/// With `f = 1/2 sigma^T P sigma - S^2/3`, `P = 1/3 [[2,-1],[-1,2]]`, plane-stress elasticity
+/// `C = E/(1-nu^2) [[1,nu],[nu,1]]`, the backward-Euler update `sigma = (I + dg C P)^-1 sigma_tr`
+/// is diagonal in the basis `a = (x+y)/sqrt2`, `b = (x-y)/sqrt2`:
+/// `sigma_a = sigma_a_tr / (1 + dg E / (3 (1-nu)))`, `sigma_b = sigma_b_tr / (1 + 2 G dg)`,
+/// and `dg >= 0` solves `sigma_a^2/6 + sigma_b^2/2 = S^2/3` (scalar Newton, convex, monotone).
+/// Consistent tangent: `C_ep = Xi - (Xi P sigma)(Xi P sigma)^T / (sigma^T P Xi P sigma)` with
+/// `Xi = (C^-1 + dg P)^-1`; the fiber tangent is its `xx` entry (the width strain is fixed).
+fn plane_strain_trial(mat: &Material, committed: FiberState, eps: f64) -> FiberResponse {
+    let e = mat.youngs_modulus;
+    let nu = mat.poisson;
+    let s = mat.yield_stress;
+    let ce = e / (1.0 - nu * nu);
+    // Elastic strain (total eps_y is zero).
+    let ex = eps - committed.eps_p_x;
+    let ey = -committed.eps_p_y;
+    let sx_tr = ce * (ex + nu * ey);
+    let sy_tr = ce * (nu * ex + ey);
+    let f_tr = sx_tr * sx_tr - sx_tr * sy_tr + sy_tr * sy_tr - s * s;
+    if f_tr <= 0.0 {
+        return FiberResponse {
+            stress: sx_tr,
+            tangent: ce,
+            state: committed,
+        };
+    }
+    let r2 = std::f64::consts::FRAC_1_SQRT_2;
+    let a_tr = (sx_tr + sy_tr) * r2;
+    let b_tr = (sx_tr - sy_tr) * r2;
+    let ka = e / (3.0 * (1.0 - nu)); // eigenvalue of C P on a
+    let kb = e / (1.0 + nu); // 2G, eigenvalue of C P on b
+    let target = s * s / 3.0;
+    // phi(dg) = a^2/6 + b^2/2 - S^2/3, decreasing and convex in dg: Newton from 0 converges
+    // monotonically from below.
+    let mut dg = 0.0f64;
+    for _ in 0..60 {
+        let da = 1.0 + ka * dg;
+        let db = 1.0 + kb * dg;
+        let phi = a_tr * a_tr / (6.0 * da * da) + b_tr * b_tr / (2.0 * db * db) - target;
+        let dphi = -a_tr * a_tr * ka / (3.0 * da * da * da) - b_tr * b_tr * kb / (db * db * db);
+        let step = phi / dphi;
+        dg -= step;
+        if step.abs() <= 1e-15 * (1.0 + dg.abs()) {
+            break;
+        }
+    }
+    let a = a_tr / (1.0 + ka * dg);
+    let b = b_tr / (1.0 + kb * dg);
+    let sx = (a + b) * r2;
+    let sy = (a - b) * r2;
+    // Plastic strain increment dg * P sigma.
+    let psx = (2.0 * sx - sy) / 3.0;
+    let psy = (2.0 * sy - sx) / 3.0;
+    // Xi = (C^-1 + dg P)^-1, diagonal in (a, b): eigenvalues of C are E/(1-nu) and 2G, of P 1/3, 1.
+    let xa = 1.0 / ((1.0 - nu) / e + dg / 3.0);
+    let xb = 1.0 / ((1.0 + nu) / e + dg);
+    // Xi in (x, y): Xi = xa v_a v_a^T + xb v_b v_b^T.
+    let xi_xx = 0.5 * (xa + xb);
+    let xi_xy = 0.5 * (xa - xb);
+    let xi_yy = xi_xx;
+    // n = Xi P sigma
+    let nx = xi_xx * psx + xi_xy * psy;
+    let ny = xi_xy * psx + xi_yy * psy;
+    let denom = psx * nx + psy * ny;
+    let tangent = xi_xx - nx * nx / denom;
+    FiberResponse {
+        stress: sx,
+        tangent,
+        state: FiberState {
+            eps_p_x: committed.eps_p_x + dg * psx,
+            eps_p_y: committed.eps_p_y + dg * psy,
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fd_tangent(kind: SectionKind, st: FiberState, eps: f64) -> f64 {
+        let m = Material::AL6061;
+        let h = 1e-9;
+        let f = |e: f64| fiber_trial(&m, kind, st, e).stress;
+        (-f(eps + 2.0 * h) + 8.0 * f(eps + h) - 8.0 * f(eps - h) + f(eps - 2.0 * h)) / (12.0 * h)
+    }
+
+    #[test]
+    fn uniaxial_return_works() {
+        let m = Material::AL6061;
+        let ey = m.yield_stress / m.youngs_modulus;
+        let r = fiber_trial(&m, SectionKind::Uniaxial, FiberState::default(), 3.0 * ey);
+        assert_eq!(r.stress, m.yield_stress);
+        assert_eq!(r.tangent, 0.0);
+        assert!((r.state.eps_p_x - 2.0 * ey).abs() < 1e-15);
+        // Unloading from the committed state is elastic down to -S.
+        let u = fiber_trial(&m, SectionKind::Uniaxial, r.state, ey);
+        assert!((u.stress + m.yield_stress).abs() < 1e-6 * m.yield_stress);
+    }
+
+    #[test]
+    fn plane_strain_yield_surface_works() {
+        let m = Material::AL6061;
+        let kind = SectionKind::PlaneStrain;
+        let mut st = FiberState::default();
+        // First yield at sigma_x = S / sqrt(1 - nu + nu^2).
+        let e_eff = m.effective_modulus(kind);
+        let sy1 = m.first_yield_stress(kind);
+        let r = fiber_trial(&m, kind, st, 0.999 * sy1 / e_eff);
+        assert!((r.tangent - e_eff).abs() < 1e-6 * e_eff);
+        // Monotone straining: stress rises to the flow stress 2S/sqrt(3) and stays on the surface.
+        let mut last = 0.0;
+        for i in 1..=400 {
+            let eps = i as f64 * 0.0002;
+            let r = fiber_trial(&m, kind, st, eps);
+            assert!(
+                r.stress >= last - 1e-6,
+                "stress must not drop on monotone loading"
+            );
+            last = r.stress;
+            st = r.state;
+        }
+        assert!((last - m.flow_stress(kind)).abs() < 1e-3 * m.flow_stress(kind));
+    }
+
+    #[test]
+    fn consistent_tangent_matches_finite_differences() {
+        let m = Material::AL6061;
+        for kind in [SectionKind::Uniaxial, SectionKind::PlaneStrain] {
+            let ey = m.yield_stress / m.youngs_modulus;
+            // A committed plastic state from a previous excursion.
+            let st = fiber_trial(&m, kind, FiberState::default(), 4.0 * ey).state;
+            let mut checked = 0;
+            for i in -40..=80 {
+                let eps = i as f64 * 0.137 * ey;
+                let r = fiber_trial(&m, kind, st, eps);
+                // Skip points within the stencil of the elastic/plastic kink.
+                let elastic = |e: f64| fiber_trial(&m, kind, st, e).state == st;
+                if elastic(eps - 3e-9) != elastic(eps + 3e-9) {
+                    continue;
+                }
+                checked += 1;
+                let fd = fd_tangent(kind, st, eps);
+                let scale = m.youngs_modulus;
+                assert!(
+                    (r.tangent - fd).abs() < 1e-5 * scale,
+                    "{kind:?} eps={eps}: analytic {} fd {}",
+                    r.tangent,
+                    fd
+                );
+            }
+            assert!(checked > 100);
+        }
+    }
+}

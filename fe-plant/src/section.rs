@@ -1,0 +1,155 @@
+//! Rectangular fiber (layer) section: integrates the fiber law through the thickness.
+//!
+//! The section of width `b` and thickness `t` is cut into `n` equal layers at heights
+//! `y_i = -t/2 + (i + 1/2) t/n` (midpoint rule), each of area `A_i = b t / n`. With the section
+//! strains `(eps0, kappa)` each fiber sees `eps_i = eps0 - y_i kappa`, and
+//!
+//! ```text
+//! N = sum_i sigma_i A_i,          M = -sum_i sigma_i y_i A_i,
+//! k_s = sum_i Et_i A_i [[1, -y_i], [-y_i, y_i^2]]
+//! ```
+//!
+//! so that an elastic section gives `N = E A eps0`, `M = E I_n kappa` with the layered inertia
+//! `I_n = b t^3 / 12 (1 - 1/n^2)`. One routine ([`Section::evaluate`]) serves trial, tangent and
+//! output, so they cannot drift apart.
+
+use crate::material::{fiber_trial, FiberState, Material, SectionKind};
+
+/// Stress resultants and tangent of a section.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SectionResponse {
+    /// Axial force `N` [N].
+    pub axial: f64,
+    /// Bending moment `M` [N m].
+    pub moment: f64,
+    /// Tangent `d(N, M) / d(eps0, kappa)`, row-major.
+    pub tangent: [[f64; 2]; 2],
+}
+
+/// A rectangular layered section at one integration point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Section {
+    /// Material of every fiber.
+    pub material: Material,
+    /// Fiber law.
+    pub kind: SectionKind,
+    /// Width `b` [m].
+    pub width: f64,
+    /// Thickness `t` [m].
+    pub thickness: f64,
+    /// Number of layers through the thickness.
+    pub fibers: usize,
+}
+
+impl Section {
+    /// Height of fiber `i` above the mid-plane: `y_i = -t/2 + (i + 1/2) t / n`.
+    #[inline]
+    pub fn fiber_height(&self, i: usize) -> f64 {
+        let h = self.thickness / self.fibers as f64;
+        -0.5 * self.thickness + (i as f64 + 0.5) * h
+    }
+
+    /// Elastic bending stiffness of the layered section, `E_eff b t^3/12 (1 - 1/n^2)`.
+    pub fn elastic_bending_stiffness(&self) -> f64 {
+        let n = self.fibers as f64;
+        self.material.effective_modulus(self.kind) * self.width * self.thickness.powi(3) / 12.0
+            * (1.0 - 1.0 / (n * n))
+    }
+
+    /// Trial evaluation at section strains `(eps0, kappa)` from the committed fiber states.
+    /// If `trial` is given, the fibers' trial states are written into it.
+    pub fn evaluate(
+        &self,
+        committed: &[FiberState],
+        eps0: f64,
+        kappa: f64,
+        mut trial: Option<&mut [FiberState]>,
+    ) -> SectionResponse {
+        debug_assert_eq!(committed.len(), self.fibers);
+        let area = self.width * self.thickness / self.fibers as f64;
+        let mut out = SectionResponse::default();
+        for (i, &st) in committed.iter().enumerate() {
+            let y = self.fiber_height(i);
+            let r = fiber_trial(&self.material, self.kind, st, eps0 - y * kappa);
+            let fa = r.stress * area;
+            let ka = r.tangent * area;
+            out.axial += fa;
+            out.moment -= fa * y;
+            out.tangent[0][0] += ka;
+            out.tangent[0][1] -= ka * y;
+            out.tangent[1][1] += ka * y * y;
+            if let Some(t) = trial.as_deref_mut() {
+                t[i] = r.state;
+            }
+        }
+        out.tangent[1][0] = out.tangent[0][1];
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn section(kind: SectionKind, fibers: usize) -> Section {
+        Section {
+            material: Material::AL6061,
+            kind,
+            width: 2.5e-3,
+            thickness: 1.0e-3,
+            fibers,
+        }
+    }
+
+    #[test]
+    fn elastic_section_works() {
+        let s = section(SectionKind::Uniaxial, 20);
+        let st = vec![FiberState::default(); 20];
+        let kappa = 1e-3;
+        let r = s.evaluate(&st, 0.0, kappa, None);
+        assert!((r.moment - s.elastic_bending_stiffness() * kappa).abs() < 1e-12 * r.moment.abs());
+        assert!(r.axial.abs() < 1e-12);
+        let ea = Material::AL6061.youngs_modulus * 2.5e-6;
+        assert!((r.tangent[0][0] - ea).abs() < 1e-9 * ea);
+    }
+
+    #[test]
+    fn section_tangent_matches_finite_differences() {
+        for kind in [SectionKind::Uniaxial, SectionKind::PlaneStrain] {
+            let s = section(kind, 16);
+            let zero = vec![FiberState::default(); 16];
+            let mut st = zero.clone();
+            // Committed state after a plastic excursion with some axial strain.
+            s.evaluate(&zero, 2e-4, 30.0, Some(&mut st));
+            for &(e0, k) in &[(1e-4, 12.3), (-3e-4, -7.1), (5e-5, 41.0)] {
+                let r = s.evaluate(&st, e0, k, None);
+                let he = 1e-10;
+                let hk = 1e-5;
+                let f = |a: f64, b: f64| {
+                    let q = s.evaluate(&st, a, b, None);
+                    [q.axial, q.moment]
+                };
+                let de = {
+                    let (p, m) = (f(e0 + he, k), f(e0 - he, k));
+                    [(p[0] - m[0]) / (2.0 * he), (p[1] - m[1]) / (2.0 * he)]
+                };
+                let dk = {
+                    let (p, m) = (f(e0, k + hk), f(e0, k - hk));
+                    [(p[0] - m[0]) / (2.0 * hk), (p[1] - m[1]) / (2.0 * hk)]
+                };
+                let ea = r.tangent[0][0].abs().max(1.0);
+                assert!((r.tangent[0][0] - de[0]).abs() < 1e-4 * ea, "{kind:?}");
+                assert!(
+                    (r.tangent[1][0] - de[1]).abs() < 1e-4 * ea * 1e-3,
+                    "{kind:?}"
+                );
+                let ei = s.elastic_bending_stiffness();
+                assert!(
+                    (r.tangent[0][1] - dk[0]).abs() < 1e-4 * ei * 1e3,
+                    "{kind:?}"
+                );
+                assert!((r.tangent[1][1] - dk[1]).abs() < 1e-4 * ei, "{kind:?}");
+            }
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! Exact Gaussian-process regression (filled by the gp issue).

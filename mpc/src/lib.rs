@@ -1,0 +1,1 @@
+//! Springback models and nonlinear MPC (filled by the mpc issue).

@@ -1,0 +1,1 @@
+//! Workspace-level regression tests live in `tests/tests/`.

@@ -1,6 +1,9 @@
 //! Case 8: every invalid config field gets its own error naming it; nothing panics.
 use fe_plant::{BendingPlant, FeError, GripperMode, PlantConfig, WidthProfile};
 
+/// A change that makes one field of a valid config invalid.
+type Mutation = Box<dyn Fn(&mut PlantConfig)>;
+
 fn field_of(cfg: PlantConfig) -> &'static str {
     match BendingPlant::new(cfg) {
         Err(FeError::InvalidConfig { field, .. }) => field,
@@ -11,7 +14,7 @@ fn field_of(cfg: PlantConfig) -> &'static str {
 #[test]
 fn invalid_fields_are_named() {
     let base = PlantConfig::default();
-    let cases: Vec<(&str, Box<dyn Fn(&mut PlantConfig)>)> = vec![
+    let cases: Vec<(&str, Mutation)> = vec![
         (
             "youngs_modulus",
             Box::new(|c| c.material.youngs_modulus = -1.0),

@@ -1,0 +1,91 @@
+//! `datagen bend`: output format, physics through the CLI, and bad flags (exit code 2, the
+//! flag named on stderr, nothing on stdout).
+use std::process::Command;
+
+fn datagen(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_datagen"))
+        .args(args)
+        .output()
+        .expect("run datagen");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn bend_prints_csv_sequence() {
+    let (code, stdout, _) = datagen(&["bend", "--u-deg", "10,8,5"]);
+    assert_eq!(code, 0);
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines[0], "step,x_k_deg,u_k_deg,x_next_deg");
+    assert_eq!(lines.len(), 4);
+    let rows: Vec<Vec<f64>> = lines[1..]
+        .iter()
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    for (k, r) in rows.iter().enumerate() {
+        assert_eq!(r[0], k as f64);
+        assert!(
+            r[3] > r[1] && r[3] < r[1] + r[2],
+            "springs back part way: {r:?}"
+        );
+        if k > 0 {
+            assert_eq!(r[1], rows[k - 1][3], "x_k is the previous x_next");
+        }
+    }
+}
+
+#[test]
+fn free_gripper_matches_gardiner_through_cli() {
+    let (code, stdout, _) = datagen(&["bend", "--u-deg", "10", "--gripper", "free"]);
+    assert_eq!(code, 0);
+    let x: f64 = stdout
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .nth(3)
+        .unwrap()
+        .parse()
+        .unwrap();
+    let c = 276e6 * 6e-3 / (68.9e9 * 1e-3);
+    let a = 10f64.to_radians();
+    let g = (4.0 * c * c * c / (a * a) + a - 3.0 * c).to_degrees();
+    assert!((x - g).abs() < 0.01 * (10.0 - g), "{x} vs {g}");
+}
+
+#[test]
+fn bad_flags_exit_2_and_name_the_flag() {
+    for (args, flag) in [
+        (vec!["--thickness-mm", "-1"], "--thickness-mm"),
+        (vec!["--width-mm", "0"], "--width-mm"),
+        (vec!["--length-mm", "NaN"], "--length-mm"),
+        (vec!["--youngs-gpa", "-3"], "--youngs-gpa"),
+        (vec!["--poisson", "0.7"], "--poisson"),
+        (vec!["--yield-mpa", "inf"], "--yield-mpa"),
+        (vec!["--pivot-mm", "6.5"], "--pivot-mm"),
+        (vec!["--gripper", "free", "--pivot-mm", "2"], "--pivot-mm"),
+        (vec!["--elements", "0"], "--elements"),
+        (vec!["--fibers", "1"], "--fibers"),
+        (vec!["--section", "plane"], "--section"),
+        (vec!["--gripper", "hand"], "--gripper"),
+    ] {
+        let mut all = vec!["bend", "--u-deg", "10"];
+        all.extend(args.iter());
+        let (code, stdout, stderr) = datagen(&all);
+        assert_eq!(code, 2, "{args:?}: {stderr}");
+        assert!(
+            stderr.contains(flag),
+            "{args:?}: stderr does not name {flag}: {stderr}"
+        );
+        assert!(stdout.is_empty(), "{args:?}: nothing on stdout");
+    }
+    for list in ["10,abc", "10,NaN", ""] {
+        let (code, stdout, stderr) = datagen(&["bend", "--u-deg", list]);
+        assert_eq!(code, 2, "{list}");
+        assert!(stderr.contains("--u-deg"), "{stderr}");
+        assert!(stdout.is_empty());
+    }
+}

@@ -1,0 +1,23 @@
+//! One 20-degree bend + release of the default webbing (pivot gripper), from a virgin plant,
+//! and the same in `free` mode. `cargo bench -p fe-plant`
+use criterion::{criterion_group, criterion_main, Criterion};
+use fe_plant::{BendingPlant, PlantConfig};
+use std::hint::black_box;
+
+fn bend(c: &mut Criterion) {
+    for (name, cfg) in [
+        ("bend_20deg_pivot_default", PlantConfig::default()),
+        ("bend_20deg_free_default", PlantConfig::default().free()),
+    ] {
+        let virgin = BendingPlant::new(cfg).unwrap();
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                let mut p = virgin.clone();
+                black_box(p.bend(black_box(20f64.to_radians())).unwrap().x_after)
+            })
+        });
+    }
+}
+
+criterion_group!(benches, bend);
+criterion_main!(benches);

@@ -1,0 +1,627 @@
+//! Exact GP regression: log marginal likelihood with its analytic gradient, maximum-likelihood
+//! fitting with seeded restarts, prediction of mean, variance and their input gradients.
+//!
+//! With `K = k(X, X) + jitter I = L L^T` and `alpha = K^-1 y` (solved through `L`):
+//!
+//! ```text
+//! log p(y | X, theta) = -1/2 y^T alpha - sum_i ln L_ii - n/2 ln(2 pi)
+//! d/dtheta_j          =  1/2 tr((alpha alpha^T - K^-1) dK/dtheta_j)
+//! mean(x*)  = k*^T alpha,          var(x*) = k(x*, x*) - v^T v,   v = L^-1 k*
+//! dmean/dx* = sum_i alpha_i dk(x*, x_i)/dx*,   dvar/dx* = -2 sum_i (K^-1 k*)_i dk(x*, x_i)/dx*
+//! ```
+//! (Rasmussen & Williams, *Gaussian Processes for Machine Learning*, alg. 2.1 and eq. 5.9).
+//! `K^-1` is formed from the factor only for the gradient's trace term. Inputs and targets can
+//! be normalised to zero mean and unit variance; predictions are returned in original units.
+
+use faer::linalg::solvers::DenseSolveCore;
+use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::{Mat, Par, Side};
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::error::GpError;
+use crate::kernel::Kernel;
+use crate::optim::minimize_box;
+
+/// Fitting options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GpOptions {
+    /// Optimise the hyperparameters by maximum likelihood (else keep the kernel's values).
+    pub optimize: bool,
+    /// Random restarts after the first start (drawn log-uniformly inside the bounds).
+    pub restarts: usize,
+    /// Seed of the restarts.
+    pub seed: u64,
+    /// Normalise inputs to zero mean and unit variance per dimension.
+    pub normalize_x: bool,
+    /// Normalise targets to zero mean and unit variance.
+    pub normalize_y: bool,
+    /// Jitter added to the Gram diagonal (scikit-learn's `alpha`).
+    pub jitter: f64,
+    /// Optimiser iteration limit per start.
+    pub max_iter: usize,
+}
+
+impl Default for GpOptions {
+    fn default() -> Self {
+        Self {
+            optimize: true,
+            restarts: 10,
+            seed: 0,
+            normalize_x: false,
+            normalize_y: true,
+            jitter: 1e-10,
+            max_iter: 200,
+        }
+    }
+}
+
+/// A fitted Gaussian process.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(try_from = "SavedGp", into = "SavedGp")]
+pub struct GaussianProcess {
+    kernel: Kernel,
+    options: GpOptions,
+    dim: usize,
+    /// Raw training inputs, row-major `n x dim`, and targets.
+    x_raw: Vec<f64>,
+    y_raw: Vec<f64>,
+    /// Normalisation.
+    x_mean: Vec<f64>,
+    x_std: Vec<f64>,
+    y_mean: f64,
+    y_std: f64,
+    /// Normalised inputs.
+    x: Vec<f64>,
+    alpha: Vec<f64>,
+    chol: Mat<f64>,
+    jitter_used: f64,
+    lml: f64,
+}
+
+/// The serialised form: kernel, options, raw data and the jitter; the factorisation is
+/// recomputed on load (deterministically) rather than stored.
+#[derive(Serialize, Deserialize)]
+struct SavedGp {
+    kernel: Kernel,
+    options: GpOptions,
+    dim: usize,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    jitter_used: f64,
+}
+
+impl From<GaussianProcess> for SavedGp {
+    fn from(g: GaussianProcess) -> Self {
+        SavedGp {
+            kernel: g.kernel,
+            options: g.options,
+            dim: g.dim,
+            x: g.x_raw,
+            y: g.y_raw,
+            jitter_used: g.jitter_used,
+        }
+    }
+}
+
+impl TryFrom<SavedGp> for GaussianProcess {
+    type Error = GpError;
+    fn try_from(s: SavedGp) -> Result<Self, GpError> {
+        let mut opts = s.options;
+        opts.optimize = false;
+        opts.jitter = s.jitter_used;
+        let mut gp = GaussianProcess::fit(s.kernel, &s.x, s.dim, &s.y, &opts)?;
+        gp.options.optimize = true;
+        Ok(gp)
+    }
+}
+
+/// Log marginal likelihood of normalised data for one kernel, with gradient.
+struct Evaluator<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    dim: usize,
+    jitter: f64,
+    k: Mat<f64>,
+    dk: Vec<Mat<f64>>,
+}
+
+impl<'a> Evaluator<'a> {
+    fn new(x: &'a [f64], y: &'a [f64], dim: usize, jitter: f64, n_free: usize) -> Self {
+        let n = y.len();
+        Self {
+            x,
+            y,
+            dim,
+            jitter,
+            k: Mat::zeros(n, n),
+            dk: (0..n_free).map(|_| Mat::zeros(n, n)).collect(),
+        }
+    }
+
+    fn row(&self, i: usize) -> &[f64] {
+        &self.x[i * self.dim..(i + 1) * self.dim]
+    }
+
+    /// Fills the Gram matrix (lower triangle mirrored) and its theta-gradients.
+    fn gram(&mut self, kernel: &Kernel, grad: bool) {
+        let n = self.y.len();
+        let m = kernel.n_free();
+        let mut g = vec![0.0; m];
+        for j in 0..n {
+            for i in j..n {
+                let v = if grad {
+                    let v = kernel.eval_grad(self.row(i), self.row(j), i == j, &mut g);
+                    for (p, gp) in g.iter().enumerate() {
+                        self.dk[p][(i, j)] = *gp;
+                    }
+                    v
+                } else {
+                    kernel.eval(self.row(i), self.row(j), i == j)
+                };
+                self.k[(i, j)] = v;
+                self.k[(j, i)] = v;
+            }
+            self.k[(j, j)] += self.jitter;
+        }
+    }
+
+    /// `-log p` and its gradient; `None` if the Gram matrix is not positive definite.
+    fn neg_lml(&mut self, kernel: &Kernel, grad: Option<&mut [f64]>) -> Option<f64> {
+        let n = self.y.len();
+        self.gram(kernel, grad.is_some());
+        let llt = self.k.llt(Side::Lower).ok()?;
+        let l = llt.L();
+        let mut alpha = Mat::from_fn(n, 1, |i, _| self.y[i]);
+        use faer::linalg::solvers::Solve;
+        llt.solve_in_place(alpha.as_mut());
+        let data_fit: f64 = (0..n).map(|i| self.y[i] * alpha[(i, 0)]).sum();
+        let log_det: f64 = (0..n).map(|i| l[(i, i)].ln()).sum();
+        let lml = -0.5 * data_fit - log_det - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
+        if let Some(grad) = grad {
+            let kinv = llt.inverse();
+            for (p, gp) in grad.iter_mut().enumerate() {
+                let dk = &self.dk[p];
+                // 1/2 sum_ij (a_i a_j - Kinv_ij) dK_ij over the symmetric matrix, lower triangle.
+                let mut s = 0.0;
+                for j in 0..n {
+                    let aj = alpha[(j, 0)];
+                    s += 0.5 * (aj * aj - kinv[(j, j)]) * dk[(j, j)];
+                    for i in j + 1..n {
+                        s += (alpha[(i, 0)] * aj - kinv[(i, j)]) * dk[(i, j)];
+                    }
+                }
+                *gp = -s;
+            }
+        }
+        lml.is_finite().then_some(-lml)
+    }
+}
+
+/// Value the optimiser sees when the Gram matrix is not positive definite: finite and worse
+/// than any likelihood a data set of this size can have, so the line search backs away.
+const BAD_NEG_LML: f64 = 1e300;
+
+impl GaussianProcess {
+    /// Fits a GP to inputs `x` (row-major, `n x dim`) and targets `y`.
+    pub fn fit(
+        kernel: Kernel,
+        x: &[f64],
+        dim: usize,
+        y: &[f64],
+        opts: &GpOptions,
+    ) -> Result<Self, GpError> {
+        let n = y.len();
+        if n == 0 {
+            return Err(GpError::EmptyData);
+        }
+        if dim == 0 || x.len() != n * dim {
+            return Err(GpError::ShapeMismatch {
+                inputs: x.len(),
+                dim,
+                targets: n,
+            });
+        }
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(GpError::NonFinite {
+                what: "input",
+                row: i / dim,
+            });
+        }
+        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+            return Err(GpError::NonFinite {
+                what: "target",
+                row: i,
+            });
+        }
+        kernel.validate().map_err(GpError::Kernel)?;
+        if let Some(d) = kernel.input_dim() {
+            if d != dim {
+                return Err(GpError::Kernel(format!(
+                    "ARD kernel has {d} length scales for {dim} inputs"
+                )));
+            }
+        }
+        if !(opts.jitter.is_finite() && opts.jitter >= 0.0) {
+            return Err(GpError::Options(format!(
+                "jitter must be >= 0, got {}",
+                opts.jitter
+            )));
+        }
+        // Normalisation.
+        let (x_mean, x_std) = if opts.normalize_x {
+            column_stats(x, dim)
+        } else {
+            (vec![0.0; dim], vec![1.0; dim])
+        };
+        let (y_mean, y_std) = if opts.normalize_y {
+            let m = y.iter().sum::<f64>() / n as f64;
+            let s = (y.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n as f64).sqrt();
+            (m, if s > 0.0 { s } else { 1.0 })
+        } else {
+            (0.0, 1.0)
+        };
+        let xn: Vec<f64> = x
+            .iter()
+            .enumerate()
+            .map(|(i, v)| (v - x_mean[i % dim]) / x_std[i % dim])
+            .collect();
+        let yn: Vec<f64> = y.iter().map(|v| (v - y_mean) / y_std).collect();
+
+        let mut kernel = kernel;
+        if opts.optimize && kernel.n_free() > 0 {
+            kernel = optimize(kernel, &xn, &yn, dim, opts);
+        }
+        // Final factorisation with the jitter ladder.
+        let mut jitter = opts.jitter;
+        let mut ev = Evaluator::new(&xn, &yn, dim, jitter, 0);
+        let scale = {
+            ev.gram(&kernel, false);
+            (0..n).map(|i| ev.k[(i, i)]).sum::<f64>() / n as f64
+        };
+        let mut attempt = 0;
+        let (chol, alpha, lml) = loop {
+            ev.jitter = jitter;
+            ev.gram(&kernel, false);
+            if let Ok(llt) = ev.k.llt(Side::Lower) {
+                let l = llt.L().to_owned();
+                let mut a = Mat::from_fn(n, 1, |i, _| yn[i]);
+                use faer::linalg::solvers::Solve;
+                llt.solve_in_place(a.as_mut());
+                let alpha: Vec<f64> = (0..n).map(|i| a[(i, 0)]).collect();
+                let fit: f64 = yn.iter().zip(&alpha).map(|(p, q)| p * q).sum();
+                let logdet: f64 = (0..n).map(|i| l[(i, i)].ln()).sum();
+                let lml = -0.5 * fit - logdet - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
+                break (l, alpha, lml);
+            }
+            attempt += 1;
+            if attempt > 8 {
+                return Err(GpError::NotPositiveDefinite { jitter });
+            }
+            jitter = (jitter * 10.0).max(1e-10 * scale.max(f64::MIN_POSITIVE));
+        };
+        Ok(Self {
+            kernel,
+            options: opts.clone(),
+            dim,
+            x_raw: x.to_vec(),
+            y_raw: y.to_vec(),
+            x_mean,
+            x_std,
+            y_mean,
+            y_std,
+            x: xn,
+            alpha,
+            chol,
+            jitter_used: jitter,
+            lml,
+        })
+    }
+
+    /// The fitted kernel.
+    pub fn kernel(&self) -> &Kernel {
+        &self.kernel
+    }
+
+    /// Log marginal likelihood of the (normalised) training targets at the fitted kernel.
+    pub fn log_marginal_likelihood(&self) -> f64 {
+        self.lml
+    }
+
+    /// Jitter finally added to the Gram diagonal (the ladder may have raised it).
+    pub fn jitter_used(&self) -> f64 {
+        self.jitter_used
+    }
+
+    /// Input dimension.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Number of training points.
+    pub fn len(&self) -> usize {
+        self.alpha.len()
+    }
+
+    /// True if there are no training points (never, for a fitted GP).
+    pub fn is_empty(&self) -> bool {
+        self.alpha.is_empty()
+    }
+
+    /// Log marginal likelihood (and its gradient) of the training data at log-hyperparameters
+    /// `theta` of this GP's kernel, on the data as normalised at fit time.
+    pub fn lml_at(&self, theta: &[f64]) -> Result<(f64, Vec<f64>), GpError> {
+        let mut k = self.kernel.clone();
+        if theta.len() != k.n_free() {
+            return Err(GpError::Options(format!(
+                "theta has {} entries, the kernel {} free hyperparameters",
+                theta.len(),
+                k.n_free()
+            )));
+        }
+        k.set_theta(theta);
+        let yn: Vec<f64> = self
+            .y_raw
+            .iter()
+            .map(|v| (v - self.y_mean) / self.y_std)
+            .collect();
+        let mut ev = Evaluator::new(&self.x, &yn, self.dim, self.options.jitter, k.n_free());
+        let mut g = vec![0.0; k.n_free()];
+        match ev.neg_lml(&k, Some(&mut g)) {
+            Some(v) => Ok((-v, g.iter().map(|x| -x).collect())),
+            None => Err(GpError::NotPositiveDefinite {
+                jitter: self.options.jitter,
+            }),
+        }
+    }
+
+    fn normalise(&self, x: &[f64], out: &mut [f64]) {
+        for d in 0..self.dim {
+            out[d] = (x[d] - self.x_mean[d]) / self.x_std[d];
+        }
+    }
+
+    fn check_point(&self, x: &[f64]) -> Result<(), GpError> {
+        if x.len() != self.dim {
+            return Err(GpError::ShapeMismatch {
+                inputs: x.len(),
+                dim: self.dim,
+                targets: 1,
+            });
+        }
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(GpError::NonFinite {
+                what: "test input",
+                row: 0,
+            });
+        }
+        Ok(())
+    }
+
+    /// Posterior mean at `x` (length `dim`).
+    pub fn predict_mean(&self, x: &[f64]) -> Result<f64, GpError> {
+        self.check_point(x)?;
+        let mut xn = [0.0; 8];
+        let mut buf;
+        let xn: &mut [f64] = if self.dim <= 8 {
+            &mut xn[..self.dim]
+        } else {
+            buf = vec![0.0; self.dim];
+            &mut buf
+        };
+        self.normalise(x, xn);
+        let mut m = 0.0;
+        for (i, a) in self.alpha.iter().enumerate() {
+            m += a * self
+                .kernel
+                .eval(xn, &self.x[i * self.dim..(i + 1) * self.dim], false);
+        }
+        Ok(self.y_mean + self.y_std * m)
+    }
+
+    /// Posterior mean and variance at `x`, with their gradients with respect to `x`.
+    pub fn predict(&self, x: &[f64]) -> Result<Prediction, GpError> {
+        self.check_point(x)?;
+        let n = self.len();
+        let mut xn = vec![0.0; self.dim];
+        self.normalise(x, &mut xn);
+        let mut ks = Mat::from_fn(n, 1, |i, _| {
+            self.kernel
+                .eval(&xn, &self.x[i * self.dim..(i + 1) * self.dim], false)
+        });
+        let mean_n: f64 = (0..n).map(|i| self.alpha[i] * ks[(i, 0)]).sum();
+        // Gradient of the mean.
+        let mut gm = vec![0.0; self.dim];
+        for i in 0..n {
+            self.kernel.add_grad_input(
+                &xn,
+                &self.x[i * self.dim..(i + 1) * self.dim],
+                self.alpha[i],
+                &mut gm,
+            );
+        }
+        // v = L^-1 k*, w = L^-T v = K^-1 k*.
+        solve_lower_triangular_in_place(self.chol.as_ref(), ks.as_mut(), Par::Seq);
+        let vv: f64 = (0..n).map(|i| ks[(i, 0)] * ks[(i, 0)]).sum();
+        let prior = self.kernel.eval(&xn, &xn, false);
+        let var_n = (prior - vv).max(0.0);
+        faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+            self.chol.as_ref().transpose(),
+            ks.as_mut(),
+            Par::Seq,
+        );
+        let mut gv = vec![0.0; self.dim];
+        for i in 0..n {
+            self.kernel.add_grad_input(
+                &xn,
+                &self.x[i * self.dim..(i + 1) * self.dim],
+                -2.0 * ks[(i, 0)],
+                &mut gv,
+            );
+        }
+        let s2 = self.y_std * self.y_std;
+        Ok(Prediction {
+            mean: self.y_mean + self.y_std * mean_n,
+            variance: s2 * var_n,
+            mean_grad: gm
+                .iter()
+                .zip(&self.x_std)
+                .map(|(g, s)| self.y_std * g / s)
+                .collect(),
+            variance_grad: gv
+                .iter()
+                .zip(&self.x_std)
+                .map(|(g, s)| s2 * g / s)
+                .collect(),
+        })
+    }
+
+    /// Posterior means at many points (row-major `m x dim`).
+    pub fn predict_mean_batch(&self, x: &[f64]) -> Result<Vec<f64>, GpError> {
+        if !x.len().is_multiple_of(self.dim) {
+            return Err(GpError::ShapeMismatch {
+                inputs: x.len(),
+                dim: self.dim,
+                targets: x.len() / self.dim,
+            });
+        }
+        x.chunks(self.dim).map(|p| self.predict_mean(p)).collect()
+    }
+
+    /// Posterior mean vector and full covariance matrix at `m` points (row-major `m x dim`).
+    pub fn predict_cov(&self, x: &[f64]) -> Result<(Vec<f64>, Mat<f64>), GpError> {
+        if !x.len().is_multiple_of(self.dim) {
+            return Err(GpError::ShapeMismatch {
+                inputs: x.len(),
+                dim: self.dim,
+                targets: x.len() / self.dim,
+            });
+        }
+        let m = x.len() / self.dim;
+        let n = self.len();
+        let pts: Vec<Vec<f64>> = x
+            .chunks(self.dim)
+            .map(|p| {
+                let mut q = vec![0.0; self.dim];
+                self.normalise(p, &mut q);
+                q
+            })
+            .collect();
+        let mut v = Mat::from_fn(n, m, |i, j| {
+            self.kernel
+                .eval(&pts[j], &self.x[i * self.dim..(i + 1) * self.dim], false)
+        });
+        let mean: Vec<f64> = (0..m)
+            .map(|j| {
+                self.y_mean + self.y_std * (0..n).map(|i| self.alpha[i] * v[(i, j)]).sum::<f64>()
+            })
+            .collect();
+        solve_lower_triangular_in_place(self.chol.as_ref(), v.as_mut(), Par::Seq);
+        let s2 = self.y_std * self.y_std;
+        let cov = Mat::from_fn(m, m, |a, b| {
+            let prior = self.kernel.eval(&pts[a], &pts[b], false);
+            let vv: f64 = (0..n).map(|i| v[(i, a)] * v[(i, b)]).sum();
+            s2 * (prior - vv)
+        });
+        Ok((mean, cov))
+    }
+
+    /// Saves the model (kernel, options, training data) as JSON.
+    pub fn to_json(&self) -> Result<String, GpError> {
+        serde_json::to_string_pretty(self).map_err(|e| GpError::Io(e.to_string()))
+    }
+
+    /// Loads a model saved by [`GaussianProcess::to_json`] (refactorises, does not re-optimise).
+    pub fn from_json(s: &str) -> Result<Self, GpError> {
+        serde_json::from_str(s).map_err(|e| GpError::Io(e.to_string()))
+    }
+}
+
+/// Mean, variance and their input gradients at one point (original units).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// Posterior mean.
+    pub mean: f64,
+    /// Posterior variance (of the latent function plus any white-noise term's absence: the
+    /// white kernel does not act between a test point and the training points).
+    pub variance: f64,
+    /// `d mean / d x`.
+    pub mean_grad: Vec<f64>,
+    /// `d variance / d x`.
+    pub variance_grad: Vec<f64>,
+}
+
+impl Prediction {
+    /// Posterior standard deviation.
+    pub fn std(&self) -> f64 {
+        self.variance.sqrt()
+    }
+}
+
+fn column_stats(x: &[f64], dim: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = x.len() / dim;
+    let mut mean = vec![0.0; dim];
+    let mut std = vec![0.0; dim];
+    for r in x.chunks(dim) {
+        for d in 0..dim {
+            mean[d] += r[d] / n as f64;
+        }
+    }
+    for r in x.chunks(dim) {
+        for d in 0..dim {
+            std[d] += (r[d] - mean[d]).powi(2) / n as f64;
+        }
+    }
+    for s in &mut std {
+        *s = if *s > 0.0 { s.sqrt() } else { 1.0 };
+    }
+    (mean, std)
+}
+
+/// Maximum likelihood: the kernel's own values as the first start, then `restarts` starts drawn
+/// log-uniformly in the bounds from `ChaCha8(seed)`; the best optimum wins. The draws are a
+/// prefix-stable stream, so more restarts can only raise the optimum.
+fn optimize(kernel: Kernel, x: &[f64], y: &[f64], dim: usize, opts: &GpOptions) -> Kernel {
+    let bounds = kernel.log_bounds();
+    let m = bounds.len();
+    let mut ev = Evaluator::new(x, y, dim, opts.jitter, m);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
+    let mut starts = vec![kernel.theta()];
+    for _ in 0..opts.restarts {
+        starts.push(
+            bounds
+                .iter()
+                .map(|&(lo, hi)| {
+                    if hi > lo {
+                        rng.random_range(lo..hi)
+                    } else {
+                        lo
+                    }
+                })
+                .collect(),
+        );
+    }
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    let mut work = kernel.clone();
+    for s in starts {
+        let mut f = |theta: &[f64], g: &mut [f64]| {
+            work.set_theta(theta);
+            match ev.neg_lml(&work, Some(g)) {
+                Some(v) => v,
+                None => {
+                    g.fill(0.0);
+                    BAD_NEG_LML
+                }
+            }
+        };
+        let r = minimize_box(&mut f, &s, &bounds, opts.max_iter, 1e-6);
+        if r.f < BAD_NEG_LML && best.as_ref().is_none_or(|(bf, _)| r.f < *bf) {
+            best = Some((r.f, r.x));
+        }
+    }
+    let mut out = kernel;
+    if let Some((_, theta)) = best {
+        out.set_theta(&theta);
+    }
+    out
+}

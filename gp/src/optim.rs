@@ -1,0 +1,212 @@
+//! Projected BFGS for small bound-constrained problems (the log-hyperparameters of a GP).
+//!
+//! Minimises `f(x)` over the box `lo <= x <= hi`. Each iteration: the variables at a bound whose
+//! gradient pushes outward are held (the active set); on the others the search direction is
+//! `d = -H g` with the dense BFGS inverse-Hessian `H` (reset to the identity when `d` is not a
+//! descent direction); the step follows the projected path `P(x + a d)` with Armijo
+//! backtracking. Stops when the projected gradient `|P(x - g) - x|_inf <= gtol` or when `f`
+//! stalls. Written here rather than taken from a crate because argmin's L-BFGS has no bounds,
+//! and a dense BFGS on two to five variables is a page of code with no dependency.
+
+/// Why the optimiser stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Termination {
+    /// Projected gradient below tolerance.
+    Converged,
+    /// Relative decrease of `f` below tolerance.
+    Stalled,
+    /// Iteration limit.
+    MaxIterations,
+}
+
+/// Result of a minimisation.
+#[derive(Debug, Clone)]
+pub struct Minimum {
+    /// Minimiser.
+    pub x: Vec<f64>,
+    /// `f(x)`.
+    pub f: f64,
+    /// Iterations.
+    pub iterations: usize,
+    /// Function evaluations.
+    pub evaluations: usize,
+    /// Why it stopped.
+    pub termination: Termination,
+}
+
+fn project(x: &mut [f64], bounds: &[(f64, f64)]) {
+    for (v, &(lo, hi)) in x.iter_mut().zip(bounds) {
+        *v = v.clamp(lo, hi);
+    }
+}
+
+/// Minimises `fg(x, grad) -> f` (writing the gradient) over the box `bounds` from `x0`.
+pub fn minimize_box(
+    mut fg: impl FnMut(&[f64], &mut [f64]) -> f64,
+    x0: &[f64],
+    bounds: &[(f64, f64)],
+    max_iter: usize,
+    gtol: f64,
+) -> Minimum {
+    let n = x0.len();
+    let mut x = x0.to_vec();
+    project(&mut x, bounds);
+    let mut g = vec![0.0; n];
+    let mut f = fg(&x, &mut g);
+    let mut evaluations = 1;
+    let mut h = identity(n);
+    let mut xt = vec![0.0; n];
+    let mut gt = vec![0.0; n];
+    let mut d = vec![0.0; n];
+    let mut termination = Termination::MaxIterations;
+    let mut iterations = 0;
+    while iterations < max_iter {
+        // Projected gradient and active set.
+        let mut pg: f64 = 0.0;
+        let mut free = vec![true; n];
+        for i in 0..n {
+            let (lo, hi) = bounds[i];
+            let step = (x[i] - g[i]).clamp(lo, hi) - x[i];
+            pg = pg.max(step.abs());
+            if (x[i] <= lo && g[i] > 0.0) || (x[i] >= hi && g[i] < 0.0) {
+                free[i] = false;
+            }
+        }
+        if pg <= gtol {
+            termination = Termination::Converged;
+            break;
+        }
+        iterations += 1;
+        let mut slope = direction(&h, &g, &free, &mut d);
+        if slope >= 0.0 {
+            h = identity(n);
+            slope = direction(&h, &g, &free, &mut d);
+        }
+        // Armijo backtracking along the projected path.
+        let mut alpha = 1.0;
+        let mut accepted = false;
+        let mut ft = f;
+        for _ in 0..40 {
+            for i in 0..n {
+                xt[i] = x[i] + alpha * d[i];
+            }
+            project(&mut xt, bounds);
+            ft = fg(&xt, &mut gt);
+            evaluations += 1;
+            let decrease: f64 = (0..n).map(|i| g[i] * (xt[i] - x[i])).sum();
+            if ft.is_finite() && ft <= f + 1e-4 * decrease {
+                accepted = true;
+                break;
+            }
+            alpha *= 0.5;
+        }
+        if !accepted {
+            termination = Termination::Stalled;
+            break;
+        }
+        // BFGS update of the inverse Hessian with s = xt - x, y = gt - g (skipped if s'y <= 0).
+        let s: Vec<f64> = (0..n).map(|i| xt[i] - x[i]).collect();
+        let y: Vec<f64> = (0..n).map(|i| gt[i] - g[i]).collect();
+        let sy: f64 = s.iter().zip(&y).map(|(a, b)| a * b).sum();
+        let yy: f64 = y.iter().map(|v| v * v).sum();
+        if sy > 1e-12 * yy.sqrt() * s.iter().map(|v| v * v).sum::<f64>().sqrt() {
+            if iterations == 1 {
+                // Scale the initial Hessian guess (Nocedal & Wright eq. 6.20).
+                h = identity(n);
+                let gamma = sy / yy;
+                h.iter_mut().for_each(|v| *v *= gamma);
+            }
+            bfgs_update(&mut h, &s, &y, sy);
+        }
+        let df = f - ft;
+        x.copy_from_slice(&xt);
+        g.copy_from_slice(&gt);
+        f = ft;
+        if df.abs() <= 1e-14 * f.abs().max(1.0) {
+            termination = Termination::Stalled;
+            break;
+        }
+    }
+    Minimum {
+        x,
+        f,
+        iterations,
+        evaluations,
+        termination,
+    }
+}
+
+fn identity(n: usize) -> Vec<f64> {
+    let mut h = vec![0.0; n * n];
+    for i in 0..n {
+        h[i * n + i] = 1.0;
+    }
+    h
+}
+
+/// `d = -H g` on the free variables (zero on the active ones); returns `g . d`.
+fn direction(h: &[f64], g: &[f64], free: &[bool], d: &mut [f64]) -> f64 {
+    let n = g.len();
+    let mut slope = 0.0;
+    for i in 0..n {
+        d[i] = 0.0;
+        if free[i] {
+            for j in 0..n {
+                if free[j] {
+                    d[i] -= h[i * n + j] * g[j];
+                }
+            }
+        }
+        slope += g[i] * d[i];
+    }
+    slope
+}
+
+/// `H <- (I - rho s y') H (I - rho y s') + rho s s'`, `rho = 1 / (s'y)`.
+fn bfgs_update(h: &mut [f64], s: &[f64], y: &[f64], sy: f64) {
+    let n = s.len();
+    let rho = 1.0 / sy;
+    let hy: Vec<f64> = (0..n)
+        .map(|i| (0..n).map(|j| h[i * n + j] * y[j]).sum())
+        .collect();
+    let yhy: f64 = y.iter().zip(&hy).map(|(a, b)| a * b).sum();
+    for i in 0..n {
+        for j in 0..n {
+            h[i * n + j] +=
+                -rho * (hy[i] * s[j] + s[i] * hy[j]) + (rho * rho * yhy + rho) * s[i] * s[j];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rosenbrock_minimum_is_found() {
+        let f = |x: &[f64], g: &mut [f64]| {
+            let (a, b) = (x[0], x[1]);
+            g[0] = -2.0 * (1.0 - a) - 400.0 * a * (b - a * a);
+            g[1] = 200.0 * (b - a * a);
+            (1.0 - a).powi(2) + 100.0 * (b - a * a).powi(2)
+        };
+        let m = minimize_box(f, &[-1.2, 1.0], &[(-5.0, 5.0), (-5.0, 5.0)], 500, 1e-9);
+        assert!(
+            (m.x[0] - 1.0).abs() < 1e-6 && (m.x[1] - 1.0).abs() < 1e-6,
+            "{m:?}"
+        );
+    }
+
+    #[test]
+    fn active_bound_is_respected() {
+        // min (x-3)^2 + (y+1)^2 on [0,2] x [0,2]: (2, 0).
+        let f = |x: &[f64], g: &mut [f64]| {
+            g[0] = 2.0 * (x[0] - 3.0);
+            g[1] = 2.0 * (x[1] + 1.0);
+            (x[0] - 3.0).powi(2) + (x[1] + 1.0).powi(2)
+        };
+        let m = minimize_box(f, &[1.0, 1.0], &[(0.0, 2.0), (0.0, 2.0)], 100, 1e-10);
+        assert_eq!(m.x, vec![2.0, 0.0]);
+        assert_eq!(m.termination, Termination::Converged);
+    }
+}

@@ -1,0 +1,399 @@
+//! The invariants scikit-learn's `test_gpr.py` checks, ported: interpolation, likelihood
+//! improvement, analytic gradient vs finite differences, std^2 = diag(cov), restarts never
+//! lower the optimum, normalised vs raw fits, a hand-derived likelihood, prediction gradients,
+//! and bad input.
+use gp::{GaussianProcess, GpError, GpOptions, Hyper, Kernel};
+
+/// `f(x) = x sin(x)` on 1-D points, as in scikit-learn's tests.
+fn data_1d() -> (Vec<f64>, Vec<f64>) {
+    let x = vec![1.0, 3.0, 5.0, 6.0, 7.0, 8.0];
+    let y = x.iter().map(|v: &f64| v * v.sin()).collect();
+    (x, y)
+}
+
+/// `data_2d` with deterministic pseudo-noise of sd ~0.05 on the targets, so that the noise
+/// variance has an interior optimum (a well-posed likelihood, like measured data).
+fn data_2d_noisy() -> (Vec<f64>, Vec<f64>) {
+    let (x, mut y) = data_2d();
+    let mut s = 0x2545_F491_4F6C_DD1Du64;
+    for v in &mut y {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        *v += 0.05 * 3f64.sqrt() * (2.0 * (s >> 11) as f64 / (1u64 << 53) as f64 - 1.0);
+    }
+    (x, y)
+}
+
+/// A 2-D smooth function on a scattered grid (like the springback residual's inputs).
+fn data_2d() -> (Vec<f64>, Vec<f64>) {
+    let mut x = Vec::new();
+    let mut y = Vec::new();
+    for i in 0..7 {
+        for j in 0..6 {
+            let a = i as f64 * 0.5 + 0.1 * j as f64;
+            let b = j as f64 * 0.7 - 0.05 * i as f64;
+            x.extend([a, b]);
+            y.push((a * 0.8).sin() * (0.5 * b).cos() + 0.1 * a);
+        }
+    }
+    (x, y)
+}
+
+fn rbf_kernel() -> Kernel {
+    Kernel::Product(
+        Box::new(Kernel::Constant {
+            variance: Hyper::new(1.0, 1e-3, 1e3),
+        }),
+        Box::new(Kernel::Rbf {
+            length_scale: Hyper::new(1.0, 1e-2, 1e2),
+        }),
+    )
+}
+
+fn noisy_kernel() -> Kernel {
+    Kernel::constant_rbf_white(
+        Hyper::new(1.0, 1e-3, 1e3),
+        Hyper::new(1.0, 1e-2, 1e2),
+        Hyper::new(1e-2, 1e-8, 1.0),
+    )
+}
+
+fn ard_kernel() -> Kernel {
+    Kernel::Sum(
+        Box::new(Kernel::Product(
+            Box::new(Kernel::Constant {
+                variance: Hyper::new(1.0, 1e-3, 1e3),
+            }),
+            Box::new(Kernel::Ard {
+                length_scales: vec![Hyper::new(1.0, 1e-2, 1e2), Hyper::new(1.0, 1e-2, 1e2)],
+            }),
+        )),
+        Box::new(Kernel::White {
+            noise: Hyper::new(1e-3, 1e-8, 1.0),
+        }),
+    )
+}
+
+fn opts(restarts: usize) -> GpOptions {
+    GpOptions {
+        restarts,
+        ..GpOptions::default()
+    }
+}
+
+#[test]
+fn interpolates_noise_free_training_data() {
+    let (x, y) = data_1d();
+    for kernel in [rbf_kernel()] {
+        let gp = GaussianProcess::fit(kernel, &x, 1, &y, &opts(3)).unwrap();
+        for (xi, yi) in x.iter().zip(&y) {
+            let p = gp.predict(&[*xi]).unwrap();
+            assert!(
+                (p.mean - yi).abs() < 1e-6 * (1.0 + yi.abs()),
+                "{} vs {yi}",
+                p.mean
+            );
+            assert!(p.std() < 1e-3, "std at a training point: {}", p.std());
+        }
+    }
+}
+
+#[test]
+fn likelihood_rises_after_fitting() {
+    // The noise-free kernel on the 1-D data, the noisy ones on noisy 2-D data: with noise-free
+    // targets the noise variance runs to its lower bound, the Gram matrix's condition number
+    // to ~1e11, and the likelihood's round-off (~1e-5) then stops any line search short of a
+    // 1e-3 gradient.
+    let (x1, y1) = data_1d();
+    let (x2, y2) = data_2d_noisy();
+    for (kernel, x, y, dim) in [
+        (rbf_kernel(), &x1, &y1, 1),
+        (noisy_kernel(), &x2, &y2, 2),
+        (ard_kernel(), &x2, &y2, 2),
+    ] {
+        let fixed = GaussianProcess::fit(
+            kernel.clone(),
+            x,
+            dim,
+            y,
+            &GpOptions {
+                optimize: false,
+                ..opts(0)
+            },
+        )
+        .unwrap();
+        let fitted = GaussianProcess::fit(kernel, x, dim, y, &opts(2)).unwrap();
+        assert!(fitted.log_marginal_likelihood() > fixed.log_marginal_likelihood());
+        // At the optimum the gradient vanishes or points out of the box at an active bound.
+        let theta = fitted.kernel().theta();
+        let bounds = fitted.kernel().log_bounds();
+        let (_, g) = fitted.lml_at(&theta).unwrap();
+        for ((t, gj), (lo, hi)) in theta.iter().zip(&g).zip(&bounds) {
+            let at_lo = (t - lo).abs() < 1e-6 && *gj < 0.0;
+            let at_hi = (t - hi).abs() < 1e-6 && *gj > 0.0;
+            assert!(
+                gj.abs() < 1e-3 || at_lo || at_hi,
+                "gradient {gj} at theta {t} in ({lo}, {hi})"
+            );
+        }
+    }
+}
+
+#[test]
+fn analytic_lml_gradient_matches_finite_differences() {
+    // The noise-free kernel on the well-conditioned 1-D data, the noisy ones on the 2-D data
+    // (a noise-free Gram matrix of 42 smooth points is too ill-conditioned for these checks).
+    let (x1, y1) = data_1d();
+    let (x2, y2) = data_2d();
+    for (kernel, x, y, dim) in [
+        (rbf_kernel(), &x1, &y1, 1),
+        (noisy_kernel(), &x2, &y2, 2),
+        (ard_kernel(), &x2, &y2, 2),
+    ] {
+        let gp = GaussianProcess::fit(
+            kernel,
+            x,
+            dim,
+            y,
+            &GpOptions {
+                optimize: false,
+                ..opts(0)
+            },
+        )
+        .unwrap();
+        let theta0 = gp.kernel().theta();
+        for shift in [0.0, 0.3, -0.4] {
+            let theta: Vec<f64> = theta0.iter().map(|t| t + shift).collect();
+            let (_, g) = gp.lml_at(&theta).unwrap();
+            for j in 0..theta.len() {
+                let h = 1e-5;
+                let f = |d: f64| {
+                    let mut t = theta.clone();
+                    t[j] += d;
+                    gp.lml_at(&t).unwrap().0
+                };
+                let fd = (f(h) - f(-h)) / (2.0 * h);
+                assert!(
+                    (g[j] - fd).abs() < 1e-5 * (1.0 + fd.abs()),
+                    "d/dtheta_{j}: {} vs fd {fd}",
+                    g[j]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn std_squared_equals_covariance_diagonal() {
+    let (x, y) = data_2d();
+    let gp = GaussianProcess::fit(noisy_kernel(), &x, 2, &y, &opts(1)).unwrap();
+    let test = [0.3, 0.2, 1.7, 2.2, 3.9, -0.4, 2.5, 1.0];
+    let (mean, cov) = gp.predict_cov(&test).unwrap();
+    for (i, p) in test.chunks(2).enumerate() {
+        let pr = gp.predict(p).unwrap();
+        assert!(
+            (pr.variance - cov[(i, i)]).abs() < 1e-10,
+            "{} vs {}",
+            pr.variance,
+            cov[(i, i)]
+        );
+        assert!((pr.mean - mean[i]).abs() < 1e-12);
+        assert!((gp.predict_mean(p).unwrap() - mean[i]).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn more_restarts_never_lower_the_optimum() {
+    let (x, y) = data_2d();
+    let mut last = f64::NEG_INFINITY;
+    for restarts in [0, 1, 3, 6] {
+        let gp = GaussianProcess::fit(ard_kernel(), &x, 2, &y, &opts(restarts)).unwrap();
+        let lml = gp.log_marginal_likelihood();
+        assert!(lml >= last - 1e-9, "restarts {restarts}: {lml} < {last}");
+        last = lml;
+    }
+}
+
+#[test]
+fn normalised_and_raw_fits_agree() {
+    // With a fitted signal variance, normalising y only reparametrises the model (scikit-learn's
+    // test_y_normalization): the predictions agree.
+    let (x, y) = data_2d();
+    let y_shifted: Vec<f64> = y.iter().map(|v| 3.0 * v + 0.5).collect();
+    let raw = GaussianProcess::fit(
+        noisy_kernel(),
+        &x,
+        2,
+        &y_shifted,
+        &GpOptions {
+            normalize_y: false,
+            ..opts(3)
+        },
+    )
+    .unwrap();
+    let norm = GaussianProcess::fit(
+        noisy_kernel(),
+        &x,
+        2,
+        &y_shifted,
+        &GpOptions {
+            normalize_y: true,
+            normalize_x: true,
+            ..opts(3)
+        },
+    )
+    .unwrap();
+    for p in [[0.3, 0.2], [1.7, 2.2], [2.5, 1.0]] {
+        let (a, b) = (raw.predict(&p).unwrap(), norm.predict(&p).unwrap());
+        assert!((a.mean - b.mean).abs() < 2e-2, "{} vs {}", a.mean, b.mean);
+    }
+}
+
+#[test]
+fn hand_derived_likelihood_of_two_points() {
+    // k = s2 exp(-r^2/(2 l^2)) + n2 delta; two points at distance 1, s2 = 1, l = 1, n2 = 0.1.
+    // K = [[1.1, e], [e, 1.1]], e = exp(-1/2); det = 1.21 - e^2;
+    // y^T K^-1 y for y = (1, -1): 2 (1.1 + e) / det.
+    let k = Kernel::constant_rbf_white(Hyper::fixed(1.0), Hyper::fixed(1.0), Hyper::fixed(0.1));
+    let gp = GaussianProcess::fit(
+        k,
+        &[0.0, 1.0],
+        1,
+        &[1.0, -1.0],
+        &GpOptions {
+            normalize_y: false,
+            jitter: 0.0,
+            ..opts(0)
+        },
+    )
+    .unwrap();
+    let e = (-0.5f64).exp();
+    let det = 1.21 - e * e;
+    let quad = 2.0 * (1.1 + e) / det;
+    let lml = -0.5 * quad - 0.5 * det.ln() - (2.0 * std::f64::consts::PI).ln();
+    assert!(
+        (gp.log_marginal_likelihood() - lml).abs() < 1e-12,
+        "{} vs {lml}",
+        gp.log_marginal_likelihood()
+    );
+}
+
+#[test]
+fn prediction_gradients_match_finite_differences() {
+    let (x, y) = data_2d();
+    for (kernel, nx) in [(noisy_kernel(), true), (ard_kernel(), false)] {
+        let gp = GaussianProcess::fit(
+            kernel,
+            &x,
+            2,
+            &y,
+            &GpOptions {
+                normalize_x: nx,
+                ..opts(1)
+            },
+        )
+        .unwrap();
+        for p in [[0.31, 0.22], [1.7, 2.2], [2.9, 3.1]] {
+            let pr = gp.predict(&p).unwrap();
+            for d in 0..2 {
+                // Five-point stencil with a moderate step: the near-interpolating posterior
+                // mean cancels large alpha_i k_i terms, so a tiny step drowns in round-off.
+                let h = 1e-4;
+                let at = |t: f64| {
+                    let mut a = p;
+                    a[d] += t;
+                    gp.predict(&a).unwrap()
+                };
+                let (p2, p1, m1, m2) = (at(2.0 * h), at(h), at(-h), at(-2.0 * h));
+                let fm = (-p2.mean + 8.0 * p1.mean - 8.0 * m1.mean + m2.mean) / (12.0 * h);
+                let fv = (-p2.variance + 8.0 * p1.variance - 8.0 * m1.variance + m2.variance)
+                    / (12.0 * h);
+                assert!(
+                    (pr.mean_grad[d] - fm).abs() < 1e-6 * (1.0 + fm.abs()),
+                    "mean grad {d}: {} vs {fm}",
+                    pr.mean_grad[d]
+                );
+                assert!(
+                    (pr.variance_grad[d] - fv).abs() < 1e-6 * (1.0 + fv.abs()),
+                    "var grad {d}: {} vs {fv}",
+                    pr.variance_grad[d]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn save_and_load_round_trip() {
+    let (x, y) = data_2d();
+    let gp = GaussianProcess::fit(noisy_kernel(), &x, 2, &y, &opts(2)).unwrap();
+    let back = GaussianProcess::from_json(&gp.to_json().unwrap()).unwrap();
+    assert_eq!(back.kernel(), gp.kernel());
+    for p in [[0.3, 0.2], [1.7, 2.2]] {
+        assert_eq!(back.predict(&p).unwrap(), gp.predict(&p).unwrap());
+    }
+    assert!(matches!(
+        GaussianProcess::from_json("{not json"),
+        Err(GpError::Io(_))
+    ));
+}
+
+#[test]
+fn bad_input_gets_clear_errors() {
+    let k = rbf_kernel;
+    let o = opts(0);
+    assert_eq!(
+        GaussianProcess::fit(k(), &[], 1, &[], &o).unwrap_err(),
+        GpError::EmptyData
+    );
+    assert!(matches!(
+        GaussianProcess::fit(k(), &[1.0, 2.0, 3.0], 2, &[1.0, 2.0], &o),
+        Err(GpError::ShapeMismatch { .. })
+    ));
+    assert_eq!(
+        GaussianProcess::fit(k(), &[1.0, f64::NAN], 1, &[1.0, 2.0], &o).unwrap_err(),
+        GpError::NonFinite {
+            what: "input",
+            row: 1
+        }
+    );
+    assert_eq!(
+        GaussianProcess::fit(k(), &[1.0, 2.0], 1, &[1.0, f64::INFINITY], &o).unwrap_err(),
+        GpError::NonFinite {
+            what: "target",
+            row: 1
+        }
+    );
+    // Duplicate inputs with different targets and no noise: the jitter ladder rescues the
+    // factorisation and reports the jitter it needed.
+    let dup = GaussianProcess::fit(
+        k(),
+        &[1.0, 1.0, 2.0],
+        1,
+        &[0.0, 1.0, 2.0],
+        &GpOptions {
+            optimize: false,
+            jitter: 0.0,
+            ..o.clone()
+        },
+    )
+    .unwrap();
+    assert!(dup.jitter_used() > 0.0);
+    let bad_kernel = Kernel::Rbf {
+        length_scale: Hyper::new(-1.0, 1e-2, 1e2),
+    };
+    assert!(matches!(
+        GaussianProcess::fit(bad_kernel, &[1.0], 1, &[1.0], &o),
+        Err(GpError::Kernel(_))
+    ));
+    let gp = GaussianProcess::fit(k(), &[1.0, 2.0], 1, &[1.0, 2.0], &o).unwrap();
+    assert!(matches!(
+        gp.predict(&[1.0, 2.0]),
+        Err(GpError::ShapeMismatch { .. })
+    ));
+    assert!(matches!(
+        gp.predict_mean(&[f64::NAN]),
+        Err(GpError::NonFinite { .. })
+    ));
+}

@@ -20,7 +20,7 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::error::GpError;
-use crate::kernel::Kernel;
+use crate::kernel::{sq_dist, IsoRbf, Kernel};
 use crate::optim::minimize_box;
 
 /// Fitting options.
@@ -124,6 +124,8 @@ struct Evaluator<'a> {
     jitter: f64,
     k: Mat<f64>,
     dk: Vec<Mat<f64>>,
+    /// Cached squared distances (lower triangle, column-major) for the isotropic fast path.
+    r2: Vec<f64>,
 }
 
 impl<'a> Evaluator<'a> {
@@ -136,6 +138,7 @@ impl<'a> Evaluator<'a> {
             jitter,
             k: Mat::zeros(n, n),
             dk: (0..n_free).map(|_| Mat::zeros(n, n)).collect(),
+            r2: Vec::new(),
         }
     }
 
@@ -166,10 +169,38 @@ impl<'a> Evaluator<'a> {
         }
     }
 
+    /// Fast Gram matrix of the isotropic kernel from the cached squared distances.
+    fn gram_iso(&mut self, iso: &IsoRbf) {
+        let n = self.y.len();
+        if self.r2.is_empty() {
+            self.r2 = vec![0.0; n * n];
+            for j in 0..n {
+                for i in j..n {
+                    self.r2[j * n + i] = sq_dist(self.row(i), self.row(j));
+                }
+            }
+        }
+        let s2 = iso.variance.value;
+        let c = -0.5 / (iso.length.value * iso.length.value);
+        let diag = iso.noise.map_or(0.0, |h| h.value) + self.jitter;
+        for j in 0..n {
+            for i in j..n {
+                let v = s2 * (c * self.r2[j * n + i]).exp();
+                self.k[(i, j)] = v;
+                self.k[(j, i)] = v;
+            }
+            self.k[(j, j)] += diag;
+        }
+    }
+
     /// `-log p` and its gradient; `None` if the Gram matrix is not positive definite.
     fn neg_lml(&mut self, kernel: &Kernel, grad: Option<&mut [f64]>) -> Option<f64> {
         let n = self.y.len();
-        self.gram(kernel, grad.is_some());
+        let iso = kernel.as_iso_rbf();
+        match &iso {
+            Some(iso) => self.gram_iso(iso),
+            None => self.gram(kernel, grad.is_some()),
+        }
         let llt = self.k.llt(Side::Lower).ok()?;
         let l = llt.L();
         let mut alpha = Mat::from_fn(n, 1, |i, _| self.y[i]);
@@ -178,21 +209,59 @@ impl<'a> Evaluator<'a> {
         let data_fit: f64 = (0..n).map(|i| self.y[i] * alpha[(i, 0)]).sum();
         let log_det: f64 = (0..n).map(|i| l[(i, i)].ln()).sum();
         let lml = -0.5 * data_fit - log_det - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
-        if let Some(grad) = grad {
-            let kinv = llt.inverse();
-            for (p, gp) in grad.iter_mut().enumerate() {
-                let dk = &self.dk[p];
-                // 1/2 sum_ij (a_i a_j - Kinv_ij) dK_ij over the symmetric matrix, lower triangle.
-                let mut s = 0.0;
+        match (grad, iso) {
+            (Some(grad), Some(iso)) => {
+                // dK/dln s2 = s2 E, dK/dln l = s2 E r^2 / l^2, dK/dln n2 = n2 I with s2 E = K - diag.
+                let kinv = llt.inverse();
+                let l2 = iso.length.value * iso.length.value;
+                let diag = iso.noise.map_or(0.0, |h| h.value) + self.jitter;
+                let (mut gs, mut gl, mut gn) = (0.0, 0.0, 0.0);
                 for j in 0..n {
                     let aj = alpha[(j, 0)];
-                    s += 0.5 * (aj * aj - kinv[(j, j)]) * dk[(j, j)];
+                    let wjj = 0.5 * (aj * aj - kinv[(j, j)]);
+                    let se = self.k[(j, j)] - diag;
+                    gs += wjj * se;
+                    gn += wjj;
+                    let col_k = self.k.col_as_slice(j);
+                    let col_i = kinv.col_as_slice(j);
+                    let r2 = &self.r2[j * n..(j + 1) * n];
                     for i in j + 1..n {
-                        s += (alpha[(i, 0)] * aj - kinv[(i, j)]) * dk[(i, j)];
+                        let w = alpha[(i, 0)] * aj - col_i[i];
+                        let se = col_k[i];
+                        gs += w * se;
+                        gl += w * se * r2[i];
                     }
                 }
-                *gp = -s;
+                let mut it = grad.iter_mut();
+                if !iso.variance.fixed {
+                    *it.next().expect("gradient length") = -gs;
+                }
+                if !iso.length.fixed {
+                    *it.next().expect("gradient length") = -gl / l2;
+                }
+                if let Some(h) = iso.noise {
+                    if !h.fixed {
+                        *it.next().expect("gradient length") = -gn * h.value;
+                    }
+                }
             }
+            (Some(grad), None) => {
+                let kinv = llt.inverse();
+                for (p, gp) in grad.iter_mut().enumerate() {
+                    let dk = &self.dk[p];
+                    // 1/2 sum_ij (a_i a_j - Kinv_ij) dK_ij over the symmetric matrix, lower triangle.
+                    let mut s = 0.0;
+                    for j in 0..n {
+                        let aj = alpha[(j, 0)];
+                        s += 0.5 * (aj * aj - kinv[(j, j)]) * dk[(j, j)];
+                        for i in j + 1..n {
+                            s += (alpha[(i, 0)] * aj - kinv[(i, j)]) * dk[(i, j)];
+                        }
+                    }
+                    *gp = -s;
+                }
+            }
+            (None, _) => {}
         }
         lml.is_finite().then_some(-lml)
     }

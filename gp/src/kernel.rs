@@ -154,9 +154,45 @@ impl Kernel {
         });
     }
 
-    /// Number of free hyperparameters.
+    /// Number of free hyperparameters (no allocation: it is called in the Gram loop).
     pub fn n_free(&self) -> usize {
-        self.hyperparameters().iter().filter(|h| !h.fixed).count()
+        match self {
+            Kernel::Constant { variance: h }
+            | Kernel::Rbf { length_scale: h }
+            | Kernel::White { noise: h } => usize::from(!h.fixed),
+            Kernel::Ard { length_scales } => length_scales.iter().filter(|h| !h.fixed).count(),
+            Kernel::Sum(a, b) | Kernel::Product(a, b) => a.n_free() + b.n_free(),
+        }
+    }
+
+    /// The paper's isotropic kernel `s2 RBF(l) (+ White(n2))` as plain numbers, if this kernel
+    /// is exactly `Product(Constant, Rbf)` or `Sum(Product(Constant, Rbf), White)`: the GP
+    /// then takes a fast path (one exp per pair, no recursion).
+    pub fn as_iso_rbf(&self) -> Option<IsoRbf> {
+        let prod = |k: &Kernel| match k {
+            Kernel::Product(a, b) => match (a.as_ref(), b.as_ref()) {
+                (Kernel::Constant { variance }, Kernel::Rbf { length_scale }) => {
+                    Some((*variance, *length_scale))
+                }
+                _ => None,
+            },
+            _ => None,
+        };
+        match self {
+            Kernel::Sum(a, b) => match (prod(a), b.as_ref()) {
+                (Some((v, l)), Kernel::White { noise }) => Some(IsoRbf {
+                    variance: v,
+                    length: l,
+                    noise: Some(*noise),
+                }),
+                _ => None,
+            },
+            other => prod(other).map(|(v, l)| IsoRbf {
+                variance: v,
+                length: l,
+                noise: None,
+            }),
+        }
     }
 
     /// Input dimension the kernel requires, if it fixes one (ARD).
@@ -302,8 +338,20 @@ impl Kernel {
     }
 }
 
+/// The isotropic kernel `variance * exp(-r^2 / (2 length^2)) + noise [same point]`.
+#[derive(Debug, Clone, Copy)]
+pub struct IsoRbf {
+    /// Signal variance.
+    pub variance: Hyper,
+    /// Length scale.
+    pub length: Hyper,
+    /// White-noise variance, if the kernel has that term.
+    pub noise: Option<Hyper>,
+}
+
+/// Squared Euclidean distance.
 #[inline]
-fn sq_dist(a: &[f64], b: &[f64]) -> f64 {
+pub fn sq_dist(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 

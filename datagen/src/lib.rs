@@ -1,13 +1,28 @@
 //! # datagen
 //!
-//! Runs the FE plant to produce bend data. Today: the plant's command-line settings
-//! ([`PlantArgs`]) shared by every `datagen` subcommand, and one bend sequence
-//! ([`run_sequence`], `datagen bend`). The parallel dataset generator comes with the datagen
-//! issue.
+//! Runs the FE plant to produce the springback dataset of triplets `(x[k], u[k], x[k+1])`.
+//!
+//! * [`plan`]: the sampling plan (sequence lengths and input mixture, one seeded stream per
+//!   sequence);
+//! * [`generate`]: the settings ([`GenerateConfig`], TOML), the parallel run, shards and merge;
+//! * [`dataset`]: the files (`triplets.csv`, `meta.json`): validated reading, atomic writing,
+//!   summary (used by bench and the workspace tests);
+//! * [`PlantArgs`]: the plant's command-line flags shared by every subcommand, and
+//!   [`run_sequence`] for `datagen bend`.
 
-use fe_plant::{
-    BendOutcome, BendingPlant, FeError, GripperMode, PlantConfig, SectionKind, WidthProfile,
-};
+use std::path::PathBuf;
+
+use fe_plant::{BendOutcome, BendingPlant, FeError, PlantConfig};
+
+pub mod dataset;
+pub mod generate;
+pub mod plan;
+mod plant_args;
+
+pub use dataset::{Dataset, Meta, Triplet};
+pub use generate::{GenerateConfig, Shard};
+pub use plan::SamplingPlan;
+pub use plant_args::PlantArgs;
 
 /// Errors of datagen, each naming the flag or item at fault.
 #[derive(Debug, thiserror::Error)]
@@ -20,6 +35,53 @@ pub enum DatagenError {
         /// What is wrong.
         reason: String,
     },
+    /// A setting of the config has an invalid value.
+    #[error("invalid config value `{field}`: {reason}")]
+    Config {
+        /// The field, dotted (e.g. `plan.max_bends`).
+        field: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A TOML config file could not be parsed (unknown key, wrong type, syntax).
+    #[error("config file {}: {reason}", path.display())]
+    ConfigFile {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message, with line and key.
+        reason: String,
+    },
+    /// A file or folder could not be read or written.
+    #[error("{}: {reason}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// A dataset file is malformed.
+    #[error("{}:{line}: {reason}", path.display())]
+    Data {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line (0: the file as a whole).
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Shards cannot be merged.
+    #[error("merge: {0}")]
+    Merge(String),
+    /// More sequences were lost to FE failures than allowed.
+    #[error("{lost} sequences lost to FE failures, more than --max-lost {allowed}; nothing written (first: {first})")]
+    TooManyLost {
+        /// Sequences lost.
+        lost: usize,
+        /// Allowed.
+        allowed: usize,
+        /// The first failure.
+        first: String,
+    },
     /// The FE plant failed on a bend.
     #[error("bend {step} (u = {u_deg} deg) failed: {source}")]
     Bend {
@@ -30,120 +92,6 @@ pub enum DatagenError {
         /// The plant's error.
         source: FeError,
     },
-}
-
-/// The plant's geometry, material, mesh and gripper as command-line flags (units in the names).
-/// Every flag defaults to DESIGN.md's default webbing.
-#[derive(Debug, Clone, clap::Args)]
-pub struct PlantArgs {
-    /// Gripper kinematics: `pivot` (the robot's joint) or `free` (pure moment).
-    #[arg(long, default_value = "pivot", value_parser = ["pivot", "free"])]
-    pub gripper: String,
-    /// Free length L between the jaws [mm].
-    #[arg(long, default_value_t = 6.0)]
-    pub length_mm: f64,
-    /// Width b [mm].
-    #[arg(long, default_value_t = 2.5)]
-    pub width_mm: f64,
-    /// Thickness t [mm].
-    #[arg(long, default_value_t = 1.0)]
-    pub thickness_mm: f64,
-    /// Young's modulus E [GPa].
-    #[arg(long, default_value_t = 68.9)]
-    pub youngs_gpa: f64,
-    /// Poisson's ratio.
-    #[arg(long, default_value_t = 0.33)]
-    pub poisson: f64,
-    /// Yield stress S [MPa].
-    #[arg(long, default_value_t = 276.0)]
-    pub yield_mpa: f64,
-    /// Pivot distance d behind the end [mm] (pivot gripper; default L/2).
-    #[arg(long)]
-    pub pivot_mm: Option<f64>,
-    /// Beam elements along L.
-    #[arg(long, default_value_t = fe_plant::config::DEFAULT_ELEMENTS)]
-    pub elements: usize,
-    /// Fibers through the thickness.
-    #[arg(long, default_value_t = fe_plant::config::DEFAULT_FIBERS)]
-    pub fibers: usize,
-    /// Fiber law: `uniaxial` (narrow strip) or `plane-strain` (wide webbing).
-    #[arg(long, default_value = "uniaxial", value_parser = ["uniaxial", "plane-strain"])]
-    pub section: String,
-}
-
-/// The command-line flag that sets a [`PlantConfig`] field.
-fn flag_of(field: &str) -> &'static str {
-    match field {
-        "youngs_modulus" => "youngs-gpa",
-        "yield_stress" => "yield-mpa",
-        "poisson" => "poisson",
-        "length" => "length-mm",
-        "thickness" => "thickness-mm",
-        "width" | "width.start" | "width.end" => "width-mm",
-        "elements" => "elements",
-        "fibers" => "fibers",
-        "pivot_distance" => "pivot-mm",
-        _ => "config",
-    }
-}
-
-impl PlantArgs {
-    /// The validated plant config; an invalid value is reported with its flag.
-    pub fn to_config(&self) -> Result<PlantConfig, DatagenError> {
-        let mut cfg = PlantConfig {
-            length: self.length_mm * 1e-3,
-            width: WidthProfile::Uniform {
-                width: self.width_mm * 1e-3,
-            },
-            thickness: self.thickness_mm * 1e-3,
-            material: fe_plant::Material {
-                youngs_modulus: self.youngs_gpa * 1e9,
-                poisson: self.poisson,
-                yield_stress: self.yield_mpa * 1e6,
-            },
-            elements: self.elements,
-            fibers: self.fibers,
-            ..PlantConfig::default()
-        };
-        cfg.section = self
-            .section
-            .parse::<SectionKind>()
-            .map_err(|reason| DatagenError::Flag {
-                flag: "section",
-                reason,
-            })?;
-        cfg.gripper = match self.gripper.as_str() {
-            "free" => {
-                if self.pivot_mm.is_some() {
-                    return Err(DatagenError::Flag {
-                        flag: "pivot-mm",
-                        reason: "only applies to --gripper pivot".into(),
-                    });
-                }
-                GripperMode::Free
-            }
-            "pivot" => GripperMode::Pivot {
-                distance: self.pivot_mm.map_or(0.5 * cfg.length, |d| d * 1e-3),
-            },
-            other => {
-                return Err(DatagenError::Flag {
-                    flag: "gripper",
-                    reason: format!("unknown gripper '{other}'"),
-                })
-            }
-        };
-        cfg.validate().map_err(|e| match e {
-            FeError::InvalidConfig { field, reason } => DatagenError::Flag {
-                flag: flag_of(field),
-                reason,
-            },
-            other => DatagenError::Flag {
-                flag: "config",
-                reason: other.to_string(),
-            },
-        })?;
-        Ok(cfg)
-    }
 }
 
 /// Parses a comma-separated list of bending inputs in degrees, e.g. `10,8,5`.

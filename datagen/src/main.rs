@@ -1,23 +1,92 @@
 //! `datagen`: runs the FE plant from the command line.
 //!
-//! `datagen bend --u-deg 10,8,5 [--gripper free|pivot] [geometry and material flags]` bends a
-//! virgin webbing through the sequence and prints CSV `step,x_k_deg,u_k_deg,x_next_deg`.
+//! * `datagen [generate] [--out DIR] [--samples N] [--seed S] [--threads N] [--config FILE]
+//!   [--shard K/N] [--quiet] [plant flags]` writes the dataset (`triplets.csv`, `meta.json`);
+//! * `datagen print-config` writes the default settings as TOML;
+//! * `datagen merge DIR... --out DIR` joins shards;
+//! * `datagen check [DIR]` validates a dataset and prints a summary;
+//! * `datagen bend --u-deg 10,8,5 [plant flags]` bends a virgin webbing through the sequence
+//!   and prints CSV `step,x_k_deg,u_k_deg,x_next_deg`.
+//!
+//! Every error exits with code 2 and names the flag, field, file or line at fault.
 
-use std::io::Write;
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
-use datagen::{parse_inputs_deg, run_sequence, PlantArgs};
+use clap::{Args, Parser, Subcommand};
+use datagen::generate::{self, GenerateConfig, Progress, Shard};
+use datagen::{dataset, parse_inputs_deg, run_sequence, DatagenError, PlantArgs};
 
 #[derive(Parser)]
-#[command(name = "datagen", version, about = "FE bend data for springback-mpc")]
+#[command(
+    name = "datagen",
+    version,
+    about = "FE bend data for springback-mpc",
+    args_conflicts_with_subcommands = true,
+    allow_negative_numbers = true
+)]
 struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+    #[command(flatten)]
+    generate: GenerateArgs,
+}
+
+#[derive(Args, Debug, Clone, Default)]
+struct GenerateArgs {
+    /// Output folder [default: data].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Number of triplets [default: 238].
+    #[arg(long)]
+    samples: Option<usize>,
+    /// Master seed [default: 2024].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Worker threads; 0 = all cores [default: 0].
+    #[arg(long)]
+    threads: Option<usize>,
+    /// TOML file with every setting (see `datagen print-config`); flags override it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Write only shard K of N (K from 1), e.g. `--shard 3/8`.
+    #[arg(long)]
+    shard: Option<String>,
+    /// Fail, writing nothing, if more than this many sequences are lost to FE failures.
+    #[arg(long)]
+    max_lost: Option<usize>,
+    /// No progress output.
+    #[arg(long, short)]
+    quiet: bool,
+    #[command(flatten)]
+    plant: PlantArgs,
 }
 
 #[derive(Subcommand)]
 enum Command {
+    /// Generate the dataset (the default command).
+    #[command(allow_negative_numbers = true)]
+    Generate(GenerateArgs),
+    /// Print the settings (defaults, --config file, flags) as TOML; edit a copy, pass it with
+    /// --config.
+    #[command(allow_negative_numbers = true)]
+    PrintConfig(GenerateArgs),
+    /// Join shard folders into one dataset.
+    Merge {
+        /// The shard folders.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Validate a dataset (schema, values, ordering, checksum) and print a summary.
+    Check {
+        /// The dataset folder.
+        #[arg(default_value = "data")]
+        dir: PathBuf,
+    },
     /// Run one bend sequence on a virgin webbing; CSV to stdout.
     #[command(allow_negative_numbers = true)]
     Bend {
@@ -40,9 +109,57 @@ fn main() -> ExitCode {
     }
 }
 
+/// Defaults, then the config file, then the flags.
+fn settings(a: &GenerateArgs) -> Result<GenerateConfig, DatagenError> {
+    let mut cfg = match &a.config {
+        Some(path) => GenerateConfig::read(path)?,
+        None => GenerateConfig::default(),
+    };
+    if let Some(v) = &a.out {
+        cfg.out = v.clone();
+    }
+    if let Some(v) = a.samples {
+        cfg.samples = v;
+    }
+    if let Some(v) = a.seed {
+        cfg.seed = v;
+    }
+    if let Some(v) = a.threads {
+        cfg.threads = v;
+    }
+    cfg.plant = a.plant.apply(cfg.plant)?;
+    cfg.validate()?;
+    Ok(cfg)
+}
+
 fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     match cli.command {
-        Command::Bend { u_deg, plant } => {
+        None => generate_cmd(&cli.generate),
+        Some(Command::Generate(a)) => generate_cmd(&a),
+        Some(Command::PrintConfig(a)) => {
+            print!("{}", settings(&a)?.to_toml());
+            Ok(())
+        }
+        Some(Command::Merge { dirs, out }) => {
+            dataset::ensure_writable(&out)?;
+            let merged = generate::merge(&dirs)?;
+            let meta = dataset::write(&out, &merged.rows, merged.meta)?;
+            println!(
+                "merged {} shards into {}: {} rows, {} sequences lost, sha256 {}",
+                dirs.len(),
+                out.join(dataset::CSV_FILE).display(),
+                meta.rows,
+                meta.lost.len(),
+                meta.csv_sha256
+            );
+            Ok(())
+        }
+        Some(Command::Check { dir }) => {
+            let ds = dataset::load(&dir)?;
+            print_summary(&ds);
+            Ok(())
+        }
+        Some(Command::Bend { u_deg, plant }) => {
             let inputs = parse_inputs_deg(&u_deg)?;
             let cfg = plant.to_config()?;
             let outcomes = run_sequence(cfg, &inputs)?;
@@ -61,4 +178,114 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             Ok(())
         }
     }
+}
+
+fn generate_cmd(a: &GenerateArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let cfg = settings(a)?;
+    let shard: Option<Shard> = a.shard.as_deref().map(str::parse).transpose()?;
+    dataset::ensure_writable(&cfg.out)?;
+    let progress = if a.quiet {
+        Progress::Quiet
+    } else if std::io::stderr().is_terminal() {
+        Progress::Bar
+    } else {
+        Progress::Lines
+    };
+    let out = generate::run(&cfg, shard, progress)?;
+    const SHOWN: usize = 5;
+    for l in out.meta.lost.iter().take(SHOWN) {
+        eprintln!(
+            "datagen: sequence {} lost at step {} of {}: {}",
+            l.seq, l.step, l.planned, l.error
+        );
+    }
+    if !out.meta.lost.is_empty() {
+        let missing: usize = out.meta.lost.iter().map(|l| l.planned - l.step).sum();
+        eprintln!(
+            "datagen: {} of {} sequences lost to FE failures{} ({} planned triplets not generated; all in meta.json)",
+            out.meta.lost.len(),
+            out.meta.shard.map_or(out.meta.sequences, |s| s.end_seq - s.first_seq),
+            if out.meta.lost.len() > SHOWN { format!(", {} not shown", out.meta.lost.len() - SHOWN) } else { String::new() },
+            missing
+        );
+    }
+    if let Some(allowed) = a.max_lost {
+        if out.meta.lost.len() > allowed {
+            let l = &out.meta.lost[0];
+            return Err(DatagenError::TooManyLost {
+                lost: out.meta.lost.len(),
+                allowed,
+                first: format!("sequence {} step {}: {}", l.seq, l.step, l.error),
+            }
+            .into());
+        }
+    }
+    let meta = dataset::write(&cfg.out, &out.rows, out.meta)?;
+    let shard_txt = meta
+        .shard
+        .map(|s| {
+            format!(
+                " (shard {}/{}: sequences {}..{})",
+                s.index, s.count, s.first_seq, s.end_seq
+            )
+        })
+        .unwrap_or_default();
+    println!(
+        "wrote {}{}: {} rows, {} sequences lost, {:.2} s on {} threads, sha256 {}",
+        cfg.out.join(dataset::CSV_FILE).display(),
+        shard_txt,
+        meta.rows,
+        meta.lost.len(),
+        meta.wall_time_s,
+        meta.threads,
+        meta.csv_sha256
+    );
+    Ok(())
+}
+
+fn print_summary(ds: &dataset::Dataset) {
+    let s = dataset::summarize(&ds.rows, ds.meta.gardiner_c_rad);
+    let m = &ds.meta;
+    println!(
+        "dataset {}: OK (schema, values, ordering, SHA-256)",
+        ds.dir.display()
+    );
+    println!(
+        "  rows {} in {} sequences ({} lost); seed {}; {} of {} planned triplets",
+        s.rows,
+        s.sequences,
+        m.lost.len(),
+        m.seed,
+        s.rows,
+        m.samples
+    );
+    if let Some(sh) = m.shard {
+        println!(
+            "  shard {}/{}: sequences {}..{}",
+            sh.index, sh.count, sh.first_seq, sh.end_seq
+        );
+    }
+    println!(
+        "  x_k  in [{:8.3}, {:8.3}] deg",
+        s.x_range.0.to_degrees(),
+        s.x_range.1.to_degrees()
+    );
+    println!(
+        "  u_k  in [{:8.3}, {:8.3}] deg",
+        s.u_range.0.to_degrees(),
+        s.u_range.1.to_degrees()
+    );
+    println!(
+        "  Gardiner c = {:.5} rad ({:.3} deg); inputs |u| < 2c: {:.1} %; bends with no permanent set: {:.1} %; reverse bends: {:.1} %",
+        m.gardiner_c_rad,
+        m.gardiner_c_rad.to_degrees(),
+        100.0 * s.elastic_input_fraction,
+        100.0 * s.no_set_fraction,
+        100.0 * s.reverse_fraction
+    );
+    println!(
+        "  RMS residual against Gardiner x[k] + g(u[k]): {:.5} rad ({:.3} deg)",
+        s.gardiner_rms_rad,
+        s.gardiner_rms_rad.to_degrees()
+    );
 }

@@ -1,0 +1,477 @@
+//! The dataset on disk: `triplets.csv` (header `seq,step,x_k_rad,u_k_rad,x_next_rad`, one row
+//! per bend, ordered by `(seq, step)`) and `meta.json` (how it was made, and the SHA-256 of the
+//! CSV). Reading validates everything; writing is atomic.
+
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use fe_plant::PlantConfig;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::plan::SamplingPlan;
+use crate::DatagenError;
+
+/// The CSV header, exactly.
+pub const CSV_HEADER: &str = "seq,step,x_k_rad,u_k_rad,x_next_rad";
+/// File name of the triplets inside a dataset folder.
+pub const CSV_FILE: &str = "triplets.csv";
+/// File name of the metadata inside a dataset folder.
+pub const META_FILE: &str = "meta.json";
+
+/// One bend: `(x[k], u[k], x[k+1])` of step `step` of sequence `seq` [rad].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Triplet {
+    /// Sequence index (one virgin webbing per sequence).
+    pub seq: usize,
+    /// Bend index within the sequence, from 0.
+    pub step: usize,
+    /// Pre-bending angle `x[k]` [rad].
+    pub x_k: f64,
+    /// Bending input `u[k]` [rad].
+    pub u_k: f64,
+    /// Post-springback angle `x[k+1]` [rad].
+    pub x_next: f64,
+}
+
+/// A sequence that ended early because the FE plant failed on one of its bends.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LostSequence {
+    /// Sequence index.
+    pub seq: usize,
+    /// The bend that failed (rows before it are kept).
+    pub step: usize,
+    /// Planned bends of the sequence.
+    pub planned: usize,
+    /// The plant's error.
+    pub error: String,
+}
+
+/// Which part of the run a dataset folder holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ShardInfo {
+    /// Shard number K, from 1.
+    pub index: usize,
+    /// Number of shards N.
+    pub count: usize,
+    /// First sequence of the shard.
+    pub first_seq: usize,
+    /// One past the last sequence of the shard.
+    pub end_seq: usize,
+}
+
+/// `meta.json`: everything that made the dataset, and its checksum.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Meta {
+    /// Always `"datagen"`.
+    pub generator: String,
+    /// Version of the datagen crate.
+    pub version: String,
+    /// The plant: material, geometry, mesh, fibers, gripper kinematics, solver (SI units).
+    pub plant: PlantConfig,
+    /// Gardiner constant `c = S L/(E t)` of the plant [rad].
+    pub gardiner_c_rad: f64,
+    /// The sampling plan.
+    pub plan: SamplingPlan,
+    /// Triplets requested for the whole run.
+    pub samples: usize,
+    /// Master seed.
+    pub seed: u64,
+    /// Sequences of the whole run.
+    pub sequences: usize,
+    /// The part of the run in this folder (`null` for a whole run or a merge).
+    pub shard: Option<ShardInfo>,
+    /// Rows in the CSV.
+    pub rows: usize,
+    /// Sequences cut short by an FE failure.
+    pub lost: Vec<LostSequence>,
+    /// Worker threads used (for a merge: the largest of the shards).
+    pub threads: usize,
+    /// Wall time of the run [s] (for a merge: the sum of the shards').
+    pub wall_time_s: f64,
+    /// SHA-256 of `triplets.csv`, lower-case hex.
+    pub csv_sha256: String,
+}
+
+/// Lower-case hex SHA-256 of `bytes`.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    let digest = Sha256::digest(bytes);
+    let mut s = String::with_capacity(64);
+    for b in digest.iter() {
+        let _ = write!(s, "{b:02x}");
+    }
+    s
+}
+
+/// The CSV text of `rows` (Rust's shortest round-trip float format: reading it back gives the
+/// same bits).
+pub fn csv_bytes(rows: &[Triplet]) -> Vec<u8> {
+    let mut w = csv::Writer::from_writer(Vec::with_capacity(64 * (rows.len() + 1)));
+    // Writing to a Vec cannot fail.
+    let _ = w.write_record(CSV_HEADER.split(','));
+    for r in rows {
+        let _ = w.write_record([
+            r.seq.to_string(),
+            r.step.to_string(),
+            r.x_k.to_string(),
+            r.u_k.to_string(),
+            r.x_next.to_string(),
+        ]);
+    }
+    w.into_inner().unwrap_or_default()
+}
+
+fn io_err(path: &Path, e: std::io::Error) -> DatagenError {
+    DatagenError::Io {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    }
+}
+
+fn bad_data(path: &Path, line: usize, reason: String) -> DatagenError {
+    DatagenError::Data {
+        path: path.to_path_buf(),
+        line,
+        reason,
+    }
+}
+
+/// Parses and validates CSV text: the header, five fields per row, integers and finite floats,
+/// rows ordered by `(seq, step)` with steps counting from 0 in each sequence and every `x_k`
+/// equal to the previous row's `x_next`. Errors carry the line number (1 = header).
+pub fn parse_csv(path: &Path, bytes: &[u8]) -> Result<Vec<Triplet>, DatagenError> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(bytes);
+    let mut rows: Vec<Triplet> = Vec::new();
+    let mut header_seen = false;
+    for rec in rdr.records() {
+        let rec = rec.map_err(|e| {
+            let line = e.position().map_or(0, |p| p.line() as usize);
+            bad_data(path, line, e.to_string())
+        })?;
+        let line = rec.position().map_or(0, |p| p.line() as usize);
+        if !header_seen {
+            let got: Vec<&str> = rec.iter().collect();
+            if got.join(",") != CSV_HEADER {
+                return Err(bad_data(
+                    path,
+                    line,
+                    format!("header must be `{CSV_HEADER}`, got `{}`", got.join(",")),
+                ));
+            }
+            header_seen = true;
+            continue;
+        }
+        if rec.len() != 5 {
+            return Err(bad_data(
+                path,
+                line,
+                format!("expected 5 fields, got {}", rec.len()),
+            ));
+        }
+        let int = |i: usize, name: &str| -> Result<usize, DatagenError> {
+            rec[i].trim().parse::<usize>().map_err(|_| {
+                bad_data(
+                    path,
+                    line,
+                    format!("{name} must be a non-negative integer, got `{}`", &rec[i]),
+                )
+            })
+        };
+        let float = |i: usize, name: &str| -> Result<f64, DatagenError> {
+            let v: f64 = rec[i].trim().parse().map_err(|_| {
+                bad_data(path, line, format!("{name} is not a number: `{}`", &rec[i]))
+            })?;
+            if !v.is_finite() {
+                return Err(bad_data(path, line, format!("{name} is not finite: {v}")));
+            }
+            Ok(v)
+        };
+        let t = Triplet {
+            seq: int(0, "seq")?,
+            step: int(1, "step")?,
+            x_k: float(2, "x_k_rad")?,
+            u_k: float(3, "u_k_rad")?,
+            x_next: float(4, "x_next_rad")?,
+        };
+        match rows.last() {
+            Some(p) if t.seq == p.seq => {
+                if t.step != p.step + 1 {
+                    return Err(bad_data(
+                        path,
+                        line,
+                        format!(
+                            "sequence {}: step {} follows step {} (steps must count up by one)",
+                            t.seq, t.step, p.step
+                        ),
+                    ));
+                }
+                if t.x_k != p.x_next {
+                    return Err(bad_data(
+                        path,
+                        line,
+                        format!(
+                            "sequence {}: x_k_rad = {} differs from the previous row's x_next_rad = {}",
+                            t.seq, t.x_k, p.x_next
+                        ),
+                    ));
+                }
+            }
+            Some(p) if t.seq < p.seq => {
+                return Err(bad_data(
+                    path,
+                    line,
+                    format!(
+                        "sequence {} after sequence {}: rows must be ordered by (seq, step)",
+                        t.seq, p.seq
+                    ),
+                ));
+            }
+            _ => {
+                if t.step != 0 {
+                    return Err(bad_data(
+                        path,
+                        line,
+                        format!("sequence {} starts at step {}, not 0", t.seq, t.step),
+                    ));
+                }
+                if t.x_k != 0.0 {
+                    return Err(bad_data(
+                        path,
+                        line,
+                        format!(
+                            "sequence {} starts at x_k_rad = {}, not at the flat webbing (0)",
+                            t.seq, t.x_k
+                        ),
+                    ));
+                }
+            }
+        }
+        rows.push(t);
+    }
+    if !header_seen {
+        return Err(bad_data(
+            path,
+            1,
+            format!("empty file: expected the header `{CSV_HEADER}`"),
+        ));
+    }
+    Ok(rows)
+}
+
+/// Reads and validates a triplets CSV file (see [`parse_csv`]).
+pub fn read_csv(path: &Path) -> Result<Vec<Triplet>, DatagenError> {
+    let bytes = std::fs::read(path).map_err(|e| io_err(path, e))?;
+    parse_csv(path, &bytes)
+}
+
+/// A dataset read from its folder and checked against its metadata.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    /// The rows, ordered by `(seq, step)`.
+    pub rows: Vec<Triplet>,
+    /// The metadata.
+    pub meta: Meta,
+    /// The folder.
+    pub dir: PathBuf,
+}
+
+/// Reads `meta.json`.
+pub fn read_meta(dir: &Path) -> Result<Meta, DatagenError> {
+    let path = dir.join(META_FILE);
+    let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
+    serde_json::from_str(&text).map_err(|e| DatagenError::Data {
+        path: path.clone(),
+        line: e.line(),
+        reason: e.to_string(),
+    })
+}
+
+/// Reads the dataset in `dir` and checks it: the CSV (see [`parse_csv`]), its SHA-256 and row
+/// count against `meta.json`, and that every sequence lies in the run (or the shard).
+pub fn load(dir: &Path) -> Result<Dataset, DatagenError> {
+    let meta = read_meta(dir)?;
+    let path = dir.join(CSV_FILE);
+    let bytes = std::fs::read(&path).map_err(|e| io_err(&path, e))?;
+    let rows = parse_csv(&path, &bytes)?;
+    let sum = sha256_hex(&bytes);
+    if sum != meta.csv_sha256 {
+        return Err(DatagenError::Data {
+            path: path.clone(),
+            line: 0,
+            reason: format!(
+                "SHA-256 {sum} does not match csv_sha256 {} in {META_FILE}: the file was changed",
+                meta.csv_sha256
+            ),
+        });
+    }
+    if rows.len() != meta.rows {
+        return Err(DatagenError::Data {
+            path: path.clone(),
+            line: 0,
+            reason: format!("{} rows, but {META_FILE} says {}", rows.len(), meta.rows),
+        });
+    }
+    let (lo, hi) = meta
+        .shard
+        .map_or((0, meta.sequences), |s| (s.first_seq, s.end_seq));
+    if let Some(r) = rows.iter().find(|r| r.seq < lo || r.seq >= hi) {
+        return Err(DatagenError::Data {
+            path: path.clone(),
+            line: 0,
+            reason: format!(
+                "sequence {} lies outside the run's sequences {lo}..{hi}",
+                r.seq
+            ),
+        });
+    }
+    Ok(Dataset {
+        rows,
+        meta,
+        dir: dir.to_path_buf(),
+    })
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder, flushed, then
+/// renamed over `path`. Returns the temporary path on success so callers can commit several
+/// files together with [`commit`].
+fn write_temp(path: &Path, bytes: &[u8]) -> Result<PathBuf, DatagenError> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let res = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()
+    })();
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io_err(&tmp, e));
+    }
+    Ok(tmp)
+}
+
+/// Renames every `(temporary, final)` pair; on the first failure the remaining temporaries are
+/// removed.
+fn commit(pairs: &[(PathBuf, PathBuf)]) -> Result<(), DatagenError> {
+    for (i, (tmp, dst)) in pairs.iter().enumerate() {
+        if let Err(e) = std::fs::rename(tmp, dst) {
+            for (t, _) in &pairs[i..] {
+                let _ = std::fs::remove_file(t);
+            }
+            return Err(io_err(dst, e));
+        }
+    }
+    Ok(())
+}
+
+/// Checks that `dir` exists (creating it) and that a file can be created in it, before any
+/// work is done.
+pub fn ensure_writable(dir: &Path) -> Result<(), DatagenError> {
+    std::fs::create_dir_all(dir).map_err(|e| DatagenError::Io {
+        path: dir.to_path_buf(),
+        reason: format!("cannot create the output folder: {e}"),
+    })?;
+    let probe = dir.join(format!(".datagen-probe-{}", std::process::id()));
+    std::fs::File::create(&probe).map_err(|e| DatagenError::Io {
+        path: dir.to_path_buf(),
+        reason: format!("output folder is not writable: {e}"),
+    })?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Writes `rows` and `meta` (its `rows` and `csv_sha256` filled in here) into `dir`, both
+/// through temporary files that are renamed only once both are written: a failure leaves the
+/// previous dataset untouched.
+pub fn write(dir: &Path, rows: &[Triplet], mut meta: Meta) -> Result<Meta, DatagenError> {
+    ensure_writable(dir)?;
+    let bytes = csv_bytes(rows);
+    meta.rows = rows.len();
+    meta.csv_sha256 = sha256_hex(&bytes);
+    let json = serde_json::to_string_pretty(&meta).map_err(|e| DatagenError::Io {
+        path: dir.join(META_FILE),
+        reason: e.to_string(),
+    })? + "\n";
+    let csv_path = dir.join(CSV_FILE);
+    let meta_path = dir.join(META_FILE);
+    let csv_tmp = write_temp(&csv_path, &bytes)?;
+    let meta_tmp = match write_temp(&meta_path, json.as_bytes()) {
+        Ok(t) => t,
+        Err(e) => {
+            let _ = std::fs::remove_file(&csv_tmp);
+            return Err(e);
+        }
+    };
+    if meta_path.is_dir() || csv_path.is_dir() {
+        let _ = std::fs::remove_file(&csv_tmp);
+        let _ = std::fs::remove_file(&meta_tmp);
+        let which = if csv_path.is_dir() {
+            csv_path
+        } else {
+            meta_path
+        };
+        return Err(DatagenError::Io {
+            path: which,
+            reason: "is a folder; cannot replace it with the dataset file".into(),
+        });
+    }
+    commit(&[(csv_tmp, csv_path), (meta_tmp, meta_path)])?;
+    Ok(meta)
+}
+
+/// A one-screen summary of a dataset.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// Rows.
+    pub rows: usize,
+    /// Distinct sequences.
+    pub sequences: usize,
+    /// Range of `x[k]` [rad].
+    pub x_range: (f64, f64),
+    /// Range of `u[k]` [rad].
+    pub u_range: (f64, f64),
+    /// Fraction of inputs inside Gardiner's elastic range `|u| < 2c`.
+    pub elastic_input_fraction: f64,
+    /// Fraction of bends with no permanent set, `|x[k+1] - x[k]| <= 1e-6 rad`.
+    pub no_set_fraction: f64,
+    /// Fraction of reverse bends (`u < 0`).
+    pub reverse_fraction: f64,
+    /// RMS of the residual `x[k+1] - (x[k] + g(u[k]))` against Gardiner [rad].
+    pub gardiner_rms_rad: f64,
+}
+
+/// Summarises `rows` with the Gardiner constant `c` [rad].
+pub fn summarize(rows: &[Triplet], c: f64) -> Summary {
+    let n = rows.len().max(1) as f64;
+    let range = |f: &dyn Fn(&Triplet) -> f64| {
+        rows.iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
+                (lo.min(f(r)), hi.max(f(r)))
+            })
+    };
+    let mut seqs: Vec<usize> = rows.iter().map(|r| r.seq).collect();
+    seqs.dedup();
+    let count = |p: &dyn Fn(&Triplet) -> bool| rows.iter().filter(|r| p(r)).count() as f64 / n;
+    let ss: f64 = rows
+        .iter()
+        .map(|r| {
+            let e = r.x_next - (r.x_k + fe_plant::analytic::gardiner(r.u_k, c));
+            e * e
+        })
+        .sum();
+    Summary {
+        rows: rows.len(),
+        sequences: seqs.len(),
+        x_range: range(&|r| r.x_k),
+        u_range: range(&|r| r.u_k),
+        elastic_input_fraction: count(&|r| r.u_k.abs() < 2.0 * c),
+        no_set_fraction: count(&|r| (r.x_next - r.x_k).abs() <= 1e-6),
+        reverse_fraction: count(&|r| r.u_k < 0.0),
+        gardiner_rms_rad: (ss / n).sqrt(),
+    }
+}

@@ -1,0 +1,408 @@
+//! The dataset run: the settings (a TOML file, flags on top), the parallel FE runs, shards and
+//! merging.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use fe_plant::{BendingPlant, PlantConfig};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::{self, LostSequence, Meta, ShardInfo, Triplet};
+use crate::plan::SamplingPlan;
+use crate::plant_args::validate_plant;
+use crate::DatagenError;
+
+/// Default master seed of the committed dataset.
+pub const DEFAULT_SEED: u64 = 2024;
+/// Default number of triplets (the paper's 238).
+pub const DEFAULT_SAMPLES: usize = 238;
+
+/// Every setting of a dataset run: the TOML file of `--config` (unknown keys are an error) and
+/// what `datagen print-config` writes. Plan angles are in degrees, the plant in SI units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GenerateConfig {
+    /// Output folder.
+    pub out: PathBuf,
+    /// Number of triplets.
+    pub samples: usize,
+    /// Master seed; sequence `i` is drawn from stream `i` of ChaCha8 seeded with it.
+    pub seed: u64,
+    /// Worker threads; 0 means all cores.
+    pub threads: usize,
+    /// The sampling plan.
+    pub plan: SamplingPlan,
+    /// The plant.
+    pub plant: PlantConfig,
+}
+
+impl Default for GenerateConfig {
+    fn default() -> Self {
+        Self {
+            out: PathBuf::from("data"),
+            samples: DEFAULT_SAMPLES,
+            seed: DEFAULT_SEED,
+            threads: 0,
+            plan: SamplingPlan::default(),
+            plant: PlantConfig::default(),
+        }
+    }
+}
+
+impl GenerateConfig {
+    /// Parses a TOML config; an unknown key or a wrong type is an error naming it.
+    pub fn from_toml(path: &Path, text: &str) -> Result<Self, DatagenError> {
+        toml::from_str(text).map_err(|e| DatagenError::ConfigFile {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })
+    }
+
+    /// Reads a TOML config file.
+    pub fn read(path: &Path) -> Result<Self, DatagenError> {
+        let text = std::fs::read_to_string(path).map_err(|e| DatagenError::Io {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+        Self::from_toml(path, &text)
+    }
+
+    /// The config as commented TOML (what `datagen print-config` writes).
+    pub fn to_toml(&self) -> String {
+        let mut body = toml::to_string(self).unwrap_or_default();
+        if !body.ends_with('\n') {
+            body.push('\n');
+        }
+        format!(
+            "# datagen settings (DESIGN.md). Edit a copy and pass it with --config FILE;\n\
+             # flags given on the command line override it. Unknown keys are an error.\n\
+             # out: output folder; threads = 0: all cores.\n\
+             # [plan]: angles in degrees. [plant]: SI units (m, Pa, rad).\n\n{body}"
+        )
+    }
+
+    /// Checks every setting, naming the first invalid one.
+    pub fn validate(&self) -> Result<(), DatagenError> {
+        if self.samples == 0 {
+            return Err(DatagenError::Flag {
+                flag: "samples",
+                reason: "must be at least 1".into(),
+            });
+        }
+        self.plan.validate()?;
+        validate_plant(&self.plant)
+    }
+
+    /// Number of worker threads this config asks for.
+    pub fn thread_count(&self) -> usize {
+        if self.threads == 0 {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        } else {
+            self.threads
+        }
+    }
+}
+
+/// Shard `K` of `N` (`K` from 1), parsed from `K/N`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// K, from 1.
+    pub index: usize,
+    /// N.
+    pub count: usize,
+}
+
+impl std::str::FromStr for Shard {
+    type Err = DatagenError;
+    fn from_str(s: &str) -> Result<Self, DatagenError> {
+        let bad = |reason: String| DatagenError::Flag {
+            flag: "shard",
+            reason,
+        };
+        let (k, n) = s
+            .split_once('/')
+            .ok_or_else(|| bad(format!("expected K/N (e.g. 2/8), got '{s}'")))?;
+        let k: usize = k
+            .trim()
+            .parse()
+            .map_err(|_| bad(format!("K in '{s}' is not a positive integer")))?;
+        let n: usize = n
+            .trim()
+            .parse()
+            .map_err(|_| bad(format!("N in '{s}' is not a positive integer")))?;
+        if n == 0 {
+            return Err(bad(format!("N must be at least 1, got '{s}'")));
+        }
+        if k == 0 || k > n {
+            return Err(bad(format!("K must be in 1..={n}, got '{s}'")));
+        }
+        Ok(Shard { index: k, count: n })
+    }
+}
+
+impl Shard {
+    /// The sequences of this shard out of `sequences`: contiguous, balanced blocks.
+    pub fn range(&self, sequences: usize) -> std::ops::Range<usize> {
+        let lo = (self.index - 1) * sequences / self.count;
+        let hi = self.index * sequences / self.count;
+        lo..hi
+    }
+}
+
+/// What one sequence produced.
+#[derive(Debug, Clone)]
+pub struct SequenceResult {
+    /// The rows, in step order.
+    pub rows: Vec<Triplet>,
+    /// Set when a bend failed and the sequence ended early.
+    pub lost: Option<LostSequence>,
+}
+
+/// Runs sequence `seq` of the plan with `bends` bends on a fresh virgin plant. Inputs are drawn
+/// from the sequence's own stream (after the draw of its length), each from the measured angle.
+/// A failed bend ends the sequence; its rows before the failure are kept.
+pub fn run_planned_sequence(
+    plant_cfg: &PlantConfig,
+    plan: &SamplingPlan,
+    seed: u64,
+    seq: usize,
+    bends: usize,
+) -> SequenceResult {
+    let mut rng = SamplingPlan::rng(seed, seq);
+    let _ = plan.bends_of(&mut rng);
+    let c = plant_cfg.gardiner_c();
+    let mut plant = match BendingPlant::new(*plant_cfg) {
+        Ok(p) => p,
+        Err(e) => {
+            return SequenceResult {
+                rows: Vec::new(),
+                lost: Some(LostSequence {
+                    seq,
+                    step: 0,
+                    planned: bends,
+                    error: e.to_string(),
+                }),
+            }
+        }
+    };
+    let mut rows = Vec::with_capacity(bends);
+    for step in 0..bends {
+        let x = plant.angle();
+        let u = plan.draw_input(&mut rng, x, c);
+        match plant.bend(u) {
+            Ok(o) => rows.push(Triplet {
+                seq,
+                step,
+                x_k: o.x_before,
+                u_k: o.u,
+                x_next: o.x_after,
+            }),
+            Err(e) => {
+                return SequenceResult {
+                    rows,
+                    lost: Some(LostSequence {
+                        seq,
+                        step,
+                        planned: bends,
+                        error: format!("u = {:.4} deg: {e}", u.to_degrees()),
+                    }),
+                }
+            }
+        }
+    }
+    SequenceResult { rows, lost: None }
+}
+
+/// How a run reports progress.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Progress {
+    /// Nothing.
+    Quiet,
+    /// A progress bar on stderr (a terminal).
+    Bar,
+    /// A log line on stderr at every tenth of the work.
+    Lines,
+}
+
+/// The rows and metadata of a finished run (not yet written).
+#[derive(Debug, Clone)]
+pub struct RunOutput {
+    /// Rows, ordered by `(seq, step)`.
+    pub rows: Vec<Triplet>,
+    /// Metadata (checksum filled in when written).
+    pub meta: Meta,
+}
+
+/// Runs the dataset (or one shard of it) in parallel on `cfg.thread_count()` threads. The rows
+/// do not depend on the thread count: every sequence has its own plant and random stream, and
+/// results are collected in sequence order.
+pub fn run(
+    cfg: &GenerateConfig,
+    shard: Option<Shard>,
+    progress: Progress,
+) -> Result<RunOutput, DatagenError> {
+    cfg.validate()?;
+    let start = std::time::Instant::now();
+    let lengths = cfg.plan.sequence_lengths(cfg.samples, cfg.seed);
+    let range = shard.map_or(0..lengths.len(), |s| s.range(lengths.len()));
+    let threads = cfg.thread_count();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| DatagenError::Flag {
+            flag: "threads",
+            reason: e.to_string(),
+        })?;
+    let total: usize = lengths[range.clone()].iter().sum();
+    let bar = match progress {
+        Progress::Bar => {
+            let b = indicatif::ProgressBar::new(total as u64);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{elapsed_precise} [{bar:40}] {pos}/{len} bends ({eta} left)",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+            );
+            Some(b)
+        }
+        _ => None,
+    };
+    let done = AtomicUsize::new(0);
+    let results: Vec<SequenceResult> = pool.install(|| {
+        range
+            .clone()
+            .into_par_iter()
+            .map(|seq| {
+                let r = run_planned_sequence(&cfg.plant, &cfg.plan, cfg.seed, seq, lengths[seq]);
+                let n = lengths[seq];
+                let before = done.fetch_add(n, Ordering::Relaxed);
+                if let Some(b) = &bar {
+                    b.inc(n as u64);
+                } else if progress == Progress::Lines && total > 0 {
+                    let (d0, d1) = (10 * before / total, 10 * (before + n) / total);
+                    if d1 > d0 {
+                        eprintln!("datagen: {}/{} bends ({}0 %)", before + n, total, d1);
+                    }
+                }
+                r
+            })
+            .collect()
+    });
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let mut rows = Vec::with_capacity(total);
+    let mut lost = Vec::new();
+    for r in results {
+        rows.extend(r.rows);
+        lost.extend(r.lost);
+    }
+    let meta = Meta {
+        generator: "datagen".into(),
+        version: env!("CARGO_PKG_VERSION").into(),
+        plant: cfg.plant,
+        gardiner_c_rad: cfg.plant.gardiner_c(),
+        plan: cfg.plan,
+        samples: cfg.samples,
+        seed: cfg.seed,
+        sequences: lengths.len(),
+        shard: shard.map(|s| ShardInfo {
+            index: s.index,
+            count: s.count,
+            first_seq: range.start,
+            end_seq: range.end,
+        }),
+        rows: rows.len(),
+        lost,
+        threads,
+        wall_time_s: start.elapsed().as_secs_f64(),
+        csv_sha256: String::new(),
+    };
+    Ok(RunOutput { rows, meta })
+}
+
+/// Joins shard folders into one dataset: every shard must come from the same run (plant, plan,
+/// samples, seed) and shards `1..=N` must each be present once. Returns the rows and a fresh
+/// metadata record.
+pub fn merge(dirs: &[PathBuf]) -> Result<RunOutput, DatagenError> {
+    if dirs.is_empty() {
+        return Err(DatagenError::Flag {
+            flag: "merge",
+            reason: "needs at least one shard folder".into(),
+        });
+    }
+    let mut parts = Vec::with_capacity(dirs.len());
+    for d in dirs {
+        parts.push(dataset::load(d)?);
+    }
+    let first = parts[0].meta.clone();
+    let count = first.shard.map_or(1, |s| s.count);
+    let mut seen = vec![None; count];
+    for p in &parts {
+        let m = &p.meta;
+        let same = m.plant == first.plant
+            && m.plan == first.plan
+            && m.samples == first.samples
+            && m.seed == first.seed
+            && m.sequences == first.sequences;
+        if !same {
+            return Err(DatagenError::Merge(format!(
+                "{} comes from a different run than {} (plant, plan, samples or seed differ)",
+                p.dir.display(),
+                parts[0].dir.display()
+            )));
+        }
+        let s = m.shard.ok_or_else(|| {
+            DatagenError::Merge(format!(
+                "{} is not a shard (its meta.json has no shard)",
+                p.dir.display()
+            ))
+        })?;
+        if s.count != count {
+            return Err(DatagenError::Merge(format!(
+                "{} is shard {}/{}, others are out of {count}",
+                p.dir.display(),
+                s.index,
+                s.count
+            )));
+        }
+        if let Some(prev) = seen[s.index - 1].replace(p.dir.clone()) {
+            return Err(DatagenError::Merge(format!(
+                "shard {}/{count} given twice: {} and {}",
+                s.index,
+                prev.display(),
+                p.dir.display()
+            )));
+        }
+    }
+    if let Some(k) = seen.iter().position(|s| s.is_none()) {
+        return Err(DatagenError::Merge(format!(
+            "shard {}/{count} is missing",
+            k + 1
+        )));
+    }
+    parts.sort_by_key(|p| p.meta.shard.map_or(0, |s| s.index));
+    let mut rows = Vec::new();
+    let mut lost = Vec::new();
+    let mut wall = 0.0;
+    let mut threads = 0;
+    for p in parts {
+        rows.extend(p.rows);
+        lost.extend(p.meta.lost);
+        wall += p.meta.wall_time_s;
+        threads = threads.max(p.meta.threads);
+    }
+    let meta = Meta {
+        shard: None,
+        rows: rows.len(),
+        lost,
+        threads,
+        wall_time_s: wall,
+        csv_sha256: String::new(),
+        version: env!("CARGO_PKG_VERSION").into(),
+        ..first
+    };
+    Ok(RunOutput { rows, meta })
+}

@@ -1,0 +1,153 @@
+//! The plant's geometry, material, mesh and gripper as command-line flags.
+
+use fe_plant::{FeError, GripperMode, PlantConfig, SectionKind, WidthProfile};
+
+use crate::DatagenError;
+
+/// The plant's geometry, material, mesh and gripper as command-line flags (units in the names).
+///
+/// Every flag is optional: a flag that is given overrides the base config (DESIGN.md's default
+/// webbing, or the `[plant]` table of a `--config` file); a flag left out keeps the base value.
+/// `--length-mm` without `--pivot-mm` puts the pivot at the new `L/2` (the default pivot).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct PlantArgs {
+    /// Gripper kinematics: `pivot` (the robot's joint, default) or `free` (pure moment).
+    #[arg(long, value_parser = ["pivot", "free"])]
+    pub gripper: Option<String>,
+    /// Free length L between the jaws [mm] (default 6).
+    #[arg(long)]
+    pub length_mm: Option<f64>,
+    /// Width b [mm], uniform along the length (default 2.5).
+    #[arg(long)]
+    pub width_mm: Option<f64>,
+    /// Thickness t [mm] (default 1).
+    #[arg(long)]
+    pub thickness_mm: Option<f64>,
+    /// Young's modulus E [GPa] (default 68.9, Al 6061).
+    #[arg(long)]
+    pub youngs_gpa: Option<f64>,
+    /// Poisson's ratio (default 0.33).
+    #[arg(long)]
+    pub poisson: Option<f64>,
+    /// Yield stress S [MPa] (default 276).
+    #[arg(long)]
+    pub yield_mpa: Option<f64>,
+    /// Pivot distance d behind the end [mm] (pivot gripper; default L/2).
+    #[arg(long)]
+    pub pivot_mm: Option<f64>,
+    /// Beam elements along L (default 8).
+    #[arg(long)]
+    pub elements: Option<usize>,
+    /// Fibers through the thickness (default 24).
+    #[arg(long)]
+    pub fibers: Option<usize>,
+    /// Fiber law: `uniaxial` (narrow strip, default) or `plane-strain` (wide webbing).
+    #[arg(long, value_parser = ["uniaxial", "plane-strain"])]
+    pub section: Option<String>,
+}
+
+/// The command-line flag that sets a [`PlantConfig`] field.
+pub(crate) fn flag_of(field: &str) -> &'static str {
+    match field {
+        "youngs_modulus" => "youngs-gpa",
+        "yield_stress" => "yield-mpa",
+        "poisson" => "poisson",
+        "length" => "length-mm",
+        "thickness" => "thickness-mm",
+        "width" | "width.start" | "width.end" => "width-mm",
+        "elements" => "elements",
+        "fibers" => "fibers",
+        "pivot_distance" => "pivot-mm",
+        _ => "config",
+    }
+}
+
+impl PlantArgs {
+    /// DESIGN.md's default webbing with these flags applied, validated.
+    pub fn to_config(&self) -> Result<PlantConfig, DatagenError> {
+        self.apply(PlantConfig::default())
+    }
+
+    /// `base` with the given flags applied, validated; an invalid value is reported with its
+    /// flag.
+    pub fn apply(&self, base: PlantConfig) -> Result<PlantConfig, DatagenError> {
+        let mut cfg = base;
+        if let Some(v) = self.length_mm {
+            cfg.length = v * 1e-3;
+        }
+        if let Some(v) = self.width_mm {
+            cfg.width = WidthProfile::Uniform { width: v * 1e-3 };
+        }
+        if let Some(v) = self.thickness_mm {
+            cfg.thickness = v * 1e-3;
+        }
+        if let Some(v) = self.youngs_gpa {
+            cfg.material.youngs_modulus = v * 1e9;
+        }
+        if let Some(v) = self.poisson {
+            cfg.material.poisson = v;
+        }
+        if let Some(v) = self.yield_mpa {
+            cfg.material.yield_stress = v * 1e6;
+        }
+        if let Some(v) = self.elements {
+            cfg.elements = v;
+        }
+        if let Some(v) = self.fibers {
+            cfg.fibers = v;
+        }
+        if let Some(s) = &self.section {
+            cfg.section = s
+                .parse::<SectionKind>()
+                .map_err(|reason| DatagenError::Flag {
+                    flag: "section",
+                    reason,
+                })?;
+        }
+        let gripper = self.gripper.as_deref().unwrap_or(match base.gripper {
+            GripperMode::Free => "free",
+            GripperMode::Pivot { .. } => "pivot",
+        });
+        cfg.gripper = match gripper {
+            "free" => {
+                if self.pivot_mm.is_some() {
+                    return Err(DatagenError::Flag {
+                        flag: "pivot-mm",
+                        reason: "only applies to --gripper pivot".into(),
+                    });
+                }
+                GripperMode::Free
+            }
+            "pivot" => {
+                let distance = match (self.pivot_mm, base.gripper) {
+                    (Some(d), _) => d * 1e-3,
+                    (None, GripperMode::Pivot { distance }) if self.length_mm.is_none() => distance,
+                    _ => 0.5 * cfg.length,
+                };
+                GripperMode::Pivot { distance }
+            }
+            other => {
+                return Err(DatagenError::Flag {
+                    flag: "gripper",
+                    reason: format!("unknown gripper '{other}'"),
+                })
+            }
+        };
+        validate_plant(&cfg)?;
+        Ok(cfg)
+    }
+}
+
+/// Validates a plant config, naming the flag of an invalid field.
+pub(crate) fn validate_plant(cfg: &PlantConfig) -> Result<(), DatagenError> {
+    cfg.validate().map_err(|e| match e {
+        FeError::InvalidConfig { field, reason } => DatagenError::Flag {
+            flag: flag_of(field),
+            reason: format!("{reason} (config field `plant.{field}`)"),
+        },
+        other => DatagenError::Flag {
+            flag: "config",
+            reason: other.to_string(),
+        },
+    })
+}

@@ -56,6 +56,13 @@ fn bench(c: &mut Criterion) {
     c.bench_function("predict_mean_one_point", |b| {
         b.iter(|| gp.predict_mean(black_box(&[0.1, 0.2])).unwrap())
     });
+    c.bench_function("predict_mean_grad_one_point", |b| {
+        let mut g = [0.0; 2];
+        b.iter(|| {
+            gp.predict_mean_grad(black_box(&[0.1, 0.2]), &mut g)
+                .unwrap()
+        })
+    });
     c.bench_function("predict_mean_var_grads_one_point", |b| {
         b.iter(|| gp.predict(black_box(&[0.1, 0.2])).unwrap())
     });

@@ -77,6 +77,8 @@ pub struct GaussianProcess {
     chol: Mat<f64>,
     jitter_used: f64,
     lml: f64,
+    /// `(variance, length^2)` when the kernel is `constant * rbf [+ white]` (fast path).
+    iso: Option<(f64, f64)>,
 }
 
 /// The serialised form: kernel, options, raw data and the jitter; the factorisation is
@@ -369,7 +371,11 @@ impl GaussianProcess {
             }
             jitter = (jitter * 10.0).max(1e-10 * scale.max(f64::MIN_POSITIVE));
         };
+        let iso = kernel
+            .as_iso_rbf()
+            .map(|k| (k.variance.value, k.length.value * k.length.value));
         Ok(Self {
+            iso,
             kernel,
             options: opts.clone(),
             dim,
@@ -467,7 +473,8 @@ impl GaussianProcess {
         Ok(())
     }
 
-    /// Posterior mean at `x` (length `dim`).
+    /// Posterior mean at `x` (length `dim`): `m(x) = y_mean + y_std * sum_i alpha_i k(x, x_i)`
+    /// with `alpha = K^-1 y` (normalised). Allocation-free for `dim <= 8`.
     pub fn predict_mean(&self, x: &[f64]) -> Result<f64, GpError> {
         self.check_point(x)?;
         let mut xn = [0.0; 8];
@@ -480,10 +487,61 @@ impl GaussianProcess {
         };
         self.normalise(x, xn);
         let mut m = 0.0;
-        for (i, a) in self.alpha.iter().enumerate() {
-            m += a * self
-                .kernel
-                .eval(xn, &self.x[i * self.dim..(i + 1) * self.dim], false);
+        if let Some((s2, l2)) = self.iso {
+            // Same operations, in the same order, as the generic kernel evaluation (so the two
+            // paths agree to the last bit), without the kernel-tree dispatch.
+            for (a, xi) in self.alpha.iter().zip(self.x.chunks_exact(self.dim)) {
+                m += a * (s2 * (-0.5 * sq_dist(xn, xi) / l2).exp());
+            }
+        } else {
+            for (a, xi) in self.alpha.iter().zip(self.x.chunks_exact(self.dim)) {
+                m += a * self.kernel.eval(xn, xi, false);
+            }
+        }
+        Ok(self.y_mean + self.y_std * m)
+    }
+
+    /// Posterior mean at `x` and its gradient `dm/dx` written into `grad` (length `dim`):
+    /// `dm/dx = y_std * sum_i alpha_i dk(x, x_i)/dx`, in raw input units. Allocation-free for
+    /// `dim <= 8`; this is what a controller calls in its inner loop.
+    pub fn predict_mean_grad(&self, x: &[f64], grad: &mut [f64]) -> Result<f64, GpError> {
+        self.check_point(x)?;
+        if grad.len() != self.dim {
+            return Err(GpError::ShapeMismatch {
+                inputs: grad.len(),
+                dim: self.dim,
+                targets: 1,
+            });
+        }
+        let mut xs = [0.0; 8];
+        let mut gs = [0.0; 8];
+        let (mut b1, mut b2);
+        let (xn, g): (&mut [f64], &mut [f64]) = if self.dim <= 8 {
+            (&mut xs[..self.dim], &mut gs[..self.dim])
+        } else {
+            b1 = vec![0.0; self.dim];
+            b2 = vec![0.0; self.dim];
+            (&mut b1, &mut b2)
+        };
+        self.normalise(x, xn);
+        let mut m = 0.0;
+        if let Some((s2, l2)) = self.iso {
+            for (a, xi) in self.alpha.iter().zip(self.x.chunks_exact(self.dim)) {
+                let k = s2 * (-0.5 * sq_dist(xn, xi) / l2).exp();
+                m += a * k;
+                let w = a * k / l2;
+                for ((o, p), q) in g.iter_mut().zip(xn.iter()).zip(xi) {
+                    *o -= w * (p - q);
+                }
+            }
+        } else {
+            for (a, xi) in self.alpha.iter().zip(self.x.chunks_exact(self.dim)) {
+                m += a * self.kernel.eval(xn, xi, false);
+                self.kernel.add_grad_input(xn, xi, *a, g);
+            }
+        }
+        for ((o, gi), s) in grad.iter_mut().zip(g.iter()).zip(&self.x_std) {
+            *o = self.y_std * gi / s;
         }
         Ok(self.y_mean + self.y_std * m)
     }

@@ -397,3 +397,44 @@ fn bad_input_gets_clear_errors() {
         Err(GpError::NonFinite { .. })
     ));
 }
+
+#[test]
+fn mean_gradient_fast_path_matches_the_full_prediction_and_finite_differences() {
+    let (x, y) = data_2d();
+    for kernel in [noisy_kernel(), ard_kernel()] {
+        let gp = GaussianProcess::fit(kernel, &x, 2, &y, &opts(1)).unwrap();
+        for p in [[0.3, 0.2], [1.7, 2.2], [3.9, -0.4]] {
+            let full = gp.predict(&p).unwrap();
+            let mut g = [0.0; 2];
+            let m = gp.predict_mean_grad(&p, &mut g).unwrap();
+            assert_eq!(m, gp.predict_mean(&p).unwrap(), "same mean, same bits");
+            assert!((m - full.mean).abs() <= 1e-12 * full.mean.abs().max(1.0));
+            for d in 0..2 {
+                // Both are the same cancelling sum in a different order: round-off is relative
+                // to the largest term, at least the gradient's largest component.
+                let scale = full.mean_grad.iter().fold(1.0f64, |a, v| a.max(v.abs()));
+                assert!(
+                    (g[d] - full.mean_grad[d]).abs() < 1e-10 * scale,
+                    "{g:?} vs {:?}",
+                    full.mean_grad
+                );
+                // Five-point stencil, moderate step (the near-interpolating mean cancels large
+                // alpha_i k_i terms; see prediction_gradients_match_finite_differences).
+                let h = 1e-4;
+                let at = |t: f64| {
+                    let mut a = p;
+                    a[d] += t;
+                    gp.predict_mean(&a).unwrap()
+                };
+                let fd = (-at(2.0 * h) + 8.0 * at(h) - 8.0 * at(-h) + at(-2.0 * h)) / (12.0 * h);
+                assert!(
+                    (g[d] - fd).abs() < 1e-6 * (1.0 + fd.abs()),
+                    "d{d}: {} vs fd {fd}",
+                    g[d]
+                );
+            }
+        }
+        let mut wrong = [0.0; 3];
+        assert!(gp.predict_mean_grad(&[0.0, 0.0], &mut wrong).is_err());
+    }
+}

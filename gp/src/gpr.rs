@@ -79,6 +79,18 @@ pub struct GaussianProcess {
     lml: f64,
     /// `(variance, length^2)` when the kernel is `constant * rbf [+ white]` (fast path).
     iso: Option<(f64, f64)>,
+    /// Fast path layout: normalised inputs column by column (`dim x n_pad`) and `alpha`,
+    /// both padded with zeros to a multiple of 4 (padded terms have `alpha = 0`).
+    xt_pad: Vec<f64>,
+    alpha_pad: Vec<f64>,
+}
+
+/// SIMD lanes of the fast path.
+const LANES: usize = 4;
+
+#[inline(always)]
+fn lane(s: &[f64], j: usize) -> [f64; LANES] {
+    [s[j], s[j + 1], s[j + 2], s[j + 3]]
 }
 
 /// The serialised form: kernel, options, raw data and the jitter; the factorisation is
@@ -374,8 +386,19 @@ impl GaussianProcess {
         let iso = kernel
             .as_iso_rbf()
             .map(|k| (k.variance.value, k.length.value * k.length.value));
+        let n_pad = n.div_ceil(LANES) * LANES;
+        let mut xt_pad = vec![0.0; dim * n_pad];
+        for i in 0..n {
+            for d in 0..dim {
+                xt_pad[d * n_pad + i] = xn[i * dim + d];
+            }
+        }
+        let mut alpha_pad = alpha.clone();
+        alpha_pad.resize(n_pad, 0.0);
         Ok(Self {
             iso,
+            xt_pad,
+            alpha_pad,
             kernel,
             options: opts.clone(),
             dim,
@@ -473,6 +496,73 @@ impl GaussianProcess {
         Ok(())
     }
 
+    /// The isotropic fast path: `sum_i alpha_i s2 exp(-|x - x_i|^2 / (2 l^2))` over normalised
+    /// inputs, four training points at a time (SIMD exp, about 1 ulp), and, with `grad`, its
+    /// gradient `-sum_i alpha_i k_i (x - x_i) / l^2` written into `grad` (length `dim <= 8`).
+    fn iso_sum(&self, s2: f64, l2: f64, xn: &[f64], grad: Option<&mut [f64]>) -> f64 {
+        let n_pad = self.alpha_pad.len();
+        let c = -0.5 / l2;
+        let mut acc = [0.0; LANES];
+        let dim = self.dim.min(8);
+        let want_grad = grad.is_some();
+        let mut gacc = [[0.0; LANES]; 8];
+        let mut diff = [[0.0; LANES]; 8];
+        let mut j = 0;
+        while j < n_pad {
+            let mut d2 = [0.0; LANES];
+            for d in 0..dim {
+                let col = lane(&self.xt_pad[d * n_pad..(d + 1) * n_pad], j);
+                for l in 0..LANES {
+                    let v = xn[d] - col[l];
+                    d2[l] += v * v;
+                    diff[d][l] = v;
+                }
+            }
+            for v in d2.iter_mut() {
+                *v *= c;
+            }
+            let e = crate::fastexp::exp4(d2);
+            let a = lane(&self.alpha_pad, j);
+            let mut w = [0.0; LANES];
+            for l in 0..LANES {
+                w[l] = a[l] * e[l];
+                acc[l] += w[l];
+            }
+            if want_grad {
+                for d in 0..dim {
+                    for l in 0..LANES {
+                        gacc[d][l] += w[l] * diff[d][l];
+                    }
+                }
+            }
+            j += LANES;
+        }
+        let hsum = |v: [f64; LANES]| (v[0] + v[1]) + (v[2] + v[3]);
+        if let Some(g) = grad {
+            for (d, o) in g.iter_mut().enumerate().take(dim) {
+                *o = -s2 * hsum(gacc[d]) / l2;
+            }
+        }
+        s2 * hsum(acc)
+    }
+
+    /// The round-off scale of the posterior mean at `x`: `y_std * sum_i |alpha_i k(x, x_i)|`.
+    /// The mean is a sum of terms of this size that cancel near the data (a near-interpolating
+    /// GP has large `alpha`), so any two evaluation orders agree to a few `1e-16` of it, not of
+    /// the mean itself.
+    pub fn mean_roundoff_scale(&self, x: &[f64]) -> Result<f64, GpError> {
+        self.check_point(x)?;
+        let mut xn = vec![0.0; self.dim];
+        self.normalise(x, &mut xn);
+        let s: f64 = self
+            .alpha
+            .iter()
+            .zip(self.x.chunks_exact(self.dim))
+            .map(|(a, xi)| (a * self.kernel.eval(&xn, xi, false)).abs())
+            .sum();
+        Ok(self.y_std * s)
+    }
+
     /// Posterior mean at `x` (length `dim`): `m(x) = y_mean + y_std * sum_i alpha_i k(x, x_i)`
     /// with `alpha = K^-1 y` (normalised). Allocation-free for `dim <= 8`.
     pub fn predict_mean(&self, x: &[f64]) -> Result<f64, GpError> {
@@ -487,12 +577,8 @@ impl GaussianProcess {
         };
         self.normalise(x, xn);
         let mut m = 0.0;
-        if let Some((s2, l2)) = self.iso {
-            // Same operations, in the same order, as the generic kernel evaluation (so the two
-            // paths agree to the last bit), without the kernel-tree dispatch.
-            for (a, xi) in self.alpha.iter().zip(self.x.chunks_exact(self.dim)) {
-                m += a * (s2 * (-0.5 * sq_dist(xn, xi) / l2).exp());
-            }
+        if let Some((s2, l2)) = self.iso.filter(|_| self.dim <= 8) {
+            m = self.iso_sum(s2, l2, xn, None);
         } else {
             for (a, xi) in self.alpha.iter().zip(self.x.chunks_exact(self.dim)) {
                 m += a * self.kernel.eval(xn, xi, false);
@@ -525,15 +611,8 @@ impl GaussianProcess {
         };
         self.normalise(x, xn);
         let mut m = 0.0;
-        if let Some((s2, l2)) = self.iso {
-            for (a, xi) in self.alpha.iter().zip(self.x.chunks_exact(self.dim)) {
-                let k = s2 * (-0.5 * sq_dist(xn, xi) / l2).exp();
-                m += a * k;
-                let w = a * k / l2;
-                for ((o, p), q) in g.iter_mut().zip(xn.iter()).zip(xi) {
-                    *o -= w * (p - q);
-                }
-            }
+        if let Some((s2, l2)) = self.iso.filter(|_| self.dim <= 8) {
+            m = self.iso_sum(s2, l2, xn, Some(g));
         } else {
             for (a, xi) in self.alpha.iter().zip(self.x.chunks_exact(self.dim)) {
                 m += a * self.kernel.eval(xn, xi, false);

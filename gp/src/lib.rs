@@ -17,6 +17,7 @@
 //! ```
 
 pub mod error;
+mod fastexp;
 pub mod gpr;
 pub mod kernel;
 pub mod optim;

@@ -199,7 +199,12 @@ fn std_squared_equals_covariance_diagonal() {
             cov[(i, i)]
         );
         assert!((pr.mean - mean[i]).abs() < 1e-12);
-        assert!((gp.predict_mean(p).unwrap() - mean[i]).abs() < 1e-12);
+        // The fast path sums in another order with a SIMD exp: compare on the sum's own
+        // round-off scale (sum of |alpha_i k_i|), not the mean's.
+        let scale = gp.mean_roundoff_scale(p).unwrap();
+        let d = (gp.predict_mean(p).unwrap() - mean[i]).abs();
+        eprintln!("mean diff {d:e}, round-off scale {scale:e}");
+        assert!(d < 1e-14 * scale.max(1.0), "{d} vs scale {scale}");
     }
 }
 
@@ -408,11 +413,19 @@ fn mean_gradient_fast_path_matches_the_full_prediction_and_finite_differences() 
             let mut g = [0.0; 2];
             let m = gp.predict_mean_grad(&p, &mut g).unwrap();
             assert_eq!(m, gp.predict_mean(&p).unwrap(), "same mean, same bits");
-            assert!((m - full.mean).abs() <= 1e-12 * full.mean.abs().max(1.0));
+            let scale = gp.mean_roundoff_scale(&p).unwrap();
+            assert!(
+                (m - full.mean).abs() <= 1e-14 * scale.max(1.0),
+                "{m} vs {}",
+                full.mean
+            );
             for d in 0..2 {
                 // Both are the same cancelling sum in a different order: round-off is relative
                 // to the largest term, at least the gradient's largest component.
-                let scale = full.mean_grad.iter().fold(1.0f64, |a, v| a.max(v.abs()));
+                let scale = full
+                    .mean_grad
+                    .iter()
+                    .fold(scale.max(1.0), |a, v| a.max(v.abs()));
                 assert!(
                     (g[d] - full.mean_grad[d]).abs() < 1e-10 * scale,
                     "{g:?} vs {:?}",

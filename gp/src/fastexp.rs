@@ -1,0 +1,65 @@
+//! `exp` of four non-positive arguments at once, written so the compiler vectorises it on any
+//! x86-64 (SSE2) or aarch64 target: Cody–Waite range reduction `x = k ln2 + r`, `|r| <= ln2/2`,
+//! the degree-13 Taylor polynomial of `e^r` (truncation below `1e-17` relative), and `2^k`
+//! assembled in the exponent bits. Accuracy: a few ulp (tested against `f64::exp`).
+//!
+//! Arguments below `-708` are clamped to `-708` (`e^-708 ~ 3e-308`): the kernel terms that
+//! use this are multiplied by bounded weights, so the clamp changes a sum by less than `1e-300`.
+
+/// Rounds to the nearest integer (ties to even) for `|v| < 2^51` with two additions.
+const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
+const LN2_HI: f64 = 0.693_145_751_953_125;
+const LN2_LO: f64 = 1.428_606_820_309_417_2e-6;
+
+/// `[e^x0, e^x1, e^x2, e^x3]` for `x <= 0` (see the module notes).
+#[inline(always)]
+pub(crate) fn exp4(x: [f64; 4]) -> [f64; 4] {
+    let mut out = [0.0; 4];
+    for l in 0..4 {
+        let v = x[l].max(-708.0);
+        let t = v * std::f64::consts::LOG2_E + ROUND;
+        let k = t - ROUND;
+        // The low bits of t hold k as a two's-complement integer.
+        let ki = t.to_bits().wrapping_sub(ROUND.to_bits()) as i64;
+        let r = (v - k * LN2_HI) - k * LN2_LO;
+        let mut p = 1.0 / 6_227_020_800.0;
+        p = p * r + 1.0 / 479_001_600.0;
+        p = p * r + 1.0 / 39_916_800.0;
+        p = p * r + 1.0 / 3_628_800.0;
+        p = p * r + 1.0 / 362_880.0;
+        p = p * r + 1.0 / 40_320.0;
+        p = p * r + 1.0 / 5_040.0;
+        p = p * r + 1.0 / 720.0;
+        p = p * r + 1.0 / 120.0;
+        p = p * r + 1.0 / 24.0;
+        p = p * r + 1.0 / 6.0;
+        p = p * r + 0.5;
+        p = p * r + 1.0;
+        p = p * r + 1.0;
+        let scale = f64::from_bits(((ki + 1023) as u64) << 52);
+        out[l] = p * scale;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_libm_exp_to_a_few_ulp() {
+        let mut worst: f64 = 0.0;
+        let n = 200_000;
+        for i in 0..n {
+            let x = -700.0 * (i as f64) / (n as f64) - 1e-3 * ((i % 7) as f64);
+            let e = exp4([x, x * 0.5, x * 1e-3, x * 1e-6]);
+            for (v, a) in e.iter().zip([x, x * 0.5, x * 1e-3, x * 1e-6]) {
+                let r = (v - a.exp()).abs() / a.exp();
+                worst = worst.max(r);
+            }
+        }
+        assert!(worst < 5.0 * f64::EPSILON, "worst relative error {worst:e}");
+        assert_eq!(exp4([0.0; 4]), [1.0; 4]);
+        assert!(exp4([-1e4; 4])[0] < 1e-300);
+    }
+}

@@ -1,0 +1,54 @@
+//! Criterion benchmark: one MPC solve with P = 2, M = 1 (the paper's problem) for the Gardiner
+//! and the GP-enhanced model (GP on 238 synthetic samples of a springback law, the dataset's
+//! size), cold and warm-started, from a virgin webbing and from just short of the target.
+use criterion::{criterion_group, criterion_main, Criterion};
+use mpc::model::gardiner;
+use mpc::{Gardiner, GpEnhanced, MpcProblem, Sample, Solver, SolverSettings};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::hint::black_box;
+
+const C: f64 = 0.024035;
+
+fn gp_model() -> GpEnhanced {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let samples: Vec<Sample> = (0..238)
+        .map(|_| {
+            let x: f64 = rng.random_range(0.0..0.36);
+            let u: f64 = rng.random_range(-0.05..0.53);
+            let g = gardiner(u, C);
+            Sample {
+                x,
+                u,
+                x_next: x + 1.1 * g + 0.004 * (3.0 * x).sin() * u,
+            }
+        })
+        .collect();
+    GpEnhanced::train(
+        Gardiner::new(C).unwrap(),
+        &samples,
+        GpEnhanced::default_kernel(),
+        &GpEnhanced::default_options(1),
+    )
+    .unwrap()
+}
+
+fn solve(c: &mut Criterion) {
+    let p = MpcProblem::paper();
+    let g = Gardiner::new(C).unwrap();
+    let gp = gp_model();
+    let mut solver = Solver::new(SolverSettings::default());
+    for (name, x0) in [("virgin", 0.0), ("near_target", 18.8f64.to_radians())] {
+        c.bench_function(&format!("mpc_solve_p2_m1_gardiner_{name}"), |b| {
+            b.iter(|| solver.solve(&g, &p, black_box(x0), None))
+        });
+        c.bench_function(&format!("mpc_solve_p2_m1_gp_{name}"), |b| {
+            b.iter(|| solver.solve(&gp, &p, black_box(x0), None))
+        });
+        let st = solver.solve(&gp, &p, x0, None);
+        eprintln!("gp {name}: {st:?}");
+    }
+}
+
+criterion_group!(benches, solve);
+criterion_main!(benches);

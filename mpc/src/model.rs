@@ -1,0 +1,209 @@
+//! Springback models: one-step predictions `x[k+1] = F(x[k], u[k])` with their derivatives.
+
+use gp::{GaussianProcess, GpOptions, Hyper, Kernel};
+use serde::{Deserialize, Serialize};
+
+use crate::MpcError;
+
+/// A one-step springback model, what the controller needs: `x[k+1] = F(x[k], u[k])` [rad] and
+/// its partial derivatives. Implementations are cheap, allocation-free and never panic; a
+/// prediction that cannot be made is NaN (the solver treats it as infeasible).
+pub trait SpringbackModel: Send + Sync {
+    /// `F(x, u)`: the post-springback angle after bending by `u` from the released angle `x`.
+    fn predict(&self, x: f64, u: f64) -> f64;
+    /// `(F, dF/dx, dF/du)` at `(x, u)`.
+    fn predict_grad(&self, x: f64, u: f64) -> (f64, f64, f64);
+    /// Predictive variance of `F(x, u)` [rad^2] where the model has one.
+    fn variance(&self, _x: f64, _u: f64) -> Option<f64> {
+        None
+    }
+    /// A short name for tables (`gardiner`, `gp`).
+    fn name(&self) -> &str;
+}
+
+impl<M: SpringbackModel + ?Sized> SpringbackModel for &M {
+    fn predict(&self, x: f64, u: f64) -> f64 {
+        (**self).predict(x, u)
+    }
+    fn predict_grad(&self, x: f64, u: f64) -> (f64, f64, f64) {
+        (**self).predict_grad(x, u)
+    }
+    fn variance(&self, x: f64, u: f64) -> Option<f64> {
+        (**self).variance(x, u)
+    }
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+}
+
+/// Gardiner's springback of a virgin strip (EPP, pure bending) at loaded angle `a` [rad]:
+/// `g(a) = 4 c^3 / a^2 + a - 3 c` for `|a| >= 2c`, `0` for `|a| < 2c`, odd in `a`.
+#[inline]
+pub fn gardiner(a: f64, c: f64) -> f64 {
+    let m = a.abs();
+    if m < 2.0 * c {
+        0.0
+    } else {
+        a.signum() * (4.0 * c * c * c / (m * m) + m - 3.0 * c)
+    }
+}
+
+/// `g'(a) = 1 - 8 c^3 / |a|^3` for `|a| >= 2c`, `0` inside; even in `a`, continuous at `2c`
+/// (both sides 0), so `g` is `C^1`.
+#[inline]
+pub fn gardiner_slope(a: f64, c: f64) -> f64 {
+    let m = a.abs();
+    if m < 2.0 * c {
+        0.0
+    } else {
+        1.0 - 8.0 * c * c * c / (m * m * m)
+    }
+}
+
+/// The Gardiner model of an incremental bend (the paper's physics baseline): every bend is a
+/// bend of a virgin strip, `x[k+1] = x[k] + g(u[k])`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Gardiner {
+    /// Gardiner constant `c = S L / (E t)` [rad].
+    pub c: f64,
+}
+
+impl Gardiner {
+    /// The model with constant `c` [rad]; `c` must be finite and positive.
+    pub fn new(c: f64) -> Result<Self, MpcError> {
+        if !c.is_finite() {
+            return Err(MpcError::NotFinite {
+                field: "c",
+                value: c,
+            });
+        }
+        if c <= 0.0 {
+            return Err(MpcError::Invalid {
+                field: "c",
+                reason: format!("must be positive, got {c}"),
+            });
+        }
+        Ok(Self { c })
+    }
+
+    /// `c = S L / (E t)` from yield stress `S` [Pa], modulus `E` [Pa], bending length `L` [m]
+    /// and thickness `t` [m].
+    pub fn from_material(
+        yield_stress: f64,
+        youngs_modulus: f64,
+        length: f64,
+        thickness: f64,
+    ) -> Result<Self, MpcError> {
+        Self::new(yield_stress * length / (youngs_modulus * thickness))
+    }
+}
+
+impl SpringbackModel for Gardiner {
+    #[inline]
+    fn predict(&self, x: f64, u: f64) -> f64 {
+        x + gardiner(u, self.c)
+    }
+    #[inline]
+    fn predict_grad(&self, x: f64, u: f64) -> (f64, f64, f64) {
+        (x + gardiner(u, self.c), 1.0, gardiner_slope(u, self.c))
+    }
+    fn name(&self) -> &str {
+        "gardiner"
+    }
+}
+
+/// One training sample `(x[k], u[k], x[k+1])` [rad].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Pre-bending angle.
+    pub x: f64,
+    /// Bending input.
+    pub u: f64,
+    /// Post-springback angle.
+    pub x_next: f64,
+}
+
+/// The GP-enhanced model: `x[k+1] = x[k] + g(u[k]) + m(x[k], u[k])`, where `m` is the posterior
+/// mean of a GP trained on the Gardiner residuals `x[k+1] - (x[k] + g(u[k]))` with inputs
+/// `[x[k], u[k]]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct GpEnhanced {
+    /// The physics part.
+    pub gardiner: Gardiner,
+    /// The residual GP (inputs `[x, u]` in rad, target in rad).
+    pub gp: GaussianProcess,
+}
+
+impl GpEnhanced {
+    /// The paper's kernel: constant x isotropic RBF + white noise, with scikit-learn's default
+    /// bounds (`1e-5..1e5`) on the signal variance and length scale, and noise in `1e-10..1`
+    /// (normalised units).
+    pub fn default_kernel() -> Kernel {
+        Kernel::constant_rbf_white(
+            Hyper::new(1.0, 1e-5, 1e5),
+            Hyper::new(1.0, 1e-5, 1e5),
+            Hyper::new(1e-2, 1e-10, 1.0),
+        )
+    }
+
+    /// Default fit options: 10 seeded restarts, inputs and targets normalised.
+    pub fn default_options(seed: u64) -> GpOptions {
+        GpOptions {
+            restarts: 10,
+            seed,
+            normalize_x: true,
+            normalize_y: true,
+            ..GpOptions::default()
+        }
+    }
+
+    /// Trains the residual GP on `samples` with the Gardiner model `gardiner`.
+    pub fn train(
+        gardiner: Gardiner,
+        samples: &[Sample],
+        kernel: Kernel,
+        options: &GpOptions,
+    ) -> Result<Self, MpcError> {
+        if samples.is_empty() {
+            return Err(MpcError::Data("no samples".into()));
+        }
+        let mut x = Vec::with_capacity(2 * samples.len());
+        let mut y = Vec::with_capacity(samples.len());
+        for (i, s) in samples.iter().enumerate() {
+            if !(s.x.is_finite() && s.u.is_finite() && s.x_next.is_finite()) {
+                return Err(MpcError::Data(format!("sample {i} is not finite: {s:?}")));
+            }
+            x.extend([s.x, s.u]);
+            y.push(s.x_next - gardiner.predict(s.x, s.u));
+        }
+        let gp = GaussianProcess::fit(kernel, &x, 2, &y, options)?;
+        Ok(Self { gardiner, gp })
+    }
+
+    /// The GP residual `m(x, u)` alone [rad].
+    pub fn residual(&self, x: f64, u: f64) -> f64 {
+        self.gp.predict_mean(&[x, u]).unwrap_or(f64::NAN)
+    }
+}
+
+impl SpringbackModel for GpEnhanced {
+    #[inline]
+    fn predict(&self, x: f64, u: f64) -> f64 {
+        self.gardiner.predict(x, u) + self.residual(x, u)
+    }
+    #[inline]
+    fn predict_grad(&self, x: f64, u: f64) -> (f64, f64, f64) {
+        let (f, fx, fu) = self.gardiner.predict_grad(x, u);
+        let mut g = [0.0; 2];
+        match self.gp.predict_mean_grad(&[x, u], &mut g) {
+            Ok(m) => (f + m, fx + g[0], fu + g[1]),
+            Err(_) => (f64::NAN, f64::NAN, f64::NAN),
+        }
+    }
+    fn variance(&self, x: f64, u: f64) -> Option<f64> {
+        self.gp.predict(&[x, u]).ok().map(|p| p.variance)
+    }
+    fn name(&self) -> &str {
+        "gp"
+    }
+}

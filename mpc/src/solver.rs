@@ -1,0 +1,807 @@
+//! The global solver of the bounded MPC problem with state constraints.
+//!
+//! The problem has at most [`MAX_CONTROL_HORIZON`] free inputs, each in a box, and its cost has
+//! a few local minima (stop in the elastic dead zone, or bend past it). A local method started
+//! on the wrong side stalls the loop, so the solver is global by construction:
+//!
+//! * **last free input** (the whole problem when `M = 1`): the cost `phi(u)` and the state
+//!   slack `s(u) = max_j max(x_j - x_max, x_min - x_j)` are scanned on a uniform grid of the
+//!   input box; at every grid point that is a local minimum among its feasible neighbours the
+//!   bracket is cut to the feasible set (the root of `s` by Brent's zero finder, from the
+//!   feasible side) and the minimum inside it is refined as a root of `phi'` (exact derivative
+//!   through the model's Jacobian) by Brent's zero finder. Where the end slopes and values of a
+//!   sub-bracket contradict a monotone piece (both slopes positive but the right end lower, the
+//!   signature of a basin narrower than the grid, e.g. between the elastic limit `2c` and a
+//!   state bound), the bracket is bisected until the slope flips. The best feasible candidate
+//!   wins (interior stationary point, feasibility boundary or box end: the KKT points of a 1-D
+//!   problem);
+//! * **earlier inputs** (`M > 1`): the same scan, four times finer, on the value function
+//!   `V(u_i) = min` over the later inputs (solved exactly as above), refined by Brent's
+//!   derivative-free minimiser.
+//!
+//! This is a short hand-written method rather than a general NLP crate because the problem is
+//! tiny (1 to 3 variables) and non-convex: a general local solver (IPOPT, PANOC) needs the same
+//! global scan around it, and the scan plus bracketed 1-D refinement reaches the optimum to
+//! machine precision in a few dozen model evaluations without allocation.
+//!
+//! The result is always feasible when a feasible grid point exists; otherwise the input with
+//! the smallest constraint violation is returned, flagged infeasible.
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::SpringbackModel;
+use crate::problem::{MpcProblem, Tail, MAX_CONTROL_HORIZON};
+
+/// Solver settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SolverSettings {
+    /// Grid intervals per input over the input box (the scan that makes the solver global).
+    pub grid: usize,
+    /// Absolute tolerance on the inputs of the refinement [rad].
+    pub tol_u: f64,
+    /// Iteration limit of each 1-D refinement.
+    pub max_iter: usize,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        Self {
+            grid: 8,
+            tol_u: 1e-11,
+            max_iter: 60,
+        }
+    }
+}
+
+/// How a solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SolveStatus {
+    /// Every refinement met its tolerance within its iteration limit.
+    pub converged: bool,
+    /// The returned inputs satisfy the state bounds.
+    pub feasible: bool,
+    /// Model rollouts (cost evaluations) used.
+    pub iterations: usize,
+    /// Largest state-bound violation of the returned inputs [rad] (0 when feasible).
+    pub violation: f64,
+    /// Cost of the returned inputs.
+    pub cost: f64,
+}
+
+/// Cost, slack and (optionally) the derivative of the cost along one input of a rollout.
+#[derive(Debug, Clone, Copy)]
+struct Eval {
+    cost: f64,
+    slack: f64,
+    dcost: f64,
+}
+
+/// Rolls the model out over the horizon from `x0` with the free inputs `u` (length `M`).
+/// `deriv = Some(i)` also returns `d cost / d u_i`. `slack <= 0` means feasible.
+fn rollout<M: SpringbackModel + ?Sized>(
+    model: &M,
+    p: &MpcProblem,
+    x0: f64,
+    u: &[f64],
+    deriv: Option<usize>,
+) -> Eval {
+    let m = p.control_horizon;
+    let mut x = x0;
+    let mut dx = 0.0;
+    let mut cost = 0.0;
+    let mut dcost = 0.0;
+    let mut slack = f64::NEG_INFINITY;
+    for j in 0..p.horizon {
+        let (uj, duj) = if j < m {
+            (u[j], if deriv == Some(j) { 1.0 } else { 0.0 })
+        } else {
+            match p.tail {
+                Tail::Zero => (0.0, 0.0),
+                Tail::Hold => (u[m - 1], if deriv == Some(m - 1) { 1.0 } else { 0.0 }),
+            }
+        };
+        let e = x - p.x_ref;
+        cost += p.q * e * e + p.r * uj * uj;
+        if deriv.is_some() {
+            dcost += 2.0 * p.q * e * dx + 2.0 * p.r * uj * duj;
+            let (f, fx, fu) = model.predict_grad(x, uj);
+            dx = fx * dx + fu * duj;
+            x = f;
+        } else {
+            x = model.predict(x, uj);
+        }
+        slack = slack.max(x - p.x_max).max(p.x_min - x);
+    }
+    let e = x - p.x_ref;
+    cost += p.qf * e * e;
+    dcost += 2.0 * p.qf * e * dx;
+    if !(cost.is_finite() && slack.is_finite()) {
+        return Eval {
+            cost: f64::INFINITY,
+            slack: f64::INFINITY,
+            dcost: f64::NAN,
+        };
+    }
+    Eval { cost, slack, dcost }
+}
+
+/// Brent's zero finder (Brent 1973, `zeroin`) for `f` on `[a, b]` with `f(a) f(b) <= 0`, given
+/// `fa = f(a)`, `fb = f(b)`. Returns the final bracket `(a, fa, b, fb)` with `|b - a|` within
+/// the tolerance (or the iteration limit reached) and whether it converged.
+fn zeroin(
+    mut f: impl FnMut(f64) -> f64,
+    a0: f64,
+    fa0: f64,
+    b0: f64,
+    fb0: f64,
+    tol: f64,
+    max_iter: usize,
+) -> (f64, f64, f64, f64, bool) {
+    let (mut a, mut fa, mut b, mut fb) = (a0, fa0, b0, fb0);
+    let (mut c, mut fc) = (a, fa);
+    let mut d = b - a;
+    let mut e = d;
+    for _ in 0..max_iter {
+        if fb.signum() == fc.signum() && fb != 0.0 && fc != 0.0 {
+            c = a;
+            fc = fa;
+            d = b - a;
+            e = d;
+        }
+        if fc.abs() < fb.abs() {
+            a = b;
+            b = c;
+            c = a;
+            fa = fb;
+            fb = fc;
+            fc = fa;
+        }
+        let tol1 = 2.0 * f64::EPSILON * b.abs() + 0.5 * tol;
+        let xm = 0.5 * (c - b);
+        if xm.abs() <= tol1 || fb == 0.0 {
+            return (c, fc, b, fb, true);
+        }
+        if e.abs() >= tol1 && fa.abs() > fb.abs() {
+            let s = fb / fa;
+            let (mut pp, mut qq);
+            if a == c {
+                pp = 2.0 * xm * s;
+                qq = 1.0 - s;
+            } else {
+                let q0 = fa / fc;
+                let r = fb / fc;
+                pp = s * (2.0 * xm * q0 * (q0 - r) - (b - a) * (r - 1.0));
+                qq = (q0 - 1.0) * (r - 1.0) * (s - 1.0);
+            }
+            if pp > 0.0 {
+                qq = -qq;
+            }
+            pp = pp.abs();
+            if 2.0 * pp < (3.0 * xm * qq - (tol1 * qq).abs()).min((e * qq).abs()) {
+                e = d;
+                d = pp / qq;
+            } else {
+                d = xm;
+                e = d;
+            }
+        } else {
+            d = xm;
+            e = d;
+        }
+        a = b;
+        fa = fb;
+        b += if d.abs() > tol1 { d } else { tol1.copysign(xm) };
+        fb = f(b);
+    }
+    (c, fc, b, fb, false)
+}
+
+/// Brent's derivative-free minimiser (Brent 1973, `fmin`) of `f` on `[a, b]`. Returns
+/// `(x, f(x), converged)`.
+fn fmin(
+    mut f: impl FnMut(f64) -> f64,
+    mut a: f64,
+    mut b: f64,
+    tol: f64,
+    max_iter: usize,
+) -> (f64, f64, bool) {
+    const CG: f64 = 0.381_966_011_250_105_1;
+    let mut v = a + CG * (b - a);
+    let mut w = v;
+    let mut x = v;
+    let mut e: f64 = 0.0;
+    let mut d: f64 = 0.0;
+    let mut fx = f(x);
+    let mut fv = fx;
+    let mut fw = fx;
+    for _ in 0..max_iter {
+        let xm = 0.5 * (a + b);
+        let tol1 = f64::EPSILON.sqrt() * x.abs() + tol / 3.0;
+        let tol2 = 2.0 * tol1;
+        if (x - xm).abs() <= tol2 - 0.5 * (b - a) {
+            return (x, fx, true);
+        }
+        let mut golden = true;
+        if e.abs() > tol1 {
+            let r = (x - w) * (fx - fv);
+            let mut q = (x - v) * (fx - fw);
+            let mut p = (x - v) * q - (x - w) * r;
+            q = 2.0 * (q - r);
+            if q > 0.0 {
+                p = -p;
+            }
+            q = q.abs();
+            let etemp = e;
+            e = d;
+            if p.abs() < (0.5 * q * etemp).abs() && p > q * (a - x) && p < q * (b - x) {
+                d = p / q;
+                let uu = x + d;
+                if uu - a < tol2 || b - uu < tol2 {
+                    d = tol1.copysign(xm - x);
+                }
+                golden = false;
+            }
+        }
+        if golden {
+            e = if x >= xm { a - x } else { b - x };
+            d = CG * e;
+        }
+        let uu = if d.abs() >= tol1 {
+            x + d
+        } else {
+            x + tol1.copysign(d)
+        };
+        let fu = f(uu);
+        if fu <= fx {
+            if uu >= x {
+                a = x;
+            } else {
+                b = x;
+            }
+            v = w;
+            fv = fw;
+            w = x;
+            fw = fx;
+            x = uu;
+            fx = fu;
+        } else {
+            if uu < x {
+                a = uu;
+            } else {
+                b = uu;
+            }
+            if fu <= fw || w == x {
+                v = w;
+                fv = fw;
+                w = uu;
+                fw = fu;
+            } else if fu <= fv || v == x || v == w {
+                v = uu;
+                fv = fu;
+            }
+        }
+    }
+    (x, fx, false)
+}
+
+/// Scan refinement of the inputs before the last (see [`Solver`]).
+const OUTER_GRID_FACTOR: usize = 4;
+
+/// Merit for derivative-free refinement: the cost where feasible, a huge value growing with the
+/// violation elsewhere.
+#[inline]
+fn merit(cost: f64, slack: f64) -> f64 {
+    if slack <= 0.0 {
+        cost
+    } else if slack.is_finite() {
+        1e200 * (1.0 + slack)
+    } else {
+        f64::MAX
+    }
+}
+
+/// `true` when `(c1, s1)` is better than `(c2, s2)`: feasible beats infeasible, then lower cost
+/// (feasible) or lower violation (infeasible).
+#[inline]
+fn better(c1: f64, s1: f64, c2: f64, s2: f64) -> bool {
+    match (s1 <= 0.0, s2 <= 0.0) {
+        (true, false) => true,
+        (false, true) => false,
+        (true, true) => c1 < c2,
+        (false, false) => s1 < s2,
+    }
+}
+
+/// The global MPC solver. Holds its scan buffers (allocated once), so a solve does not
+/// allocate.
+#[derive(Debug, Clone)]
+pub struct Solver {
+    settings: SolverSettings,
+    /// Current free inputs.
+    u: [f64; MAX_CONTROL_HORIZON],
+    /// Scan values per level: cost and slack at the grid points.
+    cost: Vec<Vec<f64>>,
+    slack: Vec<Vec<f64>>,
+    evals: usize,
+    converged: bool,
+}
+
+impl Solver {
+    /// A solver with `settings` (`grid >= 2`, `tol_u > 0`, `max_iter >= 1`; smaller values are
+    /// raised to these).
+    pub fn new(settings: SolverSettings) -> Self {
+        let settings = SolverSettings {
+            grid: settings.grid.max(2),
+            tol_u: if settings.tol_u > 0.0 {
+                settings.tol_u
+            } else {
+                1e-11
+            },
+            max_iter: settings.max_iter.max(1),
+        };
+        let n = OUTER_GRID_FACTOR * settings.grid + 1;
+        Self {
+            settings,
+            u: [0.0; MAX_CONTROL_HORIZON],
+            cost: vec![vec![0.0; n]; MAX_CONTROL_HORIZON],
+            slack: vec![vec![0.0; n]; MAX_CONTROL_HORIZON],
+            evals: 0,
+            converged: true,
+        }
+    }
+
+    /// Grid intervals of level `i` of `m`: the last free input uses `grid` (its refinement
+    /// sees slopes and detects basins narrower than a cell); earlier inputs, refined without
+    /// derivatives, use four times as many.
+    fn grid_at(&self, i: usize, m: usize) -> usize {
+        if i + 1 == m {
+            self.settings.grid
+        } else {
+            OUTER_GRID_FACTOR * self.settings.grid
+        }
+    }
+
+    /// The settings in use.
+    pub fn settings(&self) -> SolverSettings {
+        self.settings
+    }
+
+    /// The free inputs of the last solve (length `M` of the problem solved).
+    pub fn inputs(&self, m: usize) -> &[f64] {
+        &self.u[..m.min(MAX_CONTROL_HORIZON)]
+    }
+
+    /// Solves `problem` (validated by the caller) from the measured state `x0`, optionally
+    /// warm-started from a previous plan `warm` (its first `M` values; the cell around it is
+    /// refined as well as the scan's candidates). Returns the status; the inputs are in
+    /// [`Solver::inputs`].
+    pub fn solve<M: SpringbackModel + ?Sized>(
+        &mut self,
+        model: &M,
+        problem: &MpcProblem,
+        x0: f64,
+        warm: Option<&[f64]>,
+    ) -> SolveStatus {
+        self.evals = 0;
+        self.converged = true;
+        let m = problem.control_horizon.clamp(1, MAX_CONTROL_HORIZON);
+        let mut w = [f64::NAN; MAX_CONTROL_HORIZON];
+        if let Some(ws) = warm {
+            for (a, b) in w.iter_mut().zip(ws) {
+                *a = b.clamp(problem.u_min, problem.u_max);
+            }
+        }
+        for i in 0..m {
+            self.u[i] = if w[i].is_finite() {
+                w[i]
+            } else {
+                problem.u_min
+            };
+        }
+        let (cost, slack) = self.level(model, problem, x0, 0, m, &w);
+        let violation = slack.max(0.0);
+        SolveStatus {
+            converged: self.converged,
+            feasible: slack <= 0.0,
+            iterations: self.evals,
+            violation: if violation.is_finite() {
+                violation
+            } else {
+                f64::INFINITY
+            },
+            cost,
+        }
+    }
+
+    fn eval<M: SpringbackModel + ?Sized>(
+        &mut self,
+        model: &M,
+        p: &MpcProblem,
+        x0: f64,
+        m: usize,
+        deriv: Option<usize>,
+    ) -> Eval {
+        self.evals += 1;
+        rollout(model, p, x0, &self.u[..m], deriv)
+    }
+
+    /// Optimises input `i` (and, recursively, the later ones) with the earlier inputs fixed.
+    /// Leaves the optimum in `self.u[i..m]` and returns its `(cost, slack)`.
+    fn level<M: SpringbackModel + ?Sized>(
+        &mut self,
+        model: &M,
+        p: &MpcProblem,
+        x0: f64,
+        i: usize,
+        m: usize,
+        warm: &[f64; MAX_CONTROL_HORIZON],
+    ) -> (f64, f64) {
+        let (lo, hi) = (p.u_min, p.u_max);
+        let k_max = self.grid_at(i, m);
+        let at = |k: usize| lo + (hi - lo) * (k as f64) / (k_max as f64);
+        let last = i + 1 == m;
+        // Scan.
+        for k in 0..=k_max {
+            self.u[i] = at(k);
+            let (c, s) = if last {
+                let e = self.eval(model, p, x0, m, None);
+                (e.cost, e.slack)
+            } else {
+                self.level(model, p, x0, i + 1, m, warm)
+            };
+            self.cost[i][k] = c;
+            self.slack[i][k] = s;
+        }
+        // Best grid point (the fallback when nothing is feasible).
+        let mut best_k = 0;
+        for k in 1..=k_max {
+            if better(
+                self.cost[i][k],
+                self.slack[i][k],
+                self.cost[i][best_k],
+                self.slack[i][best_k],
+            ) {
+                best_k = k;
+            }
+        }
+        let mut best = (at(best_k), self.cost[i][best_k], self.slack[i][best_k]);
+        if hi > lo && self.slack[i][best_k] <= 0.0 {
+            for k in 0..=k_max {
+                if self.slack[i][k] > 0.0 {
+                    continue;
+                }
+                let c = self.cost[i][k];
+                let left_ok = k == 0 || self.slack[i][k - 1] > 0.0 || c <= self.cost[i][k - 1];
+                let right_ok = k == k_max || self.slack[i][k + 1] > 0.0 || c <= self.cost[i][k + 1];
+                // A feasibility boundary next to a feasible point may hide a minimum on the
+                // boundary itself: examine it whatever the grid values say.
+                let at_boundary = (k > 0 && self.slack[i][k - 1] > 0.0)
+                    || (k < k_max && self.slack[i][k + 1] > 0.0);
+                if !(at_boundary || left_ok && right_ok) {
+                    continue;
+                }
+                let cand = self.refine_around(model, p, x0, i, m, k, warm);
+                if better(cand.1, cand.2, best.1, best.2) {
+                    best = cand;
+                }
+            }
+            // The warm start's cell, if the scan did not already refine around it.
+            if w_in(warm[i], lo, hi) {
+                let k = (((warm[i] - lo) / (hi - lo)) * k_max as f64).floor() as usize;
+                let k = k.min(k_max - 1);
+                if self.slack[i][k] <= 0.0 && self.slack[i][k + 1] <= 0.0 {
+                    let cand = if last {
+                        let mid = warm[i];
+                        self.refine_last(model, p, x0, i, m, at(k), mid, at(k + 1))
+                    } else {
+                        self.refine_outer(model, p, x0, i, m, at(k), at(k + 1), warm)
+                    };
+                    if better(cand.1, cand.2, best.1, best.2) {
+                        best = cand;
+                    }
+                }
+            }
+        }
+        // Leave the winner (and its later inputs) in place.
+        self.u[i] = best.0;
+        if last {
+            (best.1, best.2)
+        } else {
+            self.level(model, p, x0, i + 1, m, warm)
+        }
+    }
+
+    /// Refines the grid local minimum `k` of level `i`: the bracket between its neighbours, cut
+    /// to the feasible set.
+    fn refine_around<M: SpringbackModel + ?Sized>(
+        &mut self,
+        model: &M,
+        p: &MpcProblem,
+        x0: f64,
+        i: usize,
+        m: usize,
+        k: usize,
+        warm: &[f64; MAX_CONTROL_HORIZON],
+    ) -> (f64, f64, f64) {
+        let (lo, hi) = (p.u_min, p.u_max);
+        let k_max = self.grid_at(i, m);
+        let at = |k: usize| lo + (hi - lo) * (k as f64) / (k_max as f64);
+        let uk = at(k);
+        let left = if k == 0 {
+            uk
+        } else if self.slack[i][k - 1] <= 0.0 {
+            at(k - 1)
+        } else {
+            let sk = self.slack[i][k];
+            let sl = self.slack[i][k - 1];
+            self.boundary(model, p, x0, i, m, uk, sk, at(k - 1), sl, warm)
+        };
+        let right = if k == k_max {
+            uk
+        } else if self.slack[i][k + 1] <= 0.0 {
+            at(k + 1)
+        } else {
+            let sk = self.slack[i][k];
+            let sr = self.slack[i][k + 1];
+            self.boundary(model, p, x0, i, m, uk, sk, at(k + 1), sr, warm)
+        };
+        if i + 1 == m {
+            self.refine_last(model, p, x0, i, m, left, uk, right)
+        } else {
+            self.refine_outer(model, p, x0, i, m, left, right, warm)
+        }
+    }
+
+    /// The feasible end of the feasibility boundary between `u_in` (feasible, slack `s_in`)
+    /// and `u_out` (infeasible).
+    fn boundary<M: SpringbackModel + ?Sized>(
+        &mut self,
+        model: &M,
+        p: &MpcProblem,
+        x0: f64,
+        i: usize,
+        m: usize,
+        u_in: f64,
+        s_in: f64,
+        u_out: f64,
+        s_out: f64,
+        warm: &[f64; MAX_CONTROL_HORIZON],
+    ) -> f64 {
+        let (tol, it) = (self.settings.tol_u, self.settings.max_iter);
+        let last = i + 1 == m;
+        let s_out = if s_out.is_finite() { s_out } else { 1.0 };
+        let (a, fa, b, fb, ok) = zeroin(
+            |u| {
+                self.u[i] = u;
+                let s = if last {
+                    self.eval(model, p, x0, m, None).slack
+                } else {
+                    self.level(model, p, x0, i + 1, m, warm).1
+                };
+                if s.is_finite() {
+                    s
+                } else {
+                    1.0
+                }
+            },
+            u_in,
+            s_in,
+            u_out,
+            s_out,
+            tol,
+            it,
+        );
+        self.converged &= ok;
+        // The feasible end of the final bracket.
+        if fb <= 0.0 {
+            b
+        } else if fa <= 0.0 {
+            a
+        } else {
+            u_in
+        }
+    }
+
+    /// Minimum of the cost over the feasible bracket `[a, b]` around the grid point `mid` for
+    /// the last free input: the best of the two ends and of every root of `phi'` where it
+    /// changes sign from - to + on `[a, mid]` or `[mid, b]`.
+    fn refine_last<M: SpringbackModel + ?Sized>(
+        &mut self,
+        model: &M,
+        p: &MpcProblem,
+        x0: f64,
+        i: usize,
+        m: usize,
+        a: f64,
+        mid: f64,
+        b: f64,
+    ) -> (f64, f64, f64) {
+        let mut pts = [(a, 0.0, 0.0, 0.0); 3];
+        let mut n = 0;
+        for u in [a, mid, b] {
+            if n > 0 && u <= pts[n - 1].0 {
+                continue;
+            }
+            self.u[i] = u;
+            let e = self.eval(model, p, x0, m, Some(i));
+            pts[n] = (u, e.cost, e.slack, e.dcost);
+            n += 1;
+        }
+        let mut best = (pts[0].0, pts[0].1, pts[0].2);
+        for q in &pts[1..n] {
+            if better(q.1, q.2, best.1, best.2) {
+                best = (q.0, q.1, q.2);
+            }
+        }
+        for w in 0..n.saturating_sub(1) {
+            let (mut ua, mut fa, mut da) = (pts[w].0, pts[w].1, pts[w].3);
+            let (mut ub, mut fb, mut db) = (pts[w + 1].0, pts[w + 1].1, pts[w + 1].3);
+            // The end slopes and values must be consistent with a monotone piece; where they
+            // are not, a minimum hides inside: bisect for the point where the slope flips.
+            //  (+, +) with phi(b) < phi(a): the cost rises, falls, rises; find phi' < 0.
+            //  (-, -) with phi(b) > phi(a): it falls, rises, falls; find phi' > 0.
+            //  A zero slope (u = 0 in the elastic dead zone) counts as the rising side.
+            let mut probes = 0;
+            while ((da >= 0.0 && db > 0.0 && fb < fa) || (da < 0.0 && db <= 0.0 && fb > fa))
+                && probes < self.settings.max_iter
+                && ub - ua > self.settings.tol_u
+            {
+                probes += 1;
+                let q = 0.5 * (ua + ub);
+                self.u[i] = q;
+                let e = self.eval(model, p, x0, m, Some(i));
+                if better(e.cost, e.slack, best.1, best.2) {
+                    best = (q, e.cost, e.slack);
+                }
+                let rising = da >= 0.0;
+                if (rising && e.dcost < 0.0) || (!rising && e.dcost > 0.0) {
+                    // Found the flip: keep the (-, +) half.
+                    if rising {
+                        (ua, fa, da) = (q, e.cost, e.dcost);
+                    } else {
+                        (ub, fb, db) = (q, e.cost, e.dcost);
+                    }
+                    break;
+                }
+                // Keep the half that still shows the inconsistency.
+                let left_shows = if rising { e.cost < fa } else { e.cost > fa };
+                if left_shows {
+                    (ub, fb, db) = (q, e.cost, e.dcost);
+                } else {
+                    (ua, fa, da) = (q, e.cost, e.dcost);
+                }
+            }
+            let _ = (fa, fb);
+            if !(da < 0.0 && db > 0.0) {
+                continue;
+            }
+            let (tol, it) = (self.settings.tol_u, self.settings.max_iter);
+            let (c, fc, d, fd, ok) = zeroin(
+                |u| {
+                    self.u[i] = u;
+                    self.eval(model, p, x0, m, Some(i)).dcost
+                },
+                ua,
+                da,
+                ub,
+                db,
+                tol,
+                it,
+            );
+            self.converged &= ok;
+            let u = if fd.abs() <= fc.abs() { d } else { c };
+            self.u[i] = u;
+            let e = self.eval(model, p, x0, m, None);
+            if better(e.cost, e.slack, best.1, best.2) {
+                best = (u, e.cost, e.slack);
+            }
+        }
+        best
+    }
+
+    /// Minimum of the value function over `[a, b]` for an earlier input (derivative-free).
+    fn refine_outer<M: SpringbackModel + ?Sized>(
+        &mut self,
+        model: &M,
+        p: &MpcProblem,
+        x0: f64,
+        i: usize,
+        m: usize,
+        a: f64,
+        b: f64,
+        warm: &[f64; MAX_CONTROL_HORIZON],
+    ) -> (f64, f64, f64) {
+        let value = |s: &mut Self, u: f64| {
+            s.u[i] = u;
+            s.level(model, p, x0, i + 1, m, warm)
+        };
+        let (ca, sa) = value(self, a);
+        let mut best = (a, ca, sa);
+        if b > a {
+            let (cb, sb) = value(self, b);
+            if better(cb, sb, best.1, best.2) {
+                best = (b, cb, sb);
+            }
+            let (tol, it) = (self.settings.tol_u, self.settings.max_iter);
+            let (u, _, ok) = fmin(
+                |u| {
+                    let (c, s) = value(self, u);
+                    merit(c, s)
+                },
+                a,
+                b,
+                tol,
+                it,
+            );
+            self.converged &= ok;
+            let (c, s) = value(self, u);
+            if better(c, s, best.1, best.2) {
+                best = (u, c, s);
+            }
+        }
+        best
+    }
+}
+
+#[inline]
+fn w_in(w: f64, lo: f64, hi: f64) -> bool {
+    w.is_finite() && w >= lo && w <= hi && hi > lo
+}
+
+/// The cost and slack of the free inputs `u` (length `M`) from `x0`: what the solver
+/// minimises, exposed for checks and brute-force oracles.
+pub fn evaluate<M: SpringbackModel + ?Sized>(
+    model: &M,
+    problem: &MpcProblem,
+    x0: f64,
+    u: &[f64],
+) -> (f64, f64) {
+    let e = rollout(model, problem, x0, u, None);
+    (e.cost, e.slack)
+}
+
+/// The predicted states `x[k+1..=k+P]` of the free inputs `u` from `x0`, with the tail
+/// convention applied, written into `out` (length `P`).
+pub fn predict_trajectory<M: SpringbackModel + ?Sized>(
+    model: &M,
+    problem: &MpcProblem,
+    x0: f64,
+    u: &[f64],
+    out: &mut [f64],
+) {
+    let m = problem.control_horizon;
+    let mut x = x0;
+    for (j, o) in out.iter_mut().enumerate().take(problem.horizon) {
+        let uj = if j < m {
+            u[j]
+        } else {
+            match problem.tail {
+                Tail::Zero => 0.0,
+                Tail::Hold => u[m - 1],
+            }
+        };
+        x = model.predict(x, uj);
+        *o = x;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zeroin_finds_roots_to_tolerance() {
+        let f = |x: f64| x * x * x - 2.0 * x - 5.0;
+        let (_, _, b, _, ok) = zeroin(f, 2.0, f(2.0), 3.0, f(3.0), 1e-14, 100);
+        assert!(ok);
+        assert!((b - 2.094_551_481_542_326_5).abs() < 1e-13);
+    }
+
+    #[test]
+    fn fmin_finds_a_bracketed_minimum() {
+        let (x, fx, ok) = fmin(|x: f64| (x - 0.3).powi(2) + 1.0, -1.0, 2.0, 1e-12, 100);
+        assert!(ok);
+        assert!((x - 0.3).abs() < 1e-7);
+        assert!((fx - 1.0).abs() < 1e-13);
+    }
+}

@@ -1,0 +1,201 @@
+//! Model derivatives against finite differences, Gardiner at the elastic limit, the tail
+//! conventions, problem validation.
+mod common;
+
+use common::{gp_model, true_law, C};
+use mpc::model::{gardiner, gardiner_slope};
+use mpc::solver::{evaluate, predict_trajectory};
+use mpc::{Gardiner, MpcError, MpcProblem, SpringbackModel, Tail};
+
+fn fd_check<M: SpringbackModel>(model: &M, x: f64, u: f64, tol: f64) {
+    let (f, fx, fu) = model.predict_grad(x, u);
+    assert!((f - model.predict(x, u)).abs() <= 1e-15 * f.abs().max(1.0));
+    let h = 1e-6;
+    let dx = (model.predict(x + h, u) - model.predict(x - h, u)) / (2.0 * h);
+    let du = (model.predict(x, u + h) - model.predict(x, u - h)) / (2.0 * h);
+    assert!(
+        (fx - dx).abs() < tol,
+        "{} dF/dx at ({x}, {u}): {fx} vs fd {dx}",
+        model.name()
+    );
+    assert!(
+        (fu - du).abs() < tol,
+        "{} dF/du at ({x}, {u}): {fu} vs fd {du}",
+        model.name()
+    );
+}
+
+#[test]
+fn derivatives_match_finite_differences() {
+    let g = Gardiner::new(C).unwrap();
+    let gp = gp_model();
+    for x in [0.0, 0.1, 0.3] {
+        // Away from the kink at |u| = 2c (where g is C^1 but not C^2).
+        for u in [-0.15, -0.03, 0.01, 0.06, 0.2, 0.45] {
+            fd_check(&g, x, u, 1e-8);
+            fd_check(&gp, x, u, 1e-5);
+        }
+    }
+}
+
+#[test]
+fn gardiner_is_continuous_and_c1_at_the_elastic_limit() {
+    let a = 2.0 * C;
+    for s in [1.0, -1.0] {
+        let e = 1e-9;
+        let inside = gardiner(s * (a - e), C);
+        let outside = gardiner(s * (a + e), C);
+        assert_eq!(inside, 0.0);
+        assert!(outside.abs() < 1e-16, "g jumps at 2c: {outside}");
+        assert_eq!(gardiner_slope(s * (a - e), C), 0.0);
+        assert!(gardiner_slope(s * (a + e), C) < 1e-7, "g' jumps at 2c");
+        assert_eq!(gardiner(s * a, C), 0.0);
+    }
+    // Odd function, the textbook value at a = 4c: 4c^3/16c^2 + 4c - 3c = 1.25 c.
+    assert!((gardiner(4.0 * C, C) - 1.25 * C).abs() < 1e-16);
+    assert_eq!(gardiner(-0.3, C), -gardiner(0.3, C));
+    // Large bends: the permanent set is a - 3c + 4c^3/a^2.
+    assert!((gardiner(1.0, C) - (1.0 - 3.0 * C + 4.0 * C * C * C)).abs() < 1e-15);
+    let m = Gardiner::from_material(276e6, 68.9e9, 6e-3, 1e-3).unwrap();
+    assert!((m.c - 0.024035).abs() < 1e-5);
+    assert!(Gardiner::new(0.0).is_err() && Gardiner::new(f64::NAN).is_err());
+}
+
+#[test]
+fn gp_model_learns_the_residual() {
+    let gp = gp_model();
+    let g = Gardiner::new(C).unwrap();
+    let (mut e_gp, mut e_g) = (0.0f64, 0.0f64);
+    for i in 0..50 {
+        let x = 0.3 * (i as f64) / 50.0;
+        let u = 0.05 + 0.4 * ((i * 7) % 50) as f64 / 50.0;
+        let t = true_law(x, u);
+        e_gp += (gp.predict(x, u) - t).powi(2);
+        e_g += (g.predict(x, u) - t).powi(2);
+    }
+    assert!(
+        e_gp.sqrt() < 0.2 * e_g.sqrt(),
+        "GP RMS error {e_gp} vs Gardiner {e_g} (squared sums)"
+    );
+    assert!(gp.variance(0.1, 0.2).unwrap() >= 0.0);
+}
+
+#[test]
+fn zero_and_hold_tails_give_the_predictions_they_define() {
+    let g = Gardiner::new(C).unwrap();
+    let x0 = 0.05;
+    let u = [0.12];
+    let mut out = [0.0; 3];
+    let zero = MpcProblem {
+        horizon: 3,
+        ..MpcProblem::paper()
+    };
+    predict_trajectory(&g, &zero, x0, &u, &mut out);
+    let x1 = x0 + gardiner(0.12, C);
+    assert_eq!(out, [x1, x1, x1], "zero: no further bend");
+    let hold = MpcProblem {
+        tail: Tail::Hold,
+        ..zero
+    };
+    predict_trajectory(&g, &hold, x0, &u, &mut out);
+    let x2 = x1 + gardiner(0.12, C);
+    assert_eq!(
+        out,
+        [x1, x2, x2 + gardiner(0.12, C)],
+        "hold: bend again by u"
+    );
+    // The costs: sum_{j<P} Q e_j^2 + R u_j^2 + Qf e_P^2.
+    let e = |x: f64| x - zero.x_ref;
+    let (c, _) = evaluate(&g, &zero, x0, &u);
+    let want = 10.0 * (e(x0).powi(2) + e(x1).powi(2) + e(x1).powi(2))
+        + 0.12f64.powi(2)
+        + 10.0 * e(x1).powi(2);
+    assert!((c - want).abs() < 1e-14, "{c} vs {want}");
+    let (c, _) = evaluate(&g, &hold, x0, &u);
+    let want = 10.0 * (e(x0).powi(2) + e(x1).powi(2) + e(x2).powi(2))
+        + 3.0 * 0.12f64.powi(2)
+        + 10.0 * e(x2 + gardiner(0.12, C)).powi(2);
+    assert!((c - want).abs() < 1e-14, "{c} vs {want}");
+}
+
+#[test]
+fn problem_validation_names_each_mistake() {
+    let p = MpcProblem::paper();
+    assert!(p.validate().is_ok());
+    let cases: Vec<(MpcProblem, &str)> = vec![
+        (
+            MpcProblem {
+                control_horizon: 3,
+                ..p
+            },
+            "Horizon",
+        ),
+        (MpcProblem { horizon: 0, ..p }, "Horizon"),
+        (
+            MpcProblem {
+                control_horizon: 0,
+                ..p
+            },
+            "Horizon",
+        ),
+        (
+            MpcProblem {
+                u_min: 0.5,
+                u_max: 0.1,
+                ..p
+            },
+            "ReversedBounds",
+        ),
+        (
+            MpcProblem {
+                x_min: 0.5,
+                x_max: 0.1,
+                ..p
+            },
+            "ReversedBounds",
+        ),
+        (MpcProblem { q: -1.0, ..p }, "NegativeWeight"),
+        (MpcProblem { r: -1.0, ..p }, "NegativeWeight"),
+        (MpcProblem { qf: -1.0, ..p }, "NegativeWeight"),
+        (
+            MpcProblem {
+                x_ref: f64::NAN,
+                ..p
+            },
+            "NotFinite",
+        ),
+        (
+            MpcProblem {
+                u_max: f64::INFINITY,
+                ..p
+            },
+            "NotFinite",
+        ),
+        (
+            MpcProblem {
+                tolerance: 0.0,
+                ..p
+            },
+            "Invalid",
+        ),
+        (MpcProblem { max_bends: 0, ..p }, "Invalid"),
+    ];
+    for (bad, kind) in cases {
+        let e = bad.validate().unwrap_err();
+        let name = match e {
+            MpcError::Horizon { .. } => "Horizon",
+            MpcError::ReversedBounds { .. } => "ReversedBounds",
+            MpcError::NegativeWeight { .. } => "NegativeWeight",
+            MpcError::NotFinite { .. } => "NotFinite",
+            MpcError::Invalid { .. } => "Invalid",
+            _ => "other",
+        };
+        assert_eq!(name, kind, "{bad:?}: {e}");
+        assert!(!e.to_string().is_empty());
+    }
+    let e = MpcProblem { r: -2.0, ..p }
+        .validate()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("R") && e.contains("-2"), "{e}");
+}

@@ -1,1 +1,2 @@
-//! Workspace-level regression tests live in `tests/tests/`.
+//! Workspace-level regression tests on the committed data live in `tests/tests/`; the golden
+//! values they compare against are in `tests/golden.json`.

@@ -1,0 +1,302 @@
+//! Closed loops of Gardiner-MPC and GP-MPC on the FE plant.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use fe_plant::{BendingPlant, PlantConfig};
+use mpc::{
+    run_episode, Controller, Episode, Gardiner, GpEnhanced, MpcProblem, Outcome, Plant, Sample,
+    SolverSettings, SpringbackModel, Tail,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::BenchError;
+
+/// The FE plant as the controller sees it: a fresh virgin webbing, bent and measured.
+pub struct FePlant {
+    plant: BendingPlant,
+}
+
+impl FePlant {
+    /// A virgin webbing of `config`.
+    pub fn new(config: PlantConfig) -> Result<Self, BenchError> {
+        Ok(Self {
+            plant: BendingPlant::new(config)?,
+        })
+    }
+}
+
+impl Plant for FePlant {
+    fn bend(&mut self, u: f64) -> Result<f64, Box<dyn std::error::Error + Send + Sync>> {
+        self.plant
+            .bend(u)
+            .map(|o| o.x_after)
+            .map_err(|e| Box::new(e) as Box<dyn std::error::Error + Send + Sync>)
+    }
+}
+
+/// Settings of the closed-loop study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControlSettings {
+    /// Target angle [deg].
+    pub target_deg: f64,
+    /// Tolerance [deg].
+    pub tolerance_deg: f64,
+    /// Most bends per webbing.
+    pub max_bends: usize,
+    /// Measurement noise standard deviation of the noisy runs [deg].
+    pub noise_deg: f64,
+    /// Number of noisy runs per configuration.
+    pub runs: usize,
+    /// Seed of the first noisy run (run `i` uses `seed + i`).
+    pub seed: u64,
+    /// Q/R values (Q = Qf, R = 1).
+    pub q_over_r: Vec<f64>,
+    /// Control-horizon conventions.
+    pub tails: Vec<Tail>,
+    /// Models: `gardiner`, `gp`.
+    pub models: Vec<String>,
+    /// Prediction horizon P.
+    pub horizon: usize,
+    /// Control horizon M.
+    pub control_horizon: usize,
+    /// GP restarts of the control model's fit (trained on the whole dataset).
+    pub restarts: usize,
+    /// Seed of that fit.
+    pub gp_seed: u64,
+}
+
+impl Default for ControlSettings {
+    fn default() -> Self {
+        Self {
+            target_deg: 20.0,
+            tolerance_deg: 0.65,
+            max_bends: 5,
+            noise_deg: 0.08,
+            runs: 10,
+            seed: 1,
+            q_over_r: vec![10.0, 1000.0],
+            tails: vec![Tail::Zero, Tail::Hold],
+            models: vec!["gardiner".into(), "gp".into()],
+            horizon: 2,
+            control_horizon: 1,
+            restarts: 10,
+            gp_seed: 2024,
+        }
+    }
+}
+
+impl ControlSettings {
+    /// The MPC problem of one configuration: the paper's Table 3 with this target (also the
+    /// upper state bound, as in the paper), tolerance, bends, horizons, `Q = Qf = q_over_r`,
+    /// `R = 1` and the tail convention.
+    pub fn problem(&self, q_over_r: f64, tail: Tail) -> MpcProblem {
+        MpcProblem {
+            horizon: self.horizon,
+            control_horizon: self.control_horizon,
+            q: q_over_r,
+            qf: q_over_r,
+            r: 1.0,
+            x_ref: self.target_deg.to_radians(),
+            x_max: self.target_deg.to_radians(),
+            tolerance: self.tolerance_deg.to_radians(),
+            max_bends: self.max_bends,
+            tail,
+            ..MpcProblem::paper()
+        }
+    }
+
+    /// Checks the settings before any work.
+    pub fn validate(&self) -> Result<(), BenchError> {
+        for m in &self.models {
+            if m != "gardiner" && m != "gp" {
+                return Err(BenchError::Input(format!(
+                    "--model: unknown model '{m}' (gardiner|gp)"
+                )));
+            }
+        }
+        if self.models.is_empty() || self.tails.is_empty() || self.q_over_r.is_empty() {
+            return Err(BenchError::Input(
+                "--model, --tail and --qr each need at least one value".into(),
+            ));
+        }
+        if !(self.noise_deg.is_finite() && self.noise_deg >= 0.0) {
+            return Err(BenchError::Input(format!(
+                "--noise-deg must be finite and >= 0, got {}",
+                self.noise_deg
+            )));
+        }
+        for &qr in &self.q_over_r {
+            self.problem(qr, Tail::Zero).validate()?;
+        }
+        Ok(())
+    }
+}
+
+/// The result of one configuration (model, tail, Q/R).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConfigResult {
+    /// Model name.
+    pub model: String,
+    /// Tail convention.
+    pub tail: Tail,
+    /// Q/R.
+    pub q_over_r: f64,
+    /// Bends to convergence without noise (`None`: did not converge).
+    pub steps_noise_free: Option<usize>,
+    /// How the noise-free episode ended.
+    pub outcome_noise_free: Outcome,
+    /// Bends to convergence of each noisy run.
+    pub steps_noisy: Vec<Option<usize>>,
+    /// Final true error of the noise-free episode [deg].
+    pub final_error_deg: f64,
+    /// Final true errors of the noisy runs [deg].
+    pub final_errors_noisy_deg: Vec<f64>,
+    /// The noise-free episode.
+    pub episode: Episode,
+    /// Wall time of the noise-free episode [s].
+    pub episode_s: f64,
+}
+
+/// The whole closed-loop study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControlReport {
+    /// Settings.
+    pub settings: ControlSettings,
+    /// One entry per (model, tail, Q/R), in that nesting order.
+    pub results: Vec<ConfigResult>,
+    /// Wall time of the control GP's fit [s].
+    pub gp_fit_s: f64,
+}
+
+impl ControlReport {
+    /// The entry of one configuration.
+    pub fn get(&self, model: &str, tail: Tail, q_over_r: f64) -> Option<&ConfigResult> {
+        self.results
+            .iter()
+            .find(|r| r.model == model && r.tail == tail && r.q_over_r == q_over_r)
+    }
+
+    /// `results.json`'s `mpc` object: model -> tail -> Q/R -> steps and errors.
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut out: BTreeMap<String, BTreeMap<String, BTreeMap<String, serde_json::Value>>> =
+            BTreeMap::new();
+        for r in &self.results {
+            out.entry(r.model.clone())
+                .or_default()
+                .entry(r.tail.to_string())
+                .or_default()
+                .insert(
+                    format!("{}", r.q_over_r),
+                    serde_json::json!({
+                        "steps_noise_free": r.steps_noise_free,
+                        "outcome_noise_free": r.outcome_noise_free,
+                        "steps_noisy": r.steps_noisy,
+                        "final_error_deg": r.final_error_deg,
+                        "final_errors_noisy_deg": r.final_errors_noisy_deg,
+                        "inputs_deg": r.episode.inputs.iter().map(|u| u.to_degrees()).collect::<Vec<_>>(),
+                        "states_deg": r.episode.states.iter().map(|x| x.to_degrees()).collect::<Vec<_>>(),
+                    }),
+                );
+        }
+        serde_json::to_value(out).unwrap_or(serde_json::Value::Null)
+    }
+}
+
+/// Trains the control GP on every sample.
+pub fn train_gp(
+    samples: &[Sample],
+    c: f64,
+    restarts: usize,
+    seed: u64,
+) -> Result<GpEnhanced, BenchError> {
+    let mut opts = GpEnhanced::default_options(seed);
+    opts.restarts = restarts;
+    Ok(GpEnhanced::train(
+        Gardiner::new(c)?,
+        samples,
+        GpEnhanced::default_kernel(),
+        &opts,
+    )?)
+}
+
+fn run_config<M: SpringbackModel>(
+    model: M,
+    plant: &PlantConfig,
+    s: &ControlSettings,
+    q_over_r: f64,
+    tail: Tail,
+    tick: &dyn Fn(),
+) -> Result<ConfigResult, BenchError> {
+    let name = model.name().to_string();
+    let mut ctl = Controller::new(model, s.problem(q_over_r, tail), SolverSettings::default())?;
+    let t = Instant::now();
+    let ep = run_episode(&mut ctl, &mut FePlant::new(*plant)?, 0.0, 0.0, 0)?;
+    let episode_s = t.elapsed().as_secs_f64();
+    tick();
+    let mut steps_noisy = Vec::with_capacity(s.runs);
+    let mut errs = Vec::with_capacity(s.runs);
+    for run in 0..s.runs {
+        let e = run_episode(
+            &mut ctl,
+            &mut FePlant::new(*plant)?,
+            0.0,
+            s.noise_deg.to_radians(),
+            s.seed.wrapping_add(run as u64),
+        )?;
+        steps_noisy.push(e.outcome.steps_to_converge());
+        errs.push(e.final_error.to_degrees());
+        tick();
+    }
+    Ok(ConfigResult {
+        model: name,
+        tail,
+        q_over_r,
+        steps_noise_free: ep.outcome.steps_to_converge(),
+        outcome_noise_free: ep.outcome.clone(),
+        steps_noisy,
+        final_error_deg: ep.final_error.to_degrees(),
+        final_errors_noisy_deg: errs,
+        episode: ep,
+        episode_s,
+    })
+}
+
+/// Number of episodes the study runs (for progress bars).
+pub fn episodes(s: &ControlSettings) -> usize {
+    s.models.len() * s.tails.len() * s.q_over_r.len() * (1 + s.runs)
+}
+
+/// Runs every configuration on fresh FE webbings. `gp` is the control GP (trained on the whole
+/// dataset) when the study includes the GP model.
+pub fn run(
+    plant: &PlantConfig,
+    c: f64,
+    gp: Option<&GpEnhanced>,
+    gp_fit_s: f64,
+    s: &ControlSettings,
+    tick: &dyn Fn(),
+) -> Result<ControlReport, BenchError> {
+    s.validate()?;
+    let g = Gardiner::new(c)?;
+    let mut results = Vec::new();
+    for m in &s.models {
+        for &tail in &s.tails {
+            for &qr in &s.q_over_r {
+                let r = if m == "gp" {
+                    let gp =
+                        gp.ok_or_else(|| BenchError::Input("the GP model was not trained".into()))?;
+                    run_config(gp, plant, s, qr, tail, tick)?
+                } else {
+                    run_config(g, plant, s, qr, tail, tick)?
+                };
+                results.push(r);
+            }
+        }
+    }
+    Ok(ControlReport {
+        settings: s.clone(),
+        results,
+        gp_fit_s,
+    })
+}

@@ -1,0 +1,209 @@
+//! Prediction accuracy: Gardiner vs Gardiner + GP over random splits and k-fold.
+
+use gp::split::{kfold, shuffle_split};
+use mpc::{Gardiner, GpEnhanced, Sample, SpringbackModel};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::BenchError;
+
+/// Settings of the cross-validation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CvSettings {
+    /// Random 80/20 splits (the paper's 4 trials).
+    pub trials: usize,
+    /// Test fraction of each split.
+    pub test_fraction: f64,
+    /// Folds of the k-fold run (0: none).
+    pub folds: usize,
+    /// Seed of the splits (and, offset by the split index, of the GP restarts).
+    pub seed: u64,
+    /// GP restarts per fit.
+    pub restarts: usize,
+}
+
+impl Default for CvSettings {
+    fn default() -> Self {
+        Self {
+            trials: 4,
+            test_fraction: 0.2,
+            folds: 5,
+            seed: 2024,
+            restarts: 10,
+        }
+    }
+}
+
+/// One split's result.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SplitResult {
+    /// Training samples.
+    pub n_train: usize,
+    /// Test samples.
+    pub n_test: usize,
+    /// Gardiner RMSE of `x[k+1]` on the test set [rad].
+    pub gardiner_rad: f64,
+    /// Gardiner + GP RMSE on the test set [rad].
+    pub gp_rad: f64,
+    /// `100 (1 - gp / gardiner)`.
+    pub improvement_pct: f64,
+    /// Log marginal likelihood of the fitted GP.
+    pub lml: f64,
+}
+
+/// Mean and sample standard deviation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeanSd {
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation (0 for one value).
+    pub sd: f64,
+}
+
+impl MeanSd {
+    /// Of `v`.
+    pub fn of(v: &[f64]) -> Self {
+        let n = v.len().max(1) as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let sd = if v.len() > 1 {
+            (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        Self { mean, sd }
+    }
+}
+
+/// The cross-validation report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CvReport {
+    /// Settings used.
+    pub settings: CvSettings,
+    /// Gardiner constant used [rad].
+    pub c_rad: f64,
+    /// The random splits.
+    pub trials: Vec<SplitResult>,
+    /// The folds.
+    pub folds: Vec<SplitResult>,
+    /// Mean ± sd over the trials of the Gardiner RMSE [rad].
+    pub gardiner_rad: MeanSd,
+    /// Mean ± sd over the trials of the GP RMSE [rad].
+    pub gp_rad: MeanSd,
+    /// Mean ± sd over the trials of the improvement [%].
+    pub improvement_pct: MeanSd,
+    /// Out-of-fold predictions of every sample (k-fold): `(x_next, gardiner, gp)` [rad].
+    pub out_of_fold: Vec<[f64; 3]>,
+}
+
+/// Test predictions of one split: `(sample index, Gardiner, GP)` [rad].
+type Predictions = Vec<(usize, f64, f64)>;
+
+fn rmse(e: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = e.fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
+    (s / n.max(1) as f64).sqrt()
+}
+
+/// Trains on `train`, tests on `test`; returns the result and the test predictions.
+fn one_split(
+    samples: &[Sample],
+    g: Gardiner,
+    train: &[usize],
+    test: &[usize],
+    restarts: usize,
+    seed: u64,
+) -> Result<(SplitResult, Predictions), BenchError> {
+    let tr: Vec<Sample> = train.iter().map(|&i| samples[i]).collect();
+    let mut opts = GpEnhanced::default_options(seed);
+    opts.restarts = restarts;
+    let model = GpEnhanced::train(g, &tr, GpEnhanced::default_kernel(), &opts)?;
+    let preds: Predictions = test
+        .iter()
+        .map(|&i| {
+            let s = samples[i];
+            (i, g.predict(s.x, s.u), model.predict(s.x, s.u))
+        })
+        .collect();
+    let gr = rmse(preds.iter().map(|&(i, p, _)| p - samples[i].x_next));
+    let gpr = rmse(preds.iter().map(|&(i, _, p)| p - samples[i].x_next));
+    Ok((
+        SplitResult {
+            n_train: train.len(),
+            n_test: test.len(),
+            gardiner_rad: gr,
+            gp_rad: gpr,
+            improvement_pct: 100.0 * (1.0 - gpr / gr),
+            lml: model.gp.log_marginal_likelihood(),
+        },
+        preds,
+    ))
+}
+
+/// Runs the random splits and the k-fold, the fits in parallel (each with its own seed, so the
+/// result does not depend on the thread count).
+pub fn run(samples: &[Sample], c: f64, s: &CvSettings) -> Result<CvReport, BenchError> {
+    if samples.len() < 5 {
+        return Err(BenchError::Input(format!(
+            "cross-validation needs at least 5 samples, got {}",
+            samples.len()
+        )));
+    }
+    if !(s.test_fraction > 0.0 && s.test_fraction < 1.0) {
+        return Err(BenchError::Input(format!(
+            "--test-fraction must be in (0, 1), got {}",
+            s.test_fraction
+        )));
+    }
+    let g = Gardiner::new(c)?;
+    let n = samples.len();
+    let mut jobs: Vec<(bool, Vec<usize>, Vec<usize>)> =
+        shuffle_split(n, s.test_fraction, s.trials, s.seed)
+            .into_iter()
+            .map(|(a, b)| (true, a, b))
+            .collect();
+    if s.folds >= 2 {
+        jobs.extend(
+            kfold(n, s.folds, s.seed)
+                .into_iter()
+                .map(|(a, b)| (false, a, b)),
+        );
+    }
+    let results: Vec<Result<(SplitResult, Predictions), BenchError>> = jobs
+        .par_iter()
+        .enumerate()
+        .map(|(j, (_, tr, te))| {
+            one_split(
+                samples,
+                g,
+                tr,
+                te,
+                s.restarts,
+                s.seed.wrapping_add(j as u64),
+            )
+        })
+        .collect();
+    let mut trials = Vec::new();
+    let mut folds = Vec::new();
+    let mut oof = vec![[f64::NAN; 3]; n];
+    for ((is_trial, _, _), r) in jobs.iter().zip(results) {
+        let (res, preds) = r?;
+        if *is_trial {
+            trials.push(res);
+        } else {
+            folds.push(res);
+            for (i, pg, pp) in preds {
+                oof[i] = [samples[i].x_next, pg, pp];
+            }
+        }
+    }
+    let col = |f: fn(&SplitResult) -> f64| trials.iter().map(f).collect::<Vec<f64>>();
+    Ok(CvReport {
+        settings: *s,
+        c_rad: c,
+        gardiner_rad: MeanSd::of(&col(|r| r.gardiner_rad)),
+        gp_rad: MeanSd::of(&col(|r| r.gp_rad)),
+        improvement_pct: MeanSd::of(&col(|r| r.improvement_pct)),
+        trials,
+        folds,
+        out_of_fold: if s.folds >= 2 { oof } else { Vec::new() },
+    })
+}

@@ -1,0 +1,105 @@
+//! The dataset as the harness reads it: triplets, the Gardiner constant and the plant that
+//! made them.
+
+use std::path::{Path, PathBuf};
+
+use datagen::dataset::{self, Triplet, META_FILE};
+use datagen::PlantArgs;
+use fe_plant::PlantConfig;
+use mpc::Sample;
+
+use crate::BenchError;
+
+/// Triplets with the plant they came from.
+#[derive(Debug, Clone)]
+pub struct Data {
+    /// The CSV file.
+    pub path: PathBuf,
+    /// Rows in file order.
+    pub rows: Vec<Triplet>,
+    /// The plant (from `meta.json`, with any plant flags applied).
+    pub plant: PlantConfig,
+    /// Gardiner constant `c` of that plant [rad].
+    pub c: f64,
+    /// SHA-256 of the CSV from `meta.json`, when there is one.
+    pub sha256: Option<String>,
+    /// Where `c` came from (`meta.json` or flags).
+    pub c_source: String,
+}
+
+impl Data {
+    /// The rows as model training samples.
+    pub fn samples(&self) -> Vec<Sample> {
+        self.rows
+            .iter()
+            .map(|r| Sample {
+                x: r.x_k,
+                u: r.u_k,
+                x_next: r.x_next,
+            })
+            .collect()
+    }
+}
+
+fn any_flag(a: &PlantArgs) -> bool {
+    a.gripper.is_some()
+        || a.length_mm.is_some()
+        || a.width_mm.is_some()
+        || a.thickness_mm.is_some()
+        || a.youngs_gpa.is_some()
+        || a.poisson.is_some()
+        || a.yield_mpa.is_some()
+        || a.pivot_mm.is_some()
+        || a.elements.is_some()
+        || a.fibers.is_some()
+        || a.section.is_some()
+}
+
+/// Reads `file` (a `triplets.csv`). With a `meta.json` beside it the dataset is checked against
+/// it (checksum, rows) and its plant is the base; plant flags, where given, override it. Without
+/// `meta.json` the plant flags (or DESIGN.md's default webbing, if none are given) define `c`.
+pub fn load(file: &Path, flags: &PlantArgs) -> Result<Data, BenchError> {
+    let dir = file
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let meta_path = dir.join(META_FILE);
+    let is_canonical = file.file_name().is_some_and(|n| n == dataset::CSV_FILE);
+    let (rows, base, sha, mut source) = if meta_path.exists() && is_canonical {
+        let ds = dataset::load(dir)?;
+        (
+            ds.rows,
+            Some(ds.meta.plant),
+            Some(ds.meta.csv_sha256),
+            format!("{}", meta_path.display()),
+        )
+    } else {
+        (dataset::read_csv(file)?, None, None, String::new())
+    };
+    if rows.is_empty() {
+        return Err(BenchError::Input(format!("{}: no rows", file.display())));
+    }
+    let plant = match (base, any_flag(flags)) {
+        (Some(b), false) => b,
+        (Some(b), true) => {
+            source = format!("{source} with plant flags");
+            flags.apply(b)?
+        }
+        (None, true) => {
+            source = "plant flags".into();
+            flags.to_config()?
+        }
+        (None, false) => {
+            source = "DESIGN.md default webbing (no meta.json beside the data)".into();
+            PlantConfig::default()
+        }
+    };
+    Ok(Data {
+        path: file.to_path_buf(),
+        rows,
+        c: plant.gardiner_c(),
+        plant,
+        sha256: sha,
+        c_source: source,
+    })
+}

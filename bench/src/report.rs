@@ -1,0 +1,557 @@
+//! The report: `report.md`, `results.json`, CSVs and SVG figures in one folder, each file
+//! written to a temporary name and renamed when complete.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use mpc::Tail;
+use serde_json::json;
+
+use crate::control::ControlReport;
+use crate::cv::{CvReport, SplitResult};
+use crate::timing::Timings;
+use crate::BenchError;
+
+/// Writes `bytes` to `path` via a temporary file in the same folder.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), BenchError> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| BenchError::Io(dir.to_path_buf(), e.to_string()))?;
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    std::fs::write(&tmp, bytes).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        BenchError::Io(tmp.clone(), e.to_string())
+    })?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        BenchError::Io(path.to_path_buf(), e.to_string())
+    })
+}
+
+/// A deferred figure drawing into the given path.
+type Drawer<'a> = Box<dyn FnOnce(&Path) -> Result<(), BenchError> + 'a>;
+
+/// Draws a figure into a temporary file and renames it.
+fn figure(
+    path: &Path,
+    draw: impl FnOnce(&Path) -> Result<(), BenchError>,
+) -> Result<(), BenchError> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("fig.svg");
+    let tmp = dir.join(format!(".{name}.tmp-{}.svg", std::process::id()));
+    if let Err(e) = draw(&tmp) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    std::fs::rename(&tmp, path).map_err(|e| BenchError::Io(path.to_path_buf(), e.to_string()))
+}
+
+/// `results.json`'s `rmse` object.
+pub fn rmse_json(cv: &CvReport) -> serde_json::Value {
+    let kf = |f: fn(&SplitResult) -> f64| {
+        crate::cv::MeanSd::of(&cv.folds.iter().map(f).collect::<Vec<_>>())
+    };
+    json!({
+        "gardiner_rad": cv.gardiner_rad.mean,
+        "gp_rad": cv.gp_rad.mean,
+        "improvement_pct": cv.improvement_pct.mean,
+        "gardiner_sd_rad": cv.gardiner_rad.sd,
+        "gp_sd_rad": cv.gp_rad.sd,
+        "improvement_sd_pct": cv.improvement_pct.sd,
+        "trials": cv.trials,
+        "kfold": {
+            "folds": cv.folds,
+            "gardiner_rad": kf(|r| r.gardiner_rad),
+            "gp_rad": kf(|r| r.gp_rad),
+            "improvement_pct": kf(|r| r.improvement_pct),
+        },
+        "settings": cv.settings,
+        "c_rad": cv.c_rad,
+    })
+}
+
+/// The headline comparison of the default experiment (first Q/R, `zero` tail, noise-free).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Headline {
+    /// GP-MPC bends to convergence.
+    pub gp: Option<usize>,
+    /// Gardiner-MPC bends to convergence.
+    pub gardiner: Option<usize>,
+    /// Q/R of the default experiment.
+    pub q_over_r: f64,
+    /// The sentence.
+    pub text: String,
+}
+
+fn steps_txt(s: Option<usize>) -> String {
+    s.map_or("not converged".into(), |n| n.to_string())
+}
+
+/// The headline of a study.
+pub fn headline(rep: &ControlReport) -> Option<Headline> {
+    let qr = *rep.settings.q_over_r.first()?;
+    let tail = if rep.settings.tails.contains(&Tail::Zero) {
+        Tail::Zero
+    } else {
+        *rep.settings.tails.first()?
+    };
+    let gp = rep.get("gp", tail, qr)?;
+    let g = rep.get("gardiner", tail, qr)?;
+    let (a, b) = (gp.steps_noise_free, g.steps_noise_free);
+    let text = match (a, b) {
+        (Some(n), Some(m)) => format!(
+            "GP-MPC needs {n} bend{}, Gardiner-MPC {m}: {} (Q/R = {qr}, {tail} tail, noise-free)",
+            if n == 1 { "" } else { "s" },
+            match n.cmp(&m) {
+                std::cmp::Ordering::Less => format!(
+                    "{:.0} % fewer bends with the GP",
+                    100.0 * (m - n) as f64 / m as f64
+                ),
+                std::cmp::Ordering::Equal => "no saving".to_string(),
+                std::cmp::Ordering::Greater => format!(
+                    "the GP needs {:.0} % more bends",
+                    100.0 * (n - m) as f64 / m as f64
+                ),
+            }
+        ),
+        _ => format!(
+            "GP-MPC: {}, Gardiner-MPC: {} (Q/R = {qr}, {tail} tail, noise-free, at most {} bends)",
+            a.map_or(
+                format!("not converged ({:?})", gp.outcome_noise_free),
+                |n| format!("{n} bends")
+            ),
+            b.map_or(
+                format!("not converged ({:?})", g.outcome_noise_free),
+                |n| format!("{n} bends")
+            ),
+            rep.settings.max_bends
+        ),
+    };
+    Some(Headline {
+        gp: a,
+        gardiner: b,
+        q_over_r: qr,
+        text,
+    })
+}
+
+/// Markdown table of the study's steps.
+pub fn steps_table(rep: &ControlReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "| model | tail | Q/R | bends, noise-free | outcome | final error [deg] | bends, {} noisy runs (sd {} deg) | converged | mean final abs error [deg] |",
+        rep.settings.runs, rep.settings.noise_deg
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for r in &rep.results {
+        let noisy: Vec<String> = r
+            .steps_noisy
+            .iter()
+            .map(|v| v.map_or("-".into(), |n| n.to_string()))
+            .collect();
+        let conv = r.steps_noisy.iter().filter(|v| v.is_some()).count();
+        let mfe = r
+            .final_errors_noisy_deg
+            .iter()
+            .map(|e| e.abs())
+            .sum::<f64>()
+            / r.final_errors_noisy_deg.len().max(1) as f64;
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {:+.3} | {} | {}/{} | {:.3} |",
+            r.model,
+            r.tail,
+            r.q_over_r,
+            steps_txt(r.steps_noise_free),
+            outcome_txt(&r.outcome_noise_free),
+            r.final_error_deg,
+            noisy.join(" "),
+            conv,
+            r.steps_noisy.len(),
+            mfe
+        );
+    }
+    s
+}
+
+fn outcome_txt(o: &mpc::Outcome) -> String {
+    match o {
+        mpc::Outcome::Converged { steps } => format!("converged after {steps}"),
+        mpc::Outcome::TargetPassed { steps } => format!("target passed after {steps}"),
+        mpc::Outcome::Stalled { steps } => format!("stopped short after {steps}"),
+        mpc::Outcome::MaxBends { steps } => format!("max bends ({steps})"),
+        mpc::Outcome::PlantFailed { steps, reason } => {
+            format!("plant failed after {steps}: {reason}")
+        }
+    }
+}
+
+/// Markdown table of the CV.
+pub fn cv_table(cv: &CvReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "| split | n train / test | Gardiner RMSE [rad] | GP RMSE [rad] | improvement [%] |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|");
+    for (i, r) in cv.trials.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "| trial {} | {} / {} | {:.5} | {:.5} | {:.1} |",
+            i + 1,
+            r.n_train,
+            r.n_test,
+            r.gardiner_rad,
+            r.gp_rad,
+            r.improvement_pct
+        );
+    }
+    let _ = writeln!(
+        s,
+        "| **mean ± sd (trials)** | | **{:.5} ± {:.5}** | **{:.5} ± {:.5}** | **{:.1} ± {:.1}** |",
+        cv.gardiner_rad.mean,
+        cv.gardiner_rad.sd,
+        cv.gp_rad.mean,
+        cv.gp_rad.sd,
+        cv.improvement_pct.mean,
+        cv.improvement_pct.sd
+    );
+    for (i, r) in cv.folds.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "| fold {} | {} / {} | {:.5} | {:.5} | {:.1} |",
+            i + 1,
+            r.n_train,
+            r.n_test,
+            r.gardiner_rad,
+            r.gp_rad,
+            r.improvement_pct
+        );
+    }
+    s
+}
+
+/// Markdown timing table.
+pub fn timing_table(t: &Timings) -> String {
+    let rows = [
+        ("FE bend (20 deg bend + release)", t.fe_bend_s),
+        ("dataset (238 triplets, all cores)", t.dataset_s),
+        ("GP fit (whole dataset, configured restarts)", t.gp_fit_s),
+        ("GP-enhanced prediction (one point)", t.gp_predict_s),
+        ("MPC solve, GP-enhanced (P = 2, M = 1)", t.mpc_solve_s),
+        ("MPC solve, Gardiner (P = 2, M = 1)", t.mpc_solve_gardiner_s),
+        ("closed-loop episode, GP-MPC on the FE plant", t.episode_s),
+    ];
+    let mut s = String::from("| piece | median |\n|---|---|\n");
+    for (name, v) in rows {
+        let _ = writeln!(s, "| {name} | {} |", fmt_time(v));
+    }
+    s
+}
+
+/// Seconds in the unit that reads best.
+pub fn fmt_time(v: f64) -> String {
+    if !v.is_finite() {
+        "n/a".into()
+    } else if v >= 1.0 {
+        format!("{v:.2} s")
+    } else if v >= 1e-3 {
+        format!("{:.2} ms", v * 1e3)
+    } else {
+        format!("{:.2} us", v * 1e6)
+    }
+}
+
+/// Everything the main job produced.
+pub struct Inputs<'a> {
+    /// The data file.
+    pub data: &'a crate::data::Data,
+    /// Cross-validation.
+    pub cv: &'a CvReport,
+    /// Closed loops.
+    pub control: &'a ControlReport,
+    /// Timings.
+    pub timings: &'a Timings,
+    /// The control GP, for the residual maps.
+    pub gp: &'a mpc::GpEnhanced,
+    /// Wall time of the main job so far [s].
+    pub wall_s: f64,
+}
+
+/// Writes the report into `out`; returns the files written.
+pub fn write(out: &Path, r: &Inputs<'_>) -> Result<Vec<PathBuf>, BenchError> {
+    std::fs::create_dir_all(out).map_err(|e| BenchError::Io(out.to_path_buf(), e.to_string()))?;
+    let mut files = Vec::new();
+    let mut put = |name: &str, bytes: Vec<u8>| -> Result<(), BenchError> {
+        let p = out.join(name);
+        write_atomic(&p, &bytes)?;
+        files.push(p);
+        Ok(())
+    };
+    // CSVs.
+    let mut s =
+        String::from("split,index,n_train,n_test,gardiner_rad,gp_rad,improvement_pct,lml\n");
+    for (kind, v) in [("trial", &r.cv.trials), ("fold", &r.cv.folds)] {
+        for (i, t) in v.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "{kind},{},{},{},{},{},{},{}",
+                i + 1,
+                t.n_train,
+                t.n_test,
+                t.gardiner_rad,
+                t.gp_rad,
+                t.improvement_pct,
+                t.lml
+            );
+        }
+    }
+    put("cv.csv", s.into_bytes())?;
+    let mut s = String::from("x_k_rad,u_k_rad,x_next_fe_rad,x_next_gardiner_rad,x_next_gp_rad\n");
+    for (row, p) in r.data.rows.iter().zip(&r.cv.out_of_fold) {
+        let _ = writeln!(s, "{},{},{},{},{}", row.x_k, row.u_k, p[0], p[1], p[2]);
+    }
+    put("parity.csv", s.into_bytes())?;
+    let mut s =
+        String::from("model,tail,q_over_r,run,noise_sd_deg,bend,x_true_deg,x_measured_deg,u_deg\n");
+    for c in &r.control.results {
+        let e = &c.episode;
+        for k in 0..e.states.len() {
+            let u = if k < e.inputs.len() {
+                e.inputs[k].to_degrees().to_string()
+            } else {
+                String::new()
+            };
+            let _ = writeln!(
+                s,
+                "{},{},{},noise-free,0,{k},{},{},{u}",
+                c.model,
+                c.tail,
+                c.q_over_r,
+                e.states[k].to_degrees(),
+                e.measured[k].to_degrees()
+            );
+        }
+    }
+    put("episodes.csv", s.into_bytes())?;
+    let mut s = String::from("model,tail,q_over_r,run,steps\n");
+    for c in &r.control.results {
+        let _ = writeln!(
+            s,
+            "{},{},{},noise-free,{}",
+            c.model,
+            c.tail,
+            c.q_over_r,
+            c.steps_noise_free.map_or(String::new(), |n| n.to_string())
+        );
+        for (i, v) in c.steps_noisy.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{}",
+                c.model,
+                c.tail,
+                c.q_over_r,
+                i,
+                v.map_or(String::new(), |n| n.to_string())
+            );
+        }
+    }
+    put("steps.csv", s.into_bytes())?;
+    // The residual field.
+    let (xlo, xhi) = r
+        .data
+        .rows
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| {
+            (a.min(t.x_k), b.max(t.x_k))
+        });
+    let (ulo, uhi) = r
+        .data
+        .rows
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| {
+            (a.min(t.u_k), b.max(t.u_k))
+        });
+    let n = 41;
+    let xs: Vec<f64> = (0..n)
+        .map(|i| xlo + (xhi - xlo) * i as f64 / (n - 1) as f64)
+        .collect();
+    let us: Vec<f64> = (0..n)
+        .map(|i| ulo + (uhi - ulo) * i as f64 / (n - 1) as f64)
+        .collect();
+    let mut mean = vec![vec![0.0; n]; n];
+    let mut sd = vec![vec![0.0; n]; n];
+    let mut s = String::from("x_k_rad,u_k_rad,residual_mean_rad,residual_sd_rad\n");
+    for (i, &x) in xs.iter().enumerate() {
+        for (j, &u) in us.iter().enumerate() {
+            let p = r.gp.gp.predict(&[x, u])?;
+            mean[i][j] = p.mean.to_degrees();
+            sd[i][j] = p.std().to_degrees();
+            let _ = writeln!(s, "{x},{u},{},{}", p.mean, p.std());
+        }
+    }
+    put("residual_grid.csv", s.into_bytes())?;
+    // Figures.
+    let xs_d: Vec<f64> = xs.iter().map(|v| v.to_degrees()).collect();
+    let us_d: Vec<f64> = us.iter().map(|v| v.to_degrees()).collect();
+    let pts: Vec<(f64, f64)> = r
+        .data
+        .rows
+        .iter()
+        .map(|t| (t.x_k.to_degrees(), t.u_k.to_degrees()))
+        .collect();
+    let figs: [(&str, Drawer<'_>); 4] = [
+        (
+            "parity.svg",
+            Box::new(|p| crate::plots::parity(p, &r.cv.out_of_fold)),
+        ),
+        (
+            "residual.svg",
+            Box::new(|p| {
+                crate::plots::residual_maps(
+                    p,
+                    &[
+                        crate::plots::Field {
+                            title: "GP residual mean",
+                            xs: &xs_d,
+                            us: &us_d,
+                            values: &mean,
+                        },
+                        crate::plots::Field {
+                            title: "GP residual sd",
+                            xs: &xs_d,
+                            us: &us_d,
+                            values: &sd,
+                        },
+                    ],
+                    &pts,
+                )
+            }),
+        ),
+        (
+            "trajectories.svg",
+            Box::new(|p| crate::plots::episodes(p, r.control, false)),
+        ),
+        (
+            "inputs.svg",
+            Box::new(|p| crate::plots::episodes(p, r.control, true)),
+        ),
+    ];
+    for (name, draw) in figs {
+        let p = out.join(name);
+        figure(&p, draw)?;
+        files.push(p);
+    }
+    // results.json
+    let head = headline(r.control);
+    let results = json!({
+        "rmse": rmse_json(r.cv),
+        "mpc": r.control.to_json(),
+        "headline": head.as_ref().map(|h| json!({"gp_steps": h.gp, "gardiner_steps": h.gardiner, "q_over_r": h.q_over_r, "text": h.text})),
+        "timings": r.timings,
+        "settings": {
+            "data": r.data.path.display().to_string(),
+            "data_sha256": r.data.sha256,
+            "rows": r.data.rows.len(),
+            "c_rad": r.data.c,
+            "c_source": r.data.c_source,
+            "plant": r.data.plant,
+            "cv": r.cv.settings,
+            "control": r.control.settings,
+            "gp_kernel": r.gp.gp.kernel(),
+            "gp_lml": r.gp.gp.log_marginal_likelihood(),
+        },
+        "versions": {"springback-mpc": env!("CARGO_PKG_VERSION")},
+        "wall_time_s": r.wall_s,
+    });
+    let text = serde_json::to_string_pretty(&results)
+        .map_err(|e| BenchError::Io(out.join("results.json"), e.to_string()))?
+        + "\n";
+    write_atomic(&out.join("results.json"), text.as_bytes())?;
+    files.push(out.join("results.json"));
+    // report.md
+    let mut md = String::new();
+    let _ = writeln!(md, "# springback-mpc: evaluation report\n");
+    let _ = writeln!(
+        md,
+        "Data: `{}` ({} triplets, SHA-256 `{}`); Gardiner c = {:.5} rad ({:.3} deg) from {}.\n",
+        r.data.path.display(),
+        r.data.rows.len(),
+        r.data.sha256.as_deref().unwrap_or("n/a"),
+        r.data.c,
+        r.data.c.to_degrees(),
+        r.data.c_source
+    );
+    let _ = writeln!(md, "## Headline\n");
+    if let Some(h) = &head {
+        let _ = writeln!(md, "**{}.**\n", h.text);
+    }
+    let _ = writeln!(md, "| quantity | paper | measured here |\n|---|---|---|");
+    let _ = writeln!(
+        md,
+        "| springback RMSE, Gardiner | 0.020 rad | {:.4} ± {:.4} rad |",
+        r.cv.gardiner_rad.mean, r.cv.gardiner_rad.sd
+    );
+    let _ = writeln!(
+        md,
+        "| springback RMSE, Gardiner + GP | 0.007 rad | {:.4} ± {:.4} rad |",
+        r.cv.gp_rad.mean, r.cv.gp_rad.sd
+    );
+    let _ = writeln!(
+        md,
+        "| RMSE improvement | 63.6 % | {:.1} ± {:.1} % |",
+        r.cv.improvement_pct.mean, r.cv.improvement_pct.sd
+    );
+    if let Some(h) = &head {
+        let _ = writeln!(
+            md,
+            "| bends to 20 ± 0.65 deg, GP-MPC | 3 | {} |",
+            steps_txt(h.gp)
+        );
+        let _ = writeln!(
+            md,
+            "| bends to 20 ± 0.65 deg, Gardiner-MPC | 5 | {} |",
+            steps_txt(h.gardiner)
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nThe numbers are what this plant and these settings give; nothing is tuned to the paper's. \
+         The FE plant is a 2-D corotational beam of the default webbing in the `pivot` gripper, whose \
+         springback differs from Gardiner's by the axial compression of the pivot kinematics (DESIGN.md), \
+         not the paper's 3-D solid model, so the size of the Gardiner error, and with it what the GP can \
+         gain, differ from the paper's.\n"
+    );
+    let _ = writeln!(md, "## 1. Prediction: Gardiner vs Gardiner + GP\n");
+    let _ = writeln!(
+        md,
+        "{} random {:.0}/{:.0} splits (seed {}) and {}-fold; GP: constant x RBF + white noise, ML with {} restarts.\n",
+        r.cv.settings.trials,
+        100.0 * (1.0 - r.cv.settings.test_fraction),
+        100.0 * r.cv.settings.test_fraction,
+        r.cv.settings.seed,
+        r.cv.settings.folds,
+        r.cv.settings.restarts
+    );
+    md.push_str(&cv_table(r.cv));
+    let _ = writeln!(md, "\nFigures: `parity.svg` (out-of-fold predictions), `residual.svg` (the GP residual over (x, u) with its sd, trained on all data).\n");
+    let _ = writeln!(md, "## 2. Control: closed loops on the FE plant\n");
+    let s = &r.control.settings;
+    let _ = writeln!(
+        md,
+        "Target {} ± {} deg, at most {} bends, P = {}, M = {}, R = 1, Q = Qf = Q/R, fresh virgin webbing per run; noisy runs: sd {} deg, seeds {}..{}.\n",
+        s.target_deg, s.tolerance_deg, s.max_bends, s.horizon, s.control_horizon, s.noise_deg, s.seed, s.seed + s.runs as u64 - 1
+    );
+    md.push_str(&steps_table(r.control));
+    let _ = writeln!(md, "\nFigures: `trajectories.svg`, `inputs.svg` (noise-free episodes). Data: `episodes.csv`, `steps.csv`.\n");
+    let _ = writeln!(md, "## 3. Timings\n");
+    md.push_str(&timing_table(r.timings));
+    let _ = writeln!(md, "\nMain job wall time: {:.1} s.", r.wall_s);
+    write_atomic(&out.join("report.md"), md.as_bytes())?;
+    files.push(out.join("report.md"));
+    Ok(files)
+}

@@ -1,0 +1,220 @@
+//! The `bench` command lines: each part, the main job's files, and bad input.
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bench(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_bench"))
+        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+        .args(args)
+        .output()
+        .expect("run bench");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("bench-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn cv_prints_a_table_and_writes_its_json() {
+    let d = scratch("cv");
+    let json = d.join("cv.json");
+    let (code, out, e) = bench(&[
+        "cv",
+        "--data",
+        "data/triplets.csv",
+        "--trials",
+        "2",
+        "--folds",
+        "0",
+        "--restarts",
+        "1",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{e}");
+    assert!(
+        out.contains("trial 2") && out.contains("mean ± sd"),
+        "{out}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let r = &v["rmse"];
+    assert!(r["gp_rad"].as_f64().unwrap() < r["gardiner_rad"].as_f64().unwrap());
+    assert_eq!(r["trials"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn cv_without_meta_takes_c_from_the_plant_flags() {
+    let d = scratch("nometa");
+    let csv = d.join("mine.csv");
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/triplets.csv"),
+        &csv,
+    )
+    .unwrap();
+    let run = |extra: &[&str]| {
+        let mut a = vec![
+            "cv",
+            "--data",
+            csv.to_str().unwrap(),
+            "--trials",
+            "1",
+            "--folds",
+            "0",
+            "--restarts",
+            "0",
+        ];
+        a.extend_from_slice(extra);
+        bench(&a)
+    };
+    let (code, out_default, e) = run(&[]);
+    assert_eq!(code, 0, "{e}");
+    let (code, out_thin, e) = run(&["--thickness-mm", "0.8"]);
+    assert_eq!(code, 0, "{e}");
+    assert!(out_default.contains("c = 0.02403"), "{out_default}");
+    assert!(
+        out_thin.contains("c = 0.03004"),
+        "c = S L/(E t) with t = 0.8 mm: {out_thin}"
+    );
+}
+
+#[test]
+fn mpc_runs_the_chosen_configurations() {
+    let d = scratch("mpc");
+    let json = d.join("mpc.json");
+    let (code, out, e) = bench(&[
+        "mpc",
+        "--model",
+        "gardiner",
+        "--qr",
+        "10,1000",
+        "--tail",
+        "zero",
+        "--runs",
+        "2",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{e}");
+    assert!(
+        out.contains("| gardiner | zero | 10 |") && out.contains("| gardiner | zero | 1000 |"),
+        "{out}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let e10 = &v["mpc"]["gardiner"]["zero"]["10"];
+    assert_eq!(e10["steps_noisy"].as_array().unwrap().len(), 2);
+    assert!(e10["final_error_deg"].is_number());
+}
+
+#[test]
+fn main_job_writes_the_report() {
+    let d = scratch("all");
+    let (code, out, e) = bench(&[
+        "--out",
+        d.to_str().unwrap(),
+        "--trials",
+        "1",
+        "--folds",
+        "2",
+        "--restarts",
+        "0",
+        "--gp-restarts",
+        "0",
+        "--runs",
+        "1",
+        "--qr",
+        "10",
+        "-q",
+    ]);
+    assert_eq!(code, 0, "{e}");
+    assert!(
+        out.contains("springback RMSE") && out.contains("GP-MPC"),
+        "{out}"
+    );
+    for f in [
+        "report.md",
+        "results.json",
+        "cv.csv",
+        "parity.csv",
+        "episodes.csv",
+        "steps.csv",
+        "residual_grid.csv",
+        "parity.svg",
+        "residual.svg",
+        "trajectories.svg",
+        "inputs.svg",
+    ] {
+        let p = d.join(f);
+        assert!(
+            p.exists() && std::fs::metadata(&p).unwrap().len() > 100,
+            "{f}"
+        );
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("results.json")).unwrap()).unwrap();
+    for k in ["gardiner_rad", "gp_rad", "improvement_pct", "trials"] {
+        assert!(!v["rmse"][k].is_null(), "rmse.{k}");
+    }
+    for k in [
+        "fe_bend_s",
+        "dataset_s",
+        "gp_fit_s",
+        "gp_predict_s",
+        "mpc_solve_s",
+        "episode_s",
+    ] {
+        assert!(v["timings"][k].as_f64().unwrap() > 0.0, "timings.{k}");
+    }
+    for m in ["gardiner", "gp"] {
+        for t in ["zero", "hold"] {
+            let e = &v["mpc"][m][t]["10"];
+            assert!(
+                e.get("steps_noise_free").is_some() && e["steps_noisy"].is_array(),
+                "{m}/{t}"
+            );
+        }
+    }
+    let svg = std::fs::read_to_string(d.join("parity.svg")).unwrap();
+    assert!(
+        svg.starts_with("<svg") && svg.contains("<circle"),
+        "an SVG with points"
+    );
+    assert!(
+        std::fs::read_dir(&d).unwrap().all(|e| !e
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .starts_with('.')),
+        "no temporaries left"
+    );
+}
+
+#[test]
+fn bad_input_exits_2_with_a_named_flag() {
+    for (args, needle) in [
+        (vec!["mpc", "--tail", "sideways"], "--tail"),
+        (vec!["mpc", "--model", "neural"], "--model"),
+        (vec!["mpc", "--qr", "ten"], "--qr"),
+        (vec!["mpc", "--noise-deg", "-1"], "--noise-deg"),
+        (
+            vec!["mpc", "--horizon", "1", "--control-horizon", "2"],
+            "control horizon",
+        ),
+        (vec!["cv", "--data", "no/such.csv"], "no/such.csv"),
+        (vec!["cv", "--test-fraction", "1.5"], "--test-fraction"),
+        (vec!["cv", "--thickness-mm", "-1"], "--thickness-mm"),
+    ] {
+        let (code, _, e) = bench(&args);
+        assert_eq!(code, 2, "{args:?}: {e}");
+        assert!(e.contains(needle), "{args:?}: {e}");
+    }
+}

@@ -1,0 +1,135 @@
+//! Regression tests on the committed data (`data/`): the dataset is what its metadata says and
+//! what the plant regenerates; prediction RMSEs and closed-loop step counts equal the golden
+//! values of `tests/golden.json`.
+use std::path::{Path, PathBuf};
+
+use bench::control::{self, ControlSettings};
+use bench::cv::{self, CvSettings};
+use datagen::dataset;
+use datagen::generate::run_planned_sequence;
+use datagen::PlantArgs;
+use mpc::Tail;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn golden() -> serde_json::Value {
+    let text = std::fs::read_to_string(root().join("tests/golden.json")).expect("golden.json");
+    serde_json::from_str(&text).expect("golden.json parses")
+}
+
+#[test]
+fn committed_dataset_matches_its_metadata() {
+    let ds = dataset::load(&root().join("data")).expect("data/ loads and its SHA-256 matches");
+    assert_eq!(ds.rows.len(), 238);
+    assert_eq!(ds.meta.rows, 238);
+    assert_eq!(ds.meta.samples, 238);
+    assert!(ds.meta.lost.is_empty());
+    assert_eq!(ds.meta.shard, None);
+    let bytes = std::fs::read(root().join("data").join(dataset::CSV_FILE)).unwrap();
+    assert_eq!(dataset::sha256_hex(&bytes), ds.meta.csv_sha256);
+}
+
+#[test]
+fn first_sequences_regenerate_byte_identical() {
+    let ds = dataset::load(&root().join("data")).unwrap();
+    let m = &ds.meta;
+    let lengths = m.plan.sequence_lengths(m.samples, m.seed);
+    assert_eq!(lengths.len(), m.sequences);
+    for seq in 0..6 {
+        let regen = run_planned_sequence(&m.plant, &m.plan, m.seed, seq, lengths[seq]);
+        assert!(regen.lost.is_none());
+        let committed: Vec<_> = ds.rows.iter().filter(|r| r.seq == seq).copied().collect();
+        assert_eq!(
+            dataset::csv_bytes(&regen.rows),
+            dataset::csv_bytes(&committed),
+            "sequence {seq}"
+        );
+    }
+}
+
+#[test]
+fn prediction_rmse_matches_golden_and_the_gp_beats_gardiner() {
+    let g = golden();
+    let data = bench::data::load(&root().join("data/triplets.csv"), &PlantArgs::default()).unwrap();
+    let r = cv::run(&data.samples(), data.c, &CvSettings::default()).unwrap();
+    let gr = &g["rmse"];
+    let rel = gr["rel_tol"].as_f64().unwrap();
+    let abs_imp = gr["improvement_abs_tol_pct"].as_f64().unwrap();
+    let want_g = gr["gardiner_rad"].as_f64().unwrap();
+    let want_gp = gr["gp_rad"].as_f64().unwrap();
+    let want_imp = gr["improvement_pct"].as_f64().unwrap();
+    assert!(r.gp_rad.mean < r.gardiner_rad.mean, "{r:?}");
+    for t in &r.trials {
+        assert!(t.gp_rad < t.gardiner_rad, "every trial: {t:?}");
+    }
+    assert!(
+        (r.gardiner_rad.mean - want_g).abs() <= rel * want_g,
+        "Gardiner RMSE {} vs golden {want_g}",
+        r.gardiner_rad.mean
+    );
+    assert!(
+        (r.gp_rad.mean - want_gp).abs() <= rel * want_gp,
+        "GP RMSE {} vs golden {want_gp}",
+        r.gp_rad.mean
+    );
+    assert!(
+        (r.improvement_pct.mean - want_imp).abs() <= abs_imp,
+        "improvement {} vs golden {want_imp}",
+        r.improvement_pct.mean
+    );
+}
+
+#[test]
+fn closed_loop_steps_match_golden() {
+    let g = golden();
+    let data = bench::data::load(&root().join("data/triplets.csv"), &PlantArgs::default()).unwrap();
+    let s = ControlSettings {
+        runs: 0,
+        ..ControlSettings::default()
+    };
+    let gp = control::train_gp(&data.samples(), data.c, s.restarts, s.gp_seed).unwrap();
+    let rep = control::run(&data.plant, data.c, Some(&gp), 0.0, &s, &|| {}).unwrap();
+    for (key, want) in g["steps_noise_free"].as_object().unwrap() {
+        let parts: Vec<&str> = key.split('/').collect();
+        let tail: Tail = parts[1].parse().unwrap();
+        let qr: f64 = parts[2].parse().unwrap();
+        let r = rep.get(parts[0], tail, qr).unwrap();
+        assert_eq!(
+            r.steps_noise_free.map(|v| v as u64),
+            want.as_u64(),
+            "{key}: {:?}",
+            r.outcome_noise_free
+        );
+    }
+    // Why the default experiment (Q/R = 10, zero tail) favours Gardiner-MPC here: both
+    // controllers aim short of the target (R > 0); the GP model lands where it aims, while
+    // Gardiner's overestimate of the pivot-gripper springback carries its first bend into the
+    // band. The GP's first-bend prediction error is far smaller than Gardiner's.
+    let first_err = |m: &str| {
+        let r = rep.get(m, Tail::Zero, 10.0).unwrap();
+        (r.episode.states[1] - r.episode.solves[0].decision.predicted)
+            .to_degrees()
+            .abs()
+    };
+    assert!(
+        first_err("gp") < 0.1,
+        "GP first-bend prediction error {} deg",
+        first_err("gp")
+    );
+    assert!(
+        first_err("gardiner") > 0.5,
+        "Gardiner first-bend prediction error {} deg",
+        first_err("gardiner")
+    );
+    // With the aggressive weights the accurate model converges in one bend and Gardiner-MPC
+    // overbends the webbing.
+    let gp_aggr = rep.get("gp", Tail::Zero, 1000.0).unwrap();
+    assert_eq!(gp_aggr.steps_noise_free, Some(1));
+    let g_aggr = rep.get("gardiner", Tail::Zero, 1000.0).unwrap();
+    assert!(matches!(
+        g_aggr.outcome_noise_free,
+        mpc::Outcome::TargetPassed { .. }
+    ));
+}

@@ -40,6 +40,22 @@ pub struct GpOptions {
     pub jitter: f64,
     /// Optimiser iteration limit per start.
     pub max_iter: usize,
+    /// Stop when the largest projected-gradient component of `-log p` (log-hyperparameter
+    /// space) is at most this (scipy L-BFGS-B's `pgtol`, as scikit-learn uses it).
+    #[serde(default = "default_gtol")]
+    pub gtol: f64,
+    /// Stop when an iteration lowers `-log p` by at most `ftol * max(|f|, 1)` (scipy's
+    /// `factr * eps` with scikit-learn's `factr = 1e7`).
+    #[serde(default = "default_ftol")]
+    pub ftol: f64,
+}
+
+fn default_gtol() -> f64 {
+    1e-5
+}
+
+fn default_ftol() -> f64 {
+    1e7 * f64::EPSILON
 }
 
 impl Default for GpOptions {
@@ -52,6 +68,8 @@ impl Default for GpOptions {
             normalize_y: true,
             jitter: 1e-10,
             max_iter: 200,
+            gtol: default_gtol(),
+            ftol: default_ftol(),
         }
     }
 }
@@ -130,6 +148,16 @@ impl TryFrom<SavedGp> for GaussianProcess {
     }
 }
 
+/// The factorisation of one likelihood evaluation, kept for its gradient.
+struct FactorCache {
+    theta: Vec<f64>,
+    llt: faer::linalg::solvers::Llt<f64>,
+    alpha: Mat<f64>,
+    neg_lml: f64,
+    /// The generic path's Gram gradients were filled at this theta.
+    dk: bool,
+}
+
 /// Log marginal likelihood of normalised data for one kernel, with gradient.
 struct Evaluator<'a> {
     x: &'a [f64],
@@ -137,9 +165,15 @@ struct Evaluator<'a> {
     dim: usize,
     jitter: f64,
     k: Mat<f64>,
+    /// Gram-matrix gradients of the generic path (allocated on first use).
     dk: Vec<Mat<f64>>,
+    n_free: usize,
     /// Cached squared distances (lower triangle, column-major) for the isotropic fast path.
     r2: Vec<f64>,
+    /// The factorisation of the last evaluation: `(theta, llt, alpha, -lml, dk filled)`. A
+    /// line search asks for the value at trial points and for the gradient only at the
+    /// accepted one, which then reuses this factorisation.
+    cache: Option<FactorCache>,
 }
 
 impl<'a> Evaluator<'a> {
@@ -151,8 +185,10 @@ impl<'a> Evaluator<'a> {
             dim,
             jitter,
             k: Mat::zeros(n, n),
-            dk: (0..n_free).map(|_| Mat::zeros(n, n)).collect(),
+            dk: Vec::new(),
+            n_free,
             r2: Vec::new(),
+            cache: None,
         }
     }
 
@@ -163,6 +199,9 @@ impl<'a> Evaluator<'a> {
     /// Fills the Gram matrix (lower triangle mirrored) and its theta-gradients.
     fn gram(&mut self, kernel: &Kernel, grad: bool) {
         let n = self.y.len();
+        if grad && self.dk.len() < self.n_free {
+            self.dk = (0..self.n_free).map(|_| Mat::zeros(n, n)).collect();
+        }
         let m = kernel.n_free();
         let mut g = vec![0.0; m];
         for j in 0..n {
@@ -207,22 +246,43 @@ impl<'a> Evaluator<'a> {
         }
     }
 
-    /// `-log p` and its gradient; `None` if the Gram matrix is not positive definite.
+    /// `-log p` and its gradient; `None` if the Gram matrix is not positive definite. A call
+    /// for the gradient at the `theta` of the previous call reuses its factorisation.
     fn neg_lml(&mut self, kernel: &Kernel, grad: Option<&mut [f64]>) -> Option<f64> {
         let n = self.y.len();
         let iso = kernel.as_iso_rbf();
-        match &iso {
-            Some(iso) => self.gram_iso(iso),
-            None => self.gram(kernel, grad.is_some()),
+        let theta = kernel.theta();
+        let reuse = matches!(&self.cache, Some(c) if c.theta == theta
+            && (iso.is_some() || grad.is_none() || c.dk));
+        if !reuse {
+            self.cache = None;
+            match &iso {
+                Some(iso) => self.gram_iso(iso),
+                None => self.gram(kernel, grad.is_some()),
+            }
+            let llt = self.k.llt(Side::Lower).ok()?;
+            let mut alpha = Mat::from_fn(n, 1, |i, _| self.y[i]);
+            use faer::linalg::solvers::Solve;
+            llt.solve_in_place(alpha.as_mut());
+            let l = llt.L();
+            let data_fit: f64 = (0..n).map(|i| self.y[i] * alpha[(i, 0)]).sum();
+            let log_det: f64 = (0..n).map(|i| l[(i, i)].ln()).sum();
+            let lml =
+                -0.5 * data_fit - log_det - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
+            if !lml.is_finite() {
+                return None;
+            }
+            self.cache = Some(FactorCache {
+                theta,
+                llt,
+                alpha,
+                neg_lml: -lml,
+                dk: grad.is_some() && iso.is_none(),
+            });
         }
-        let llt = self.k.llt(Side::Lower).ok()?;
-        let l = llt.L();
-        let mut alpha = Mat::from_fn(n, 1, |i, _| self.y[i]);
-        use faer::linalg::solvers::Solve;
-        llt.solve_in_place(alpha.as_mut());
-        let data_fit: f64 = (0..n).map(|i| self.y[i] * alpha[(i, 0)]).sum();
-        let log_det: f64 = (0..n).map(|i| l[(i, i)].ln()).sum();
-        let lml = -0.5 * data_fit - log_det - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
+        let cache = self.cache.as_ref()?;
+        let (llt, alpha) = (&cache.llt, &cache.alpha);
+        let lml = -cache.neg_lml;
         match (grad, iso) {
             (Some(grad), Some(iso)) => {
                 // dK/dln s2 = s2 E, dK/dln l = s2 E r^2 / l^2, dK/dln n2 = n2 I with s2 E = K - diag.
@@ -790,7 +850,6 @@ fn column_stats(x: &[f64], dim: usize) -> (Vec<f64>, Vec<f64>) {
 fn optimize(kernel: Kernel, x: &[f64], y: &[f64], dim: usize, opts: &GpOptions) -> Kernel {
     let bounds = kernel.log_bounds();
     let m = bounds.len();
-    let mut ev = Evaluator::new(x, y, dim, opts.jitter, m);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
     let mut starts = vec![kernel.theta()];
     for _ in 0..opts.restarts {
@@ -807,22 +866,28 @@ fn optimize(kernel: Kernel, x: &[f64], y: &[f64], dim: usize, opts: &GpOptions) 
                 .collect(),
         );
     }
+    // The starts run in parallel, each with its own evaluator; the best is chosen in start
+    // order (strictly lower wins), so the result does not depend on the thread count.
+    use rayon::prelude::*;
+    let results: Vec<(f64, Vec<f64>)> = starts
+        .par_iter()
+        .map(|s| {
+            let mut ev = Evaluator::new(x, y, dim, opts.jitter, m);
+            let mut work = kernel.clone();
+            let f = |theta: &[f64], g: Option<&mut [f64]>| {
+                work.set_theta(theta);
+                // Not positive definite: a finite bad value (the gradient buffer is left as
+                // it is; the line search asks for gradients only at accepted points).
+                ev.neg_lml(&work, g).unwrap_or(BAD_NEG_LML)
+            };
+            let r = minimize_box(f, s, &bounds, opts.max_iter, opts.gtol, opts.ftol);
+            (r.f, r.x)
+        })
+        .collect();
     let mut best: Option<(f64, Vec<f64>)> = None;
-    let mut work = kernel.clone();
-    for s in starts {
-        let mut f = |theta: &[f64], g: &mut [f64]| {
-            work.set_theta(theta);
-            match ev.neg_lml(&work, Some(g)) {
-                Some(v) => v,
-                None => {
-                    g.fill(0.0);
-                    BAD_NEG_LML
-                }
-            }
-        };
-        let r = minimize_box(&mut f, &s, &bounds, opts.max_iter, 1e-6);
-        if r.f < BAD_NEG_LML && best.as_ref().is_none_or(|(bf, _)| r.f < *bf) {
-            best = Some((r.f, r.x));
+    for (f, theta) in results {
+        if f < BAD_NEG_LML && best.as_ref().is_none_or(|(bf, _)| f < *bf) {
+            best = Some((f, theta));
         }
     }
     let mut out = kernel;

@@ -40,23 +40,31 @@ fn project(x: &mut [f64], bounds: &[(f64, f64)]) {
     }
 }
 
-/// Minimises `fg(x, grad) -> f` (writing the gradient) over the box `bounds` from `x0`.
+/// Minimises `fg(x, grad) -> f` over the box `bounds` from `x0`. `fg` writes the gradient
+/// when given a buffer; the line search asks for values only at its trial points and for the
+/// gradient at the accepted one (called right after its value, so a caller can reuse work).
+///
+/// Stops when the projected gradient's largest component is at most `gtol`, or when an
+/// iteration lowers `f` by at most `ftol * max(|f_k|, |f_k+1|, 1)` (scipy's L-BFGS-B
+/// criteria, `pgtol` and `factr * eps`).
 pub fn minimize_box(
-    mut fg: impl FnMut(&[f64], &mut [f64]) -> f64,
+    mut fg: impl FnMut(&[f64], Option<&mut [f64]>) -> f64,
     x0: &[f64],
     bounds: &[(f64, f64)],
     max_iter: usize,
     gtol: f64,
+    ftol: f64,
 ) -> Minimum {
     let n = x0.len();
     let mut x = x0.to_vec();
     project(&mut x, bounds);
     let mut g = vec![0.0; n];
-    let mut f = fg(&x, &mut g);
+    let mut f = fg(&x, Some(&mut g));
     let mut evaluations = 1;
     let mut h = identity(n);
     let mut xt = vec![0.0; n];
     let mut gt = vec![0.0; n];
+    let mut x2 = vec![0.0; n];
     let mut d = vec![0.0; n];
     let mut termination = Termination::MaxIterations;
     let mut iterations = 0;
@@ -82,20 +90,35 @@ pub fn minimize_box(
             h = identity(n);
             slope = direction(&h, &g, &free, &mut d);
         }
-        // Armijo backtracking along the projected path.
+        // Armijo backtracking along the projected path. Projection can turn a quasi-Newton
+        // step uphill (a variable on its bound with an inward gradient that the direction
+        // pushes outward); then the search restarts once along the projected steepest descent,
+        // which always descends.
         let mut alpha = 1.0;
         let mut accepted = false;
         let mut ft = f;
+        let mut reset = false;
         for _ in 0..40 {
             for i in 0..n {
                 xt[i] = x[i] + alpha * d[i];
             }
             project(&mut xt, bounds);
-            ft = fg(&xt, &mut gt);
-            evaluations += 1;
             let decrease: f64 = (0..n).map(|i| g[i] * (xt[i] - x[i])).sum();
+            if decrease >= 0.0 {
+                if reset {
+                    break;
+                }
+                reset = true;
+                h = identity(n);
+                let _ = direction(&h, &g, &free, &mut d);
+                alpha = 1.0;
+                continue;
+            }
+            ft = fg(&xt, None);
+            evaluations += 1;
             if ft.is_finite() && ft <= f + 1e-4 * decrease {
                 accepted = true;
+                ft = fg(&xt, Some(&mut gt));
                 break;
             }
             alpha *= 0.5;
@@ -103,6 +126,36 @@ pub fn minimize_box(
         if !accepted {
             termination = Termination::Stalled;
             break;
+        }
+        // Accepted at the full step while the slope along d is still steep (the curvature
+        // condition of Wolfe fails): the quasi-Newton scale is too small, so extrapolate by
+        // doubling while the value keeps falling; without this a start on a flat ridge crawls
+        // (one full step per iteration, each far too short).
+        if alpha == 1.0 {
+            let mut slope_t: f64 = (0..n).map(|i| gt[i] * d[i]).sum();
+            let mut a = 1.0;
+            for _ in 0..30 {
+                if slope_t >= 0.9 * slope {
+                    break;
+                }
+                a *= 2.0;
+                for i in 0..n {
+                    x2[i] = x[i] + a * d[i];
+                }
+                project(&mut x2, bounds);
+                if x2 == xt {
+                    break;
+                }
+                let decrease: f64 = (0..n).map(|i| g[i] * (x2[i] - x[i])).sum();
+                let f2 = fg(&x2, None);
+                evaluations += 1;
+                if !(f2.is_finite() && f2 < ft && f2 <= f + 1e-4 * decrease) {
+                    break;
+                }
+                ft = fg(&x2, Some(&mut gt));
+                xt.copy_from_slice(&x2);
+                slope_t = (0..n).map(|i| gt[i] * d[i]).sum();
+            }
         }
         // BFGS update of the inverse Hessian with s = xt - x, y = gt - g (skipped if s'y <= 0).
         let s: Vec<f64> = (0..n).map(|i| xt[i] - x[i]).collect();
@@ -122,7 +175,7 @@ pub fn minimize_box(
         x.copy_from_slice(&xt);
         g.copy_from_slice(&gt);
         f = ft;
-        if df.abs() <= 1e-14 * f.abs().max(1.0) {
+        if df.abs() <= ftol * f.abs().max(ft.abs()).max(1.0) {
             termination = Termination::Stalled;
             break;
         }
@@ -184,13 +237,22 @@ mod tests {
 
     #[test]
     fn rosenbrock_minimum_is_found() {
-        let f = |x: &[f64], g: &mut [f64]| {
+        let f = |x: &[f64], g: Option<&mut [f64]>| {
             let (a, b) = (x[0], x[1]);
-            g[0] = -2.0 * (1.0 - a) - 400.0 * a * (b - a * a);
-            g[1] = 200.0 * (b - a * a);
+            if let Some(g) = g {
+                g[0] = -2.0 * (1.0 - a) - 400.0 * a * (b - a * a);
+                g[1] = 200.0 * (b - a * a);
+            }
             (1.0 - a).powi(2) + 100.0 * (b - a * a).powi(2)
         };
-        let m = minimize_box(f, &[-1.2, 1.0], &[(-5.0, 5.0), (-5.0, 5.0)], 500, 1e-9);
+        let m = minimize_box(
+            f,
+            &[-1.2, 1.0],
+            &[(-5.0, 5.0), (-5.0, 5.0)],
+            500,
+            1e-9,
+            1e-15,
+        );
         assert!(
             (m.x[0] - 1.0).abs() < 1e-6 && (m.x[1] - 1.0).abs() < 1e-6,
             "{m:?}"
@@ -200,12 +262,14 @@ mod tests {
     #[test]
     fn active_bound_is_respected() {
         // min (x-3)^2 + (y+1)^2 on [0,2] x [0,2]: (2, 0).
-        let f = |x: &[f64], g: &mut [f64]| {
-            g[0] = 2.0 * (x[0] - 3.0);
-            g[1] = 2.0 * (x[1] + 1.0);
+        let f = |x: &[f64], g: Option<&mut [f64]>| {
+            if let Some(g) = g {
+                g[0] = 2.0 * (x[0] - 3.0);
+                g[1] = 2.0 * (x[1] + 1.0);
+            }
             (x[0] - 3.0).powi(2) + (x[1] + 1.0).powi(2)
         };
-        let m = minimize_box(f, &[1.0, 1.0], &[(0.0, 2.0), (0.0, 2.0)], 100, 1e-10);
+        let m = minimize_box(f, &[1.0, 1.0], &[(0.0, 2.0), (0.0, 2.0)], 100, 1e-10, 1e-15);
         assert_eq!(m.x, vec![2.0, 0.0]);
         assert_eq!(m.termination, Termination::Converged);
     }

@@ -451,3 +451,19 @@ fn mean_gradient_fast_path_matches_the_full_prediction_and_finite_differences() 
         assert!(gp.predict_mean_grad(&[0.0, 0.0], &mut wrong).is_err());
     }
 }
+
+#[test]
+fn parallel_restarts_give_the_same_fit_on_any_thread_count() {
+    let (x, y) = data_2d_noisy();
+    let fit = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| GaussianProcess::fit(noisy_kernel(), &x, 2, &y, &opts(6)).unwrap())
+    };
+    let (a, b, c) = (fit(1), fit(2), fit(3));
+    assert_eq!(a.kernel().theta(), b.kernel().theta());
+    assert_eq!(a.kernel().theta(), c.kernel().theta());
+    assert_eq!(a.log_marginal_likelihood(), c.log_marginal_likelihood());
+}

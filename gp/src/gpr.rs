@@ -101,10 +101,33 @@ pub struct GaussianProcess {
     /// both padded with zeros to a multiple of 4 (padded terms have `alpha = 0`).
     xt_pad: Vec<f64>,
     alpha_pad: Vec<f64>,
+    /// The Cholesky factor's rows packed (row `i` holds `L[i, 0..=i]` from offset
+    /// `i (i + 1) / 2`), so forward substitution is a sequence of contiguous dot products.
+    chol_rows: Vec<f64>,
 }
 
 /// SIMD lanes of the fast path.
 const LANES: usize = 4;
+
+/// Dot product with four independent accumulators (a single running sum is bound by the
+/// latency of one floating-point add per element).
+#[inline]
+fn dot4(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a[..n].chunks_exact(4), b[..n].chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
 
 #[inline(always)]
 fn lane(s: &[f64], j: usize) -> [f64; LANES] {
@@ -455,10 +478,17 @@ impl GaussianProcess {
         }
         let mut alpha_pad = alpha.clone();
         alpha_pad.resize(n_pad, 0.0);
+        let mut chol_rows = Vec::with_capacity(n * (n + 1) / 2);
+        for i in 0..n {
+            for j in 0..=i {
+                chol_rows.push(chol[(i, j)]);
+            }
+        }
         Ok(Self {
             iso,
             xt_pad,
             alpha_pad,
+            chol_rows,
             kernel,
             options: opts.clone(),
             dim,
@@ -685,9 +715,14 @@ impl GaussianProcess {
         Ok(self.y_mean + self.y_std * m)
     }
 
-    /// Posterior mean and variance at `x`, with their gradients with respect to `x`.
+    /// Posterior mean and variance at `x`, with their gradients with respect to `x`:
+    /// `var(x) = k(x, x) - k*' K^-1 k*` through `v = L^-1 k*`, and
+    /// `dvar/dx = -2 (K^-1 k*)' dk*/dx`.
     pub fn predict(&self, x: &[f64]) -> Result<Prediction, GpError> {
         self.check_point(x)?;
+        if let Some((s2, l2)) = self.iso {
+            return Ok(self.predict_iso(s2, l2, x));
+        }
         let n = self.len();
         let mut xn = vec![0.0; self.dim];
         self.normalise(x, &mut xn);
@@ -740,6 +775,80 @@ impl GaussianProcess {
                 .map(|(g, s)| s2 * g / s)
                 .collect(),
         })
+    }
+
+    /// [`GaussianProcess::predict`] for the isotropic kernel: the kernel vector with the
+    /// vectorised exp, and the two triangular solves as contiguous dot products (rows of the
+    /// packed factor forward, columns of the column-major factor backward).
+    fn predict_iso(&self, s2: f64, l2: f64, x: &[f64]) -> Prediction {
+        let n = self.len();
+        let dim = self.dim;
+        let mut xn = vec![0.0; dim];
+        self.normalise(x, &mut xn);
+        // k*_i = s2 exp(-|x - x_i|^2 / (2 l^2)).
+        let n_pad = self.alpha_pad.len();
+        let c = -0.5 / l2;
+        let mut k = vec![0.0; n_pad];
+        let mut j = 0;
+        while j < n_pad {
+            let mut d2 = [0.0; LANES];
+            for d in 0..dim {
+                let col = lane(&self.xt_pad[d * n_pad..(d + 1) * n_pad], j);
+                for l in 0..LANES {
+                    let v = xn[d] - col[l];
+                    d2[l] += v * v;
+                }
+            }
+            let e = crate::fastexp::exp4(d2.map(|v| v * c));
+            for l in 0..LANES {
+                k[j + l] = s2 * e[l];
+            }
+            j += LANES;
+        }
+        k.truncate(n);
+        let mean_n = dot4(&k, &self.alpha);
+        // v = L^-1 k* (forward substitution, row dot products).
+        let mut v = vec![0.0; n];
+        for i in 0..n {
+            let row = &self.chol_rows[i * (i + 1) / 2..(i + 1) * (i + 2) / 2];
+            v[i] = (k[i] - dot4(&row[..i], &v[..i])) / row[i];
+        }
+        let vv = dot4(&v, &v);
+        let var_n = (s2 - vv).max(0.0);
+        // w = L^-T v (backward substitution, column dot products).
+        let mut w = v;
+        for j in (0..n).rev() {
+            let col = self.chol.col_as_slice(j);
+            let dot = dot4(&w[j + 1..], &col[j + 1..]);
+            w[j] = (w[j] - dot) / col[j];
+        }
+        // Gradients: dk*_i/dx = -k*_i (x - x_i) / l^2.
+        let mut gm = vec![0.0; dim];
+        let mut gv = vec![0.0; dim];
+        for i in 0..n {
+            let xi = &self.x[i * dim..(i + 1) * dim];
+            let a = k[i] / l2;
+            for d in 0..dim {
+                let diff = xn[d] - xi[d];
+                gm[d] -= self.alpha[i] * a * diff;
+                gv[d] += 2.0 * w[i] * a * diff;
+            }
+        }
+        let s2y = self.y_std * self.y_std;
+        Prediction {
+            mean: self.y_mean + self.y_std * mean_n,
+            variance: s2y * var_n,
+            mean_grad: gm
+                .iter()
+                .zip(&self.x_std)
+                .map(|(g, s)| self.y_std * g / s)
+                .collect(),
+            variance_grad: gv
+                .iter()
+                .zip(&self.x_std)
+                .map(|(g, s)| s2y * g / s)
+                .collect(),
+        }
     }
 
     /// Posterior means at many points (row-major `m x dim`).

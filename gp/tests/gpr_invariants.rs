@@ -198,7 +198,8 @@ fn std_squared_equals_covariance_diagonal() {
             pr.variance,
             cov[(i, i)]
         );
-        assert!((pr.mean - mean[i]).abs() < 1e-12);
+        let scale = gp.mean_roundoff_scale(p).unwrap();
+        assert!((pr.mean - mean[i]).abs() < 1e-14 * scale.max(1.0));
         // The fast path sums in another order with a SIMD exp: compare on the sum's own
         // round-off scale (sum of |alpha_i k_i|), not the mean's.
         let scale = gp.mean_roundoff_scale(p).unwrap();
@@ -466,4 +467,65 @@ fn parallel_restarts_give_the_same_fit_on_any_thread_count() {
     assert_eq!(a.kernel().theta(), b.kernel().theta());
     assert_eq!(a.kernel().theta(), c.kernel().theta());
     assert_eq!(a.log_marginal_likelihood(), c.log_marginal_likelihood());
+}
+
+#[test]
+fn isotropic_fast_paths_agree_with_the_generic_kernel_evaluation() {
+    // The same covariance written as ARD with equal length scales goes through the generic
+    // kernel-tree evaluation: an independent implementation of every prediction.
+    let (x, y) = data_2d_noisy();
+    let (v, l, n) = (1.7, 0.8, 0.02);
+    let iso = Kernel::constant_rbf_white(Hyper::fixed(v), Hyper::fixed(l), Hyper::fixed(n));
+    let ard = Kernel::Sum(
+        Box::new(Kernel::Product(
+            Box::new(Kernel::Constant {
+                variance: Hyper::fixed(v),
+            }),
+            Box::new(Kernel::Ard {
+                length_scales: vec![Hyper::fixed(l), Hyper::fixed(l)],
+            }),
+        )),
+        Box::new(Kernel::White {
+            noise: Hyper::fixed(n),
+        }),
+    );
+    let o = GpOptions {
+        optimize: false,
+        normalize_x: true,
+        ..opts(0)
+    };
+    let a = GaussianProcess::fit(iso, &x, 2, &y, &o).unwrap();
+    let b = GaussianProcess::fit(ard, &x, 2, &y, &o).unwrap();
+    assert!((a.log_marginal_likelihood() - b.log_marginal_likelihood()).abs() < 1e-9);
+    for p in [[0.3, 0.2], [1.7, 2.2], [3.9, -0.4], [10.0, 10.0]] {
+        let (pa, pb) = (a.predict(&p).unwrap(), b.predict(&p).unwrap());
+        let scale = b.mean_roundoff_scale(&p).unwrap().max(1.0);
+        assert!(
+            (pa.mean - pb.mean).abs() < 1e-13 * scale,
+            "{pa:?} vs {pb:?}"
+        );
+        assert!((a.predict_mean(&p).unwrap() - pb.mean).abs() < 1e-13 * scale);
+        assert!(
+            (pa.variance - pb.variance).abs() < 1e-10 * pb.variance.max(1e-6),
+            "{pa:?} vs {pb:?}"
+        );
+        for d in 0..2 {
+            assert!(
+                (pa.mean_grad[d] - pb.mean_grad[d]).abs() < 1e-12 * scale,
+                "{pa:?} vs {pb:?}"
+            );
+            assert!(
+                (pa.variance_grad[d] - pb.variance_grad[d]).abs()
+                    < 1e-9 * pb.variance_grad[d].abs().max(1e-6),
+                "{pa:?} vs {pb:?}"
+            );
+        }
+        let mut g = [0.0; 2];
+        let m = a.predict_mean_grad(&p, &mut g).unwrap();
+        assert!((m - pb.mean).abs() < 1e-13 * scale);
+        assert!(
+            (g[0] - pb.mean_grad[0]).abs() < 1e-12 * scale
+                && (g[1] - pb.mean_grad[1]).abs() < 1e-12 * scale
+        );
+    }
 }

@@ -47,7 +47,7 @@ impl Default for SolverSettings {
     fn default() -> Self {
         Self {
             grid: 8,
-            tol_u: 1e-11,
+            tol_u: 1e-9,
             max_iter: 60,
         }
     }

@@ -760,8 +760,13 @@ impl GaussianProcess {
                 &mut gv,
             );
         }
+        Ok(self.to_raw(mean_n, var_n, &gm, &gv))
+    }
+
+    /// A prediction in normalised units (mean, variance, their gradients) in raw units.
+    fn to_raw(&self, mean_n: f64, var_n: f64, gm: &[f64], gv: &[f64]) -> Prediction {
         let s2 = self.y_std * self.y_std;
-        Ok(Prediction {
+        Prediction {
             mean: self.y_mean + self.y_std * mean_n,
             variance: s2 * var_n,
             mean_grad: gm
@@ -774,7 +779,7 @@ impl GaussianProcess {
                 .zip(&self.x_std)
                 .map(|(g, s)| s2 * g / s)
                 .collect(),
-        })
+        }
     }
 
     /// [`GaussianProcess::predict`] for the isotropic kernel: the kernel vector with the
@@ -834,21 +839,7 @@ impl GaussianProcess {
                 gv[d] += 2.0 * w[i] * a * diff;
             }
         }
-        let s2y = self.y_std * self.y_std;
-        Prediction {
-            mean: self.y_mean + self.y_std * mean_n,
-            variance: s2y * var_n,
-            mean_grad: gm
-                .iter()
-                .zip(&self.x_std)
-                .map(|(g, s)| self.y_std * g / s)
-                .collect(),
-            variance_grad: gv
-                .iter()
-                .zip(&self.x_std)
-                .map(|(g, s)| s2y * g / s)
-                .collect(),
-        }
+        self.to_raw(mean_n, var_n, &gm, &gv)
     }
 
     /// Posterior means at many points (row-major `m x dim`).

@@ -312,6 +312,16 @@ fn better(c1: f64, s1: f64, c2: f64, s2: f64) -> bool {
     }
 }
 
+/// What one solve holds fixed: the model, the problem, the measured state, the number of free
+/// inputs and the warm start (NaN where there is none).
+struct Ctx<'a, M: ?Sized> {
+    model: &'a M,
+    p: &'a MpcProblem,
+    x0: f64,
+    m: usize,
+    warm: [f64; MAX_CONTROL_HORIZON],
+}
+
 /// The global MPC solver. Holds its scan buffers (allocated once), so a solve does not
 /// allocate.
 #[derive(Debug, Clone)]
@@ -398,7 +408,14 @@ impl Solver {
                 problem.u_min
             };
         }
-        let (cost, slack) = self.level(model, problem, x0, 0, m, &w);
+        let cx = Ctx {
+            model,
+            p: problem,
+            x0,
+            m,
+            warm: w,
+        };
+        let (cost, slack) = self.level(&cx, 0);
         let violation = slack.max(0.0);
         SolveStatus {
             converged: self.converged,
@@ -413,41 +430,26 @@ impl Solver {
         }
     }
 
-    fn eval<M: SpringbackModel + ?Sized>(
-        &mut self,
-        model: &M,
-        p: &MpcProblem,
-        x0: f64,
-        m: usize,
-        deriv: Option<usize>,
-    ) -> Eval {
+    fn eval<M: SpringbackModel + ?Sized>(&mut self, cx: &Ctx<'_, M>, deriv: Option<usize>) -> Eval {
         self.evals += 1;
-        rollout(model, p, x0, &self.u[..m], deriv)
+        rollout(cx.model, cx.p, cx.x0, &self.u[..cx.m], deriv)
     }
 
     /// Optimises input `i` (and, recursively, the later ones) with the earlier inputs fixed.
     /// Leaves the optimum in `self.u[i..m]` and returns its `(cost, slack)`.
-    fn level<M: SpringbackModel + ?Sized>(
-        &mut self,
-        model: &M,
-        p: &MpcProblem,
-        x0: f64,
-        i: usize,
-        m: usize,
-        warm: &[f64; MAX_CONTROL_HORIZON],
-    ) -> (f64, f64) {
-        let (lo, hi) = (p.u_min, p.u_max);
-        let k_max = self.grid_at(i, m);
+    fn level<M: SpringbackModel + ?Sized>(&mut self, cx: &Ctx<'_, M>, i: usize) -> (f64, f64) {
+        let (lo, hi) = (cx.p.u_min, cx.p.u_max);
+        let k_max = self.grid_at(i, cx.m);
         let at = |k: usize| lo + (hi - lo) * (k as f64) / (k_max as f64);
-        let last = i + 1 == m;
+        let last = i + 1 == cx.m;
         // Scan.
         for k in 0..=k_max {
             self.u[i] = at(k);
             let (c, s) = if last {
-                let e = self.eval(model, p, x0, m, None);
+                let e = self.eval(cx, None);
                 (e.cost, e.slack)
             } else {
-                self.level(model, p, x0, i + 1, m, warm)
+                self.level(cx, i + 1)
             };
             self.cost[i][k] = c;
             self.slack[i][k] = s;
@@ -480,21 +482,21 @@ impl Solver {
                 if !(at_boundary || left_ok && right_ok) {
                     continue;
                 }
-                let cand = self.refine_around(model, p, x0, i, m, k, warm);
+                let cand = self.refine_around(cx, i, k);
                 if better(cand.1, cand.2, best.1, best.2) {
                     best = cand;
                 }
             }
             // The warm start's cell, if the scan did not already refine around it.
-            if w_in(warm[i], lo, hi) {
-                let k = (((warm[i] - lo) / (hi - lo)) * k_max as f64).floor() as usize;
+            if w_in(cx.warm[i], lo, hi) {
+                let k = (((cx.warm[i] - lo) / (hi - lo)) * k_max as f64).floor() as usize;
                 let k = k.min(k_max - 1);
                 if self.slack[i][k] <= 0.0 && self.slack[i][k + 1] <= 0.0 {
                     let cand = if last {
-                        let mid = warm[i];
-                        self.refine_last(model, p, x0, i, m, at(k), mid, at(k + 1))
+                        let mid = cx.warm[i];
+                        self.refine_last(cx, i, at(k), mid, at(k + 1))
                     } else {
-                        self.refine_outer(model, p, x0, i, m, at(k), at(k + 1), warm)
+                        self.refine_outer(cx, i, at(k), at(k + 1))
                     };
                     if better(cand.1, cand.2, best.1, best.2) {
                         best = cand;
@@ -507,7 +509,7 @@ impl Solver {
         if last {
             (best.1, best.2)
         } else {
-            self.level(model, p, x0, i + 1, m, warm)
+            self.level(cx, i + 1)
         }
     }
 
@@ -515,16 +517,12 @@ impl Solver {
     /// to the feasible set.
     fn refine_around<M: SpringbackModel + ?Sized>(
         &mut self,
-        model: &M,
-        p: &MpcProblem,
-        x0: f64,
+        cx: &Ctx<'_, M>,
         i: usize,
-        m: usize,
         k: usize,
-        warm: &[f64; MAX_CONTROL_HORIZON],
     ) -> (f64, f64, f64) {
-        let (lo, hi) = (p.u_min, p.u_max);
-        let k_max = self.grid_at(i, m);
+        let (lo, hi) = (cx.p.u_min, cx.p.u_max);
+        let k_max = self.grid_at(i, cx.m);
         let at = |k: usize| lo + (hi - lo) * (k as f64) / (k_max as f64);
         let uk = at(k);
         let left = if k == 0 {
@@ -534,7 +532,7 @@ impl Solver {
         } else {
             let sk = self.slack[i][k];
             let sl = self.slack[i][k - 1];
-            self.boundary(model, p, x0, i, m, uk, sk, at(k - 1), sl, warm)
+            self.boundary(cx, i, uk, sk, at(k - 1), sl)
         };
         let right = if k == k_max {
             uk
@@ -543,12 +541,12 @@ impl Solver {
         } else {
             let sk = self.slack[i][k];
             let sr = self.slack[i][k + 1];
-            self.boundary(model, p, x0, i, m, uk, sk, at(k + 1), sr, warm)
+            self.boundary(cx, i, uk, sk, at(k + 1), sr)
         };
-        if i + 1 == m {
-            self.refine_last(model, p, x0, i, m, left, uk, right)
+        if i + 1 == cx.m {
+            self.refine_last(cx, i, left, uk, right)
         } else {
-            self.refine_outer(model, p, x0, i, m, left, right, warm)
+            self.refine_outer(cx, i, left, right)
         }
     }
 
@@ -556,27 +554,23 @@ impl Solver {
     /// and `u_out` (infeasible).
     fn boundary<M: SpringbackModel + ?Sized>(
         &mut self,
-        model: &M,
-        p: &MpcProblem,
-        x0: f64,
+        cx: &Ctx<'_, M>,
         i: usize,
-        m: usize,
         u_in: f64,
         s_in: f64,
         u_out: f64,
         s_out: f64,
-        warm: &[f64; MAX_CONTROL_HORIZON],
     ) -> f64 {
         let (tol, it) = (self.settings.tol_u, self.settings.max_iter);
-        let last = i + 1 == m;
+        let last = i + 1 == cx.m;
         let s_out = if s_out.is_finite() { s_out } else { 1.0 };
         let (a, fa, b, fb, ok) = zeroin(
             |u| {
                 self.u[i] = u;
                 let s = if last {
-                    self.eval(model, p, x0, m, None).slack
+                    self.eval(cx, None).slack
                 } else {
-                    self.level(model, p, x0, i + 1, m, warm).1
+                    self.level(cx, i + 1).1
                 };
                 if s.is_finite() {
                     s
@@ -607,11 +601,8 @@ impl Solver {
     /// changes sign from - to + on `[a, mid]` or `[mid, b]`.
     fn refine_last<M: SpringbackModel + ?Sized>(
         &mut self,
-        model: &M,
-        p: &MpcProblem,
-        x0: f64,
+        cx: &Ctx<'_, M>,
         i: usize,
-        m: usize,
         a: f64,
         mid: f64,
         b: f64,
@@ -623,7 +614,7 @@ impl Solver {
                 continue;
             }
             self.u[i] = u;
-            let e = self.eval(model, p, x0, m, Some(i));
+            let e = self.eval(cx, Some(i));
             pts[n] = (u, e.cost, e.slack, e.dcost);
             n += 1;
         }
@@ -649,7 +640,7 @@ impl Solver {
                 probes += 1;
                 let q = 0.5 * (ua + ub);
                 self.u[i] = q;
-                let e = self.eval(model, p, x0, m, Some(i));
+                let e = self.eval(cx, Some(i));
                 if better(e.cost, e.slack, best.1, best.2) {
                     best = (q, e.cost, e.slack);
                 }
@@ -679,7 +670,7 @@ impl Solver {
             let (c, fc, d, fd, ok) = zeroin(
                 |u| {
                     self.u[i] = u;
-                    self.eval(model, p, x0, m, Some(i)).dcost
+                    self.eval(cx, Some(i)).dcost
                 },
                 ua,
                 da,
@@ -691,7 +682,7 @@ impl Solver {
             self.converged &= ok;
             let u = if fd.abs() <= fc.abs() { d } else { c };
             self.u[i] = u;
-            let e = self.eval(model, p, x0, m, None);
+            let e = self.eval(cx, None);
             if better(e.cost, e.slack, best.1, best.2) {
                 best = (u, e.cost, e.slack);
             }
@@ -702,18 +693,14 @@ impl Solver {
     /// Minimum of the value function over `[a, b]` for an earlier input (derivative-free).
     fn refine_outer<M: SpringbackModel + ?Sized>(
         &mut self,
-        model: &M,
-        p: &MpcProblem,
-        x0: f64,
+        cx: &Ctx<'_, M>,
         i: usize,
-        m: usize,
         a: f64,
         b: f64,
-        warm: &[f64; MAX_CONTROL_HORIZON],
     ) -> (f64, f64, f64) {
         let value = |s: &mut Self, u: f64| {
             s.u[i] = u;
-            s.level(model, p, x0, i + 1, m, warm)
+            s.level(cx, i + 1)
         };
         let (ca, sa) = value(self, a);
         let mut best = (a, ca, sa);

@@ -586,6 +586,23 @@ impl GaussianProcess {
         Ok(())
     }
 
+    /// `exp(c |x - x_i|^2)` for the four training points `j..j + 4` of the padded layout, with
+    /// the differences `x_d - x_{i,d}` left in `diff` (`dim <= 8`, `xn` normalised).
+    #[inline(always)]
+    fn rbf_lane(&self, xn: &[f64], j: usize, c: f64, diff: &mut [[f64; LANES]; 8]) -> [f64; LANES] {
+        let n_pad = self.alpha_pad.len();
+        let mut d2 = [0.0; LANES];
+        for d in 0..self.dim.min(8) {
+            let col = lane(&self.xt_pad[d * n_pad..(d + 1) * n_pad], j);
+            for l in 0..LANES {
+                let v = xn[d] - col[l];
+                d2[l] += v * v;
+                diff[d][l] = v;
+            }
+        }
+        crate::fastexp::exp4(d2.map(|v| v * c))
+    }
+
     /// The isotropic fast path: `sum_i alpha_i s2 exp(-|x - x_i|^2 / (2 l^2))` over normalised
     /// inputs, four training points at a time (SIMD exp, about 1 ulp), and, with `grad`, its
     /// gradient `-sum_i alpha_i k_i (x - x_i) / l^2` written into `grad` (length `dim <= 8`).
@@ -599,19 +616,7 @@ impl GaussianProcess {
         let mut diff = [[0.0; LANES]; 8];
         let mut j = 0;
         while j < n_pad {
-            let mut d2 = [0.0; LANES];
-            for d in 0..dim {
-                let col = lane(&self.xt_pad[d * n_pad..(d + 1) * n_pad], j);
-                for l in 0..LANES {
-                    let v = xn[d] - col[l];
-                    d2[l] += v * v;
-                    diff[d][l] = v;
-                }
-            }
-            for v in d2.iter_mut() {
-                *v *= c;
-            }
-            let e = crate::fastexp::exp4(d2);
+            let e = self.rbf_lane(xn, j, c, &mut diff);
             let a = lane(&self.alpha_pad, j);
             let mut w = [0.0; LANES];
             for l in 0..LANES {
@@ -720,7 +725,7 @@ impl GaussianProcess {
     /// `dvar/dx = -2 (K^-1 k*)' dk*/dx`.
     pub fn predict(&self, x: &[f64]) -> Result<Prediction, GpError> {
         self.check_point(x)?;
-        if let Some((s2, l2)) = self.iso {
+        if let Some((s2, l2)) = self.iso.filter(|_| self.dim <= 8) {
             return Ok(self.predict_iso(s2, l2, x));
         }
         let n = self.len();
@@ -795,16 +800,9 @@ impl GaussianProcess {
         let c = -0.5 / l2;
         let mut k = vec![0.0; n_pad];
         let mut j = 0;
+        let mut diff = [[0.0; LANES]; 8];
         while j < n_pad {
-            let mut d2 = [0.0; LANES];
-            for d in 0..dim {
-                let col = lane(&self.xt_pad[d * n_pad..(d + 1) * n_pad], j);
-                for l in 0..LANES {
-                    let v = xn[d] - col[l];
-                    d2[l] += v * v;
-                }
-            }
-            let e = crate::fastexp::exp4(d2.map(|v| v * c));
+            let e = self.rbf_lane(&xn, j, c, &mut diff);
             for l in 0..LANES {
                 k[j + l] = s2 * e[l];
             }

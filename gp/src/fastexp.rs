@@ -42,6 +42,20 @@ pub(crate) fn exp4(x: [f64; 4]) -> [f64; 4] {
     out
 }
 
+/// [`exp4`] with arguments below `-708` giving exactly `0` (libm's subnormal results there are
+/// below `3e-308`). Gram matrices of tiny length scales then hold zeros instead of
+/// subnormals, on which the factorisation would run a hundred times slower.
+#[inline(always)]
+pub(crate) fn exp4_flush(x: [f64; 4]) -> [f64; 4] {
+    let mut e = exp4(x);
+    for l in 0..4 {
+        if x[l] < -708.0 {
+            e[l] = 0.0;
+        }
+    }
+    e
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -61,5 +75,7 @@ mod tests {
         assert!(worst < 5.0 * f64::EPSILON, "worst relative error {worst:e}");
         assert_eq!(exp4([0.0; 4]), [1.0; 4]);
         assert!(exp4([-1e4; 4])[0] < 1e-300);
+        assert_eq!(exp4_flush([-1e4, -708.5, -745.0, -1e300]), [0.0; 4]);
+        assert_eq!(exp4_flush([-1.0; 4]), exp4([-1.0; 4]));
     }
 }

@@ -259,13 +259,29 @@ impl<'a> Evaluator<'a> {
         let s2 = iso.variance.value;
         let c = -0.5 / (iso.length.value * iso.length.value);
         let diag = iso.noise.map_or(0.0, |h| h.value) + self.jitter;
+        // Lower triangle only (the factorisation and the gradient read nothing else), one
+        // contiguous column at a time, four exps at once.
         for j in 0..n {
-            for i in j..n {
-                let v = s2 * (c * self.r2[j * n + i]).exp();
-                self.k[(i, j)] = v;
-                self.k[(j, i)] = v;
+            let r = &self.r2[j * n + j..(j + 1) * n];
+            let col = &mut self.k.col_as_slice_mut(j)[j..];
+            let mut ch = col.chunks_exact_mut(LANES);
+            let mut rc = r.chunks_exact(LANES);
+            for (o, q) in (&mut ch).zip(&mut rc) {
+                let e = crate::fastexp::exp4_flush([c * q[0], c * q[1], c * q[2], c * q[3]]);
+                for l in 0..LANES {
+                    o[l] = s2 * e[l];
+                }
             }
-            self.k[(j, j)] += diag;
+            let (o, q) = (ch.into_remainder(), rc.remainder());
+            let mut t = [0.0; LANES];
+            for (a, b) in t.iter_mut().zip(q) {
+                *a = c * b;
+            }
+            let e = crate::fastexp::exp4_flush(t);
+            for (a, b) in o.iter_mut().zip(e) {
+                *a = s2 * b;
+            }
+            col[0] += diag;
         }
     }
 

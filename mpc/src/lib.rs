@@ -13,6 +13,31 @@
 //!   [`run_episode`], the closed loop with seeded measurement noise.
 //!
 //! Angles are radians throughout.
+//!
+//! ```
+//! use mpc::{Controller, Gardiner, MpcProblem, Plant, SolverSettings};
+//!
+//! // The paper's problem (Table 3) with the Gardiner model of the default webbing.
+//! let model = Gardiner::from_material(276e6, 68.9e9, 6e-3, 1e-3)?;
+//! let mut ctl = Controller::new(model, MpcProblem::paper(), SolverSettings::default())?;
+//! // Once per bend: the measured angle in, the bend to apply out.
+//! let d = ctl.next_input(0.0)?;
+//! assert!(d.status.feasible && d.status.converged);
+//! assert!(d.u > 20f64.to_radians() && d.predicted <= MpcProblem::paper().x_max);
+//!
+//! // Or the whole loop against a plant (here one that obeys the model exactly).
+//! struct Exact(f64, Gardiner);
+//! impl Plant for Exact {
+//!     fn bend(&mut self, u: f64) -> Result<f64, Box<dyn std::error::Error + Send + Sync>> {
+//!         self.0 += mpc::model::gardiner(u, self.1.c);
+//!         Ok(self.0)
+//!     }
+//! }
+//! let mut ctl = Controller::new(model, MpcProblem::paper_aggressive(), SolverSettings::default())?;
+//! let ep = mpc::run_episode(&mut ctl, &mut Exact(0.0, model), 0.0, 0.0, 1)?;
+//! assert_eq!(ep.outcome, mpc::Outcome::Converged { steps: 1 });
+//! # Ok::<(), mpc::MpcError>(())
+//! ```
 
 pub mod controller;
 mod error;

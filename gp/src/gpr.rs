@@ -556,14 +556,7 @@ impl GaussianProcess {
     /// `theta` of this GP's kernel, on the data as normalised at fit time.
     pub fn lml_at(&self, theta: &[f64]) -> Result<(f64, Vec<f64>), GpError> {
         let mut k = self.kernel.clone();
-        if theta.len() != k.n_free() {
-            return Err(GpError::Options(format!(
-                "theta has {} entries, the kernel {} free hyperparameters",
-                theta.len(),
-                k.n_free()
-            )));
-        }
-        k.set_theta(theta);
+        k.set_theta(theta)?;
         let yn: Vec<f64> = self
             .y_raw
             .iter()
@@ -989,7 +982,10 @@ fn optimize(kernel: Kernel, x: &[f64], y: &[f64], dim: usize, opts: &GpOptions) 
             let mut ev = Evaluator::new(x, y, dim, opts.jitter, m);
             let mut work = kernel.clone();
             let f = |theta: &[f64], g: Option<&mut [f64]>| {
-                work.set_theta(theta);
+                // The optimiser's vectors have the kernel's length by construction.
+                if work.set_theta(theta).is_err() {
+                    return BAD_NEG_LML;
+                }
                 // Not positive definite: a finite bad value (the gradient buffer is left as
                 // it is; the line search asks for gradients only at accepted points).
                 ev.neg_lml(&work, g).unwrap_or(BAD_NEG_LML)
@@ -1006,7 +1002,8 @@ fn optimize(kernel: Kernel, x: &[f64], y: &[f64], dim: usize, opts: &GpOptions) 
     }
     let mut out = kernel;
     if let Some((_, theta)) = best {
-        out.set_theta(&theta);
+        // The best start's vector has the kernel's length by construction.
+        let _ = out.set_theta(&theta);
     }
     out
 }

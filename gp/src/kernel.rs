@@ -141,17 +141,25 @@ impl Kernel {
             .collect()
     }
 
-    /// Sets the free hyperparameters from their logs (length must be `theta().len()`).
-    pub fn set_theta(&mut self, theta: &[f64]) {
+    /// Sets the free hyperparameters from their logs, in the order of [`Kernel::theta`]; a
+    /// `theta` of another length is an error and changes nothing.
+    pub fn set_theta(&mut self, theta: &[f64]) -> Result<(), crate::GpError> {
+        if theta.len() != self.n_free() {
+            return Err(crate::GpError::Options(format!(
+                "theta has {} entries, the kernel {} free hyperparameters",
+                theta.len(),
+                self.n_free()
+            )));
+        }
         let mut it = theta.iter();
         self.hypers_mut(&mut |h| {
             if !h.fixed {
-                h.value = it
-                    .next()
-                    .expect("theta length matches the free hyperparameters")
-                    .exp();
+                if let Some(v) = it.next() {
+                    h.value = v.exp();
+                }
             }
         });
+        Ok(())
     }
 
     /// Number of free hyperparameters (no allocation: it is called in the Gram loop).
@@ -392,7 +400,7 @@ mod tests {
                         let mut kk = k.clone();
                         let mut t = th.clone();
                         t[j] += d;
-                        kk.set_theta(&t);
+                        kk.set_theta(&t).unwrap();
                         kk.eval(&a, &b, same)
                     };
                     let fd = (f(h) - f(-h)) / (2.0 * h);

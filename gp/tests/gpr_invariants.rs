@@ -349,6 +349,11 @@ fn save_and_load_round_trip() {
 fn bad_input_gets_clear_errors() {
     let k = rbf_kernel;
     let o = opts(0);
+    // A theta of the wrong length is an error and leaves the kernel as it was.
+    let mut kk = noisy_kernel();
+    let before = kk.theta();
+    assert!(matches!(kk.set_theta(&[0.0]), Err(GpError::Options(_))));
+    assert_eq!(kk.theta(), before);
     assert_eq!(
         GaussianProcess::fit(k(), &[], 1, &[], &o).unwrap_err(),
         GpError::EmptyData

@@ -31,6 +31,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::model::SpringbackModel;
 use crate::problem::{MpcProblem, Tail, MAX_CONTROL_HORIZON};
+use crate::MpcError;
 
 /// Solver settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -735,27 +736,53 @@ fn w_in(w: f64, lo: f64, hi: f64) -> bool {
     w.is_finite() && w >= lo && w <= hi && hi > lo
 }
 
+fn check_lengths(problem: &MpcProblem, u: &[f64], out: Option<&[f64]>) -> Result<(), MpcError> {
+    let m = problem.control_horizon;
+    if m == 0 || u.len() != m {
+        return Err(MpcError::Invalid {
+            field: "u",
+            reason: format!("needs the M = {m} free inputs, got {}", u.len()),
+        });
+    }
+    if let Some(o) = out {
+        if o.len() < problem.horizon {
+            return Err(MpcError::Invalid {
+                field: "out",
+                reason: format!(
+                    "needs room for P = {} states, got {}",
+                    problem.horizon,
+                    o.len()
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// The cost and slack of the free inputs `u` (length `M`) from `x0`: what the solver
-/// minimises, exposed for checks and brute-force oracles.
+/// minimises, exposed for checks and brute-force oracles. `slack <= 0` means the state bounds
+/// hold.
 pub fn evaluate<M: SpringbackModel + ?Sized>(
     model: &M,
     problem: &MpcProblem,
     x0: f64,
     u: &[f64],
-) -> (f64, f64) {
+) -> Result<(f64, f64), MpcError> {
+    check_lengths(problem, u, None)?;
     let e = rollout(model, problem, x0, u, None);
-    (e.cost, e.slack)
+    Ok((e.cost, e.slack))
 }
 
-/// The predicted states `x[k+1..=k+P]` of the free inputs `u` from `x0`, with the tail
-/// convention applied, written into `out` (length `P`).
+/// The predicted states `x[k+1..=k+P]` of the free inputs `u` (length `M`) from `x0`, with the
+/// tail convention applied, written into `out` (length at least `P`).
 pub fn predict_trajectory<M: SpringbackModel + ?Sized>(
     model: &M,
     problem: &MpcProblem,
     x0: f64,
     u: &[f64],
     out: &mut [f64],
-) {
+) -> Result<(), MpcError> {
+    check_lengths(problem, u, Some(out))?;
     let m = problem.control_horizon;
     let mut x = x0;
     for (j, o) in out.iter_mut().enumerate().take(problem.horizon) {
@@ -770,6 +797,7 @@ pub fn predict_trajectory<M: SpringbackModel + ?Sized>(
         x = model.predict(x, uj);
         *o = x;
     }
+    Ok(())
 }
 
 #[cfg(test)]

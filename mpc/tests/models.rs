@@ -90,14 +90,14 @@ fn zero_and_hold_tails_give_the_predictions_they_define() {
         horizon: 3,
         ..MpcProblem::paper()
     };
-    predict_trajectory(&g, &zero, x0, &u, &mut out);
+    predict_trajectory(&g, &zero, x0, &u, &mut out).unwrap();
     let x1 = x0 + gardiner(0.12, C);
     assert_eq!(out, [x1, x1, x1], "zero: no further bend");
     let hold = MpcProblem {
         tail: Tail::Hold,
         ..zero
     };
-    predict_trajectory(&g, &hold, x0, &u, &mut out);
+    predict_trajectory(&g, &hold, x0, &u, &mut out).unwrap();
     let x2 = x1 + gardiner(0.12, C);
     assert_eq!(
         out,
@@ -106,12 +106,20 @@ fn zero_and_hold_tails_give_the_predictions_they_define() {
     );
     // The costs: sum_{j<P} Q e_j^2 + R u_j^2 + Qf e_P^2.
     let e = |x: f64| x - zero.x_ref;
-    let (c, _) = evaluate(&g, &zero, x0, &u);
+    let (c, _) = evaluate(&g, &zero, x0, &u).unwrap();
     let want = 10.0 * (e(x0).powi(2) + e(x1).powi(2) + e(x1).powi(2))
         + 0.12f64.powi(2)
         + 10.0 * e(x1).powi(2);
     assert!((c - want).abs() < 1e-14, "{c} vs {want}");
-    let (c, _) = evaluate(&g, &hold, x0, &u);
+    let (c, _) = evaluate(&g, &hold, x0, &u).unwrap();
+    assert!(
+        evaluate(&g, &hold, x0, &[0.1, 0.2]).is_err(),
+        "M = 1 takes one input"
+    );
+    assert!(
+        predict_trajectory(&g, &hold, x0, &u, &mut [0.0; 2]).is_err(),
+        "room for P states"
+    );
     let want = 10.0 * (e(x0).powi(2) + e(x1).powi(2) + e(x2).powi(2))
         + 3.0 * 0.12f64.powi(2)
         + 10.0 * e(x2 + gardiner(0.12, C)).powi(2);

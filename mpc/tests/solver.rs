@@ -33,7 +33,7 @@ fn check<M: SpringbackModel>(model: &M, p: &MpcProblem, xs: &[f64], n_brute: usi
     for &x0 in xs {
         let status = solver.solve(model, p, x0, None);
         let u = solver.inputs(m).to_vec();
-        let (cost, slack) = evaluate(model, p, x0, &u);
+        let (cost, slack) = evaluate(model, p, x0, &u).unwrap();
         assert!(
             u.iter().all(|v| *v >= p.u_min && *v <= p.u_max),
             "input box: {u:?}"
@@ -167,7 +167,7 @@ fn a_local_solver_on_the_wrong_side_would_stall_here() {
     let p = MpcProblem::paper();
     let mut hard = 0;
     for x0 in states(60, 1).into_iter().skip(1).step_by(2) {
-        let (c0, _) = evaluate(&model, &p, x0, &[0.0]);
+        let (c0, _) = evaluate(&model, &p, x0, &[0.0]).unwrap();
         let (ub, cb) = brute_force(&model, &p, x0, 2001).unwrap();
         if ub[0] > 2.0 * C && (c0 - cb) / cb < 0.1 {
             hard += 1;

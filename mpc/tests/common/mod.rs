@@ -62,7 +62,7 @@ pub fn brute_force<M: SpringbackModel>(
             for d in 0..m {
                 u[d] = lo[d] + (hi[d] - lo[d]) * idx[d] as f64 / (n - 1) as f64;
             }
-            let (c, s) = evaluate(model, p, x0, &u);
+            let (c, s) = evaluate(model, p, x0, &u).unwrap();
             if s <= 0.0 && best.as_ref().is_none_or(|b| c < b.1) {
                 best = Some((u.clone(), c));
             }

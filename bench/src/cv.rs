@@ -147,6 +147,16 @@ pub fn run(samples: &[Sample], c: f64, s: &CvSettings) -> Result<CvReport, Bench
             samples.len()
         )));
     }
+    if s.trials == 0 {
+        return Err(BenchError::Input("--trials must be at least 1".into()));
+    }
+    if s.folds > samples.len() {
+        return Err(BenchError::Input(format!(
+            "--folds {} exceeds the {} samples",
+            s.folds,
+            samples.len()
+        )));
+    }
     if !(s.test_fraction > 0.0 && s.test_fraction < 1.0) {
         return Err(BenchError::Input(format!(
             "--test-fraction must be in (0, 1), got {}",

@@ -211,6 +211,8 @@ fn bad_input_exits_2_with_a_named_flag() {
         ),
         (vec!["cv", "--data", "no/such.csv"], "no/such.csv"),
         (vec!["cv", "--test-fraction", "1.5"], "--test-fraction"),
+        (vec!["cv", "--trials", "0"], "--trials"),
+        (vec!["cv", "--folds", "1000"], "--folds"),
         (vec!["cv", "--thickness-mm", "-1"], "--thickness-mm"),
     ] {
         let (code, _, e) = bench(&args);

@@ -56,8 +56,11 @@ fn any_flag(a: &PlantArgs) -> bool {
 }
 
 /// Reads `file` (a `triplets.csv`). With a `meta.json` beside it the dataset is checked against
-/// it (checksum, rows) and its plant is the base; plant flags, where given, override it. Without
-/// `meta.json` the plant flags (or DESIGN.md's default webbing, if none are given) define `c`.
+/// it (checksum, rows, datagen's sequence structure) and its plant is the base; plant flags,
+/// where given, override it. Without `meta.json` (data from elsewhere) only the file format is
+/// checked (header, fields, finite values, rows ordered by `(seq, step)`; sequences may start
+/// bent and steps may skip), and the plant flags (or DESIGN.md's default webbing, if none are
+/// given) define `c`.
 pub fn load(file: &Path, flags: &PlantArgs) -> Result<Data, BenchError> {
     let dir = file
         .parent()
@@ -74,7 +77,13 @@ pub fn load(file: &Path, flags: &PlantArgs) -> Result<Data, BenchError> {
             format!("{}", meta_path.display()),
         )
     } else {
-        (dataset::read_csv(file)?, None, None, String::new())
+        // Data from elsewhere: the file format, not datagen's sequence structure.
+        (
+            dataset::read_csv_with(file, dataset::Checks::Format)?,
+            None,
+            None,
+            String::new(),
+        )
     };
     if rows.is_empty() {
         return Err(BenchError::Input(format!("{}: no rows", file.display())));

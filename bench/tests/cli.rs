@@ -220,3 +220,63 @@ fn bad_input_exits_2_with_a_named_flag() {
         assert!(e.contains(needle), "{args:?}: {e}");
     }
 }
+
+#[test]
+fn cv_accepts_triplets_from_elsewhere_with_only_the_format_checked() {
+    // Measured data: sequences that start bent (the first bend of each dropped), steps that
+    // skip, re-measured x_k that differ slightly from the previous x_next.
+    let d = scratch("outside");
+    let src =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/triplets.csv"))
+            .unwrap();
+    let mut out = String::from("seq,step,x_k_rad,u_k_rad,x_next_rad\n");
+    for (i, line) in src.lines().skip(1).enumerate() {
+        let v: Vec<&str> = line.split(',').collect();
+        if v[1] == "0" {
+            continue;
+        }
+        let x: f64 = v[2].parse().unwrap();
+        let step: usize = v[1].parse().unwrap();
+        out.push_str(&format!(
+            "{},{},{},{},{}\n",
+            v[0],
+            2 * step,
+            x + 1e-6 * ((i % 3) as f64 - 1.0),
+            v[3],
+            v[4]
+        ));
+    }
+    let csv = d.join("measured.csv");
+    std::fs::write(&csv, &out).unwrap();
+    let (code, stdout, e) = bench(&[
+        "cv",
+        "--data",
+        csv.to_str().unwrap(),
+        "--trials",
+        "1",
+        "--folds",
+        "0",
+        "--restarts",
+        "0",
+    ]);
+    assert_eq!(code, 0, "{e}");
+    assert!(stdout.contains("trial 1"), "{stdout}");
+    // The format is still checked: a row out of order is named by its line.
+    let mut lines: Vec<&str> = out.lines().collect();
+    lines.swap(2, 3);
+    std::fs::write(&csv, lines.join("\n") + "\n").unwrap();
+    let (code, _, e) = bench(&[
+        "cv",
+        "--data",
+        csv.to_str().unwrap(),
+        "--trials",
+        "1",
+        "--folds",
+        "0",
+    ]);
+    assert_eq!(code, 2);
+    assert!(
+        e.contains("measured.csv:4:") && e.contains("ordered"),
+        "{e}"
+    );
+}

@@ -138,10 +138,32 @@ fn bad_data(path: &Path, line: usize, reason: String) -> DatagenError {
     }
 }
 
-/// Parses and validates CSV text: the header, five fields per row, integers and finite floats,
-/// rows ordered by `(seq, step)` with steps counting from 0 in each sequence and every `x_k`
-/// equal to the previous row's `x_next`. Errors carry the line number (1 = header).
+/// How much of a dataset's structure to check.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Checks {
+    /// The file format: the header, five fields per row, integers and finite floats, rows
+    /// strictly ordered by `(seq, step)`. What any triplet dataset (measured, from another
+    /// code) satisfies.
+    Format,
+    /// The format, and what datagen's sequences satisfy: steps count up from 0 in each
+    /// sequence, each sequence starts at the flat webbing (`x_k = 0`), and every `x_k` equals
+    /// the previous row's `x_next`.
+    Generated,
+}
+
+/// Parses and validates CSV text written by datagen (see [`Checks::Generated`]). Errors carry
+/// the line number (1 = header).
 pub fn parse_csv(path: &Path, bytes: &[u8]) -> Result<Vec<Triplet>, DatagenError> {
+    parse_csv_with(path, bytes, Checks::Generated)
+}
+
+/// Parses and validates triplet CSV text with the given [`Checks`]. Errors carry the line
+/// number (1 = header).
+pub fn parse_csv_with(
+    path: &Path,
+    bytes: &[u8],
+    checks: Checks,
+) -> Result<Vec<Triplet>, DatagenError> {
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(false)
         .flexible(true)
@@ -198,7 +220,19 @@ pub fn parse_csv(path: &Path, bytes: &[u8]) -> Result<Vec<Triplet>, DatagenError
             u_k: float(3, "u_k_rad")?,
             x_next: float(4, "x_next_rad")?,
         };
+        let generated = checks == Checks::Generated;
         match rows.last() {
+            Some(p) if (t.seq, t.step) <= (p.seq, p.step) => {
+                return Err(bad_data(
+                    path,
+                    line,
+                    format!(
+                        "(seq, step) = ({}, {}) after ({}, {}): rows must be strictly ordered by (seq, step)",
+                        t.seq, t.step, p.seq, p.step
+                    ),
+                ));
+            }
+            _ if !generated => {}
             Some(p) if t.seq == p.seq => {
                 if t.step != p.step + 1 {
                     return Err(bad_data(
@@ -220,16 +254,6 @@ pub fn parse_csv(path: &Path, bytes: &[u8]) -> Result<Vec<Triplet>, DatagenError
                         ),
                     ));
                 }
-            }
-            Some(p) if t.seq < p.seq => {
-                return Err(bad_data(
-                    path,
-                    line,
-                    format!(
-                        "sequence {} after sequence {}: rows must be ordered by (seq, step)",
-                        t.seq, p.seq
-                    ),
-                ));
             }
             _ => {
                 if t.step != 0 {
@@ -263,10 +287,16 @@ pub fn parse_csv(path: &Path, bytes: &[u8]) -> Result<Vec<Triplet>, DatagenError
     Ok(rows)
 }
 
-/// Reads and validates a triplets CSV file (see [`parse_csv`]).
+/// Reads and validates a triplets CSV file written by datagen (see [`parse_csv`]).
 pub fn read_csv(path: &Path) -> Result<Vec<Triplet>, DatagenError> {
+    read_csv_with(path, Checks::Generated)
+}
+
+/// Reads and validates a triplets CSV file with the given [`Checks`] (use
+/// [`Checks::Format`] for data from elsewhere).
+pub fn read_csv_with(path: &Path, checks: Checks) -> Result<Vec<Triplet>, DatagenError> {
     let bytes = std::fs::read(path).map_err(|e| io_err(path, e))?;
-    parse_csv(path, &bytes)
+    parse_csv_with(path, &bytes, checks)
 }
 
 /// A dataset read from its folder and checked against its metadata.

@@ -6,8 +6,8 @@
 //!
 //! * **last free input** (the whole problem when `M = 1`): the cost `phi(u)` and the state
 //!   slack `s(u) = max_j max(x_j - x_max, x_min - x_j)` are scanned on a uniform grid of the
-//!   input box; at every grid point that is a local minimum among its feasible neighbours the
-//!   bracket is cut to the feasible set (the root of `s` by Brent's zero finder, from the
+//!   input box; at every grid point that is a local minimum among its feasible neighbours, and
+//!   at every feasible point next to an infeasible one, the bracket is cut to the feasible set (the root of `s` by Brent's zero finder, from the
 //!   feasible side) and the minimum inside it is refined as a root of `phi'` (exact derivative
 //!   through the model's Jacobian) by Brent's zero finder. Where the end slopes and values of a
 //!   sub-bracket contradict a monotone piece (both slopes positive but the right end lower, the
@@ -22,7 +22,13 @@
 //! This is a short hand-written method rather than a general NLP crate because the problem is
 //! tiny (1 to 3 variables) and non-convex: a general local solver (IPOPT, PANOC) needs the same
 //! global scan around it, and the scan plus bracketed 1-D refinement reaches the optimum to
-//! machine precision in a few dozen model evaluations without allocation.
+//! the input tolerance `tol_u` in a few dozen model evaluations without allocation.
+//!
+//! What "global" rests on: a basin narrower than a grid cell is found when it shows in the
+//! slopes and values at the cell's ends (above); one that leaves no such trace is not. The
+//! default grid (8 intervals over the input box) is checked against brute force on hundreds of
+//! random states of both models, just short of the target included, where it matters; a
+//! coarser grid (4) fails that test for the GP model.
 //!
 //! The result is always feasible when a feasible grid point exists; otherwise the input with
 //! the smallest constraint violation is returned, flagged infeasible.

@@ -90,15 +90,6 @@ pub fn minimize_box(
             h = identity(n);
             slope = direction(&h, &g, &free, &mut d);
         }
-        if iterations == 1 {
-            // The first step has no curvature information: make it at most 1 in every
-            // coordinate (Nocedal & Wright's alpha_0 = 1 / |g|), not the raw gradient.
-            let big = d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            if big > 1.0 {
-                d.iter_mut().for_each(|v| *v /= big);
-                slope /= big;
-            }
-        }
         // Armijo backtracking along the projected path. Projection can turn a quasi-Newton
         // step uphill (a variable on its bound with an inward gradient that the direction
         // pushes outward); then the search restarts once along the projected steepest descent,

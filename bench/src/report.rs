@@ -198,10 +198,10 @@ pub fn cv_table(cv: &CvReport) -> String {
         "| split | n train / test | Gardiner RMSE [rad] | GP RMSE [rad] | improvement [%] |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|");
-    for (i, r) in cv.trials.iter().enumerate() {
+    let row = |s: &mut String, label: &str, i: usize, r: &SplitResult| {
         let _ = writeln!(
             s,
-            "| trial {} | {} / {} | {:.5} | {:.5} | {:.1} |",
+            "| {label} {} | {} / {} | {:.5} | {:.5} | {:.1} |",
             i + 1,
             r.n_train,
             r.n_test,
@@ -209,6 +209,9 @@ pub fn cv_table(cv: &CvReport) -> String {
             r.gp_rad,
             r.improvement_pct
         );
+    };
+    for (i, r) in cv.trials.iter().enumerate() {
+        row(&mut s, "trial", i, r);
     }
     let _ = writeln!(
         s,
@@ -221,16 +224,7 @@ pub fn cv_table(cv: &CvReport) -> String {
         cv.improvement_pct.sd
     );
     for (i, r) in cv.folds.iter().enumerate() {
-        let _ = writeln!(
-            s,
-            "| fold {} | {} / {} | {:.5} | {:.5} | {:.1} |",
-            i + 1,
-            r.n_train,
-            r.n_test,
-            r.gardiner_rad,
-            r.gp_rad,
-            r.improvement_pct
-        );
+        row(&mut s, "fold", i, r);
     }
     s
 }

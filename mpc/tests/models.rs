@@ -207,3 +207,16 @@ fn problem_validation_names_each_mistake() {
         .to_string();
     assert!(e.contains("R") && e.contains("-2"), "{e}");
 }
+
+#[test]
+fn gp_enhanced_model_round_trips_through_json() {
+    // A robot cell trains once and loads the model at start-up.
+    let gp = gp_model();
+    let text = serde_json::to_string(&gp).unwrap();
+    let back: mpc::GpEnhanced = serde_json::from_str(&text).unwrap();
+    for (x, u) in [(0.0, 0.2), (0.15, 0.05), (0.3, 0.4)] {
+        assert_eq!(gp.predict(x, u), back.predict(x, u));
+        assert_eq!(gp.predict_grad(x, u), back.predict_grad(x, u));
+    }
+    assert_eq!(back.gardiner, gp.gardiner);
+}

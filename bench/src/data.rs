@@ -41,20 +41,6 @@ impl Data {
     }
 }
 
-fn any_flag(a: &PlantArgs) -> bool {
-    a.gripper.is_some()
-        || a.length_mm.is_some()
-        || a.width_mm.is_some()
-        || a.thickness_mm.is_some()
-        || a.youngs_gpa.is_some()
-        || a.poisson.is_some()
-        || a.yield_mpa.is_some()
-        || a.pivot_mm.is_some()
-        || a.elements.is_some()
-        || a.fibers.is_some()
-        || a.section.is_some()
-}
-
 /// Reads `file` (a `triplets.csv`). With a `meta.json` beside it the dataset is checked against
 /// it (checksum, rows, datagen's sequence structure) and its plant is the base; plant flags,
 /// where given, override it. Without `meta.json` (data from elsewhere) only the file format is
@@ -88,7 +74,7 @@ pub fn load(file: &Path, flags: &PlantArgs) -> Result<Data, BenchError> {
     if rows.is_empty() {
         return Err(BenchError::Input(format!("{}: no rows", file.display())));
     }
-    let plant = match (base, any_flag(flags)) {
+    let plant = match (base, !flags.is_empty()) {
         (Some(b), false) => b,
         (Some(b), true) => {
             source = format!("{source} with plant flags");

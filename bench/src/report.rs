@@ -12,20 +12,9 @@ use crate::cv::{CvReport, SplitResult};
 use crate::timing::Timings;
 use crate::BenchError;
 
-/// Writes `bytes` to `path` via a temporary file in the same folder.
+/// Writes `bytes` to `path` via a temporary file in the same folder (datagen's atomic write).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), BenchError> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| BenchError::Io(dir.to_path_buf(), e.to_string()))?;
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        BenchError::Io(tmp.clone(), e.to_string())
-    })?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        BenchError::Io(path.to_path_buf(), e.to_string())
-    })
+    Ok(datagen::dataset::write_atomic(path, bytes)?)
 }
 
 /// A deferred figure drawing into the given path.

@@ -105,22 +105,22 @@ pub fn measure(
         18.8f64.to_radians(),
         19.5f64.to_radians(),
     ];
-    let solve = time(400, || solver.solve(gp, &p, states[0], None));
-    let solve_mix = median(
-        states
-            .iter()
-            .map(|&x| time(100, || solver.solve(gp, &p, x, None)))
-            .collect(),
-    );
-    let g = gp.gardiner;
-    let solve_g = time(2000, || solver.solve(&g, &p, 0.0, None));
-    let _ = g.name();
+    // One solve: the median over 100 solves from each of the states, virgin to near target.
+    let mut solves = Vec::with_capacity(100 * states.len());
+    for &x in &states {
+        for _ in 0..100 {
+            let t = Instant::now();
+            std::hint::black_box(solver.solve(gp, &p, x, None));
+            solves.push(t.elapsed().as_secs_f64());
+        }
+    }
+    let solve_g = time(2000, || solver.solve(&gp.gardiner, &p, 0.0, None));
     Ok(Timings {
         fe_bend_s: median(bends),
         dataset_s: median(ds),
         gp_fit_s,
         gp_predict_s: predict,
-        mpc_solve_s: median(vec![solve, solve_mix]),
+        mpc_solve_s: median(solves),
         mpc_solve_gardiner_s: solve_g,
         episode_s,
     })

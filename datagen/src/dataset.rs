@@ -366,9 +366,8 @@ pub fn load(dir: &Path) -> Result<Dataset, DatagenError> {
     })
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder, flushed, then
-/// renamed over `path`. Returns the temporary path on success so callers can commit several
-/// files together with [`commit`].
+/// Writes `bytes` to a temporary file beside `path` (flushed) and returns its path; nothing is
+/// renamed yet, so callers can commit several files together with [`commit`].
 fn write_temp(path: &Path, bytes: &[u8]) -> Result<PathBuf, DatagenError> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
@@ -397,6 +396,18 @@ fn commit(pairs: &[(PathBuf, PathBuf)]) -> Result<(), DatagenError> {
         }
     }
     Ok(())
+}
+
+/// Writes one file atomically: a temporary file in the same folder (created if missing),
+/// flushed, then renamed over `path`. A failure leaves any previous `path` untouched.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatagenError> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+    let tmp = write_temp(path, bytes)?;
+    commit(&[(tmp, path.to_path_buf())])
 }
 
 /// Checks that `dir` exists (creating it) and that a file can be created in it, before any

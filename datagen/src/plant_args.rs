@@ -63,6 +63,21 @@ pub(crate) fn flag_of(field: &str) -> &'static str {
 }
 
 impl PlantArgs {
+    /// `true` when no plant flag is given (the base config is used as it is).
+    pub fn is_empty(&self) -> bool {
+        self.gripper.is_none()
+            && self.length_mm.is_none()
+            && self.width_mm.is_none()
+            && self.thickness_mm.is_none()
+            && self.youngs_gpa.is_none()
+            && self.poisson.is_none()
+            && self.yield_mpa.is_none()
+            && self.pivot_mm.is_none()
+            && self.elements.is_none()
+            && self.fibers.is_none()
+            && self.section.is_none()
+    }
+
     /// DESIGN.md's default webbing with these flags applied, validated.
     pub fn to_config(&self) -> Result<PlantConfig, DatagenError> {
         self.apply(PlantConfig::default())

@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::GpError;
 use crate::kernel::{sq_dist, IsoRbf, Kernel};
 use crate::optim::minimize_box;
+use crate::simd;
 
 /// Fitting options.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -104,34 +105,8 @@ pub struct GaussianProcess {
     /// The Cholesky factor's rows packed (row `i` holds `L[i, 0..=i]` from offset
     /// `i (i + 1) / 2`), so forward substitution is a sequence of contiguous dot products.
     chol_rows: Vec<f64>,
-}
-
-/// SIMD lanes of the fast path.
-const LANES: usize = 4;
-
-/// Dot product with four independent accumulators (a single running sum is bound by the
-/// latency of one floating-point add per element).
-#[inline]
-fn dot4(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let mut acc = [0.0; 4];
-    let (ca, cb) = (a[..n].chunks_exact(4), b[..n].chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for l in 0..4 {
-            acc[l] += x[l] * y[l];
-        }
-    }
-    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
-    }
-    s
-}
-
-#[inline(always)]
-fn lane(s: &[f64], j: usize) -> [f64; LANES] {
-    [s[j], s[j + 1], s[j + 2], s[j + 3]]
+    /// `1 / L_ii`.
+    chol_inv_diag: Vec<f64>,
 }
 
 /// The serialised form: kernel, options, raw data and the jitter; the factorisation is
@@ -260,27 +235,12 @@ impl<'a> Evaluator<'a> {
         let c = -0.5 / (iso.length.value * iso.length.value);
         let diag = iso.noise.map_or(0.0, |h| h.value) + self.jitter;
         // Lower triangle only (the factorisation and the gradient read nothing else), one
-        // contiguous column at a time, four exps at once.
+        // contiguous column at a time, with the CPU's widest vectors.
+        let isa = simd::isa();
         for j in 0..n {
             let r = &self.r2[j * n + j..(j + 1) * n];
             let col = &mut self.k.col_as_slice_mut(j)[j..];
-            let mut ch = col.chunks_exact_mut(LANES);
-            let mut rc = r.chunks_exact(LANES);
-            for (o, q) in (&mut ch).zip(&mut rc) {
-                let e = crate::fastexp::exp4_flush([c * q[0], c * q[1], c * q[2], c * q[3]]);
-                for l in 0..LANES {
-                    o[l] = s2 * e[l];
-                }
-            }
-            let (o, q) = (ch.into_remainder(), rc.remainder());
-            let mut t = [0.0; LANES];
-            for (a, b) in t.iter_mut().zip(q) {
-                *a = c * b;
-            }
-            let e = crate::fastexp::exp4_flush(t);
-            for (a, b) in o.iter_mut().zip(e) {
-                *a = s2 * b;
-            }
+            simd::scaled_exp_flush(isa, c, s2, r, col);
             col[0] += diag;
         }
     }
@@ -485,7 +445,7 @@ impl GaussianProcess {
         let iso = kernel
             .as_iso_rbf()
             .map(|k| (k.variance.value, k.length.value * k.length.value));
-        let n_pad = n.div_ceil(LANES) * LANES;
+        let n_pad = n.div_ceil(simd::PAD) * simd::PAD;
         let mut xt_pad = vec![0.0; dim * n_pad];
         for i in 0..n {
             for d in 0..dim {
@@ -500,11 +460,13 @@ impl GaussianProcess {
                 chol_rows.push(chol[(i, j)]);
             }
         }
+        let chol_inv_diag = (0..n).map(|i| 1.0 / chol[(i, i)]).collect();
         Ok(Self {
             iso,
             xt_pad,
             alpha_pad,
             chol_rows,
+            chol_inv_diag,
             kernel,
             options: opts.clone(),
             dim,
@@ -595,59 +557,35 @@ impl GaussianProcess {
         Ok(())
     }
 
-    /// `exp(c |x - x_i|^2)` for the four training points `j..j + 4` of the padded layout, with
-    /// the differences `x_d - x_{i,d}` left in `diff` (`dim <= 8`, `xn` normalised).
-    #[inline(always)]
-    fn rbf_lane(&self, xn: &[f64], j: usize, c: f64, diff: &mut [[f64; LANES]; 8]) -> [f64; LANES] {
-        let n_pad = self.alpha_pad.len();
-        let mut d2 = [0.0; LANES];
-        for d in 0..self.dim.min(8) {
-            let col = lane(&self.xt_pad[d * n_pad..(d + 1) * n_pad], j);
-            for l in 0..LANES {
-                let v = xn[d] - col[l];
-                d2[l] += v * v;
-                diff[d][l] = v;
-            }
+    /// The padded column layout of the normalised inputs.
+    fn columns(&self) -> simd::Columns<'_> {
+        simd::Columns {
+            cols: &self.xt_pad,
+            n_pad: self.alpha_pad.len(),
+            dim: self.dim,
         }
-        crate::fastexp::exp4(d2.map(|v| v * c))
     }
 
     /// The isotropic fast path: `sum_i alpha_i s2 exp(-|x - x_i|^2 / (2 l^2))` over normalised
-    /// inputs, four training points at a time (SIMD exp, about 1 ulp), and, with `grad`, its
-    /// gradient `-sum_i alpha_i k_i (x - x_i) / l^2` written into `grad` (length `dim <= 8`).
+    /// inputs ([`simd::rbf_sums`]), and, with `grad`, its gradient
+    /// `-sum_i alpha_i k_i (x - x_i) / l^2` written into `grad` (length `dim <= 8`).
     fn iso_sum(&self, s2: f64, l2: f64, xn: &[f64], grad: Option<&mut [f64]>) -> f64 {
-        let n_pad = self.alpha_pad.len();
-        let c = -0.5 / l2;
-        let mut acc = [0.0; LANES];
-        let dim = self.dim.min(8);
-        let want_grad = grad.is_some();
-        let mut gacc = [[0.0; LANES]; 8];
-        let mut diff = [[0.0; LANES]; 8];
-        let mut j = 0;
-        while j < n_pad {
-            let e = self.rbf_lane(xn, j, c, &mut diff);
-            let a = lane(&self.alpha_pad, j);
-            let mut w = [0.0; LANES];
-            for l in 0..LANES {
-                w[l] = a[l] * e[l];
-                acc[l] += w[l];
-            }
-            if want_grad {
-                for d in 0..dim {
-                    for l in 0..LANES {
-                        gacc[d][l] += w[l] * diff[d][l];
-                    }
-                }
-            }
-            j += LANES;
-        }
-        let hsum = |v: [f64; LANES]| (v[0] + v[1]) + (v[2] + v[3]);
-        if let Some(g) = grad {
-            for (d, o) in g.iter_mut().enumerate().take(dim) {
-                *o = -s2 * hsum(gacc[d]) / l2;
+        let mut g = [0.0; 8];
+        let m = simd::rbf_sums(
+            simd::isa(),
+            self.columns(),
+            xn,
+            -0.5 / l2,
+            &self.alpha_pad,
+            grad.is_some(),
+            &mut g,
+        );
+        if let Some(out) = grad {
+            for (o, gd) in out.iter_mut().zip(g) {
+                *o = -s2 * gd / l2;
             }
         }
-        s2 * hsum(acc)
+        s2 * m
     }
 
     /// The round-off scale of the posterior mean at `x`: `y_std * sum_i |alpha_i k(x, x_i)|`.
@@ -797,43 +735,26 @@ impl GaussianProcess {
     }
 
     /// [`GaussianProcess::predict`] for the isotropic kernel: the kernel vector with the
-    /// vectorised exp, and the two triangular solves as contiguous dot products (rows of the
-    /// packed factor forward, columns of the column-major factor backward).
+    /// vectorised exp, and the two triangular solves over the rows of the packed factor (dot
+    /// products forward, scaled subtractions backward).
     fn predict_iso(&self, s2: f64, l2: f64, x: &[f64]) -> Prediction {
         let n = self.len();
         let dim = self.dim;
         let mut xn = vec![0.0; dim];
         self.normalise(x, &mut xn);
         // k*_i = s2 exp(-|x - x_i|^2 / (2 l^2)).
-        let n_pad = self.alpha_pad.len();
-        let c = -0.5 / l2;
-        let mut k = vec![0.0; n_pad];
-        let mut j = 0;
-        let mut diff = [[0.0; LANES]; 8];
-        while j < n_pad {
-            let e = self.rbf_lane(&xn, j, c, &mut diff);
-            for l in 0..LANES {
-                k[j + l] = s2 * e[l];
-            }
-            j += LANES;
-        }
+        let isa = simd::isa();
+        let mut k = vec![0.0; self.alpha_pad.len()];
+        simd::rbf_vector(isa, self.columns(), &xn, -0.5 / l2, s2, &mut k);
         k.truncate(n);
-        let mean_n = dot4(&k, &self.alpha);
-        // v = L^-1 k* (forward substitution, row dot products).
-        let mut v = vec![0.0; n];
-        for i in 0..n {
-            let row = &self.chol_rows[i * (i + 1) / 2..(i + 1) * (i + 2) / 2];
-            v[i] = (k[i] - dot4(&row[..i], &v[..i])) / row[i];
-        }
-        let vv = dot4(&v, &v);
+        let mean_n = simd::dot(isa, &k, &self.alpha);
+        // v = L^-1 k*, then w = L^-T v = K^-1 k*, both by rows of the packed factor.
+        let mut v = k.clone();
+        simd::forward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut v);
+        let vv = simd::dot(isa, &v, &v);
         let var_n = (s2 - vv).max(0.0);
-        // w = L^-T v (backward substitution, column dot products).
         let mut w = v;
-        for j in (0..n).rev() {
-            let col = self.chol.col_as_slice(j);
-            let dot = dot4(&w[j + 1..], &col[j + 1..]);
-            w[j] = (w[j] - dot) / col[j];
-        }
+        simd::backward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut w);
         // Gradients: dk*_i/dx = -k*_i (x - x_i) / l^2.
         let mut gm = vec![0.0; dim];
         let mut gv = vec![0.0; dim];

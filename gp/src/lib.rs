@@ -21,6 +21,7 @@ mod fastexp;
 pub mod gpr;
 pub mod kernel;
 pub mod optim;
+mod simd;
 pub mod split;
 
 pub use error::GpError;

@@ -1,0 +1,805 @@
+//! The isotropic kernel's hot loops with the CPU's widest vectors, chosen at run time: AVX-512
+//! (8 lanes) or AVX2 + FMA (4 lanes) on x86-64, the portable 4-lane code of [`crate::fastexp`]
+//! elsewhere. A default x86-64 build may only assume SSE2 (2 lanes), so without run-time
+//! dispatch the exp-bound sums below would run at a quarter of the speed of an AVX-512 core.
+//!
+//! Every routine computes the same quantities in all variants, with the same `exp` (Cody–Waite
+//! reduction, degree-13 Taylor polynomial, `2^k` in the exponent bits). The vector variants
+//! fuse multiply-adds and sum in a different order, so they agree with the portable code to a
+//! few ulp of each term, not bit for bit; on one machine the chosen variant, and so every
+//! result, is fixed.
+//!
+//! Kernels (`e_i = exp(c |x - x_i|^2)`, `c < 0`, inputs in column layout `cols[d * n_pad + i]`,
+//! `n_pad` a multiple of [`PAD`], padded points with weight 0):
+//! * [`rbf_sums`]: `sum_i a_i e_i` and `sum_i a_i e_i (x_d - x_{i,d})` (mean and its gradient);
+//! * [`rbf_vector`]: `s e_i` for all `i` (the kernel vector of a prediction);
+//! * [`scaled_exp_flush`]: `s exp(c r_i)` over a slice, `0` where `c r_i < -708` (Gram columns);
+//! * [`dot`]: `sum_i a_i b_i`;
+//! * [`forward_packed`], [`backward_packed`]: the triangular solves with a packed Cholesky
+//!   factor (the predictive variance).
+#![allow(unsafe_code)]
+// SAFETY (the module's one invariant): a `#[target_feature]` function is only called after the
+// run-time check of `isa()` confirmed the features; every vector load or store is within a
+// slice whose length is checked before the loop.
+
+use crate::fastexp::{exp4, exp4_flush};
+
+/// Padding of the column layout: a multiple of every vector width used here.
+pub(crate) const PAD: usize = 8;
+
+/// Largest input dimension with a vector path; higher dimensions use the portable code.
+const MAX_VEC_DIM: usize = 4;
+
+/// The instruction sets with a vector path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Isa {
+    /// The portable 4-lane code (vectorised to whatever the build targets).
+    Portable,
+    /// AVX2 with FMA, 4 lanes.
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    /// AVX-512F, 8 lanes.
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+/// The widest instruction set this CPU has (`std` caches the detection).
+#[inline]
+pub(crate) fn isa() -> Isa {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return Isa::Avx512;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return Isa::Avx2;
+        }
+    }
+    Isa::Portable
+}
+
+/// Every instruction set this CPU can run (for tests that compare the variants).
+#[cfg(test)]
+pub(crate) fn available() -> Vec<Isa> {
+    let mut v = vec![Isa::Portable];
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            v.push(Isa::Avx2);
+        }
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            v.push(Isa::Avx512);
+        }
+    }
+    v
+}
+
+/// The column layout of a training set: `cols[d * n_pad + i] = x_{i,d}`, zero-padded.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Columns<'a> {
+    pub cols: &'a [f64],
+    pub n_pad: usize,
+    pub dim: usize,
+}
+
+impl Columns<'_> {
+    fn check(&self, xn: &[f64], w: &[f64]) {
+        assert!(
+            self.n_pad.is_multiple_of(PAD),
+            "n_pad must be a multiple of PAD"
+        );
+        assert!(
+            self.cols.len() >= self.dim * self.n_pad,
+            "column layout too short"
+        );
+        assert!(
+            xn.len() >= self.dim && w.len() >= self.n_pad,
+            "argument too short"
+        );
+    }
+}
+
+/// `(sum_i a_i e_i, [sum_i a_i e_i (x_d - x_{i,d})]_d)` with `e_i = exp(c |x - x_i|^2)`; the
+/// gradient sums are written into `g[..dim]` when `grad` (`dim <= 8`).
+pub(crate) fn rbf_sums(
+    isa: Isa,
+    t: Columns<'_>,
+    x: &[f64],
+    c: f64,
+    a: &[f64],
+    grad: bool,
+    g: &mut [f64; 8],
+) -> f64 {
+    t.check(x, a);
+    assert!(t.dim <= 8, "dim <= 8");
+    match (isa, t.dim) {
+        #[cfg(target_arch = "x86_64")]
+        (Isa::Avx512, 1..=MAX_VEC_DIM) => unsafe { avx512::rbf_sums(t, x, c, a, grad, g) },
+        #[cfg(target_arch = "x86_64")]
+        (Isa::Avx2, 1..=MAX_VEC_DIM) => unsafe { avx2::rbf_sums(t, x, c, a, grad, g) },
+        _ => portable_rbf_sums(t, x, c, a, grad, g),
+    }
+}
+
+/// `out_i = s exp(c |x - x_i|^2)` for `i < n_pad` (`out.len() >= n_pad`).
+pub(crate) fn rbf_vector(isa: Isa, t: Columns<'_>, x: &[f64], c: f64, s: f64, out: &mut [f64]) {
+    t.check(x, out);
+    match (isa, t.dim) {
+        #[cfg(target_arch = "x86_64")]
+        (Isa::Avx512, 1..=MAX_VEC_DIM) => unsafe { avx512::rbf_vector(t, x, c, s, out) },
+        #[cfg(target_arch = "x86_64")]
+        (Isa::Avx2, 1..=MAX_VEC_DIM) => unsafe { avx2::rbf_vector(t, x, c, s, out) },
+        _ => portable_rbf_vector(t, x, c, s, out),
+    }
+}
+
+/// `out_i = s exp(c r_i)`, exactly `0` where `c r_i < -708` (`out.len() == r.len()`).
+pub(crate) fn scaled_exp_flush(isa: Isa, c: f64, s: f64, r: &[f64], out: &mut [f64]) {
+    assert_eq!(r.len(), out.len(), "slice lengths");
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { avx512::scaled_exp_flush(c, s, r, out) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { avx2::scaled_exp_flush(c, s, r, out) },
+        Isa::Portable => portable_scaled_exp_flush(c, s, r, out),
+    }
+}
+
+/// `sum_i a_i b_i` over the common length.
+pub(crate) fn dot(isa: Isa, a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { avx512::dot(a, b) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { avx2::dot(a, b) },
+        Isa::Portable => portable_dot(a, b),
+    }
+}
+
+/// Solves `L v = b` in place (`x` holds `b`, then `v`), `L` lower triangular with its rows
+/// packed (`rows[i (i + 1) / 2..][..=i]` is row `i`) and `inv_diag[i] = 1 / L_ii`:
+/// `v_i = (b_i - sum_{j<i} L_ij v_j) / L_ii`, a dot product per row.
+pub(crate) fn forward_packed(isa: Isa, rows: &[f64], inv_diag: &[f64], x: &mut [f64]) {
+    check_packed(rows, inv_diag, x);
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { avx512::forward_packed(rows, inv_diag, x) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { avx2::forward_packed(rows, inv_diag, x) },
+        Isa::Portable => {
+            for i in 0..x.len() {
+                let row = &rows[i * (i + 1) / 2..][..i];
+                x[i] = (x[i] - portable_dot(row, &x[..i])) * inv_diag[i];
+            }
+        }
+    }
+}
+
+/// Solves `L' w = v` in place with the packed rows of [`forward_packed`], by rows: once `w_i`
+/// is known, `w_i L_ij` leaves equation `j < i` (a scaled subtraction per row).
+pub(crate) fn backward_packed(isa: Isa, rows: &[f64], inv_diag: &[f64], x: &mut [f64]) {
+    check_packed(rows, inv_diag, x);
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { avx512::backward_packed(rows, inv_diag, x) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { avx2::backward_packed(rows, inv_diag, x) },
+        Isa::Portable => {
+            for i in (0..x.len()).rev() {
+                x[i] *= inv_diag[i];
+                let (head, tail) = x.split_at_mut(i);
+                let wi = tail[0];
+                for (b, a) in head.iter_mut().zip(&rows[i * (i + 1) / 2..][..i]) {
+                    *b -= wi * a;
+                }
+            }
+        }
+    }
+}
+
+fn check_packed(rows: &[f64], inv_diag: &[f64], x: &[f64]) {
+    let n = x.len();
+    assert!(
+        rows.len() >= n * (n + 1) / 2 && inv_diag.len() >= n,
+        "packed factor too short"
+    );
+}
+
+#[inline(always)]
+fn lane4(s: &[f64], j: usize) -> [f64; 4] {
+    [s[j], s[j + 1], s[j + 2], s[j + 3]]
+}
+
+fn portable_rbf_sums(
+    t: Columns<'_>,
+    x: &[f64],
+    c: f64,
+    a: &[f64],
+    grad: bool,
+    g: &mut [f64; 8],
+) -> f64 {
+    let dim = t.dim;
+    let mut acc = [0.0; 4];
+    let mut gacc = [[0.0; 4]; 8];
+    let mut diff = [[0.0; 4]; 8];
+    for j in (0..t.n_pad).step_by(4) {
+        let mut d2 = [0.0; 4];
+        for d in 0..dim {
+            let col = lane4(&t.cols[d * t.n_pad..], j);
+            for l in 0..4 {
+                let v = x[d] - col[l];
+                d2[l] += v * v;
+                diff[d][l] = v;
+            }
+        }
+        let e = exp4(d2.map(|v| v * c));
+        let al = lane4(a, j);
+        let mut w = [0.0; 4];
+        for l in 0..4 {
+            w[l] = al[l] * e[l];
+            acc[l] += w[l];
+        }
+        if grad {
+            for d in 0..dim {
+                for l in 0..4 {
+                    gacc[d][l] += w[l] * diff[d][l];
+                }
+            }
+        }
+    }
+    let hsum = |v: [f64; 4]| (v[0] + v[1]) + (v[2] + v[3]);
+    if grad {
+        for d in 0..dim {
+            g[d] = hsum(gacc[d]);
+        }
+    }
+    hsum(acc)
+}
+
+fn portable_rbf_vector(t: Columns<'_>, x: &[f64], c: f64, s: f64, out: &mut [f64]) {
+    for j in (0..t.n_pad).step_by(4) {
+        let mut d2 = [0.0; 4];
+        for d in 0..t.dim {
+            let col = lane4(&t.cols[d * t.n_pad..], j);
+            for l in 0..4 {
+                let v = x[d] - col[l];
+                d2[l] += v * v;
+            }
+        }
+        let e = exp4(d2.map(|v| v * c));
+        for l in 0..4 {
+            out[j + l] = s * e[l];
+        }
+    }
+}
+
+fn portable_scaled_exp_flush(c: f64, s: f64, r: &[f64], out: &mut [f64]) {
+    let mut oc = out.chunks_exact_mut(4);
+    let mut rc = r.chunks_exact(4);
+    for (o, q) in (&mut oc).zip(&mut rc) {
+        let e = exp4_flush([c * q[0], c * q[1], c * q[2], c * q[3]]);
+        for l in 0..4 {
+            o[l] = s * e[l];
+        }
+    }
+    scalar_tail(c, s, rc.remainder(), oc.into_remainder());
+}
+
+/// The entries of [`scaled_exp_flush`] after the last full vector (any number, four at a time).
+#[inline]
+fn scalar_tail(c: f64, s: f64, r: &[f64], out: &mut [f64]) {
+    for (o, q) in out.chunks_mut(4).zip(r.chunks(4)) {
+        let mut t = [0.0; 4];
+        for (a, b) in t.iter_mut().zip(q) {
+            *a = c * b;
+        }
+        let e = exp4_flush(t);
+        for (a, b) in o.iter_mut().zip(e) {
+            *a = s * b;
+        }
+    }
+}
+
+fn portable_dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+/// The vector kernels, written once over a small set of lane operations (`splat`, `load`,
+/// `store`, `add`, `sub`, `mul`, `fma`, `max`, `exp_parts`, `flush`, `hsum`) that each
+/// instruction-set module defines. Every function is compiled with `$feat` enabled.
+#[cfg(target_arch = "x86_64")]
+macro_rules! vector_kernels {
+    ($feat:literal, $n:expr) => {
+        use super::{scalar_tail, Columns};
+
+        const N: usize = $n;
+
+        /// `exp(x)` for `x <= 0`: the same reduction and polynomial as `fastexp::exp4`.
+        #[inline(always)]
+        fn exp(x: V) -> V {
+            const ROUND: f64 = 6_755_399_441_055_744.0;
+            let v = max(x, splat(-708.0));
+            let t = fma(v, splat(std::f64::consts::LOG2_E), splat(ROUND));
+            let k = sub(t, splat(ROUND));
+            let r = fnma(k, splat(0.693_145_751_953_125), v);
+            let r = fnma(k, splat(1.428_606_820_309_417_2e-6), r);
+            const C: [f64; 13] = [
+                1.0 / 479_001_600.0,
+                1.0 / 39_916_800.0,
+                1.0 / 3_628_800.0,
+                1.0 / 362_880.0,
+                1.0 / 40_320.0,
+                1.0 / 5_040.0,
+                1.0 / 720.0,
+                1.0 / 120.0,
+                1.0 / 24.0,
+                1.0 / 6.0,
+                0.5,
+                1.0,
+                1.0,
+            ];
+            let mut p = splat(1.0 / 6_227_020_800.0);
+            for ci in C {
+                p = fma(p, r, splat(ci));
+            }
+            mul(p, pow2_from_round(t, ROUND))
+        }
+
+        #[inline(always)]
+        fn rbf_sums_d<const D: usize>(
+            t: Columns<'_>,
+            x: &[f64],
+            c: f64,
+            a: &[f64],
+            grad: bool,
+            g: &mut [f64; 8],
+        ) -> f64 {
+            let xs: [V; D] = std::array::from_fn(|d| splat(x[d]));
+            let cv = splat(c);
+            let mut acc = splat(0.0);
+            let mut gacc = [splat(0.0); D];
+            for j in (0..t.n_pad).step_by(N) {
+                let mut d2 = splat(0.0);
+                let mut diff = [splat(0.0); D];
+                for d in 0..D {
+                    diff[d] = sub(xs[d], load(&t.cols[d * t.n_pad + j..]));
+                    d2 = fma(diff[d], diff[d], d2);
+                }
+                let w = mul(load(&a[j..]), exp(mul(d2, cv)));
+                acc = add(acc, w);
+                if grad {
+                    for d in 0..D {
+                        gacc[d] = fma(w, diff[d], gacc[d]);
+                    }
+                }
+            }
+            if grad {
+                for d in 0..D {
+                    g[d] = hsum(gacc[d]);
+                }
+            }
+            hsum(acc)
+        }
+
+        #[target_feature(enable = $feat)]
+        pub(super) fn rbf_sums(
+            t: Columns<'_>,
+            x: &[f64],
+            c: f64,
+            a: &[f64],
+            grad: bool,
+            g: &mut [f64; 8],
+        ) -> f64 {
+            match t.dim {
+                1 => rbf_sums_d::<1>(t, x, c, a, grad, g),
+                2 => rbf_sums_d::<2>(t, x, c, a, grad, g),
+                3 => rbf_sums_d::<3>(t, x, c, a, grad, g),
+                _ => rbf_sums_d::<4>(t, x, c, a, grad, g),
+            }
+        }
+
+        #[inline(always)]
+        fn rbf_vector_d<const D: usize>(
+            t: Columns<'_>,
+            x: &[f64],
+            c: f64,
+            s: f64,
+            out: &mut [f64],
+        ) {
+            let xs: [V; D] = std::array::from_fn(|d| splat(x[d]));
+            let (cv, sv) = (splat(c), splat(s));
+            for j in (0..t.n_pad).step_by(N) {
+                let mut d2 = splat(0.0);
+                for d in 0..D {
+                    let v = sub(xs[d], load(&t.cols[d * t.n_pad + j..]));
+                    d2 = fma(v, v, d2);
+                }
+                store(&mut out[j..], mul(sv, exp(mul(d2, cv))));
+            }
+        }
+
+        #[target_feature(enable = $feat)]
+        pub(super) fn rbf_vector(t: Columns<'_>, x: &[f64], c: f64, s: f64, out: &mut [f64]) {
+            match t.dim {
+                1 => rbf_vector_d::<1>(t, x, c, s, out),
+                2 => rbf_vector_d::<2>(t, x, c, s, out),
+                3 => rbf_vector_d::<3>(t, x, c, s, out),
+                _ => rbf_vector_d::<4>(t, x, c, s, out),
+            }
+        }
+
+        #[target_feature(enable = $feat)]
+        pub(super) fn scaled_exp_flush(c: f64, s: f64, r: &[f64], out: &mut [f64]) {
+            let (cv, sv, lim) = (splat(c), splat(s), splat(-708.0));
+            let body = r.len() / N * N;
+            for j in (0..body).step_by(N) {
+                let v = mul(cv, load(&r[j..]));
+                store(&mut out[j..], mul(sv, flush(v, lim, exp(v))));
+            }
+            scalar_tail(c, s, &r[body..], &mut out[body..]);
+        }
+
+        #[target_feature(enable = $feat)]
+        pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
+            dot_in(a, b)
+        }
+
+        #[target_feature(enable = $feat)]
+        pub(super) fn forward_packed(rows: &[f64], inv_diag: &[f64], x: &mut [f64]) {
+            for i in 0..x.len() {
+                let row = &rows[i * (i + 1) / 2..][..i];
+                x[i] = (x[i] - dot_in(row, &x[..i])) * inv_diag[i];
+            }
+        }
+
+        #[target_feature(enable = $feat)]
+        pub(super) fn backward_packed(rows: &[f64], inv_diag: &[f64], x: &mut [f64]) {
+            for i in (0..x.len()).rev() {
+                x[i] *= inv_diag[i];
+                let (head, tail) = x.split_at_mut(i);
+                sub_scaled_in(tail[0], &rows[i * (i + 1) / 2..][..i], head);
+            }
+        }
+
+        #[inline(always)]
+        fn dot_in(a: &[f64], b: &[f64]) -> f64 {
+            let body = a.len() / (2 * N) * (2 * N);
+            let (mut s0, mut s1) = (splat(0.0), splat(0.0));
+            for j in (0..body).step_by(2 * N) {
+                s0 = fma(load(&a[j..]), load(&b[j..]), s0);
+                s1 = fma(load(&a[j + N..]), load(&b[j + N..]), s1);
+            }
+            let mut body = body;
+            if a.len() - body >= N {
+                s0 = fma(load(&a[body..]), load(&b[body..]), s0);
+                body += N;
+            }
+            let mut s = hsum(add(s0, s1));
+            for (x, y) in a[body..].iter().zip(&b[body..]) {
+                s += x * y;
+            }
+            s
+        }
+
+        #[inline(always)]
+        fn sub_scaled_in(s: f64, x: &[f64], y: &mut [f64]) {
+            let body = x.len() / N * N;
+            let sv = splat(s);
+            for j in (0..body).step_by(N) {
+                let v = fnma(sv, load(&x[j..]), load(&y[j..]));
+                store(&mut y[j..], v);
+            }
+            for (b, a) in y[body..].iter_mut().zip(&x[body..]) {
+                *b -= s * a;
+            }
+        }
+    };
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+    type V = __m512d;
+
+    #[inline(always)]
+    fn splat(v: f64) -> V {
+        unsafe { _mm512_set1_pd(v) }
+    }
+    /// The first `N` values of `s` (bounds-checked).
+    #[inline(always)]
+    fn load(s: &[f64]) -> V {
+        let s = &s[..N];
+        unsafe { _mm512_loadu_pd(s.as_ptr()) }
+    }
+    #[inline(always)]
+    fn store(s: &mut [f64], v: V) {
+        let s = &mut s[..N];
+        unsafe { _mm512_storeu_pd(s.as_mut_ptr(), v) }
+    }
+    #[inline(always)]
+    fn add(a: V, b: V) -> V {
+        unsafe { _mm512_add_pd(a, b) }
+    }
+    #[inline(always)]
+    fn sub(a: V, b: V) -> V {
+        unsafe { _mm512_sub_pd(a, b) }
+    }
+    #[inline(always)]
+    fn mul(a: V, b: V) -> V {
+        unsafe { _mm512_mul_pd(a, b) }
+    }
+    /// `a b + c`.
+    #[inline(always)]
+    fn fma(a: V, b: V, c: V) -> V {
+        unsafe { _mm512_fmadd_pd(a, b, c) }
+    }
+    /// `c - a b`.
+    #[inline(always)]
+    fn fnma(a: V, b: V, c: V) -> V {
+        unsafe { _mm512_fnmadd_pd(a, b, c) }
+    }
+    #[inline(always)]
+    fn max(a: V, b: V) -> V {
+        unsafe { _mm512_max_pd(a, b) }
+    }
+    /// `2^k` from `t = k + ROUND` (the low bits of `t` hold `k`).
+    #[inline(always)]
+    fn pow2_from_round(t: V, round: f64) -> V {
+        unsafe {
+            let k = _mm512_sub_epi64(
+                _mm512_castpd_si512(t),
+                _mm512_set1_epi64(round.to_bits() as i64),
+            );
+            _mm512_castsi512_pd(_mm512_slli_epi64::<52>(_mm512_add_epi64(
+                k,
+                _mm512_set1_epi64(1023),
+            )))
+        }
+    }
+    /// `e` where `v >= lim`, `0` where `v < lim`.
+    #[inline(always)]
+    fn flush(v: V, lim: V, e: V) -> V {
+        unsafe { _mm512_maskz_mov_pd(_mm512_cmp_pd_mask::<_CMP_GE_OQ>(v, lim), e) }
+    }
+    /// The lanes summed pairwise in a fixed order.
+    #[inline(always)]
+    fn hsum(v: V) -> f64 {
+        let mut a = [0.0; 8];
+        unsafe { _mm512_storeu_pd(a.as_mut_ptr(), v) };
+        ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]))
+    }
+
+    vector_kernels!("avx512f", 8);
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::*;
+    type V = __m256d;
+
+    #[inline(always)]
+    fn splat(v: f64) -> V {
+        unsafe { _mm256_set1_pd(v) }
+    }
+    /// The first `N` values of `s` (bounds-checked).
+    #[inline(always)]
+    fn load(s: &[f64]) -> V {
+        let s = &s[..N];
+        unsafe { _mm256_loadu_pd(s.as_ptr()) }
+    }
+    #[inline(always)]
+    fn store(s: &mut [f64], v: V) {
+        let s = &mut s[..N];
+        unsafe { _mm256_storeu_pd(s.as_mut_ptr(), v) }
+    }
+    #[inline(always)]
+    fn add(a: V, b: V) -> V {
+        unsafe { _mm256_add_pd(a, b) }
+    }
+    #[inline(always)]
+    fn sub(a: V, b: V) -> V {
+        unsafe { _mm256_sub_pd(a, b) }
+    }
+    #[inline(always)]
+    fn mul(a: V, b: V) -> V {
+        unsafe { _mm256_mul_pd(a, b) }
+    }
+    /// `a b + c`.
+    #[inline(always)]
+    fn fma(a: V, b: V, c: V) -> V {
+        unsafe { _mm256_fmadd_pd(a, b, c) }
+    }
+    /// `c - a b`.
+    #[inline(always)]
+    fn fnma(a: V, b: V, c: V) -> V {
+        unsafe { _mm256_fnmadd_pd(a, b, c) }
+    }
+    #[inline(always)]
+    fn max(a: V, b: V) -> V {
+        unsafe { _mm256_max_pd(a, b) }
+    }
+    /// `2^k` from `t = k + ROUND` (the low bits of `t` hold `k`).
+    #[inline(always)]
+    fn pow2_from_round(t: V, round: f64) -> V {
+        unsafe {
+            let k = _mm256_sub_epi64(
+                _mm256_castpd_si256(t),
+                _mm256_set1_epi64x(round.to_bits() as i64),
+            );
+            _mm256_castsi256_pd(_mm256_slli_epi64::<52>(_mm256_add_epi64(
+                k,
+                _mm256_set1_epi64x(1023),
+            )))
+        }
+    }
+    /// `e` where `v >= lim`, `0` where `v < lim`.
+    #[inline(always)]
+    fn flush(v: V, lim: V, e: V) -> V {
+        unsafe { _mm256_and_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(v, lim), e) }
+    }
+    /// The lanes summed pairwise in a fixed order.
+    #[inline(always)]
+    fn hsum(v: V) -> f64 {
+        let mut a = [0.0; 4];
+        unsafe { _mm256_storeu_pd(a.as_mut_ptr(), v) };
+        (a[0] + a[1]) + (a[2] + a[3])
+    }
+
+    vector_kernels!("avx2,fma", 4);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn data(n_pad: usize, dim: usize) -> (Vec<f64>, Vec<f64>) {
+        let mut s = 0x2545_F491_4F6C_DD1Du64;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let cols: Vec<f64> = (0..dim * n_pad).map(|_| 4.0 * rnd() - 2.0).collect();
+        let a: Vec<f64> = (0..n_pad).map(|_| 200.0 * rnd() - 100.0).collect();
+        (cols, a)
+    }
+
+    /// Each variant against a libm reference, term by term: the sums to a few ulp of
+    /// `sum |a_i e_i|` (their round-off scale), the vectors and exps to a few ulp each.
+    #[test]
+    fn every_variant_matches_the_libm_reference() {
+        for isa in available() {
+            for dim in 1..=6 {
+                let n_pad = 240;
+                let (cols, a) = data(n_pad, dim);
+                let t = Columns {
+                    cols: &cols,
+                    n_pad,
+                    dim,
+                };
+                for (q, c) in [(0.3, -0.5), (-1.1, -6.2), (0.0, -1e-4), (1.7, -400.0)] {
+                    let x: Vec<f64> = (0..dim).map(|d| q + 0.1 * d as f64).collect();
+                    let mut g = [0.0; 8];
+                    let m = rbf_sums(isa, t, &x, c, &a, true, &mut g);
+                    let mut k = vec![0.0; n_pad];
+                    rbf_vector(isa, t, &x, c, 2.5, &mut k);
+                    // Per term: a few ulp of exp, plus the argument's rounding (about one ulp
+                    // of |c r^2|) magnified by |c r^2|; sums add n ulp of their scale.
+                    let eps = f64::EPSILON;
+                    let (mut mr, mut tol) = (0.0, 0.0);
+                    let mut gr = [0.0; 8];
+                    let mut gtol = [0.0; 8];
+                    for i in 0..n_pad {
+                        let r2: f64 = (0..dim).map(|d| (x[d] - cols[d * n_pad + i]).powi(2)).sum();
+                        // exp clamps its argument at -708 (fastexp's convention).
+                        let v = (c * r2).max(-708.0);
+                        let e = v.exp();
+                        let rel = (8.0 + 4.0 * v.abs()) * eps;
+                        assert!(
+                            (k[i] - 2.5 * e).abs() <= rel * 2.5 * e,
+                            "{isa:?} dim {dim}: k[{i}] = {} vs {}",
+                            k[i],
+                            2.5 * e
+                        );
+                        mr += a[i] * e;
+                        tol += (a[i] * e).abs() * (rel + n_pad as f64 * eps);
+                        for d in 0..dim {
+                            let term = a[i] * e * (x[d] - cols[d * n_pad + i]);
+                            gr[d] += term;
+                            gtol[d] += term.abs() * (rel + n_pad as f64 * eps);
+                        }
+                    }
+                    assert!((m - mr).abs() <= tol, "{isa:?} dim {dim}: {m} vs {mr}");
+                    for d in 0..dim {
+                        assert!(
+                            (g[d] - gr[d]).abs() <= gtol[d],
+                            "{isa:?} dim {dim} grad {d}: {} vs {}",
+                            g[d],
+                            gr[d]
+                        );
+                    }
+                }
+            }
+            // Exps over slices of every tail length, with the flush below -708.
+            for (len, c) in (0..=17).chain([37]).flat_map(|l| [(l, -1.0), (l, -40.0)]) {
+                let r: Vec<f64> = (0..len).map(|i| i as f64 * 0.71).collect();
+                let mut out = vec![f64::NAN; r.len()];
+                scaled_exp_flush(isa, c, 3.0, &r, &mut out);
+                for (o, ri) in out.iter().zip(&r) {
+                    let v = c * ri;
+                    let want = if v < -708.0 { 0.0 } else { 3.0 * v.exp() };
+                    assert!(
+                        (o - want).abs() <= 8.0 * f64::EPSILON * want,
+                        "{isa:?}: exp({v}) = {o} vs {want}"
+                    );
+                }
+            }
+            let u: Vec<f64> = (0..53).map(|i| (i as f64).sin()).collect();
+            let w: Vec<f64> = (0..53).map(|i| (i as f64 * 0.3).cos()).collect();
+            let want: f64 = u.iter().zip(&w).map(|(p, q)| p * q).sum();
+            let scale: f64 = u.iter().zip(&w).map(|(p, q)| (p * q).abs()).sum();
+            assert!(
+                (dot(isa, &u, &w) - want).abs() <= 1e-15 * scale,
+                "{isa:?} dot"
+            );
+        }
+    }
+
+    /// The packed triangular solves of every variant against the residuals they must zero:
+    /// `L v = b` and `L' w = v` hold to round-off for a well-conditioned factor of every size
+    /// around the vector widths.
+    #[test]
+    fn packed_triangular_solves_zero_their_residuals() {
+        for isa in available() {
+            for n in [0, 1, 2, 7, 8, 9, 16, 17, 33, 70] {
+                let l = |i: usize, j: usize| {
+                    if i == j {
+                        2.0 + (i % 3) as f64
+                    } else {
+                        ((i * 7 + j * 3) % 11) as f64 / 11.0 - 0.5
+                    }
+                };
+                let rows: Vec<f64> = (0..n).flat_map(|i| (0..=i).map(move |j| l(i, j))).collect();
+                let inv: Vec<f64> = (0..n).map(|i| 1.0 / l(i, i)).collect();
+                let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+                let mut v = b.clone();
+                forward_packed(isa, &rows, &inv, &mut v);
+                let vmax = v.iter().fold(1.0f64, |m, x| m.max(x.abs()));
+                for i in 0..n {
+                    let r: f64 = (0..=i).map(|j| l(i, j) * v[j]).sum::<f64>() - b[i];
+                    assert!(
+                        r.abs() < 1e-13 * vmax * n as f64,
+                        "{isa:?} n {n}: L v - b = {r}"
+                    );
+                }
+                let mut w = v.clone();
+                backward_packed(isa, &rows, &inv, &mut w);
+                let wmax = w.iter().fold(1.0f64, |m, x| m.max(x.abs()));
+                for j in 0..n {
+                    let r: f64 = (j..n).map(|i| l(i, j) * w[i]).sum::<f64>() - v[j];
+                    assert!(
+                        r.abs() < 1e-13 * wmax * n as f64,
+                        "{isa:?} n {n}: L' w - v = {r}"
+                    );
+                }
+            }
+        }
+    }
+}

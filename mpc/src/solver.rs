@@ -19,6 +19,14 @@
 //!   `V(u_i) = min` over the later inputs (solved exactly as above), refined by Brent's
 //!   derivative-free minimiser.
 //!
+//! Model rollouts are the cost of a solve (two GP evaluations each for `P = 2`), so none is
+//! spent twice or for nothing: every rollout carries the cost's derivative along the last
+//! input and is remembered for the rest of the solve (refinements start at grid points);
+//! a root search ends when its interpolation step falls below the tolerance instead of
+//! evaluating one more point to shrink the bracket; and a feasibility boundary is located
+//! to `1e-6` rad first, then to `tol_u` only where the cost does not fall from it into the
+//! feasible set (only there can the boundary be the minimum).
+//!
 //! This is a short hand-written method rather than a general NLP crate because the problem is
 //! tiny (1 to 3 variables) and non-convex: a general local solver (IPOPT, PANOC) needs the same
 //! global scan around it, and the scan plus bracketed 1-D refinement reaches the optimum to
@@ -83,6 +91,15 @@ struct Eval {
     dcost: f64,
 }
 
+impl Eval {
+    /// No rollout (an empty memo slot).
+    const NONE: Eval = Eval {
+        cost: f64::INFINITY,
+        slack: f64::INFINITY,
+        dcost: f64::NAN,
+    };
+}
+
 /// Rolls the model out over the horizon from `x0` with the free inputs `u` (length `M`).
 /// `deriv = Some(i)` also returns `d cost / d u_i`. `slack <= 0` means feasible.
 fn rollout<M: SpringbackModel + ?Sized>(
@@ -135,6 +152,12 @@ fn rollout<M: SpringbackModel + ?Sized>(
 /// Brent's zero finder (Brent 1973, `zeroin`) for `f` on `[a, b]` with `f(a) f(b) <= 0`, given
 /// `fa = f(a)`, `fb = f(b)`. Returns the final bracket `(a, fa, b, fb)` with `|b - a|` within
 /// the tolerance (or the iteration limit reached) and whether it converged.
+///
+/// `accept(fb)` may end the search one evaluation early: when the interpolation step from
+/// the best point `b` is shorter than the tolerance (the root is estimated within it of `b`),
+/// Brent's method would evaluate `b` plus the tolerance only to shrink the bracket; if
+/// `accept(fb)` holds, `b` is returned as converged instead (the returned pair is then
+/// `(b, fb, b, fb)`).
 fn zeroin(
     mut f: impl FnMut(f64) -> f64,
     a0: f64,
@@ -143,6 +166,7 @@ fn zeroin(
     fb0: f64,
     tol: f64,
     max_iter: usize,
+    accept: impl Fn(f64) -> bool,
 ) -> (f64, f64, f64, f64, bool) {
     let (mut a, mut fa, mut b, mut fb) = (a0, fa0, b0, fb0);
     let (mut c, mut fc) = (a, fa);
@@ -187,6 +211,9 @@ fn zeroin(
             if 2.0 * pp < (3.0 * xm * qq - (tol1 * qq).abs()).min((e * qq).abs()) {
                 e = d;
                 d = pp / qq;
+                if d.abs() <= tol1 && accept(fb) {
+                    return (b, fb, b, fb, true);
+                }
             } else {
                 d = xm;
                 e = d;
@@ -341,7 +368,16 @@ pub struct Solver {
     slack: Vec<Vec<f64>>,
     evals: usize,
     converged: bool,
+    /// The last rollouts of this solve (a ring of [`MEMO`]) and how many were stored.
+    memo: [([f64; MAX_CONTROL_HORIZON], Eval); MEMO],
+    memo_len: usize,
 }
+
+/// Tolerance [rad] of the first search for a feasibility boundary (see `Solver::boundary`).
+const BOUNDARY_COARSE: f64 = 1e-6;
+
+/// Rollouts remembered within a solve.
+const MEMO: usize = 32;
 
 impl Solver {
     /// A solver with `settings` (`grid >= 2`, `tol_u > 0`, `max_iter >= 1`; smaller values are
@@ -364,6 +400,8 @@ impl Solver {
             slack: vec![vec![0.0; n]; MAX_CONTROL_HORIZON],
             evals: 0,
             converged: true,
+            memo: [([f64::NAN; MAX_CONTROL_HORIZON], Eval::NONE); MEMO],
+            memo_len: 0,
         }
     }
 
@@ -401,6 +439,7 @@ impl Solver {
     ) -> SolveStatus {
         self.evals = 0;
         self.converged = true;
+        self.memo_len = 0;
         let m = problem.control_horizon.clamp(1, MAX_CONTROL_HORIZON);
         let mut w = [f64::NAN; MAX_CONTROL_HORIZON];
         if let Some(ws) = warm {
@@ -437,9 +476,25 @@ impl Solver {
         }
     }
 
-    fn eval<M: SpringbackModel + ?Sized>(&mut self, cx: &Ctx<'_, M>, deriv: Option<usize>) -> Eval {
+    /// The rollout of the current inputs with the derivative along the last free input (all
+    /// rollouts of a solve vary the last input; the derivative costs little more than the
+    /// value). A rollout of inputs seen in the last [`MEMO`] rollouts of this solve is not
+    /// repeated: refinements start at grid points, and their final answer is a point they
+    /// evaluated.
+    fn eval<M: SpringbackModel + ?Sized>(&mut self, cx: &Ctx<'_, M>) -> Eval {
+        let m = cx.m;
+        let stored = self.memo_len.min(MEMO);
+        if let Some((_, e)) = self.memo[..stored]
+            .iter()
+            .find(|(k, _)| k[..m] == self.u[..m])
+        {
+            return *e;
+        }
         self.evals += 1;
-        rollout(cx.model, cx.p, cx.x0, &self.u[..cx.m], deriv)
+        let e = rollout(cx.model, cx.p, cx.x0, &self.u[..m], Some(m - 1));
+        self.memo[self.memo_len % MEMO] = (self.u, e);
+        self.memo_len += 1;
+        e
     }
 
     /// Optimises input `i` (and, recursively, the later ones) with the earlier inputs fixed.
@@ -453,7 +508,7 @@ impl Solver {
         for k in 0..=k_max {
             self.u[i] = at(k);
             let (c, s) = if last {
-                let e = self.eval(cx, None);
+                let e = self.eval(cx);
                 (e.cost, e.slack)
             } else {
                 self.level(cx, i + 1)
@@ -559,6 +614,13 @@ impl Solver {
 
     /// The feasible end of the feasibility boundary between `u_in` (feasible, slack `s_in`)
     /// and `u_out` (infeasible).
+    ///
+    /// For the last free input the root of the slack is first found to [`BOUNDARY_COARSE`];
+    /// it is refined to `tol_u` only where the boundary can be the minimum of its side, i.e.
+    /// where the cost does not fall from it into the feasible set (`phi' >= 0` at a boundary
+    /// with the feasible side to its right, `phi' <= 0` to its left). Elsewhere the refinement
+    /// searches the feasible bracket from the coarse end, which costs more than the boundary
+    /// by less than `|phi'|` times the sliver it leaves out.
     fn boundary<M: SpringbackModel + ?Sized>(
         &mut self,
         cx: &Ctx<'_, M>,
@@ -571,36 +633,64 @@ impl Solver {
         let (tol, it) = (self.settings.tol_u, self.settings.max_iter);
         let last = i + 1 == cx.m;
         let s_out = if s_out.is_finite() { s_out } else { 1.0 };
+        let slack = |s: &mut Self, u: f64| {
+            s.u[i] = u;
+            let v = if last {
+                s.eval(cx).slack
+            } else {
+                s.level(cx, i + 1).1
+            };
+            if v.is_finite() {
+                v
+            } else {
+                1.0
+            }
+        };
+        let feasible_end = |a: f64, fa: f64, b: f64, fb: f64| {
+            if fb <= 0.0 {
+                b
+            } else if fa <= 0.0 {
+                a
+            } else {
+                u_in
+            }
+        };
+        let mut bracket = (u_in, s_in, u_out, s_out);
+        if last && tol < BOUNDARY_COARSE {
+            let (a, fa, b, fb, ok) = zeroin(
+                |u| slack(self, u),
+                u_in,
+                s_in,
+                u_out,
+                s_out,
+                BOUNDARY_COARSE,
+                it,
+                |s| s <= 0.0,
+            );
+            let end = feasible_end(a, fa, b, fb);
+            self.u[i] = end;
+            let d = self.eval(cx).dcost;
+            // The feasible side lies towards u_in.
+            let falls_inward = if u_in > u_out { d < 0.0 } else { d > 0.0 };
+            if ok && falls_inward {
+                return end;
+            }
+            if fa.signum() != fb.signum() || fa == 0.0 || fb == 0.0 {
+                bracket = (a, fa, b, fb);
+            }
+        }
         let (a, fa, b, fb, ok) = zeroin(
-            |u| {
-                self.u[i] = u;
-                let s = if last {
-                    self.eval(cx, None).slack
-                } else {
-                    self.level(cx, i + 1).1
-                };
-                if s.is_finite() {
-                    s
-                } else {
-                    1.0
-                }
-            },
-            u_in,
-            s_in,
-            u_out,
-            s_out,
+            |u| slack(self, u),
+            bracket.0,
+            bracket.1,
+            bracket.2,
+            bracket.3,
             tol,
             it,
+            |s| s <= 0.0,
         );
         self.converged &= ok;
-        // The feasible end of the final bracket.
-        if fb <= 0.0 {
-            b
-        } else if fa <= 0.0 {
-            a
-        } else {
-            u_in
-        }
+        feasible_end(a, fa, b, fb)
     }
 
     /// Minimum of the cost over the feasible bracket `[a, b]` around the grid point `mid` for
@@ -621,7 +711,7 @@ impl Solver {
                 continue;
             }
             self.u[i] = u;
-            let e = self.eval(cx, Some(i));
+            let e = self.eval(cx);
             pts[n] = (u, e.cost, e.slack, e.dcost);
             n += 1;
         }
@@ -647,7 +737,7 @@ impl Solver {
                 probes += 1;
                 let q = 0.5 * (ua + ub);
                 self.u[i] = q;
-                let e = self.eval(cx, Some(i));
+                let e = self.eval(cx);
                 if better(e.cost, e.slack, best.1, best.2) {
                     best = (q, e.cost, e.slack);
                 }
@@ -677,7 +767,7 @@ impl Solver {
             let (c, fc, d, fd, ok) = zeroin(
                 |u| {
                     self.u[i] = u;
-                    self.eval(cx, Some(i)).dcost
+                    self.eval(cx).dcost
                 },
                 ua,
                 da,
@@ -685,11 +775,12 @@ impl Solver {
                 db,
                 tol,
                 it,
+                |_| true,
             );
             self.converged &= ok;
             let u = if fd.abs() <= fc.abs() { d } else { c };
             self.u[i] = u;
-            let e = self.eval(cx, None);
+            let e = self.eval(cx);
             if better(e.cost, e.slack, best.1, best.2) {
                 best = (u, e.cost, e.slack);
             }
@@ -813,9 +904,41 @@ mod tests {
     #[test]
     fn zeroin_finds_roots_to_tolerance() {
         let f = |x: f64| x * x * x - 2.0 * x - 5.0;
-        let (_, _, b, _, ok) = zeroin(f, 2.0, f(2.0), 3.0, f(3.0), 1e-14, 100);
+        let (_, _, b, _, ok) = zeroin(f, 2.0, f(2.0), 3.0, f(3.0), 1e-14, 100, |_| false);
         assert!(ok);
         assert!((b - 2.094_551_481_542_326_5).abs() < 1e-13);
+        // Ending on a short interpolation step saves an evaluation and stays within tolerance.
+        let mut n_full = 0;
+        zeroin(
+            |x| {
+                n_full += 1;
+                f(x)
+            },
+            2.0,
+            f(2.0),
+            3.0,
+            f(3.0),
+            1e-10,
+            100,
+            |_| false,
+        );
+        let mut n_early = 0;
+        let (a, _, b, _, ok) = zeroin(
+            |x| {
+                n_early += 1;
+                f(x)
+            },
+            2.0,
+            f(2.0),
+            3.0,
+            f(3.0),
+            1e-10,
+            100,
+            |_| true,
+        );
+        assert!(ok && a == b);
+        assert!((b - 2.094_551_481_542_326_5).abs() < 1e-10);
+        assert!(n_early < n_full, "{n_early} vs {n_full} evaluations");
     }
 
     #[test]

@@ -24,8 +24,10 @@
 //! input and is remembered for the rest of the solve (refinements start at grid points);
 //! a root search ends when its interpolation step falls below the tolerance instead of
 //! evaluating one more point to shrink the bracket; and a feasibility boundary is located
-//! to `1e-6` rad first, then to `tol_u` only where the cost does not fall from it into the
-//! feasible set (only there can the boundary be the minimum).
+//! to `1e-4` rad first, then to `tol_u` only where the cost does not fall from it into the
+//! feasible set (only there can the boundary be the minimum; elsewhere the search goes on
+//! inward from the coarse end, and the sliver it leaves out, 400 times narrower than the GP's
+//! length scale in `u`, would have to hold a whole basin of the cost to matter).
 //!
 //! This is a short hand-written method rather than a general NLP crate because the problem is
 //! tiny (1 to 3 variables) and non-convex: a general local solver (IPOPT, PANOC) needs the same
@@ -373,8 +375,9 @@ pub struct Solver {
     memo_len: usize,
 }
 
-/// Tolerance [rad] of the first search for a feasibility boundary (see `Solver::boundary`).
-const BOUNDARY_COARSE: f64 = 1e-6;
+/// Tolerance [rad] of the first search for a feasibility boundary (see `Solver::boundary`):
+/// 0.006 deg, far below the resolution of a bend and of the models.
+const BOUNDARY_COARSE: f64 = 1e-4;
 
 /// Rollouts remembered within a solve.
 const MEMO: usize = 32;

@@ -1,10 +1,29 @@
 //! `exp` of four non-positive arguments at once, written so the compiler vectorises it on any
 //! x86-64 (SSE2) or aarch64 target: Cody–Waite range reduction `x = k ln2 + r`, `|r| <= ln2/2`,
-//! the degree-13 Taylor polynomial of `e^r` (truncation below `1e-17` relative), and `2^k`
+//! a degree-11 polynomial of `e^r` ([`EXP_POLY`]), and `2^k`
 //! assembled in the exponent bits. Accuracy: a few ulp (tested against `f64::exp`).
 //!
 //! Arguments below `-708` are clamped to `-708` (`e^-708 ~ 3e-308`): the kernel terms that
 //! use this are multiplied by bounded weights, so the clamp changes a sum by less than `1e-300`.
+
+/// The coefficients, highest degree first, of the degree-11 Chebyshev fit of `e^r` on
+/// `|r| <= ln2 / 2` (mpmath `chebyfit`, 50 digits): relative error below `2e-17` with the
+/// coefficients rounded to double, a sixth of an ulp. Two multiply-adds fewer than the
+/// degree-13 Taylor polynomial of the same accuracy.
+pub(crate) const EXP_POLY: [f64; 12] = [
+    2.511_003_760_596_377_7e-8,
+    2.763_263_963_904_103e-7,
+    2.755_724_091_857_897e-6,
+    2.480_148_548_232_849_4e-5,
+    1.984_126_989_004_711_3e-4,
+    1.388_888_895_231_477_5e-3,
+    8.333_333_333_319_601e-3,
+    4.166_666_666_648_81e-2,
+    1.666_666_666_666_668e-1,
+    5.000_000_000_000_019e-1,
+    1.0,
+    1.0,
+];
 
 /// Rounds to the nearest integer (ties to even) for `|v| < 2^51` with two additions.
 const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
@@ -22,20 +41,10 @@ pub(crate) fn exp4(x: [f64; 4]) -> [f64; 4] {
         // The low bits of t hold k as a two's-complement integer.
         let ki = t.to_bits().wrapping_sub(ROUND.to_bits()) as i64;
         let r = (v - k * LN2_HI) - k * LN2_LO;
-        let mut p = 1.0 / 6_227_020_800.0;
-        p = p * r + 1.0 / 479_001_600.0;
-        p = p * r + 1.0 / 39_916_800.0;
-        p = p * r + 1.0 / 3_628_800.0;
-        p = p * r + 1.0 / 362_880.0;
-        p = p * r + 1.0 / 40_320.0;
-        p = p * r + 1.0 / 5_040.0;
-        p = p * r + 1.0 / 720.0;
-        p = p * r + 1.0 / 120.0;
-        p = p * r + 1.0 / 24.0;
-        p = p * r + 1.0 / 6.0;
-        p = p * r + 0.5;
-        p = p * r + 1.0;
-        p = p * r + 1.0;
+        let mut p = EXP_POLY[0];
+        for c in &EXP_POLY[1..] {
+            p = p * r + c;
+        }
         let scale = f64::from_bits(((ki + 1023) as u64) << 52);
         out[l] = p * scale;
     }

@@ -4,7 +4,7 @@
 //! dispatch the exp-bound sums below would run at a quarter of the speed of an AVX-512 core.
 //!
 //! Every routine computes the same quantities in all variants, with the same `exp` (Cody–Waite
-//! reduction, degree-13 Taylor polynomial, `2^k` in the exponent bits). The vector variants
+//! reduction, the degree-11 polynomial `fastexp::EXP_POLY`, `2^k` in the exponent bits). The vector variants
 //! fuse multiply-adds and sum in a different order, so they agree with the portable code to a
 //! few ulp of each term, not bit for bit; on one machine the chosen variant, and so every
 //! result, is fixed.
@@ -327,6 +327,7 @@ fn portable_dot(a: &[f64], b: &[f64]) -> f64 {
 macro_rules! vector_kernels {
     ($feat:literal, $n:expr) => {
         use super::{scalar_tail, Columns};
+        use crate::fastexp::EXP_POLY;
 
         const N: usize = $n;
 
@@ -339,24 +340,9 @@ macro_rules! vector_kernels {
             let k = sub(t, splat(ROUND));
             let r = fnma(k, splat(0.693_145_751_953_125), v);
             let r = fnma(k, splat(1.428_606_820_309_417_2e-6), r);
-            const C: [f64; 13] = [
-                1.0 / 479_001_600.0,
-                1.0 / 39_916_800.0,
-                1.0 / 3_628_800.0,
-                1.0 / 362_880.0,
-                1.0 / 40_320.0,
-                1.0 / 5_040.0,
-                1.0 / 720.0,
-                1.0 / 120.0,
-                1.0 / 24.0,
-                1.0 / 6.0,
-                0.5,
-                1.0,
-                1.0,
-            ];
-            let mut p = splat(1.0 / 6_227_020_800.0);
-            for ci in C {
-                p = fma(p, r, splat(ci));
+            let mut p = splat(EXP_POLY[0]);
+            for ci in &EXP_POLY[1..] {
+                p = fma(p, r, splat(*ci));
             }
             mul(p, pow2_from_round(t, ROUND))
         }

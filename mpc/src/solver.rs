@@ -26,13 +26,14 @@
 //! evaluating one more point to shrink the bracket; and a feasibility boundary is located
 //! to `1e-4` rad first, then to `tol_u` only where the cost does not fall from it into the
 //! feasible set (only there can the boundary be the minimum; elsewhere the search goes on
-//! inward from the coarse end, and the sliver it leaves out, 400 times narrower than the GP's
-//! length scale in `u`, would have to hold a whole basin of the cost to matter).
+//! inward from the coarse end, and the sliver it leaves out would have to hold a whole basin
+//! of the cost to matter; the fitted GP's length scale in `u` is about 0.04 rad, 400 times
+//! wider).
 //!
 //! This is a short hand-written method rather than a general NLP crate because the problem is
 //! tiny (1 to 3 variables) and non-convex: a general local solver (IPOPT, PANOC) needs the same
 //! global scan around it, and the scan plus bracketed 1-D refinement reaches the optimum to
-//! the input tolerance `tol_u` in a few dozen model evaluations without allocation.
+//! the input tolerance `tol_u` in about twenty model rollouts without allocation.
 //!
 //! What "global" rests on: a basin narrower than a grid cell is found when it shows in the
 //! slopes and values at the cell's ends (above); one that leaves no such trace is not. The

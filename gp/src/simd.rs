@@ -498,66 +498,85 @@ macro_rules! vector_kernels {
     };
 }
 
+/// The arithmetic lane operations of one instruction set, from its intrinsics: `splat`,
+/// `load` and `store` of the first `N` values of a slice (bounds-checked), `add`, `sub`, `mul`,
+/// `fma(a, b, c) = a b + c`, `fnma(a, b, c) = c - a b`, `max`, and `pow2_from_round`.
+#[cfg(target_arch = "x86_64")]
+macro_rules! lane_ops {
+    ($set1:ident, $loadu:ident, $storeu:ident, $add:ident, $sub:ident, $mul:ident,
+     $fmadd:ident, $fnmadd:ident, $max:ident, $as_int:ident, $sub_i:ident, $set1_i:ident,
+     $add_i:ident, $shl_i:ident, $as_float:ident) => {
+        /// `2^k` from `t = k + ROUND` (the low bits of `t` hold `k`).
+        #[inline(always)]
+        fn pow2_from_round(t: V, round: f64) -> V {
+            unsafe {
+                let k = $sub_i($as_int(t), $set1_i(round.to_bits() as i64));
+                $as_float($shl_i::<52>($add_i(k, $set1_i(1023))))
+            }
+        }
+        #[inline(always)]
+        fn splat(v: f64) -> V {
+            unsafe { $set1(v) }
+        }
+        #[inline(always)]
+        fn load(s: &[f64]) -> V {
+            let s = &s[..N];
+            unsafe { $loadu(s.as_ptr()) }
+        }
+        #[inline(always)]
+        fn store(s: &mut [f64], v: V) {
+            let s = &mut s[..N];
+            unsafe { $storeu(s.as_mut_ptr(), v) }
+        }
+        #[inline(always)]
+        fn add(a: V, b: V) -> V {
+            unsafe { $add(a, b) }
+        }
+        #[inline(always)]
+        fn sub(a: V, b: V) -> V {
+            unsafe { $sub(a, b) }
+        }
+        #[inline(always)]
+        fn mul(a: V, b: V) -> V {
+            unsafe { $mul(a, b) }
+        }
+        #[inline(always)]
+        fn fma(a: V, b: V, c: V) -> V {
+            unsafe { $fmadd(a, b, c) }
+        }
+        #[inline(always)]
+        fn fnma(a: V, b: V, c: V) -> V {
+            unsafe { $fnmadd(a, b, c) }
+        }
+        #[inline(always)]
+        fn max(a: V, b: V) -> V {
+            unsafe { $max(a, b) }
+        }
+    };
+}
+
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
     use std::arch::x86_64::*;
     type V = __m512d;
 
-    #[inline(always)]
-    fn splat(v: f64) -> V {
-        unsafe { _mm512_set1_pd(v) }
-    }
-    /// The first `N` values of `s` (bounds-checked).
-    #[inline(always)]
-    fn load(s: &[f64]) -> V {
-        let s = &s[..N];
-        unsafe { _mm512_loadu_pd(s.as_ptr()) }
-    }
-    #[inline(always)]
-    fn store(s: &mut [f64], v: V) {
-        let s = &mut s[..N];
-        unsafe { _mm512_storeu_pd(s.as_mut_ptr(), v) }
-    }
-    #[inline(always)]
-    fn add(a: V, b: V) -> V {
-        unsafe { _mm512_add_pd(a, b) }
-    }
-    #[inline(always)]
-    fn sub(a: V, b: V) -> V {
-        unsafe { _mm512_sub_pd(a, b) }
-    }
-    #[inline(always)]
-    fn mul(a: V, b: V) -> V {
-        unsafe { _mm512_mul_pd(a, b) }
-    }
-    /// `a b + c`.
-    #[inline(always)]
-    fn fma(a: V, b: V, c: V) -> V {
-        unsafe { _mm512_fmadd_pd(a, b, c) }
-    }
-    /// `c - a b`.
-    #[inline(always)]
-    fn fnma(a: V, b: V, c: V) -> V {
-        unsafe { _mm512_fnmadd_pd(a, b, c) }
-    }
-    #[inline(always)]
-    fn max(a: V, b: V) -> V {
-        unsafe { _mm512_max_pd(a, b) }
-    }
-    /// `2^k` from `t = k + ROUND` (the low bits of `t` hold `k`).
-    #[inline(always)]
-    fn pow2_from_round(t: V, round: f64) -> V {
-        unsafe {
-            let k = _mm512_sub_epi64(
-                _mm512_castpd_si512(t),
-                _mm512_set1_epi64(round.to_bits() as i64),
-            );
-            _mm512_castsi512_pd(_mm512_slli_epi64::<52>(_mm512_add_epi64(
-                k,
-                _mm512_set1_epi64(1023),
-            )))
-        }
-    }
+    lane_ops!(
+        _mm512_set1_pd,
+        _mm512_loadu_pd,
+        _mm512_storeu_pd,
+        _mm512_add_pd,
+        _mm512_sub_pd,
+        _mm512_mul_pd,
+        _mm512_fmadd_pd,
+        _mm512_fnmadd_pd,
+        _mm512_max_pd,
+        _mm512_castpd_si512,
+        _mm512_sub_epi64,
+        _mm512_set1_epi64,
+        _mm512_add_epi64,
+        _mm512_slli_epi64,
+        _mm512_castsi512_pd
+    );
     /// `e` where `v >= lim`, `0` where `v < lim`.
     #[inline(always)]
     fn flush(v: V, lim: V, e: V) -> V {
@@ -579,61 +598,23 @@ mod avx2 {
     use std::arch::x86_64::*;
     type V = __m256d;
 
-    #[inline(always)]
-    fn splat(v: f64) -> V {
-        unsafe { _mm256_set1_pd(v) }
-    }
-    /// The first `N` values of `s` (bounds-checked).
-    #[inline(always)]
-    fn load(s: &[f64]) -> V {
-        let s = &s[..N];
-        unsafe { _mm256_loadu_pd(s.as_ptr()) }
-    }
-    #[inline(always)]
-    fn store(s: &mut [f64], v: V) {
-        let s = &mut s[..N];
-        unsafe { _mm256_storeu_pd(s.as_mut_ptr(), v) }
-    }
-    #[inline(always)]
-    fn add(a: V, b: V) -> V {
-        unsafe { _mm256_add_pd(a, b) }
-    }
-    #[inline(always)]
-    fn sub(a: V, b: V) -> V {
-        unsafe { _mm256_sub_pd(a, b) }
-    }
-    #[inline(always)]
-    fn mul(a: V, b: V) -> V {
-        unsafe { _mm256_mul_pd(a, b) }
-    }
-    /// `a b + c`.
-    #[inline(always)]
-    fn fma(a: V, b: V, c: V) -> V {
-        unsafe { _mm256_fmadd_pd(a, b, c) }
-    }
-    /// `c - a b`.
-    #[inline(always)]
-    fn fnma(a: V, b: V, c: V) -> V {
-        unsafe { _mm256_fnmadd_pd(a, b, c) }
-    }
-    #[inline(always)]
-    fn max(a: V, b: V) -> V {
-        unsafe { _mm256_max_pd(a, b) }
-    }
-    /// `2^k` from `t = k + ROUND` (the low bits of `t` hold `k`).
-    #[inline(always)]
-    fn pow2_from_round(t: V, round: f64) -> V {
-        unsafe {
-            let k = _mm256_sub_epi64(
-                _mm256_castpd_si256(t),
-                _mm256_set1_epi64x(round.to_bits() as i64),
-            );
-            _mm256_castsi256_pd(_mm256_slli_epi64::<52>(_mm256_add_epi64(
-                k,
-                _mm256_set1_epi64x(1023),
-            )))
-        }
-    }
+    lane_ops!(
+        _mm256_set1_pd,
+        _mm256_loadu_pd,
+        _mm256_storeu_pd,
+        _mm256_add_pd,
+        _mm256_sub_pd,
+        _mm256_mul_pd,
+        _mm256_fmadd_pd,
+        _mm256_fnmadd_pd,
+        _mm256_max_pd,
+        _mm256_castpd_si256,
+        _mm256_sub_epi64,
+        _mm256_set1_epi64x,
+        _mm256_add_epi64,
+        _mm256_slli_epi64,
+        _mm256_castsi256_pd
+    );
     /// `e` where `v >= lim`, `0` where `v < lim`.
     #[inline(always)]
     fn flush(v: V, lim: V, e: V) -> V {

@@ -912,34 +912,25 @@ mod tests {
         assert!(ok);
         assert!((b - 2.094_551_481_542_326_5).abs() < 1e-13);
         // Ending on a short interpolation step saves an evaluation and stays within tolerance.
-        let mut n_full = 0;
-        zeroin(
-            |x| {
-                n_full += 1;
-                f(x)
-            },
-            2.0,
-            f(2.0),
-            3.0,
-            f(3.0),
-            1e-10,
-            100,
-            |_| false,
-        );
-        let mut n_early = 0;
-        let (a, _, b, _, ok) = zeroin(
-            |x| {
-                n_early += 1;
-                f(x)
-            },
-            2.0,
-            f(2.0),
-            3.0,
-            f(3.0),
-            1e-10,
-            100,
-            |_| true,
-        );
+        let counted = |early: bool| {
+            let mut n = 0;
+            let r = zeroin(
+                |x| {
+                    n += 1;
+                    f(x)
+                },
+                2.0,
+                f(2.0),
+                3.0,
+                f(3.0),
+                1e-10,
+                100,
+                |_| early,
+            );
+            (r, n)
+        };
+        let (_, n_full) = counted(false);
+        let ((a, _, b, _, ok), n_early) = counted(true);
         assert!(ok && a == b);
         assert!((b - 2.094_551_481_542_326_5).abs() < 1e-10);
         assert!(n_early < n_full, "{n_early} vs {n_full} evaluations");

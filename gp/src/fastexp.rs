@@ -9,7 +9,7 @@
 /// The coefficients, highest degree first, of the degree-11 Chebyshev fit of `e^r` on
 /// `|r| <= ln2 / 2` (mpmath `chebyfit`, 50 digits): relative error below `2e-17` with the
 /// coefficients rounded to double, a sixth of an ulp. Two multiply-adds fewer than the
-/// degree-13 Taylor polynomial of the same accuracy.
+/// degree-13 Taylor polynomial, whose truncation error (`4e-18`) is of the same order.
 pub(crate) const EXP_POLY: [f64; 12] = [
     2.511_003_760_596_377_7e-8,
     2.763_263_963_904_103e-7,
@@ -26,16 +26,19 @@ pub(crate) const EXP_POLY: [f64; 12] = [
 ];
 
 /// Rounds to the nearest integer (ties to even) for `|v| < 2^51` with two additions.
-const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
-const LN2_HI: f64 = 0.693_145_751_953_125;
-const LN2_LO: f64 = 1.428_606_820_309_417_2e-6;
+pub(crate) const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
+/// `ln 2` split so that `k LN2_HI` is exact for the `|k| <= 1022` of the reduction.
+pub(crate) const LN2_HI: f64 = 0.693_145_751_953_125;
+pub(crate) const LN2_LO: f64 = 1.428_606_820_309_417_2e-6;
+/// The smallest argument: below it `exp` is clamped (or, flushed, `0`).
+pub(crate) const MIN_ARG: f64 = -708.0;
 
 /// `[e^x0, e^x1, e^x2, e^x3]` for `x <= 0` (see the module notes).
 #[inline(always)]
 pub(crate) fn exp4(x: [f64; 4]) -> [f64; 4] {
     let mut out = [0.0; 4];
     for l in 0..4 {
-        let v = x[l].max(-708.0);
+        let v = x[l].max(MIN_ARG);
         let t = v * std::f64::consts::LOG2_E + ROUND;
         let k = t - ROUND;
         // The low bits of t hold k as a two's-complement integer.
@@ -58,7 +61,7 @@ pub(crate) fn exp4(x: [f64; 4]) -> [f64; 4] {
 pub(crate) fn exp4_flush(x: [f64; 4]) -> [f64; 4] {
     let mut e = exp4(x);
     for l in 0..4 {
-        if x[l] < -708.0 {
+        if x[l] < MIN_ARG {
             e[l] = 0.0;
         }
     }

@@ -4,10 +4,10 @@
 //! dispatch the exp-bound sums below would run at a quarter of the speed of an AVX-512 core.
 //!
 //! Every routine computes the same quantities in all variants, with the same `exp` (Cody–Waite
-//! reduction, the degree-11 polynomial `fastexp::EXP_POLY`, `2^k` in the exponent bits). The vector variants
-//! fuse multiply-adds and sum in a different order, so they agree with the portable code to a
-//! few ulp of each term, not bit for bit; on one machine the chosen variant, and so every
-//! result, is fixed.
+//! reduction, the degree-11 polynomial `fastexp::EXP_POLY`, `2^k` in the exponent bits). The
+//! vector variants fuse multiply-adds and sum in a different order, so they agree with the
+//! portable code to a few ulp of each term, not bit for bit; on one machine the chosen
+//! variant, and so every result, is fixed.
 //!
 //! Kernels (`e_i = exp(c |x - x_i|^2)`, `c < 0`, inputs in column layout `cols[d * n_pad + i]`,
 //! `n_pad` a multiple of [`PAD`], padded points with weight 0):
@@ -18,9 +18,9 @@
 //! * [`forward_packed`], [`backward_packed`]: the triangular solves with a packed Cholesky
 //!   factor (the predictive variance).
 #![allow(unsafe_code)]
-// SAFETY (the module's one invariant): a `#[target_feature]` function is only called after the
-// run-time check of `isa()` confirmed the features; every vector load or store is within a
-// slice whose length is checked before the loop.
+// SAFETY (the module's invariants): a `#[target_feature]` function is only called with an
+// `Isa` that `supported` confirmed on this CPU; every vector load and store goes through a
+// bounds-checked slice of exactly `N` elements (`load`, `store`).
 
 use crate::fastexp::{exp4, exp4_flush};
 
@@ -43,37 +43,43 @@ pub(crate) enum Isa {
     Avx512,
 }
 
-/// The widest instruction set this CPU has (`std` caches the detection).
-#[inline]
-pub(crate) fn isa() -> Isa {
+impl Isa {
+    /// The vector variants, widest first.
     #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            return Isa::Avx512;
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            return Isa::Avx2;
+    const VECTOR: [Isa; 2] = [Isa::Avx512, Isa::Avx2];
+    #[cfg(not(target_arch = "x86_64"))]
+    const VECTOR: [Isa; 0] = [];
+
+    /// This CPU can run the variant (`std` caches the detection).
+    fn supported(self) -> bool {
+        match self {
+            Isa::Portable => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => {
+                std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+            }
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
         }
     }
-    Isa::Portable
+}
+
+/// The widest instruction set this CPU has.
+#[inline]
+pub(crate) fn isa() -> Isa {
+    Isa::VECTOR
+        .into_iter()
+        .find(|v| v.supported())
+        .unwrap_or(Isa::Portable)
 }
 
 /// Every instruction set this CPU can run (for tests that compare the variants).
 #[cfg(test)]
 pub(crate) fn available() -> Vec<Isa> {
-    let mut v = vec![Isa::Portable];
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            v.push(Isa::Avx2);
-        }
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            v.push(Isa::Avx512);
-        }
-    }
-    v
+    std::iter::once(Isa::Portable)
+        .chain(Isa::VECTOR.into_iter().filter(|v| v.supported()))
+        .collect()
 }
 
 /// The column layout of a training set: `cols[d * n_pad + i] = x_{i,d}`, zero-padded.
@@ -214,6 +220,28 @@ fn lane4(s: &[f64], j: usize) -> [f64; 4] {
     [s[j], s[j + 1], s[j + 2], s[j + 3]]
 }
 
+/// `exp(c |x - x_i|^2)` for the four points `j..j + 4`, the differences `x_d - x_{i,d}` left
+/// in `diff`.
+#[inline(always)]
+fn portable_block(
+    t: Columns<'_>,
+    x: &[f64],
+    c: f64,
+    j: usize,
+    diff: &mut [[f64; 4]; 8],
+) -> [f64; 4] {
+    let mut d2 = [0.0; 4];
+    for d in 0..t.dim {
+        let col = lane4(&t.cols[d * t.n_pad..], j);
+        for l in 0..4 {
+            let v = x[d] - col[l];
+            d2[l] += v * v;
+            diff[d][l] = v;
+        }
+    }
+    exp4(d2.map(|v| v * c))
+}
+
 fn portable_rbf_sums(
     t: Columns<'_>,
     x: &[f64],
@@ -227,16 +255,7 @@ fn portable_rbf_sums(
     let mut gacc = [[0.0; 4]; 8];
     let mut diff = [[0.0; 4]; 8];
     for j in (0..t.n_pad).step_by(4) {
-        let mut d2 = [0.0; 4];
-        for d in 0..dim {
-            let col = lane4(&t.cols[d * t.n_pad..], j);
-            for l in 0..4 {
-                let v = x[d] - col[l];
-                d2[l] += v * v;
-                diff[d][l] = v;
-            }
-        }
-        let e = exp4(d2.map(|v| v * c));
+        let e = portable_block(t, x, c, j, &mut diff);
         let al = lane4(a, j);
         let mut w = [0.0; 4];
         for l in 0..4 {
@@ -261,16 +280,9 @@ fn portable_rbf_sums(
 }
 
 fn portable_rbf_vector(t: Columns<'_>, x: &[f64], c: f64, s: f64, out: &mut [f64]) {
+    let mut diff = [[0.0; 4]; 8];
     for j in (0..t.n_pad).step_by(4) {
-        let mut d2 = [0.0; 4];
-        for d in 0..t.dim {
-            let col = lane4(&t.cols[d * t.n_pad..], j);
-            for l in 0..4 {
-                let v = x[d] - col[l];
-                d2[l] += v * v;
-            }
-        }
-        let e = exp4(d2.map(|v| v * c));
+        let e = portable_block(t, x, c, j, &mut diff);
         for l in 0..4 {
             out[j + l] = s * e[l];
         }
@@ -320,31 +332,48 @@ fn portable_dot(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
-/// The vector kernels, written once over a small set of lane operations (`splat`, `load`,
-/// `store`, `add`, `sub`, `mul`, `fma`, `max`, `exp_parts`, `flush`, `hsum`) that each
-/// instruction-set module defines. Every function is compiled with `$feat` enabled.
+/// The vector kernels, written once over the lane operations each instruction-set module
+/// defines ([`lane_ops`] plus `flush` and `hsum`). Every entry point is compiled with `$feat`
+/// enabled, and everything it calls is inlined into it.
 #[cfg(target_arch = "x86_64")]
 macro_rules! vector_kernels {
     ($feat:literal, $n:expr) => {
         use super::{scalar_tail, Columns};
-        use crate::fastexp::EXP_POLY;
+        use crate::fastexp::{EXP_POLY, LN2_HI, LN2_LO, MIN_ARG, ROUND};
 
         const N: usize = $n;
 
         /// `exp(x)` for `x <= 0`: the same reduction and polynomial as `fastexp::exp4`.
         #[inline(always)]
         fn exp(x: V) -> V {
-            const ROUND: f64 = 6_755_399_441_055_744.0;
-            let v = max(x, splat(-708.0));
+            let v = max(x, splat(MIN_ARG));
             let t = fma(v, splat(std::f64::consts::LOG2_E), splat(ROUND));
             let k = sub(t, splat(ROUND));
-            let r = fnma(k, splat(0.693_145_751_953_125), v);
-            let r = fnma(k, splat(1.428_606_820_309_417_2e-6), r);
+            let r = fnma(k, splat(LN2_HI), v);
+            let r = fnma(k, splat(LN2_LO), r);
             let mut p = splat(EXP_POLY[0]);
             for ci in &EXP_POLY[1..] {
                 p = fma(p, r, splat(*ci));
             }
             mul(p, pow2_from_round(t, ROUND))
+        }
+
+        /// `exp(c |x - x_i|^2)` for the `N` points from `j`, the differences `x_d - x_{i,d}`
+        /// left in `diff`.
+        #[inline(always)]
+        fn block<const D: usize>(
+            t: Columns<'_>,
+            xs: &[V; D],
+            cv: V,
+            j: usize,
+            diff: &mut [V; D],
+        ) -> V {
+            let mut d2 = splat(0.0);
+            for d in 0..D {
+                diff[d] = sub(xs[d], load(&t.cols[d * t.n_pad + j..]));
+                d2 = fma(diff[d], diff[d], d2);
+            }
+            exp(mul(d2, cv))
         }
 
         #[inline(always)]
@@ -360,14 +389,9 @@ macro_rules! vector_kernels {
             let cv = splat(c);
             let mut acc = splat(0.0);
             let mut gacc = [splat(0.0); D];
+            let mut diff = [splat(0.0); D];
             for j in (0..t.n_pad).step_by(N) {
-                let mut d2 = splat(0.0);
-                let mut diff = [splat(0.0); D];
-                for d in 0..D {
-                    diff[d] = sub(xs[d], load(&t.cols[d * t.n_pad + j..]));
-                    d2 = fma(diff[d], diff[d], d2);
-                }
-                let w = mul(load(&a[j..]), exp(mul(d2, cv)));
+                let w = mul(load(&a[j..]), block(t, &xs, cv, j, &mut diff));
                 acc = add(acc, w);
                 if grad {
                     for d in 0..D {
@@ -410,13 +434,9 @@ macro_rules! vector_kernels {
         ) {
             let xs: [V; D] = std::array::from_fn(|d| splat(x[d]));
             let (cv, sv) = (splat(c), splat(s));
+            let mut diff = [splat(0.0); D];
             for j in (0..t.n_pad).step_by(N) {
-                let mut d2 = splat(0.0);
-                for d in 0..D {
-                    let v = sub(xs[d], load(&t.cols[d * t.n_pad + j..]));
-                    d2 = fma(v, v, d2);
-                }
-                store(&mut out[j..], mul(sv, exp(mul(d2, cv))));
+                store(&mut out[j..], mul(sv, block(t, &xs, cv, j, &mut diff)));
             }
         }
 
@@ -432,7 +452,7 @@ macro_rules! vector_kernels {
 
         #[target_feature(enable = $feat)]
         pub(super) fn scaled_exp_flush(c: f64, s: f64, r: &[f64], out: &mut [f64]) {
-            let (cv, sv, lim) = (splat(c), splat(s), splat(-708.0));
+            let (cv, sv, lim) = (splat(c), splat(s), splat(MIN_ARG));
             let body = r.len() / N * N;
             for j in (0..body).step_by(N) {
                 let v = mul(cv, load(&r[j..]));

@@ -1,18 +1,7 @@
 //! `datagen bend`: output format, physics through the CLI, and bad flags (exit code 2, the
 //! flag named on stderr, nothing on stdout).
-use std::process::Command;
-
-fn datagen(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_datagen"))
-        .args(args)
-        .output()
-        .expect("run datagen");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+mod common;
+use common::datagen;
 
 #[test]
 fn bend_prints_csv_sequence() {

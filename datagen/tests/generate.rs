@@ -1,22 +1,12 @@
 //! `datagen generate`, `merge`, `check`, `print-config`: determinism across thread counts,
 //! shards, configs, atomic writes, lost sequences and bad input.
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use datagen::dataset::{self, CSV_FILE, META_FILE};
 use datagen::generate::{run, GenerateConfig, Progress, Shard};
 
-fn datagen(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_datagen"))
-        .args(args)
-        .output()
-        .expect("run datagen");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+mod common;
+use common::datagen;
 
 /// A fresh, empty folder for one test.
 fn scratch(name: &str) -> PathBuf {

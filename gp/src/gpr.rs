@@ -259,15 +259,7 @@ impl<'a> Evaluator<'a> {
                 Some(iso) => self.gram_iso(iso),
                 None => self.gram(kernel, grad.is_some()),
             }
-            let llt = self.k.llt(Side::Lower).ok()?;
-            let mut alpha = Mat::from_fn(n, 1, |i, _| self.y[i]);
-            use faer::linalg::solvers::Solve;
-            llt.solve_in_place(alpha.as_mut());
-            let l = llt.L();
-            let data_fit: f64 = (0..n).map(|i| self.y[i] * alpha[(i, 0)]).sum();
-            let log_det: f64 = (0..n).map(|i| l[(i, i)].ln()).sum();
-            let lml =
-                -0.5 * data_fit - log_det - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
+            let (llt, alpha, lml) = factor(&self.k, self.y)?;
             if !lml.is_finite() {
                 return None;
             }
@@ -338,6 +330,22 @@ impl<'a> Evaluator<'a> {
         }
         lml.is_finite().then_some(-lml)
     }
+}
+
+/// The Cholesky factorisation of the Gram matrix `k` (lower triangle), `alpha = K^-1 y`, and
+/// `log p = -1/2 y' alpha - sum_i ln L_ii - n/2 ln(2 pi)`; `None` if `k` is not positive
+/// definite.
+fn factor(k: &Mat<f64>, y: &[f64]) -> Option<(faer::linalg::solvers::Llt<f64>, Mat<f64>, f64)> {
+    use faer::linalg::solvers::Solve;
+    let n = y.len();
+    let llt = k.llt(Side::Lower).ok()?;
+    let mut alpha = Mat::from_fn(n, 1, |i, _| y[i]);
+    llt.solve_in_place(alpha.as_mut());
+    let l = llt.L();
+    let data_fit: f64 = (0..n).map(|i| y[i] * alpha[(i, 0)]).sum();
+    let log_det: f64 = (0..n).map(|i| l[(i, i)].ln()).sum();
+    let lml = -0.5 * data_fit - log_det - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
+    Some((llt, alpha, lml))
 }
 
 /// Value the optimiser sees when the Gram matrix is not positive definite: finite and worse
@@ -425,16 +433,9 @@ impl GaussianProcess {
         let (chol, alpha, lml) = loop {
             ev.jitter = jitter;
             ev.gram(&kernel, false);
-            if let Ok(llt) = ev.k.llt(Side::Lower) {
-                let l = llt.L().to_owned();
-                let mut a = Mat::from_fn(n, 1, |i, _| yn[i]);
-                use faer::linalg::solvers::Solve;
-                llt.solve_in_place(a.as_mut());
+            if let Some((llt, a, lml)) = factor(&ev.k, &yn) {
                 let alpha: Vec<f64> = (0..n).map(|i| a[(i, 0)]).collect();
-                let fit: f64 = yn.iter().zip(&alpha).map(|(p, q)| p * q).sum();
-                let logdet: f64 = (0..n).map(|i| l[(i, i)].ln()).sum();
-                let lml = -0.5 * fit - logdet - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
-                break (l, alpha, lml);
+                break (llt.L().to_owned(), alpha, lml);
             }
             attempt += 1;
             if attempt > 8 {

@@ -142,20 +142,31 @@ pub struct ConfigResult {
     pub tail: Tail,
     /// Q/R.
     pub q_over_r: f64,
-    /// Bends to convergence without noise (`None`: did not converge).
-    pub steps_noise_free: Option<usize>,
-    /// How the noise-free episode ended.
-    pub outcome_noise_free: Outcome,
     /// Bends to convergence of each noisy run.
     pub steps_noisy: Vec<Option<usize>>,
-    /// Final true error of the noise-free episode [deg].
-    pub final_error_deg: f64,
     /// Final true errors of the noisy runs [deg].
     pub final_errors_noisy_deg: Vec<f64>,
     /// The noise-free episode.
     pub episode: Episode,
     /// Wall time of the noise-free episode [s].
     pub episode_s: f64,
+}
+
+impl ConfigResult {
+    /// Bends to convergence without noise (`None`: did not converge).
+    pub fn steps_noise_free(&self) -> Option<usize> {
+        self.episode.outcome.steps_to_converge()
+    }
+
+    /// How the noise-free episode ended.
+    pub fn outcome_noise_free(&self) -> &Outcome {
+        &self.episode.outcome
+    }
+
+    /// Final true error of the noise-free episode [deg].
+    pub fn final_error_deg(&self) -> f64 {
+        self.episode.final_error.to_degrees()
+    }
 }
 
 /// The whole closed-loop study.
@@ -189,10 +200,10 @@ impl ControlReport {
                 .insert(
                     format!("{}", r.q_over_r),
                     serde_json::json!({
-                        "steps_noise_free": r.steps_noise_free,
-                        "outcome_noise_free": r.outcome_noise_free,
+                        "steps_noise_free": r.steps_noise_free(),
+                        "outcome_noise_free": r.outcome_noise_free(),
                         "steps_noisy": r.steps_noisy,
-                        "final_error_deg": r.final_error_deg,
+                        "final_error_deg": r.final_error_deg(),
                         "final_errors_noisy_deg": r.final_errors_noisy_deg,
                         "inputs_deg": r.episode.inputs.iter().map(|u| u.to_degrees()).collect::<Vec<_>>(),
                         "states_deg": r.episode.states.iter().map(|x| x.to_degrees()).collect::<Vec<_>>(),
@@ -252,10 +263,7 @@ fn run_config<M: SpringbackModel>(
         model: name,
         tail,
         q_over_r,
-        steps_noise_free: ep.outcome.steps_to_converge(),
-        outcome_noise_free: ep.outcome.clone(),
         steps_noisy,
-        final_error_deg: ep.final_error.to_degrees(),
         final_errors_noisy_deg: errs,
         episode: ep,
         episode_s,

@@ -89,7 +89,7 @@ pub fn headline(rep: &ControlReport) -> Option<Headline> {
     };
     let gp = rep.get("gp", tail, qr)?;
     let g = rep.get("gardiner", tail, qr)?;
-    let (a, b) = (gp.steps_noise_free, g.steps_noise_free);
+    let (a, b) = (gp.steps_noise_free(), g.steps_noise_free());
     let text = match (a, b) {
         (Some(n), Some(m)) => format!(
             "GP-MPC needs {n} bend{}, Gardiner-MPC {m}: {} (Q/R = {qr}, {tail} tail, noise-free)",
@@ -109,11 +109,11 @@ pub fn headline(rep: &ControlReport) -> Option<Headline> {
         _ => format!(
             "GP-MPC: {}, Gardiner-MPC: {} (Q/R = {qr}, {tail} tail, noise-free, at most {} bends)",
             a.map_or(
-                format!("not converged ({:?})", gp.outcome_noise_free),
+                format!("not converged ({:?})", gp.outcome_noise_free()),
                 |n| format!("{n} bends")
             ),
             b.map_or(
-                format!("not converged ({:?})", g.outcome_noise_free),
+                format!("not converged ({:?})", g.outcome_noise_free()),
                 |n| format!("{n} bends")
             ),
             rep.settings.max_bends
@@ -155,9 +155,9 @@ pub fn steps_table(rep: &ControlReport) -> String {
             r.model,
             r.tail,
             r.q_over_r,
-            steps_txt(r.steps_noise_free),
-            outcome_txt(&r.outcome_noise_free),
-            r.final_error_deg,
+            steps_txt(r.steps_noise_free()),
+            outcome_txt(r.outcome_noise_free()),
+            r.final_error_deg(),
             noisy.join(" "),
             conv,
             r.steps_noisy.len(),
@@ -329,7 +329,8 @@ pub fn write(out: &Path, r: &Inputs<'_>) -> Result<Vec<PathBuf>, BenchError> {
             c.model,
             c.tail,
             c.q_over_r,
-            c.steps_noise_free.map_or(String::new(), |n| n.to_string())
+            c.steps_noise_free()
+                .map_or(String::new(), |n| n.to_string())
         );
         for (i, v) in c.steps_noisy.iter().enumerate() {
             let _ = writeln!(

@@ -97,10 +97,10 @@ fn closed_loop_steps_match_golden() {
         let qr: f64 = parts[2].parse().unwrap();
         let r = rep.get(parts[0], tail, qr).unwrap();
         assert_eq!(
-            r.steps_noise_free.map(|v| v as u64),
+            r.steps_noise_free().map(|v| v as u64),
             want.as_u64(),
             "{key}: {:?}",
-            r.outcome_noise_free
+            r.outcome_noise_free()
         );
     }
     // Why the default experiment (Q/R = 10, zero tail) favours Gardiner-MPC here: both
@@ -126,10 +126,10 @@ fn closed_loop_steps_match_golden() {
     // With the aggressive weights the accurate model converges in one bend and Gardiner-MPC
     // overbends the webbing.
     let gp_aggr = rep.get("gp", Tail::Zero, 1000.0).unwrap();
-    assert_eq!(gp_aggr.steps_noise_free, Some(1));
+    assert_eq!(gp_aggr.steps_noise_free(), Some(1));
     let g_aggr = rep.get("gardiner", Tail::Zero, 1000.0).unwrap();
     assert!(matches!(
-        g_aggr.outcome_noise_free,
+        g_aggr.outcome_noise_free(),
         mpc::Outcome::TargetPassed { .. }
     ));
 }

@@ -54,14 +54,23 @@ pub(crate) fn exp4(x: [f64; 4]) -> [f64; 4] {
     out
 }
 
-/// [`exp4`] with arguments below `-708` giving exactly `0` (libm's subnormal results there are
-/// below `3e-308`). Gram matrices of tiny length scales then hold zeros instead of
-/// subnormals, on which the factorisation would run a hundred times slower.
+/// Arguments below this give exactly `0` in [`exp4_flush`] and in the Gram columns of
+/// [`crate::simd::scaled_exp_flush`]: `e^-72 = 5e-32`, about `eps^2`. Dropping kernel values
+/// below `eps^2` of the signal variance perturbs `K` by at most `n eps^2 s2`, `1 / (n eps)`
+/// (over `1e13` for `n < 1000`) below the rounding of its diagonal. Kept, they are harmless in
+/// themselves, but the Cholesky factor of a Gram matrix that holds them decays through them
+/// into subnormal numbers, which this CPU computes an order of magnitude slower: on the
+/// springback data, one factorisation in seven at small length scales took 1-3 ms instead of
+/// 0.25 ms, a third of a 10-restart fit. With the flush there, no factor entry falls below
+/// `1e-290`, and the fitted likelihood is the same to the last bit.
+pub(crate) const FLUSH_ARG: f64 = -72.0;
+
+/// [`exp4`] with arguments below [`FLUSH_ARG`] giving exactly `0`.
 #[inline(always)]
 pub(crate) fn exp4_flush(x: [f64; 4]) -> [f64; 4] {
     let mut e = exp4(x);
     for l in 0..4 {
-        if x[l] < MIN_ARG {
+        if x[l] < FLUSH_ARG {
             e[l] = 0.0;
         }
     }
@@ -87,7 +96,8 @@ mod tests {
         assert!(worst < 5.0 * f64::EPSILON, "worst relative error {worst:e}");
         assert_eq!(exp4([0.0; 4]), [1.0; 4]);
         assert!(exp4([-1e4; 4])[0] < 1e-300);
-        assert_eq!(exp4_flush([-1e4, -708.5, -745.0, -1e300]), [0.0; 4]);
+        assert_eq!(exp4_flush([-1e4, -708.5, -72.5, -1e300]), [0.0; 4]);
+        assert_eq!(exp4_flush([-71.5; 4]), exp4([-71.5; 4]));
         assert_eq!(exp4_flush([-1.0; 4]), exp4([-1.0; 4]));
     }
 }

@@ -12,10 +12,16 @@
 //! (Rasmussen & Williams, *Gaussian Processes for Machine Learning*, alg. 2.1 and eq. 5.9).
 //! `K^-1` is formed from the factor only for the gradient's trace term. Inputs and targets can
 //! be normalised to zero mean and unit variance; predictions are returned in original units.
+//!
+//! For the paper's kernel `s2 rbf(l) + n2 delta` with free `s2` and `n2`, the maximum-likelihood
+//! search profiles the signal variance out: at fixed `(l, lam = (n2 + jitter) / s2)` the best
+//! `s2` is `y^T (E + lam I)^-1 y / n` (clamped into the bounds), so each start is a search
+//! over `(ln l, ln lam)` only, with the same optimum as over all three (the concentrated
+//! likelihood of kriging; derivation and bounds in the `profile` submodule). Other kernels are
+//! searched over all their free log-hyperparameters.
 
-use faer::linalg::solvers::DenseSolveCore;
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
-use faer::{Mat, Par, Side};
+use faer::{Mat, Par};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
@@ -23,6 +29,8 @@ use crate::error::GpError;
 use crate::kernel::{sq_dist, IsoRbf, Kernel};
 use crate::optim::minimize_box;
 use crate::simd;
+
+mod profile;
 
 /// Fitting options.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -146,14 +154,14 @@ impl TryFrom<SavedGp> for GaussianProcess {
     }
 }
 
-/// The factorisation of one likelihood evaluation, kept for its gradient.
+/// Which evaluation the evaluator's factor holds, kept for its gradient.
 struct FactorCache {
     theta: Vec<f64>,
-    llt: faer::linalg::solvers::Llt<f64>,
-    alpha: Mat<f64>,
     neg_lml: f64,
     /// The generic path's Gram gradients were filled at this theta.
     dk: bool,
+    /// The evaluator's `inv` holds this factorisation's `K^-1`.
+    inverse: bool,
 }
 
 /// Log marginal likelihood of normalised data for one kernel, with gradient.
@@ -168,10 +176,13 @@ struct Evaluator<'a> {
     n_free: usize,
     /// Cached squared distances (lower triangle, column-major) for the isotropic fast path.
     r2: Vec<f64>,
-    /// The factorisation of the last evaluation: `(theta, llt, alpha, -lml, dk filled)`. A
-    /// line search asks for the value at trial points and for the gradient only at the
-    /// accepted one, which then reuses this factorisation.
+    /// The factorisation of the last evaluation, and the theta it belongs to. A line search
+    /// asks for the value at trial points and for the gradient only at the accepted one,
+    /// which then reuses this factorisation.
+    fac: Factor,
     cache: Option<FactorCache>,
+    /// Work space of the gradient: `L^-1` and the lower triangle of `K^-1`.
+    inv: Inverse,
 }
 
 impl<'a> Evaluator<'a> {
@@ -186,7 +197,9 @@ impl<'a> Evaluator<'a> {
             dk: Vec::new(),
             n_free,
             r2: Vec::new(),
+            fac: Factor::new(n),
             cache: None,
+            inv: Inverse::default(),
         }
     }
 
@@ -245,73 +258,112 @@ impl<'a> Evaluator<'a> {
         }
     }
 
-    /// `-log p` and its gradient; `None` if the Gram matrix is not positive definite. A call
-    /// for the gradient at the `theta` of the previous call reuses its factorisation.
-    fn neg_lml(&mut self, kernel: &Kernel, grad: Option<&mut [f64]>) -> Option<f64> {
-        let n = self.y.len();
-        let iso = kernel.as_iso_rbf();
+    /// The Gram matrix's lower triangle (by the isotropic fast path where the kernel allows),
+    /// and with `grad` the generic path's theta-gradients.
+    fn fill(&mut self, kernel: &Kernel, grad: bool) {
+        match kernel.as_iso_rbf() {
+            Some(iso) => self.gram_iso(&iso),
+            None => self.gram(kernel, grad),
+        }
+    }
+
+    /// Factors the Gram matrix at `kernel` (reusing the last factorisation when `theta` is the
+    /// same) and returns `-log p`; with `grad`, also `K^-1` and the generic path's Gram
+    /// gradients. `None` if the Gram matrix is not positive definite.
+    fn factorise(&mut self, kernel: &Kernel, grad: bool) -> Option<f64> {
+        let generic = kernel.as_iso_rbf().is_none();
         let theta = kernel.theta();
-        let reuse = matches!(&self.cache, Some(c) if c.theta == theta
-            && (iso.is_some() || grad.is_none() || c.dk));
+        let reuse =
+            matches!(&self.cache, Some(c) if c.theta == theta && (!grad || !generic || c.dk));
         if !reuse {
             self.cache = None;
-            match &iso {
-                Some(iso) => self.gram_iso(iso),
-                None => self.gram(kernel, grad.is_some()),
-            }
-            let (llt, alpha, lml) = factor(&self.k, self.y)?;
+            self.fill(kernel, grad);
+            let lml = self.fac.factor(&self.k, self.y)?;
             if !lml.is_finite() {
                 return None;
             }
             self.cache = Some(FactorCache {
                 theta,
-                llt,
-                alpha,
                 neg_lml: -lml,
-                dk: grad.is_some() && iso.is_none(),
+                dk: grad && generic,
+                inverse: false,
             });
         }
-        let cache = self.cache.as_ref()?;
-        let (llt, alpha) = (&cache.llt, &cache.alpha);
-        let lml = -cache.neg_lml;
-        match (grad, iso) {
-            (Some(grad), Some(iso)) => {
-                // dK/dln s2 = s2 E, dK/dln l = s2 E r^2 / l^2, dK/dln n2 = n2 I with s2 E = K - diag.
-                let kinv = llt.inverse();
+        let cache = self.cache.as_mut()?;
+        if grad && !cache.inverse {
+            self.inv.compute(self.fac.l.as_ref());
+            cache.inverse = true;
+        }
+        Some(cache.neg_lml)
+    }
+
+    /// Halves of the likelihood gradient's two terms for the isotropic kernel, from the last
+    /// factorisation and its `K^-1`: for `M` = `s2 E`, `s2 E o R^2` and `I` (`E_ij =
+    /// exp(-r_ij^2 / 2 l^2)`, `R_ij^2 = r_ij^2`), the pair `(1/2 alpha^T M alpha,
+    /// 1/2 tr(K^-1 M))`, summed over the lower triangle. `s2 E` is read off the Gram matrix as
+    /// `K - diag I`.
+    fn iso_traces(&self, diag: f64) -> [(f64, f64); 3] {
+        let n = self.y.len();
+        let alpha = self.fac.alpha.col_as_slice(0);
+        let kinv = &self.inv.kinv;
+        let (mut ds, mut ts, mut dl, mut tl, mut dn, mut tn) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for j in 0..n {
+            let aj = alpha[j];
+            let pjj = kinv[(j, j)];
+            let se = self.k[(j, j)] - diag;
+            ds += 0.5 * aj * aj * se;
+            ts += 0.5 * pjj * se;
+            dn += 0.5 * aj * aj;
+            tn += 0.5 * pjj;
+            let below = j + 1..n;
+            let cols = alpha[below.clone()]
+                .iter()
+                .zip(&kinv.col_as_slice(j)[below.clone()])
+                .zip(&self.k.col_as_slice(j)[below.clone()])
+                .zip(&self.r2[j * n + j + 1..(j + 1) * n]);
+            for (((ai, pij), se), r2) in cols {
+                let a = ai * aj * se;
+                let t = pij * se;
+                ds += a;
+                ts += t;
+                dl += a * r2;
+                tl += t * r2;
+            }
+        }
+        [(ds, ts), (dl, tl), (dn, tn)]
+    }
+
+    /// `-log p` and its gradient; `None` if the Gram matrix is not positive definite. A call
+    /// for the gradient at the `theta` of the previous call reuses its factorisation.
+    fn neg_lml(&mut self, kernel: &Kernel, grad: Option<&mut [f64]>) -> Option<f64> {
+        let n = self.y.len();
+        let neg_lml = self.factorise(kernel, grad.is_some())?;
+        let Some(grad) = grad else {
+            return Some(neg_lml);
+        };
+        let kinv = &self.inv.kinv;
+        let alpha = &self.fac.alpha;
+        match kernel.as_iso_rbf() {
+            Some(iso) => {
+                // d(-log p)/dtheta = -(1/2 alpha^T dK alpha - 1/2 tr(K^-1 dK)) with
+                // dK/dln s2 = s2 E, dK/dln l = s2 E o R^2 / l^2, dK/dln n2 = n2 I.
                 let l2 = iso.length.value * iso.length.value;
                 let diag = iso.noise.map_or(0.0, |h| h.value) + self.jitter;
-                let (mut gs, mut gl, mut gn) = (0.0, 0.0, 0.0);
-                for j in 0..n {
-                    let aj = alpha[(j, 0)];
-                    let wjj = 0.5 * (aj * aj - kinv[(j, j)]);
-                    let se = self.k[(j, j)] - diag;
-                    gs += wjj * se;
-                    gn += wjj;
-                    let col_k = self.k.col_as_slice(j);
-                    let col_i = kinv.col_as_slice(j);
-                    let r2 = &self.r2[j * n..(j + 1) * n];
-                    for i in j + 1..n {
-                        let w = alpha[(i, 0)] * aj - col_i[i];
-                        let se = col_k[i];
-                        gs += w * se;
-                        gl += w * se * r2[i];
-                    }
-                }
+                let [(ds, ts), (dl, tl), (dn, tn)] = self.iso_traces(diag);
                 let mut it = grad.iter_mut();
                 if !iso.variance.fixed {
-                    *it.next().expect("gradient length") = -gs;
+                    *it.next().expect("gradient length") = ts - ds;
                 }
                 if !iso.length.fixed {
-                    *it.next().expect("gradient length") = -gl / l2;
+                    *it.next().expect("gradient length") = (tl - dl) / l2;
                 }
                 if let Some(h) = iso.noise {
                     if !h.fixed {
-                        *it.next().expect("gradient length") = -gn * h.value;
+                        *it.next().expect("gradient length") = (tn - dn) * h.value;
                     }
                 }
             }
-            (Some(grad), None) => {
-                let kinv = llt.inverse();
+            None => {
                 for (p, gp) in grad.iter_mut().enumerate() {
                     let dk = &self.dk[p];
                     // 1/2 sum_ij (a_i a_j - Kinv_ij) dK_ij over the symmetric matrix, lower triangle.
@@ -326,26 +378,104 @@ impl<'a> Evaluator<'a> {
                     *gp = -s;
                 }
             }
-            (None, _) => {}
         }
-        lml.is_finite().then_some(-lml)
+        Some(neg_lml)
     }
 }
 
-/// The Cholesky factorisation of the Gram matrix `k` (lower triangle), `alpha = K^-1 y`, and
-/// `log p = -1/2 y' alpha - sum_i ln L_ii - n/2 ln(2 pi)`; `None` if `k` is not positive
-/// definite.
-fn factor(k: &Mat<f64>, y: &[f64]) -> Option<(faer::linalg::solvers::Llt<f64>, Mat<f64>, f64)> {
-    use faer::linalg::solvers::Solve;
-    let n = y.len();
-    let llt = k.llt(Side::Lower).ok()?;
-    let mut alpha = Mat::from_fn(n, 1, |i, _| y[i]);
-    llt.solve_in_place(alpha.as_mut());
-    let l = llt.L();
-    let data_fit: f64 = (0..n).map(|i| y[i] * alpha[(i, 0)]).sum();
-    let log_det: f64 = (0..n).map(|i| l[(i, i)].ln()).sum();
-    let lml = -0.5 * data_fit - log_det - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
-    Some((llt, alpha, lml))
+/// `K^-1 = L^-T L^-1` from the Cholesky factor, in buffers kept across evaluations: the
+/// triangular inverse `L^-1` and the lower-triangular product `L^-T L^-1` (LAPACK's `potri`:
+/// `trtri` then `lauum`, `n^3/3` flops each). Only the lower triangle of `kinv` is written; the
+/// gradient's traces read nothing else. This is the work `Llt::inverse` does, without its
+/// fresh allocations and the mirroring of the upper triangle, which at `n = 238` cost as much
+/// as the arithmetic.
+struct Inverse {
+    l_inv: Mat<f64>,
+    kinv: Mat<f64>,
+}
+
+impl Default for Inverse {
+    fn default() -> Self {
+        Self {
+            l_inv: Mat::new(),
+            kinv: Mat::new(),
+        }
+    }
+}
+
+impl Inverse {
+    fn compute(&mut self, l: faer::MatRef<'_, f64>) {
+        use faer::linalg::matmul::triangular::{matmul, BlockStructure};
+        let n = l.nrows();
+        if self.kinv.nrows() != n {
+            self.l_inv = Mat::zeros(n, n);
+            self.kinv = Mat::zeros(n, n);
+        }
+        faer::linalg::triangular_inverse::invert_lower_triangular(self.l_inv.as_mut(), l, Par::Seq);
+        matmul(
+            self.kinv.as_mut(),
+            BlockStructure::TriangularLower,
+            faer::Accum::Replace,
+            self.l_inv.transpose(),
+            BlockStructure::TriangularUpper,
+            self.l_inv.as_ref(),
+            BlockStructure::TriangularLower,
+            1.0,
+            Par::Seq,
+        );
+    }
+}
+
+/// The Cholesky factorisation `K = L L^T` of a Gram matrix, `alpha = K^-1 y` and
+/// `log p = -1/2 y^T alpha - sum_i ln L_ii - n/2 ln(2 pi)`, in buffers kept across evaluations
+/// (at `n = 238` a fresh factor's allocation and zeroing cost a sixth of the factorisation).
+struct Factor {
+    /// `L` in the lower triangle; the strict upper triangle stays zero.
+    l: Mat<f64>,
+    /// `alpha`, `n x 1`.
+    alpha: Mat<f64>,
+    mem: faer::dyn_stack::MemBuffer,
+}
+
+impl Factor {
+    fn new(n: usize) -> Self {
+        use faer::linalg::cholesky::llt::factor::cholesky_in_place_scratch;
+        Self {
+            l: Mat::zeros(n, n),
+            alpha: Mat::zeros(n, 1),
+            mem: faer::dyn_stack::MemBuffer::new(cholesky_in_place_scratch::<f64>(
+                n,
+                Par::Seq,
+                Default::default(),
+            )),
+        }
+    }
+
+    /// Factors the lower triangle of `k` and solves for `alpha`; returns `log p`, or `None` if
+    /// `k` is not positive definite (numerically).
+    fn factor(&mut self, k: &Mat<f64>, y: &[f64]) -> Option<f64> {
+        use faer::linalg::cholesky::llt::factor::cholesky_in_place;
+        use faer::linalg::triangular_solve::solve_upper_triangular_in_place;
+        let n = y.len();
+        for j in 0..n {
+            self.l.col_as_slice_mut(j)[j..].copy_from_slice(&k.col_as_slice(j)[j..]);
+        }
+        cholesky_in_place(
+            self.l.as_mut(),
+            Default::default(),
+            Par::Seq,
+            faer::dyn_stack::MemStack::new(&mut self.mem),
+            Default::default(),
+        )
+        .ok()?;
+        self.alpha.col_as_slice_mut(0).copy_from_slice(y);
+        solve_lower_triangular_in_place(self.l.as_ref(), self.alpha.as_mut(), Par::Seq);
+        solve_upper_triangular_in_place(self.l.transpose(), self.alpha.as_mut(), Par::Seq);
+        let alpha = self.alpha.col_as_slice(0);
+        let data_fit: f64 = (0..n).map(|i| y[i] * alpha[i]).sum();
+        let log_det: f64 = (0..n).map(|i| self.l[(i, i)].ln()).sum();
+        Some(-0.5 * data_fit - log_det - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln())
+    }
 }
 
 /// Value the optimiser sees when the Gram matrix is not positive definite: finite and worse
@@ -425,24 +555,23 @@ impl GaussianProcess {
         // Final factorisation with the jitter ladder.
         let mut jitter = opts.jitter;
         let mut ev = Evaluator::new(&xn, &yn, dim, jitter, 0);
-        let scale = {
-            ev.gram(&kernel, false);
-            (0..n).map(|i| ev.k[(i, i)]).sum::<f64>() / n as f64
-        };
+        ev.fill(&kernel, false);
+        let scale = (0..n).map(|i| ev.k[(i, i)]).sum::<f64>() / n as f64;
         let mut attempt = 0;
-        let (chol, alpha, lml) = loop {
-            ev.jitter = jitter;
-            ev.gram(&kernel, false);
-            if let Some((llt, a, lml)) = factor(&ev.k, &yn) {
-                let alpha: Vec<f64> = (0..n).map(|i| a[(i, 0)]).collect();
-                break (llt.L().to_owned(), alpha, lml);
+        let lml = loop {
+            if let Some(lml) = ev.fac.factor(&ev.k, &yn) {
+                break lml;
             }
             attempt += 1;
             if attempt > 8 {
                 return Err(GpError::NotPositiveDefinite { jitter });
             }
             jitter = (jitter * 10.0).max(1e-10 * scale.max(f64::MIN_POSITIVE));
+            ev.jitter = jitter;
+            ev.fill(&kernel, false);
         };
+        let Factor { l: chol, alpha, .. } = ev.fac;
+        let alpha: Vec<f64> = alpha.col_as_slice(0).to_vec();
         let iso = kernel
             .as_iso_rbf()
             .map(|k| (k.variance.value, k.length.value * k.length.value));
@@ -873,12 +1002,66 @@ fn column_stats(x: &[f64], dim: usize) -> (Vec<f64>, Vec<f64>) {
     (mean, std)
 }
 
+/// One local search of `-log p` over the kernel's log-hyperparameters from `start`; returns
+/// the minimum and where it is.
+fn search(
+    kernel: &Kernel,
+    x: &[f64],
+    y: &[f64],
+    dim: usize,
+    start: &[f64],
+    opts: &GpOptions,
+) -> (f64, Vec<f64>) {
+    let bounds = kernel.log_bounds();
+    let mut ev = Evaluator::new(x, y, dim, opts.jitter, bounds.len());
+    let mut work = kernel.clone();
+    let f = |theta: &[f64], g: Option<&mut [f64]>| {
+        // The optimiser's vectors have the kernel's length by construction.
+        if work.set_theta(theta).is_err() {
+            return BAD_NEG_LML;
+        }
+        // Not positive definite: a finite bad value (the gradient buffer is left as it is; the
+        // line search asks for gradients only at accepted points).
+        ev.neg_lml(&work, g).unwrap_or(BAD_NEG_LML)
+    };
+    let r = minimize_box(f, start, &bounds, opts.max_iter, opts.gtol, opts.ftol);
+    (r.f, r.x)
+}
+
+/// [`search`] on the profiled likelihood (`profile` module) from the kernel's start `start`;
+/// returns the minimum and the kernel's log-hyperparameters there.
+fn search_profiled(
+    p: &profile::Profile,
+    x: &[f64],
+    y: &[f64],
+    dim: usize,
+    start: &[f64],
+    opts: &GpOptions,
+) -> (f64, Vec<f64>) {
+    let mut ev = Evaluator::new(x, y, dim, 0.0, 0);
+    let f =
+        |z: &[f64], g: Option<&mut [f64]>| p.neg_lml(&mut ev, z, g).map_or(BAD_NEG_LML, |(f, _)| f);
+    let r = minimize_box(
+        f,
+        &p.to_search(start),
+        &p.bounds(),
+        opts.max_iter,
+        opts.gtol,
+        opts.ftol,
+    );
+    // The hyperparameters at the minimum (from the cached factorisation if the optimiser's
+    // last call was there).
+    let theta = p
+        .neg_lml(&mut ev, &r.x, None)
+        .map_or_else(|| start.to_vec(), |(_, t)| t);
+    (r.f, theta)
+}
+
 /// Maximum likelihood: the kernel's own values as the first start, then `restarts` starts drawn
 /// log-uniformly in the bounds from `ChaCha8(seed)`; the best optimum wins. The draws are a
 /// prefix-stable stream, so more restarts can only raise the optimum.
 fn optimize(kernel: Kernel, x: &[f64], y: &[f64], dim: usize, opts: &GpOptions) -> Kernel {
     let bounds = kernel.log_bounds();
-    let m = bounds.len();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
     let mut starts = vec![kernel.theta()];
     for _ in 0..opts.restarts {
@@ -898,22 +1081,12 @@ fn optimize(kernel: Kernel, x: &[f64], y: &[f64], dim: usize, opts: &GpOptions) 
     // The starts run in parallel, each with its own evaluator; the best is chosen in start
     // order (strictly lower wins), so the result does not depend on the thread count.
     use rayon::prelude::*;
+    let profile = profile::Profile::new(&kernel, opts.jitter);
     let results: Vec<(f64, Vec<f64>)> = starts
         .par_iter()
-        .map(|s| {
-            let mut ev = Evaluator::new(x, y, dim, opts.jitter, m);
-            let mut work = kernel.clone();
-            let f = |theta: &[f64], g: Option<&mut [f64]>| {
-                // The optimiser's vectors have the kernel's length by construction.
-                if work.set_theta(theta).is_err() {
-                    return BAD_NEG_LML;
-                }
-                // Not positive definite: a finite bad value (the gradient buffer is left as
-                // it is; the line search asks for gradients only at accepted points).
-                ev.neg_lml(&work, g).unwrap_or(BAD_NEG_LML)
-            };
-            let r = minimize_box(f, s, &bounds, opts.max_iter, opts.gtol, opts.ftol);
-            (r.f, r.x)
+        .map(|s| match &profile {
+            Some(p) => search_profiled(p, x, y, dim, s, opts),
+            None => search(&kernel, x, y, dim, s, opts),
         })
         .collect();
     let mut best: Option<(f64, Vec<f64>)> = None;

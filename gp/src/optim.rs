@@ -3,8 +3,10 @@
 //! Minimises `f(x)` over the box `lo <= x <= hi`. Each iteration: the variables at a bound whose
 //! gradient pushes outward are held (the active set); on the others the search direction is
 //! `d = -H g` with the dense BFGS inverse-Hessian `H` (reset to the identity when `d` is not a
-//! descent direction); the step follows the projected path `P(x + a d)` with Armijo
-//! backtracking. Stops when the projected gradient `|P(x - g) - x|_inf <= gtol` or when `f`
+//! descent direction); the step follows the projected path `P(x + a d)` from `a = 1` (from
+//! `a = 1 / |d|` while `H` is the unscaled identity, as L-BFGS-B starts) with Armijo
+//! backtracking, each trial step the minimiser of the quadratic through `f(x)`, the slope and
+//! the rejected value, kept within `[0.1, 0.5]` of the last. Stops when the projected gradient `|P(x - g) - x|_inf <= gtol` or when `f`
 //! stalls. Written here rather than taken from a crate because argmin's L-BFGS has no bounds,
 //! and a dense BFGS on two to five variables is a page of code with no dependency.
 
@@ -62,6 +64,8 @@ pub fn minimize_box(
     let mut f = fg(&x, Some(&mut g));
     let mut evaluations = 1;
     let mut h = identity(n);
+    // `h` is the identity itself, not yet scaled by a curvature pair.
+    let mut unscaled = true;
     let mut xt = vec![0.0; n];
     let mut gt = vec![0.0; n];
     let mut x2 = vec![0.0; n];
@@ -88,13 +92,22 @@ pub fn minimize_box(
         let mut slope = direction(&h, &g, &free, &mut d);
         if slope >= 0.0 {
             h = identity(n);
+            unscaled = true;
             slope = direction(&h, &g, &free, &mut d);
         }
         // Armijo backtracking along the projected path. Projection can turn a quasi-Newton
         // step uphill (a variable on its bound with an inward gradient that the direction
         // pushes outward); then the search restarts once along the projected steepest descent,
         // which always descends.
-        let mut alpha = 1.0;
+        // The first trial step is 1 on a quasi-Newton direction, and `1 / |d|` on the unscaled
+        // steepest descent of the first iteration or after a reset (as L-BFGS-B starts), whose
+        // length carries the gradient's units rather than the variables'.
+        let alpha0 = if unscaled {
+            (1.0 / norm(&d)).min(1.0)
+        } else {
+            1.0
+        };
+        let mut alpha = alpha0;
         let mut accepted = false;
         let mut ft = f;
         let mut reset = false;
@@ -110,8 +123,9 @@ pub fn minimize_box(
                 }
                 reset = true;
                 h = identity(n);
+                unscaled = true;
                 let _ = direction(&h, &g, &free, &mut d);
-                alpha = 1.0;
+                alpha = (1.0 / norm(&d)).min(1.0);
                 continue;
             }
             ft = fg(&xt, None);
@@ -121,7 +135,14 @@ pub fn minimize_box(
                 ft = fg(&xt, Some(&mut gt));
                 break;
             }
-            alpha *= 0.5;
+            // Backtrack to the minimiser of the quadratic through f, the slope and ft, kept
+            // within [0.1, 0.5] of the step (Nocedal & Wright sec. 3.5).
+            let curvature = ft - f - decrease;
+            alpha *= if ft.is_finite() && curvature > 0.0 {
+                (-0.5 * decrease / curvature).clamp(0.1, 0.5)
+            } else {
+                0.5
+            };
         }
         if !accepted {
             termination = Termination::Stalled;
@@ -131,7 +152,7 @@ pub fn minimize_box(
         // condition of Wolfe fails): the quasi-Newton scale is too small, so extrapolate by
         // doubling while the value keeps falling; without this a start on a flat ridge crawls
         // (one full step per iteration, each far too short).
-        if alpha == 1.0 {
+        if alpha == alpha0 {
             let mut slope_t: f64 = (0..n).map(|i| gt[i] * d[i]).sum();
             let mut a = 1.0;
             for _ in 0..30 {
@@ -163,13 +184,14 @@ pub fn minimize_box(
         let sy: f64 = s.iter().zip(&y).map(|(a, b)| a * b).sum();
         let yy: f64 = y.iter().map(|v| v * v).sum();
         if sy > 1e-12 * yy.sqrt() * s.iter().map(|v| v * v).sum::<f64>().sqrt() {
-            if iterations == 1 {
+            if unscaled {
                 // Scale the initial Hessian guess (Nocedal & Wright eq. 6.20).
                 h = identity(n);
                 let gamma = sy / yy;
                 h.iter_mut().for_each(|v| *v *= gamma);
             }
             bfgs_update(&mut h, &s, &y, sy);
+            unscaled = false;
         }
         let df = f - ft;
         x.copy_from_slice(&xt);
@@ -187,6 +209,10 @@ pub fn minimize_box(
         evaluations,
         termination,
     }
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
 fn identity(n: usize) -> Vec<f64> {
@@ -271,6 +297,23 @@ mod tests {
         };
         let m = minimize_box(f, &[1.0, 1.0], &[(0.0, 2.0), (0.0, 2.0)], 100, 1e-10, 1e-15);
         assert_eq!(m.x, vec![2.0, 0.0]);
+        assert_eq!(m.termination, Termination::Converged);
+    }
+
+    #[test]
+    fn backtracking_interpolates_to_the_minimiser_of_a_quadratic() {
+        // f = 100 (x - 0.01)^2 from 0: the first trial step 1/|d| = 0.5 overshoots to 1, the
+        // interpolated ones go to 0.1 (clamped at a tenth) and then exactly to 0.01; plain
+        // halving would take seven trials and still miss it.
+        let f = |x: &[f64], g: Option<&mut [f64]>| {
+            if let Some(g) = g {
+                g[0] = 200.0 * (x[0] - 0.01);
+            }
+            100.0 * (x[0] - 0.01).powi(2)
+        };
+        let m = minimize_box(f, &[0.0], &[(-5.0, 5.0)], 100, 1e-12, 0.0);
+        assert!((m.x[0] - 0.01).abs() < 1e-15, "{m:?}");
+        assert_eq!((m.iterations, m.evaluations), (1, 4), "{m:?}");
         assert_eq!(m.termination, Termination::Converged);
     }
 }

@@ -13,7 +13,8 @@
 //! `n_pad` a multiple of [`PAD`], padded points with weight 0):
 //! * [`rbf_sums`]: `sum_i a_i e_i` and `sum_i a_i e_i (x_d - x_{i,d})` (mean and its gradient);
 //! * [`rbf_vector`]: `s e_i` for all `i` (the kernel vector of a prediction);
-//! * [`scaled_exp_flush`]: `s exp(c r_i)` over a slice, `0` where `c r_i < -708` (Gram columns);
+//! * [`scaled_exp_flush`]: `s exp(c r_i)` over a slice, `0` where `c r_i < -72` (Gram columns,
+//!   see [`crate::fastexp::FLUSH_ARG`]);
 //! * [`dot`]: `sum_i a_i b_i`;
 //! * [`forward_packed`], [`backward_packed`]: the triangular solves with a packed Cholesky
 //!   factor (the predictive variance).
@@ -141,7 +142,8 @@ pub(crate) fn rbf_vector(isa: Isa, t: Columns<'_>, x: &[f64], c: f64, s: f64, ou
     }
 }
 
-/// `out_i = s exp(c r_i)`, exactly `0` where `c r_i < -708` (`out.len() == r.len()`).
+/// `out_i = s exp(c r_i)`, exactly `0` where `c r_i <` [`FLUSH_ARG`](crate::fastexp::FLUSH_ARG)
+/// (`out.len() == r.len()`).
 pub(crate) fn scaled_exp_flush(isa: Isa, c: f64, s: f64, r: &[f64], out: &mut [f64]) {
     assert_eq!(r.len(), out.len(), "slice lengths");
     match isa {
@@ -339,7 +341,7 @@ fn portable_dot(a: &[f64], b: &[f64]) -> f64 {
 macro_rules! vector_kernels {
     ($feat:literal, $n:expr) => {
         use super::{scalar_tail, Columns};
-        use crate::fastexp::{EXP_POLY, LN2_HI, LN2_LO, MIN_ARG, ROUND};
+        use crate::fastexp::{EXP_POLY, FLUSH_ARG, LN2_HI, LN2_LO, MIN_ARG, ROUND};
 
         const N: usize = $n;
 
@@ -452,7 +454,7 @@ macro_rules! vector_kernels {
 
         #[target_feature(enable = $feat)]
         pub(super) fn scaled_exp_flush(c: f64, s: f64, r: &[f64], out: &mut [f64]) {
-            let (cv, sv, lim) = (splat(c), splat(s), splat(MIN_ARG));
+            let (cv, sv, lim) = (splat(c), splat(s), splat(FLUSH_ARG));
             let body = r.len() / N * N;
             for j in (0..body).step_by(N) {
                 let v = mul(cv, load(&r[j..]));
@@ -724,14 +726,21 @@ mod tests {
                     }
                 }
             }
-            // Exps over slices of every tail length, with the flush below -708.
-            for (len, c) in (0..=17).chain([37]).flat_map(|l| [(l, -1.0), (l, -40.0)]) {
+            // Exps over slices of every tail length, with the flush below FLUSH_ARG.
+            for (len, c) in (0..=17)
+                .chain([37])
+                .flat_map(|l| [(l, -1.0), (l, -40.0), (l, -20.0)])
+            {
                 let r: Vec<f64> = (0..len).map(|i| i as f64 * 0.71).collect();
                 let mut out = vec![f64::NAN; r.len()];
                 scaled_exp_flush(isa, c, 3.0, &r, &mut out);
                 for (o, ri) in out.iter().zip(&r) {
                     let v = c * ri;
-                    let want = if v < -708.0 { 0.0 } else { 3.0 * v.exp() };
+                    let want = if v < crate::fastexp::FLUSH_ARG {
+                        0.0
+                    } else {
+                        3.0 * v.exp()
+                    };
                     assert!(
                         (o - want).abs() <= 8.0 * f64::EPSILON * want,
                         "{isa:?}: exp({v}) = {o} vs {want}"

@@ -174,8 +174,9 @@ struct Evaluator<'a> {
     /// Gram-matrix gradients of the generic path (allocated on first use).
     dk: Vec<Mat<f64>>,
     n_free: usize,
-    /// Cached squared distances (lower triangle, column-major) for the isotropic fast path.
-    r2: Vec<f64>,
+    /// Squared distances (`n x n`, column-major, symmetric) for the isotropic fast path: made
+    /// on first use, or shared by the restarts of one fit.
+    r2: std::borrow::Cow<'a, [f64]>,
     /// The factorisation of the last evaluation, and the theta it belongs to. A line search
     /// asks for the value at trial points and for the gradient only at the accepted one,
     /// which then reuses this factorisation.
@@ -196,11 +197,17 @@ impl<'a> Evaluator<'a> {
             k: Mat::zeros(n, n),
             dk: Vec::new(),
             n_free,
-            r2: Vec::new(),
+            r2: std::borrow::Cow::Owned(Vec::new()),
             fac: Factor::new(n),
             cache: None,
             inv: Inverse::default(),
         }
+    }
+
+    /// The evaluator with the squared distances `r2` (from [`sq_dists`] of its inputs).
+    fn with_distances(mut self, r2: &'a [f64]) -> Self {
+        self.r2 = std::borrow::Cow::Borrowed(r2);
+        self
     }
 
     fn row(&self, i: usize) -> &[f64] {
@@ -237,24 +244,22 @@ impl<'a> Evaluator<'a> {
     fn gram_iso(&mut self, iso: &IsoRbf) {
         let n = self.y.len();
         if self.r2.is_empty() {
-            self.r2 = vec![0.0; n * n];
-            for j in 0..n {
-                for i in j..n {
-                    self.r2[j * n + i] = sq_dist(self.row(i), self.row(j));
-                }
-            }
+            self.r2 = std::borrow::Cow::Owned(sq_dists(self.x, self.dim));
         }
         let s2 = iso.variance.value;
         let c = -0.5 / (iso.length.value * iso.length.value);
         let diag = iso.noise.map_or(0.0, |h| h.value) + self.jitter;
-        // Lower triangle only (the factorisation and the gradient read nothing else), one
-        // contiguous column at a time, with the CPU's widest vectors.
+        // The lower triangle (the factorisation and the gradient read nothing else), one
+        // contiguous column at a time, with the CPU's widest vectors. Each column starts a few
+        // rows above the diagonal where that makes its length a multiple of the vector width
+        // (the upper triangle is never read), so only the first columns have a scalar tail.
         let isa = simd::isa();
         for j in 0..n {
-            let r = &self.r2[j * n + j..(j + 1) * n];
-            let col = &mut self.k.col_as_slice_mut(j)[j..];
+            let start = n.saturating_sub((n - j).div_ceil(simd::PAD) * simd::PAD);
+            let r = &self.r2[j * n + start..(j + 1) * n];
+            let col = &mut self.k.col_as_slice_mut(j)[start..];
             simd::scaled_exp_flush(isa, c, s2, r, col);
-            col[0] += diag;
+            col[j - start] += diag;
         }
     }
 
@@ -306,6 +311,7 @@ impl<'a> Evaluator<'a> {
         let n = self.y.len();
         let alpha = self.fac.alpha.col_as_slice(0);
         let kinv = &self.inv.kinv;
+        let isa = simd::isa();
         let (mut ds, mut ts, mut dl, mut tl, mut dn, mut tn) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         for j in 0..n {
             let aj = alpha[j];
@@ -316,19 +322,17 @@ impl<'a> Evaluator<'a> {
             dn += 0.5 * aj * aj;
             tn += 0.5 * pjj;
             let below = j + 1..n;
-            let cols = alpha[below.clone()]
-                .iter()
-                .zip(&kinv.col_as_slice(j)[below.clone()])
-                .zip(&self.k.col_as_slice(j)[below.clone()])
-                .zip(&self.r2[j * n + j + 1..(j + 1) * n]);
-            for (((ai, pij), se), r2) in cols {
-                let a = ai * aj * se;
-                let t = pij * se;
-                ds += a;
-                ts += t;
-                dl += a * r2;
-                tl += t * r2;
-            }
+            let [a, t, ar, tr] = simd::trace_sums(
+                isa,
+                &alpha[below.clone()],
+                &kinv.col_as_slice(j)[below.clone()],
+                &self.k.col_as_slice(j)[below.clone()],
+                &self.r2[j * n + j + 1..(j + 1) * n],
+            );
+            ds += aj * a;
+            ts += t;
+            dl += aj * ar;
+            tl += tr;
         }
         [(ds, ts), (dl, tl), (dn, tn)]
     }
@@ -381,6 +385,21 @@ impl<'a> Evaluator<'a> {
         }
         Some(neg_lml)
     }
+}
+
+/// Squared distances of the rows of `x` (`n x dim`, row-major): `n x n`, column-major, symmetric.
+fn sq_dists(x: &[f64], dim: usize) -> Vec<f64> {
+    let n = x.len() / dim;
+    let row = |i: usize| &x[i * dim..(i + 1) * dim];
+    let mut r2 = vec![0.0; n * n];
+    for j in 0..n {
+        for i in j + 1..n {
+            let d = sq_dist(row(i), row(j));
+            r2[j * n + i] = d;
+            r2[i * n + j] = d;
+        }
+    }
+    r2
 }
 
 /// `K^-1 = L^-T L^-1` from the Cholesky factor, in buffers kept across evaluations: the
@@ -548,13 +567,24 @@ impl GaussianProcess {
             .collect();
         let yn: Vec<f64> = y.iter().map(|v| (v - y_mean) / y_std).collect();
 
+        let r2 = if kernel.as_iso_rbf().is_some() {
+            sq_dists(&xn, dim)
+        } else {
+            Vec::new()
+        };
+        let data = Data {
+            x: &xn,
+            y: &yn,
+            dim,
+            r2: &r2,
+        };
         let mut kernel = kernel;
         if opts.optimize && kernel.n_free() > 0 {
-            kernel = optimize(kernel, &xn, &yn, dim, opts);
+            kernel = optimize(kernel, &data, opts);
         }
         // Final factorisation with the jitter ladder.
         let mut jitter = opts.jitter;
-        let mut ev = Evaluator::new(&xn, &yn, dim, jitter, 0);
+        let mut ev = data.evaluator(jitter, 0);
         ev.fill(&kernel, false);
         let scale = (0..n).map(|i| ev.k[(i, i)]).sum::<f64>() / n as f64;
         let mut attempt = 0;
@@ -1002,18 +1032,32 @@ fn column_stats(x: &[f64], dim: usize) -> (Vec<f64>, Vec<f64>) {
     (mean, std)
 }
 
+/// The normalised training data of one fit, shared by its restarts: inputs (`n x dim`,
+/// row-major), targets, and the squared distances of the isotropic fast path (empty if the
+/// kernel has none).
+struct Data<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    dim: usize,
+    r2: &'a [f64],
+}
+
+impl<'a> Data<'a> {
+    fn evaluator(&self, jitter: f64, n_free: usize) -> Evaluator<'a> {
+        let ev = Evaluator::new(self.x, self.y, self.dim, jitter, n_free);
+        if self.r2.is_empty() {
+            ev
+        } else {
+            ev.with_distances(self.r2)
+        }
+    }
+}
+
 /// One local search of `-log p` over the kernel's log-hyperparameters from `start`; returns
 /// the minimum and where it is.
-fn search(
-    kernel: &Kernel,
-    x: &[f64],
-    y: &[f64],
-    dim: usize,
-    start: &[f64],
-    opts: &GpOptions,
-) -> (f64, Vec<f64>) {
+fn search(kernel: &Kernel, data: &Data<'_>, start: &[f64], opts: &GpOptions) -> (f64, Vec<f64>) {
     let bounds = kernel.log_bounds();
-    let mut ev = Evaluator::new(x, y, dim, opts.jitter, bounds.len());
+    let mut ev = data.evaluator(opts.jitter, bounds.len());
     let mut work = kernel.clone();
     let f = |theta: &[f64], g: Option<&mut [f64]>| {
         // The optimiser's vectors have the kernel's length by construction.
@@ -1032,13 +1076,11 @@ fn search(
 /// returns the minimum and the kernel's log-hyperparameters there.
 fn search_profiled(
     p: &profile::Profile,
-    x: &[f64],
-    y: &[f64],
-    dim: usize,
+    data: &Data<'_>,
     start: &[f64],
     opts: &GpOptions,
 ) -> (f64, Vec<f64>) {
-    let mut ev = Evaluator::new(x, y, dim, 0.0, 0);
+    let mut ev = data.evaluator(0.0, 0);
     let f =
         |z: &[f64], g: Option<&mut [f64]>| p.neg_lml(&mut ev, z, g).map_or(BAD_NEG_LML, |(f, _)| f);
     let r = minimize_box(
@@ -1060,7 +1102,7 @@ fn search_profiled(
 /// Maximum likelihood: the kernel's own values as the first start, then `restarts` starts drawn
 /// log-uniformly in the bounds from `ChaCha8(seed)`; the best optimum wins. The draws are a
 /// prefix-stable stream, so more restarts can only raise the optimum.
-fn optimize(kernel: Kernel, x: &[f64], y: &[f64], dim: usize, opts: &GpOptions) -> Kernel {
+fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> Kernel {
     let bounds = kernel.log_bounds();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
     let mut starts = vec![kernel.theta()];
@@ -1085,8 +1127,8 @@ fn optimize(kernel: Kernel, x: &[f64], y: &[f64], dim: usize, opts: &GpOptions) 
     let results: Vec<(f64, Vec<f64>)> = starts
         .par_iter()
         .map(|s| match &profile {
-            Some(p) => search_profiled(p, x, y, dim, s, opts),
-            None => search(&kernel, x, y, dim, s, opts),
+            Some(p) => search_profiled(p, data, s, opts),
+            None => search(&kernel, data, s, opts),
         })
         .collect();
     let mut best: Option<(f64, Vec<f64>)> = None;

@@ -16,6 +16,7 @@
 //! * [`scaled_exp_flush`]: `s exp(c r_i)` over a slice, `0` where `c r_i < -72` (Gram columns,
 //!   see [`crate::fastexp::FLUSH_ARG`]);
 //! * [`dot`]: `sum_i a_i b_i`;
+//! * [`trace_sums`]: the four sums of a Gram column in the likelihood gradient's traces;
 //! * [`forward_packed`], [`backward_packed`]: the triangular solves with a packed Cholesky
 //!   factor (the predictive variance).
 #![allow(unsafe_code)]
@@ -152,6 +153,23 @@ pub(crate) fn scaled_exp_flush(isa: Isa, c: f64, s: f64, r: &[f64], out: &mut [f
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 => unsafe { avx2::scaled_exp_flush(c, s, r, out) },
         Isa::Portable => portable_scaled_exp_flush(c, s, r, out),
+    }
+}
+
+/// `[sum a_i e_i, sum p_i e_i, sum a_i e_i r_i, sum p_i e_i r_i]` (all four slices of one
+/// length): one Gram column's share of the likelihood gradient's data and trace terms.
+pub(crate) fn trace_sums(isa: Isa, a: &[f64], p: &[f64], e: &[f64], r: &[f64]) -> [f64; 4] {
+    let n = a.len();
+    assert!(
+        p.len() == n && e.len() == n && r.len() == n,
+        "slice lengths"
+    );
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { avx512::trace_sums(a, p, e, r) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { avx2::trace_sums(a, p, e, r) },
+        Isa::Portable => portable_trace_sums(a, p, e, r),
     }
 }
 
@@ -318,6 +336,36 @@ fn scalar_tail(c: f64, s: f64, r: &[f64], out: &mut [f64]) {
     }
 }
 
+fn portable_trace_sums(a: &[f64], p: &[f64], e: &[f64], r: &[f64]) -> [f64; 4] {
+    let mut acc = [[0.0; 4]; 4];
+    let body = a.len() / 4 * 4;
+    for j in (0..body).step_by(4) {
+        for l in 0..4 {
+            let i = j + l;
+            let (ae, pe) = (a[i] * e[i], p[i] * e[i]);
+            acc[0][l] += ae;
+            acc[1][l] += pe;
+            acc[2][l] += ae * r[i];
+            acc[3][l] += pe * r[i];
+        }
+    }
+    let mut out = acc.map(|v| (v[0] + v[1]) + (v[2] + v[3]));
+    trace_tail(&mut out, &a[body..], &p[body..], &e[body..], &r[body..]);
+    out
+}
+
+/// The terms of [`trace_sums`] after the last full vector, added to `out`.
+#[inline]
+fn trace_tail(out: &mut [f64; 4], a: &[f64], p: &[f64], e: &[f64], r: &[f64]) {
+    for (((a, p), e), r) in a.iter().zip(p).zip(e).zip(r) {
+        let (ae, pe) = (a * e, p * e);
+        out[0] += ae;
+        out[1] += pe;
+        out[2] += ae * r;
+        out[3] += pe * r;
+    }
+}
+
 fn portable_dot(a: &[f64], b: &[f64]) -> f64 {
     let mut acc = [0.0; 4];
     let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
@@ -340,7 +388,7 @@ fn portable_dot(a: &[f64], b: &[f64]) -> f64 {
 #[cfg(target_arch = "x86_64")]
 macro_rules! vector_kernels {
     ($feat:literal, $n:expr) => {
-        use super::{scalar_tail, Columns};
+        use super::{scalar_tail, trace_tail, Columns};
         use crate::fastexp::{EXP_POLY, FLUSH_ARG, LN2_HI, LN2_LO, MIN_ARG, ROUND};
 
         const N: usize = $n;
@@ -466,6 +514,25 @@ macro_rules! vector_kernels {
         #[target_feature(enable = $feat)]
         pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
             dot_in(a, b)
+        }
+
+        #[target_feature(enable = $feat)]
+        pub(super) fn trace_sums(a: &[f64], p: &[f64], e: &[f64], r: &[f64]) -> [f64; 4] {
+            let body = a.len() / N * N;
+            let (mut s0, mut s1, mut s2, mut s3) = (splat(0.0), splat(0.0), splat(0.0), splat(0.0));
+            for j in (0..body).step_by(N) {
+                let ev = load(&e[j..]);
+                let ae = mul(load(&a[j..]), ev);
+                let pe = mul(load(&p[j..]), ev);
+                let rv = load(&r[j..]);
+                s0 = add(s0, ae);
+                s1 = add(s1, pe);
+                s2 = fma(ae, rv, s2);
+                s3 = fma(pe, rv, s3);
+            }
+            let mut out = [hsum(s0), hsum(s1), hsum(s2), hsum(s3)];
+            trace_tail(&mut out, &a[body..], &p[body..], &e[body..], &r[body..]);
+            out
         }
 
         #[target_feature(enable = $feat)]
@@ -793,6 +860,46 @@ mod tests {
                     assert!(
                         r.abs() < 1e-13 * wmax * n as f64,
                         "{isa:?} n {n}: L' w - v = {r}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// The gradient's column sums of every variant against a plain loop, for every length
+    /// around the vector widths, to a few ulp of the sums of absolute terms.
+    #[test]
+    fn trace_sums_of_every_variant_match_a_plain_loop() {
+        for isa in available() {
+            for n in (0..=20).chain([37, 64, 237]) {
+                let f = |k: f64| {
+                    (0..n)
+                        .map(|i| ((i as f64 + 1.0) * k).sin())
+                        .collect::<Vec<_>>()
+                };
+                let (a, p, r) = (f(0.7), f(1.3), f(2.9));
+                let e: Vec<f64> = f(0.2).iter().map(|v| v.abs()).collect();
+                let got = trace_sums(isa, &a, &p, &e, &r);
+                let mut want = [0.0; 4];
+                let mut scale = [0.0; 4];
+                for i in 0..n {
+                    let t = [
+                        a[i] * e[i],
+                        p[i] * e[i],
+                        a[i] * e[i] * r[i],
+                        p[i] * e[i] * r[i],
+                    ];
+                    for q in 0..4 {
+                        want[q] += t[q];
+                        scale[q] += t[q].abs();
+                    }
+                }
+                for q in 0..4 {
+                    assert!(
+                        (got[q] - want[q]).abs() <= 4.0 * f64::EPSILON * scale[q],
+                        "{isa:?} n {n} sum {q}: {} vs {}",
+                        got[q],
+                        want[q]
                     );
                 }
             }

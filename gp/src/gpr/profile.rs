@@ -464,16 +464,23 @@ mod tests {
                 .min_by(|a, b| a.0.total_cmp(&b.0))
                 .expect("starts")
         };
+        let r2 = super::super::sq_dists(&x, 2);
+        let data = super::super::Data {
+            x: &x,
+            y: &y,
+            dim: 2,
+            r2: &r2,
+        };
         let full = best(
             starts
                 .iter()
-                .map(|s| super::super::search(&k, &x, &y, 2, s, &opts))
+                .map(|s| super::super::search(&k, &data, s, &opts))
                 .collect(),
         );
         let prof = best(
             starts
                 .iter()
-                .map(|s| super::super::search_profiled(&p, &x, &y, 2, s, &opts))
+                .map(|s| super::super::search_profiled(&p, &data, s, &opts))
                 .collect(),
         );
         assert!(

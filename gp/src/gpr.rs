@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::GpError;
 use crate::kernel::{sq_dist, IsoRbf, Kernel};
-use crate::optim::minimize_box;
+use crate::optim::{cauchy_step, minimize_box};
 use crate::simd;
 
 mod profile;
@@ -1053,13 +1053,27 @@ impl<'a> Data<'a> {
     }
 }
 
-/// One local search of `-log p` over the kernel's log-hyperparameters from `start`; returns
-/// the minimum and where it is.
-fn search(kernel: &Kernel, data: &Data<'_>, start: &[f64], opts: &GpOptions) -> (f64, Vec<f64>) {
+/// One local search of `-log p` from the kernel's log-hyperparameters `start`: L-BFGS-B's
+/// first iteration ([`cauchy_step`]), then the projected BFGS of [`minimize_box`] over the
+/// profiled likelihood if `profile` is given (the `profile` module), else over all free
+/// log-hyperparameters. Returns the minimum and the kernel's log-hyperparameters there.
+///
+/// The first iteration is taken in the kernel's own coordinates, as scikit-learn's optimiser
+/// takes it, because where it lands decides the basin: on the springback data the profiled
+/// search from the default start `(1, 1, 1e-2)` stays in a weak local optimum on 89 of 90
+/// training splits, while this first step leaves it as L-BFGS-B does (mean LML 31.5 over the
+/// 90 splits without restarts, scikit-learn 31.5, the profiled search alone -15.3).
+fn search(
+    kernel: &Kernel,
+    profile: Option<&profile::Profile>,
+    data: &Data<'_>,
+    start: &[f64],
+    opts: &GpOptions,
+) -> (f64, Vec<f64>) {
     let bounds = kernel.log_bounds();
     let mut ev = data.evaluator(opts.jitter, bounds.len());
     let mut work = kernel.clone();
-    let f = |theta: &[f64], g: Option<&mut [f64]>| {
+    let mut f = |theta: &[f64], g: Option<&mut [f64]>| {
         // The optimiser's vectors have the kernel's length by construction.
         if work.set_theta(theta).is_err() {
             return BAD_NEG_LML;
@@ -1068,34 +1082,37 @@ fn search(kernel: &Kernel, data: &Data<'_>, start: &[f64], opts: &GpOptions) -> 
         // line search asks for gradients only at accepted points).
         ev.neg_lml(&work, g).unwrap_or(BAD_NEG_LML)
     };
-    let r = minimize_box(f, start, &bounds, opts.max_iter, opts.gtol, opts.ftol);
-    (r.f, r.x)
-}
-
-/// [`search`] on the profiled likelihood (`profile` module) from the kernel's start `start`;
-/// returns the minimum and the kernel's log-hyperparameters there.
-fn search_profiled(
-    p: &profile::Profile,
-    data: &Data<'_>,
-    start: &[f64],
-    opts: &GpOptions,
-) -> (f64, Vec<f64>) {
-    let mut ev = data.evaluator(0.0, 0);
-    let f =
+    let (first, f_first) = match cauchy_step(&mut f, start, &bounds) {
+        Some(step) => step,
+        None => (start.to_vec(), f64::INFINITY),
+    };
+    let Some(p) = profile else {
+        let r = minimize_box(f, &first, &bounds, opts.max_iter, opts.gtol, opts.ftol);
+        return (r.f, r.x);
+    };
+    // The profiled likelihood has the jitter inside lam: the same buffers, without it.
+    ev.jitter = 0.0;
+    ev.cache = None;
+    let fp =
         |z: &[f64], g: Option<&mut [f64]>| p.neg_lml(&mut ev, z, g).map_or(BAD_NEG_LML, |(f, _)| f);
     let r = minimize_box(
-        f,
-        &p.to_search(start),
+        fp,
+        &p.to_search(&first),
         &p.bounds(),
         opts.max_iter,
         opts.gtol,
         opts.ftol,
     );
+    if r.f >= BAD_NEG_LML && f_first < BAD_NEG_LML {
+        // No positive-definite point in the profiled search (it starts from the first step's
+        // point, where the profiled value is at most `f_first`): keep the first step.
+        return (f_first, first);
+    }
     // The hyperparameters at the minimum (from the cached factorisation if the optimiser's
     // last call was there).
     let theta = p
         .neg_lml(&mut ev, &r.x, None)
-        .map_or_else(|| start.to_vec(), |(_, t)| t);
+        .map_or_else(|| first.clone(), |(_, t)| t);
     (r.f, theta)
 }
 
@@ -1126,10 +1143,7 @@ fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> Kernel {
     let profile = profile::Profile::new(&kernel, opts.jitter);
     let results: Vec<(f64, Vec<f64>)> = starts
         .par_iter()
-        .map(|s| match &profile {
-            Some(p) => search_profiled(p, data, s, opts),
-            None => search(&kernel, data, s, opts),
-        })
+        .map(|s| search(&kernel, profile.as_ref(), data, s, opts))
         .collect();
     let mut best: Option<(f64, Vec<f64>)> = None;
     for (f, theta) in results {

@@ -211,6 +211,58 @@ pub fn minimize_box(
     }
 }
 
+/// L-BFGS-B's first iteration (Byrd, Lu, Nocedal & Zhu, SIAM J. Sci. Comput. 16, 1995, with
+/// `B = I`; scipy's `fmin_l_bfgs_b` on a boxed problem): from `x`, the segment to the projected
+/// steepest-descent point `P(x - g)`, searched from its far end by backtracking until Armijo's
+/// condition `f(x + a d) <= f(x) + 1e-4 a g.d` holds, each trial step the minimiser of the
+/// quadratic through `f(x)`, the slope and the last value (kept within `[0.1, 0.5]` of the last
+/// step). Far from the optimum `|g|` is large and `P(x - g)` is a corner of the box, so this
+/// first look spans the box along the gradient before any curvature is known; it is what lets
+/// scikit-learn's fits leave the basin of their starting values. Returns the accepted point and
+/// its value, or `None` when no trial lowers `f` (a stationary point, or a start where `f` is
+/// not finite).
+pub fn cauchy_step(
+    mut fg: impl FnMut(&[f64], Option<&mut [f64]>) -> f64,
+    x0: &[f64],
+    bounds: &[(f64, f64)],
+) -> Option<(Vec<f64>, f64)> {
+    let n = x0.len();
+    let mut x = x0.to_vec();
+    project(&mut x, bounds);
+    let mut g = vec![0.0; n];
+    let f = fg(&x, Some(&mut g));
+    if !f.is_finite() || g.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let d: Vec<f64> = (0..n)
+        .map(|i| (x[i] - g[i]).clamp(bounds[i].0, bounds[i].1) - x[i])
+        .collect();
+    let slope: f64 = (0..n).map(|i| g[i] * d[i]).sum();
+    if slope >= 0.0 {
+        return None;
+    }
+    let mut alpha: f64 = 1.0;
+    let mut xt = vec![0.0; n];
+    for _ in 0..40 {
+        for i in 0..n {
+            // On the segment, so inside the box; the clamp only guards rounding.
+            xt[i] = (x[i] + alpha * d[i]).clamp(bounds[i].0, bounds[i].1);
+        }
+        let ft = fg(&xt, None);
+        let decrease = alpha * slope;
+        if ft.is_finite() && ft <= f + 1e-4 * decrease {
+            return Some((xt, ft));
+        }
+        let curvature = ft - f - decrease;
+        alpha *= if ft.is_finite() && curvature > 0.0 {
+            (-0.5 * decrease / curvature).clamp(0.1, 0.5)
+        } else {
+            0.5
+        };
+    }
+    None
+}
+
 fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
@@ -315,5 +367,40 @@ mod tests {
         assert!((m.x[0] - 0.01).abs() < 1e-15, "{m:?}");
         assert_eq!((m.iterations, m.evaluations), (1, 4), "{m:?}");
         assert_eq!(m.termination, Termination::Converged);
+    }
+
+    #[test]
+    fn cauchy_step_searches_back_from_the_box_corner() {
+        // f = (x - 1)^2 + 10 (y - 1)^2 on [-4, 4]^2 from (0, 0): g = (-2, -20), P(x - g) is
+        // the corner (2, 4); the quadratic backtrack along the segment to it lands where
+        // Armijo holds, lowering f, inside the box and on the segment.
+        let f = |x: &[f64], g: Option<&mut [f64]>| {
+            if let Some(g) = g {
+                g[0] = 2.0 * (x[0] - 1.0);
+                g[1] = 20.0 * (x[1] - 1.0);
+            }
+            (x[0] - 1.0).powi(2) + 10.0 * (x[1] - 1.0).powi(2)
+        };
+        let (x, fx) = cauchy_step(f, &[0.0, 0.0], &[(-4.0, 4.0), (-4.0, 4.0)]).expect("a step");
+        let a = x[0] / 2.0;
+        assert!(
+            a > 0.0 && a < 1.0 && (x[1] - 4.0 * a).abs() < 1e-15,
+            "{x:?}"
+        );
+        assert!(
+            fx < 11.0 - 1e-4 * a * (2.0 * 2.0 + 20.0 * 4.0),
+            "{x:?}: {fx}"
+        );
+        // Along the segment f = 164 a^2 - 84 a + 11 is a quadratic, so the one interpolation
+        // from a = 1 lands on its minimiser a = 42 / 164 (inside the [0.1, 0.5] safeguard).
+        assert!((a - 42.0 / 164.0).abs() < 1e-12, "{a}");
+        // At a stationary point there is no step.
+        let g0 = |x: &[f64], g: Option<&mut [f64]>| {
+            if let Some(g) = g {
+                g[0] = 2.0 * x[0];
+            }
+            x[0] * x[0]
+        };
+        assert!(cauchy_step(g0, &[0.0], &[(-1.0, 1.0)]).is_none());
     }
 }

@@ -474,13 +474,13 @@ mod tests {
         let full = best(
             starts
                 .iter()
-                .map(|s| super::super::search(&k, &data, s, &opts))
+                .map(|s| super::super::search(&k, None, &data, s, &opts))
                 .collect(),
         );
         let prof = best(
             starts
                 .iter()
-                .map(|s| super::super::search_profiled(&p, &data, s, &opts))
+                .map(|s| super::super::search(&k, Some(&p), &data, s, &opts))
                 .collect(),
         );
         assert!(

@@ -79,6 +79,18 @@ fn prediction_rmse_matches_golden_and_the_gp_beats_gardiner() {
         "improvement {} vs golden {want_imp}",
         r.improvement_pct.mean
     );
+    // Every split's fit reaches at least the likelihood scikit-learn's reaches (an outside
+    // reference: a search that lands in a weaker optimum fails here even if the RMSE holds).
+    let sk = &g["sklearn_lml"];
+    let tol = sk["tol"].as_f64().unwrap();
+    for (name, splits) in [("trials", &r.trials), ("folds", &r.folds)] {
+        let want = sk[name].as_array().unwrap();
+        assert_eq!(want.len(), splits.len(), "{name}");
+        for (i, (s, w)) in splits.iter().zip(want).enumerate() {
+            let w = w.as_f64().unwrap();
+            assert!(s.lml >= w - tol, "{name} {i}: LML {} below scikit-learn's {w}", s.lml);
+        }
+    }
 }
 
 #[test]

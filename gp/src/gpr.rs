@@ -18,7 +18,9 @@
 //! `s2` is `y^T (E + lam I)^-1 y / n` (clamped into the bounds), so each start is a search
 //! over `(ln l, ln lam)` only, with the same optimum as over all three (the concentrated
 //! likelihood of kriging; derivation and bounds in the `profile` submodule). Other kernels are
-//! searched over all their free log-hyperparameters.
+//! searched over all their free log-hyperparameters. Every local search begins with
+//! L-BFGS-B's first iteration in the kernel's own log-hyperparameters
+//! ([`crate::optim::cauchy_step`]), which decides the basin as scikit-learn's optimiser does.
 
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Mat, Par};

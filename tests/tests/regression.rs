@@ -88,7 +88,11 @@ fn prediction_rmse_matches_golden_and_the_gp_beats_gardiner() {
         assert_eq!(want.len(), splits.len(), "{name}");
         for (i, (s, w)) in splits.iter().zip(want).enumerate() {
             let w = w.as_f64().unwrap();
-            assert!(s.lml >= w - tol, "{name} {i}: LML {} below scikit-learn's {w}", s.lml);
+            assert!(
+                s.lml >= w - tol,
+                "{name} {i}: LML {} below scikit-learn's {w}",
+                s.lml
+            );
         }
     }
 }

@@ -59,6 +59,16 @@ pub struct GpOptions {
     /// `factr * eps` with scikit-learn's `factr = 1e7`).
     #[serde(default = "default_ftol")]
     pub ftol: f64,
+    /// For `s2 rbf(l) + n2 delta` with free `s2` and `n2`, search the likelihood with the
+    /// signal variance profiled out (the module docs): the same optimum, one variable fewer,
+    /// about half the evaluations. `false` searches all free log-hyperparameters, as
+    /// scikit-learn does; other kernels always are.
+    #[serde(default = "default_profile_variance")]
+    pub profile_variance: bool,
+}
+
+fn default_profile_variance() -> bool {
+    true
 }
 
 fn default_gtol() -> f64 {
@@ -81,6 +91,7 @@ impl Default for GpOptions {
             max_iter: 200,
             gtol: default_gtol(),
             ftol: default_ftol(),
+            profile_variance: default_profile_variance(),
         }
     }
 }
@@ -1142,7 +1153,11 @@ fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> Kernel {
     // The starts run in parallel, each with its own evaluator; the best is chosen in start
     // order (strictly lower wins), so the result does not depend on the thread count.
     use rayon::prelude::*;
-    let profile = profile::Profile::new(&kernel, opts.jitter);
+    let profile = if opts.profile_variance {
+        profile::Profile::new(&kernel, opts.jitter)
+    } else {
+        None
+    };
     let results: Vec<(f64, Vec<f64>)> = starts
         .par_iter()
         .map(|s| search(&kernel, profile.as_ref(), data, s, opts))

@@ -227,17 +227,18 @@ impl<'a> Evaluator<'a> {
         &self.x[i * self.dim..(i + 1) * self.dim]
     }
 
-    /// Fills the Gram matrix (lower triangle mirrored) and its theta-gradients.
-    fn gram(&mut self, kernel: &Kernel, grad: bool) {
+    /// Fills the Gram matrix (lower triangle mirrored) if `values`, and its theta-gradients if
+    /// `grads`, in one pass over the pairs.
+    fn gram(&mut self, kernel: &Kernel, values: bool, grads: bool) {
         let n = self.y.len();
-        if grad && self.dk.len() < self.n_free {
+        if grads && self.dk.len() < self.n_free {
             self.dk = (0..self.n_free).map(|_| Mat::zeros(n, n)).collect();
         }
         let m = kernel.n_free();
         let mut g = vec![0.0; m];
         for j in 0..n {
             for i in j..n {
-                let v = if grad {
+                let v = if grads {
                     let v = kernel.eval_grad(self.row(i), self.row(j), i == j, &mut g);
                     for (p, gp) in g.iter().enumerate() {
                         self.dk[p][(i, j)] = *gp;
@@ -246,10 +247,14 @@ impl<'a> Evaluator<'a> {
                 } else {
                     kernel.eval(self.row(i), self.row(j), i == j)
                 };
-                self.k[(i, j)] = v;
-                self.k[(j, i)] = v;
+                if values {
+                    self.k[(i, j)] = v;
+                    self.k[(j, i)] = v;
+                }
             }
-            self.k[(j, j)] += self.jitter;
+            if values {
+                self.k[(j, j)] += self.jitter;
+            }
         }
     }
 
@@ -281,7 +286,7 @@ impl<'a> Evaluator<'a> {
     fn fill(&mut self, kernel: &Kernel, grad: bool) {
         match kernel.as_iso_rbf() {
             Some(iso) => self.gram_iso(&iso),
-            None => self.gram(kernel, grad),
+            None => self.gram(kernel, true, grad),
         }
     }
 
@@ -291,9 +296,16 @@ impl<'a> Evaluator<'a> {
     fn factorise(&mut self, kernel: &Kernel, grad: bool) -> Option<f64> {
         let generic = kernel.as_iso_rbf().is_none();
         let theta = kernel.theta();
-        let reuse =
-            matches!(&self.cache, Some(c) if c.theta == theta && (!grad || !generic || c.dk));
-        if !reuse {
+        if matches!(&self.cache, Some(c) if c.theta == theta) {
+            // The value was asked for here first: the generic path's Gram gradients are all
+            // the gradient still needs (the factorisation stays).
+            if grad && generic && !self.cache.as_ref().is_some_and(|c| c.dk) {
+                self.gram(kernel, false, true);
+                if let Some(c) = self.cache.as_mut() {
+                    c.dk = true;
+                }
+            }
+        } else {
             self.cache = None;
             self.fill(kernel, grad);
             let lml = self.fac.factor(&self.k, self.y)?;

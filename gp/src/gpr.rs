@@ -28,7 +28,7 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::error::GpError;
-use crate::kernel::{sq_dist, IsoRbf, Kernel};
+use crate::kernel::{sq_dist, ArdRbf, IsoRbf, Kernel};
 use crate::optim::{cauchy_step, minimize_box};
 use crate::simd;
 
@@ -190,6 +190,10 @@ struct Evaluator<'a> {
     /// Squared distances (`n x n`, column-major, symmetric) for the isotropic fast path: made
     /// on first use, or shared by the restarts of one fit.
     r2: std::borrow::Cow<'a, [f64]>,
+    /// Per-dimension squared differences (`dim` blocks of `n x n`, column-major) for the ARD
+    /// fast path, made on first use or shared like `r2`; and a column of weighted sums.
+    d2: std::borrow::Cow<'a, [f64]>,
+    w: Vec<f64>,
     /// The factorisation of the last evaluation, and the theta it belongs to. A line search
     /// asks for the value at trial points and for the gradient only at the accepted one,
     /// which then reuses this factorisation.
@@ -211,15 +215,19 @@ impl<'a> Evaluator<'a> {
             dk: Vec::new(),
             n_free,
             r2: std::borrow::Cow::Owned(Vec::new()),
+            d2: std::borrow::Cow::Owned(Vec::new()),
+            w: Vec::new(),
             fac: Factor::new(n),
             cache: None,
             inv: Inverse::default(),
         }
     }
 
-    /// The evaluator with the squared distances `r2` (from [`sq_dists`] of its inputs).
-    fn with_distances(mut self, r2: &'a [f64]) -> Self {
+    /// The evaluator with the squared distances `r2` ([`sq_dists`]) and per-dimension squared
+    /// differences `d2` ([`sq_diffs`]) of its inputs, either may be empty (made on first use).
+    fn with_distances(mut self, r2: &'a [f64], d2: &'a [f64]) -> Self {
         self.r2 = std::borrow::Cow::Borrowed(r2);
+        self.d2 = std::borrow::Cow::Borrowed(d2);
         self
     }
 
@@ -258,6 +266,38 @@ impl<'a> Evaluator<'a> {
         }
     }
 
+    /// Fast Gram matrix of the ARD kernel: per column, the squared differences weighted by
+    /// `1 / l_d^2`, then the isotropic path's exp over them.
+    fn gram_ard(&mut self, ard: &ArdRbf) {
+        let n = self.y.len();
+        if self.d2.is_empty() {
+            self.d2 = std::borrow::Cow::Owned(sq_diffs(self.x, self.dim));
+        }
+        self.w.resize(n, 0.0);
+        let inv_l2: Vec<f64> = ard
+            .lengths
+            .iter()
+            .map(|h| 1.0 / (h.value * h.value))
+            .collect();
+        let s2 = ard.variance.value;
+        let diag = ard.noise.map_or(0.0, |h| h.value) + self.jitter;
+        let isa = simd::isa();
+        for j in 0..n {
+            let start = n.saturating_sub((n - j).div_ceil(simd::PAD) * simd::PAD);
+            let w = &mut self.w[start..n];
+            w.fill(0.0);
+            for (d, c) in inv_l2.iter().enumerate() {
+                let col = &self.d2[(d * n + j) * n + start..(d * n + j + 1) * n];
+                for (wi, di) in w.iter_mut().zip(col) {
+                    *wi += c * di;
+                }
+            }
+            let col = &mut self.k.col_as_slice_mut(j)[start..];
+            simd::scaled_exp_flush(isa, -0.5, s2, w, col);
+            col[j - start] += diag;
+        }
+    }
+
     /// Fast Gram matrix of the isotropic kernel from the cached squared distances.
     fn gram_iso(&mut self, iso: &IsoRbf) {
         let n = self.y.len();
@@ -284,9 +324,12 @@ impl<'a> Evaluator<'a> {
     /// The Gram matrix's lower triangle (by the isotropic fast path where the kernel allows),
     /// and with `grad` the generic path's theta-gradients.
     fn fill(&mut self, kernel: &Kernel, grad: bool) {
-        match kernel.as_iso_rbf() {
-            Some(iso) => self.gram_iso(&iso),
-            None => self.gram(kernel, true, grad),
+        if let Some(iso) = kernel.as_iso_rbf() {
+            self.gram_iso(&iso);
+        } else if let Some(ard) = kernel.as_ard_rbf() {
+            self.gram_ard(&ard);
+        } else {
+            self.gram(kernel, true, grad);
         }
     }
 
@@ -294,7 +337,7 @@ impl<'a> Evaluator<'a> {
     /// same) and returns `-log p`; with `grad`, also `K^-1` and the generic path's Gram
     /// gradients. `None` if the Gram matrix is not positive definite.
     fn factorise(&mut self, kernel: &Kernel, grad: bool) -> Option<f64> {
-        let generic = kernel.as_iso_rbf().is_none();
+        let generic = kernel.as_iso_rbf().is_none() && kernel.as_ard_rbf().is_none();
         let theta = kernel.theta();
         if matches!(&self.cache, Some(c) if c.theta == theta) {
             // The value was asked for here first: the generic path's Gram gradients are all
@@ -332,7 +375,7 @@ impl<'a> Evaluator<'a> {
     /// exp(-r_ij^2 / 2 l^2)`, `R_ij^2 = r_ij^2`), the pair `(1/2 alpha^T M alpha,
     /// 1/2 tr(K^-1 M))`, summed over the lower triangle. `s2 E` is read off the Gram matrix as
     /// `K - diag I`.
-    fn iso_traces(&self, diag: f64) -> [(f64, f64); 3] {
+    fn iso_traces(&self, diag: f64, r2: &[f64]) -> [(f64, f64); 3] {
         let n = self.y.len();
         let alpha = self.fac.alpha.col_as_slice(0);
         let kinv = &self.inv.kinv;
@@ -352,7 +395,7 @@ impl<'a> Evaluator<'a> {
                 &alpha[below.clone()],
                 &kinv.col_as_slice(j)[below.clone()],
                 &self.k.col_as_slice(j)[below.clone()],
-                &self.r2[j * n + j + 1..(j + 1) * n],
+                &r2[j * n + j + 1..(j + 1) * n],
             );
             ds += aj * a;
             ts += t;
@@ -378,7 +421,7 @@ impl<'a> Evaluator<'a> {
                 // dK/dln s2 = s2 E, dK/dln l = s2 E o R^2 / l^2, dK/dln n2 = n2 I.
                 let l2 = iso.length.value * iso.length.value;
                 let diag = iso.noise.map_or(0.0, |h| h.value) + self.jitter;
-                let [(ds, ts), (dl, tl), (dn, tn)] = self.iso_traces(diag);
+                let [(ds, ts), (dl, tl), (dn, tn)] = self.iso_traces(diag, &self.r2);
                 let mut it = grad.iter_mut();
                 if !iso.variance.fixed {
                     *it.next().expect("gradient length") = ts - ds;
@@ -389,6 +432,32 @@ impl<'a> Evaluator<'a> {
                 if let Some(h) = iso.noise {
                     if !h.fixed {
                         *it.next().expect("gradient length") = (tn - dn) * h.value;
+                    }
+                }
+            }
+            None if kernel.as_ard_rbf().is_some() => {
+                let ard = kernel.as_ard_rbf()?;
+                // As the isotropic kernel, with dK/dln l_d = s2 E o D_d^2 / l_d^2.
+                let diag = ard.noise.map_or(0.0, |h| h.value) + self.jitter;
+                let n2d = n * n;
+                let mut it = grad.iter_mut();
+                let mut first = None;
+                for (d, h) in ard.lengths.iter().enumerate() {
+                    let t = self.iso_traces(diag, &self.d2[d * n2d..(d + 1) * n2d]);
+                    if d == 0 {
+                        first = Some(t);
+                        if !ard.variance.fixed {
+                            *it.next()? = t[0].1 - t[0].0;
+                        }
+                    }
+                    if !h.fixed {
+                        *it.next()? = (t[1].1 - t[1].0) / (h.value * h.value);
+                    }
+                }
+                let [_, _, (dn, tn)] = first?;
+                if let Some(h) = ard.noise {
+                    if !h.fixed {
+                        *it.next()? = (tn - dn) * h.value;
                     }
                 }
             }
@@ -425,6 +494,24 @@ fn sq_dists(x: &[f64], dim: usize) -> Vec<f64> {
         }
     }
     r2
+}
+
+/// Squared differences of the rows of `x` (`n x dim`, row-major) per dimension: block `d`
+/// (`n x n`, column-major, symmetric) holds `(x_id - x_jd)^2`.
+fn sq_diffs(x: &[f64], dim: usize) -> Vec<f64> {
+    let n = x.len() / dim;
+    let mut d2 = vec![0.0; dim * n * n];
+    for d in 0..dim {
+        let block = &mut d2[d * n * n..(d + 1) * n * n];
+        for j in 0..n {
+            for i in j + 1..n {
+                let v = (x[i * dim + d] - x[j * dim + d]).powi(2);
+                block[j * n + i] = v;
+                block[i * n + j] = v;
+            }
+        }
+    }
+    d2
 }
 
 /// `K^-1 = L^-T L^-1` from the Cholesky factor, in buffers kept across evaluations: the
@@ -597,11 +684,17 @@ impl GaussianProcess {
         } else {
             Vec::new()
         };
+        let d2 = if kernel.as_ard_rbf().is_some() {
+            sq_diffs(&xn, dim)
+        } else {
+            Vec::new()
+        };
         let data = Data {
             x: &xn,
             y: &yn,
             dim,
             r2: &r2,
+            d2: &d2,
         };
         let mut kernel = kernel;
         if opts.optimize && kernel.n_free() > 0 {
@@ -1065,16 +1158,14 @@ struct Data<'a> {
     y: &'a [f64],
     dim: usize,
     r2: &'a [f64],
+    /// Per-dimension squared differences of the ARD fast path (empty if the kernel has none).
+    d2: &'a [f64],
 }
 
 impl<'a> Data<'a> {
     fn evaluator(&self, jitter: f64, n_free: usize) -> Evaluator<'a> {
         let ev = Evaluator::new(self.x, self.y, self.dim, jitter, n_free);
-        if self.r2.is_empty() {
-            ev
-        } else {
-            ev.with_distances(self.r2)
-        }
+        ev.with_distances(self.r2, self.d2)
     }
 }
 

@@ -173,6 +173,36 @@ impl Kernel {
         }
     }
 
+    /// `s2 ARD(l_1..l_d) (+ White(n2))` as plain numbers, if this kernel is exactly
+    /// `Product(Constant, Ard)` or `Sum(Product(Constant, Ard), White)`: the likelihood then
+    /// takes the fast path of the isotropic kernel, with one weighted distance per pair.
+    pub fn as_ard_rbf(&self) -> Option<ArdRbf> {
+        let prod = |k: &Kernel| match k {
+            Kernel::Product(a, b) => match (a.as_ref(), b.as_ref()) {
+                (Kernel::Constant { variance }, Kernel::Ard { length_scales }) => {
+                    Some((*variance, length_scales.clone()))
+                }
+                _ => None,
+            },
+            _ => None,
+        };
+        match self {
+            Kernel::Sum(a, b) => match (prod(a), b.as_ref()) {
+                (Some((variance, lengths)), Kernel::White { noise }) => Some(ArdRbf {
+                    variance,
+                    lengths,
+                    noise: Some(*noise),
+                }),
+                _ => None,
+            },
+            other => prod(other).map(|(variance, lengths)| ArdRbf {
+                variance,
+                lengths,
+                noise: None,
+            }),
+        }
+    }
+
     /// The paper's isotropic kernel `s2 RBF(l) (+ White(n2))` as plain numbers, if this kernel
     /// is exactly `Product(Constant, Rbf)` or `Sum(Product(Constant, Rbf), White)`: the GP
     /// then takes a fast path (one exp per pair, no recursion).
@@ -344,6 +374,18 @@ impl Kernel {
         }
         Ok(())
     }
+}
+
+/// The ARD kernel `variance * exp(-1/2 sum_d (x_d - x'_d)^2 / length_d^2) + noise [same
+/// point]`.
+#[derive(Debug, Clone)]
+pub struct ArdRbf {
+    /// Signal variance.
+    pub variance: Hyper,
+    /// One length scale per input dimension.
+    pub lengths: Vec<Hyper>,
+    /// White-noise variance, if the kernel has that term.
+    pub noise: Option<Hyper>,
 }
 
 /// The isotropic kernel `variance * exp(-r^2 / (2 length^2)) + noise [same point]`.

@@ -59,6 +59,21 @@ fn noisy_kernel() -> Kernel {
     )
 }
 
+/// `variance * ARD(lengths) + White(noise)` with the product's factors swapped, so that no fast
+/// path recognises it: the generic kernel-tree evaluation. Its log-hyperparameters come in the
+/// order lengths, variance, noise.
+fn generic_ard(variance: Hyper, lengths: Vec<Hyper>, noise: Hyper) -> Kernel {
+    Kernel::Sum(
+        Box::new(Kernel::Product(
+            Box::new(Kernel::Ard {
+                length_scales: lengths,
+            }),
+            Box::new(Kernel::Constant { variance }),
+        )),
+        Box::new(Kernel::White { noise }),
+    )
+}
+
 fn ard_kernel() -> Kernel {
     Kernel::Sum(
         Box::new(Kernel::Product(
@@ -476,24 +491,18 @@ fn parallel_restarts_give_the_same_fit_on_any_thread_count() {
 
 #[test]
 fn isotropic_fast_paths_agree_with_the_generic_kernel_evaluation() {
-    // The same covariance written as ARD with equal length scales goes through the generic
-    // kernel-tree evaluation: an independent implementation of every prediction.
+    // The same covariance written as ARD with equal length scales, factors in the other order
+    // (no fast path recognises it), goes through the generic kernel-tree evaluation: an
+    // independent implementation of every prediction.
     let (x, y) = data_2d_noisy();
     let (v, l, n) = (1.7, 0.8, 0.02);
     let iso = Kernel::constant_rbf_white(Hyper::fixed(v), Hyper::fixed(l), Hyper::fixed(n));
-    let ard = Kernel::Sum(
-        Box::new(Kernel::Product(
-            Box::new(Kernel::Constant {
-                variance: Hyper::fixed(v),
-            }),
-            Box::new(Kernel::Ard {
-                length_scales: vec![Hyper::fixed(l), Hyper::fixed(l)],
-            }),
-        )),
-        Box::new(Kernel::White {
-            noise: Hyper::fixed(n),
-        }),
+    let ard = generic_ard(
+        Hyper::fixed(v),
+        vec![Hyper::fixed(l), Hyper::fixed(l)],
+        Hyper::fixed(n),
     );
+    assert!(ard.as_ard_rbf().is_none() && ard.as_iso_rbf().is_none());
     let o = GpOptions {
         optimize: false,
         normalize_x: true,
@@ -570,4 +579,44 @@ fn profiled_and_full_searches_reach_the_same_optimum() {
         ln_noise > 1e-8f64.ln() + 1.0 && ln_noise < -1.0,
         "noise at a bound: {ln_noise}"
     );
+}
+
+#[test]
+fn ard_fast_path_agrees_with_the_generic_kernel_evaluation() {
+    // Unequal length scales (a mixed-up dimension would show), likelihood and gradient of the
+    // fast path against the kernel tree with the factors swapped, at several points.
+    let (x, y) = data_2d_noisy();
+    let fast = ard_kernel();
+    let h = |v: f64| Hyper::new(v, 1e-3, 1e3);
+    let slow = generic_ard(h(1.0), vec![h(1.0), h(1.0)], h(1e-3));
+    assert!(fast.as_ard_rbf().is_some() && slow.as_ard_rbf().is_none());
+    let o = GpOptions {
+        optimize: false,
+        normalize_x: true,
+        ..opts(0)
+    };
+    let a = GaussianProcess::fit(fast, &x, 2, &y, &o).unwrap();
+    let b = GaussianProcess::fit(slow, &x, 2, &y, &o).unwrap();
+    // fast: (s2, l1, l2, n2); generic: (l1, l2, s2, n2).
+    for t in [
+        [0.3, -0.5, 0.4, -4.0],
+        [-1.0, 0.8, -0.7, -2.0],
+        [1.5, -1.2, 1.1, -6.0],
+    ] {
+        let (fa, ga) = a.lml_at(&t).unwrap();
+        let (fb, gb) = b.lml_at(&[t[1], t[2], t[0], t[3]]).unwrap();
+        assert!(
+            (fa - fb).abs() < 1e-9 * fa.abs().max(1.0),
+            "{t:?}: {fa} vs {fb}"
+        );
+        let gb = [gb[2], gb[0], gb[1], gb[3]];
+        for j in 0..4 {
+            assert!(
+                (ga[j] - gb[j]).abs() < 1e-8 * (1.0 + gb[j].abs()),
+                "{t:?} component {j}: {} vs {}",
+                ga[j],
+                gb[j]
+            );
+        }
+    }
 }

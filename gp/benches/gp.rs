@@ -1,5 +1,6 @@
 //! GP fit and predict on 238 two-dimensional points (the size of the springback dataset):
-//! isotropic constant x RBF + white noise, 10 restarts and none, and one-point predictions.
+//! isotropic constant x RBF + white noise, 10 restarts and none, the ARD kernel with 10
+//! restarts, and one-point predictions.
 //! `cargo bench -p gp`
 use criterion::{criterion_group, criterion_main, Criterion};
 use gp::{GaussianProcess, GpOptions, Hyper, Kernel};
@@ -46,6 +47,24 @@ fn bench(c: &mut Criterion) {
             b.iter(|| GaussianProcess::fit(kernel(), black_box(&x), 2, &y, &opts).unwrap())
         });
     }
+    let ard = Kernel::Sum(
+        Box::new(Kernel::Product(
+            Box::new(Kernel::Constant {
+                variance: Hyper::new(1.0, 1e-5, 1e5),
+            }),
+            Box::new(Kernel::Ard {
+                length_scales: vec![Hyper::new(1.0, 1e-3, 1e3); 2],
+            }),
+        )),
+        Box::new(Kernel::White {
+            noise: Hyper::new(1e-2, 1e-10, 1e1),
+        }),
+    );
+    g.bench_function("fit_ard_restarts_10", |b| {
+        b.iter(|| {
+            GaussianProcess::fit(ard.clone(), black_box(&x), 2, &y, &GpOptions::default()).unwrap()
+        })
+    });
     g.finish();
     let gp = GaussianProcess::fit(kernel(), &x, 2, &y, &GpOptions::default()).unwrap();
     eprintln!(

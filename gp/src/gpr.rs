@@ -370,12 +370,13 @@ impl<'a> Evaluator<'a> {
         Some(cache.neg_lml)
     }
 
-    /// Halves of the likelihood gradient's two terms for the isotropic kernel, from the last
-    /// factorisation and its `K^-1`: for `M` = `s2 E`, `s2 E o R^2` and `I` (`E_ij =
-    /// exp(-r_ij^2 / 2 l^2)`, `R_ij^2 = r_ij^2`), the pair `(1/2 alpha^T M alpha,
-    /// 1/2 tr(K^-1 M))`, summed over the lower triangle. `s2 E` is read off the Gram matrix as
-    /// `K - diag I`.
-    fn iso_traces(&self, diag: f64, r2: &[f64]) -> [(f64, f64); 3] {
+    /// Halves of the likelihood gradient's two terms for the isotropic or ARD kernel, from the
+    /// last factorisation and its `K^-1`: for `M` = `s2 E`, `s2 E o R^2` and `I` (`E` the
+    /// kernel's exponential, `R^2` the squared distances `r2`, `n x n` column-major: all of
+    /// them for the isotropic kernel, one dimension's for ARD), the pair
+    /// `(1/2 alpha^T M alpha, 1/2 tr(K^-1 M))`, summed over the lower triangle. `s2 E` is read
+    /// off the Gram matrix as `K - diag I`.
+    fn rbf_traces(&self, diag: f64, r2: &[f64]) -> [(f64, f64); 3] {
         let n = self.y.len();
         let alpha = self.fac.alpha.col_as_slice(0);
         let kinv = &self.inv.kinv;
@@ -415,66 +416,61 @@ impl<'a> Evaluator<'a> {
         };
         let kinv = &self.inv.kinv;
         let alpha = &self.fac.alpha;
-        match kernel.as_iso_rbf() {
-            Some(iso) => {
-                // d(-log p)/dtheta = -(1/2 alpha^T dK alpha - 1/2 tr(K^-1 dK)) with
-                // dK/dln s2 = s2 E, dK/dln l = s2 E o R^2 / l^2, dK/dln n2 = n2 I.
-                let l2 = iso.length.value * iso.length.value;
-                let diag = iso.noise.map_or(0.0, |h| h.value) + self.jitter;
-                let [(ds, ts), (dl, tl), (dn, tn)] = self.iso_traces(diag, &self.r2);
-                let mut it = grad.iter_mut();
-                if !iso.variance.fixed {
-                    *it.next().expect("gradient length") = ts - ds;
-                }
-                if !iso.length.fixed {
-                    *it.next().expect("gradient length") = (tl - dl) / l2;
-                }
-                if let Some(h) = iso.noise {
-                    if !h.fixed {
-                        *it.next().expect("gradient length") = (tn - dn) * h.value;
-                    }
+        if let Some(iso) = kernel.as_iso_rbf() {
+            // d(-log p)/dtheta = -(1/2 alpha^T dK alpha - 1/2 tr(K^-1 dK)) with
+            // dK/dln s2 = s2 E, dK/dln l = s2 E o R^2 / l^2, dK/dln n2 = n2 I.
+            let l2 = iso.length.value * iso.length.value;
+            let diag = iso.noise.map_or(0.0, |h| h.value) + self.jitter;
+            let [(ds, ts), (dl, tl), (dn, tn)] = self.rbf_traces(diag, &self.r2);
+            let mut it = grad.iter_mut();
+            if !iso.variance.fixed {
+                *it.next().expect("gradient length") = ts - ds;
+            }
+            if !iso.length.fixed {
+                *it.next().expect("gradient length") = (tl - dl) / l2;
+            }
+            if let Some(h) = iso.noise {
+                if !h.fixed {
+                    *it.next().expect("gradient length") = (tn - dn) * h.value;
                 }
             }
-            None if kernel.as_ard_rbf().is_some() => {
-                let ard = kernel.as_ard_rbf()?;
-                // As the isotropic kernel, with dK/dln l_d = s2 E o D_d^2 / l_d^2.
-                let diag = ard.noise.map_or(0.0, |h| h.value) + self.jitter;
-                let n2d = n * n;
-                let mut it = grad.iter_mut();
-                let mut first = None;
-                for (d, h) in ard.lengths.iter().enumerate() {
-                    let t = self.iso_traces(diag, &self.d2[d * n2d..(d + 1) * n2d]);
-                    if d == 0 {
-                        first = Some(t);
-                        if !ard.variance.fixed {
-                            *it.next()? = t[0].1 - t[0].0;
-                        }
-                    }
-                    if !h.fixed {
-                        *it.next()? = (t[1].1 - t[1].0) / (h.value * h.value);
+        } else if let Some(ard) = kernel.as_ard_rbf() {
+            // As the isotropic kernel, with dK/dln l_d = s2 E o D_d^2 / l_d^2.
+            let diag = ard.noise.map_or(0.0, |h| h.value) + self.jitter;
+            let n2d = n * n;
+            let mut it = grad.iter_mut();
+            let mut first = None;
+            for (d, h) in ard.lengths.iter().enumerate() {
+                let t = self.rbf_traces(diag, &self.d2[d * n2d..(d + 1) * n2d]);
+                if d == 0 {
+                    first = Some(t);
+                    if !ard.variance.fixed {
+                        *it.next()? = t[0].1 - t[0].0;
                     }
                 }
-                let [_, _, (dn, tn)] = first?;
-                if let Some(h) = ard.noise {
-                    if !h.fixed {
-                        *it.next()? = (tn - dn) * h.value;
-                    }
+                if !h.fixed {
+                    *it.next()? = (t[1].1 - t[1].0) / (h.value * h.value);
                 }
             }
-            None => {
-                for (p, gp) in grad.iter_mut().enumerate() {
-                    let dk = &self.dk[p];
-                    // 1/2 sum_ij (a_i a_j - Kinv_ij) dK_ij over the symmetric matrix, lower triangle.
-                    let mut s = 0.0;
-                    for j in 0..n {
-                        let aj = alpha[(j, 0)];
-                        s += 0.5 * (aj * aj - kinv[(j, j)]) * dk[(j, j)];
-                        for i in j + 1..n {
-                            s += (alpha[(i, 0)] * aj - kinv[(i, j)]) * dk[(i, j)];
-                        }
-                    }
-                    *gp = -s;
+            let [_, _, (dn, tn)] = first?;
+            if let Some(h) = ard.noise {
+                if !h.fixed {
+                    *it.next()? = (tn - dn) * h.value;
                 }
+            }
+        } else {
+            for (p, gp) in grad.iter_mut().enumerate() {
+                let dk = &self.dk[p];
+                // 1/2 sum_ij (a_i a_j - Kinv_ij) dK_ij over the symmetric matrix, lower triangle.
+                let mut s = 0.0;
+                for j in 0..n {
+                    let aj = alpha[(j, 0)];
+                    s += 0.5 * (aj * aj - kinv[(j, j)]) * dk[(j, j)];
+                    for i in j + 1..n {
+                        s += (alpha[(i, 0)] * aj - kinv[(i, j)]) * dk[(i, j)];
+                    }
+                }
+                *gp = -s;
             }
         }
         Some(neg_lml)

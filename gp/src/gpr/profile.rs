@@ -239,7 +239,7 @@ impl Profile {
         if let Some(grad) = grad {
             let iso: IsoRbf = unit.as_iso_rbf()?;
             let lam = ln_lam.exp();
-            let [_, (dl, tl), (dn, tn)] = ev.iso_traces(lam, &ev.r2);
+            let [_, (dl, tl), (dn, tn)] = ev.rbf_traces(lam, &ev.r2);
             let dfa = 0.5 * n - 0.5 * q / s2;
             let mut it = grad.iter_mut();
             if !self.length.fixed {

@@ -13,7 +13,8 @@
 //! `K^-1` is formed from the factor only for the gradient's trace term. Inputs and targets can
 //! be normalised to zero mean and unit variance; predictions are returned in original units.
 //!
-//! For the paper's kernel `s2 rbf(l) + n2 delta` with free `s2` and `n2`, the maximum-likelihood
+//! For the paper's kernel `s2 rbf(l) + n2 delta` (isotropic, or ARD with one length scale per
+//! input) with free `s2` and `n2`, the maximum-likelihood
 //! search profiles the signal variance out: at fixed `(l, lam = (n2 + jitter) / s2)` the best
 //! `s2` is `y^T (E + lam I)^-1 y / n` (clamped into the bounds), so each start is a search
 //! over `(ln l, ln lam)` only, with the same optimum as over all three (the concentrated
@@ -59,9 +60,9 @@ pub struct GpOptions {
     /// `factr * eps` with scikit-learn's `factr = 1e7`).
     #[serde(default = "default_ftol")]
     pub ftol: f64,
-    /// For `s2 rbf(l) + n2 delta` with free `s2` and `n2`, search the likelihood with the
-    /// signal variance profiled out (the module docs): the same optimum, one variable fewer,
-    /// about half the evaluations. `false` searches all free log-hyperparameters, as
+    /// For `s2 rbf(l) + n2 delta` (isotropic or ARD) with free `s2` and `n2`, search the
+    /// likelihood with the signal variance profiled out (the module docs): the same optimum,
+    /// one variable fewer; for the isotropic kernel about half the evaluations. `false` searches all free log-hyperparameters, as
     /// scikit-learn does; other kernels always are.
     #[serde(default = "default_profile_variance")]
     pub profile_variance: bool,

@@ -546,39 +546,37 @@ fn isotropic_fast_paths_agree_with_the_generic_kernel_evaluation() {
 
 #[test]
 fn profiled_and_full_searches_reach_the_same_optimum() {
-    // The variance profiled out or searched with the others: on noisy 2-D data, with restarts,
-    // the same maximum of the same likelihood (to the optimiser's tolerance) at the same
-    // hyperparameters, with the noise interior to its bounds.
+    // The variance profiled out or searched with the others, isotropic and ARD: on noisy 2-D
+    // data, with restarts, the same maximum of the same likelihood (to the optimiser's
+    // tolerance) at the same hyperparameters, with the noise interior to its bounds.
     let (x, y) = data_2d_noisy();
-    let fit = |profile_variance| {
-        GaussianProcess::fit(
-            noisy_kernel(),
-            &x,
-            2,
-            &y,
-            &GpOptions {
-                profile_variance,
-                ..opts(4)
-            },
-        )
-        .unwrap()
-    };
-    let (p, f) = (fit(true), fit(false));
-    let (lp, lf) = (p.log_marginal_likelihood(), f.log_marginal_likelihood());
-    assert!((lp - lf).abs() < 1e-6 * lf.abs().max(1.0), "{lp} vs {lf}");
-    for (a, b) in p.kernel().theta().iter().zip(&f.kernel().theta()) {
+    for kernel in [noisy_kernel(), ard_kernel()] {
+        let fit = |profile_variance| {
+            GaussianProcess::fit(
+                kernel.clone(),
+                &x,
+                2,
+                &y,
+                &GpOptions {
+                    profile_variance,
+                    ..opts(4)
+                },
+            )
+            .unwrap()
+        };
+        let (p, f) = (fit(true), fit(false));
+        let (lp, lf) = (p.log_marginal_likelihood(), f.log_marginal_likelihood());
+        assert!((lp - lf).abs() < 1e-6 * lf.abs().max(1.0), "{lp} vs {lf}");
+        let (tp, tf) = (p.kernel().theta(), f.kernel().theta());
+        for (a, b) in tp.iter().zip(&tf) {
+            assert!((a - b).abs() < 1e-3, "{tp:?} vs {tf:?}");
+        }
+        let ln_noise = tp[tp.len() - 1];
         assert!(
-            (a - b).abs() < 1e-3,
-            "{:?} vs {:?}",
-            p.kernel().theta(),
-            f.kernel().theta()
+            ln_noise > 1e-8f64.ln() + 1.0 && ln_noise < -1.0,
+            "noise at a bound: {ln_noise}"
         );
     }
-    let ln_noise = p.kernel().theta()[2];
-    assert!(
-        ln_noise > 1e-8f64.ln() + 1.0 && ln_noise < -1.0,
-        "noise at a bound: {ln_noise}"
-    );
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! Maximum likelihood with the signal variance profiled out (the *concentrated* likelihood of
 //! kriging, e.g. Roustant, Ginsbourger & Deville, *DiceKriging*, J. Stat. Softw. 51, 2012,
-//! sec. 2.2), for `k = s2 rbf(l) + n2 delta` with `s2` and `n2` free.
+//! sec. 2.2), for `k = s2 rbf(l) + n2 delta` with `s2` and `n2` free, `rbf` isotropic or ARD
+//! (one length scale per input; below, `l` and `R^2` are then each dimension's).
 //!
 //! With the jitter `j`, `K = s2 E + (n2 + j) I = s2 (E + lam I)`, `lam = (n2 + j) / s2`. At
 //! fixed `(l, lam)`, with `q = y^T (E + lam I)^-1 y` and `L L^T = E + lam I`,
@@ -30,7 +31,7 @@
 //! with `alpha = (E + lam I)^-1 y` and `P = (E + lam I)^-1`.
 
 use super::Evaluator;
-use crate::kernel::{Hyper, IsoRbf, Kernel};
+use crate::kernel::{Hyper, Kernel};
 
 /// The profiled problem of one `s2 rbf(l) + n2 delta` kernel.
 #[derive(Debug, Clone)]
@@ -41,7 +42,9 @@ pub(super) struct Profile {
     c: (f64, f64),
     /// `ln n2` bounds, to keep the recovered noise inside them against rounding.
     noise: (f64, f64),
-    length: Hyper,
+    /// The length scale, or one per input for ARD.
+    lengths: Vec<Hyper>,
+    ard: bool,
     jitter: f64,
 }
 
@@ -75,58 +78,64 @@ impl Variance {
 }
 
 impl Profile {
-    /// The profiled problem, if the kernel is `s2 rbf(l) + n2 delta` with `s2` and `n2` free.
+    /// The profiled problem, if the kernel is `s2 rbf(l) + n2 delta` (isotropic or ARD) with
+    /// `s2` and `n2` free.
     pub(super) fn new(kernel: &Kernel, jitter: f64) -> Option<Self> {
-        let iso = kernel.as_iso_rbf()?;
-        let noise = iso.noise?;
-        if iso.variance.fixed || noise.fixed {
+        let (variance, lengths, noise, ard) = match (kernel.as_iso_rbf(), kernel.as_ard_rbf()) {
+            (Some(iso), _) => (iso.variance, vec![iso.length], iso.noise?, false),
+            (None, Some(ard)) => (ard.variance, ard.lengths, ard.noise?, true),
+            (None, None) => return None,
+        };
+        if variance.fixed || noise.fixed {
             return None;
         }
         let ln = |(lo, hi): (f64, f64)| (lo.ln(), hi.ln());
         Some(Self {
-            a: ln(iso.variance.bounds),
+            a: ln(variance.bounds),
             c: (
                 (noise.bounds.0 + jitter).ln(),
                 (noise.bounds.1 + jitter).ln(),
             ),
             noise: ln(noise.bounds),
-            length: iso.length,
+            lengths,
+            ard,
             jitter,
         })
     }
 
-    /// Number of search variables: `ln lam`, after `ln l` if the length scale is free.
+    /// The free length scales (in order).
+    fn free_lengths(&self) -> impl Iterator<Item = &Hyper> {
+        self.lengths.iter().filter(|h| !h.fixed)
+    }
+
+    /// Number of search variables: the free `ln l`, then `ln lam`.
     #[cfg(test)]
     fn dim(&self) -> usize {
-        if self.length.fixed {
-            1
-        } else {
-            2
-        }
+        self.free_lengths().count() + 1
     }
 
     /// Bounds of the search variables.
     pub(super) fn bounds(&self) -> Vec<(f64, f64)> {
-        let mut b = Vec::with_capacity(2);
-        if !self.length.fixed {
-            b.push((self.length.bounds.0.ln(), self.length.bounds.1.ln()));
-        }
+        let mut b: Vec<(f64, f64)> = self
+            .free_lengths()
+            .map(|h| (h.bounds.0.ln(), h.bounds.1.ln()))
+            .collect();
         b.push((self.c.0 - self.a.1, self.c.1 - self.a.0));
         b
     }
 
-    /// The search point of the kernel's log-hyperparameters `theta = (ln s2, [ln l,] ln n2)`,
-    /// each first clamped into its bounds.
+    /// The search point of the kernel's log-hyperparameters `theta = (ln s2, free ln l..,
+    /// ln n2)`, each first clamped into its bounds.
     pub(super) fn to_search(&self, theta: &[f64]) -> Vec<f64> {
         let a = theta[0].clamp(self.a.0, self.a.1);
         let n2 = theta[theta.len() - 1]
             .clamp(self.noise.0, self.noise.1)
             .exp();
-        let mut z = Vec::with_capacity(2);
-        if !self.length.fixed {
-            let (lo, hi) = self.length.bounds;
-            z.push(theta[1].clamp(lo.ln(), hi.ln()));
-        }
+        let mut z: Vec<f64> = self
+            .free_lengths()
+            .zip(&theta[1..])
+            .map(|(h, t)| t.clamp(h.bounds.0.ln(), h.bounds.1.ln()))
+            .collect();
         z.push((n2 + self.jitter).ln() - a);
         z
     }
@@ -137,11 +146,24 @@ impl Profile {
         let n2 = (ln_lam + a).exp() - self.jitter;
         let ln_n2 = if n2 > 0.0 { n2.ln() } else { self.noise.0 };
         let mut theta = vec![a];
-        if !self.length.fixed {
-            theta.push(z[0]);
-        }
+        theta.extend_from_slice(&z[..z.len() - 1]);
         theta.push(ln_n2.clamp(self.noise.0, self.noise.1));
         theta
+    }
+
+    /// The length scales at search point `z` (the fixed ones at their values).
+    fn length_values(&self, z: &[f64]) -> Vec<f64> {
+        let mut free = z.iter();
+        self.lengths
+            .iter()
+            .map(|h| {
+                if h.fixed {
+                    h.value
+                } else {
+                    free.next().map_or(h.value, |v| v.exp())
+                }
+            })
+            .collect()
     }
 
     /// `ln s2` at `ln lam` for `q / n`: the minimiser clamped into the feasible interval.
@@ -185,24 +207,28 @@ impl Profile {
 
     /// The kernel `E + lam I` with unit variance (the evaluator's jitter is 0: it is in `lam`).
     fn unit_kernel(&self, z: &[f64]) -> Kernel {
-        let length = if self.length.fixed {
-            self.length.value
-        } else {
-            z[0].exp()
-        };
         let lam = z[z.len() - 1].exp();
         let h = |v: f64| Hyper {
             value: v,
             bounds: (v, v),
             fixed: false,
         };
-        Kernel::constant_rbf_white(
-            Hyper {
-                fixed: true,
-                ..h(1.0)
-            },
-            h(length),
-            h(lam),
+        let unit = Hyper {
+            fixed: true,
+            ..h(1.0)
+        };
+        let lengths = self.length_values(z);
+        if !self.ard {
+            return Kernel::constant_rbf_white(unit, h(lengths[0]), h(lam));
+        }
+        Kernel::Sum(
+            Box::new(Kernel::Product(
+                Box::new(Kernel::Constant { variance: unit }),
+                Box::new(Kernel::Ard {
+                    length_scales: lengths.into_iter().map(h).collect(),
+                }),
+            )),
+            Box::new(Kernel::White { noise: h(lam) }),
         )
     }
 
@@ -237,15 +263,31 @@ impl Profile {
         // -log p(s2 K1) = -log p(K1) + q/2 (1/s2 - 1) + n/2 ln s2.
         let f = neg_unit + 0.5 * q * (1.0 / s2 - 1.0) + 0.5 * n * v.a;
         if let Some(grad) = grad {
-            let iso: IsoRbf = unit.as_iso_rbf()?;
             let lam = ln_lam.exp();
-            let [_, (dl, tl), (dn, tn)] = ev.rbf_traces(lam, &ev.r2);
-            let dfa = 0.5 * n - 0.5 * q / s2;
+            let nn = ev.y.len() * ev.y.len();
+            // The squared distances each length scale weighs: all of them (isotropic), or its
+            // dimension's (ARD).
+            let r2 = |d: usize| {
+                if self.ard {
+                    &ev.d2[d * nn..(d + 1) * nn]
+                } else {
+                    &ev.r2[..]
+                }
+            };
             let mut it = grad.iter_mut();
-            if !self.length.fixed {
-                let l2 = iso.length.value * iso.length.value;
-                *it.next()? = (tl - dl / s2) / l2;
+            let mut lam_terms = None;
+            for (d, (h, l)) in self.lengths.iter().zip(self.length_values(z)).enumerate() {
+                if h.fixed && lam_terms.is_some() {
+                    continue;
+                }
+                let [_, (dl, tl), dt] = ev.rbf_traces(lam, r2(d));
+                lam_terms.get_or_insert(dt);
+                if !h.fixed {
+                    *it.next()? = (tl - dl / s2) / (l * l);
+                }
             }
+            let (dn, tn) = lam_terms?;
+            let dfa = 0.5 * n - 0.5 * q / s2;
             *it.next()? = lam * (tn - dn / s2) + dfa * v.da_dlam();
         }
         Some((f, self.to_theta(z, v.a)))
@@ -296,6 +338,35 @@ mod tests {
         )
     }
 
+    /// The same bounds with one length scale per input, the second fixed if `second_fixed`.
+    fn ard_kernel(second_fixed: bool) -> Kernel {
+        let mut second = Hyper::new(0.7, 1e-2, 1e2);
+        second.fixed = second_fixed;
+        Kernel::Sum(
+            Box::new(Kernel::Product(
+                Box::new(Kernel::Constant {
+                    variance: Hyper::new(0.3, 0.05, 2.0),
+                }),
+                Box::new(Kernel::Ard {
+                    length_scales: vec![Hyper::new(0.5, 1e-2, 1e2), second],
+                }),
+            )),
+            Box::new(Kernel::White {
+                noise: Hyper::new(0.05, 1e-2, 1.0),
+            }),
+        )
+    }
+
+    /// Isotropic with a free and a fixed length scale, ARD with both free and one fixed.
+    fn kernels() -> Vec<Kernel> {
+        vec![
+            kernel(false),
+            kernel(true),
+            ard_kernel(false),
+            ard_kernel(true),
+        ]
+    }
+
     const JITTER: f64 = 1e-10;
 
     /// A grid over the search box, checked to reach the variance's every branch: free, on its
@@ -305,13 +376,12 @@ mod tests {
         let lam = b[b.len() - 1];
         let mut out = Vec::new();
         let mut seen = Vec::new();
+        let ln_l = [-1.5, -0.3, 0.8];
         for i in 0..9 {
             let ln_lam = lam.0 + 0.05 + (lam.1 - lam.0 - 0.1) * i as f64 / 8.0;
-            for ln_l in [-1.5, -0.3, 0.8] {
-                let mut z = Vec::new();
-                if b.len() == 2 {
-                    z.push(ln_l);
-                }
+            for k in 0..3 {
+                // The free length scales, different from each other under ARD.
+                let mut z: Vec<f64> = (0..b.len() - 1).map(|d| ln_l[(k + d) % 3]).collect();
                 z.push(ln_lam);
                 let held = p.held(ev, &z);
                 if !seen.contains(&held) {
@@ -329,11 +399,10 @@ mod tests {
     #[test]
     fn the_profiled_value_is_the_likelihood_at_the_implied_hyperparameters() {
         let (x, y) = data();
-        for fixed in [false, true] {
-            let k = kernel(fixed);
+        for k in kernels() {
             let p = Profile::new(&k, JITTER).expect("profilable");
             let mut ev = Evaluator::new(&x, &y, 2, 0.0, 2);
-            let mut ev3 = Evaluator::new(&x, &y, 2, JITTER, 3);
+            let mut ev3 = Evaluator::new(&x, &y, 2, JITTER, k.n_free());
             for z in points(&p, &mut ev) {
                 let (f, theta) = p.neg_lml(&mut ev, &z, None).expect("positive definite");
                 let mut k3 = k.clone();
@@ -351,26 +420,30 @@ mod tests {
     fn the_profiled_value_is_the_minimum_over_the_variance() {
         // At each point, no feasible ln s2 on a fine grid gives a lower 3-D -log p.
         let (x, y) = data();
-        let k = kernel(false);
-        let p = Profile::new(&k, JITTER).expect("profilable");
-        let mut ev = Evaluator::new(&x, &y, 2, 0.0, 2);
-        let mut ev3 = Evaluator::new(&x, &y, 2, JITTER, 3);
-        for z in points(&p, &mut ev) {
-            let (f, theta) = p.neg_lml(&mut ev, &z, None).expect("positive definite");
-            let ln_lam = z[1];
-            for i in 0..=400 {
-                let a = p.a.0 + (p.a.1 - p.a.0) * i as f64 / 400.0;
-                let n2 = (ln_lam + a).exp() - JITTER;
-                if !(n2 > 0.0 && n2.ln() >= p.noise.0 && n2.ln() <= p.noise.1) {
-                    continue;
+        for k in [kernel(false), ard_kernel(false)] {
+            let p = Profile::new(&k, JITTER).expect("profilable");
+            let mut ev = Evaluator::new(&x, &y, 2, 0.0, 2);
+            let mut ev3 = Evaluator::new(&x, &y, 2, JITTER, k.n_free());
+            for z in points(&p, &mut ev) {
+                let (f, theta) = p.neg_lml(&mut ev, &z, None).expect("positive definite");
+                let ln_lam = z[z.len() - 1];
+                for i in 0..=400 {
+                    let a = p.a.0 + (p.a.1 - p.a.0) * i as f64 / 400.0;
+                    let n2 = (ln_lam + a).exp() - JITTER;
+                    if !(n2 > 0.0 && n2.ln() >= p.noise.0 && n2.ln() <= p.noise.1) {
+                        continue;
+                    }
+                    let mut k3 = k.clone();
+                    let mut t = vec![a];
+                    t.extend_from_slice(&z[..z.len() - 1]);
+                    t.push(n2.ln());
+                    k3.set_theta(&t).expect("theta length");
+                    let f3 = ev3.neg_lml(&k3, None).expect("positive definite");
+                    assert!(
+                        f <= f3 + 1e-9 * f3.abs(),
+                        "{z:?}: profiled {f} at {theta:?}, {f3} at a = {a}"
+                    );
                 }
-                let mut k3 = k.clone();
-                k3.set_theta(&[a, z[0], n2.ln()]).expect("theta length");
-                let f3 = ev3.neg_lml(&k3, None).expect("positive definite");
-                assert!(
-                    f <= f3 + 1e-9 * f3.abs(),
-                    "{z:?}: profiled {f} at {theta:?}, {f3} at a = {a}"
-                );
             }
         }
     }
@@ -378,8 +451,8 @@ mod tests {
     #[test]
     fn the_profiled_gradient_matches_finite_differences() {
         let (x, y) = data();
-        for fixed in [false, true] {
-            let p = Profile::new(&kernel(fixed), JITTER).expect("profilable");
+        for k in kernels() {
+            let p = Profile::new(&k, JITTER).expect("profilable");
             let mut ev = Evaluator::new(&x, &y, 2, 0.0, 2);
             for z in points(&p, &mut ev) {
                 let mut g = vec![0.0; p.dim()];
@@ -406,15 +479,20 @@ mod tests {
 
     #[test]
     fn search_points_and_hyperparameters_map_back_and_forth() {
-        let p = Profile::new(&kernel(false), JITTER).expect("profilable");
-        let theta = [0.2, -0.4, -3.0];
-        let z = p.to_search(&theta);
-        let ln_lam = z[1];
-        let back = p.to_theta(&z, theta[0]);
-        for (a, b) in theta.iter().zip(&back) {
-            assert!((a - b).abs() < 1e-12, "{theta:?} -> {z:?} -> {back:?}");
+        for (k, theta) in [
+            (kernel(false), vec![0.2, -0.4, -3.0]),
+            (ard_kernel(false), vec![0.2, -0.4, 0.6, -3.0]),
+        ] {
+            let p = Profile::new(&k, JITTER).expect("profilable");
+            let z = p.to_search(&theta);
+            assert_eq!(z.len(), theta.len() - 1);
+            let ln_lam = z[z.len() - 1];
+            let back = p.to_theta(&z, theta[0]);
+            for (a, b) in theta.iter().zip(&back) {
+                assert!((a - b).abs() < 1e-12, "{theta:?} -> {z:?} -> {back:?}");
+            }
+            assert!((ln_lam - ((-3.0f64).exp() + JITTER).ln() + 0.2).abs() < 1e-15);
         }
-        assert!((ln_lam - ((-3.0f64).exp() + JITTER).ln() + 0.2).abs() < 1e-15);
     }
 
     #[test]

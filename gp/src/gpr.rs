@@ -29,7 +29,7 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::error::GpError;
-use crate::kernel::{sq_dist, ArdRbf, IsoRbf, Kernel};
+use crate::kernel::{sq_dist, Hyper, Kernel};
 use crate::optim::{cauchy_step, minimize_box};
 use crate::simd;
 
@@ -168,6 +168,50 @@ impl TryFrom<SavedGp> for GaussianProcess {
     }
 }
 
+/// The kernels with a fast path, as plain numbers: `s2 exp(-1/2 sum_d (x_d - x'_d)^2 / l_d^2)
+/// (+ n2 delta)` with one length scale for every input (isotropic, the paper's) or one per
+/// input (ARD).
+#[derive(Debug, Clone)]
+struct Rbf {
+    variance: Hyper,
+    lengths: Vec<Hyper>,
+    noise: Option<Hyper>,
+    ard: bool,
+}
+
+impl Rbf {
+    fn of(kernel: &Kernel) -> Option<Self> {
+        if let Some(iso) = kernel.as_iso_rbf() {
+            return Some(Self {
+                variance: iso.variance,
+                lengths: vec![iso.length],
+                noise: iso.noise,
+                ard: false,
+            });
+        }
+        kernel.as_ard_rbf().map(|a| Self {
+            variance: a.variance,
+            lengths: a.lengths,
+            noise: a.noise,
+            ard: true,
+        })
+    }
+
+    /// The Gram diagonal's addition to `s2 E`: the noise and the jitter.
+    fn diag(&self, jitter: f64) -> f64 {
+        self.noise.map_or(0.0, |h| h.value) + jitter
+    }
+}
+
+/// The `(1/2 alpha^T M alpha, 1/2 tr(K^-1 M))` pairs of an [`Rbf`] kernel's gradient, `M` its
+/// Gram derivative by the variance, each free length scale and the noise (up to the factors
+/// `1 / l^2` and `n2`).
+struct RbfTraces {
+    variance: (f64, f64),
+    lengths: Vec<(f64, f64)>,
+    noise: (f64, f64),
+}
+
 /// Which evaluation the evaluator's factor holds, kept for its gradient.
 struct FactorCache {
     theta: Vec<f64>,
@@ -267,70 +311,57 @@ impl<'a> Evaluator<'a> {
         }
     }
 
-    /// Fast Gram matrix of the ARD kernel: per column, the squared differences weighted by
-    /// `1 / l_d^2`, then the isotropic path's exp over them.
-    fn gram_ard(&mut self, ard: &ArdRbf) {
+    /// Fast Gram matrix of an [`Rbf`] kernel from the squared distances (isotropic, scaled by
+    /// `1 / l^2`) or the per-dimension squared differences weighted by `1 / l_d^2` (ARD, summed
+    /// per column), then `s2 exp(-r / 2)` with the CPU's widest vectors. Only the lower triangle
+    /// is needed (the factorisation and the gradient read nothing else); each column starts a
+    /// few rows above the diagonal where that makes its length a multiple of the vector width
+    /// (the upper triangle is never read), so only the first columns have a scalar tail.
+    fn gram_rbf(&mut self, rbf: &Rbf) {
         let n = self.y.len();
-        if self.d2.is_empty() {
+        if !rbf.ard && self.r2.is_empty() {
+            self.r2 = std::borrow::Cow::Owned(sq_dists(self.x, self.dim));
+        }
+        if rbf.ard && self.d2.is_empty() {
             self.d2 = std::borrow::Cow::Owned(sq_diffs(self.x, self.dim));
         }
-        self.w.resize(n, 0.0);
-        let inv_l2: Vec<f64> = ard
+        let inv_l2: Vec<f64> = rbf
             .lengths
             .iter()
             .map(|h| 1.0 / (h.value * h.value))
             .collect();
-        let s2 = ard.variance.value;
-        let diag = ard.noise.map_or(0.0, |h| h.value) + self.jitter;
+        let s2 = rbf.variance.value;
+        let diag = rbf.diag(self.jitter);
+        self.w.resize(n, 0.0);
         let isa = simd::isa();
         for j in 0..n {
             let start = n.saturating_sub((n - j).div_ceil(simd::PAD) * simd::PAD);
-            let w = &mut self.w[start..n];
-            w.fill(0.0);
-            for (d, c) in inv_l2.iter().enumerate() {
-                let col = &self.d2[(d * n + j) * n + start..(d * n + j + 1) * n];
-                for (wi, di) in w.iter_mut().zip(col) {
-                    *wi += c * di;
+            let (c, r) = if rbf.ard {
+                let w = &mut self.w[start..n];
+                w.fill(0.0);
+                for (d, c) in inv_l2.iter().enumerate() {
+                    let col = &self.d2[(d * n + j) * n + start..(d * n + j + 1) * n];
+                    for (wi, di) in w.iter_mut().zip(col) {
+                        *wi += c * di;
+                    }
                 }
-            }
-            let col = &mut self.k.col_as_slice_mut(j)[start..];
-            simd::scaled_exp_flush(isa, -0.5, s2, w, col);
-            col[j - start] += diag;
-        }
-    }
-
-    /// Fast Gram matrix of the isotropic kernel from the cached squared distances.
-    fn gram_iso(&mut self, iso: &IsoRbf) {
-        let n = self.y.len();
-        if self.r2.is_empty() {
-            self.r2 = std::borrow::Cow::Owned(sq_dists(self.x, self.dim));
-        }
-        let s2 = iso.variance.value;
-        let c = -0.5 / (iso.length.value * iso.length.value);
-        let diag = iso.noise.map_or(0.0, |h| h.value) + self.jitter;
-        // The lower triangle (the factorisation and the gradient read nothing else), one
-        // contiguous column at a time, with the CPU's widest vectors. Each column starts a few
-        // rows above the diagonal where that makes its length a multiple of the vector width
-        // (the upper triangle is never read), so only the first columns have a scalar tail.
-        let isa = simd::isa();
-        for j in 0..n {
-            let start = n.saturating_sub((n - j).div_ceil(simd::PAD) * simd::PAD);
-            let r = &self.r2[j * n + start..(j + 1) * n];
+                (-0.5, &self.w[start..n])
+            } else {
+                let l = rbf.lengths[0].value;
+                (-0.5 / (l * l), &self.r2[j * n + start..(j + 1) * n])
+            };
             let col = &mut self.k.col_as_slice_mut(j)[start..];
             simd::scaled_exp_flush(isa, c, s2, r, col);
             col[j - start] += diag;
         }
     }
 
-    /// The Gram matrix's lower triangle (by the isotropic fast path where the kernel allows),
+    /// The Gram matrix's lower triangle (by the [`Rbf`] fast path where the kernel allows),
     /// and with `grad` the generic path's theta-gradients.
     fn fill(&mut self, kernel: &Kernel, grad: bool) {
-        if let Some(iso) = kernel.as_iso_rbf() {
-            self.gram_iso(&iso);
-        } else if let Some(ard) = kernel.as_ard_rbf() {
-            self.gram_ard(&ard);
-        } else {
-            self.gram(kernel, true, grad);
+        match Rbf::of(kernel) {
+            Some(rbf) => self.gram_rbf(&rbf),
+            None => self.gram(kernel, true, grad),
         }
     }
 
@@ -338,7 +369,7 @@ impl<'a> Evaluator<'a> {
     /// same) and returns `-log p`; with `grad`, also `K^-1` and the generic path's Gram
     /// gradients. `None` if the Gram matrix is not positive definite.
     fn factorise(&mut self, kernel: &Kernel, grad: bool) -> Option<f64> {
-        let generic = kernel.as_iso_rbf().is_none() && kernel.as_ard_rbf().is_none();
+        let generic = Rbf::of(kernel).is_none();
         let theta = kernel.theta();
         if matches!(&self.cache, Some(c) if c.theta == theta) {
             // The value was asked for here first: the generic path's Gram gradients are all
@@ -407,6 +438,37 @@ impl<'a> Evaluator<'a> {
         [(ds, ts), (dl, tl), (dn, tn)]
     }
 
+    /// The [`rbf_traces`](Self::rbf_traces) pairs of an [`Rbf`] kernel whose Gram matrix this
+    /// factorisation holds, with `diag` its diagonal's addition: the variance's, one per free
+    /// length scale (over all squared distances for the isotropic kernel, over its
+    /// dimension's for ARD), and the noise's.
+    fn rbf_gradient_traces(&self, rbf: &Rbf, diag: f64) -> Option<RbfTraces> {
+        let nn = self.y.len() * self.y.len();
+        let mut shared = None;
+        let mut lengths = Vec::with_capacity(rbf.lengths.len());
+        for (d, h) in rbf.lengths.iter().enumerate() {
+            if h.fixed && shared.is_some() {
+                continue;
+            }
+            let r2 = if rbf.ard {
+                &self.d2[d * nn..(d + 1) * nn]
+            } else {
+                &self.r2[..]
+            };
+            let [v, l, noise] = self.rbf_traces(diag, r2);
+            shared.get_or_insert((v, noise));
+            if !h.fixed {
+                lengths.push(l);
+            }
+        }
+        let (variance, noise) = shared?;
+        Some(RbfTraces {
+            variance,
+            lengths,
+            noise,
+        })
+    }
+
     /// `-log p` and its gradient; `None` if the Gram matrix is not positive definite. A call
     /// for the gradient at the `theta` of the previous call reuses its factorisation.
     fn neg_lml(&mut self, kernel: &Kernel, grad: Option<&mut [f64]>) -> Option<f64> {
@@ -417,44 +479,23 @@ impl<'a> Evaluator<'a> {
         };
         let kinv = &self.inv.kinv;
         let alpha = &self.fac.alpha;
-        if let Some(iso) = kernel.as_iso_rbf() {
+        if let Some(rbf) = Rbf::of(kernel) {
             // d(-log p)/dtheta = -(1/2 alpha^T dK alpha - 1/2 tr(K^-1 dK)) with
-            // dK/dln s2 = s2 E, dK/dln l = s2 E o R^2 / l^2, dK/dln n2 = n2 I.
-            let l2 = iso.length.value * iso.length.value;
-            let diag = iso.noise.map_or(0.0, |h| h.value) + self.jitter;
-            let [(ds, ts), (dl, tl), (dn, tn)] = self.rbf_traces(diag, &self.r2);
+            // dK/dln s2 = s2 E, dK/dln l_d = s2 E o R_d^2 / l_d^2, dK/dln n2 = n2 I.
+            let RbfTraces {
+                variance: (ds, ts),
+                lengths,
+                noise: (dn, tn),
+            } = self.rbf_gradient_traces(&rbf, rbf.diag(self.jitter))?;
             let mut it = grad.iter_mut();
-            if !iso.variance.fixed {
-                *it.next().expect("gradient length") = ts - ds;
+            if !rbf.variance.fixed {
+                *it.next()? = ts - ds;
             }
-            if !iso.length.fixed {
-                *it.next().expect("gradient length") = (tl - dl) / l2;
+            let free = rbf.lengths.iter().filter(|h| !h.fixed);
+            for ((dl, tl), h) in lengths.into_iter().zip(free) {
+                *it.next()? = (tl - dl) / (h.value * h.value);
             }
-            if let Some(h) = iso.noise {
-                if !h.fixed {
-                    *it.next().expect("gradient length") = (tn - dn) * h.value;
-                }
-            }
-        } else if let Some(ard) = kernel.as_ard_rbf() {
-            // As the isotropic kernel, with dK/dln l_d = s2 E o D_d^2 / l_d^2.
-            let diag = ard.noise.map_or(0.0, |h| h.value) + self.jitter;
-            let n2d = n * n;
-            let mut it = grad.iter_mut();
-            let mut first = None;
-            for (d, h) in ard.lengths.iter().enumerate() {
-                let t = self.rbf_traces(diag, &self.d2[d * n2d..(d + 1) * n2d]);
-                if d == 0 {
-                    first = Some(t);
-                    if !ard.variance.fixed {
-                        *it.next()? = t[0].1 - t[0].0;
-                    }
-                }
-                if !h.fixed {
-                    *it.next()? = (t[1].1 - t[1].0) / (h.value * h.value);
-                }
-            }
-            let [_, _, (dn, tn)] = first?;
-            if let Some(h) = ard.noise {
+            if let Some(h) = rbf.noise {
                 if !h.fixed {
                     *it.next()? = (tn - dn) * h.value;
                 }

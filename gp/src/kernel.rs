@@ -173,64 +173,56 @@ impl Kernel {
         }
     }
 
-    /// `s2 ARD(l_1..l_d) (+ White(n2))` as plain numbers, if this kernel is exactly
-    /// `Product(Constant, Ard)` or `Sum(Product(Constant, Ard), White)`: the likelihood then
-    /// takes the fast path of the isotropic kernel, with one weighted distance per pair.
-    pub fn as_ard_rbf(&self) -> Option<ArdRbf> {
-        let prod = |k: &Kernel| match k {
-            Kernel::Product(a, b) => match (a.as_ref(), b.as_ref()) {
-                (Kernel::Constant { variance }, Kernel::Ard { length_scales }) => {
-                    Some((*variance, length_scales.clone()))
-                }
+    /// `Product(Constant, inner)` or `Sum(Product(Constant, inner), White)` split into the
+    /// variance, what `inner` matches, and the noise if there is one.
+    fn constant_times<'a, T>(
+        &'a self,
+        inner: impl Fn(&'a Kernel) -> Option<T>,
+    ) -> Option<(Hyper, T, Option<Hyper>)> {
+        let prod = |k: &'a Kernel| match k {
+            Kernel::Product(a, b) => match a.as_ref() {
+                Kernel::Constant { variance } => inner(b).map(|t| (*variance, t)),
                 _ => None,
             },
             _ => None,
         };
         match self {
             Kernel::Sum(a, b) => match (prod(a), b.as_ref()) {
-                (Some((variance, lengths)), Kernel::White { noise }) => Some(ArdRbf {
-                    variance,
-                    lengths,
-                    noise: Some(*noise),
-                }),
+                (Some((v, t)), Kernel::White { noise }) => Some((v, t, Some(*noise))),
                 _ => None,
             },
-            other => prod(other).map(|(variance, lengths)| ArdRbf {
-                variance,
-                lengths,
-                noise: None,
-            }),
+            other => prod(other).map(|(v, t)| (v, t, None)),
         }
+    }
+
+    /// `s2 ARD(l_1..l_d) (+ White(n2))` as plain numbers, if this kernel is exactly
+    /// `Product(Constant, Ard)` or `Sum(Product(Constant, Ard), White)`: the likelihood then
+    /// takes the fast path of the isotropic kernel, with one weighted distance per pair.
+    pub fn as_ard_rbf(&self) -> Option<ArdRbf> {
+        self.constant_times(|k| match k {
+            Kernel::Ard { length_scales } => Some(length_scales.clone()),
+            _ => None,
+        })
+        .map(|(variance, lengths, noise)| ArdRbf {
+            variance,
+            lengths,
+            noise,
+        })
     }
 
     /// The paper's isotropic kernel `s2 RBF(l) (+ White(n2))` as plain numbers, if this kernel
     /// is exactly `Product(Constant, Rbf)` or `Sum(Product(Constant, Rbf), White)`: the GP
     /// then takes a fast path (one exp per pair, no recursion).
     pub fn as_iso_rbf(&self) -> Option<IsoRbf> {
-        let prod = |k: &Kernel| match k {
-            Kernel::Product(a, b) => match (a.as_ref(), b.as_ref()) {
-                (Kernel::Constant { variance }, Kernel::Rbf { length_scale }) => {
-                    Some((*variance, *length_scale))
-                }
-                _ => None,
-            },
+        self.constant_times(|k| match k {
+            Kernel::Rbf { length_scale } => Some(*length_scale),
             _ => None,
-        };
-        match self {
-            Kernel::Sum(a, b) => match (prod(a), b.as_ref()) {
-                (Some((v, l)), Kernel::White { noise }) => Some(IsoRbf {
-                    variance: v,
-                    length: l,
-                    noise: Some(*noise),
-                }),
-                _ => None,
-            },
-            other => prod(other).map(|(v, l)| IsoRbf {
-                variance: v,
-                length: l,
-                noise: None,
-            }),
-        }
+        })
+        .map(|(variance, length, noise)| IsoRbf {
+            variance,
+            length,
+            noise,
+        })
     }
 
     /// Input dimension the kernel requires, if it fixes one (ARD).

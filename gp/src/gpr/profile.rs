@@ -30,7 +30,7 @@
 //!
 //! with `alpha = (E + lam I)^-1 y` and `P = (E + lam I)^-1`.
 
-use super::Evaluator;
+use super::{Evaluator, Rbf};
 use crate::kernel::{Hyper, Kernel};
 
 /// The profiled problem of one `s2 rbf(l) + n2 delta` kernel.
@@ -81,11 +81,13 @@ impl Profile {
     /// The profiled problem, if the kernel is `s2 rbf(l) + n2 delta` (isotropic or ARD) with
     /// `s2` and `n2` free.
     pub(super) fn new(kernel: &Kernel, jitter: f64) -> Option<Self> {
-        let (variance, lengths, noise, ard) = match (kernel.as_iso_rbf(), kernel.as_ard_rbf()) {
-            (Some(iso), _) => (iso.variance, vec![iso.length], iso.noise?, false),
-            (None, Some(ard)) => (ard.variance, ard.lengths, ard.noise?, true),
-            (None, None) => return None,
-        };
+        let Rbf {
+            variance,
+            lengths,
+            noise,
+            ard,
+        } = Rbf::of(kernel)?;
+        let noise = noise?;
         if variance.fixed || noise.fixed {
             return None;
         }
@@ -208,27 +210,33 @@ impl Profile {
     /// The kernel `E + lam I` with unit variance (the evaluator's jitter is 0: it is in `lam`).
     fn unit_kernel(&self, z: &[f64]) -> Kernel {
         let lam = z[z.len() - 1].exp();
-        let h = |v: f64| Hyper {
+        // Values as bounds; the length scales keep their fixed flags, so that the kernel's
+        // free hyperparameters are the search variables.
+        let h = |v: f64, fixed: bool| Hyper {
             value: v,
             bounds: (v, v),
-            fixed: false,
+            fixed,
         };
-        let unit = Hyper {
-            fixed: true,
-            ..h(1.0)
-        };
-        let lengths = self.length_values(z);
+        let unit = h(1.0, true);
+        let lengths: Vec<Hyper> = self
+            .lengths
+            .iter()
+            .zip(self.length_values(z))
+            .map(|(l, v)| h(v, l.fixed))
+            .collect();
         if !self.ard {
-            return Kernel::constant_rbf_white(unit, h(lengths[0]), h(lam));
+            return Kernel::constant_rbf_white(unit, lengths[0], h(lam, false));
         }
         Kernel::Sum(
             Box::new(Kernel::Product(
                 Box::new(Kernel::Constant { variance: unit }),
                 Box::new(Kernel::Ard {
-                    length_scales: lengths.into_iter().map(h).collect(),
+                    length_scales: lengths,
                 }),
             )),
-            Box::new(Kernel::White { noise: h(lam) }),
+            Box::new(Kernel::White {
+                noise: h(lam, false),
+            }),
         )
     }
 
@@ -264,29 +272,14 @@ impl Profile {
         let f = neg_unit + 0.5 * q * (1.0 / s2 - 1.0) + 0.5 * n * v.a;
         if let Some(grad) = grad {
             let lam = ln_lam.exp();
-            let nn = ev.y.len() * ev.y.len();
-            // The squared distances each length scale weighs: all of them (isotropic), or its
-            // dimension's (ARD).
-            let r2 = |d: usize| {
-                if self.ard {
-                    &ev.d2[d * nn..(d + 1) * nn]
-                } else {
-                    &ev.r2[..]
-                }
-            };
+            let rbf = Rbf::of(&unit)?;
+            let traces = ev.rbf_gradient_traces(&rbf, lam)?;
+            let (dn, tn) = traces.noise;
             let mut it = grad.iter_mut();
-            let mut lam_terms = None;
-            for (d, (h, l)) in self.lengths.iter().zip(self.length_values(z)).enumerate() {
-                if h.fixed && lam_terms.is_some() {
-                    continue;
-                }
-                let [_, (dl, tl), dt] = ev.rbf_traces(lam, r2(d));
-                lam_terms.get_or_insert(dt);
-                if !h.fixed {
-                    *it.next()? = (tl - dl / s2) / (l * l);
-                }
+            let free = rbf.lengths.iter().filter(|h| !h.fixed);
+            for ((dl, tl), h) in traces.lengths.into_iter().zip(free) {
+                *it.next()? = (tl - dl / s2) / (h.value * h.value);
             }
-            let (dn, tn) = lam_terms?;
             let dfa = 0.5 * n - 0.5 * q / s2;
             *it.next()? = lam * (tn - dn / s2) + dfa * v.da_dlam();
         }

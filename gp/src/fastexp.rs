@@ -61,7 +61,7 @@ pub(crate) fn exp4(x: [f64; 4]) -> [f64; 4] {
 /// themselves, but the Cholesky factor of a Gram matrix that holds them decays through them
 /// into subnormal numbers, which this CPU computes an order of magnitude slower: on the
 /// springback data, one factorisation in seven at small length scales took 1-3 ms instead of
-/// 0.25 ms, a third of a 10-restart fit. With the flush there, no factor entry falls below
+/// 0.25 ms, over 40 % of a 10-restart fit. With the flush there, no factor entry falls below
 /// `1e-290`, and the fitted likelihood is the same to the last bit.
 pub(crate) const FLUSH_ARG: f64 = -72.0;
 

@@ -14,12 +14,12 @@
 //! be normalised to zero mean and unit variance; predictions are returned in original units.
 //!
 //! For the paper's kernel `s2 rbf(l) + n2 delta` (isotropic, or ARD with one length scale per
-//! input) with free `s2` and `n2`, the maximum-likelihood
-//! search profiles the signal variance out: at fixed `(l, lam = (n2 + jitter) / s2)` the best
-//! `s2` is `y^T (E + lam I)^-1 y / n` (clamped into the bounds), so each start is a search
-//! over `(ln l, ln lam)` only, with the same optimum as over all three (the concentrated
-//! likelihood of kriging; derivation and bounds in the `profile` submodule). Other kernels are
-//! searched over all their free log-hyperparameters. Every local search begins with
+//! input) with free `s2` and `n2`, the maximum-likelihood search profiles the signal variance
+//! out: at fixed `(l, lam = (n2 + jitter) / s2)` the best `s2` is `y^T (E + lam I)^-1 y / n`
+//! (clamped into the bounds), so each start is a search over `(ln l, ln lam)` only, with the
+//! same optimum as over all of them (the concentrated likelihood of kriging; derivation and
+//! bounds in the `profile` submodule). Other kernels are searched over all their free
+//! log-hyperparameters. Every local search begins with
 //! L-BFGS-B's first iteration in the kernel's own log-hyperparameters
 //! ([`crate::optim::cauchy_step`]), which decides the basin as scikit-learn's optimiser does.
 
@@ -62,8 +62,8 @@ pub struct GpOptions {
     pub ftol: f64,
     /// For `s2 rbf(l) + n2 delta` (isotropic or ARD) with free `s2` and `n2`, search the
     /// likelihood with the signal variance profiled out (the module docs): the same optimum,
-    /// one variable fewer; for the isotropic kernel about half the evaluations. `false` searches all free log-hyperparameters, as
-    /// scikit-learn does; other kernels always are.
+    /// one variable fewer; for the isotropic kernel about half the evaluations. `false`
+    /// searches all free log-hyperparameters, as scikit-learn does; other kernels always are.
     #[serde(default = "default_profile_variance")]
     pub profile_variance: bool,
 }
@@ -1189,8 +1189,8 @@ fn column_stats(x: &[f64], dim: usize) -> (Vec<f64>, Vec<f64>) {
 }
 
 /// The normalised training data of one fit, shared by its restarts: inputs (`n x dim`,
-/// row-major), targets, and the squared distances of the isotropic fast path (empty if the
-/// kernel has none).
+/// row-major), targets, and the squared distances of the [`Rbf`] fast path (each empty if the
+/// kernel does not use it).
 struct Data<'a> {
     x: &'a [f64],
     y: &'a [f64],

@@ -6,8 +6,8 @@
 //! descent direction); the step follows the projected path `P(x + a d)` from `a = 1` (from
 //! `a = 1 / |d|` while `H` is the unscaled identity, as L-BFGS-B starts) with Armijo
 //! backtracking, each trial step the minimiser of the quadratic through `f(x)`, the slope and
-//! the rejected value, kept within `[0.1, 0.5]` of the last. Stops when the projected gradient `|P(x - g) - x|_inf <= gtol` or when `f`
-//! stalls. Written here rather than taken from a crate because argmin's L-BFGS has no bounds,
+//! the rejected value, kept within `[0.1, 0.5]` of the last. Stops when the projected gradient
+//! `|P(x - g) - x|_inf <= gtol` or when `f` stalls. Written here rather than taken from a crate because argmin's L-BFGS has no bounds,
 //! and a dense BFGS on two to five variables is a page of code with no dependency.
 
 /// Why the optimiser stopped.
@@ -135,14 +135,7 @@ pub fn minimize_box(
                 ft = fg(&xt, Some(&mut gt));
                 break;
             }
-            // Backtrack to the minimiser of the quadratic through f, the slope and ft, kept
-            // within [0.1, 0.5] of the step (Nocedal & Wright sec. 3.5).
-            let curvature = ft - f - decrease;
-            alpha *= if ft.is_finite() && curvature > 0.0 {
-                (-0.5 * decrease / curvature).clamp(0.1, 0.5)
-            } else {
-                0.5
-            };
+            alpha *= backtrack(f, ft, decrease);
         }
         if !accepted {
             termination = Termination::Stalled;
@@ -253,14 +246,22 @@ pub fn cauchy_step(
         if ft.is_finite() && ft <= f + 1e-4 * decrease {
             return Some((xt, ft));
         }
-        let curvature = ft - f - decrease;
-        alpha *= if ft.is_finite() && curvature > 0.0 {
-            (-0.5 * decrease / curvature).clamp(0.1, 0.5)
-        } else {
-            0.5
-        };
+        alpha *= backtrack(f, ft, decrease);
     }
     None
+}
+
+/// The factor that shortens a rejected step: the minimiser of the quadratic through `f` (at
+/// 0), the predicted decrease `decrease` (the slope times the step) and `ft` (at the step),
+/// kept within `[0.1, 0.5]` (Nocedal & Wright sec. 3.5); `0.5` when `ft` is not finite or the
+/// quadratic has no minimum.
+fn backtrack(f: f64, ft: f64, decrease: f64) -> f64 {
+    let curvature = ft - f - decrease;
+    if ft.is_finite() && curvature > 0.0 {
+        (-0.5 * decrease / curvature).clamp(0.1, 0.5)
+    } else {
+        0.5
+    }
 }
 
 fn norm(v: &[f64]) -> f64 {

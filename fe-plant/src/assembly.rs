@@ -11,7 +11,8 @@
 //!
 //! The residual is measured in units of a reference moment `M_ref = min(M_y, EI / L)` (the
 //! first-yield moment, or that of a 1 rad elastic bend) and `M_ref / L` for forces, so the
-//! tolerance is dimensionless.
+//! tolerance is dimensionless and bounds the error of the moment anywhere along the webbing
+//! (a nodal force `F` changes the moments by up to `F L`).
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -23,8 +24,45 @@ use crate::section::Section;
 /// Degrees of freedom per node.
 pub const DOF_PER_NODE: usize = 3;
 
-/// Halvings tried by the line search before a step is taken as it is.
-const LINE_SEARCH_STEPS: usize = 6;
+/// Multiple of the machine epsilon, times the element forces summed at a dof, below which a
+/// residual is rounding noise.
+const ROUNDOFF_FACTOR: f64 = 64.0;
+
+/// Regula falsi steps of the line search before a step is taken as it is.
+const LINE_SEARCH_STEPS: usize = 8;
+
+/// The line search ends where the energy's slope along the step has fallen to this fraction
+/// of its value at the start (Crisfield's 0.8 is looser; the kinks of the EPP fibers want a
+/// closer minimum).
+const LINE_SEARCH_SLOPE: f64 = 0.5;
+
+/// Largest change of any nodal rotation in one Newton iteration [rad]. A longer step is scaled
+/// down as a whole (a trust region): on a nearly singular tangent (a section close to fully
+/// plastic) an unlimited Newton step can land on a spurious far-away equilibrium where every
+/// fiber sits on its yield surface.
+const MAX_ROTATION_STEP: f64 = 0.25;
+
+/// A linear spring that ties the end node's dofs `(u, v, theta)` to an anchor: it adds
+/// `K (d_end - anchor)` to the internal force and `K` to the tangent's end block. The release
+/// uses it as the opening gripper's stiffness.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct EndSpring {
+    /// Stiffness matrix (symmetric; N/m, N and N m/rad entries).
+    pub stiffness: Matrix3<f64>,
+    /// End displacements at which the spring is unstressed.
+    pub anchor: Vector3<f64>,
+}
+
+/// Boundary conditions of one increment: prescribed dof values, nodal loads and springs.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Conditions {
+    /// `(dof, value)` prescribed.
+    pub prescribed: Vec<(usize, f64)>,
+    /// `(dof, load)` applied.
+    pub loads: Vec<(usize, f64)>,
+    /// A spring between the end node and a fixed anchor.
+    pub spring: Option<EndSpring>,
+}
 
 /// A failed Newton attempt: iterations done and the last scaled residual.
 #[derive(Debug, Clone, Copy)]
@@ -45,6 +83,10 @@ pub(crate) struct Beam {
     pub disp: Vec<f64>,
     /// Internal force at the committed state.
     pub f_int: Vec<f64>,
+    /// Sum of the magnitudes of the element forces at each dof (last assembly).
+    f_abs: Vec<f64>,
+    /// Length of the webbing [m].
+    length: f64,
     force_scale: f64,
     moment_scale: f64,
 }
@@ -87,6 +129,8 @@ impl Beam {
             trial: vec![FiberState::default(); ne * fpe],
             disp: vec![0.0; ndof],
             f_int: vec![0.0; ndof],
+            f_abs: vec![0.0; ndof],
+            length: cfg.length,
             force_scale: my / cfg.length,
             moment_scale: my,
         }
@@ -117,8 +161,15 @@ impl Beam {
     }
 
     /// Assembles `f_int(d)` (and `K(d)` when `k` is given), writing the fiber trial states.
-    fn assemble(&mut self, d: &[f64], f: &mut [f64], mut k: Option<&mut BlockTri>) {
+    fn assemble(
+        &mut self,
+        d: &[f64],
+        spring: Option<&EndSpring>,
+        f: &mut [f64],
+        mut k: Option<&mut BlockTri>,
+    ) {
         f.fill(0.0);
+        self.f_abs.fill(0.0);
         if let Some(k) = k.as_deref_mut() {
             k.clear();
         }
@@ -132,8 +183,10 @@ impl Beam {
             let tr = &mut self.trial[e * fpe..(e + 1) * fpe];
             let b = basic_element(secs, l0, cr.v, st, Some(tr));
             let fe = cr.force(&b.q);
+            let fm = cr.force_magnitude(&b.q);
             for i in 0..6 {
                 f[r.start + i] += fe[i];
+                self.f_abs[r.start + i] += fm[i];
             }
             if let Some(k) = k.as_deref_mut() {
                 let ke = cr.tangent(&b.q, &b.k);
@@ -141,6 +194,17 @@ impl Beam {
                 k.upper[e] += ke.fixed_view::<3, 3>(0, 3);
                 k.lower[e] += ke.fixed_view::<3, 3>(3, 0);
                 k.diag[e + 1] += ke.fixed_view::<3, 3>(3, 3);
+            }
+        }
+        if let Some(sp) = spring {
+            let e = self.end_dof();
+            let force = sp.stiffness * (BlockTri::block(d, e / DOF_PER_NODE) - sp.anchor);
+            for i in 0..DOF_PER_NODE {
+                f[e + i] += force[i];
+            }
+            if let Some(k) = k {
+                let last = k.diag.len() - 1;
+                k.diag[last] += sp.stiffness;
             }
         }
     }
@@ -159,13 +223,6 @@ impl Beam {
             .fold(0.0, f64::max)
     }
 
-    fn residual_l2(&self, free: &[usize], f: &[f64], f_ext: &[f64]) -> f64 {
-        free.iter()
-            .map(|&i| ((f[i] - f_ext[i]) / self.scale(i)).powi(2))
-            .sum::<f64>()
-            .sqrt()
-    }
-
     /// Basic forces `(N, M1, M2)` of element `e` at the committed state.
     pub fn basic_forces(&self, e: usize) -> Vector3<f64> {
         let de = Vec6::from_column_slice(&self.disp[Self::element_dofs(e)]);
@@ -176,14 +233,18 @@ impl Beam {
         basic_element(&self.sections[e], l0, cr.v, st, None).q
     }
 
-    /// Solves one increment: dofs of node 0 clamped, `prescribed` set to their values, nodal
-    /// `loads` applied, every other dof free, starting from `guess` if given (else from the
-    /// committed state with a tangent predictor). Commits on convergence and returns the number of
-    /// Newton iterations.
+    /// Solves one increment: dofs of node 0 clamped, the prescribed dofs of `bc` set to their
+    /// values, its nodal loads and springs applied, every other dof free, starting from `guess`
+    /// if given (else from the committed state with a tangent predictor). Commits on
+    /// convergence and returns the number of Newton iterations.
+    ///
+    /// Converged means the scaled residual's largest entry is at most `tolerance`, or at most
+    /// `ROUNDOFF_FACTOR eps` times the largest scaled element contribution at any dof when that
+    /// floor is higher (the residual of a fine mesh is a sum of element forces much larger
+    /// than itself, and cannot be computed more accurately than they are).
     pub fn solve(
         &mut self,
-        prescribed: &[(usize, f64)],
-        loads: &[(usize, f64)],
+        bc: &Conditions,
         guess: Option<&[f64]>,
         tolerance: f64,
         max_iterations: usize,
@@ -194,7 +255,7 @@ impl Beam {
         is_free[..DOF_PER_NODE].fill(false);
         // Increments of the prescribed values, applied through the tangent predictor.
         let mut jump = vec![0.0; n];
-        for &(i, v) in prescribed {
+        for &(i, v) in &bc.prescribed {
             jump[i] = v - d[i];
             is_free[i] = false;
         }
@@ -202,22 +263,23 @@ impl Beam {
         if let Some(g) = guess {
             // An extrapolated start (from the previous increments) replaces the tangent predictor.
             d.copy_from_slice(g);
-            for &(i, v) in prescribed {
+            for &(i, v) in &bc.prescribed {
                 d[i] = v;
             }
             predictor = false;
         }
         let free: Vec<usize> = (0..n).filter(|&i| is_free[i]).collect();
         let mut f_ext = vec![0.0; n];
-        for &(i, p) in loads {
+        for &(i, p) in &bc.loads {
             f_ext[i] += p;
         }
+        let spring = bc.spring.as_ref();
         let mut f = vec![0.0; n];
         let mut k = BlockTri::new(n / DOF_PER_NODE);
         let mut rhs = vec![0.0; n];
         let mut delta = vec![0.0; n];
         let mut residual = f64::NAN;
-        self.assemble(&d, &mut f, Some(&mut k));
+        self.assemble(&d, spring, &mut f, Some(&mut k));
         if predictor {
             // Tangent predictor from the converged state: the prescribed increment enters as a
             // load, K_ff delta_f = f_ext - f - K_fp delta_p, so the free dofs follow the imposed
@@ -236,10 +298,11 @@ impl Beam {
                     residual,
                 });
             }
+            self.limit_step(&free, &mut delta);
             for i in 0..n {
                 d[i] += delta[i] + jump[i];
             }
-            self.assemble(&d, &mut f, Some(&mut k));
+            self.assemble(&d, spring, &mut f, Some(&mut k));
         }
         let mut d_try = d.clone();
         for it in 0..=max_iterations {
@@ -247,8 +310,16 @@ impl Beam {
             if !residual.is_finite() {
                 break;
             }
-            if residual <= tolerance {
+            if residual <= tolerance.max(self.roundoff_floor(&free)) {
                 self.committed.copy_from_slice(&self.trial);
+                // The stored internal force is the webbing's own, without the springs.
+                if let Some(sp) = spring {
+                    let e = self.end_dof();
+                    let force = sp.stiffness * (BlockTri::block(&d, e / DOF_PER_NODE) - sp.anchor);
+                    for i in 0..DOF_PER_NODE {
+                        f[e + i] -= force[i];
+                    }
+                }
                 self.disp = d;
                 self.f_int = f;
                 return Ok(it + usize::from(predictor));
@@ -262,20 +333,48 @@ impl Beam {
             if !k.solve_constrained(&is_free, &mut rhs, &mut delta) {
                 break;
             }
-            // Backtracking line search on the scaled residual 2-norm: the EPP tangent is exact
-            // only on one side of every fiber's kink, so a full Newton step can overshoot.
-            let r0 = self.residual_l2(&free, &f, &f_ext);
-            let mut alpha = 1.0;
-            for ls in 0..LINE_SEARCH_STEPS {
-                for i in 0..n {
-                    d_try[i] = d[i] + alpha * delta[i];
+            self.limit_step(&free, &mut delta);
+            // Line search on the energy along the Newton direction: its slope is
+            // `s(alpha) = delta . (f_int - f_ext)(d + alpha delta)` (the incremental problem of
+            // a backward-Euler J2 update is variational), negative at 0. Take the full step if
+            // the slope there is small or still negative, else find where it changes sign by
+            // Illinois regula falsi. A residual-norm line search lets Newton cycle between two
+            // sides of a fiber's yield kink on fine meshes; the energy cannot cycle.
+            let slope =
+                |f: &[f64]| -> f64 { free.iter().map(|&i| delta[i] * (f[i] - f_ext[i])).sum() };
+            let s0 = slope(&f);
+            let mut eval =
+                |alpha: f64, d_try: &mut Vec<f64>, f: &mut Vec<f64>, k: &mut BlockTri| {
+                    for i in 0..n {
+                        d_try[i] = d[i] + alpha * delta[i];
+                    }
+                    self.assemble(d_try, spring, f, Some(k));
+                    slope(f)
+                };
+            let s1 = eval(1.0, &mut d_try, &mut f, &mut k);
+            if s0 < 0.0 && s1.is_finite() && s1 > LINE_SEARCH_SLOPE * s0.abs() {
+                let (mut a_lo, mut s_lo, mut a_hi, mut s_hi) = (0.0, s0, 1.0, s1);
+                let mut side = 0;
+                for _ in 0..LINE_SEARCH_STEPS {
+                    let alpha = (a_lo * s_hi - a_hi * s_lo) / (s_hi - s_lo);
+                    let sa = eval(alpha, &mut d_try, &mut f, &mut k);
+                    if !sa.is_finite() || sa.abs() <= LINE_SEARCH_SLOPE * s0.abs() {
+                        break;
+                    }
+                    if sa < 0.0 {
+                        (a_lo, s_lo) = (alpha, sa);
+                        if side == -1 {
+                            s_hi *= 0.5;
+                        }
+                        side = -1;
+                    } else {
+                        (a_hi, s_hi) = (alpha, sa);
+                        if side == 1 {
+                            s_lo *= 0.5;
+                        }
+                        side = 1;
+                    }
                 }
-                self.assemble(&d_try, &mut f, Some(&mut k));
-                let r = self.residual_l2(&free, &f, &f_ext);
-                if r < (1.0 - 1e-4 * alpha) * r0 || ls + 1 == LINE_SEARCH_STEPS {
-                    break;
-                }
-                alpha *= 0.5;
             }
             std::mem::swap(&mut d, &mut d_try);
         }
@@ -283,6 +382,68 @@ impl Beam {
             iterations: max_iterations,
             residual,
         })
+    }
+
+    /// The end node's tangent stiffness at the committed state with the clamp held and every
+    /// interior dof condensed out, `S = K_ee - K_ei K_ii^-1 K_ie` (global axes). `None` if the
+    /// interior is singular.
+    pub fn end_stiffness(&mut self) -> Option<Matrix3<f64>> {
+        let n = self.ndof();
+        let d = self.disp.clone();
+        let mut f = vec![0.0; n];
+        let mut k = BlockTri::new(n / DOF_PER_NODE);
+        self.assemble(&d, None, &mut f, Some(&mut k));
+        let mut free = vec![true; n];
+        free[..DOF_PER_NODE].fill(false);
+        if !k.factor(&free) {
+            return None;
+        }
+        k.last_schur()
+    }
+
+    /// Largest scaled residual of the committed state under no load and no prescribed dof
+    /// but the clamp, and the rounding floor it is judged against (the released equilibrium's
+    /// check).
+    pub fn unloaded_residual(&mut self) -> (f64, f64) {
+        let n = self.ndof();
+        let d = self.disp.clone();
+        let mut f = vec![0.0; n];
+        self.assemble(&d, None, &mut f, None);
+        let free: Vec<usize> = (DOF_PER_NODE..n).collect();
+        let zero = vec![0.0; n];
+        (
+            self.residual_max(&free, &f, &zero),
+            self.roundoff_floor(&free),
+        )
+    }
+
+    /// Scales a Newton correction down as a whole so that no free rotation changes by more
+    /// than [`MAX_ROTATION_STEP`] and no free translation by more than that times the length.
+    fn limit_step(&self, free: &[usize], delta: &mut [f64]) {
+        let mut ratio: f64 = 1.0;
+        for &i in free {
+            let limit = if i % DOF_PER_NODE == 2 {
+                MAX_ROTATION_STEP
+            } else {
+                MAX_ROTATION_STEP * self.length
+            };
+            ratio = ratio.max(delta[i].abs() / limit);
+        }
+        if ratio > 1.0 {
+            for &i in free {
+                delta[i] /= ratio;
+            }
+        }
+    }
+
+    /// The residual's rounding floor: `ROUNDOFF_FACTOR eps` times the largest scaled sum of
+    /// element force magnitudes at a free dof (as last assembled).
+    fn roundoff_floor(&self, free: &[usize]) -> f64 {
+        let largest = free
+            .iter()
+            .map(|&i| self.f_abs[i] / self.scale(i))
+            .fold(0.0, f64::max);
+        ROUNDOFF_FACTOR * f64::EPSILON * largest
     }
 }
 
@@ -337,11 +498,10 @@ impl BlockTri {
         }
     }
 
-    /// Solves `K_ff x_f = b_f` with `x = 0` on the constrained dofs (`free[i] == false`): the
-    /// constrained rows and columns are replaced by the identity (and `b` must be zero there),
-    /// then block forward elimination and back substitution. `false` if a pivot block is
-    /// singular.
-    fn solve_constrained(&mut self, free: &[bool], b: &mut [f64], x: &mut [f64]) -> bool {
+    /// Replaces the constrained rows and columns (`free[i] == false`) by the identity and
+    /// eliminates forward, storing the inverses of the Schur complements
+    /// `D'_i = D_i - L_{i-1} D'_{i-1}^-1 U_{i-1}`. `false` if a pivot block is singular.
+    fn factor(&mut self, free: &[bool]) -> bool {
         let n = self.diag.len();
         let mask = |i: usize| Vector3::new(free[3 * i], free[3 * i + 1], free[3 * i + 2]);
         let apply = |m: &mut Matrix3<f64>, rows: Vector3<bool>, cols: Vector3<bool>| {
@@ -367,15 +527,10 @@ impl BlockTri {
                 apply(&mut self.lower[i], mj, mi);
             }
         }
-        // Forward elimination: D'_i = D_i - L_{i-1} D'_{i-1}^-1 U_{i-1}, y_i likewise.
-        let mut prev_y = Vector3::zeros();
         for i in 0..n {
             let mut di = self.diag[i];
-            let mut yi = Self::block(b, i);
             if i > 0 {
-                let w = self.lower[i - 1] * self.pivots[i - 1];
-                di -= w * self.upper[i - 1];
-                yi -= w * prev_y;
+                di -= self.lower[i - 1] * self.pivots[i - 1] * self.upper[i - 1];
             }
             let Some(inv) = di.try_inverse() else {
                 return false;
@@ -384,6 +539,25 @@ impl BlockTri {
                 return false;
             }
             self.pivots[i] = inv;
+        }
+        true
+    }
+
+    /// Solves `K_ff x_f = b_f` with `x = 0` on the constrained dofs (`free[i] == false`, where
+    /// `b` must be zero): [`Self::factor`], then forward and back substitution. `false` if a
+    /// pivot block is singular.
+    fn solve_constrained(&mut self, free: &[bool], b: &mut [f64], x: &mut [f64]) -> bool {
+        if !self.factor(free) {
+            return false;
+        }
+        let n = self.diag.len();
+        // Forward: y_i = b_i - L_{i-1} D'_{i-1}^-1 y_{i-1}.
+        let mut prev_y = Vector3::zeros();
+        for i in 0..n {
+            let mut yi = Self::block(b, i);
+            if i > 0 {
+                yi -= self.lower[i - 1] * (self.pivots[i - 1] * prev_y);
+            }
             b[3 * i..3 * i + 3].copy_from_slice(yi.as_slice());
             prev_y = yi;
         }
@@ -399,6 +573,12 @@ impl BlockTri {
             next = xi;
         }
         true
+    }
+
+    /// The stiffness of the last node with every other node's dofs condensed out (the last
+    /// Schur complement `D'_{n-1}`), after [`Self::factor`].
+    fn last_schur(&self) -> Option<Matrix3<f64>> {
+        self.pivots.last()?.try_inverse()
     }
 }
 

@@ -112,6 +112,9 @@ pub struct PlantConfig {
 
 /// Default number of elements (see the convergence study in the README and issue note).
 pub const DEFAULT_ELEMENTS: usize = 8;
+/// Largest number of elements accepted: every bend of the randomised physics sweep converges
+/// up to it (128 elements stall at a scaled residual of about 1.2e-8 in pivot mode).
+pub const MAX_ELEMENTS: usize = 96;
 /// Default number of fibers (see the convergence study in the README and issue note).
 pub const DEFAULT_FIBERS: usize = 24;
 
@@ -184,10 +187,15 @@ impl PlantConfig {
                 positive("width.end", end)?;
             }
         }
-        if self.elements == 0 || self.elements > 2000 {
+        if self.elements == 0 || self.elements > MAX_ELEMENTS {
             return Err(FeError::InvalidConfig {
                 field: "elements",
-                reason: format!("must be between 1 and 2000, got {}", self.elements),
+                reason: format!(
+                    "must be between 1 and {MAX_ELEMENTS}, got {} (on finer meshes the \
+                     perfectly plastic hinge localises in one element and Newton stalls at \
+                     the fibers' yield kinks)",
+                    self.elements
+                ),
             });
         }
         if self.fibers < 2 || self.fibers > 10_000 {

@@ -160,6 +160,16 @@ impl Corotational {
         f
     }
 
+    /// Entrywise `|B|^T |q|`: the size of the terms whose sum is `f = B^T q`, a bound on what
+    /// rounding can leave in a residual assembled from them.
+    pub fn force_magnitude(&self, q: &Vector3<f64>) -> Vec6 {
+        let mut f = Vec6::zeros();
+        for i in 0..3 {
+            f += self.b_row(i).abs() * q[i].abs();
+        }
+        f
+    }
+
     /// Global tangent `K = B^T k_b B + N/Ln z z^T + (M1+M2)/Ln^2 (r z^T + z r^T)`.
     pub fn tangent(&self, q: &Vector3<f64>, kb: &Matrix3<f64>) -> Mat6 {
         let rows = [self.b_row(0), self.b_row(1), self.b_row(2)];

@@ -31,6 +31,35 @@ pub enum FeError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A finished bend broke a physical invariant; the plant keeps its state from before the
+    /// bend. Never a number: the result is discarded.
+    #[error("physics check `{check}` failed after the {phase} phase: {detail}")]
+    Invariant {
+        /// Which check (`released-angle-range`, `finite-state`, `released-equilibrium`,
+        /// `loaded-pose`).
+        check: &'static str,
+        /// Phase the check belongs to.
+        phase: Phase,
+        /// The values that broke it, in degrees where they are angles.
+        detail: String,
+    },
+    /// The bend asks for more than the fiber section can represent: a loaded angle at which
+    /// every fiber of a section would be plastic, so the perfectly plastic tangent is singular.
+    #[error(
+        "the loaded angle {loaded_deg:.3} deg is beyond what {fibers} fibers resolve for this \
+         perfectly plastic webbing (every fiber of the section yields past {limit_deg:.3} deg \
+         under a pure moment): use at least {needed} fibers, or a hardening modulus > 0"
+    )]
+    BeyondResolution {
+        /// The loaded angle asked for [deg].
+        loaded_deg: f64,
+        /// The largest loaded angle the section resolves [deg].
+        limit_deg: f64,
+        /// Fibers in the section.
+        fibers: usize,
+        /// Fibers that would resolve the loaded angle.
+        needed: usize,
+    },
     /// A bending input is not a finite number.
     #[error("invalid bending input u = {0} rad: must be finite")]
     InvalidInput(f64),

@@ -112,6 +112,13 @@ pub struct FiberResponse {
     pub state: FiberState,
 }
 
+/// Relative tolerance of the yield check: a trial stress within `YIELD_TOL` of the yield
+/// surface is elastic. A fiber that has just flowed sits on the surface up to rounding, and the
+/// tangent it contributes at the start of the next increment must be the elastic one (the
+/// release unloads it); an exact test would give it the plastic tangent by the sign of a
+/// rounding error.
+pub const YIELD_TOL: f64 = 1e-10;
+
 /// Trial evaluation of one fiber: total axial strain `eps` from the committed state `committed`.
 #[inline]
 pub fn fiber_trial(
@@ -133,7 +140,7 @@ fn uniaxial_trial(mat: &Material, committed: FiberState, eps: f64) -> FiberRespo
     let e = mat.youngs_modulus;
     let s = mat.yield_stress;
     let trial = e * (eps - committed.eps_p_x);
-    if trial.abs() <= s {
+    if trial.abs() <= s * (1.0 + YIELD_TOL) {
         FiberResponse {
             stress: trial,
             tangent: e,
@@ -173,7 +180,7 @@ fn plane_strain_trial(mat: &Material, committed: FiberState, eps: f64) -> FiberR
     let sx_tr = ce * (ex + nu * ey);
     let sy_tr = ce * (nu * ex + ey);
     let f_tr = sx_tr * sx_tr - sx_tr * sy_tr + sy_tr * sy_tr - s * s;
-    if f_tr <= 0.0 {
+    if f_tr <= 2.0 * YIELD_TOL * s * s {
         return FiberResponse {
             stress: sx_tr,
             tangent: ce,

@@ -18,7 +18,9 @@
 
 use serde::Serialize;
 
-use crate::assembly::Beam;
+use nalgebra::{Matrix3, Vector3};
+
+use crate::assembly::{Beam, Conditions, EndSpring};
 use crate::config::{GripperMode, PlantConfig};
 use crate::error::{FeError, Phase};
 use crate::material::FiberState;
@@ -186,14 +188,42 @@ impl BendingPlant {
 
     fn bend_inner(&mut self, u: f64) -> Result<BendOutcome, FeError> {
         let start = self.end_pose();
+        self.check_resolution(start.theta + u)?;
         let e = self.beam.end_dof();
         let mut stats = Stats::default();
         let mut path = Vec::new();
         let mut peak: f64 = 0.0;
         let s = self.config.solver;
+        let gripper = self.config.gripper;
+        let pivot = match gripper {
+            GripperMode::Free => None,
+            GripperMode::Pivot { distance } => Some((
+                start.x - distance * start.theta.cos(),
+                start.y - distance * start.theta.sin(),
+            )),
+        };
+        // The commanded end pose after a rotation phi.
+        let commanded = |phi: f64| -> EndPose {
+            let theta = start.theta + phi;
+            match pivot {
+                None => EndPose {
+                    x: f64::NAN,
+                    y: f64::NAN,
+                    theta,
+                },
+                Some((px, py)) => {
+                    let (sn, cs) = phi.sin_cos();
+                    let (rx, ry) = (start.x - px, start.y - py);
+                    EndPose {
+                        x: px + cs * rx - sn * ry,
+                        y: py + sn * rx + cs * ry,
+                        theta,
+                    }
+                }
+            }
+        };
         if u != 0.0 {
             // Loading: prescribed end motion.
-            let gripper = self.config.gripper;
             let x0 = self.beam.end_node();
             let n_inc = (u.abs() / s.max_increment).ceil().max(1.0) as usize;
             self.ramp(
@@ -201,23 +231,14 @@ impl BendingPlant {
                 n_inc,
                 &mut stats,
                 |lam| {
-                    let phi = u * lam;
-                    let theta = start.theta + phi;
-                    match gripper {
-                        GripperMode::Free => (vec![(e + 2, theta)], vec![]),
-                        GripperMode::Pivot { distance } => {
-                            let px = start.x - distance * start.theta.cos();
-                            let py = start.y - distance * start.theta.sin();
-                            let (sn, cs) = phi.sin_cos();
-                            let rx = start.x - px;
-                            let ry = start.y - py;
-                            let x = px + cs * rx - sn * ry;
-                            let y = py + sn * rx + cs * ry;
-                            (
-                                vec![(e, x - x0[0]), (e + 1, y - x0[1]), (e + 2, theta)],
-                                vec![],
-                            )
-                        }
+                    let p = commanded(u * lam);
+                    let prescribed = match pivot {
+                        None => vec![(e + 2, p.theta)],
+                        Some(_) => vec![(e, p.x - x0[0]), (e + 1, p.y - x0[1]), (e + 2, p.theta)],
+                    };
+                    Conditions {
+                        prescribed,
+                        ..Conditions::default()
                     }
                 },
                 |plant, _| {
@@ -233,43 +254,12 @@ impl BendingPlant {
         }
         let loaded_end = self.end_pose();
         let reaction = self.end_load();
+        self.check_loaded_pose(&loaded_end, &commanded(u))?;
         if u != 0.0 {
-            // Release: the gripper's reactions become loads ramped to zero.
-            let r = match self.config.gripper {
-                GripperMode::Free => vec![(e + 2, reaction.moment)],
-                GripperMode::Pivot { .. } => vec![
-                    (e, reaction.fx),
-                    (e + 1, reaction.fy),
-                    (e + 2, reaction.moment),
-                ],
-            };
-            let n_rel = s.release_increments;
-            self.ramp(
-                Phase::Release,
-                n_rel,
-                &mut stats,
-                |lam| {
-                    (
-                        vec![],
-                        r.iter().map(|&(i, p)| (i, (1.0 - lam) * p)).collect(),
-                    )
-                },
-                |plant, lam| {
-                    let ramp = 1.0 - lam;
-                    path.push(PathPoint {
-                        loading: false,
-                        end: plant.end_pose(),
-                        load: EndLoad {
-                            fx: reaction.fx * ramp,
-                            fy: reaction.fy * ramp,
-                            moment: reaction.moment * ramp,
-                        },
-                    });
-                },
-            )?;
+            self.release(&loaded_end, &mut stats, &mut path)?;
         }
         let released_end = self.end_pose();
-        Ok(BendOutcome {
+        let out = BendOutcome {
             x_before: start.theta,
             u,
             x_after: released_end.theta,
@@ -282,7 +272,209 @@ impl BendingPlant {
             iterations: stats.iterations,
             cutbacks: stats.cutbacks,
             path,
+        };
+        self.check_released(&out)?;
+        Ok(out)
+    }
+
+    /// Release: the gripper opens. Its grip becomes a spring anchored at the loaded pose whose
+    /// stiffness falls from infinity to zero, `K(lambda) = S (1 - lambda) / lambda`, with `S`
+    /// the webbing's own end stiffness at the loaded state (the tangent with every interior dof
+    /// condensed out, restricted to the released dofs); the last increment (`lambda = 1`)
+    /// leaves the end free and unloaded. For a linear webbing the end load is then exactly the
+    /// dead-load ramp `(1 - lambda) R`, so the release is proportional; but a loaded webbing
+    /// that softens under dead loads (the compressed, plastically hinged strip of the pivot
+    /// mode, or a slender one past its buckling load) stays on its equilibrium path, because
+    /// the spring adds its stiffness to the tangent while it carries the load. Where `S` is
+    /// not positive definite (the loaded webbing would buckle under its own reactions), the
+    /// spring uses the diagonal of `|S|` instead.
+    fn release(
+        &mut self,
+        loaded: &EndPose,
+        stats: &mut Stats,
+        path: &mut Vec<PathPoint>,
+    ) -> Result<(), FeError> {
+        let x0 = self.beam.end_node();
+        let anchor = Vector3::new(loaded.x - x0[0], loaded.y - x0[1], loaded.theta);
+        let full = self
+            .beam
+            .end_stiffness()
+            .unwrap_or_else(|| self.straight_end_stiffness());
+        let stiffness = match self.config.gripper {
+            GripperMode::Pivot { .. } => full,
+            // Only the rotation is held: the stiffness against it with the translations free,
+            // 1 / (S^-1)_thth.
+            GripperMode::Free => {
+                let k = full
+                    .try_inverse()
+                    .map(|f| 1.0 / f[(2, 2)])
+                    .filter(|k| k.is_finite() && *k > 0.0)
+                    .unwrap_or(full[(2, 2)].abs());
+                let mut m = Matrix3::zeros();
+                m[(2, 2)] = k;
+                m
+            }
+        };
+        let stiffness =
+            if stiffness.cholesky().is_some() || self.config.gripper == GripperMode::Free {
+                stiffness
+            } else {
+                Matrix3::from_diagonal(&stiffness.diagonal().abs())
+            };
+        let n_rel = self.config.solver.release_increments;
+        self.ramp(
+            Phase::Release,
+            n_rel,
+            stats,
+            |lam| Conditions {
+                spring: (lam < 1.0).then(|| EndSpring {
+                    stiffness: stiffness * ((1.0 - lam) / lam),
+                    anchor,
+                }),
+                ..Conditions::default()
+            },
+            |plant, _| {
+                // The gripper's load is what the webbing's end carries: its internal force.
+                path.push(PathPoint {
+                    loading: false,
+                    end: plant.end_pose(),
+                    load: plant.end_load(),
+                });
+            },
+        )
+    }
+
+    /// The end stiffness of the straight elastic strip (a cantilever): axial `EA/L`, and in
+    /// bending `12 EI/L^3`, `-6 EI/L^2`, `4 EI/L`, in global axes (the fallback when the
+    /// loaded webbing's own is singular).
+    fn straight_end_stiffness(&self) -> Matrix3<f64> {
+        let cfg = &self.config;
+        let e = cfg.material.effective_modulus(cfg.section);
+        let (b, t, l) = (cfg.width.min(), cfg.thickness, cfg.length);
+        let ei = e * b * t.powi(3) / 12.0;
+        Matrix3::new(
+            e * b * t / l,
+            0.0,
+            0.0,
+            0.0,
+            12.0 * ei / l.powi(3),
+            -6.0 * ei / l.powi(2),
+            0.0,
+            -6.0 * ei / l.powi(2),
+            4.0 * ei / l,
+        )
+    }
+
+    /// Rejects, before any work, a loaded angle the fiber section cannot represent: in `free`
+    /// mode and without hardening, a uniform curvature `kappa = |a| / L` yields the innermost
+    /// fibers (at `+-t / (2 n)`) once `kappa t / (2 n) >= eps_y`, i.e. past
+    /// `|a| = 2 n eps_y L / t` (`2 n c` for the uniaxial law), and the tangent of a fully
+    /// plastic section is singular.
+    fn check_resolution(&self, loaded: f64) -> Result<(), FeError> {
+        let cfg = &self.config;
+        if cfg.gripper != GripperMode::Free {
+            return Ok(());
+        }
+        let m = &cfg.material;
+        let eps_y = m.first_yield_stress(cfg.section) / m.effective_modulus(cfg.section);
+        let per_fiber = 2.0 * eps_y * cfg.length / cfg.thickness;
+        // One fiber short of the limit: the last elastic fiber must carry the tangent.
+        let limit = (cfg.fibers as f64 - 1.0) * per_fiber;
+        if loaded.abs() <= limit {
+            return Ok(());
+        }
+        Err(FeError::BeyondResolution {
+            loaded_deg: loaded.to_degrees(),
+            limit_deg: limit.to_degrees(),
+            fibers: cfg.fibers,
+            needed: (loaded.abs() / per_fiber).floor() as usize + 2,
         })
+    }
+
+    /// The loaded pose must be the commanded one (rotation always; position in pivot mode).
+    fn check_loaded_pose(&self, got: &EndPose, want: &EndPose) -> Result<(), FeError> {
+        let tol_angle = 1e-9;
+        let tol_pos = 1e-9 * self.config.length;
+        let finite = got.x.is_finite() && got.y.is_finite() && got.theta.is_finite();
+        let off = !finite
+            || (got.theta - want.theta).abs() > tol_angle
+            || (want.x.is_finite()
+                && ((got.x - want.x).abs() > tol_pos || (got.y - want.y).abs() > tol_pos));
+        if off {
+            return Err(FeError::Invariant {
+                check: "loaded-pose",
+                phase: Phase::Loading,
+                detail: format!(
+                    "end at ({:e} m, {:e} m, {} deg), commanded ({:e} m, {:e} m, {} deg)",
+                    got.x,
+                    got.y,
+                    got.theta.to_degrees(),
+                    want.x,
+                    want.y,
+                    want.theta.to_degrees()
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// The checks every released bend must pass: a finite state, an unloaded equilibrium
+    /// within tolerance, and a released angle between the start and the loaded angle,
+    /// `x_k - tol <= x_{k+1} <= x_k + u + tol` for `u > 0` (mirrored for `u < 0`), with
+    /// `tol = ANGLE_TOL_ABS + rel |u|`, `rel` [`ANGLE_TOL_REL_FREE`] or [`ANGLE_TOL_REL_PIVOT`].
+    fn check_released(&mut self, out: &BendOutcome) -> Result<(), FeError> {
+        let finite_state = self.beam.disp.iter().all(|v| v.is_finite())
+            && self.beam.f_int.iter().all(|v| v.is_finite())
+            && self
+                .beam
+                .fiber_states()
+                .iter()
+                .all(|f| f.eps_p_x.is_finite() && f.eps_p_y.is_finite())
+            && [out.reaction.fx, out.reaction.fy, out.reaction.moment]
+                .iter()
+                .all(|v| v.is_finite());
+        if !finite_state {
+            return Err(FeError::Invariant {
+                check: "finite-state",
+                phase: Phase::Release,
+                detail: "a displacement, force, reaction or fiber state is not finite".into(),
+            });
+        }
+        let (residual, floor) = self.beam.unloaded_residual();
+        let tol = self.config.solver.tolerance.max(floor);
+        if residual.is_nan() || residual > tol {
+            return Err(FeError::Invariant {
+                check: "released-equilibrium",
+                phase: Phase::Release,
+                detail: format!("scaled residual {residual:.3e} above tolerance {tol:.3e}"),
+            });
+        }
+        let rel = match self.config.gripper {
+            GripperMode::Free => ANGLE_TOL_REL_FREE,
+            GripperMode::Pivot { .. } => ANGLE_TOL_REL_PIVOT,
+        };
+        let tol = ANGLE_TOL_ABS + rel * out.u.abs();
+        let (lo, hi) = if out.u >= 0.0 {
+            (out.x_before, out.loaded_angle)
+        } else {
+            (out.loaded_angle, out.x_before)
+        };
+        let inside = out.x_after >= lo - tol && out.x_after <= hi + tol;
+        if !inside {
+            return Err(FeError::Invariant {
+                check: "released-angle-range",
+                phase: Phase::Release,
+                detail: format!(
+                    "released angle {} deg outside [{}, {}] deg (start {} deg, input {} deg)",
+                    out.x_after.to_degrees(),
+                    lo.to_degrees(),
+                    hi.to_degrees(),
+                    out.x_before.to_degrees(),
+                    out.u.to_degrees()
+                ),
+            });
+        }
+        Ok(())
     }
 
     /// Runs a phase `lambda: 0 -> 1` in `n` nominal increments, halving a failed step (and
@@ -292,7 +484,7 @@ impl BendingPlant {
         phase: Phase,
         n: usize,
         stats: &mut Stats,
-        bc: impl Fn(f64) -> (Vec<(usize, f64)>, Vec<(usize, f64)>),
+        bc: impl Fn(f64) -> Conditions,
         mut on_step: impl FnMut(&Self, f64),
     ) -> Result<(), FeError> {
         let s = self.config.solver;
@@ -310,7 +502,7 @@ impl BendingPlant {
             } else {
                 lam + step
             };
-            let (pres, loads) = bc(target);
+            let conditions = bc(target);
             let start = previous.as_ref().map(|(lp, dp)| {
                 let ratio = (target - lam) / (lam - lp);
                 for ((g, &dn), &dp) in guess.iter_mut().zip(&self.beam.disp).zip(dp) {
@@ -321,7 +513,7 @@ impl BendingPlant {
             let before = self.beam.disp.clone();
             match self
                 .beam
-                .solve(&pres, &loads, start, s.tolerance, s.max_iterations)
+                .solve(&conditions, start, s.tolerance, s.max_iterations)
             {
                 Ok(it) => {
                     increment += 1;
@@ -351,3 +543,19 @@ impl BendingPlant {
         Ok(())
     }
 }
+
+/// Absolute part of the released-angle range check's tolerance [rad].
+pub const ANGLE_TOL_ABS: f64 = 1e-7;
+/// Relative part (of `|u|`) of the released-angle range check's tolerance in `free` mode: under
+/// a pure moment a re-bend below the largest earlier loaded angle retraces the unloading path
+/// exactly, so only the solver's tolerance is allowed.
+pub const ANGLE_TOL_REL_FREE: f64 = 1e-6;
+/// Relative part (of `|u|`) of the released-angle range check's tolerance in `pivot` mode. A
+/// re-bend's path of axial force and moment differs from the unloading path before it, so
+/// fibers left on the yield surface by the residual stresses (near the neutral axis, where
+/// the springback's elastic stress change is small) re-yield under the chord's compression,
+/// and the angle drifts against a bend smaller than the springback by a fraction of it: after
+/// 30 deg on the default webbing, 1.0e-3 of any re-bend up to 0.6 deg and 2.0e-3 at 1.5 deg
+/// (`cargo run --release -p fe-plant --example drift`). The bound keeps that physics, with
+/// room for other webbings, and rejects anything larger.
+pub const ANGLE_TOL_REL_PIVOT: f64 = 5e-3;

@@ -98,12 +98,45 @@ fn non_finite_input_is_rejected_and_state_kept() {
 }
 
 #[test]
-fn impossible_bend_reports_context_and_keeps_state() {
-    // Two fibers: a section goes fully plastic (zero tangent) soon after yield, and no step
-    // is small enough; the error must carry the phase and increment, the state must survive.
+fn unresolvable_bend_is_refused_before_work() {
+    // Two fibers in free mode: at a uniform curvature both yield once the loaded angle passes
+    // (n - 1) 2 eps_y L / t = 2c (2.75 deg), and the perfectly plastic tangent is singular. The
+    // plant says so before any work, with the fiber count that would do.
     let mut cfg = PlantConfig::default().free();
     cfg.fibers = 2;
-    cfg.solver.max_cutbacks = 3;
+    let c = cfg.gardiner_c();
+    let mut p = BendingPlant::new(cfg).unwrap();
+    let before = p.end_pose();
+    match p.bend(30f64.to_radians()) {
+        Err(FeError::BeyondResolution {
+            limit_deg, needed, ..
+        }) => {
+            assert!(
+                (limit_deg - (2.0 * c).to_degrees()).abs() < 1e-9,
+                "{limit_deg}"
+            );
+            // 30 deg / (2c per fiber) = 10.9 -> 12 fibers.
+            assert_eq!(needed, 12);
+        }
+        other => panic!("expected BeyondResolution, got {other:?}"),
+    }
+    assert_eq!(p.end_pose(), before);
+    // With the fibers it asked for, the same bend works.
+    let mut cfg = PlantConfig::default().free();
+    cfg.fibers = 12;
+    assert!(BendingPlant::new(cfg)
+        .unwrap()
+        .bend(30f64.to_radians())
+        .is_ok());
+}
+
+#[test]
+fn impossible_bend_reports_context_and_keeps_state() {
+    // One Newton iteration and no cutbacks cannot reach a plastic increment: the error must
+    // carry the phase and increment, and the state must survive.
+    let mut cfg = PlantConfig::default();
+    cfg.solver.max_iterations = 1;
+    cfg.solver.max_cutbacks = 0;
     let mut p = BendingPlant::new(cfg).unwrap();
     let before = p.end_pose();
     match p.bend(30f64.to_radians()) {

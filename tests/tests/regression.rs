@@ -81,21 +81,34 @@ fn prediction_rmse_matches_golden_and_the_gp_beats_gardiner() {
     );
     // Every split's fit reaches at least the likelihood scikit-learn's reaches (an outside
     // reference: a search that lands in a weaker optimum fails here even if the RMSE holds).
-    let sk = &g["sklearn_lml"];
-    let tol = sk["tol"].as_f64().unwrap();
+    // The floor is the committed output of tests/scripts/sklearn_lml_floor.py, for exactly
+    // the committed dataset.
+    let sk: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(root().join("tests/sklearn_lml.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        sk["csv_sha256"].as_str(),
+        data.sha256.as_deref(),
+        "tests/sklearn_lml.json is for another dataset: re-run tests/scripts/sklearn_lml_floor.py"
+    );
     for (name, splits) in [("trials", &r.trials), ("folds", &r.folds)] {
         let want = sk[name].as_array().unwrap();
         assert_eq!(want.len(), splits.len(), "{name}");
         for (i, (s, w)) in splits.iter().zip(want).enumerate() {
             let w = w.as_f64().unwrap();
             assert!(
-                s.lml >= w - tol,
+                s.lml >= w - SKLEARN_LML_TOL,
                 "{name} {i}: LML {} below scikit-learn's {w}",
                 s.lml
             );
         }
     }
 }
+
+/// The floor is rounded to 1e-6 by the script; a fit at the same optimum may differ by
+/// the optimisers' stopping tolerances.
+const SKLEARN_LML_TOL: f64 = 1e-5;
 
 #[test]
 fn closed_loop_steps_match_golden() {

@@ -22,6 +22,11 @@ pub struct CvSettings {
     pub restarts: usize,
 }
 
+/// GP restarts per cross-validation fit. The likelihood has several local optima: with 10
+/// restarts the fit of fold 5 on the committed data stops at LML 33.2 where scikit-learn's
+/// reaches 59.5; 20 reach it on every split (the regression test's floor).
+pub const CV_RESTARTS: usize = 20;
+
 impl Default for CvSettings {
     fn default() -> Self {
         Self {
@@ -29,7 +34,7 @@ impl Default for CvSettings {
             test_fraction: 0.2,
             folds: 5,
             seed: 2024,
-            restarts: 10,
+            restarts: CV_RESTARTS,
         }
     }
 }

@@ -60,7 +60,7 @@ struct CvArgs {
     #[arg(long = "cv-seed", default_value_t = 2024)]
     cv_seed: u64,
     /// GP restarts per fit.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = bench::cv::CV_RESTARTS)]
     restarts: usize,
 }
 

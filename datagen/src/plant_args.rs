@@ -8,7 +8,10 @@ use crate::DatagenError;
 ///
 /// Every flag is optional: a flag that is given overrides the base config (DESIGN.md's default
 /// webbing, or the `[plant]` table of a `--config` file); a flag left out keeps the base value.
-/// `--length-mm` without `--pivot-mm` puts the pivot at the new `L/2` (the default pivot).
+/// `--length-mm` without `--pivot-mm` puts the pivot at the new `L/2` (the default pivot);
+/// `--length-mm` or `--thickness-mm` without `--elements` keeps the base mesh's density in
+/// elements per thickness (`fe_plant::config::elements_for` for the default webbing), so that
+/// the plastic hinge stays resolved.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct PlantArgs {
     /// Gripper kinematics: `pivot` (the robot's joint, default) or `free` (pure moment).
@@ -35,9 +38,12 @@ pub struct PlantArgs {
     /// Pivot distance d behind the end [mm] (pivot gripper; default L/2).
     #[arg(long)]
     pub pivot_mm: Option<f64>,
-    /// Beam elements along L (default 8).
+    /// Beam elements along L (default 8 for L/t = 6, scaled with L/t).
     #[arg(long)]
     pub elements: Option<usize>,
+    /// Beam element formulation: `force` (flexibility-based, default) or `displacement`.
+    #[arg(long, value_parser = ["force", "displacement"])]
+    pub element: Option<String>,
     /// Fibers through the thickness (default 24).
     #[arg(long)]
     pub fibers: Option<usize>,
@@ -74,6 +80,7 @@ impl PlantArgs {
             && self.yield_mpa.is_none()
             && self.pivot_mm.is_none()
             && self.elements.is_none()
+            && self.element.is_none()
             && self.fibers.is_none()
             && self.section.is_none()
     }
@@ -107,6 +114,18 @@ impl PlantArgs {
         }
         if let Some(v) = self.elements {
             cfg.elements = v;
+        } else if self.length_mm.is_some() || self.thickness_mm.is_some() {
+            let density = base.elements as f64 * base.thickness / base.length;
+            let n = (density * cfg.length / cfg.thickness).ceil();
+            if n.is_finite() && n >= 1.0 {
+                cfg.elements = (n as usize).clamp(4, fe_plant::config::MAX_ELEMENTS);
+            }
+        }
+        if let Some(s) = &self.element {
+            cfg.element = s.parse().map_err(|reason| DatagenError::Flag {
+                flag: "element",
+                reason,
+            })?;
         }
         if let Some(v) = self.fibers {
             cfg.fibers = v;

@@ -78,3 +78,54 @@ fn bad_flags_exit_2_and_name_the_flag() {
         assert!(stdout.is_empty());
     }
 }
+
+fn released_deg(args: &[&str]) -> f64 {
+    let (code, stdout, stderr) = datagen(args);
+    assert_eq!(code, 0, "{stderr}");
+    stdout
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .nth(3)
+        .unwrap()
+        .parse()
+        .unwrap()
+}
+
+#[test]
+fn geometry_flags_keep_the_mesh_density_and_element_is_selectable() {
+    // --length-mm alone scales the mesh with L/t (8 elements per 6 t): the same answer as
+    // giving that mesh explicitly, which a fixed 8 elements would not be.
+    let auto = released_deg(&["bend", "--u-deg", "20", "--length-mm", "12"]);
+    let n = fe_plant::config::elements_for(12e-3, 1e-3).to_string();
+    assert_eq!(n, "16");
+    let explicit = released_deg(&[
+        "bend",
+        "--u-deg",
+        "20",
+        "--length-mm",
+        "12",
+        "--elements",
+        &n,
+    ]);
+    assert_eq!(auto, explicit);
+    let coarse = released_deg(&[
+        "bend",
+        "--u-deg",
+        "20",
+        "--length-mm",
+        "12",
+        "--elements",
+        "8",
+    ]);
+    assert_ne!(auto, coarse);
+    // The displacement-based element is there for comparison: at 20 deg on the default
+    // webbing it is within 1 % of the springback of the force-based one.
+    let fb = released_deg(&["bend", "--u-deg", "20"]);
+    let db = released_deg(&["bend", "--u-deg", "20", "--element", "displacement"]);
+    assert!((fb - db).abs() < 0.01 * (20.0 - fb), "{fb} vs {db}");
+    let (code, _, stderr) = datagen(&["bend", "--u-deg", "20", "--element", "mixed"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("--element"), "{stderr}");
+}

@@ -17,7 +17,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::config::PlantConfig;
-use crate::element::{basic_element, gauss_point, Corotational, Vec6, GAUSS_POINTS};
+use crate::element::{basic_element, force_element, Corotational, ElementKind, ForceState, Vec6};
 use crate::material::FiberState;
 use crate::section::Section;
 
@@ -27,6 +27,9 @@ pub const DOF_PER_NODE: usize = 3;
 /// Multiple of the machine epsilon, times the element forces summed at a dof, below which a
 /// residual is rounding noise.
 const ROUNDOFF_FACTOR: f64 = 64.0;
+
+/// Iterations over which a residual that has not halved counts as stalled.
+const STALL_WINDOW: usize = 3;
 
 /// Regula falsi steps of the line search before a step is taken as it is.
 const LINE_SEARCH_STEPS: usize = 8;
@@ -75,8 +78,17 @@ pub(crate) struct Diverged {
 #[derive(Debug, Clone)]
 pub(crate) struct Beam {
     nodes: Vec<[f64; 2]>,
-    sections: Vec<[Section; GAUSS_POINTS]>,
+    /// Element formulation.
+    kind: ElementKind,
+    /// Sections, `[element][integration point]`.
+    sections: Vec<Section>,
+    /// Integration points per element.
+    points: usize,
     fibers_per_element: usize,
+    /// Committed force-based element states (empty for the displacement element).
+    force_committed: Vec<ForceState>,
+    /// Trial force-based element states.
+    force_trial: Vec<ForceState>,
     committed: Vec<FiberState>,
     trial: Vec<FiberState>,
     /// Committed nodal displacements.
@@ -97,21 +109,22 @@ impl Beam {
         let ne = cfg.elements;
         let le = cfg.length / ne as f64;
         let nodes = (0..=ne).map(|i| [i as f64 * le, 0.0]).collect();
+        let kind = cfg.element;
+        let (rule, _) = kind.rule();
         let sections = (0..ne)
-            .map(|e| {
-                std::array::from_fn(|g| {
-                    let xi = (e as f64 + gauss_point(g)) / ne as f64;
-                    Section {
-                        material: cfg.material,
-                        kind: cfg.section,
-                        width: cfg.width.at(xi),
-                        thickness: cfg.thickness,
-                        fibers: cfg.fibers,
-                    }
+            .flat_map(|e| {
+                rule.iter().map(move |&xg| Section {
+                    material: cfg.material,
+                    kind: cfg.section,
+                    width: cfg.width.at((e as f64 + xg) / ne as f64),
+                    thickness: cfg.thickness,
+                    fibers: cfg.fibers,
                 })
             })
             .collect();
-        let fpe = GAUSS_POINTS * cfg.fibers;
+        let points = kind.points();
+        let fpe = points * cfg.fibers;
+        let n_force = if kind == ElementKind::Force { ne } else { 0 };
         // Reference moment: the first-yield moment, or the moment of a 1 rad elastic bend if
         // that is smaller (a nearly elastic material must not get a huge tolerance).
         let b = cfg.width.min();
@@ -123,8 +136,12 @@ impl Beam {
         let ndof = DOF_PER_NODE * (ne + 1);
         Self {
             nodes,
+            kind,
             sections,
+            points,
             fibers_per_element: fpe,
+            force_committed: vec![ForceState::default(); n_force],
+            force_trial: vec![ForceState::default(); n_force],
             committed: vec![FiberState::default(); ne * fpe],
             trial: vec![FiberState::default(); ne * fpe],
             disp: vec![0.0; ndof],
@@ -151,7 +168,7 @@ impl Beam {
         self.nodes[self.nodes.len() - 1]
     }
 
-    /// Committed fiber states, `[element][gauss point][fiber]`.
+    /// Committed fiber states, `[element][integration point][fiber]`.
     pub fn fiber_states(&self) -> &[FiberState] {
         &self.committed
     }
@@ -174,14 +191,42 @@ impl Beam {
             k.clear();
         }
         let fpe = self.fibers_per_element;
-        for (e, secs) in self.sections.iter().enumerate() {
+        let rule = self.kind.rule();
+        for e in 0..self.nodes.len() - 1 {
             let r = Self::element_dofs(e);
             let de = Vec6::from_column_slice(&d[r.clone()]);
             let cr = Corotational::new(self.nodes[e], self.nodes[e + 1], &de);
             let l0 = self.nodes[e + 1][0] - self.nodes[e][0];
+            let secs = &self.sections[e * self.points..(e + 1) * self.points];
             let st = &self.committed[e * fpe..(e + 1) * fpe];
             let tr = &mut self.trial[e * fpe..(e + 1) * fpe];
-            let b = basic_element(secs, l0, cr.v, st, Some(tr));
+            let b = match self.kind {
+                ElementKind::Displacement => basic_element(secs, rule, l0, cr.v, st, Some(tr)),
+                ElementKind::Force => {
+                    let (trial_state, committed_state) =
+                        (&mut self.force_trial[e], &self.force_committed[e]);
+                    let m_ref = self.moment_scale;
+                    match force_element(
+                        secs,
+                        rule,
+                        l0,
+                        cr.v,
+                        st,
+                        tr,
+                        trial_state,
+                        committed_state,
+                        m_ref,
+                    ) {
+                        Some(b) => b,
+                        None => {
+                            // No element state for this v: a non-finite residual makes the
+                            // Newton attempt fail and the step be cut.
+                            f.fill(f64::NAN);
+                            return;
+                        }
+                    }
+                }
+            };
             let fe = cr.force(&b.q);
             let fm = cr.force_magnitude(&b.q);
             for i in 0..6 {
@@ -217,20 +262,76 @@ impl Beam {
         }
     }
 
+    /// Largest scaled residual over the free dofs; NaN if any entry is not a number
+    /// (`f64::max` alone would skip it).
     fn residual_max(&self, free: &[usize], f: &[f64], f_ext: &[f64]) -> f64 {
         free.iter()
             .map(|&i| ((f[i] - f_ext[i]) / self.scale(i)).abs())
-            .fold(0.0, f64::max)
+            .fold(0.0, |m, r| {
+                if r.is_nan() || m.is_nan() {
+                    f64::NAN
+                } else {
+                    m.max(r)
+                }
+            })
+    }
+
+    /// The committed section strains `(eps0, kappa)` of every integration point of element
+    /// `e`, with the point's position `xi` along the element.
+    fn section_strains(&self, e: usize) -> Vec<(f64, f64, f64)> {
+        let (xi, _) = self.kind.rule();
+        match self.kind {
+            ElementKind::Force => (0..self.points)
+                .map(|g| {
+                    let s = self.force_committed[e].e[g];
+                    (xi[g], s[0], s[1])
+                })
+                .collect(),
+            ElementKind::Displacement => {
+                let de = Vec6::from_column_slice(&self.disp[Self::element_dofs(e)]);
+                let cr = Corotational::new(self.nodes[e], self.nodes[e + 1], &de);
+                let l0 = self.nodes[e + 1][0] - self.nodes[e][0];
+                (0..self.points)
+                    .map(|g| {
+                        let b1 = (6.0 * xi[g] - 4.0) / l0;
+                        let b2 = (6.0 * xi[g] - 2.0) / l0;
+                        (xi[g], cr.v[0] / l0, b1 * cr.v[1] + b2 * cr.v[2])
+                    })
+                    .collect()
+            }
+        }
+    }
+
+    /// The first integration point (arc length `s` [m] and curvature [1/m]) whose section
+    /// yields through its whole thickness at the committed state, if any.
+    pub fn fully_plastic_section(&self) -> Option<(f64, f64)> {
+        let fpe = self.fibers_per_element;
+        for e in 0..self.nodes.len() - 1 {
+            let l0 = self.nodes[e + 1][0] - self.nodes[e][0];
+            for (g, (xi, eps0, kappa)) in self.section_strains(e).into_iter().enumerate() {
+                let sec = &self.sections[e * self.points + g];
+                let nf = sec.fibers;
+                let st = &self.committed[e * fpe + g * nf..e * fpe + (g + 1) * nf];
+                if sec.elastic_fibers(st, eps0, kappa) == 0 {
+                    return Some((self.nodes[e][0] + xi * l0, kappa));
+                }
+            }
+        }
+        None
     }
 
     /// Basic forces `(N, M1, M2)` of element `e` at the committed state.
     pub fn basic_forces(&self, e: usize) -> Vector3<f64> {
+        if self.kind == ElementKind::Force {
+            return Vector3::from_column_slice(&self.force_committed[e].q);
+        }
         let de = Vec6::from_column_slice(&self.disp[Self::element_dofs(e)]);
         let cr = Corotational::new(self.nodes[e], self.nodes[e + 1], &de);
         let l0 = self.nodes[e + 1][0] - self.nodes[e][0];
         let fpe = self.fibers_per_element;
         let st = &self.committed[e * fpe..(e + 1) * fpe];
-        basic_element(&self.sections[e], l0, cr.v, st, None).q
+        let secs = &self.sections[e * self.points..(e + 1) * self.points];
+        basic_element(secs, self.kind.rule(), l0, cr.v, st, None).q
     }
 
     /// Solves one increment: dofs of node 0 clamped, the prescribed dofs of `bc` set to their
@@ -241,7 +342,10 @@ impl Beam {
     /// Converged means the scaled residual's largest entry is at most `tolerance`, or at most
     /// `ROUNDOFF_FACTOR eps` times the largest scaled element contribution at any dof when that
     /// floor is higher (the residual of a fine mesh is a sum of element forces much larger
-    /// than itself, and cannot be computed more accurately than they are).
+    /// than itself, and cannot be computed more accurately than they are), or, once Newton has
+    /// stalled (the residual has not halved in `STALL_WINDOW` iterations), at most `tolerance`
+    /// in units of `M_ref / l_e` for the forces: the level at which fibers' yield kinks make
+    /// Newton cycle on fine meshes.
     pub fn solve(
         &mut self,
         bc: &Conditions,
@@ -250,6 +354,8 @@ impl Beam {
         max_iterations: usize,
     ) -> Result<usize, Diverged> {
         let n = self.ndof();
+        // Every attempt starts the element iterations from the committed state.
+        self.force_trial.copy_from_slice(&self.force_committed);
         let mut d = self.disp.clone();
         let mut is_free = vec![true; n];
         is_free[..DOF_PER_NODE].fill(false);
@@ -305,13 +411,23 @@ impl Beam {
             self.assemble(&d, spring, &mut f, Some(&mut k));
         }
         let mut d_try = d.clone();
+        let mut history = [f64::INFINITY; STALL_WINDOW];
         for it in 0..=max_iterations {
             residual = self.residual_max(&free, &f, &f_ext);
             if !residual.is_finite() {
                 break;
             }
-            if residual <= tolerance.max(self.roundoff_floor(&free)) {
+            // Stalled: no halving over the last iterations. Newton then cycles across fibers'
+            // yield kinks, whose force residual at a node is a moment error divided by the
+            // element length; judged in those units (M_ref / l_e for forces), it is converged.
+            let stalled = it >= STALL_WINDOW && residual > 0.5 * history[it % STALL_WINDOW];
+            history[it % STALL_WINDOW] = residual;
+            let kink_tolerance = tolerance * self.elements_per_length();
+            if residual <= tolerance.max(self.roundoff_floor(&free))
+                || (stalled && residual <= kink_tolerance)
+            {
                 self.committed.copy_from_slice(&self.trial);
+                self.force_committed.copy_from_slice(&self.force_trial);
                 // The stored internal force is the webbing's own, without the springs.
                 if let Some(sp) = spring {
                     let e = self.end_dof();
@@ -351,9 +467,18 @@ impl Beam {
                     self.assemble(d_try, spring, f, Some(k));
                     slope(f)
                 };
-            let s1 = eval(1.0, &mut d_try, &mut f, &mut k);
+            // A step into a state the elements cannot take (a non-finite slope) is halved.
+            let mut a1 = 1.0;
+            let mut s1 = eval(a1, &mut d_try, &mut f, &mut k);
+            for _ in 0..LINE_SEARCH_STEPS {
+                if s1.is_finite() {
+                    break;
+                }
+                a1 *= 0.5;
+                s1 = eval(a1, &mut d_try, &mut f, &mut k);
+            }
             if s0 < 0.0 && s1.is_finite() && s1 > LINE_SEARCH_SLOPE * s0.abs() {
-                let (mut a_lo, mut s_lo, mut a_hi, mut s_hi) = (0.0, s0, 1.0, s1);
+                let (mut a_lo, mut s_lo, mut a_hi, mut s_hi) = (0.0, s0, a1, s1);
                 let mut side = 0;
                 for _ in 0..LINE_SEARCH_STEPS {
                     let alpha = (a_lo * s_hi - a_hi * s_lo) / (s_hi - s_lo);
@@ -415,6 +540,11 @@ impl Beam {
             self.residual_max(&free, &f, &zero),
             self.roundoff_floor(&free),
         )
+    }
+
+    /// `L / l_e`, the number of elements (all are equally long).
+    fn elements_per_length(&self) -> f64 {
+        (self.nodes.len() - 1) as f64
     }
 
     /// Scales a Newton correction down as a whole so that no free rotation changes by more

@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::element::ElementKind;
 use crate::error::FeError;
 use crate::material::{Material, SectionKind};
 
@@ -76,7 +77,7 @@ pub struct SolverSettings {
 impl Default for SolverSettings {
     fn default() -> Self {
         Self {
-            max_increment: 1.25f64.to_radians(),
+            max_increment: 0.3125f64.to_radians(),
             release_increments: 2,
             tolerance: 1e-8,
             max_iterations: 25,
@@ -100,6 +101,9 @@ pub struct PlantConfig {
     pub width: WidthProfile,
     /// Thickness `t` [m].
     pub thickness: f64,
+    /// Beam element formulation (`force`, the default, or `displacement`).
+    #[serde(default)]
+    pub element: ElementKind,
     /// Number of beam elements along `L`.
     pub elements: usize,
     /// Number of fibers (layers) through the thickness.
@@ -112,6 +116,23 @@ pub struct PlantConfig {
 
 /// Default number of elements (see the convergence study in the README and issue note).
 pub const DEFAULT_ELEMENTS: usize = 8;
+/// The length-to-thickness ratio of the default webbing, `L / t = 6`.
+pub const DEFAULT_SLENDERNESS: f64 = 6.0;
+
+/// The default mesh for a webbing of `length` and `thickness`: the default webbing's density,
+/// [`DEFAULT_ELEMENTS`] per [`DEFAULT_SLENDERNESS`] thicknesses, `ceil(8 (L/t) / 6)`, at least
+/// 4 and at most [`MAX_ELEMENTS`]. A plastic hinge is a few thicknesses long whatever the
+/// length, so a fixed element count under-resolves long webbings (at L/t = 19 the default 8
+/// elements are 2.3 % off the 2x refined springback, 26 elements 0.1 %).
+pub fn elements_for(length: f64, thickness: f64) -> usize {
+    let n = (DEFAULT_ELEMENTS as f64 * (length / thickness) / DEFAULT_SLENDERNESS).ceil();
+    if n.is_finite() {
+        (n as usize).clamp(4, MAX_ELEMENTS)
+    } else {
+        DEFAULT_ELEMENTS
+    }
+}
+
 /// Largest number of elements accepted: every bend of the randomised physics sweep converges
 /// up to it (128 elements stall at a scaled residual of about 1.2e-8 in pivot mode).
 pub const MAX_ELEMENTS: usize = 96;
@@ -127,6 +148,7 @@ impl Default for PlantConfig {
             length,
             width: WidthProfile::Uniform { width: 2.5e-3 },
             thickness: 1.0e-3,
+            element: ElementKind::default(),
             elements: DEFAULT_ELEMENTS,
             fibers: DEFAULT_FIBERS,
             gripper: GripperMode::Pivot {

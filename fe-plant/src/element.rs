@@ -25,7 +25,8 @@
 //!
 //! so the element code never sees the kinematics and the kinematics never see the material.
 
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, SMatrix, SVector, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
 
 use crate::material::FiberState;
 use crate::section::Section;
@@ -35,7 +36,60 @@ pub type Mat6 = SMatrix<f64, 6, 6>;
 /// 6-vector of element end displacements or forces `(u1, v1, th1, u2, v2, th2)`.
 pub type Vec6 = SVector<f64, 6>;
 
-/// Integration points per element (Gauss-Legendre on `[0, 1]`).
+/// Which beam element formulation the webbing is meshed with.
+///
+/// * `force` (default): the flexibility (force-based) element of Spacone, Filippou & Taucer
+///   (1996) with element-level iterations (Neuenhofer & Filippou 1997). Its section forces
+///   interpolate the basic forces exactly, `N(xi) = q0`, `M(xi) = (xi - 1) q1 + xi q2`, so
+///   equilibrium holds everywhere along the element; the section deformations are integrated
+///   for compatibility, `v = L0 sum_g w_g b_g^T e_g`, at 5 Gauss-Lobatto points (the ends,
+///   where the moment peaks, are sampled). The only discretisation errors are the quadrature of
+///   the curvature over the plastic zone and the chord's second-order (P-delta) effect inside
+///   an element. Where a section yields through its whole thickness (the plastic hinge of the
+///   pivot mode, under the chord's compression), the hinge's rotation concentrates at one
+///   integration point and Newton converges less reliably than with the displacement element.
+/// * `displacement`: the displacement-based element with a linear curvature field and 3 Gauss
+///   points; it resolves a plastic hinge only as fast as the mesh is refined (first order: on
+///   the default webbing at 30 deg, 8 elements are 7.5 % off the 4x refined springback).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ElementKind {
+    /// Force-based (flexibility) element, 5 Gauss-Lobatto points.
+    #[default]
+    Force,
+    /// Displacement-based element, 3 Gauss-Legendre points.
+    Displacement,
+}
+
+impl std::str::FromStr for ElementKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "force" => Ok(Self::Force),
+            "displacement" => Ok(Self::Displacement),
+            other => Err(format!(
+                "unknown element kind '{other}' (expected 'force' or 'displacement')"
+            )),
+        }
+    }
+}
+
+impl ElementKind {
+    /// Integration points `xi` on `[0, 1]` and their weights (summing to 1).
+    pub fn rule(self) -> (&'static [f64], &'static [f64]) {
+        match self {
+            ElementKind::Displacement => (&GAUSS_XI, &GAUSS_W),
+            ElementKind::Force => (&LOBATTO_XI, &LOBATTO_W),
+        }
+    }
+
+    /// Number of integration points per element.
+    pub fn points(self) -> usize {
+        self.rule().0.len()
+    }
+}
+
+/// Integration points of the displacement-based element (Gauss-Legendre on `[0, 1]`).
 pub const GAUSS_POINTS: usize = 3;
 const GAUSS_XI: [f64; GAUSS_POINTS] = [
     0.5 - 0.387_298_334_620_741_7, // 0.5 (1 - sqrt(3/5))
@@ -44,10 +98,22 @@ const GAUSS_XI: [f64; GAUSS_POINTS] = [
 ];
 const GAUSS_W: [f64; GAUSS_POINTS] = [5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0];
 
-/// Position of integration point `g` along an element, as a fraction of its length.
-pub fn gauss_point(g: usize) -> f64 {
-    GAUSS_XI[g]
-}
+/// Integration points of the force-based element (Gauss-Lobatto on `[0, 1]`).
+pub const LOBATTO_POINTS: usize = 5;
+const LOBATTO_XI: [f64; LOBATTO_POINTS] = [
+    0.0,
+    0.5 - 0.327_326_835_353_988_6, // 0.5 (1 - sqrt(3/7))
+    0.5,
+    0.5 + 0.327_326_835_353_988_6,
+    1.0,
+];
+const LOBATTO_W: [f64; LOBATTO_POINTS] = [
+    1.0 / 20.0,
+    49.0 / 180.0,
+    32.0 / 90.0,
+    49.0 / 180.0,
+    1.0 / 20.0,
+];
 
 /// Result of the basic element: basic forces `q` and basic tangent `k_b`.
 #[derive(Debug, Clone, Copy)]
@@ -58,12 +124,14 @@ pub struct BasicResponse {
     pub k: Matrix3<f64>,
 }
 
-/// Evaluates the basic element of initial length `l0` at basic deformations `v`.
+/// Evaluates the displacement-based basic element of initial length `l0` at basic
+/// deformations `v`, with the points and weights `(xi, w)` of [`ElementKind::rule`].
 ///
-/// `sections[g]` is the section at Gauss point `g`, `committed` the element's fiber states laid
+/// `sections[g]` is the section at point `g`, `committed` the element's fiber states laid
 /// out `[g * fibers + i]`; when `trial` is given the trial states are written into it.
 pub fn basic_element(
-    sections: &[Section; GAUSS_POINTS],
+    sections: &[Section],
+    (xi, w): (&[f64], &[f64]),
     l0: f64,
     v: Vector3<f64>,
     committed: &[FiberState],
@@ -73,13 +141,11 @@ pub fn basic_element(
     let mut k = Matrix3::zeros();
     let eps0 = v[0] / l0;
     let mut offset = 0;
-    for g in 0..GAUSS_POINTS {
-        let xi = GAUSS_XI[g];
-        let w = GAUSS_W[g] * l0;
-        let b1 = (6.0 * xi - 4.0) / l0;
-        let b2 = (6.0 * xi - 2.0) / l0;
+    for (g, sec) in sections.iter().enumerate() {
+        let wl = w[g] * l0;
+        let b1 = (6.0 * xi[g] - 4.0) / l0;
+        let b2 = (6.0 * xi[g] - 2.0) / l0;
         let kappa = b1 * v[1] + b2 * v[2];
-        let sec = &sections[g];
         let nf = sec.fibers;
         let st = &committed[offset..offset + nf];
         let r = match trial.as_deref_mut() {
@@ -91,7 +157,7 @@ pub fn basic_element(
         let bg = [[1.0 / l0, 0.0, 0.0], [0.0, b1, b2]];
         let s = [r.axial, r.moment];
         for a in 0..3 {
-            q[a] += w * (bg[0][a] * s[0] + bg[1][a] * s[1]);
+            q[a] += wl * (bg[0][a] * s[0] + bg[1][a] * s[1]);
             for b in 0..3 {
                 let mut acc = 0.0;
                 for i in 0..2 {
@@ -99,11 +165,175 @@ pub fn basic_element(
                         acc += bg[i][a] * r.tangent[i][j] * bg[j][b];
                     }
                 }
-                k[(a, b)] += w * acc;
+                k[(a, b)] += wl * acc;
             }
         }
     }
     BasicResponse { q, k }
+}
+
+/// The state of a force-based element between evaluations: its basic forces and the section
+/// deformations `(eps0, kappa)` at its integration points. A small `Copy` value kept as a
+/// trial / committed pair beside the fiber states.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ForceState {
+    /// Basic forces `(N, M1, M2)`.
+    pub q: [f64; 3],
+    /// Section deformations `(eps0, kappa)` per integration point.
+    pub e: [[f64; 2]; LOBATTO_POINTS],
+}
+
+/// Iterations of the force-based element's state determination before it gives up.
+const FORCE_ITERATIONS: usize = 15;
+
+/// Flexibility regularisation: `f_s = (k_s + delta k_el)^-1` with `delta` this fraction of the
+/// elastic section stiffness, so that a section whose every fiber flows (a singular
+/// perfectly plastic tangent) still gives an iteration direction. It changes the iteration
+/// matrix only, never the section forces, so converged states are exact.
+const FLEXIBILITY_REGULARISATION: f64 = 1e-9;
+
+/// Tolerance of the element's state determination: the sections' unbalance and the last
+/// force correction, as fractions of the reference moment and force.
+const FORCE_TOLERANCE: f64 = 1e-10;
+
+/// State determination of the force-based basic element (Neuenhofer & Filippou 1997): for the
+/// basic deformations `v`, find `q` and section deformations `e_g` with
+///
+/// ```text
+/// s_g(e_g) = b_g q  (every section in equilibrium with q),   v = L0 sum_g w_g b_g^T e_g,
+/// b_g = [[1, 0, 0], [0, xi_g - 1, xi_g]],
+/// ```
+///
+/// by Newton on both: with `f_g = k_s,g^-1`, the unbalance `r_g = b_g q - s_g(e_g)` and the
+/// flexibility `F = L0 sum w_g b_g^T f_g b_g`,
+/// `dq = F^-1 (v - L0 sum w_g b_g^T (e_g + f_g r_g))`, `e_g += f_g (r_g + b_g dq)`, `q += dq`,
+/// until the unbalance and the force correction `dq` are below [`FORCE_TOLERANCE`] of the
+/// reference moment `m_ref` (the webbing's, see `assembly`) and of the axial force
+/// `6 m_ref / t` that stresses the outer fibers as much. The consistent tangent is `k_b = F^-1` at the converged
+/// state. Every fiber is evaluated from its committed state (backward Euler over the whole
+/// increment), so the answer does not depend on the starting point: Newton starts from
+/// `state` (the last trial), and if that fails, from `committed` in 2, 4, ... 32 sub-steps
+/// of `v`. `state` receives the converged state, `trial` the fibers' trial states. `None` if
+/// no start converges.
+pub fn force_element(
+    sections: &[Section],
+    rule: (&[f64], &[f64]),
+    l0: f64,
+    v: Vector3<f64>,
+    committed: &[FiberState],
+    trial: &mut [FiberState],
+    state: &mut ForceState,
+    committed_state: &ForceState,
+    m_ref: f64,
+) -> Option<BasicResponse> {
+    let mut s = *state;
+    if let Some(r) = force_iterations(sections, rule, l0, v, committed, trial, &mut s, m_ref) {
+        *state = s;
+        return Some(r);
+    }
+    let (xi, w) = rule;
+    let mut v_c = Vector3::zeros();
+    for g in 0..sections.len() {
+        let bg = Matrix2x3::new(1.0, 0.0, 0.0, 0.0, xi[g] - 1.0, xi[g]);
+        v_c += bg.transpose()
+            * Vector2::new(committed_state.e[g][0], committed_state.e[g][1])
+            * (w[g] * l0);
+    }
+    for n in [2usize, 4, 8, 16, 32] {
+        let mut s = *committed_state;
+        let mut last = None;
+        for j in 1..=n {
+            let vj = v_c + (v - v_c) * (j as f64 / n as f64);
+            last = force_iterations(sections, rule, l0, vj, committed, trial, &mut s, m_ref);
+            if last.is_none() {
+                break;
+            }
+        }
+        if last.is_some() {
+            *state = s;
+            return last;
+        }
+    }
+    None
+}
+
+/// The Newton iterations of [`force_element`] from `state`.
+fn force_iterations(
+    sections: &[Section],
+    (xi, w): (&[f64], &[f64]),
+    l0: f64,
+    v: Vector3<f64>,
+    committed: &[FiberState],
+    trial: &mut [FiberState],
+    state: &mut ForceState,
+    m_ref: f64,
+) -> Option<BasicResponse> {
+    let np = sections.len();
+    debug_assert!(np <= LOBATTO_POINTS);
+    // The moment scale and the axial force that gives the same outer-fiber stress.
+    let m_y = m_ref;
+    let n_y = 6.0 * m_ref / sections[0].thickness;
+    let mut q = Vector3::from_column_slice(&state.q);
+    let mut e = state.e;
+    let mut de = [[0.0f64; 2]; LOBATTO_POINTS];
+    let mut flex = [Matrix2::zeros(); LOBATTO_POINTS];
+    for _ in 0..FORCE_ITERATIONS {
+        let mut f_el = Matrix3::zeros();
+        let mut v_e = Vector3::zeros();
+        let mut unbalance: f64 = 0.0;
+        let mut offset = 0;
+        for g in 0..np {
+            let sec = &sections[g];
+            let nf = sec.fibers;
+            let r = sec.evaluate(
+                &committed[offset..offset + nf],
+                e[g][0],
+                e[g][1],
+                Some(&mut trial[offset..offset + nf]),
+            );
+            offset += nf;
+            let bg = Matrix2x3::new(1.0, 0.0, 0.0, 0.0, xi[g] - 1.0, xi[g]);
+            let res = bg * q - Vector2::new(r.axial, r.moment);
+            unbalance = unbalance
+                .max((res[0] / n_y).abs())
+                .max((res[1] / m_y).abs());
+            let ks = Matrix2::new(
+                r.tangent[0][0],
+                r.tangent[0][1],
+                r.tangent[1][0],
+                r.tangent[1][1],
+            );
+            let fs = (ks + sec.elastic_tangent() * FLEXIBILITY_REGULARISATION).try_inverse()?;
+            let d = fs * res;
+            de[g] = [d[0], d[1]];
+            flex[g] = fs;
+            let wl = w[g] * l0;
+            f_el += bg.transpose() * fs * bg * wl;
+            v_e += bg.transpose() * Vector2::new(e[g][0] + d[0], e[g][1] + d[1]) * wl;
+        }
+        if !unbalance.is_finite() {
+            return None;
+        }
+        let k = f_el.try_inverse()?;
+        let dq = k * (v - v_e);
+        let small = (dq[0] / n_y)
+            .abs()
+            .max((dq[1] / m_y).abs())
+            .max((dq[2] / m_y).abs());
+        if unbalance <= FORCE_TOLERANCE && small <= FORCE_TOLERANCE {
+            state.q = [q[0], q[1], q[2]];
+            state.e = e;
+            return Some(BasicResponse { q, k });
+        }
+        for g in 0..np {
+            let db = Vector2::new(dq[0], (xi[g] - 1.0) * dq[1] + xi[g] * dq[2]);
+            let step = flex[g] * db;
+            e[g][0] += de[g][0] + step[0];
+            e[g][1] += de[g][1] + step[1];
+        }
+        q += dq;
+    }
+    None
 }
 
 /// Corotational kinematics of one element: basic deformations and the transformation.
@@ -208,7 +438,14 @@ mod tests {
         let x1 = [0.0, 0.0];
         let x2 = [0.6e-3, 0.0];
         let cr = Corotational::new(x1, x2, d);
-        let b = basic_element(&sections(), 0.6e-3, cr.v, st, None);
+        let b = basic_element(
+            &sections(),
+            ElementKind::Displacement.rule(),
+            0.6e-3,
+            cr.v,
+            st,
+            None,
+        );
         (cr.force(&b.q), cr.tangent(&b.q, &b.k))
     }
 
@@ -241,7 +478,14 @@ mod tests {
             [0.6e-3, 0.0],
             &Vec6::from_column_slice(&[0.0, 0.0, -0.02, 0.0, 0.0, 0.02]),
         );
-        basic_element(&secs, 0.6e-3, cr0.v, &zero, Some(&mut st));
+        basic_element(
+            &secs,
+            ElementKind::Displacement.rule(),
+            0.6e-3,
+            cr0.v,
+            &zero,
+            Some(&mut st),
+        );
         let d = Vec6::from_column_slice(&[1e-5, 2e-5, 0.31, -4e-5, 2.1e-4, 0.36]);
         let (_, k) = element_force(&d, &st);
         // Scale rows and columns to moment units (translations times the element length) so
@@ -272,5 +516,130 @@ mod tests {
                 );
             }
         }
+    }
+
+    fn force_sections() -> [Section; LOBATTO_POINTS] {
+        [Section {
+            material: Material::AL6061,
+            kind: SectionKind::Uniaxial,
+            width: 2.5e-3,
+            thickness: 1e-3,
+            fibers: 24,
+        }; LOBATTO_POINTS]
+    }
+
+    fn force_q(v: Vector3<f64>, committed: &[FiberState], start: &ForceState) -> BasicResponse {
+        let mut trial = committed.to_vec();
+        let mut state = *start;
+        force_element(
+            &force_sections(),
+            ElementKind::Force.rule(),
+            0.75e-3,
+            v,
+            committed,
+            &mut trial,
+            &mut state,
+            start,
+            0.115,
+        )
+        .expect("element state determination converges")
+    }
+
+    #[test]
+    fn force_element_elastic_flexibility_is_exact() {
+        // Elastic sections: F = L/(EA) on the axial dof, L/(EI) [[1/3, -1/6], [-1/6, 1/3]] in
+        // bending (Lobatto's 5 points integrate the quadratic exactly).
+        let zero = vec![FiberState::default(); LOBATTO_POINTS * 24];
+        let l = 0.75e-3;
+        let sec = force_sections()[0];
+        let ea = sec.elastic_tangent()[(0, 0)];
+        let ei = sec.elastic_bending_stiffness();
+        let v = Vector3::new(1e-8, -1e-5, 2e-5);
+        let r = force_q(v, &zero, &ForceState::default());
+        let k_exact = Matrix3::new(
+            ea / l,
+            0.0,
+            0.0,
+            0.0,
+            4.0 * ei / l,
+            2.0 * ei / l,
+            0.0,
+            2.0 * ei / l,
+            4.0 * ei / l,
+        );
+        for i in 0..3 {
+            for j in 0..3 {
+                let scale = k_exact[(i, i)].max(k_exact[(j, j)]);
+                assert!(
+                    (r.k[(i, j)] - k_exact[(i, j)]).abs() < 1e-8 * scale,
+                    "k[{i},{j}] = {} vs {}",
+                    r.k[(i, j)],
+                    k_exact[(i, j)]
+                );
+            }
+        }
+        let q = k_exact * v;
+        assert!((r.q - q).norm() < 1e-8 * q.norm());
+    }
+
+    #[test]
+    fn force_element_tangent_matches_finite_differences() {
+        let zero = vec![FiberState::default(); LOBATTO_POINTS * 24];
+        // A committed plastic state: bend the element well past yield and keep its fibers.
+        let mut committed = zero.clone();
+        let mut st = ForceState::default();
+        force_element(
+            &force_sections(),
+            ElementKind::Force.rule(),
+            0.75e-3,
+            Vector3::new(-2e-6, -0.02, 0.03),
+            &zero,
+            &mut committed,
+            &mut st,
+            &ForceState::default(),
+            0.115,
+        )
+        .unwrap();
+        for v in [
+            Vector3::new(-3e-6, -0.025, 0.035),
+            Vector3::new(-1e-6, -0.015, 0.02),
+            Vector3::new(1e-6, -0.021, 0.029),
+        ] {
+            let r = force_q(v, &committed, &st);
+            let h = [1e-11, 1e-7, 1e-7];
+            for j in 0..3 {
+                let q = |dv: f64| {
+                    let mut vv = v;
+                    vv[j] += dv;
+                    force_q(vv, &committed, &st).q
+                };
+                let fd = (q(h[j]) - q(-h[j])) / (2.0 * h[j]);
+                for i in 0..3 {
+                    let scale =
+                        r.k[(i, i)].abs().max(r.k[(j, j)].abs()).sqrt() * r.k[(j, j)].abs().sqrt();
+                    assert!(
+                        (r.k[(i, j)] - fd[i]).abs() < 1e-5 * scale,
+                        "k[{i},{j}] = {} vs fd {}",
+                        r.k[(i, j)],
+                        fd[i]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn force_element_answer_does_not_depend_on_its_start() {
+        // The fibers are evaluated from their committed states, so any start that converges
+        // gives the same element state.
+        let zero = vec![FiberState::default(); LOBATTO_POINTS * 24];
+        let v = Vector3::new(-2e-6, -0.02, 0.03);
+        let a = force_q(v, &zero, &ForceState::default());
+        let near = ForceState {
+            q: [a.q[0] * 0.9, a.q[1] * 1.1, a.q[2] * 0.95],
+            ..ForceState::default()
+        };
+        let b = force_q(v, &zero, &near);
+        assert!((a.q - b.q).norm() < 1e-9 * a.q.norm(), "{} vs {}", a.q, b.q);
     }
 }

@@ -44,17 +44,18 @@ pub enum FeError {
         detail: String,
     },
     /// The bend asks for more than the fiber section can represent: a loaded angle at which
-    /// every fiber of a section would be plastic, so the perfectly plastic tangent is singular.
+    /// every fiber of a section is plastic, so the perfectly plastic tangent is singular and
+    /// the answer would depend on the fiber count.
     #[error(
         "the loaded angle {loaded_deg:.3} deg is beyond what {fibers} fibers resolve for this \
-         perfectly plastic webbing (every fiber of the section yields past {limit_deg:.3} deg \
-         under a pure moment): use at least {needed} fibers, or a hardening modulus > 0"
+         perfectly plastic webbing ({why}): use at least {needed} fibers, or a hardening \
+         modulus > 0"
     )]
     BeyondResolution {
         /// The loaded angle asked for [deg].
         loaded_deg: f64,
-        /// The largest loaded angle the section resolves [deg].
-        limit_deg: f64,
+        /// Why: where and at what the section yields through.
+        why: String,
         /// Fibers in the section.
         fibers: usize,
         /// Fibers that would resolve the loaded angle.
@@ -66,7 +67,9 @@ pub enum FeError {
     /// Newton-Raphson failed even at the smallest allowed step.
     #[error(
         "no convergence in the {phase} phase at increment {increment} (step {step:.3e} of the \
-         phase, reached {reached:.6} of it), iteration {iteration}: scaled residual {residual:.3e}"
+         phase, reached {reached:.6} of it), iteration {iteration}: scaled residual {residual:.3e} \
+         (a smaller load step, solver.max_increment, or the displacement-based element may \
+         converge)"
     )]
     NoConvergence {
         /// Phase of the bend.

@@ -27,6 +27,7 @@ pub mod plant;
 pub mod section;
 
 pub use config::{GripperMode, PlantConfig, SolverSettings, WidthProfile};
+pub use element::ElementKind;
 pub use error::{FeError, Phase};
 pub use material::{Material, SectionKind};
 pub use plant::{BendOutcome, BendingPlant, EndLoad, EndPose, PathPoint};

@@ -119,6 +119,30 @@ pub struct FiberResponse {
 /// rounding error.
 pub const YIELD_TOL: f64 = 1e-10;
 
+/// `true` when a fiber at total axial strain `eps` with the committed state `committed` sits on
+/// its yield surface (its elastic stress reaches `1 - 1e-7` of the yield stress in the von
+/// Mises sense): the state a converged increment leaves in a fiber that flowed.
+pub fn on_yield_surface(
+    mat: &Material,
+    kind: SectionKind,
+    committed: FiberState,
+    eps: f64,
+) -> bool {
+    let level = (1.0 - 1e-7) * mat.yield_stress;
+    match kind {
+        SectionKind::Uniaxial => (mat.youngs_modulus * (eps - committed.eps_p_x)).abs() >= level,
+        SectionKind::PlaneStrain => {
+            let nu = mat.poisson;
+            let ce = mat.youngs_modulus / (1.0 - nu * nu);
+            let ex = eps - committed.eps_p_x;
+            let ey = -committed.eps_p_y;
+            let sx = ce * (ex + nu * ey);
+            let sy = ce * (nu * ex + ey);
+            sx * sx - sx * sy + sy * sy >= level * level
+        }
+    }
+}
+
 /// Trial evaluation of one fiber: total axial strain `eps` from the committed state `committed`.
 #[inline]
 pub fn fiber_trial(
@@ -203,7 +227,9 @@ fn plane_strain_trial(mat: &Material, committed: FiberState, eps: f64) -> FiberR
         let dphi = -a_tr * a_tr * ka / (3.0 * da * da * da) - b_tr * b_tr * kb / (db * db * db);
         let step = phi / dphi;
         dg -= step;
-        if step.abs() <= 1e-15 * (1.0 + dg.abs()) {
+        // Relative to dg itself: dg is a plastic multiplier of order (plastic strain) / S,
+        // some 1e-12 1/Pa, so a test against 1 would stop after the first step.
+        if step.abs() <= 1e-15 * dg.abs() || phi.abs() <= 1e-15 * target {
             break;
         }
     }

@@ -85,6 +85,11 @@ pub struct BendOutcome {
     pub cutbacks: usize,
     /// Converged increments in order.
     pub path: Vec<PathPoint>,
+    /// Arc length [m] of the first section that yields through its whole thickness at the
+    /// loaded state, if one does: a plastic hinge of the perfectly plastic webbing (in pivot
+    /// mode typically under the chord's compression). Its rotation is concentrated at an
+    /// integration point, so local strains there depend on the mesh while the angles converge.
+    pub fully_plastic_at: Option<f64>,
 }
 
 impl BendOutcome {
@@ -254,7 +259,9 @@ impl BendingPlant {
         }
         let loaded_end = self.end_pose();
         let reaction = self.end_load();
+        let fully_plastic_at = self.beam.fully_plastic_section().map(|(s, _)| s);
         self.check_loaded_pose(&loaded_end, &commanded(u))?;
+
         if u != 0.0 {
             self.release(&loaded_end, &mut stats, &mut path)?;
         }
@@ -272,6 +279,7 @@ impl BendingPlant {
             iterations: stats.iterations,
             cutbacks: stats.cutbacks,
             path,
+            fully_plastic_at,
         };
         self.check_released(&out)?;
         Ok(out)
@@ -385,7 +393,10 @@ impl BendingPlant {
         }
         Err(FeError::BeyondResolution {
             loaded_deg: loaded.to_degrees(),
-            limit_deg: limit.to_degrees(),
+            why: format!(
+                "under a pure moment every fiber of the section yields past {:.3} deg",
+                limit.to_degrees()
+            ),
             fibers: cfg.fibers,
             needed: (loaded.abs() / per_fiber).floor() as usize + 2,
         })

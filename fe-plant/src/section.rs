@@ -13,7 +13,7 @@
 //! `I_n = b t^3 / 12 (1 - 1/n^2)`. One routine ([`Section::evaluate`]) serves trial, tangent and
 //! output, so they cannot drift apart.
 
-use crate::material::{fiber_trial, FiberState, Material, SectionKind};
+use crate::material::{fiber_trial, on_yield_surface, FiberState, Material, SectionKind};
 
 /// Stress resultants and tangent of a section.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -54,6 +54,31 @@ impl Section {
         let n = self.fibers as f64;
         self.material.effective_modulus(self.kind) * self.width * self.thickness.powi(3) / 12.0
             * (1.0 - 1.0 / (n * n))
+    }
+
+    /// Elastic tangent of the layered section, `diag(E_eff b t, E_eff b t^3/12 (1 - 1/n^2))`
+    /// (the mid-plane is the centroid, so axial force and moment decouple).
+    pub fn elastic_tangent(&self) -> nalgebra::Matrix2<f64> {
+        let ea = self.material.effective_modulus(self.kind) * self.width * self.thickness;
+        nalgebra::Matrix2::new(ea, 0.0, 0.0, self.elastic_bending_stiffness())
+    }
+
+    /// Number of fibers strictly inside their yield surface at the committed fiber states and
+    /// section strains `(eps0, kappa)`: zero means the section yields through its whole
+    /// thickness and, without hardening, has no tangent left.
+    pub fn elastic_fibers(&self, committed: &[FiberState], eps0: f64, kappa: f64) -> usize {
+        committed
+            .iter()
+            .enumerate()
+            .filter(|&(i, &st)| {
+                !on_yield_surface(
+                    &self.material,
+                    self.kind,
+                    st,
+                    eps0 - self.fiber_height(i) * kappa,
+                )
+            })
+            .count()
     }
 
     /// Trial evaluation at section strains `(eps0, kappa)` from the committed fiber states.

@@ -108,13 +108,9 @@ fn unresolvable_bend_is_refused_before_work() {
     let mut p = BendingPlant::new(cfg).unwrap();
     let before = p.end_pose();
     match p.bend(30f64.to_radians()) {
-        Err(FeError::BeyondResolution {
-            limit_deg, needed, ..
-        }) => {
-            assert!(
-                (limit_deg - (2.0 * c).to_degrees()).abs() < 1e-9,
-                "{limit_deg}"
-            );
+        Err(e @ FeError::BeyondResolution { needed, .. }) => {
+            let limit = format!("{:.3} deg", (2.0 * c).to_degrees());
+            assert!(e.to_string().contains(&limit), "{e} should state {limit}");
             // 30 deg / (2c per fiber) = 10.9 -> 12 fibers.
             assert_eq!(needed, 12);
         }

@@ -71,6 +71,10 @@ pub struct Meta {
     pub version: String,
     /// The plant: material, geometry, mesh, fibers, gripper kinematics, solver (SI units).
     pub plant: PlantConfig,
+    /// The named material grade whose constants the plant has (`fe_plant::Grade` id), or
+    /// `null` for custom constants.
+    #[serde(default)]
+    pub material: Option<String>,
     /// Gardiner constant `c = S L/(E t)` of the plant [rad].
     pub gardiner_c_rad: f64,
     /// The sampling plan.

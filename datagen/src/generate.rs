@@ -303,6 +303,7 @@ pub fn run(
         generator: "datagen".into(),
         version: env!("CARGO_PKG_VERSION").into(),
         plant: cfg.plant,
+        material: cfg.plant.grade().map(|g| g.id().to_string()),
         gardiner_c_rad: cfg.plant.gardiner_c(),
         plan: cfg.plan,
         samples: cfg.samples,

@@ -26,6 +26,10 @@ pub struct PlantArgs {
     /// Thickness t [mm] (default 1).
     #[arg(long)]
     pub thickness_mm: Option<f64>,
+    /// Material grade: al6061 (default), ti-grade2, ti-grade4, ti6al4v, ss316l (constants and
+    /// sources in `fe_plant::Grade`); --youngs-gpa, --poisson, --yield-mpa override them.
+    #[arg(long)]
+    pub material: Option<String>,
     /// Young's modulus E [GPa] (default 68.9, Al 6061).
     #[arg(long)]
     pub youngs_gpa: Option<f64>,
@@ -75,6 +79,7 @@ impl PlantArgs {
             && self.length_mm.is_none()
             && self.width_mm.is_none()
             && self.thickness_mm.is_none()
+            && self.material.is_none()
             && self.youngs_gpa.is_none()
             && self.poisson.is_none()
             && self.yield_mpa.is_none()
@@ -102,6 +107,13 @@ impl PlantArgs {
         }
         if let Some(v) = self.thickness_mm {
             cfg.thickness = v * 1e-3;
+        }
+        if let Some(m) = &self.material {
+            let grade: fe_plant::Grade = m.parse().map_err(|reason| DatagenError::Flag {
+                flag: "material",
+                reason,
+            })?;
+            cfg.material = grade.material();
         }
         if let Some(v) = self.youngs_gpa {
             cfg.material.youngs_modulus = v * 1e9;

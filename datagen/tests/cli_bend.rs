@@ -129,3 +129,43 @@ fn geometry_flags_keep_the_mesh_density_and_element_is_selectable() {
     assert_eq!(code, 2);
     assert!(stderr.contains("--element"), "{stderr}");
 }
+
+#[test]
+fn material_grades_set_the_constants_and_flags_override_them() {
+    // Grade 2 titanium: E 105 GPa, S 275 MPa, so c = S L / (E t) = 0.01571 rad; a free bend
+    // follows Gardiner with that c.
+    let x = released_deg(&[
+        "bend",
+        "--u-deg",
+        "10",
+        "--gripper",
+        "free",
+        "--material",
+        "ti-grade2",
+    ]);
+    let c = 275e6 * 6e-3 / (105e9 * 1e-3);
+    let a = 10f64.to_radians();
+    let g = (4.0 * c * c * c / (a * a) + a - 3.0 * c).to_degrees();
+    assert!((x - g).abs() < 0.01 * (10.0 - g), "{x} vs {g}");
+    // A flag after the grade overrides its constant.
+    let same = released_deg(&[
+        "bend",
+        "--u-deg",
+        "10",
+        "--gripper",
+        "free",
+        "--youngs-gpa",
+        "105",
+        "--poisson",
+        "0.37",
+        "--yield-mpa",
+        "275",
+    ]);
+    assert_eq!(x, same);
+    let (code, _, stderr) = datagen(&["bend", "--u-deg", "10", "--material", "unobtainium"]);
+    assert_eq!(code, 2);
+    assert!(
+        stderr.contains("--material") && stderr.contains("ti6al4v"),
+        "{stderr}"
+    );
+}

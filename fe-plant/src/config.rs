@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::element::ElementKind;
 use crate::error::FeError;
-use crate::material::{Material, SectionKind};
+use crate::material::{Grade, Material, SectionKind};
 
 /// Width of the webbing along its axis `s in [0, L]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -187,6 +187,19 @@ impl PlantConfig {
     pub fn gardiner_c(&self) -> f64 {
         self.material.flow_stress(self.section) * self.length
             / (self.material.effective_modulus(self.section) * self.thickness)
+    }
+
+    /// The same config with the constants of `grade`.
+    pub fn with_grade(mut self, grade: Grade) -> Self {
+        self.material = grade.material();
+        self
+    }
+
+    /// The named grade whose constants the material has exactly, if any (`None`: custom).
+    pub fn grade(&self) -> Option<Grade> {
+        Grade::ALL
+            .into_iter()
+            .find(|g| g.material() == self.material)
     }
 
     /// Checks every field; the error names the first invalid one.

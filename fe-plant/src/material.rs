@@ -91,6 +91,90 @@ impl Material {
     }
 }
 
+/// The metals fixation plates are made of, with typical room-temperature constants (the
+/// annealed or mill-annealed condition plates are formed in). Values and sources:
+///
+/// | id | alloy | E [GPa] | nu | S [MPa] | source |
+/// |---|---|---|---|---|---|
+/// | `al6061` | Al 6061-T6 (the paper's) | 68.9 | 0.33 | 276 | ASM Aerospace Specification Metals, Al 6061-T6 data sheet |
+/// | `ti-grade2` | CP titanium grade 2 | 105 | 0.37 | 275 | ASTM F67 grade 2 minimum yield; ASM Handbook vol. 2, CP Ti |
+/// | `ti-grade4` | CP titanium grade 4 | 105 | 0.37 | 483 | ASTM F67 grade 4 minimum yield; ASM Handbook vol. 2, CP Ti |
+/// | `ti6al4v` | Ti-6Al-4V ELI, annealed | 113.8 | 0.342 | 880 | ASM Aerospace Specification Metals, Ti-6Al-4V annealed (ASTM F136 minimum 795) |
+/// | `ss316l` | 316L stainless, annealed | 193 | 0.27 | 290 | AK Steel 316L product data (annealed sheet); ASTM F138 annealed minimum 170 |
+///
+/// The yield stresses are typical or specified minima, not a batch's: the blind-batch
+/// evaluation varies them, and a controller must not rely on them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Grade {
+    /// Al 6061-T6, the paper's material (the default).
+    #[serde(rename = "al6061")]
+    Al6061,
+    /// Commercially pure titanium, grade 2.
+    #[serde(rename = "ti-grade2")]
+    TiGrade2,
+    /// Commercially pure titanium, grade 4.
+    #[serde(rename = "ti-grade4")]
+    TiGrade4,
+    /// Ti-6Al-4V (ELI), annealed.
+    #[serde(rename = "ti6al4v")]
+    Ti6Al4V,
+    /// 316L stainless steel, annealed.
+    #[serde(rename = "ss316l")]
+    Ss316L,
+}
+
+impl Grade {
+    /// Every grade, in the order of the table above.
+    pub const ALL: [Grade; 5] = [
+        Grade::Al6061,
+        Grade::TiGrade2,
+        Grade::TiGrade4,
+        Grade::Ti6Al4V,
+        Grade::Ss316L,
+    ];
+
+    /// The id used on the command line and in config files.
+    pub fn id(self) -> &'static str {
+        match self {
+            Grade::Al6061 => "al6061",
+            Grade::TiGrade2 => "ti-grade2",
+            Grade::TiGrade4 => "ti-grade4",
+            Grade::Ti6Al4V => "ti6al4v",
+            Grade::Ss316L => "ss316l",
+        }
+    }
+
+    /// The grade's constants (SI).
+    pub fn material(self) -> Material {
+        let (e, nu, s) = match self {
+            Grade::Al6061 => return Material::AL6061,
+            Grade::TiGrade2 => (105e9, 0.37, 275e6),
+            Grade::TiGrade4 => (105e9, 0.37, 483e6),
+            Grade::Ti6Al4V => (113.8e9, 0.342, 880e6),
+            Grade::Ss316L => (193e9, 0.27, 290e6),
+        };
+        Material {
+            youngs_modulus: e,
+            poisson: nu,
+            yield_stress: s,
+        }
+    }
+}
+
+impl std::str::FromStr for Grade {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Grade::ALL.into_iter().find(|g| g.id() == s).ok_or_else(|| {
+            let ids: Vec<&str> = Grade::ALL.iter().map(|g| g.id()).collect();
+            format!(
+                "unknown material '{s}' (expected one of {})",
+                ids.join(", ")
+            )
+        })
+    }
+}
+
 /// Committed plastic state of one fiber: the plastic strains `(eps_p_x, eps_p_y)`
 /// (`eps_p_y` is zero for the uniaxial law). A small `Copy` value.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -339,5 +423,24 @@ mod tests {
             }
             assert!(checked > 100);
         }
+    }
+
+    #[test]
+    fn grades_parse_validate_and_are_recognised() {
+        for g in Grade::ALL {
+            assert_eq!(g.id().parse::<Grade>(), Ok(g));
+            let cfg = crate::PlantConfig::default().with_grade(g);
+            cfg.validate().unwrap();
+            assert_eq!(cfg.grade(), Some(g));
+            // Every grade yields before 1 % strain and stays below its modulus / 100.
+            let m = g.material();
+            assert!(m.yield_stress / m.youngs_modulus < 0.01);
+        }
+        assert_eq!(crate::PlantConfig::default().grade(), Some(Grade::Al6061));
+        let mut custom = crate::PlantConfig::default();
+        custom.material.yield_stress = 300e6;
+        assert_eq!(custom.grade(), None);
+        let err = "ti".parse::<Grade>().unwrap_err();
+        assert!(err.contains("ti-grade2") && err.contains("ss316l"), "{err}");
     }
 }

@@ -430,7 +430,8 @@ impl BendingPlant {
     }
 
     /// The checks every released bend must pass: a finite state, an unloaded equilibrium
-    /// within tolerance, and a released angle between the start and the loaded angle,
+    /// within the solver's acceptance (`tolerance` times the number of elements: the stalled
+    /// Newton's criterion, see `assembly`), and a released angle between the start and the loaded angle,
     /// `x_k - tol <= x_{k+1} <= x_k + u + tol` for `u > 0` (mirrored for `u < 0`), with
     /// `tol = ANGLE_TOL_ABS + rel |u|`, `rel` [`ANGLE_TOL_REL_FREE`] or [`ANGLE_TOL_REL_PIVOT`].
     fn check_released(&mut self, out: &BendOutcome) -> Result<(), FeError> {
@@ -451,8 +452,10 @@ impl BendingPlant {
                 detail: "a displacement, force, reaction or fiber state is not finite".into(),
             });
         }
+        // The loosest the solver accepts: the tolerance in units of M_ref / l_e for forces
+        // once Newton stalls at the fibers' kinks (or the rounding floor, if higher).
         let (residual, floor) = self.beam.unloaded_residual();
-        let tol = self.config.solver.tolerance.max(floor);
+        let tol = (self.config.solver.tolerance * self.config.elements as f64).max(floor);
         if residual.is_nan() || residual > tol {
             return Err(FeError::Invariant {
                 check: "released-equilibrium",

@@ -39,6 +39,14 @@ pub struct PlantArgs {
     /// Yield stress S [MPa] (default 276).
     #[arg(long)]
     pub yield_mpa: Option<f64>,
+    /// Linear hardening: plastic modulus H [MPa] (d sigma / d eps_p; default 0, perfectly
+    /// plastic; uniaxial section only).
+    #[arg(long)]
+    pub hardening_mpa: Option<f64>,
+    /// How hardening moves the yield surface: isotropic (default), kinematic (Bauschinger) or
+    /// mixed (half each).
+    #[arg(long, value_parser = ["isotropic", "kinematic", "mixed"])]
+    pub hardening: Option<String>,
     /// Pivot distance d behind the end [mm] (pivot gripper; default L/2).
     #[arg(long)]
     pub pivot_mm: Option<f64>,
@@ -61,6 +69,7 @@ pub(crate) fn flag_of(field: &str) -> &'static str {
     match field {
         "youngs_modulus" => "youngs-gpa",
         "yield_stress" => "yield-mpa",
+        "hardening_modulus" => "hardening-mpa",
         "poisson" => "poisson",
         "length" => "length-mm",
         "thickness" => "thickness-mm",
@@ -83,6 +92,8 @@ impl PlantArgs {
             && self.youngs_gpa.is_none()
             && self.poisson.is_none()
             && self.yield_mpa.is_none()
+            && self.hardening_mpa.is_none()
+            && self.hardening.is_none()
             && self.pivot_mm.is_none()
             && self.elements.is_none()
             && self.element.is_none()
@@ -123,6 +134,15 @@ impl PlantArgs {
         }
         if let Some(v) = self.yield_mpa {
             cfg.material.yield_stress = v * 1e6;
+        }
+        if let Some(v) = self.hardening_mpa {
+            cfg.material.hardening_modulus = v * 1e6;
+        }
+        if let Some(h) = &self.hardening {
+            cfg.material.hardening = h.parse().map_err(|reason| DatagenError::Flag {
+                flag: "hardening",
+                reason,
+            })?;
         }
         if let Some(v) = self.elements {
             cfg.elements = v;

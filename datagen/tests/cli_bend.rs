@@ -169,3 +169,45 @@ fn material_grades_set_the_constants_and_flags_override_them() {
         "{stderr}"
     );
 }
+
+#[test]
+fn hardening_flags_reach_the_plant() {
+    // Kinematic hardening: after a 20-deg bend, a reverse bend yields earlier than with
+    // isotropic hardening (Bauschinger), so it keeps more of the reverse rotation.
+    let rev = |kind: &str| -> f64 {
+        let (code, stdout, stderr) = datagen(&[
+            "bend",
+            "--u-deg",
+            "20,-6",
+            "--gripper",
+            "free",
+            "--hardening-mpa",
+            "3000",
+            "--hardening",
+            kind,
+        ]);
+        assert_eq!(code, 0, "{stderr}");
+        let rows: Vec<Vec<f64>> = stdout
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        rows[1][1] - rows[1][3]
+    };
+    let (kin, iso) = (rev("kinematic"), rev("isotropic"));
+    assert!(
+        kin > iso + 0.1,
+        "reverse set: kinematic {kin} deg, isotropic {iso} deg"
+    );
+    let (code, _, stderr) = datagen(&[
+        "bend",
+        "--u-deg",
+        "10",
+        "--hardening-mpa",
+        "100",
+        "--section",
+        "plane-strain",
+    ]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("--hardening-mpa"), "{stderr}");
+}

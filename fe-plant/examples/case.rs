@@ -10,6 +10,7 @@ fn main() {
             youngs_modulus: f(1) * 1e9,
             poisson: f(2),
             yield_stress: f(3) * 1e6,
+            ..Material::AL6061
         },
         length: f(4) * 1e-3,
         width: WidthProfile::Uniform { width: f(5) * 1e-3 },

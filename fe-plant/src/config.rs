@@ -207,6 +207,20 @@ impl PlantConfig {
         let m = &self.material;
         positive("youngs_modulus", m.youngs_modulus)?;
         positive("yield_stress", m.yield_stress)?;
+        if !m.hardening_modulus.is_finite() || m.hardening_modulus < 0.0 {
+            return Err(FeError::InvalidConfig {
+                field: "hardening_modulus",
+                reason: format!("must be a finite number >= 0, got {}", m.hardening_modulus),
+            });
+        }
+        if m.hardening_modulus > 0.0 && self.section == SectionKind::PlaneStrain {
+            return Err(FeError::InvalidConfig {
+                field: "hardening_modulus",
+                reason: "hardening is implemented for the uniaxial section only; use \
+                         --section uniaxial or a hardening modulus of 0"
+                    .into(),
+            });
+        }
         if !m.poisson.is_finite() || m.poisson <= -1.0 || m.poisson >= 0.5 {
             return Err(FeError::InvalidConfig {
                 field: "poisson",

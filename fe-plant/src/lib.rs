@@ -29,5 +29,5 @@ pub mod section;
 pub use config::{GripperMode, PlantConfig, SolverSettings, WidthProfile};
 pub use element::ElementKind;
 pub use error::{FeError, Phase};
-pub use material::{Grade, Material, SectionKind};
+pub use material::{Grade, Hardening, Material, SectionKind};
 pub use plant::{BendOutcome, BendingPlant, EndLoad, EndPose, PathPoint};

@@ -42,7 +42,51 @@ impl std::str::FromStr for SectionKind {
     }
 }
 
-/// Isotropic elastic-perfectly plastic material constants (SI: Pa).
+/// How linear hardening moves the yield surface (uniaxial section).
+///
+/// With the plastic modulus `H` (`d sigma / d eps_p` in monotone flow; the tangent modulus is
+/// `E H / (E + H)`), a fraction `beta` of it grows the elastic range's radius with the
+/// accumulated plastic strain and the rest shifts its centre (the back stress):
+/// `|sigma - alpha| <= S + beta H eps_bar`, `d alpha = (1 - beta) H d eps_p`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Hardening {
+    /// `beta = 1`: the elastic range grows; a reverse bend yields at minus the largest stress.
+    #[default]
+    Isotropic,
+    /// `beta = 0`: the elastic range keeps its width `2 S` and moves (Bauschinger effect).
+    Kinematic,
+    /// `beta = 1/2`: half of each.
+    Mixed,
+}
+
+impl Hardening {
+    /// The isotropic fraction `beta`.
+    pub fn isotropic_fraction(self) -> f64 {
+        match self {
+            Hardening::Isotropic => 1.0,
+            Hardening::Kinematic => 0.0,
+            Hardening::Mixed => 0.5,
+        }
+    }
+}
+
+impl std::str::FromStr for Hardening {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "isotropic" => Ok(Self::Isotropic),
+            "kinematic" => Ok(Self::Kinematic),
+            "mixed" => Ok(Self::Mixed),
+            other => Err(format!(
+                "unknown hardening '{other}' (expected isotropic, kinematic or mixed)"
+            )),
+        }
+    }
+}
+
+/// Isotropic elastic-plastic material constants (SI: Pa): elastic-perfectly plastic by
+/// default, with optional linear hardening.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Material {
     /// Young's modulus `E` [Pa].
@@ -51,14 +95,22 @@ pub struct Material {
     pub poisson: f64,
     /// Uniaxial yield stress `S` [Pa].
     pub yield_stress: f64,
+    /// Plastic hardening modulus `H` [Pa] (0: perfectly plastic, the default).
+    #[serde(default)]
+    pub hardening_modulus: f64,
+    /// How the hardening moves the yield surface.
+    #[serde(default)]
+    pub hardening: Hardening,
 }
 
 impl Material {
-    /// Al 6061 as in the paper: `E = 68.9 GPa`, `nu = 0.33`, `S = 276 MPa`.
+    /// Al 6061 as in the paper: `E = 68.9 GPa`, `nu = 0.33`, `S = 276 MPa`, perfectly plastic.
     pub const AL6061: Material = Material {
         youngs_modulus: 68.9e9,
         poisson: 0.33,
         yield_stress: 276e6,
+        hardening_modulus: 0.0,
+        hardening: Hardening::Isotropic,
     };
 
     /// Effective axial modulus of a fiber: `E` (uniaxial) or `E / (1 - nu^2)` (plane strain).
@@ -158,6 +210,7 @@ impl Grade {
             youngs_modulus: e,
             poisson: nu,
             yield_stress: s,
+            ..Material::AL6061
         }
     }
 }
@@ -183,6 +236,10 @@ pub struct FiberState {
     pub eps_p_x: f64,
     /// Plastic strain across the width (plane strain only).
     pub eps_p_y: f64,
+    /// Back stress `alpha` [Pa] (kinematic hardening, uniaxial).
+    pub back_stress: f64,
+    /// Accumulated plastic strain `eps_bar` (isotropic hardening, uniaxial).
+    pub eps_bar: f64,
 }
 
 /// Result of a trial evaluation of one fiber.
@@ -241,28 +298,39 @@ pub fn fiber_trial(
     }
 }
 
-/// Uniaxial EPP: `sigma_tr = E (eps - eps_p)`; if `|sigma_tr| > S` return to `S sign(sigma_tr)`
-/// with `eps_p += (|sigma_tr| - S)/E sign(sigma_tr)` and tangent 0, else tangent `E`.
+/// Uniaxial return map with linear hardening (`H = 0`: perfectly plastic):
+/// `sigma_tr = E (eps - eps_p)`, `xi = sigma_tr - alpha`, `R = S + beta H eps_bar`; if
+/// `|xi| > R`, `dg = (|xi| - R) / (E + H)`, `eps_p += dg sign(xi)`, `alpha += (1 - beta) H dg
+/// sign(xi)`, `eps_bar += dg`, stress on the updated surface and tangent `E H / (E + H)`; else
+/// elastic with tangent `E`.
 #[inline]
 fn uniaxial_trial(mat: &Material, committed: FiberState, eps: f64) -> FiberResponse {
     let e = mat.youngs_modulus;
-    let s = mat.yield_stress;
+    let h = mat.hardening_modulus;
+    let beta = mat.hardening.isotropic_fraction();
+    let radius = mat.yield_stress + beta * h * committed.eps_bar;
     let trial = e * (eps - committed.eps_p_x);
-    if trial.abs() <= s * (1.0 + YIELD_TOL) {
+    let xi = trial - committed.back_stress;
+    if xi.abs() <= radius * (1.0 + YIELD_TOL) {
         FiberResponse {
             stress: trial,
             tangent: e,
             state: committed,
         }
     } else {
-        let sign = trial.signum();
-        let d_gamma = (trial.abs() - s) / e;
+        let sign = xi.signum();
+        let d_gamma = (xi.abs() - radius) / (e + h);
+        let back_stress = committed.back_stress + (1.0 - beta) * h * d_gamma * sign;
         FiberResponse {
-            stress: s * sign,
-            tangent: 0.0,
+            // On the moved, grown surface: alpha + (S + beta H eps_bar) sign (exactly S sign
+            // without hardening).
+            stress: back_stress + (radius + beta * h * d_gamma) * sign,
+            tangent: e * h / (e + h),
             state: FiberState {
                 eps_p_x: committed.eps_p_x + d_gamma * sign,
                 eps_p_y: 0.0,
+                back_stress,
+                eps_bar: committed.eps_bar + d_gamma,
             },
         }
     }
@@ -342,6 +410,7 @@ fn plane_strain_trial(mat: &Material, committed: FiberState, eps: f64) -> FiberR
         state: FiberState {
             eps_p_x: committed.eps_p_x + dg * psx,
             eps_p_y: committed.eps_p_y + dg * psy,
+            ..committed
         },
     }
 }
@@ -442,5 +511,95 @@ mod tests {
         assert_eq!(custom.grade(), None);
         let err = "ti".parse::<Grade>().unwrap_err();
         assert!(err.contains("ti-grade2") && err.contains("ss316l"), "{err}");
+    }
+
+    fn hardening(kind: Hardening) -> Material {
+        Material {
+            hardening_modulus: 2e9,
+            hardening: kind,
+            ..Material::AL6061
+        }
+    }
+
+    /// Loads a fiber to `eps1` (plastic), then strains it back in small steps; returns the
+    /// stress at the loaded point and the first stress at which the unloading yields.
+    fn reverse_yield(m: &Material, eps1: f64) -> (f64, f64) {
+        let kind = SectionKind::Uniaxial;
+        let loaded = fiber_trial(m, kind, FiberState::default(), eps1);
+        let mut eps = eps1;
+        loop {
+            eps -= 1e-7;
+            let r = fiber_trial(m, kind, loaded.state, eps);
+            if r.state != loaded.state {
+                return (loaded.stress, r.stress);
+            }
+        }
+    }
+
+    #[test]
+    fn linear_hardening_monotone_and_reverse_yield_works() {
+        let e = Material::AL6061.youngs_modulus;
+        let s = Material::AL6061.yield_stress;
+        let h = 2e9;
+        let ey = s / e;
+        let eps1 = 5.0 * ey;
+        for kind in [Hardening::Isotropic, Hardening::Kinematic, Hardening::Mixed] {
+            let m = hardening(kind);
+            // Monotone: sigma = S + E_t (eps - eps_y), E_t = E H / (E + H), for every kind.
+            let et = e * h / (e + h);
+            let r = fiber_trial(&m, SectionKind::Uniaxial, FiberState::default(), eps1);
+            assert!(
+                (r.stress - (s + et * (eps1 - ey))).abs() < 1e-9 * s,
+                "{kind:?}"
+            );
+            assert!((r.tangent - et).abs() < 1e-9 * et);
+            // Reverse yield: kinematic after a stress range of 2 S (Bauschinger), isotropic
+            // at minus the largest stress, mixed half way.
+            let (s1, back) = reverse_yield(&m, eps1);
+            let want = match kind {
+                Hardening::Kinematic => s1 - 2.0 * s,
+                Hardening::Isotropic => -s1,
+                Hardening::Mixed => s1 - 2.0 * s - (s1 - s),
+            };
+            assert!(
+                (back - want).abs() < 2e-6 * s + e * 1e-7,
+                "{kind:?}: {back} vs {want}"
+            );
+        }
+        // H = 0 is the perfectly plastic law exactly.
+        let epp = fiber_trial(
+            &Material::AL6061,
+            SectionKind::Uniaxial,
+            FiberState::default(),
+            eps1,
+        );
+        assert_eq!(epp.stress, s);
+        assert_eq!(epp.tangent, 0.0);
+    }
+
+    #[test]
+    fn hardening_tangent_matches_finite_differences() {
+        for kind in [Hardening::Isotropic, Hardening::Kinematic, Hardening::Mixed] {
+            let m = hardening(kind);
+            let ey = m.yield_stress / m.youngs_modulus;
+            let st = fiber_trial(&m, SectionKind::Uniaxial, FiberState::default(), 4.0 * ey).state;
+            for i in -40..=80 {
+                let eps = i as f64 * 0.137 * ey;
+                let f = |x: f64| fiber_trial(&m, SectionKind::Uniaxial, st, x).stress;
+                let elastic = |x: f64| fiber_trial(&m, SectionKind::Uniaxial, st, x).state == st;
+                if elastic(eps - 3e-9) != elastic(eps + 3e-9) {
+                    continue;
+                }
+                let h = 1e-9;
+                let fd = (-f(eps + 2.0 * h) + 8.0 * f(eps + h) - 8.0 * f(eps - h)
+                    + f(eps - 2.0 * h))
+                    / (12.0 * h);
+                let r = fiber_trial(&m, SectionKind::Uniaxial, st, eps);
+                assert!(
+                    (r.tangent - fd).abs() < 1e-5 * m.youngs_modulus,
+                    "{kind:?} {eps}"
+                );
+            }
+        }
     }
 }

@@ -380,7 +380,8 @@ impl BendingPlant {
     /// plastic section is singular.
     fn check_resolution(&self, loaded: f64) -> Result<(), FeError> {
         let cfg = &self.config;
-        if cfg.gripper != GripperMode::Free {
+        // With hardening a fully plastic section keeps a tangent: nothing to refuse.
+        if cfg.gripper != GripperMode::Free || cfg.material.hardening_modulus > 0.0 {
             return Ok(());
         }
         let m = &cfg.material;

@@ -49,6 +49,7 @@ fn draw(rng: &mut ChaCha8Rng) -> Case {
         youngs_modulus: rng.random_range(40e9..210e9),
         poisson: rng.random_range(0.25..0.40),
         yield_stress: rng.random_range(100e6..1100e6),
+        ..Material::AL6061
     };
     let section = if rng.random_bool(0.5) {
         SectionKind::Uniaxial

@@ -59,6 +59,11 @@ pub struct PlantArgs {
     /// Fibers through the thickness (default 24).
     #[arg(long)]
     pub fibers: Option<usize>,
+    /// Mesh verification [%]: repeat every bend on a 2x refined mesh and fail a bend whose
+    /// released angle differs by more than this percentage of the springback (+ 0.01 deg).
+    /// Off by default; about 5x the cost.
+    #[arg(long)]
+    pub verify_mesh_pct: Option<f64>,
     /// Fiber law: `uniaxial` (narrow strip, default) or `plane-strain` (wide webbing).
     #[arg(long, value_parser = ["uniaxial", "plane-strain"])]
     pub section: Option<String>,
@@ -77,6 +82,7 @@ pub(crate) fn flag_of(field: &str) -> &'static str {
         "elements" => "elements",
         "fibers" => "fibers",
         "pivot_distance" => "pivot-mm",
+        "solver.verify_mesh" => "verify-mesh-pct",
         _ => "config",
     }
 }
@@ -99,6 +105,7 @@ impl PlantArgs {
             && self.element.is_none()
             && self.fibers.is_none()
             && self.section.is_none()
+            && self.verify_mesh_pct.is_none()
     }
 
     /// DESIGN.md's default webbing with these flags applied, validated.
@@ -161,6 +168,9 @@ impl PlantArgs {
         }
         if let Some(v) = self.fibers {
             cfg.fibers = v;
+        }
+        if let Some(v) = self.verify_mesh_pct {
+            cfg.solver.verify_mesh = v / 100.0;
         }
         if let Some(s) = &self.section {
             cfg.section = s

@@ -211,3 +211,37 @@ fn hardening_flags_reach_the_plant() {
     assert_eq!(code, 2);
     assert!(stderr.contains("--hardening-mpa"), "{stderr}");
 }
+
+#[test]
+fn verify_mesh_flag_fails_a_mesh_sensitive_bend_with_exit_2() {
+    let args = [
+        "bend",
+        "--u-deg",
+        "7.759,22.755",
+        "--youngs-gpa",
+        "52.02",
+        "--poisson",
+        "0.3043",
+        "--yield-mpa",
+        "118.86",
+        "--length-mm",
+        "8.17",
+        "--width-mm",
+        "4.176",
+        "--pivot-mm",
+        "1.7756",
+        "--section",
+        "plane-strain",
+        "--verify-mesh-pct",
+        "2",
+    ];
+    let (code, stdout, stderr) = datagen(&args);
+    assert_eq!(code, 2, "{stdout}");
+    assert!(
+        stderr.contains("bend 1") && stderr.contains("depends on the mesh"),
+        "{stderr}"
+    );
+    let (code, _, stderr) = datagen(&["bend", "--u-deg", "10", "--verify-mesh-pct", "-1"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("--verify-mesh-pct"), "{stderr}");
+}

@@ -72,6 +72,12 @@ pub struct SolverSettings {
     pub max_iterations: usize,
     /// Number of successive halvings of a step before giving up.
     pub max_cutbacks: usize,
+    /// Mesh verification (0: off, the default). When positive, every bend is repeated on a
+    /// shadow plant refined 2x in elements and fibers, and a released angle that differs from
+    /// it by more than this fraction of the springback (plus 0.01 deg) is an error, not a
+    /// number. About 5x the cost of a bend.
+    #[serde(default)]
+    pub verify_mesh: f64,
 }
 
 impl Default for SolverSettings {
@@ -82,6 +88,7 @@ impl Default for SolverSettings {
             tolerance: 1e-8,
             max_iterations: 25,
             max_cutbacks: 12,
+            verify_mesh: 0.0,
         }
     }
 }
@@ -268,6 +275,12 @@ impl PlantConfig {
         let s = &self.solver;
         positive("solver.max_increment", s.max_increment)?;
         positive("solver.tolerance", s.tolerance)?;
+        if !s.verify_mesh.is_finite() || s.verify_mesh < 0.0 {
+            return Err(FeError::InvalidConfig {
+                field: "solver.verify_mesh",
+                reason: format!("must be a finite fraction >= 0, got {}", s.verify_mesh),
+            });
+        }
         if s.release_increments == 0 {
             return Err(FeError::InvalidConfig {
                 field: "solver.release_increments",

@@ -61,6 +61,22 @@ pub enum FeError {
         /// Fibers that would resolve the loaded angle.
         needed: usize,
     },
+    /// Mesh verification (`solver.verify_mesh`) found the answer mesh-dependent: the released
+    /// angle differs from a 2x refined run's by more than the stated fraction of the
+    /// springback, or the refined run failed. The plant keeps its state from before the bend.
+    #[error(
+        "the released angle {x_deg:.4} deg depends on the mesh: {detail} (tolerance \
+         {tolerance_deg:.4} deg); refine the mesh (--elements, --fibers) or relax \
+         solver.verify_mesh"
+    )]
+    MeshSensitive {
+        /// Released angle on the plant's mesh [deg].
+        x_deg: f64,
+        /// What the refined run gave.
+        detail: String,
+        /// Allowed difference [deg].
+        tolerance_deg: f64,
+    },
     /// A bending input is not a finite number.
     #[error("invalid bending input u = {0} rad: must be finite")]
     InvalidInput(f64),

@@ -105,6 +105,8 @@ pub struct BendingPlant {
     config: PlantConfig,
     beam: Beam,
     bends: usize,
+    /// The 2x refined twin that mesh verification bends alongside (`solver.verify_mesh > 0`).
+    shadow: Option<Box<BendingPlant>>,
 }
 
 #[derive(Default)]
@@ -118,10 +120,20 @@ impl BendingPlant {
     /// A virgin, flat webbing. Fails with [`FeError::InvalidConfig`] naming the bad field.
     pub fn new(config: PlantConfig) -> Result<Self, FeError> {
         config.validate()?;
+        let shadow = if config.solver.verify_mesh > 0.0 {
+            let mut fine = config;
+            fine.elements = (2 * config.elements).min(crate::config::MAX_ELEMENTS);
+            fine.fibers *= 2;
+            fine.solver.verify_mesh = 0.0;
+            Some(Box::new(BendingPlant::new(fine)?))
+        } else {
+            None
+        };
         Ok(Self {
             beam: Beam::new(&config),
             config,
             bends: 0,
+            shadow,
         })
     }
 
@@ -182,13 +194,46 @@ impl BendingPlant {
             return Err(FeError::InvalidInput(u));
         }
         let backup = self.beam.clone();
-        let result = self.bend_inner(u);
+        let shadow_backup = self.shadow.clone();
+        let result = self.bend_inner(u).and_then(|out| self.verify(out));
         if result.is_err() {
             self.beam = backup;
+            self.shadow = shadow_backup;
         } else {
             self.bends += 1;
         }
         result
+    }
+
+    /// Mesh verification: the shadow plant bends too, and the two released angles must agree
+    /// within `verify_mesh` of the larger springback plus 0.01 deg.
+    fn verify(&mut self, out: BendOutcome) -> Result<BendOutcome, FeError> {
+        let Some(shadow) = self.shadow.as_mut() else {
+            return Ok(out);
+        };
+        let tol_of = |sb: f64| self.config.solver.verify_mesh * sb + 0.01f64.to_radians();
+        match shadow.bend(out.u) {
+            Err(e) => Err(FeError::MeshSensitive {
+                x_deg: out.x_after.to_degrees(),
+                detail: format!("the 2x refined run failed: {e}"),
+                tolerance_deg: tol_of(out.springback().abs()).to_degrees(),
+            }),
+            Ok(fine) => {
+                let tol = tol_of(out.springback().abs().max(fine.springback().abs()));
+                if (out.x_after - fine.x_after).abs() <= tol {
+                    Ok(out)
+                } else {
+                    Err(FeError::MeshSensitive {
+                        x_deg: out.x_after.to_degrees(),
+                        detail: format!(
+                            "a 2x refined run gives {:.4} deg",
+                            fine.x_after.to_degrees()
+                        ),
+                        tolerance_deg: tol.to_degrees(),
+                    })
+                }
+            }
+        }
     }
 
     fn bend_inner(&mut self, u: f64) -> Result<BendOutcome, FeError> {

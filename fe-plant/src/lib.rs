@@ -1,8 +1,11 @@
 //! # fe-plant
 //!
 //! A reduced-order, geometrically nonlinear finite-element plant of one webbing of a
-//! craniomaxillofacial fixation plate: 2-D corotational Euler-Bernoulli beam elements with fiber
-//! integration through the thickness and an elastic-perfectly plastic J2 law at every fiber.
+//! craniomaxillofacial fixation plate: 2-D corotational Euler-Bernoulli beam elements
+//! (force-based by default, displacement-based as an option) with fiber integration through
+//! the thickness and a J2 law at every fiber: elastic-perfectly plastic by default, with
+//! linear isotropic, kinematic or mixed hardening as options, and the constants of the metals
+//! plates are made of ([`Grade`]).
 //!
 //! Layers, one responsibility each (DESIGN.md): [`material`] (fiber law, trial/commit) →
 //! [`section`] (fiber integration) → [`element`] (basic system and corotational transformation)

@@ -7,14 +7,19 @@
 //!   `pivot`: the pivot `P = p_e - d (cos theta_e, sin theta_e)` is fixed for the bend and
 //!   `p_n = P + R(phi) (p_e - P)`, `theta_n = theta_e + phi`;
 //! * **hold**: the material is rate independent, so holding changes nothing;
-//! * **release**: the prescribed end dofs become free and carry their reactions `R` as loads,
-//!   ramped `(1 - lambda) R`, `lambda: 0 -> 1`;
-//! * **measure**: `x[k+1] = theta_n`, the rotation of the end section relative to the clamp.
+//! * **release**: the grip becomes a spring `K(lambda) = S (1 - lambda) / lambda` anchored at
+//!   the loaded pose, `S` the webbing's condensed end stiffness, `lambda: 0 -> 1` (the
+//!   dead-load ramp `(1 - lambda) R` for a linear webbing; see `release`);
+//! * **measure**: `x[k+1] = theta_n`, the rotation of the end section relative to the clamp;
+//! * **check**: the released angle within `[x_k, x_k + u]` (mirrored for `u < 0`, with a stated
+//!   tolerance), a finite state, the unloaded equilibrium, the commanded loaded pose; a
+//!   violation is [`FeError::Invariant`]; with `solver.verify_mesh`, agreement with a 2x refined
+//!   twin ([`FeError::MeshSensitive`]).
 //!
 //! Both phases cut their step in half when Newton fails and give up with a
 //! [`FeError::NoConvergence`] (phase, increment, iteration, residual) after
-//! `solver.max_cutbacks` halvings; the plant is then left at its last converged state of the
-//! previous bend (the failed bend is not committed).
+//! `solver.max_cutbacks` halvings. On any error the plant is left at its last converged state
+//! of the previous bend (the failed bend is not committed).
 
 use serde::Serialize;
 

@@ -155,6 +155,33 @@ pub enum Checks {
     Generated,
 }
 
+/// The physics of one generated row: the FE plant releases a forward bend between its start
+/// and its loaded angle, `x_k - tol <= x_next <= x_k + u + tol` (mirrored for `u < 0`), with
+/// the plant's own bound `tol = ANGLE_TOL_ABS + ANGLE_TOL_REL_PIVOT |u|` (the looser of its
+/// two gripper modes). Measured data from elsewhere (`Checks::Format`) is not held to it: its
+/// noise may cross the bound.
+fn check_released_range(path: &Path, line: usize, t: &Triplet) -> Result<(), DatagenError> {
+    use fe_plant::plant::{ANGLE_TOL_ABS, ANGLE_TOL_REL_PIVOT};
+    let tol = ANGLE_TOL_ABS + ANGLE_TOL_REL_PIVOT * t.u_k.abs();
+    let (lo, hi) = if t.u_k >= 0.0 {
+        (t.x_k, t.x_k + t.u_k)
+    } else {
+        (t.x_k + t.u_k, t.x_k)
+    };
+    if t.x_next >= lo - tol && t.x_next <= hi + tol {
+        return Ok(());
+    }
+    Err(bad_data(
+        path,
+        line,
+        format!(
+            "released-angle-range: x_next_rad = {} outside [x_k, x_k + u_k] = [{lo}, {hi}] \
+             (tolerance {tol:e} rad): no bend of the FE plant can release there",
+            t.x_next
+        ),
+    ))
+}
+
 /// Parses and validates CSV text written by datagen (see [`Checks::Generated`]). Errors carry
 /// the line number (1 = header).
 pub fn parse_csv(path: &Path, bytes: &[u8]) -> Result<Vec<Triplet>, DatagenError> {
@@ -278,6 +305,9 @@ pub fn parse_csv_with(
                     ));
                 }
             }
+        }
+        if generated {
+            check_released_range(path, line, &t)?;
         }
         rows.push(t);
     }

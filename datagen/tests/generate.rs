@@ -371,3 +371,30 @@ fn check_and_merge_name_the_line_of_a_corrupted_csv() {
     assert_eq!(code, 2);
     assert!(e.contains("triplets.csv:2:"), "{e}");
 }
+
+#[test]
+fn a_physically_impossible_row_is_refused_with_its_line() {
+    // Sequence 0 of a generated dataset, one row hand-edited past its loaded angle: the
+    // format is fine, the physics is not (datagen's datasets come from the FE plant, which
+    // never releases there).
+    let csv = "seq,step,x_k_rad,u_k_rad,x_next_rad\n\
+               0,0,0,0.3,0.25\n\
+               0,1,0.25,0.1,0.36\n";
+    let err = dataset::parse_csv(std::path::Path::new("t.csv"), csv.as_bytes()).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("t.csv") && msg.contains(":3"),
+        "names file and line: {msg}"
+    );
+    assert!(msg.contains("released-angle-range"), "{msg}");
+    // A reverse bend is mirrored: it may not release beyond its start either.
+    let csv = "seq,step,x_k_rad,u_k_rad,x_next_rad\n\
+               0,0,0,0.3,0.25\n\
+               0,1,0.25,-0.1,0.26\n";
+    assert!(dataset::parse_csv(std::path::Path::new("t.csv"), csv.as_bytes()).is_err());
+    // Within the bound it passes; the same rows as data from elsewhere pass the format checks.
+    let ok = "seq,step,x_k_rad,u_k_rad,x_next_rad\n\
+              0,0,0,0.3,0.25\n\
+              0,1,0.25,-0.1,0.2\n";
+    assert!(dataset::parse_csv(std::path::Path::new("t.csv"), ok.as_bytes()).is_ok());
+}

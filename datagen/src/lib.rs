@@ -118,23 +118,34 @@ pub fn parse_inputs_deg(list: &str) -> Result<Vec<f64>, DatagenError> {
         .collect()
 }
 
-/// Runs one bend sequence `u_deg` on a virgin webbing of `cfg`, returning every outcome.
-pub fn run_sequence(cfg: PlantConfig, u_deg: &[f64]) -> Result<Vec<BendOutcome>, DatagenError> {
+/// Runs one bend sequence `u_deg` on a virgin webbing of `cfg`, handing every outcome to
+/// `each` as it comes (so a caller can print the bends that succeeded before one fails), and
+/// returning them all; the first failure ends the sequence with its error.
+pub fn run_sequence_with(
+    cfg: PlantConfig,
+    u_deg: &[f64],
+    mut each: impl FnMut(usize, &BendOutcome) -> Result<(), DatagenError>,
+) -> Result<Vec<BendOutcome>, DatagenError> {
     let mut plant = BendingPlant::new(cfg).map_err(|e| DatagenError::Flag {
         flag: "config",
         reason: e.to_string(),
     })?;
-    u_deg
-        .iter()
-        .enumerate()
-        .map(|(step, &u)| {
-            plant
-                .bend(u.to_radians())
-                .map_err(|source| DatagenError::Bend {
-                    step,
-                    u_deg: u,
-                    source,
-                })
-        })
-        .collect()
+    let mut out = Vec::with_capacity(u_deg.len());
+    for (step, &u) in u_deg.iter().enumerate() {
+        let o = plant
+            .bend(u.to_radians())
+            .map_err(|source| DatagenError::Bend {
+                step,
+                u_deg: u,
+                source,
+            })?;
+        each(step, &o)?;
+        out.push(o);
+    }
+    Ok(out)
+}
+
+/// Runs one bend sequence `u_deg` on a virgin webbing of `cfg`, returning every outcome.
+pub fn run_sequence(cfg: PlantConfig, u_deg: &[f64]) -> Result<Vec<BendOutcome>, DatagenError> {
+    run_sequence_with(cfg, u_deg, |_, _| Ok(()))
 }

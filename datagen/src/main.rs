@@ -16,7 +16,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 use datagen::generate::{self, GenerateConfig, Progress, Shard};
-use datagen::{dataset, parse_inputs_deg, run_sequence, DatagenError, PlantArgs};
+use datagen::{dataset, parse_inputs_deg, run_sequence_with, DatagenError, PlantArgs};
 
 #[derive(Parser)]
 #[command(
@@ -162,10 +162,10 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         Some(Command::Bend { u_deg, plant }) => {
             let inputs = parse_inputs_deg(&u_deg)?;
             let cfg = plant.to_config()?;
-            let outcomes = run_sequence(cfg, &inputs)?;
+            // Rows are printed as the bends succeed: a later failure still shows them.
             let mut out = std::io::stdout().lock();
             writeln!(out, "step,x_k_deg,u_k_deg,x_next_deg")?;
-            for (k, o) in outcomes.iter().enumerate() {
+            run_sequence_with(cfg, &inputs, |k, o| {
                 writeln!(
                     out,
                     "{},{},{},{}",
@@ -173,8 +173,13 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                     o.x_before.to_degrees(),
                     o.u.to_degrees(),
                     o.x_after.to_degrees()
-                )?;
-            }
+                )
+                .and_then(|_| out.flush())
+                .map_err(|e| DatagenError::Io {
+                    path: "<stdout>".into(),
+                    reason: e.to_string(),
+                })
+            })?;
             Ok(())
         }
     }

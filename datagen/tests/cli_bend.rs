@@ -241,6 +241,10 @@ fn verify_mesh_flag_fails_a_mesh_sensitive_bend_with_exit_2() {
         stderr.contains("bend 1") && stderr.contains("depends on the mesh"),
         "{stderr}"
     );
+    // The bend that passed is printed before the one that failed.
+    let rows: Vec<&str> = stdout.lines().collect();
+    assert_eq!(rows.len(), 2, "{stdout}");
+    assert!(rows[1].starts_with("0,0,7.759"), "{stdout}");
     let (code, _, stderr) = datagen(&["bend", "--u-deg", "10", "--verify-mesh-pct", "-1"]);
     assert_eq!(code, 2);
     assert!(stderr.contains("--verify-mesh-pct"), "{stderr}");

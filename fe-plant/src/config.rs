@@ -129,8 +129,7 @@ pub const DEFAULT_SLENDERNESS: f64 = 6.0;
 /// The default mesh for a webbing of `length` and `thickness`: the default webbing's density,
 /// [`DEFAULT_ELEMENTS`] per [`DEFAULT_SLENDERNESS`] thicknesses, `ceil(8 (L/t) / 6)`, at least
 /// 4 and at most [`MAX_ELEMENTS`]. A plastic hinge is a few thicknesses long whatever the
-/// length, so a fixed element count under-resolves long webbings (at L/t = 19 the default 8
-/// elements are 2.3 % off the 2x refined springback, 26 elements 0.1 %).
+/// length, so a fixed element count under-resolves long webbings.
 pub fn elements_for(length: f64, thickness: f64) -> usize {
     let n = (DEFAULT_ELEMENTS as f64 * (length / thickness) / DEFAULT_SLENDERNESS).ceil();
     if n.is_finite() {
@@ -140,8 +139,8 @@ pub fn elements_for(length: f64, thickness: f64) -> usize {
     }
 }
 
-/// Largest number of elements accepted: every bend of the randomised physics sweep converges
-/// up to it (128 elements stall at a scaled residual of about 1.2e-8 in pivot mode).
+/// Largest number of elements accepted (finer pivot-mode meshes of the perfectly plastic
+/// webbing stall at the fibers' yield kinks).
 pub const MAX_ELEMENTS: usize = 96;
 /// Default number of fibers (see the convergence study in the README and issue note).
 pub const DEFAULT_FIBERS: usize = 24;

@@ -231,3 +231,19 @@ fn free_bends_beyond_the_fiber_resolution_are_refused_then_work_with_more_fibers
         );
     }
 }
+
+#[test]
+fn the_release_path_does_not_change_the_released_angle() {
+    // The spring release is proportional (its stiffness is the webbing's own end stiffness),
+    // and the default webbing unloads elastically: any number of release increments lands on
+    // the same zero-load equilibrium, to the solver's tolerance.
+    let at = |n: usize| {
+        let mut cfg = PlantConfig::default();
+        cfg.solver.release_increments = n;
+        bend(cfg, 20.0).x_after
+    };
+    let one = at(1);
+    for n in [2, 4, 16] {
+        assert_close(&format!("{n} release increments"), at(n), one, 1e-9);
+    }
+}

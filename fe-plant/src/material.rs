@@ -304,7 +304,7 @@ pub fn fiber_trial(
 /// sign(xi)`, `eps_bar += dg`, stress on the updated surface and tangent `E H / (E + H)`; else
 /// elastic with tangent `E`.
 #[inline]
-fn uniaxial_trial(mat: &Material, committed: FiberState, eps: f64) -> FiberResponse {
+pub(crate) fn uniaxial_trial(mat: &Material, committed: FiberState, eps: f64) -> FiberResponse {
     let e = mat.youngs_modulus;
     let h = mat.hardening_modulus;
     let beta = mat.hardening.isotropic_fraction();
@@ -345,7 +345,7 @@ fn uniaxial_trial(mat: &Material, committed: FiberState, eps: f64) -> FiberRespo
 /// and `dg >= 0` solves `sigma_a^2/6 + sigma_b^2/2 = S^2/3` (scalar Newton, convex, monotone).
 /// Consistent tangent: `C_ep = Xi - (Xi P sigma)(Xi P sigma)^T / (sigma^T P Xi P sigma)` with
 /// `Xi = (C^-1 + dg P)^-1`; the fiber tangent is its `xx` entry (the width strain is fixed).
-fn plane_strain_trial(mat: &Material, committed: FiberState, eps: f64) -> FiberResponse {
+pub(crate) fn plane_strain_trial(mat: &Material, committed: FiberState, eps: f64) -> FiberResponse {
     let e = mat.youngs_modulus;
     let nu = mat.poisson;
     let s = mat.yield_stress;

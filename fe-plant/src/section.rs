@@ -13,7 +13,9 @@
 //! `I_n = b t^3 / 12 (1 - 1/n^2)`. One routine ([`Section::evaluate`]) serves trial, tangent and
 //! output, so they cannot drift apart.
 
-use crate::material::{fiber_trial, on_yield_surface, FiberState, Material, SectionKind};
+use crate::material::{
+    on_yield_surface, plane_strain_trial, uniaxial_trial, FiberState, Material, SectionKind,
+};
 
 /// Stress resultants and tangent of a section.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -92,10 +94,11 @@ impl Section {
     ) -> SectionResponse {
         debug_assert_eq!(committed.len(), self.fibers);
         let area = self.width * self.thickness / self.fibers as f64;
+        // The layer thickness and the fiber law's branch, once per section (the same
+        // arithmetic as `fiber_height` and `fiber_trial` per fiber).
+        let h = self.thickness / self.fibers as f64;
         let mut out = SectionResponse::default();
-        for (i, &st) in committed.iter().enumerate() {
-            let y = self.fiber_height(i);
-            let r = fiber_trial(&self.material, self.kind, st, eps0 - y * kappa);
+        let mut add = |i: usize, r: crate::material::FiberResponse, y: f64| {
             let fa = r.stress * area;
             let ka = r.tangent * area;
             out.axial += fa;
@@ -105,6 +108,21 @@ impl Section {
             out.tangent[1][1] += ka * y * y;
             if let Some(t) = trial.as_deref_mut() {
                 t[i] = r.state;
+            }
+        };
+        let m = &self.material;
+        match self.kind {
+            SectionKind::Uniaxial => {
+                for (i, &st) in committed.iter().enumerate() {
+                    let y = -0.5 * self.thickness + (i as f64 + 0.5) * h;
+                    add(i, uniaxial_trial(m, st, eps0 - y * kappa), y);
+                }
+            }
+            SectionKind::PlaneStrain => {
+                for (i, &st) in committed.iter().enumerate() {
+                    let y = -0.5 * self.thickness + (i as f64 + 0.5) * h;
+                    add(i, plane_strain_trial(m, st, eps0 - y * kappa), y);
+                }
             }
         }
         out.tangent[1][0] = out.tangent[0][1];

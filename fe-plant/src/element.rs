@@ -234,7 +234,7 @@ pub fn force_element(
     let (xi, w) = rule;
     let mut v_c = Vector3::zeros();
     for g in 0..sections.len() {
-        let bg = Matrix2x3::new(1.0, 0.0, 0.0, 0.0, xi[g] - 1.0, xi[g]);
+        let bg = force_interpolation(xi[g]);
         v_c += bg.transpose()
             * Vector2::new(committed_state.e[g][0], committed_state.e[g][1])
             * (w[g] * l0);
@@ -255,6 +255,12 @@ pub fn force_element(
         }
     }
     None
+}
+
+/// The force interpolation of the force-based element at `xi`: the section forces
+/// `(N, M) = b(xi) q` with `b = [[1, 0, 0], [0, xi - 1, xi]]`.
+fn force_interpolation(xi: f64) -> Matrix2x3<f64> {
+    Matrix2x3::new(1.0, 0.0, 0.0, 0.0, xi - 1.0, xi)
 }
 
 /// The Newton iterations of [`force_element`] from `state`.
@@ -292,7 +298,7 @@ fn force_iterations(
                 Some(&mut trial[offset..offset + nf]),
             );
             offset += nf;
-            let bg = Matrix2x3::new(1.0, 0.0, 0.0, 0.0, xi[g] - 1.0, xi[g]);
+            let bg = force_interpolation(xi[g]);
             let res = bg * q - Vector2::new(r.axial, r.moment);
             unbalance = unbalance
                 .max((res[0] / n_y).abs())
@@ -326,8 +332,7 @@ fn force_iterations(
             return Some(BasicResponse { q, k });
         }
         for g in 0..np {
-            let db = Vector2::new(dq[0], (xi[g] - 1.0) * dq[1] + xi[g] * dq[2]);
-            let step = flex[g] * db;
+            let step = flex[g] * (force_interpolation(xi[g]) * dq);
             e[g][0] += de[g][0] + step[0];
             e[g][1] += de[g][1] + step[1];
         }

@@ -47,7 +47,17 @@ impl Section {
     /// Height of fiber `i` above the mid-plane: `y_i = -t/2 + (i + 1/2) t / n`.
     #[inline]
     pub fn fiber_height(&self, i: usize) -> f64 {
-        let h = self.thickness / self.fibers as f64;
+        self.height_in_layers(i, self.layer_thickness())
+    }
+
+    /// Layer thickness `t / n`.
+    fn layer_thickness(&self) -> f64 {
+        self.thickness / self.fibers as f64
+    }
+
+    /// `y_i` for a given layer thickness `h` (computed once per section in the hot loop).
+    #[inline]
+    fn height_in_layers(&self, i: usize, h: f64) -> f64 {
         -0.5 * self.thickness + (i as f64 + 0.5) * h
     }
 
@@ -96,7 +106,7 @@ impl Section {
         let area = self.width * self.thickness / self.fibers as f64;
         // The layer thickness and the fiber law's branch, once per section (the same
         // arithmetic as `fiber_height` and `fiber_trial` per fiber).
-        let h = self.thickness / self.fibers as f64;
+        let h = self.layer_thickness();
         let mut out = SectionResponse::default();
         let mut add = |i: usize, r: crate::material::FiberResponse, y: f64| {
             let fa = r.stress * area;
@@ -114,13 +124,13 @@ impl Section {
         match self.kind {
             SectionKind::Uniaxial => {
                 for (i, &st) in committed.iter().enumerate() {
-                    let y = -0.5 * self.thickness + (i as f64 + 0.5) * h;
+                    let y = self.height_in_layers(i, h);
                     add(i, uniaxial_trial(m, st, eps0 - y * kappa), y);
                 }
             }
             SectionKind::PlaneStrain => {
                 for (i, &st) in committed.iter().enumerate() {
-                    let y = -0.5 * self.thickness + (i as f64 + 0.5) * h;
+                    let y = self.height_in_layers(i, h);
                     add(i, plane_strain_trial(m, st, eps0 - y * kappa), y);
                 }
             }

@@ -148,6 +148,9 @@ pub struct ConfigResult {
     pub final_errors_noisy_deg: Vec<f64>,
     /// The noise-free episode.
     pub episode: Episode,
+    /// The noisy episodes, in run order (for the figures; not in results.json).
+    #[serde(skip)]
+    pub noisy: Vec<Episode>,
     /// Wall time of the noise-free episode [s].
     pub episode_s: f64,
 }
@@ -247,6 +250,7 @@ fn run_config<M: SpringbackModel>(
     tick();
     let mut steps_noisy = Vec::with_capacity(s.runs);
     let mut errs = Vec::with_capacity(s.runs);
+    let mut noisy = Vec::with_capacity(s.runs);
     for run in 0..s.runs {
         let e = run_episode(
             &mut ctl,
@@ -257,6 +261,7 @@ fn run_config<M: SpringbackModel>(
         )?;
         steps_noisy.push(e.outcome.steps_to_converge());
         errs.push(e.final_error.to_degrees());
+        noisy.push(e);
         tick();
     }
     Ok(ConfigResult {
@@ -266,6 +271,7 @@ fn run_config<M: SpringbackModel>(
         steps_noisy,
         final_errors_noisy_deg: errs,
         episode: ep,
+        noisy,
         episode_s,
     })
 }

@@ -11,6 +11,7 @@ use std::path::PathBuf;
 pub mod control;
 pub mod cv;
 pub mod data;
+pub mod eval;
 pub mod plots;
 pub mod report;
 pub mod timing;

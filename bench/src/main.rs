@@ -15,6 +15,7 @@ use std::time::Instant;
 
 use bench::control::{self, ControlSettings};
 use bench::cv::{self, CvSettings};
+use bench::eval::{self, Batch, ControllerId, Design, EvalSettings, Start};
 use bench::{data, report, timing, BenchError};
 use clap::{Args, Parser, Subcommand};
 use datagen::PlantArgs;
@@ -155,6 +156,97 @@ impl MpcArgs {
 }
 
 #[derive(Args, Clone)]
+struct EvalArgs {
+    /// Targets [deg], comma separated; those above 30 are reported as extrapolation.
+    #[arg(long = "targets-deg", default_value = "5,10,15,20,25,30,35,40")]
+    targets_deg: String,
+    /// Plant batches, comma separated (nominal, S-10%, ..., fine-mesh, free-gripper); the
+    /// first is the core of the `oat` design.
+    #[arg(
+        long,
+        default_value = "nominal,S-10%,S+10%,S-20%,S+20%,t-5%,t+5%,E-5%,E+5%,d-20%,d+20%,fine-mesh,free-gripper"
+    )]
+    batches: String,
+    /// Starts, comma separated: flat, pre:U1[,U2...] (inputs in deg); the first is the core.
+    #[arg(long, default_value = "flat,pre:8,pre:14,pre:14,8.8,pre:25,-8")]
+    starts: String,
+    /// Measurement noise sd [deg], comma separated; the first is the core.
+    #[arg(long = "noise-deg", default_value = "0.08,0,0.2")]
+    noise_deg: String,
+    /// Controllers, comma separated: MODEL-TAIL-qrN (gardiner|gp, zero|hold), oracle, secant.
+    #[arg(
+        long,
+        default_value = "gardiner-zero-qr10,gardiner-zero-qr1000,gardiner-hold-qr10,gardiner-hold-qr1000,gp-zero-qr10,gp-zero-qr1000,gp-hold-qr10,gp-hold-qr1000,oracle,secant"
+    )]
+    controllers: String,
+    /// Runs per noisy cell (a noise-free cell is deterministic and runs once).
+    #[arg(long, default_value_t = 100)]
+    runs: usize,
+    /// Seed of the noise streams.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Tolerance [deg].
+    #[arg(long = "tolerance-deg", default_value_t = 0.65)]
+    tolerance_deg: f64,
+    /// Most bends per run.
+    #[arg(long = "max-bends", default_value_t = 5)]
+    max_bends: usize,
+    /// oat: each axis varied alone around the core, crossed with every target; full: the
+    /// full factorial.
+    #[arg(long, default_value = "oat")]
+    design: String,
+    /// GP restarts of the control model.
+    #[arg(long = "gp-restarts", default_value_t = 10)]
+    gp_restarts: usize,
+    /// Seed of the control model's fit.
+    #[arg(long = "gp-seed", default_value_t = 2024)]
+    gp_seed: u64,
+    /// Worker threads (0: all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+}
+
+/// Most worker threads `--threads` accepts.
+const MAX_THREADS: usize = 1024;
+
+impl EvalArgs {
+    fn settings(&self) -> Result<EvalSettings, BenchError> {
+        let num = |flag: &str, s: &str| {
+            parse_list(flag, s, |v| {
+                v.parse::<f64>()
+                    .map_err(|_| format!("'{v}' is not a number"))
+            })
+        };
+        let s = EvalSettings {
+            targets_deg: num("targets-deg", &self.targets_deg)?,
+            batches: parse_list("batches", &self.batches, |v| v.parse::<Batch>())?,
+            starts: Start::parse_list(&self.starts)
+                .map_err(|e| BenchError::Input(format!("--starts: {e}")))?,
+            noise_deg: num("noise-deg", &self.noise_deg)?,
+            controllers: parse_list("controllers", &self.controllers, |v| {
+                v.parse::<ControllerId>()
+            })?,
+            runs: self.runs,
+            seed: self.seed,
+            tolerance_deg: self.tolerance_deg,
+            max_bends: self.max_bends,
+            design: self
+                .design
+                .parse::<Design>()
+                .map_err(|e| BenchError::Input(format!("--design: {e}")))?,
+        };
+        s.validate()?;
+        if self.threads > MAX_THREADS {
+            return Err(BenchError::Input(format!(
+                "--threads: {} is above the maximum {MAX_THREADS}",
+                self.threads
+            )));
+        }
+        Ok(s)
+    }
+}
+
+#[derive(Args, Clone)]
 struct AllArgs {
     #[command(flatten)]
     data: DataArgs,
@@ -168,6 +260,9 @@ struct AllArgs {
     cv: CvArgs,
     #[command(flatten)]
     mpc: MpcArgs,
+    /// Runs per noisy cell of the main job's reduced evaluation grid.
+    #[arg(long = "eval-runs", default_value_t = 5)]
+    eval_runs: usize,
 }
 
 #[derive(Subcommand)]
@@ -194,6 +289,25 @@ enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Every controller on blind plant batches, starts, noise levels and targets (paired
+    /// seeds); prints the pooled tables.
+    #[command(allow_negative_numbers = true)]
+    Eval {
+        /// The nominal dataset the controllers' models are trained on.
+        #[arg(long, default_value = "data/triplets.csv")]
+        data: PathBuf,
+        #[command(flatten)]
+        eval: EvalArgs,
+        /// Write `{"eval": ...}` (every cell) here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write the figures and the per-run CSV into this folder.
+        #[arg(long)]
+        figures: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
 }
 
 fn main() -> ExitCode {
@@ -202,6 +316,13 @@ fn main() -> ExitCode {
         None => run_all(&cli.all),
         Some(Command::Cv { data, cv, json }) => run_cv(&data, &cv, json.as_deref()),
         Some(Command::Mpc { data, mpc, json }) => run_mpc(&data, &mpc, json.as_deref()),
+        Some(Command::Eval {
+            data,
+            eval,
+            json,
+            figures,
+            quiet,
+        }) => run_eval(&data, &eval, json.as_deref(), figures.as_deref(), quiet),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -303,6 +424,73 @@ fn run_mpc(d: &DataArgs, a: &MpcArgs, json: Option<&Path>) -> Result<(), BenchEr
     Ok(())
 }
 
+/// Runs the evaluation in a pool of `threads` workers (0: all cores) with a progress bar.
+fn eval_study(
+    data: &data::Data,
+    gp: Option<&mpc::GpEnhanced>,
+    s: &EvalSettings,
+    threads: usize,
+    quiet: bool,
+) -> Result<eval::EvalReport, BenchError> {
+    let models = eval::Models {
+        gardiner: mpc::Gardiner::new(data.c)?,
+        gp,
+    };
+    let n = eval::planned_runs(s);
+    log(quiet, &format!("evaluation: {n} closed-loop runs"));
+    let b = bar(n, quiet, "evaluation");
+    let tick = || {
+        if let Some(b) = &b {
+            b.inc(1);
+        }
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| BenchError::Input(format!("--threads: {e}")))?;
+    let r = pool.install(|| eval::run(&data.plant, &models, s, &tick))?;
+    if let Some(b) = b {
+        b.finish_and_clear();
+    }
+    Ok(r)
+}
+
+fn run_eval(
+    data_path: &Path,
+    a: &EvalArgs,
+    json: Option<&Path>,
+    figures: Option<&Path>,
+    quiet: bool,
+) -> Result<(), BenchError> {
+    let s = a.settings()?;
+    report::check_output_paths(json, figures)?;
+    let data = data::load(data_path, &PlantArgs::default())?;
+    let gp = if s.controllers.iter().any(ControllerId::needs_gp) {
+        log(quiet, "fitting the control GP on all data");
+        Some(control::train_gp(
+            &data.samples(),
+            data.c,
+            a.gp_restarts,
+            a.gp_seed,
+        )?)
+    } else {
+        None
+    };
+    let r = eval_study(&data, gp.as_ref(), &s, a.threads, quiet)?;
+    print!("{}", report::eval_markdown(&r));
+    if let Some(dir) = figures {
+        report::write_eval_files(dir, &r)?;
+    }
+    if let Some(p) = json {
+        let v = serde_json::json!({ "eval": r.to_json() });
+        report::write_atomic(
+            p,
+            (serde_json::to_string_pretty(&v).unwrap_or_default() + "\n").as_bytes(),
+        )?;
+    }
+    Ok(())
+}
+
 fn run_all(a: &AllArgs) -> Result<(), BenchError> {
     let t0 = Instant::now();
     let cs = a.cv.settings();
@@ -331,6 +519,11 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
         Some(g) => g,
         None => control::train_gp(&data.samples(), data.c, ms.restarts, ms.gp_seed)?,
     };
+    let es = EvalSettings {
+        runs: a.eval_runs,
+        ..EvalSettings::reduced()
+    };
+    let ev = eval_study(&data, Some(&gp), &es, 0, a.quiet)?;
     log(a.quiet, "timings");
     let episode_s = timing::median(
         ctl.results
@@ -349,6 +542,7 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
             control: &ctl,
             timings: &t,
             gp: &gp,
+            eval: &ev,
             wall_s: wall,
         },
     )?;

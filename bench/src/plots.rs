@@ -234,3 +234,376 @@ pub fn episodes(path: &Path, rep: &ControlReport, inputs: bool) -> Result<(), Be
         .map_err(perr)?;
     root.present().map_err(perr)
 }
+
+const PALETTE10: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+/// Overbend probability per batch and controller (core start and noise, targets up to the
+/// interpolation limit pooled), with Wilson 95 % intervals.
+pub fn overbend_by_batch(path: &Path, e: &crate::eval::EvalReport) -> Result<(), BenchError> {
+    let core = |c: &crate::eval::Cell| {
+        c.start == e.core_start && c.noise_deg == e.core_noise_deg && !c.extrapolation
+    };
+    let (groups, pooled) = e.pool(core, |c| c.batch.clone());
+    let ctls = e.controllers();
+    let nb = groups.len().max(1) as f64;
+    let root = SVGBackend::new(path, (1100, 620)).into_drawing_area();
+    root.fill(&WHITE).map_err(perr)?;
+    let mut ch = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "Overbend probability per plant batch (start {}, noise {} deg, targets <= {} deg), Wilson 95 %",
+                e.core_start,
+                e.core_noise_deg,
+                crate::eval::INTERPOLATION_LIMIT_DEG
+            ),
+            ("sans-serif", 17),
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(-0.5..(nb - 0.5), 0.0..1.0)
+        .map_err(perr)?;
+    let labels = groups.clone();
+    ch.configure_mesh()
+        .disable_x_mesh()
+        .x_labels(groups.len().max(1))
+        .x_label_formatter(&|x| {
+            let i = x.round();
+            if (x - i).abs() < 1e-6 && i >= 0.0 {
+                labels.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .x_desc("batch")
+        .y_desc("P(overbent)")
+        .draw()
+        .map_err(perr)?;
+    let w = 0.8 / ctls.len().max(1) as f64;
+    for (ci, c) in ctls.iter().enumerate() {
+        let col = PALETTE10[ci % PALETTE10.len()];
+        let pts: Vec<(f64, f64, f64, f64)> = groups
+            .iter()
+            .enumerate()
+            .filter_map(|(gi, g)| {
+                let p = pooled.get(&(c.clone(), g.clone()))?;
+                let [lo, hi] = crate::eval::wilson95(p.overbent, p.runs);
+                let x = gi as f64 - 0.4 + w * (ci as f64 + 0.5);
+                Some((x, lo, p.overbent as f64 / p.runs.max(1) as f64, hi))
+            })
+            .collect();
+        ch.draw_series(
+            pts.iter()
+                .map(|&(x, lo, m, hi)| ErrorBar::new_vertical(x, lo, m, hi, col.filled(), 4)),
+        )
+        .map_err(perr)?
+        .label(c.clone())
+        .legend(move |(x, y)| Circle::new((x + 6, y), 4, col.filled()));
+        ch.draw_series(
+            pts.iter()
+                .map(|&(x, _, m, _)| Circle::new((x, m), 3, col.filled())),
+        )
+        .map_err(perr)?;
+    }
+    ch.configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .map_err(perr)?;
+    root.present().map_err(perr)
+}
+
+/// How runs end, per controller (every cell pooled): the fraction that succeeded in 1, 2, ...
+/// bends, that overbent, and that ended short or failed.
+pub fn bends_distribution(path: &Path, e: &crate::eval::EvalReport) -> Result<(), BenchError> {
+    let ctls = e.controllers();
+    let max_b = e
+        .runs
+        .iter()
+        .flatten()
+        .map(|r| r.bends())
+        .max()
+        .unwrap_or(1)
+        .max(1);
+    // Per controller: [success in k bends for k = 0..=max_b, overbent, short or failed].
+    let mut counts = vec![vec![0usize; max_b + 3]; ctls.len()];
+    for (c, runs) in e.cells.iter().zip(&e.runs) {
+        let Some(ci) = ctls.iter().position(|x| *x == c.controller) else {
+            continue;
+        };
+        for r in runs {
+            let slot = if r.success && !r.overbent {
+                r.bends()
+            } else if r.overbent {
+                max_b + 1
+            } else {
+                max_b + 2
+            };
+            counts[ci][slot] += 1;
+        }
+    }
+    let n = ctls.len().max(1);
+    let root = SVGBackend::new(path, (980, 120 + 38 * n as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(perr)?;
+    let labels = ctls.clone();
+    let mut ch = ChartBuilder::on(&root)
+        .caption(
+            "How runs end: success after k bends, overbent, short or failed (all cells)",
+            ("sans-serif", 17),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(170)
+        .build_cartesian_2d(0.0..1.0, -0.5..(n as f64 - 0.5))
+        .map_err(perr)?;
+    ch.configure_mesh()
+        .disable_y_mesh()
+        .y_labels(n)
+        .y_label_formatter(&|y| {
+            let i = y.round();
+            if (y - i).abs() < 1e-6 && i >= 0.0 {
+                labels.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .x_desc("fraction of runs")
+        .draw()
+        .map_err(perr)?;
+    let colour = |slot: usize| -> RGBColor {
+        if slot == max_b + 1 {
+            RGBColor(214, 39, 40)
+        } else if slot == max_b + 2 {
+            RGBColor(170, 170, 170)
+        } else {
+            // Success: darker green for fewer bends.
+            let t = slot as f64 / max_b as f64;
+            RGBColor(
+                (30.0 + 170.0 * t) as u8,
+                (120.0 + 100.0 * t) as u8,
+                (40.0 + 150.0 * t) as u8,
+            )
+        }
+    };
+    for slot in 0..max_b + 3 {
+        let col = colour(slot);
+        let label = if slot == max_b + 1 {
+            "overbent".to_string()
+        } else if slot == max_b + 2 {
+            "short / stalled / plant failed".to_string()
+        } else {
+            format!("success in {slot} bends")
+        };
+        let bars: Vec<Rectangle<(f64, f64)>> = counts
+            .iter()
+            .enumerate()
+            .filter_map(|(ci, row)| {
+                let tot = row.iter().sum::<usize>().max(1) as f64;
+                let left = row[..slot].iter().sum::<usize>() as f64 / tot;
+                let right = left + row[slot] as f64 / tot;
+                (row[slot] > 0).then(|| {
+                    Rectangle::new(
+                        [(left, ci as f64 - 0.35), (right, ci as f64 + 0.35)],
+                        col.filled(),
+                    )
+                })
+            })
+            .collect();
+        if bars.is_empty() {
+            continue;
+        }
+        ch.draw_series(bars)
+            .map_err(perr)?
+            .label(label)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], col.filled()));
+    }
+    ch.configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .map_err(perr)?;
+    root.present().map_err(perr)
+}
+
+/// The paper's Fig. 7: the FE data's angle change `x[k+1] - x[k]` against the input `u[k]`
+/// (first bends of a flat webbing and re-bends apart), with Gardiner's curve for a virgin
+/// strip, `u - g(u)` with `g(a) = 4 c^3 / a^2 + a - 3 c` past `2c` (odd in `u`).
+pub fn increments(path: &Path, rows: &[datagen::Triplet], c: f64) -> Result<(), BenchError> {
+    let pts: Vec<(f64, f64, bool)> = rows
+        .iter()
+        .map(|t| {
+            (
+                t.u_k.to_degrees(),
+                (t.x_next - t.x_k).to_degrees(),
+                t.step == 0 && t.x_k == 0.0,
+            )
+        })
+        .collect();
+    let (ulo, uhi) = span(pts.iter().map(|p| p.0).chain([0.0]));
+    let (ylo, yhi) = span(pts.iter().map(|p| p.1).chain([0.0]));
+    let root = SVGBackend::new(path, (760, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(perr)?;
+    let mut ch = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "Angle change per bend: FE data and Gardiner (c = {:.3} deg)",
+                c.to_degrees()
+            ),
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(ulo..uhi, ylo..yhi)
+        .map_err(perr)?;
+    ch.configure_mesh()
+        .x_desc("u[k] [deg]")
+        .y_desc("x[k+1] - x[k] [deg]")
+        .draw()
+        .map_err(perr)?;
+    let curve: Vec<(f64, f64)> = (0..=400)
+        .map(|i| {
+            let u = ulo + (uhi - ulo) * i as f64 / 400.0;
+            let a = u.to_radians();
+            (u, (a - mpc::model::gardiner(a, c)).to_degrees())
+        })
+        .collect();
+    ch.draw_series(LineSeries::new(curve, BLACK.stroke_width(2)))
+        .map_err(perr)?
+        .label("Gardiner, virgin strip: u - g(u)")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK.stroke_width(2)));
+    ch.draw_series(
+        pts.iter()
+            .filter(|p| p.2)
+            .map(|p| Circle::new((p.0, p.1), 3, RED.mix(0.8).filled())),
+    )
+    .map_err(perr)?
+    .label("FE, first bend of a flat webbing")
+    .legend(|(x, y)| Circle::new((x, y), 4, RED.filled()));
+    ch.draw_series(
+        pts.iter()
+            .filter(|p| !p.2)
+            .map(|p| TriangleMarker::new((p.0, p.1), 3, BLUE.mix(0.6).filled())),
+    )
+    .map_err(perr)?
+    .label("FE, re-bend of a bent webbing")
+    .legend(|(x, y)| TriangleMarker::new((x, y), 4, BLUE.filled()));
+    ch.configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .map_err(perr)?;
+    root.present().map_err(perr)
+}
+
+/// The paper's Fig. 11: the noisy closed loops of one configuration, each run's measured
+/// angle per bend (thin), and per bend the mean true angle over the runs that got there with
+/// error bars of one standard deviation, with the target band.
+pub fn noisy_runs(
+    path: &Path,
+    title: &str,
+    runs: &[mpc::Episode],
+    target_deg: f64,
+    tolerance_deg: f64,
+) -> Result<(), BenchError> {
+    let kmax = runs.iter().map(|e| e.states.len()).max().unwrap_or(1);
+    let (ylo, yhi) = span(
+        runs.iter()
+            .flat_map(|e| e.measured.iter().map(|x| x.to_degrees()))
+            .chain([0.0, target_deg + tolerance_deg]),
+    );
+    let root = SVGBackend::new(path, (760, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(perr)?;
+    let mut ch = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d(-0.3..(kmax as f64 - 0.7).max(1.3), ylo..yhi)
+        .map_err(perr)?;
+    ch.configure_mesh()
+        .x_labels(kmax.max(2))
+        .x_label_formatter(&|x| {
+            if (x - x.round()).abs() < 1e-6 {
+                format!("{}", x.round())
+            } else {
+                String::new()
+            }
+        })
+        .x_desc("bend")
+        .y_desc("x [deg]")
+        .draw()
+        .map_err(perr)?;
+    let x_hi = (kmax as f64 - 0.7).max(1.3);
+    ch.draw_series([Rectangle::new(
+        [
+            (-0.3, target_deg - tolerance_deg),
+            (x_hi, target_deg + tolerance_deg),
+        ],
+        GREEN.mix(0.15).filled(),
+    )])
+    .map_err(perr)?
+    .label(format!("target {target_deg} ± {tolerance_deg} deg"))
+    .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], GREEN.mix(0.3).filled()));
+    for (i, e) in runs.iter().enumerate() {
+        let s = ch
+            .draw_series(LineSeries::new(
+                e.measured
+                    .iter()
+                    .enumerate()
+                    .map(|(k, x)| (k as f64, x.to_degrees())),
+                BLUE.mix(0.35),
+            ))
+            .map_err(perr)?;
+        if i == 0 {
+            s.label("measured, each run")
+                .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLUE.mix(0.5)));
+        }
+    }
+    let bars: Vec<(f64, f64, f64, f64)> = (0..kmax)
+        .filter_map(|k| {
+            let v: Vec<f64> = runs
+                .iter()
+                .filter_map(|e| e.states.get(k).map(|x| x.to_degrees()))
+                .collect();
+            if v.is_empty() {
+                return None;
+            }
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            let sd = if v.len() > 1 {
+                (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+            } else {
+                0.0
+            };
+            Some((k as f64, m - sd, m, m + sd))
+        })
+        .collect();
+    ch.draw_series(
+        bars.iter()
+            .map(|&(k, lo, m, hi)| ErrorBar::new_vertical(k, lo, m, hi, BLACK.filled(), 10)),
+    )
+    .map_err(perr)?
+    .label("true angle: mean ± sd over the runs")
+    .legend(|(x, y)| PathElement::new([(x + 7, y - 6), (x + 7, y + 6)], BLACK.stroke_width(2)));
+    ch.configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .map_err(perr)?;
+    root.present().map_err(perr)
+}

@@ -261,6 +261,8 @@ pub struct Inputs<'a> {
     pub timings: &'a Timings,
     /// The control GP, for the residual maps.
     pub gp: &'a mpc::GpEnhanced,
+    /// The evaluation on blind plates (the main job's reduced grid).
+    pub eval: &'a crate::eval::EvalReport,
     /// Wall time of the main job so far [s].
     pub wall_s: f64,
 }
@@ -430,6 +432,37 @@ pub fn write(out: &Path, r: &Inputs<'_>) -> Result<Vec<PathBuf>, BenchError> {
         figure(&p, draw)?;
         files.push(p);
     }
+    let p = out.join("increments.svg");
+    figure(&p, |t| crate::plots::increments(t, &r.data.rows, r.data.c))?;
+    files.push(p);
+    // Fig. 11: the paper's configuration (GP, Q/R = 10, zero tail) when it ran.
+    let fig11 = r
+        .control
+        .results
+        .iter()
+        .find(|c| c.model == "gp" && c.tail == Tail::Zero && c.q_over_r == 10.0)
+        .or_else(|| r.control.results.iter().find(|c| c.model == "gp"));
+    if let Some(c) = fig11.filter(|c| !c.noisy.is_empty()) {
+        let p = out.join("noisy_runs.svg");
+        let title = format!(
+            "{} noisy GP-MPC runs ({} tail, Q/R = {}, sd {} deg)",
+            c.noisy.len(),
+            c.tail,
+            c.q_over_r,
+            r.control.settings.noise_deg
+        );
+        figure(&p, |t| {
+            crate::plots::noisy_runs(
+                t,
+                &title,
+                &c.noisy,
+                r.control.settings.target_deg,
+                r.control.settings.tolerance_deg,
+            )
+        })?;
+        files.push(p);
+    }
+    files.extend(write_eval_files(out, r.eval)?);
     // results.json
     let head = headline(r.control);
     let results = json!({
@@ -437,6 +470,7 @@ pub fn write(out: &Path, r: &Inputs<'_>) -> Result<Vec<PathBuf>, BenchError> {
         "mpc": r.control.to_json(),
         "headline": head.as_ref().map(|h| json!({"gp_steps": h.gp, "gardiner_steps": h.gardiner, "q_over_r": h.q_over_r, "text": h.text})),
         "timings": r.timings,
+        "eval": r.eval.to_json(),
         "settings": {
             "data": r.data.path.display().to_string(),
             "data_sha256": r.data.sha256,
@@ -532,10 +566,368 @@ pub fn write(out: &Path, r: &Inputs<'_>) -> Result<Vec<PathBuf>, BenchError> {
     );
     md.push_str(&steps_table(r.control));
     let _ = writeln!(md, "\nFigures: `trajectories.svg`, `inputs.svg` (noise-free episodes). Data: `episodes.csv`, `steps.csv`.\n");
-    let _ = writeln!(md, "## 3. Timings\n");
+    let _ = writeln!(md, "Figures: `noisy_runs.svg` (the paper's Fig. 11: the noisy GP-MPC runs, mean ± sd per bend), `increments.svg` (the paper's Fig. 7: the data's `x[k+1] - x[k]` against `u[k]` with Gardiner's curve).\n");
+    let _ = writeln!(
+        md,
+        "## 3. Evaluation on plates the model has not seen (reduced grid)\n"
+    );
+    let _ = writeln!(
+        md,
+        "The controllers keep the model trained on this dataset (its c and GP) while the plant changes. This is the main job's reduced grid: targets 10, 20, 30, 35 deg; batches nominal, S-20%, S+20%, free-gripper; starts flat and pre:14,8.8; noise 0.08 deg; {} runs per cell. The full grid: `cargo run --release -p bench -- eval --json eval.json --figures eval/`.\n",
+        r.eval.runs_per_cell
+    );
+    md.push_str(&eval_markdown(r.eval));
+    let _ = writeln!(md, "\nFigures: `overbend.svg` (overbend probability per batch and controller), `bends.svg` (how runs end). Data: `eval_cells.csv`, `eval_runs.csv`.\n");
+    let _ = writeln!(md, "## 4. Timings\n");
     md.push_str(&timing_table(r.timings));
     let _ = writeln!(md, "\nMain job wall time: {:.1} s.", r.wall_s);
     write_atomic(&out.join("report.md"), md.as_bytes())?;
     files.push(out.join("report.md"));
+    Ok(files)
+}
+
+/// Refuses output paths that cannot be written before any work: a file's folder must exist
+/// and the path must not be a folder; a figures folder must be creatable.
+pub fn check_output_paths(json: Option<&Path>, dir: Option<&Path>) -> Result<(), BenchError> {
+    if let Some(p) = json {
+        if p.is_dir() {
+            return Err(BenchError::Io(
+                p.to_path_buf(),
+                "--json names a folder, not a file".into(),
+            ));
+        }
+        let parent = p.parent().filter(|d| !d.as_os_str().is_empty());
+        if let Some(d) = parent {
+            if !d.is_dir() {
+                return Err(BenchError::Io(
+                    p.to_path_buf(),
+                    format!("--json: the folder {} does not exist", d.display()),
+                ));
+            }
+        }
+    }
+    if let Some(d) = dir {
+        if d.exists() && !d.is_dir() {
+            return Err(BenchError::Io(
+                d.to_path_buf(),
+                "--figures names a file, not a folder".into(),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn pct_ci(k: usize, n: usize) -> String {
+    if n == 0 {
+        return "-".into();
+    }
+    let [lo, hi] = crate::eval::wilson95(k, n);
+    format!(
+        "{:.0} [{:.0}-{:.0}]",
+        100.0 * k as f64 / n as f64,
+        100.0 * lo,
+        100.0 * hi
+    )
+}
+
+/// One pooled table: rows are controllers, columns the groups, entries `cell(pooled)`.
+fn pooled_table(
+    e: &crate::eval::EvalReport,
+    keep: impl Fn(&crate::eval::Cell) -> bool,
+    group: impl Fn(&crate::eval::Cell) -> String,
+    head: &str,
+    cell: impl Fn(&crate::eval::Pooled) -> String,
+) -> String {
+    let (groups, pooled) = e.pool(keep, group);
+    let mut s = String::new();
+    if groups.is_empty() {
+        let _ = writeln!(s, "(no cells)");
+        return s;
+    }
+    let _ = writeln!(s, "| {head} | {} |", groups.join(" | "));
+    let _ = writeln!(s, "|---|{}", "---|".repeat(groups.len()));
+    for c in e.controllers() {
+        let row: Vec<String> = groups
+            .iter()
+            .map(|g| {
+                pooled
+                    .get(&(c.clone(), g.clone()))
+                    .map_or("-".into(), &cell)
+            })
+            .collect();
+        let _ = writeln!(s, "| {c} | {} |", row.join(" | "));
+    }
+    s
+}
+
+/// The evaluation's pooled tables (markdown), as `bench eval` prints them and report.md
+/// holds them. Intervals are Wilson 95 % over the pooled runs.
+pub fn eval_markdown(e: &crate::eval::EvalReport) -> String {
+    let mut md = String::new();
+    let core = |c: &crate::eval::Cell| c.start == e.core_start && c.noise_deg == e.core_noise_deg;
+    let runs: usize = e.cells.iter().map(|c| c.runs).sum();
+    let _ = writeln!(
+        md,
+        "Design `{}`, {} cells, {} runs ({} per noisy cell, noise-free cells and the oracle run once), tolerance {} deg, seed {}, {:.1} s. Core condition: start `{}`, noise {} deg.\n",
+        serde_json::to_value(e.design).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default(),
+        e.cells.len(),
+        runs,
+        e.runs_per_cell,
+        e.tolerance_deg,
+        e.seed,
+        e.wall_s,
+        e.core_start,
+        e.core_noise_deg
+    );
+    let entry = |p: &crate::eval::Pooled| {
+        format!(
+            "{} · {} · {:.2}",
+            pct_ci(p.overbent, p.runs),
+            pct_ci(p.success, p.runs),
+            p.bends_mean()
+        )
+    };
+    let _ = writeln!(
+        md,
+        "Each entry: overbent % [95 % CI] · success % [95 % CI] · mean bends.\n"
+    );
+    let _ = writeln!(
+        md,
+        "**Per batch** (core start and noise, targets up to {} deg pooled):\n",
+        crate::eval::INTERPOLATION_LIMIT_DEG
+    );
+    md.push_str(&pooled_table(
+        e,
+        |c| core(c) && !c.extrapolation,
+        |c| c.batch.clone(),
+        "controller \\ batch",
+        entry,
+    ));
+    let _ = writeln!(
+        md,
+        "\n**Per target** (core start and noise, every batch pooled; targets above {} deg are extrapolation):\n",
+        crate::eval::INTERPOLATION_LIMIT_DEG
+    );
+    md.push_str(&pooled_table(
+        e,
+        |c| core(c),
+        |c| {
+            if c.extrapolation {
+                format!("{} (extrapolation)", c.target_deg)
+            } else {
+                format!("{}", c.target_deg)
+            }
+        },
+        "controller \\ target [deg]",
+        entry,
+    ));
+    let first_batch = e.batches.first().cloned().unwrap_or_default();
+    let _ = writeln!(
+        md,
+        "\n**Per start** (batch `{first_batch}`, core noise, targets up to {} deg pooled; a start already at or past a target's band leaves that target out):\n",
+        crate::eval::INTERPOLATION_LIMIT_DEG
+    );
+    md.push_str(&pooled_table(
+        e,
+        |c| c.batch == first_batch && c.noise_deg == e.core_noise_deg && !c.extrapolation,
+        |c| c.start.clone(),
+        "controller \\ start",
+        entry,
+    ));
+    let _ = writeln!(
+        md,
+        "\n**Per noise level** (batch `{first_batch}`, core start, targets up to {} deg pooled):\n",
+        crate::eval::INTERPOLATION_LIMIT_DEG
+    );
+    md.push_str(&pooled_table(
+        e,
+        |c| c.batch == first_batch && c.start == e.core_start && !c.extrapolation,
+        |c| format!("sd {} deg", c.noise_deg),
+        "controller \\ noise",
+        entry,
+    ));
+    let _ = writeln!(
+        md,
+        "\n**Other failure modes** (every cell pooled): false convergence (measured in the band, truly outside), stalls, plant failures, reverse bends.\n"
+    );
+    let _ = writeln!(
+        md,
+        "| controller | runs | false converged | stalled | plant failed | reverse bends | mean permanent rotation [deg] | solve [us] |\n|---|---|---|---|---|---|---|---|"
+    );
+    for c in e.controllers() {
+        let cells: Vec<&crate::eval::Cell> = e.cells.iter().filter(|x| x.controller == c).collect();
+        let n: usize = cells.iter().map(|x| x.runs).sum();
+        let sum = |f: fn(&crate::eval::Cell) -> usize| cells.iter().map(|x| f(x)).sum::<usize>();
+        let w = |f: fn(&crate::eval::Cell) -> f64| {
+            let (a, b) = cells
+                .iter()
+                .filter(|x| f(x).is_finite())
+                .fold((0.0, 0usize), |(a, b), x| {
+                    (a + f(x) * x.runs as f64, b + x.runs)
+                });
+            a / b.max(1) as f64
+        };
+        let _ = writeln!(
+            md,
+            "| {c} | {n} | {} | {} | {} | {} | {:.2} | {:.1} |",
+            sum(|x| x.false_converged),
+            sum(|x| x.stalled),
+            sum(|x| x.plant_failed),
+            sum(|x| x.reverse_bends),
+            w(|x| x.plastic_rotation_mean_deg),
+            w(|x| x.solve_us_mean)
+        );
+    }
+    md.push_str(&eval_winners(e));
+    if !e.skipped.is_empty() {
+        let _ = writeln!(md, "\nConditions without runs: {}.", e.skipped.len());
+        for k in &e.skipped {
+            let _ = writeln!(
+                md,
+                "- `{}`, `{}`, target {} deg: {}",
+                k.batch, k.start, k.target_deg, k.reason
+            );
+        }
+    }
+    md
+}
+
+/// Per batch (core start and noise, in-range targets): the controller with the fewest
+/// overbent runs, then the most successes, then the fewest bends, oracle excluded; "no clear
+/// winner" when the runner-up's overbent and success intervals overlap the winner's.
+fn eval_winners(e: &crate::eval::EvalReport) -> String {
+    let core = |c: &crate::eval::Cell| {
+        c.start == e.core_start && c.noise_deg == e.core_noise_deg && !c.extrapolation
+    };
+    let (groups, pooled) = e.pool(core, |c| c.batch.clone());
+    let mut s = String::from(
+        "\n**Which controller wins where** (per batch: fewest overbent, then most successes, then fewest bends; the oracle is the bound, not a contender):\n\n| batch | best | overbent % | success % | bends | runner-up | clear? |\n|---|---|---|---|---|---|---|\n",
+    );
+    for g in &groups {
+        let mut v: Vec<(&String, &crate::eval::Pooled)> = pooled
+            .iter()
+            .filter(|((c, gg), _)| gg == g && c != "oracle")
+            .map(|((c, _), p)| (c, p))
+            .collect();
+        v.sort_by(|a, b| {
+            let fa = a.1.overbent as f64 / a.1.runs.max(1) as f64;
+            let fb = b.1.overbent as f64 / b.1.runs.max(1) as f64;
+            let sa = a.1.success as f64 / a.1.runs.max(1) as f64;
+            let sb = b.1.success as f64 / b.1.runs.max(1) as f64;
+            fa.total_cmp(&fb)
+                .then(sb.total_cmp(&sa))
+                .then(a.1.bends_mean().total_cmp(&b.1.bends_mean()))
+        });
+        let Some((best, p)) = v.first() else { continue };
+        let (runner, clear) = match v.get(1) {
+            Some((r, q)) => {
+                let ob = crate::eval::wilson95(p.overbent, p.runs);
+                let ob2 = crate::eval::wilson95(q.overbent, q.runs);
+                let su = crate::eval::wilson95(p.success, p.runs);
+                let su2 = crate::eval::wilson95(q.success, q.runs);
+                let overlap = |a: [f64; 2], b: [f64; 2]| a[0] <= b[1] && b[0] <= a[1];
+                (
+                    r.to_string(),
+                    if overlap(ob, ob2) && overlap(su, su2) {
+                        "no clear winner"
+                    } else {
+                        "yes"
+                    },
+                )
+            }
+            None => ("-".into(), "-"),
+        };
+        let _ = writeln!(
+            s,
+            "| {g} | {best} | {} | {} | {:.2} | {runner} | {clear} |",
+            pct_ci(p.overbent, p.runs),
+            pct_ci(p.success, p.runs),
+            p.bends_mean()
+        );
+    }
+    s
+}
+
+/// Writes the evaluation's files into `dir`: `eval_cells.csv` (one row per cell),
+/// `eval_runs.csv` (every bend of every run), `overbend.svg` and `bends.svg`.
+pub fn write_eval_files(
+    dir: &Path,
+    e: &crate::eval::EvalReport,
+) -> Result<Vec<PathBuf>, BenchError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|err| BenchError::Io(dir.to_path_buf(), err.to_string()))?;
+    let mut files = Vec::new();
+    let mut s = String::from(
+        "controller,batch,target_deg,start,noise_deg,extrapolation,start_deg,runs,overbent,overbent_lo,overbent_hi,success,success_lo,success_hi,bends_mean,bends_median,bends_p90,true_error_abs_mean_deg,false_converged,stalled,reverse_bends,plant_failed,plastic_rotation_mean_deg,solve_us_mean\n",
+    );
+    for c in &e.cells {
+        let _ = writeln!(
+            s,
+            "{},{},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            c.controller,
+            c.batch,
+            c.target_deg,
+            c.start,
+            c.noise_deg,
+            c.extrapolation,
+            c.start_deg,
+            c.runs,
+            c.overbent,
+            c.overbent_ci95[0],
+            c.overbent_ci95[1],
+            c.success,
+            c.success_ci95[0],
+            c.success_ci95[1],
+            c.bends_mean,
+            c.bends_median,
+            c.bends_p90,
+            c.true_error_abs_mean_deg,
+            c.false_converged,
+            c.stalled,
+            c.reverse_bends,
+            c.plant_failed,
+            c.plastic_rotation_mean_deg,
+            c.solve_us_mean
+        );
+    }
+    let p = dir.join("eval_cells.csv");
+    write_atomic(&p, s.as_bytes())?;
+    files.push(p);
+    let mut s = String::from(
+        "controller,batch,target_deg,start,noise_deg,run,bend,x_true_deg,x_measured_deg,u_deg\n",
+    );
+    for (c, runs) in e.cells.iter().zip(&e.runs) {
+        for (i, r) in runs.iter().enumerate() {
+            for k in 0..r.states_deg.len() {
+                let u = r.inputs_deg.get(k).map_or(String::new(), |u| u.to_string());
+                let _ = writeln!(
+                    s,
+                    "{},{},{},\"{}\",{},{i},{k},{},{},{u}",
+                    c.controller,
+                    c.batch,
+                    c.target_deg,
+                    c.start,
+                    c.noise_deg,
+                    r.states_deg[k],
+                    r.measured_deg.get(k).copied().unwrap_or(f64::NAN)
+                );
+            }
+        }
+    }
+    let p = dir.join("eval_runs.csv");
+    write_atomic(&p, s.as_bytes())?;
+    files.push(p);
+    for (name, draw) in [
+        (
+            "overbend.svg",
+            crate::plots::overbend_by_batch
+                as fn(&Path, &crate::eval::EvalReport) -> Result<(), BenchError>,
+        ),
+        ("bends.svg", crate::plots::bends_distribution),
+    ] {
+        let p = dir.join(name);
+        figure(&p, |t| draw(t, e))?;
+        files.push(p);
+    }
     Ok(files)
 }

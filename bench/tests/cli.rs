@@ -133,6 +133,8 @@ fn main_job_writes_the_report() {
         "1",
         "--qr",
         "10",
+        "--eval-runs",
+        "1",
         "-q",
     ]);
     assert_eq!(code, 0, "{e}");
@@ -152,6 +154,12 @@ fn main_job_writes_the_report() {
         "residual.svg",
         "trajectories.svg",
         "inputs.svg",
+        "increments.svg",
+        "noisy_runs.svg",
+        "overbend.svg",
+        "bends.svg",
+        "eval_cells.csv",
+        "eval_runs.csv",
     ] {
         let p = d.join(f);
         assert!(
@@ -183,6 +191,13 @@ fn main_job_writes_the_report() {
             );
         }
     }
+    // The reduced evaluation: 4 targets x (4 batches + 1 pre-bent start) x 10 controllers,
+    // less the pre-bent start's 10-deg target, which it has passed.
+    let cells = v["eval"]["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 19 * 10, "{}", v["eval"]["skipped"]);
+    assert_eq!(v["eval"]["skipped"].as_array().unwrap().len(), 1);
+    let md = std::fs::read_to_string(d.join("report.md")).unwrap();
+    assert!(md.contains("Which controller wins where") && md.contains("| free-gripper |"));
     let svg = std::fs::read_to_string(d.join("parity.svg")).unwrap();
     assert!(
         svg.starts_with("<svg") && svg.contains("<circle"),
@@ -214,6 +229,16 @@ fn bad_input_exits_2_with_a_named_flag() {
         (vec!["cv", "--trials", "0"], "--trials"),
         (vec!["cv", "--folds", "1000"], "--folds"),
         (vec!["cv", "--thickness-mm", "-1"], "--thickness-mm"),
+        (vec!["eval", "--batches", "nominal,S-1O%"], "S-1O%"),
+        (vec!["eval", "--batches", "nominal,nominal"], "--batches"),
+        (vec!["eval", "--starts", "flat,pre:abc"], "--starts"),
+        (vec!["eval", "--controllers", "gp-zero-qr10,pid"], "'pid'"),
+        (vec!["eval", "--targets-deg", "20,-5"], "--targets-deg"),
+        (vec!["eval", "--noise-deg", "0.08,nan"], "--noise-deg"),
+        (vec!["eval", "--runs", "0"], "--runs"),
+        (vec!["eval", "--design", "latin"], "--design"),
+        (vec!["eval", "--threads", "100000"], "--threads"),
+        (vec!["eval", "--json", "no/such/dir/e.json"], "no/such/dir"),
     ] {
         let (code, _, e) = bench(&args);
         assert_eq!(code, 2, "{args:?}: {e}");
@@ -279,4 +304,56 @@ fn cv_accepts_triplets_from_elsewhere_with_only_the_format_checked() {
         e.contains("measured.csv:4:") && e.contains("ordered"),
         "{e}"
     );
+}
+
+#[test]
+fn eval_runs_a_small_grid_and_writes_every_cell() {
+    let d = scratch("eval");
+    let json = d.join("eval.json");
+    let figs = d.join("figs");
+    let (code, out, e) = bench(&[
+        "eval",
+        "--targets-deg",
+        "15",
+        "--batches",
+        "nominal,d+20%",
+        "--starts",
+        "flat",
+        "--noise-deg",
+        "0.08",
+        "--controllers",
+        "gp-zero-qr1000,secant,oracle",
+        "--runs",
+        "2",
+        "--gp-restarts",
+        "0",
+        "--threads",
+        "2",
+        "-q",
+        "--json",
+        json.to_str().unwrap(),
+        "--figures",
+        figs.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{e}");
+    assert!(
+        out.contains("| d+20% |") && out.contains("Per batch"),
+        "{out}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let cells = v["eval"]["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 2 * 3);
+    let runs: Vec<u64> = cells.iter().map(|c| c["runs"].as_u64().unwrap()).collect();
+    assert_eq!(runs, [2, 2, 1, 2, 2, 1]);
+    for f in [
+        "eval_cells.csv",
+        "eval_runs.csv",
+        "overbend.svg",
+        "bends.svg",
+    ] {
+        assert!(figs.join(f).exists(), "{f}");
+    }
+    let csv = std::fs::read_to_string(figs.join("eval_cells.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 6);
 }

@@ -1,0 +1,1434 @@
+//! `bench eval`: every controller on plates it was not trained on.
+//!
+//! The controllers keep the model trained on the nominal dataset (its Gardiner constant `c`
+//! and its GP) while the plant they bend is one of several **batches** (yield stress,
+//! thickness, Young's modulus, pivot distance, mesh, gripper), from a flat or a pre-bent
+//! **start**, under Gaussian measurement **noise**, at several **targets**. Seeds are paired:
+//! every controller of a condition sees the same plant and the same noise draws (the `k`-th
+//! measurement of run `r` is the `k`-th draw of a stream keyed by the condition's name and
+//! `r`), so differences between controllers are differences of the controllers.
+//!
+//! A run ends when the measured angle is within tolerance (the controller is done), when it
+//! is beyond `target + tolerance` (the webbing is overbent and bending cannot undo it), when
+//! the controller chooses not to bend, after `max_bends` bends, or when the plant fails; a
+//! plant failure is counted as a failure, never as a number.
+//!
+//! Metrics per cell (controller x condition): overbent (the *true* angle ever beyond
+//! `target + tolerance`), success (true final angle within tolerance), false convergence
+//! (measured within tolerance, truly outside), stall (ended short, the controller chose not
+//! to bend or its last bend moved the true angle by less than a tenth of the tolerance),
+//! reverse bends, bends, true final error, the accumulated permanent rotation
+//! `sum_k |x[k+1] - x[k]|` (a fatigue proxy: low-cycle fatigue grows with the plastic strain
+//! range, which a reverse bend doubles; the fibers' peak plastic strain is not used because at
+//! a perfectly plastic hinge it is a point value that depends on the mesh), and the
+//! controller's solve time. Counts carry Wilson 95 % intervals.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::str::FromStr;
+use std::time::Instant;
+
+use fe_plant::{BendingPlant, GripperMode, PlantConfig};
+use mpc::{Controller, Gardiner, GpEnhanced, MpcProblem, SolverSettings, Tail};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::BenchError;
+
+/// Targets at or below this angle [deg] are inside the training data's range; the ones
+/// above are reported apart, as extrapolation (the dataset's loaded angles stop at 35 deg
+/// and few released angles pass 30).
+pub const INTERPOLATION_LIMIT_DEG: f64 = 30.0;
+
+/// A blind plant batch: how the cell's plant differs from the nominal one the model was
+/// trained on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Batch {
+    /// The nominal webbing.
+    Nominal,
+    /// Yield stress scaled by `1 + pct/100` (`S-10%`, `S+20%`, ...).
+    Yield(f64),
+    /// Thickness scaled (`t-5%`, `t+5%`); the mesh keeps the nominal element count.
+    Thickness(f64),
+    /// Young's modulus scaled (`E-5%`, `E+5%`).
+    Youngs(f64),
+    /// Pivot distance scaled (`d-20%`, `d+20%`); pivot gripper only.
+    Pivot(f64),
+    /// The nominal webbing on a mesh refined 4x in elements and fibers.
+    FineMesh,
+    /// The nominal webbing held by a `free` gripper (pure end moment).
+    FreeGripper,
+}
+
+impl Batch {
+    /// The batches of the issue, in their order.
+    pub fn all() -> Vec<Batch> {
+        vec![
+            Batch::Nominal,
+            Batch::Yield(-10.0),
+            Batch::Yield(10.0),
+            Batch::Yield(-20.0),
+            Batch::Yield(20.0),
+            Batch::Thickness(-5.0),
+            Batch::Thickness(5.0),
+            Batch::Youngs(-5.0),
+            Batch::Youngs(5.0),
+            Batch::Pivot(-20.0),
+            Batch::Pivot(20.0),
+            Batch::FineMesh,
+            Batch::FreeGripper,
+        ]
+    }
+
+    /// The cell's plant: `nominal` changed as the batch says.
+    pub fn apply(&self, nominal: &PlantConfig) -> Result<PlantConfig, BenchError> {
+        let mut c = *nominal;
+        let f = |pct: f64| 1.0 + pct / 100.0;
+        match *self {
+            Batch::Nominal => {}
+            Batch::Yield(p) => c.material.yield_stress *= f(p),
+            Batch::Thickness(p) => c.thickness *= f(p),
+            Batch::Youngs(p) => c.material.youngs_modulus *= f(p),
+            Batch::Pivot(p) => match &mut c.gripper {
+                GripperMode::Pivot { distance } => *distance *= f(p),
+                GripperMode::Free => {
+                    return Err(BenchError::Input(format!(
+                        "--batches: '{self}' scales the pivot distance, but the nominal plant's gripper is free"
+                    )))
+                }
+            },
+            Batch::FineMesh => {
+                c.elements = (4 * c.elements).min(fe_plant::config::MAX_ELEMENTS);
+                c.fibers *= 4;
+            }
+            Batch::FreeGripper => c.gripper = GripperMode::Free,
+        }
+        c.validate()
+            .map_err(|e| BenchError::Input(format!("--batches: '{self}': {e}")))?;
+        Ok(c)
+    }
+}
+
+impl fmt::Display for Batch {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let pct = |f: &mut fmt::Formatter<'_>, q: &str, p: f64| write!(f, "{q}{p:+}%");
+        match *self {
+            Batch::Nominal => write!(f, "nominal"),
+            Batch::Yield(p) => pct(f, "S", p),
+            Batch::Thickness(p) => pct(f, "t", p),
+            Batch::Youngs(p) => pct(f, "E", p),
+            Batch::Pivot(p) => pct(f, "d", p),
+            Batch::FineMesh => write!(f, "fine-mesh"),
+            Batch::FreeGripper => write!(f, "free-gripper"),
+        }
+    }
+}
+
+impl FromStr for Batch {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "nominal" => return Ok(Batch::Nominal),
+            "fine-mesh" => return Ok(Batch::FineMesh),
+            "free-gripper" => return Ok(Batch::FreeGripper),
+            _ => {}
+        }
+        let bad = || {
+            format!(
+                "unknown batch '{s}' (nominal, fine-mesh, free-gripper, or S|t|E|d followed by a signed percentage such as S-10%)"
+            )
+        };
+        let mut ch = s.chars();
+        let q = ch.next().ok_or_else(bad)?;
+        let rest = ch.as_str();
+        let num = rest.strip_suffix('%').ok_or_else(bad)?;
+        if !(num.starts_with('+') || num.starts_with('-')) {
+            return Err(bad());
+        }
+        let p: f64 = num.parse().map_err(|_| bad())?;
+        if !(p.is_finite() && p > -100.0) {
+            return Err(format!("batch '{s}': the change must be above -100 %"));
+        }
+        match q {
+            'S' => Ok(Batch::Yield(p)),
+            't' => Ok(Batch::Thickness(p)),
+            'E' => Ok(Batch::Youngs(p)),
+            'd' => Ok(Batch::Pivot(p)),
+            _ => Err(bad()),
+        }
+    }
+}
+
+/// Where a run starts: a flat webbing, or one pre-bent on the cell's plant by a sequence of
+/// inputs before the controller takes over.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Start {
+    /// A virgin, flat webbing.
+    Flat,
+    /// Pre-bent by these inputs [deg], in order (`pre:14,8.8`).
+    Pre(Vec<f64>),
+}
+
+impl Start {
+    /// The starts of the issue.
+    pub fn all() -> Vec<Start> {
+        vec![
+            Start::Flat,
+            Start::Pre(vec![8.0]),
+            Start::Pre(vec![14.0]),
+            Start::Pre(vec![14.0, 8.8]),
+            Start::Pre(vec![25.0, -8.0]),
+        ]
+    }
+
+    /// Parses a comma-separated list of starts: a number continues the `pre:` list before
+    /// it, so `flat,pre:8,pre:14,8.8` is three starts.
+    pub fn parse_list(s: &str) -> Result<Vec<Start>, String> {
+        let mut out: Vec<Start> = Vec::new();
+        for tok in s.split(',').map(str::trim) {
+            if tok == "flat" {
+                out.push(Start::Flat);
+            } else if let Some(v) = tok.strip_prefix("pre:") {
+                out.push(Start::Pre(vec![parse_pre(v, s)?]));
+            } else {
+                match out.last_mut() {
+                    Some(Start::Pre(v)) => v.push(parse_pre(tok, s)?),
+                    _ => {
+                        return Err(format!(
+                            "'{tok}' in '{s}' is not a start (flat, or pre: followed by comma-separated inputs in deg)"
+                        ))
+                    }
+                }
+            }
+        }
+        if out.is_empty() {
+            return Err("no start given".into());
+        }
+        Ok(out)
+    }
+}
+
+fn parse_pre(v: &str, all: &str) -> Result<f64, String> {
+    match v.parse::<f64>() {
+        Ok(x) if x.is_finite() && x.abs() <= 90.0 => Ok(x),
+        _ => Err(format!(
+            "'{v}' in '{all}' is not a pre-bend input in deg (a number in [-90, 90])"
+        )),
+    }
+}
+
+impl fmt::Display for Start {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Start::Flat => write!(f, "flat"),
+            Start::Pre(v) => {
+                let s: Vec<String> = v.iter().map(|x| format!("{x}")).collect();
+                write!(f, "pre:{}", s.join(","))
+            }
+        }
+    }
+}
+
+/// The model an MPC controller predicts with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum ModelKind {
+    /// Gardiner's closed form with the nominal dataset's `c`.
+    Gardiner,
+    /// Gardiner + the GP trained on the nominal dataset.
+    Gp,
+}
+
+/// A controller under evaluation, with a stable id.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ControllerId {
+    /// The paper's eq.-7 MPC: `gardiner-zero-qr10`, `gp-hold-qr1000`, ...
+    Mpc {
+        /// The model.
+        model: ModelKind,
+        /// The control-horizon convention.
+        tail: Tail,
+        /// `Q = Qf`, with `R = 1`.
+        q_over_r: f64,
+    },
+    /// The fewest bends that reach the band, by search on a clone of the true plant, without
+    /// noise: a lower bound no controller can beat.
+    Oracle,
+    /// Aims `tolerance / 2` short of the target plus the springback it last measured (none
+    /// before the first bend), corrects after every bend. Needs no model.
+    Secant,
+}
+
+impl ControllerId {
+    /// Every eq.-7 configuration of the paper's study (two models, two tails, Q/R 10 and
+    /// 1000), then `oracle` and `secant`.
+    pub fn all() -> Vec<ControllerId> {
+        let mut v = Vec::new();
+        for model in [ModelKind::Gardiner, ModelKind::Gp] {
+            for tail in [Tail::Zero, Tail::Hold] {
+                for q_over_r in [10.0, 1000.0] {
+                    v.push(ControllerId::Mpc {
+                        model,
+                        tail,
+                        q_over_r,
+                    });
+                }
+            }
+        }
+        v.push(ControllerId::Oracle);
+        v.push(ControllerId::Secant);
+        v
+    }
+
+    /// Whether it uses the GP.
+    pub fn needs_gp(&self) -> bool {
+        matches!(
+            self,
+            ControllerId::Mpc {
+                model: ModelKind::Gp,
+                ..
+            }
+        )
+    }
+
+    /// Deterministic controllers that see no noise (the oracle) run once per condition.
+    fn sees_noise(&self) -> bool {
+        !matches!(self, ControllerId::Oracle)
+    }
+}
+
+impl fmt::Display for ControllerId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ControllerId::Mpc {
+                model,
+                tail,
+                q_over_r,
+            } => {
+                let m = match model {
+                    ModelKind::Gardiner => "gardiner",
+                    ModelKind::Gp => "gp",
+                };
+                write!(f, "{m}-{tail}-qr{q_over_r}")
+            }
+            ControllerId::Oracle => write!(f, "oracle"),
+            ControllerId::Secant => write!(f, "secant"),
+        }
+    }
+}
+
+impl FromStr for ControllerId {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "oracle" => return Ok(ControllerId::Oracle),
+            "secant" => return Ok(ControllerId::Secant),
+            _ => {}
+        }
+        let bad = || {
+            format!(
+                "unknown controller '{s}' (oracle, secant, or MODEL-TAIL-qrN with MODEL gardiner|gp, TAIL zero|hold, e.g. gp-zero-qr1000)"
+            )
+        };
+        let mut it = s.splitn(3, '-');
+        let (m, t, q) = match (it.next(), it.next(), it.next()) {
+            (Some(m), Some(t), Some(q)) => (m, t, q),
+            _ => return Err(bad()),
+        };
+        let model = match m {
+            "gardiner" => ModelKind::Gardiner,
+            "gp" => ModelKind::Gp,
+            _ => return Err(bad()),
+        };
+        let tail: Tail = t.parse().map_err(|_| bad())?;
+        let q_over_r: f64 = q
+            .strip_prefix("qr")
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(bad)?;
+        if !(q_over_r.is_finite() && q_over_r > 0.0) {
+            return Err(format!("controller '{s}': Q/R must be finite and > 0"));
+        }
+        Ok(ControllerId::Mpc {
+            model,
+            tail,
+            q_over_r,
+        })
+    }
+}
+
+/// How the grid's axes are crossed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Design {
+    /// Every target, crossed with each axis varied alone around the core condition (the
+    /// first batch, start and noise level): batches at the core start and noise, starts on
+    /// the core batch at the core noise, noise levels on the core batch from the core start.
+    Oat,
+    /// The full factorial: every batch x start x noise x target.
+    Full,
+}
+
+impl FromStr for Design {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "oat" => Ok(Design::Oat),
+            "full" => Ok(Design::Full),
+            o => Err(format!("unknown design '{o}' (oat|full)")),
+        }
+    }
+}
+
+/// Settings of an evaluation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalSettings {
+    /// Targets [deg]; those above [`INTERPOLATION_LIMIT_DEG`] are reported as extrapolation.
+    pub targets_deg: Vec<f64>,
+    /// Plant batches; the first is the core of the `oat` design.
+    pub batches: Vec<Batch>,
+    /// Starts; the first is the core.
+    pub starts: Vec<Start>,
+    /// Measurement noise standard deviations [deg]; the first is the core.
+    pub noise_deg: Vec<f64>,
+    /// Controllers.
+    pub controllers: Vec<ControllerId>,
+    /// Runs per noisy cell (a noise-free cell is deterministic and runs once).
+    pub runs: usize,
+    /// Seed of the noise streams.
+    pub seed: u64,
+    /// Tolerance [deg].
+    pub tolerance_deg: f64,
+    /// Most bends per run.
+    pub max_bends: usize,
+    /// How the axes are crossed.
+    pub design: Design,
+}
+
+impl Default for EvalSettings {
+    fn default() -> Self {
+        Self {
+            targets_deg: vec![5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0],
+            batches: Batch::all(),
+            starts: Start::all(),
+            noise_deg: vec![0.08, 0.0, 0.2],
+            controllers: ControllerId::all(),
+            runs: 100,
+            seed: 1,
+            tolerance_deg: 0.65,
+            max_bends: 5,
+            design: Design::Oat,
+        }
+    }
+}
+
+impl EvalSettings {
+    /// The reduced grid of the main job: targets 10, 20, 30, 35 deg; batches `nominal`,
+    /// `S-20%`, `S+20%`, `free-gripper`; starts `flat` and `pre:14,8.8`; noise 0.08 deg;
+    /// 5 runs per cell; one-factor-at-a-time.
+    pub fn reduced() -> Self {
+        Self {
+            targets_deg: vec![10.0, 20.0, 30.0, 35.0],
+            batches: vec![
+                Batch::Nominal,
+                Batch::Yield(-20.0),
+                Batch::Yield(20.0),
+                Batch::FreeGripper,
+            ],
+            starts: vec![Start::Flat, Start::Pre(vec![14.0, 8.8])],
+            noise_deg: vec![0.08],
+            runs: 5,
+            ..Self::default()
+        }
+    }
+
+    /// Checks the settings before any work; messages name the flag and quote the value.
+    pub fn validate(&self) -> Result<(), BenchError> {
+        let bad = |m: String| Err(BenchError::Input(m));
+        if self.targets_deg.is_empty()
+            || self.batches.is_empty()
+            || self.starts.is_empty()
+            || self.noise_deg.is_empty()
+            || self.controllers.is_empty()
+        {
+            return bad("--targets-deg, --batches, --starts, --noise-deg and --controllers each need at least one value".into());
+        }
+        for &t in &self.targets_deg {
+            if !(t.is_finite() && t > 0.0 && t <= 90.0) {
+                return bad(format!("--targets-deg: {t} is not in (0, 90] deg"));
+            }
+        }
+        for &n in &self.noise_deg {
+            if !(n.is_finite() && (0.0..=5.0).contains(&n)) {
+                return bad(format!("--noise-deg: {n} is not in [0, 5] deg"));
+            }
+        }
+        if !(self.tolerance_deg.is_finite()
+            && self.tolerance_deg > 0.0
+            && self.tolerance_deg < 10.0)
+        {
+            return bad(format!(
+                "--tolerance-deg: {} is not in (0, 10) deg",
+                self.tolerance_deg
+            ));
+        }
+        if self.runs == 0 {
+            return bad("--runs: 0 runs measure nothing; give at least 1".into());
+        }
+        if self.runs > 1_000_000 {
+            return bad(format!("--runs: {} is above 1000000", self.runs));
+        }
+        if self.max_bends == 0 || self.max_bends > 50 {
+            return bad(format!("--max-bends: {} is not in 1..=50", self.max_bends));
+        }
+        let mut seen = Vec::new();
+        for c in &self.controllers {
+            let id = c.to_string();
+            if seen.contains(&id) {
+                return bad(format!("--controllers: '{id}' is listed twice"));
+            }
+            seen.push(id);
+        }
+        let mut seen = Vec::new();
+        for b in &self.batches {
+            let id = b.to_string();
+            if seen.contains(&id) {
+                return bad(format!("--batches: '{id}' is listed twice"));
+            }
+            seen.push(id);
+        }
+        Ok(())
+    }
+
+    /// The conditions `(batch, start, noise)` of the design, each crossed with every target.
+    fn conditions(&self) -> Vec<(usize, usize, usize)> {
+        let mut v = Vec::new();
+        match self.design {
+            Design::Full => {
+                for b in 0..self.batches.len() {
+                    for s in 0..self.starts.len() {
+                        for n in 0..self.noise_deg.len() {
+                            v.push((b, s, n));
+                        }
+                    }
+                }
+            }
+            Design::Oat => {
+                for b in 0..self.batches.len() {
+                    v.push((b, 0, 0));
+                }
+                for s in 1..self.starts.len() {
+                    v.push((0, s, 0));
+                }
+                for n in 1..self.noise_deg.len() {
+                    v.push((0, 0, n));
+                }
+            }
+        }
+        v
+    }
+}
+
+/// The model the controllers were given: trained on the nominal dataset.
+pub struct Models<'a> {
+    /// Gardiner with the nominal dataset's `c`.
+    pub gardiner: Gardiner,
+    /// The GP-enhanced model, when a controller needs it.
+    pub gp: Option<&'a GpEnhanced>,
+}
+
+/// One run of one controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// True angles, start included [deg].
+    pub states_deg: Vec<f64>,
+    /// Measured angles, one per state [deg].
+    pub measured_deg: Vec<f64>,
+    /// Inputs applied [deg].
+    pub inputs_deg: Vec<f64>,
+    /// The true angle was ever beyond `target + tolerance`.
+    pub overbent: bool,
+    /// The true final angle is within tolerance.
+    pub success: bool,
+    /// The run stopped on a measurement within tolerance.
+    pub measured_converged: bool,
+    /// Ended short, the controller refusing to bend or bending without effect.
+    pub stalled: bool,
+    /// The plant's error, when a bend failed.
+    pub plant_failed: Option<String>,
+    /// Accumulated permanent rotation `sum_k |x[k+1] - x[k]|` of the run's bends [deg].
+    pub plastic_rotation_deg: f64,
+    /// Total solve time of the controller [s].
+    pub solve_s: f64,
+    /// Decisions taken.
+    pub decisions: usize,
+}
+
+impl RunRecord {
+    /// Bends applied.
+    pub fn bends(&self) -> usize {
+        self.inputs_deg.len()
+    }
+}
+
+/// A stable 64-bit FNV-1a hash: the noise stream of a run is keyed by its condition's name.
+fn fnv1a(s: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in s.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// The decision rule of one run (an MPC or the secant rule).
+enum Policy<'a> {
+    Gardiner(Controller<Gardiner>),
+    Gp(Controller<&'a GpEnhanced>),
+    Secant { last_springback: Option<f64> },
+}
+
+struct Limits {
+    target: f64,
+    tolerance: f64,
+    u_max: f64,
+    max_bends: usize,
+}
+
+/// `sum_k |x[k+1] - x[k]|` over the true states [deg].
+fn plastic_rotation(states_deg: &[f64]) -> f64 {
+    states_deg.windows(2).map(|w| (w[1] - w[0]).abs()).sum()
+}
+
+fn problem(target: f64, tolerance: f64, max_bends: usize, q: f64, tail: Tail) -> MpcProblem {
+    MpcProblem {
+        q,
+        qf: q,
+        r: 1.0,
+        x_ref: target,
+        x_max: target,
+        tolerance,
+        max_bends,
+        tail,
+        ..MpcProblem::paper()
+    }
+}
+
+/// Runs one closed loop of `policy` on `plant` (consumed) with the noise stream `seed`.
+fn run_closed_loop(
+    mut policy: Policy<'_>,
+    mut plant: BendingPlant,
+    lim: &Limits,
+    noise_sd: f64,
+    seed: u64,
+) -> Result<RunRecord, BenchError> {
+    let noise =
+        Normal::new(0.0, noise_sd).map_err(|e| BenchError::Input(format!("--noise-deg: {e}")))?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut measure = |x: f64| {
+        if noise_sd > 0.0 {
+            x + noise.sample(&mut rng)
+        } else {
+            x
+        }
+    };
+    let x0 = plant.angle();
+    let mut rec = RunRecord {
+        states_deg: vec![x0.to_degrees()],
+        measured_deg: Vec::new(),
+        inputs_deg: Vec::new(),
+        overbent: x0 > lim.target + lim.tolerance,
+        success: false,
+        measured_converged: false,
+        stalled: false,
+        plant_failed: None,
+        plastic_rotation_deg: 0.0,
+        solve_s: 0.0,
+        decisions: 0,
+    };
+    let mut x = x0;
+    let mut xm = measure(x0);
+    rec.measured_deg.push(xm.to_degrees());
+    let mut last_move = f64::INFINITY;
+    let mut refused = false;
+    for _ in 0..lim.max_bends {
+        if (xm - lim.target).abs() <= lim.tolerance {
+            rec.measured_converged = true;
+            break;
+        }
+        if xm > lim.target + lim.tolerance {
+            break;
+        }
+        let t = Instant::now();
+        let u = match &mut policy {
+            Policy::Gardiner(c) => c.next_input(xm)?.u,
+            Policy::Gp(c) => c.next_input(xm)?.u,
+            Policy::Secant { last_springback } => {
+                let aim = lim.target - 0.5 * lim.tolerance + last_springback.unwrap_or(0.0);
+                (aim - xm).clamp(0.0, lim.u_max)
+            }
+        };
+        rec.solve_s += t.elapsed().as_secs_f64();
+        rec.decisions += 1;
+        if !u.is_finite() {
+            return Err(BenchError::Input(format!(
+                "a controller returned a non-finite input {u}"
+            )));
+        }
+        if u == 0.0 {
+            refused = true;
+            break;
+        }
+        let loaded_last = xm + u;
+        match plant.bend(u) {
+            Ok(o) => {
+                last_move = (o.x_after - x).abs();
+                x = o.x_after;
+            }
+            Err(e) => {
+                rec.plant_failed = Some(e.to_string());
+                break;
+            }
+        }
+        rec.inputs_deg.push(u.to_degrees());
+        rec.states_deg.push(x.to_degrees());
+        xm = measure(x);
+        rec.measured_deg.push(xm.to_degrees());
+        rec.overbent |= x > lim.target + lim.tolerance;
+        if let Policy::Secant { last_springback } = &mut policy {
+            *last_springback = Some(loaded_last - xm);
+        }
+    }
+    if rec.plant_failed.is_none() && !rec.measured_converged {
+        // The last measurement of a run that used every bend.
+        rec.measured_converged = (xm - lim.target).abs() <= lim.tolerance;
+    }
+    let ok = rec.plant_failed.is_none();
+    rec.success = ok && (x - lim.target).abs() <= lim.tolerance;
+    rec.stalled = ok
+        && !rec.success
+        && x < lim.target - lim.tolerance
+        && (refused || last_move < 0.1 * lim.tolerance);
+    rec.plastic_rotation_deg = plastic_rotation(&rec.states_deg);
+    Ok(rec)
+}
+
+/// Released angle after bending a clone of `plant` by `u`.
+fn try_bend(plant: &BendingPlant, u: f64) -> Result<(f64, BendingPlant), fe_plant::FeError> {
+    let mut p = plant.clone();
+    let o = p.bend(u)?;
+    Ok((o.x_after, p))
+}
+
+/// The oracle: for each bend, the input that lands closest to the target (a bracketed
+/// Illinois search on clones of the true plant, stopped within 1 % of the tolerance); when
+/// even `u_max` falls short, it bends by `u_max` and searches again at the next bend
+/// (the released angle grows with the input, so the largest bend is the one that leaves the
+/// fewest bends to go).
+fn run_oracle(start: BendingPlant, lim: &Limits) -> RunRecord {
+    let t = Instant::now();
+    let mut plant = start;
+    let x0 = plant.angle();
+    let mut rec = RunRecord {
+        states_deg: vec![x0.to_degrees()],
+        measured_deg: vec![x0.to_degrees()],
+        inputs_deg: Vec::new(),
+        overbent: x0 > lim.target + lim.tolerance,
+        success: false,
+        measured_converged: false,
+        stalled: false,
+        plant_failed: None,
+        plastic_rotation_deg: 0.0,
+        solve_s: 0.0,
+        decisions: 0,
+    };
+    let mut x = x0;
+    for _ in 0..lim.max_bends {
+        if (x - lim.target).abs() <= lim.tolerance || x > lim.target {
+            break;
+        }
+        rec.decisions += 1;
+        let step = match oracle_bend(&plant, x, lim) {
+            Ok(s) => s,
+            Err(e) => {
+                rec.plant_failed = Some(e.to_string());
+                break;
+            }
+        };
+        let (u, xn, p) = step;
+        rec.inputs_deg.push(u.to_degrees());
+        rec.states_deg.push(xn.to_degrees());
+        rec.measured_deg.push(xn.to_degrees());
+        rec.overbent |= xn > lim.target + lim.tolerance;
+        x = xn;
+        plant = p;
+    }
+    let ok = rec.plant_failed.is_none();
+    rec.measured_converged = ok && (x - lim.target).abs() <= lim.tolerance;
+    rec.success = rec.measured_converged;
+    rec.plastic_rotation_deg = plastic_rotation(&rec.states_deg);
+    rec.solve_s = t.elapsed().as_secs_f64();
+    rec
+}
+
+fn oracle_bend(
+    plant: &BendingPlant,
+    x: f64,
+    lim: &Limits,
+) -> Result<(f64, f64, BendingPlant), fe_plant::FeError> {
+    let (x_hi, p_hi) = try_bend(plant, lim.u_max)?;
+    if x_hi <= lim.target {
+        return Ok((lim.u_max, x_hi, p_hi));
+    }
+    // h(u) = x(u) - target: h(0) = x - target < 0, h(u_max) > 0.
+    let (mut a, mut ha) = (0.0, x - lim.target);
+    let (mut b, mut hb) = (lim.u_max, x_hi - lim.target);
+    let mut best = (lim.u_max, x_hi, p_hi);
+    let mut side = 0i8;
+    for _ in 0..40 {
+        let mut u = b - hb * (b - a) / (hb - ha);
+        if !(u > a && u < b) {
+            u = 0.5 * (a + b);
+        }
+        let (xu, pu) = try_bend(plant, u)?;
+        let h = xu - lim.target;
+        if h.abs() < (best.1 - lim.target).abs() {
+            best = (u, xu, pu);
+        }
+        if h.abs() <= 0.01 * lim.tolerance {
+            break;
+        }
+        if h < 0.0 {
+            a = u;
+            ha = h;
+            if side == -1 {
+                hb *= 0.5;
+            }
+            side = -1;
+        } else {
+            b = u;
+            hb = h;
+            if side == 1 {
+                ha *= 0.5;
+            }
+            side = 1;
+        }
+    }
+    Ok(best)
+}
+
+/// One cell's counts and statistics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    /// Controller id.
+    pub controller: String,
+    /// Batch name.
+    pub batch: String,
+    /// Target [deg].
+    pub target_deg: f64,
+    /// Start.
+    pub start: String,
+    /// Measurement noise sd [deg].
+    pub noise_deg: f64,
+    /// Whether the target lies beyond [`INTERPOLATION_LIMIT_DEG`].
+    pub extrapolation: bool,
+    /// True starting angle [deg].
+    pub start_deg: f64,
+    /// Runs (1 for a deterministic cell: no noise, or the oracle).
+    pub runs: usize,
+    /// Runs whose true angle ever passed `target + tolerance`.
+    pub overbent: usize,
+    /// Wilson 95 % interval of the overbent fraction.
+    pub overbent_ci95: [f64; 2],
+    /// Runs whose true final angle is within tolerance.
+    pub success: usize,
+    /// Wilson 95 % interval of the success fraction.
+    pub success_ci95: [f64; 2],
+    /// Mean bends per run.
+    pub bends_mean: f64,
+    /// Median bends.
+    pub bends_median: f64,
+    /// 90th percentile of bends (nearest rank).
+    pub bends_p90: f64,
+    /// Runs by bends applied: entry `k` counts runs with `k` bends.
+    pub bends_hist: Vec<usize>,
+    /// Mean `|x_final - target|` over runs the plant completed [deg].
+    pub true_error_abs_mean_deg: f64,
+    /// Runs that stopped on a measurement within tolerance while truly outside.
+    pub false_converged: usize,
+    /// Runs that ended short without effect.
+    pub stalled: usize,
+    /// Reverse bends (negative inputs) over all runs.
+    pub reverse_bends: usize,
+    /// Runs in which the plant failed.
+    pub plant_failed: usize,
+    /// The first plant failure's message.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant_error: Option<String>,
+    /// Mean accumulated permanent rotation per run [deg].
+    pub plastic_rotation_mean_deg: f64,
+    /// Mean solve time per decision [us].
+    pub solve_us_mean: f64,
+}
+
+/// Wilson score interval of `k` successes in `n` trials at 95 %.
+pub fn wilson95(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let z = 1.959_963_984_540_054_f64;
+    let n_f = n as f64;
+    let p = k as f64 / n_f;
+    let z2 = z * z;
+    let denom = 1.0 + z2 / n_f;
+    let centre = (p + z2 / (2.0 * n_f)) / denom;
+    let half = z * (p * (1.0 - p) / n_f + z2 / (4.0 * n_f * n_f)).sqrt() / denom;
+    // The bounds are exactly 0 at k = 0 and 1 at k = n; rounding must not move them inside.
+    let lo = if k == 0 {
+        0.0
+    } else {
+        (centre - half).max(0.0)
+    };
+    let hi = if k >= n {
+        1.0
+    } else {
+        (centre + half).min(1.0)
+    };
+    [lo, hi]
+}
+
+/// Nearest-rank quantile of `v` (sorted in place).
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let rank = (q * v.len() as f64).ceil().max(1.0) as usize;
+    v[rank.min(v.len()) - 1]
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn summarise(key: &CellKey, start_deg: f64, runs: &[RunRecord], max_bends: usize) -> Cell {
+    let n = runs.len();
+    let count = |f: &dyn Fn(&RunRecord) -> bool| runs.iter().filter(|r| f(r)).count();
+    let overbent = count(&|r| r.overbent);
+    let success = count(&|r| r.success);
+    let mut bends: Vec<f64> = runs.iter().map(|r| r.bends() as f64).collect();
+    let mut hist = vec![0usize; max_bends + 1];
+    for r in runs {
+        hist[r.bends().min(max_bends)] += 1;
+    }
+    let done: Vec<&RunRecord> = runs.iter().filter(|r| r.plant_failed.is_none()).collect();
+    let err = if done.is_empty() {
+        f64::NAN
+    } else {
+        done.iter()
+            .map(|r| (r.states_deg.last().copied().unwrap_or(f64::NAN) - key.target_deg).abs())
+            .sum::<f64>()
+            / done.len() as f64
+    };
+    let decisions: usize = runs.iter().map(|r| r.decisions).sum();
+    Cell {
+        controller: key.controller.clone(),
+        batch: key.batch.clone(),
+        target_deg: key.target_deg,
+        start: key.start.clone(),
+        noise_deg: key.noise_deg,
+        extrapolation: key.target_deg > INTERPOLATION_LIMIT_DEG,
+        start_deg,
+        runs: n,
+        overbent,
+        overbent_ci95: wilson95(overbent, n),
+        success,
+        success_ci95: wilson95(success, n),
+        bends_mean: bends.iter().sum::<f64>() / n.max(1) as f64,
+        bends_median: median(&mut bends),
+        bends_p90: quantile(&mut bends, 0.9),
+        bends_hist: hist,
+        true_error_abs_mean_deg: err,
+        false_converged: count(&|r| r.measured_converged && !r.success),
+        stalled: count(&|r| r.stalled),
+        reverse_bends: runs
+            .iter()
+            .map(|r| r.inputs_deg.iter().filter(|u| **u < 0.0).count())
+            .sum(),
+        plant_failed: count(&|r| r.plant_failed.is_some()),
+        plant_error: runs.iter().find_map(|r| r.plant_failed.clone()),
+        plastic_rotation_mean_deg: if done.is_empty() {
+            f64::NAN
+        } else {
+            done.iter().map(|r| r.plastic_rotation_deg).sum::<f64>() / done.len() as f64
+        },
+        solve_us_mean: runs.iter().map(|r| r.solve_s).sum::<f64>() * 1e6 / decisions.max(1) as f64,
+    }
+}
+
+#[derive(Debug, Clone)]
+struct CellKey {
+    controller: String,
+    batch: String,
+    target_deg: f64,
+    start: String,
+    noise_deg: f64,
+}
+
+/// A condition left out, with the reason.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Skipped {
+    /// Batch name.
+    pub batch: String,
+    /// Start.
+    pub start: String,
+    /// Target [deg].
+    pub target_deg: f64,
+    /// Why.
+    pub reason: String,
+}
+
+/// The evaluation's result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    /// One record per controller x condition, in grid order.
+    pub cells: Vec<Cell>,
+    /// Conditions without runs (a start already within tolerance of, or past, the target; a
+    /// pre-bend the plant could not make).
+    pub skipped: Vec<Skipped>,
+    /// Every run, in the cells' order (for the CSV and the figures).
+    #[serde(skip)]
+    pub runs: Vec<Vec<RunRecord>>,
+    /// The design.
+    pub design: Design,
+    /// Runs per noisy cell.
+    pub runs_per_cell: usize,
+    /// Tolerance [deg].
+    pub tolerance_deg: f64,
+    /// Noise seed.
+    pub seed: u64,
+    /// The core start (the first given).
+    pub core_start: String,
+    /// The core noise level (the first given) [deg].
+    pub core_noise_deg: f64,
+    /// Batches in the order given.
+    pub batches: Vec<String>,
+    /// Wall time [s].
+    pub wall_s: f64,
+}
+
+/// A unit of work: one run of one controller on one condition.
+struct Job {
+    cell: usize,
+    controller: ControllerId,
+    plant: usize,
+    target: f64,
+    noise_sd: f64,
+    seed: u64,
+}
+
+/// Number of runs [`run`] will make (for a progress bar).
+pub fn planned_runs(s: &EvalSettings) -> usize {
+    let per_condition: usize = s
+        .controllers
+        .iter()
+        .map(|c| if c.sees_noise() { s.runs } else { 1 })
+        .sum();
+    s.conditions().len() * s.targets_deg.len() * per_condition
+}
+
+/// Runs the evaluation: pre-bends every (batch, start) once, then every run of every cell in
+/// parallel (rayon's current pool); results are the same for any thread count. `tick` is
+/// called once per finished run.
+pub fn run(
+    nominal: &PlantConfig,
+    models: &Models<'_>,
+    s: &EvalSettings,
+    tick: &(dyn Fn() + Sync),
+) -> Result<EvalReport, BenchError> {
+    s.validate()?;
+    let t0 = Instant::now();
+    if s.controllers.iter().any(ControllerId::needs_gp) && models.gp.is_none() {
+        return Err(BenchError::Input(
+            "a GP controller is listed but no GP model was trained".into(),
+        ));
+    }
+    let configs: Vec<PlantConfig> = s
+        .batches
+        .iter()
+        .map(|b| b.apply(nominal))
+        .collect::<Result<_, _>>()?;
+    let conditions = s.conditions();
+    // Start plants per (batch, start) the design uses.
+    let mut pairs: Vec<(usize, usize)> = conditions.iter().map(|&(b, st, _)| (b, st)).collect();
+    pairs.sort_unstable();
+    pairs.dedup();
+    let starts: Vec<Result<BendingPlant, String>> = pairs
+        .par_iter()
+        .map(|&(b, st)| -> Result<BendingPlant, String> {
+            let mut p = BendingPlant::new(configs[b]).map_err(|e| e.to_string())?;
+            if let Start::Pre(us) = &s.starts[st] {
+                for &u in us {
+                    p.bend(u.to_radians())
+                        .map_err(|e| format!("pre-bend {u} deg of '{}': {e}", s.starts[st]))?;
+                }
+            }
+            Ok(p)
+        })
+        .collect();
+    let plant_of = |b: usize, st: usize| pairs.binary_search(&(b, st)).unwrap_or(0);
+    let tol = s.tolerance_deg.to_radians();
+    let mut keys: Vec<(CellKey, f64, usize)> = Vec::new();
+    let mut skipped = Vec::new();
+    let mut jobs = Vec::new();
+    for &(b, st, n) in &conditions {
+        for &target_deg in &s.targets_deg {
+            let pi = plant_of(b, st);
+            let (batch, start) = (s.batches[b].to_string(), s.starts[st].to_string());
+            let x0 = match &starts[pi] {
+                Ok(p) => p.angle(),
+                Err(e) => {
+                    skipped.push(Skipped {
+                        batch,
+                        start,
+                        target_deg,
+                        reason: e.clone(),
+                    });
+                    continue;
+                }
+            };
+            let target = target_deg.to_radians();
+            if x0 >= target - tol {
+                // One record per (batch, start, target), whatever the noise levels.
+                if !skipped.iter().any(|k: &Skipped| {
+                    k.batch == batch && k.start == start && k.target_deg == target_deg
+                }) {
+                    skipped.push(Skipped {
+                        batch,
+                        start,
+                        target_deg,
+                        reason: format!(
+                            "the start is at {:.3} deg, not short of the band {target_deg} - {} deg",
+                            x0.to_degrees(),
+                            s.tolerance_deg
+                        ),
+                    });
+                }
+                continue;
+            }
+            let noise_deg = s.noise_deg[n];
+            let condition = format!("{batch}|{start}|{target_deg}|{noise_deg}");
+            for &c in &s.controllers {
+                let cell = keys.len();
+                keys.push((
+                    CellKey {
+                        controller: c.to_string(),
+                        batch: batch.clone(),
+                        target_deg,
+                        start: start.clone(),
+                        noise_deg,
+                    },
+                    x0.to_degrees(),
+                    pi,
+                ));
+                let runs = if c.sees_noise() && noise_deg > 0.0 {
+                    s.runs
+                } else {
+                    1
+                };
+                for r in 0..runs {
+                    jobs.push(Job {
+                        cell,
+                        controller: c,
+                        plant: pi,
+                        target,
+                        noise_sd: noise_deg.to_radians(),
+                        seed: s.seed ^ fnv1a(&format!("{condition}|{r}")),
+                    });
+                }
+            }
+        }
+    }
+    let u_max = MpcProblem::paper().u_max;
+    let results: Vec<Result<RunRecord, BenchError>> = jobs
+        .par_iter()
+        .map(|j| {
+            let start = match &starts[j.plant] {
+                Ok(p) => p.clone(),
+                Err(e) => return Err(BenchError::Input(e.clone())),
+            };
+            let lim = Limits {
+                target: j.target,
+                tolerance: tol,
+                u_max,
+                max_bends: s.max_bends,
+            };
+            let r = match j.controller {
+                ControllerId::Oracle => Ok(run_oracle(start, &lim)),
+                ControllerId::Secant => run_closed_loop(
+                    Policy::Secant {
+                        last_springback: None,
+                    },
+                    start,
+                    &lim,
+                    j.noise_sd,
+                    j.seed,
+                ),
+                ControllerId::Mpc {
+                    model,
+                    tail,
+                    q_over_r,
+                } => {
+                    let p = problem(j.target, tol, s.max_bends, q_over_r, tail);
+                    let policy = match model {
+                        ModelKind::Gardiner => Policy::Gardiner(Controller::new(
+                            models.gardiner,
+                            p,
+                            SolverSettings::default(),
+                        )?),
+                        ModelKind::Gp => {
+                            let gp = models.gp.ok_or_else(|| {
+                                BenchError::Input("no GP model was trained".into())
+                            })?;
+                            Policy::Gp(Controller::new(gp, p, SolverSettings::default())?)
+                        }
+                    };
+                    run_closed_loop(policy, start, &lim, j.noise_sd, j.seed)
+                }
+            };
+            tick();
+            r
+        })
+        .collect();
+    let mut per_cell: Vec<Vec<RunRecord>> = vec![Vec::new(); keys.len()];
+    for (j, r) in jobs.iter().zip(results) {
+        per_cell[j.cell].push(r?);
+    }
+    let cells = keys
+        .iter()
+        .zip(&per_cell)
+        .map(|((k, x0, _), runs)| summarise(k, *x0, runs, s.max_bends))
+        .collect();
+    Ok(EvalReport {
+        cells,
+        skipped,
+        runs: per_cell,
+        design: s.design,
+        runs_per_cell: s.runs,
+        tolerance_deg: s.tolerance_deg,
+        seed: s.seed,
+        core_start: s.starts[0].to_string(),
+        core_noise_deg: s.noise_deg[0],
+        batches: s.batches.iter().map(Batch::to_string).collect(),
+        wall_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Pooled counts over a set of cells.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct Pooled {
+    /// Runs.
+    pub runs: usize,
+    /// Overbent runs.
+    pub overbent: usize,
+    /// Successful runs.
+    pub success: usize,
+    /// Sum of bends.
+    pub bends: usize,
+    /// Runs that failed in the plant.
+    pub plant_failed: usize,
+    /// False convergences.
+    pub false_converged: usize,
+    /// Stalls.
+    pub stalled: usize,
+}
+
+impl Pooled {
+    fn add(&mut self, c: &Cell) {
+        self.runs += c.runs;
+        self.overbent += c.overbent;
+        self.success += c.success;
+        self.bends += c
+            .bends_hist
+            .iter()
+            .enumerate()
+            .map(|(k, n)| k * n)
+            .sum::<usize>();
+        self.plant_failed += c.plant_failed;
+        self.false_converged += c.false_converged;
+        self.stalled += c.stalled;
+    }
+
+    /// Mean bends per run.
+    pub fn bends_mean(&self) -> f64 {
+        self.bends as f64 / self.runs.max(1) as f64
+    }
+}
+
+impl EvalReport {
+    /// Controllers in first-seen order.
+    pub fn controllers(&self) -> Vec<String> {
+        let mut v: Vec<String> = Vec::new();
+        for c in &self.cells {
+            if !v.contains(&c.controller) {
+                v.push(c.controller.clone());
+            }
+        }
+        v
+    }
+
+    /// Pools the cells that `keep` selects, per controller and per `group` key (in the
+    /// groups' first-seen order).
+    pub fn pool(
+        &self,
+        keep: impl Fn(&Cell) -> bool,
+        group: impl Fn(&Cell) -> String,
+    ) -> (Vec<String>, BTreeMap<(String, String), Pooled>) {
+        let mut groups: Vec<String> = Vec::new();
+        let mut out: BTreeMap<(String, String), Pooled> = BTreeMap::new();
+        for c in self.cells.iter().filter(|c| keep(c)) {
+            let g = group(c);
+            if !groups.contains(&g) {
+                groups.push(g.clone());
+            }
+            out.entry((c.controller.clone(), g)).or_default().add(c);
+        }
+        (groups, out)
+    }
+
+    /// `results.json`'s `eval` object.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn batch_names_round_trip() {
+        let names = [
+            "nominal",
+            "S-10%",
+            "S+10%",
+            "S-20%",
+            "S+20%",
+            "t-5%",
+            "t+5%",
+            "E-5%",
+            "E+5%",
+            "d-20%",
+            "d+20%",
+            "fine-mesh",
+            "free-gripper",
+        ];
+        let all: Vec<String> = Batch::all().iter().map(Batch::to_string).collect();
+        assert_eq!(all, names);
+        for n in names {
+            assert_eq!(n.parse::<Batch>().unwrap().to_string(), n);
+        }
+        for bad in ["S10%", "S-10", "X-10%", "S-100%", "", "S+abc%"] {
+            assert!(bad.parse::<Batch>().is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn batches_change_what_they_name() {
+        let n = PlantConfig::default();
+        let s = Batch::Yield(-20.0).apply(&n).unwrap();
+        assert!((s.material.yield_stress / n.material.yield_stress - 0.8).abs() < 1e-12);
+        let t = Batch::Thickness(5.0).apply(&n).unwrap();
+        assert!((t.thickness / n.thickness - 1.05).abs() < 1e-12);
+        assert_eq!(t.elements, n.elements);
+        let f = Batch::FineMesh.apply(&n).unwrap();
+        assert_eq!((f.elements, f.fibers), (4 * n.elements, 4 * n.fibers));
+        let g = Batch::FreeGripper.apply(&n).unwrap();
+        assert_eq!(g.gripper, GripperMode::Free);
+        assert!(Batch::Pivot(20.0).apply(&g).is_err());
+    }
+
+    #[test]
+    fn starts_parse_with_commas_inside() {
+        let v = Start::parse_list("flat,pre:8,pre:14,pre:14,8.8,pre:25,-8").unwrap();
+        assert_eq!(v, Start::all());
+        let names: Vec<String> = v.iter().map(Start::to_string).collect();
+        assert_eq!(
+            names,
+            ["flat", "pre:8", "pre:14", "pre:14,8.8", "pre:25,-8"]
+        );
+        assert!(Start::parse_list("8,flat").is_err());
+        assert!(Start::parse_list("pre:x").is_err());
+        assert!(Start::parse_list("flat,pre:200").is_err());
+    }
+
+    #[test]
+    fn controller_ids_round_trip() {
+        for c in ControllerId::all() {
+            let s = c.to_string();
+            assert_eq!(s.parse::<ControllerId>().unwrap(), c, "{s}");
+        }
+        assert_eq!(ControllerId::all()[0].to_string(), "gardiner-zero-qr10");
+        for bad in [
+            "gp",
+            "gp-zero",
+            "gp-zero-10",
+            "gp-tail-qr10",
+            "lqr-zero-qr1",
+            "gp-zero-qr-1",
+        ] {
+            assert!(bad.parse::<ControllerId>().is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn wilson_matches_the_textbook() {
+        // Brown, Cai & DasGupta (2001), Table: 0 of 10 -> [0, 0.2775]; 5 of 10 ->
+        // [0.2366, 0.7634].
+        let a = wilson95(0, 10);
+        assert!(a[0] == 0.0 && (a[1] - 0.2775).abs() < 5e-4, "{a:?}");
+        let b = wilson95(5, 10);
+        assert!(
+            (b[0] - 0.2366).abs() < 5e-4 && (b[1] - 0.7634).abs() < 5e-4,
+            "{b:?}"
+        );
+        let c = wilson95(100, 100);
+        assert!((c[0] - 0.9630).abs() < 5e-4 && c[1] == 1.0, "{c:?}");
+    }
+
+    #[test]
+    fn quantiles_use_nearest_rank() {
+        let mut v = vec![5.0, 1.0, 2.0, 3.0, 4.0, 1.0, 1.0, 2.0, 2.0, 9.0];
+        assert_eq!(quantile(&mut v, 0.9), 5.0);
+        assert_eq!(median(&mut v), 2.0);
+        assert_eq!(quantile(&mut [7.0], 0.9), 7.0);
+    }
+
+    #[test]
+    fn designs_cross_the_axes_as_documented() {
+        let s = EvalSettings::default();
+        let oat = s.conditions();
+        assert_eq!(oat.len(), 13 + 4 + 2);
+        assert!(oat.iter().all(|&(b, st, n)| [b != 0, st != 0, n != 0]
+            .iter()
+            .filter(|x| **x)
+            .count()
+            <= 1));
+        let full = EvalSettings {
+            design: Design::Full,
+            ..s
+        }
+        .conditions();
+        assert_eq!(full.len(), 13 * 5 * 3);
+    }
+}

@@ -647,6 +647,23 @@ impl Factor {
     }
 }
 
+/// What a conditioned GP consists of, before its fast-path layouts are built.
+struct Conditioned {
+    kernel: Kernel,
+    options: GpOptions,
+    dim: usize,
+    x_raw: Vec<f64>,
+    y_raw: Vec<f64>,
+    x_mean: Vec<f64>,
+    x_std: Vec<f64>,
+    y_mean: f64,
+    y_std: f64,
+    x: Vec<f64>,
+    alpha: Vec<f64>,
+    chol: Mat<f64>,
+    jitter_used: f64,
+}
+
 /// Value the optimiser sees when the Gram matrix is not positive definite: finite and worse
 /// than any likelihood a data set of this size can have, so the line search backs away.
 const BAD_NEG_LML: f64 = 1e300;
@@ -757,47 +774,214 @@ impl GaussianProcess {
             ev.fill(&kernel, false);
         };
         let Factor { l: chol, alpha, .. } = ev.fac;
-        let alpha: Vec<f64> = alpha.col_as_slice(0).to_vec();
-        let iso = kernel
+        Ok(Self::assemble(
+            Conditioned {
+                kernel,
+                options: opts.clone(),
+                dim,
+                x_raw: x.to_vec(),
+                y_raw: y.to_vec(),
+                x_mean,
+                x_std,
+                y_mean,
+                y_std,
+                x: xn,
+                alpha: alpha.col_as_slice(0).to_vec(),
+                chol,
+                jitter_used: jitter,
+            },
+            lml,
+        ))
+    }
+
+    /// Builds the model and its fast-path layouts from a conditioned state.
+    fn assemble(c: Conditioned, lml: f64) -> Self {
+        let n = c.alpha.len();
+        let dim = c.dim;
+        let iso = c
+            .kernel
             .as_iso_rbf()
             .map(|k| (k.variance.value, k.length.value * k.length.value));
         let n_pad = n.div_ceil(simd::PAD) * simd::PAD;
         let mut xt_pad = vec![0.0; dim * n_pad];
         for i in 0..n {
             for d in 0..dim {
-                xt_pad[d * n_pad + i] = xn[i * dim + d];
+                xt_pad[d * n_pad + i] = c.x[i * dim + d];
             }
         }
-        let mut alpha_pad = alpha.clone();
+        let mut alpha_pad = c.alpha.clone();
         alpha_pad.resize(n_pad, 0.0);
         let mut chol_rows = Vec::with_capacity(n * (n + 1) / 2);
         for i in 0..n {
             for j in 0..=i {
-                chol_rows.push(chol[(i, j)]);
+                chol_rows.push(c.chol[(i, j)]);
             }
         }
-        let chol_inv_diag = (0..n).map(|i| 1.0 / chol[(i, i)]).collect();
-        Ok(Self {
+        let chol_inv_diag = (0..n).map(|i| 1.0 / c.chol[(i, i)]).collect();
+        Self {
             iso,
             xt_pad,
             alpha_pad,
             chol_rows,
             chol_inv_diag,
-            kernel,
-            options: opts.clone(),
+            kernel: c.kernel,
+            options: c.options,
             dim,
-            x_raw: x.to_vec(),
-            y_raw: y.to_vec(),
-            x_mean,
-            x_std,
-            y_mean,
-            y_std,
-            x: xn,
-            alpha,
-            chol,
-            jitter_used: jitter,
+            x_raw: c.x_raw,
+            y_raw: c.y_raw,
+            x_mean: c.x_mean,
+            x_std: c.x_std,
+            y_mean: c.y_mean,
+            y_std: c.y_std,
+            x: c.x,
+            alpha: c.alpha,
+            chol: c.chol,
+            jitter_used: c.jitter_used,
             lml,
-        })
+        }
+    }
+
+    /// `log p = -1/2 y^T alpha - sum_i ln L_ii - n/2 ln(2 pi)` of normalised targets.
+    fn lml_of(yn: &[f64], alpha: &[f64], chol: &Mat<f64>) -> f64 {
+        let n = yn.len();
+        let fit: f64 = yn.iter().zip(alpha).map(|(y, a)| y * a).sum();
+        let log_det: f64 = (0..n).map(|i| chol[(i, i)].ln()).sum();
+        -0.5 * fit - log_det - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln()
+    }
+
+    fn normalised_targets(&self, y: &[f64]) -> Vec<f64> {
+        y.iter().map(|v| (v - self.y_mean) / self.y_std).collect()
+    }
+
+    /// Conditions on one more observation `(x, y)` (raw units) with the hyperparameters, the
+    /// normalisation and the jitter kept: the Cholesky factor grows by one row,
+    /// `l = L^-1 k(X, x)`, `d = sqrt(k(x, x) + jitter - l^T l)`, and `alpha = K^-1 y` is solved
+    /// again, O(n^2) in all. No hyperparameter is refitted (see [`GaussianProcess::refit`]).
+    pub fn add_observation(&mut self, x: &[f64], y: f64) -> Result<(), GpError> {
+        self.check_point(x)?;
+        if !y.is_finite() {
+            return Err(GpError::NonFinite {
+                what: "target",
+                row: self.len(),
+            });
+        }
+        let n = self.len();
+        let dim = self.dim;
+        let mut xn = vec![0.0; dim];
+        self.normalise(x, &mut xn);
+        let mut l = Mat::from_fn(n, 1, |i, _| {
+            self.kernel
+                .eval(&xn, &self.x[i * dim..(i + 1) * dim], false)
+        });
+        solve_lower_triangular_in_place(self.chol.as_ref(), l.as_mut(), Par::Seq);
+        let ll: f64 = (0..n).map(|i| l[(i, 0)] * l[(i, 0)]).sum();
+        let d2 = self.kernel.eval(&xn, &xn, true) + self.jitter_used - ll;
+        if !(d2 > 0.0 && d2.is_finite()) {
+            return Err(GpError::NotPositiveDefinite {
+                jitter: self.jitter_used,
+            });
+        }
+        let mut chol = Mat::zeros(n + 1, n + 1);
+        for j in 0..n {
+            for i in j..n {
+                chol[(i, j)] = self.chol[(i, j)];
+            }
+            chol[(n, j)] = l[(j, 0)];
+        }
+        chol[(n, n)] = d2.sqrt();
+        let mut x_raw = std::mem::take(&mut self.x_raw);
+        x_raw.extend_from_slice(x);
+        let mut y_raw = std::mem::take(&mut self.y_raw);
+        y_raw.push(y);
+        let yn = self.normalised_targets(&y_raw);
+        let mut alpha = Mat::from_fn(n + 1, 1, |i, _| yn[i]);
+        solve_lower_triangular_in_place(chol.as_ref(), alpha.as_mut(), Par::Seq);
+        faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+            chol.transpose(),
+            alpha.as_mut(),
+            Par::Seq,
+        );
+        let alpha: Vec<f64> = alpha.col_as_slice(0).to_vec();
+        let lml = Self::lml_of(&yn, &alpha, &chol);
+        let mut xs = std::mem::take(&mut self.x);
+        xs.extend_from_slice(&xn);
+        *self = Self::assemble(
+            Conditioned {
+                kernel: self.kernel.clone(),
+                options: self.options.clone(),
+                dim,
+                x_raw,
+                y_raw,
+                x_mean: std::mem::take(&mut self.x_mean),
+                x_std: std::mem::take(&mut self.x_std),
+                y_mean: self.y_mean,
+                y_std: self.y_std,
+                x: xs,
+                alpha,
+                chol,
+                jitter_used: self.jitter_used,
+            },
+            lml,
+        );
+        Ok(())
+    }
+
+    /// The same model conditioned from scratch, O(n^3), on its data with its hyperparameters,
+    /// normalisation and jitter: the reference [`GaussianProcess::add_observation`] is tested
+    /// against, and a way to drop observations (`keep` selects the rows kept).
+    pub fn refit(&self, keep: impl Fn(usize) -> bool) -> Result<Self, GpError> {
+        let dim = self.dim;
+        let rows: Vec<usize> = (0..self.len()).filter(|&i| keep(i)).collect();
+        if rows.is_empty() {
+            return Err(GpError::EmptyData);
+        }
+        let x_raw: Vec<f64> = rows
+            .iter()
+            .flat_map(|&i| self.x_raw[i * dim..(i + 1) * dim].iter().copied())
+            .collect();
+        let y_raw: Vec<f64> = rows.iter().map(|&i| self.y_raw[i]).collect();
+        let x: Vec<f64> = rows
+            .iter()
+            .flat_map(|&i| self.x[i * dim..(i + 1) * dim].iter().copied())
+            .collect();
+        let n = rows.len();
+        let mut k = Mat::zeros(n, n);
+        for j in 0..n {
+            for i in j..n {
+                let v = self.kernel.eval(
+                    &x[i * dim..(i + 1) * dim],
+                    &x[j * dim..(j + 1) * dim],
+                    i == j,
+                );
+                k[(i, j)] = v;
+                k[(j, i)] = v;
+            }
+            k[(j, j)] += self.jitter_used;
+        }
+        let yn = self.normalised_targets(&y_raw);
+        let mut fac = Factor::new(n);
+        let lml = fac.factor(&k, &yn).ok_or(GpError::NotPositiveDefinite {
+            jitter: self.jitter_used,
+        })?;
+        let Factor { l: chol, alpha, .. } = fac;
+        Ok(Self::assemble(
+            Conditioned {
+                kernel: self.kernel.clone(),
+                options: self.options.clone(),
+                dim,
+                x_raw,
+                y_raw,
+                x_mean: self.x_mean.clone(),
+                x_std: self.x_std.clone(),
+                y_mean: self.y_mean,
+                y_std: self.y_std,
+                x,
+                alpha: alpha.col_as_slice(0).to_vec(),
+                chol,
+                jitter_used: self.jitter_used,
+            },
+            lml,
+        ))
     }
 
     /// The fitted kernel.

@@ -1,0 +1,84 @@
+//! Online conditioning: `add_observation` (rank-one growth of the Cholesky factor) against a
+//! factorisation from scratch of the same data with the same hyperparameters.
+use gp::{GaussianProcess, GpOptions, Hyper, Kernel};
+use rand::{Rng, SeedableRng};
+
+fn data(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut x = Vec::new();
+    let mut y = Vec::new();
+    for _ in 0..n {
+        let a: f64 = rng.random_range(0.0..0.6);
+        let b: f64 = rng.random_range(-0.2..0.6);
+        x.extend([a, b]);
+        y.push((3.0 * a).sin() * 0.01 + 0.004 * b * b + rng.random_range(-1e-4..1e-4));
+    }
+    (x, y)
+}
+
+#[test]
+fn online_additions_equal_a_refit_from_scratch() {
+    let (x, y) = data(120, 3);
+    let kernel = Kernel::constant_rbf_white(
+        Hyper::new(1.0, 1e-5, 1e5),
+        Hyper::new(1.0, 1e-5, 1e5),
+        Hyper::new(1e-2, 1e-10, 1.0),
+    );
+    let opts = GpOptions {
+        restarts: 2,
+        seed: 5,
+        normalize_x: true,
+        normalize_y: true,
+        ..GpOptions::default()
+    };
+    let mut online = GaussianProcess::fit(kernel, &x[..2 * 100], 2, &y[..100], &opts).unwrap();
+    let theta = online.kernel().theta();
+    for i in 100..120 {
+        online.add_observation(&x[2 * i..2 * i + 2], y[i]).unwrap();
+    }
+    assert_eq!(online.len(), 120);
+    assert_eq!(online.kernel().theta(), theta, "no hyperparameter moved");
+    let fresh = online.refit(|_| true).unwrap();
+    let (tx, _) = data(50, 99);
+    for p in tx.chunks(2) {
+        let a = online.predict(p).unwrap();
+        let b = fresh.predict(p).unwrap();
+        assert!(
+            (a.mean - b.mean).abs() <= 1e-10 * (1.0 + b.mean.abs()),
+            "{} {}",
+            a.mean,
+            b.mean
+        );
+        assert!(
+            (a.variance - b.variance).abs() <= 1e-10 * (1.0 + b.variance),
+            "{} {}",
+            a.variance,
+            b.variance
+        );
+        let m = online.predict_mean(p).unwrap();
+        assert!((m - b.mean).abs() <= 1e-10 * (1.0 + b.mean.abs()));
+    }
+    assert!(
+        (online.log_marginal_likelihood() - fresh.log_marginal_likelihood()).abs()
+            <= 1e-8 * fresh.log_marginal_likelihood().abs()
+    );
+    // A new observation pulls the mean towards it by the gain var / (var + noise), in (0, 1),
+    // and shrinks the variance there by the same factor: var' = var (1 - gain).
+    let q = [0.3, 0.55];
+    let before = online.predict(&q).unwrap();
+    online.add_observation(&q, before.mean + 0.002).unwrap();
+    let after = online.predict(&q).unwrap();
+    let gain = (after.mean - before.mean) / 0.002;
+    assert!(gain > 0.0 && gain < 1.0, "gain {gain}");
+    let expect = before.variance * (1.0 - gain);
+    assert!(
+        (after.variance - expect).abs() <= 1e-6 * before.variance,
+        "{} vs {expect}",
+        after.variance
+    );
+    // Bad input is refused and leaves the model unchanged.
+    assert!(online.add_observation(&[f64::NAN, 0.0], 0.0).is_err());
+    assert!(online.add_observation(&[0.1, 0.1], f64::INFINITY).is_err());
+    assert!(online.add_observation(&[0.1], 0.0).is_err());
+    assert_eq!(online.len(), 121);
+}

@@ -9,6 +9,9 @@
 //!   convention), validated once;
 //! * [`solver`]: the global scan + bracketed refinement solver, allocation-free, always
 //!   feasible where a feasible input exists;
+//! * [`chance`]: [`ChanceController`] (`gp-chance`), which bounds the probability of an
+//!   overbend with the model's predictive variance and picks the bend most likely to land in
+//!   the band;
 //! * [`controller`]: [`Controller::next_input`] once per bend, the [`Plant`] trait, and
 //!   [`run_episode`], the closed loop with seeded measurement noise.
 //!
@@ -39,12 +42,14 @@
 //! # Ok::<(), mpc::MpcError>(())
 //! ```
 
+pub mod chance;
 pub mod controller;
 mod error;
 pub mod model;
 pub mod problem;
 pub mod solver;
 
+pub use chance::{ChanceController, ChanceDecision, ChanceMode, ChanceSettings};
 pub use controller::{run_episode, Controller, Decision, Episode, Outcome, Plant};
 pub use error::MpcError;
 pub use model::{Gardiner, GpEnhanced, Sample, SpringbackModel};

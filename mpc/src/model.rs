@@ -180,6 +180,20 @@ impl GpEnhanced {
         Ok(Self { gardiner, gp })
     }
 
+    /// Learns one measured bend: its Gardiner residual `x_next - (x + g(u))` joins the GP's
+    /// data by [`gp::GaussianProcess::add_observation`] (O(n^2); hyperparameters and
+    /// normalisation kept).
+    pub fn observe(&mut self, s: Sample) -> Result<(), MpcError> {
+        if !(s.x.is_finite() && s.u.is_finite() && s.x_next.is_finite()) {
+            return Err(MpcError::Data(format!(
+                "observed bend is not finite: {s:?}"
+            )));
+        }
+        let r = s.x_next - self.gardiner.predict(s.x, s.u);
+        self.gp.add_observation(&[s.x, s.u], r)?;
+        Ok(())
+    }
+
     /// The GP residual `m(x, u)` alone [rad].
     pub fn residual(&self, x: f64, u: f64) -> f64 {
         self.gp.predict_mean(&[x, u]).unwrap_or(f64::NAN)

@@ -1,0 +1,597 @@
+//! A chance-constrained, bend-count controller (`gp-chance`): it uses the model's predictive
+//! variance, never aims where the webbing would overbend with more than a stated probability,
+//! and chooses each bend to land in the band now rather than trading error against `R u^2`.
+//!
+//! The next angle is taken as Gaussian, `x[k+1] ~ N(mu(u), sigma(u)^2)` with
+//! `mu(u) = F(x, u)` (the model's mean) and
+//!
+//! ```text
+//! sigma(u)^2 = var_model(x, u) + sigma_meas^2 + (beta * s(u))^2,   s(u) = |x + u - mu(u)|,
+//! ```
+//!
+//! the model's posterior variance (zero for Gardiner), the measurement noise of the angle the
+//! prediction starts from, and a batch-to-batch term: a plate of another batch springs back by
+//! a different fraction of the predicted springback `s(u)` (springback scales with
+//! `c = S L / (E t)`, so a 10 % softer or thinner plate moves it by about 10 %).
+//!
+//! The decision, with `x_hi = x_ref + tol`, `x_lo = x_ref - tol` and `z = Phi^-1(1 - eps)`:
+//!
+//! 1. **Chance constraint**: `P(x[k+1] > x_hi) <= eps`, i.e. `mu(u) + z sigma(u) <= x_hi`.
+//! 2. **Reach**: among feasible `u`, maximise `P(x_lo <= x[k+1] <= x_hi) =
+//!    Phi((x_hi - mu)/sigma) - Phi((x_lo - mu)/sigma)`; take it if that probability is at least
+//!    `p_reach`.
+//! 3. **Approach**: otherwise the band cannot be reached now with that confidence; with a
+//!    released angle that grows with the input, the bend that leaves the fewest bends to go is
+//!    the largest feasible one, so take it: the next bend starts closer, from a state whose
+//!    prediction is sharper.
+//! 4. **Stop**: if the chosen bend's predicted change `mu(u) - x` is below `min_effect` (a bend
+//!    below the re-yield threshold changes nothing), return `u = 0` with the reason, rather
+//!    than spend bends that do nothing.
+//!
+//! The solve is global on the input interval: a scan of `scan` points, then golden-section
+//! refinement of the band probability between the best feasible scan point's neighbours, with
+//! the feasibility boundary located by bisection from the feasible side. The result is tested
+//! against brute force on a dense grid, and the constraint against Monte Carlo sampling.
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::SpringbackModel;
+use crate::problem::MpcProblem;
+use crate::MpcError;
+
+/// Standard normal CDF `Phi(z) = erfc(-z / sqrt 2) / 2`.
+pub fn normal_cdf(z: f64) -> f64 {
+    0.5 * libm::erfc(-z / std::f64::consts::SQRT_2)
+}
+
+/// Standard normal quantile `Phi^-1(p)` for `0 < p < 1`: Acklam's rational approximation
+/// (relative error 1.15e-9) refined by one Halley step on `Phi`, accurate to about 1e-15.
+pub fn normal_quantile(p: f64) -> f64 {
+    if !(p > 0.0 && p < 1.0) {
+        return if p == 0.0 {
+            f64::NEG_INFINITY
+        } else if p == 1.0 {
+            f64::INFINITY
+        } else {
+            f64::NAN
+        };
+    }
+    const A: [f64; 6] = [
+        -3.969_683_028_665_376e1,
+        2.209_460_984_245_205e2,
+        -2.759_285_104_469_687e2,
+        1.383_577_518_672_69e2,
+        -3.066_479_806_614_716e1,
+        2.506_628_277_459_239,
+    ];
+    const B: [f64; 5] = [
+        -5.447_609_879_822_406e1,
+        1.615_858_368_580_409e2,
+        -1.556_989_798_598_866e2,
+        6.680_131_188_771_972e1,
+        -1.328_068_155_288_572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    let lo = 0.02425;
+    let x = if p < lo {
+        let q = (-2.0 * p.ln()).sqrt();
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    } else if p <= 1.0 - lo {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    } else {
+        let q = (-2.0 * (1.0 - p).ln()).sqrt();
+        -(((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    // Halley step: e = Phi(x) - p, u = e sqrt(2 pi) exp(x^2 / 2).
+    let e = normal_cdf(x) - p;
+    let u = e * (2.0 * std::f64::consts::PI).sqrt() * (0.5 * x * x).exp();
+    x - u / (1.0 + 0.5 * x * u)
+}
+
+/// Settings of the chance-constrained controller.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChanceSettings {
+    /// Largest accepted probability of passing `x_ref + tol` with one bend.
+    pub epsilon: f64,
+    /// Standard deviation of the angle measurement [rad].
+    pub noise_sd: f64,
+    /// Batch-to-batch spread of the springback, relative to the predicted springback.
+    pub batch_rel_sd: f64,
+    /// Band probability at which the controller aims into the band now; below it, it
+    /// approaches with the largest feasible bend.
+    pub p_reach: f64,
+    /// Smallest predicted change of a bend worth making [rad].
+    pub min_effect: f64,
+    /// Scan points over the input interval.
+    pub scan: usize,
+}
+
+impl Default for ChanceSettings {
+    /// `eps = 1 %`, the paper's sensor (0.08 deg), a 10 % batch spread of the springback,
+    /// `p_reach = 0.5`, `min_effect = 0.05 deg`, 48 scan points.
+    fn default() -> Self {
+        Self {
+            epsilon: 0.01,
+            noise_sd: 0.08f64.to_radians(),
+            batch_rel_sd: 0.10,
+            p_reach: 0.5,
+            min_effect: 0.05f64.to_radians(),
+            scan: 48,
+        }
+    }
+}
+
+impl ChanceSettings {
+    /// Checks every field; the message names it.
+    pub fn validate(&self) -> Result<(), MpcError> {
+        let unit = |field: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 && v < 1.0 {
+                Ok(())
+            } else {
+                Err(MpcError::Invalid {
+                    field,
+                    reason: format!("must be in (0, 1), got {v}"),
+                })
+            }
+        };
+        unit("epsilon", self.epsilon)?;
+        unit("p_reach", self.p_reach)?;
+        for (field, v) in [
+            ("noise_sd", self.noise_sd),
+            ("batch_rel_sd", self.batch_rel_sd),
+            ("min_effect", self.min_effect),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(MpcError::Invalid {
+                    field,
+                    reason: format!("must be finite and >= 0, got {v}"),
+                });
+            }
+        }
+        if !(4..=100_000).contains(&self.scan) {
+            return Err(MpcError::Invalid {
+                field: "scan",
+                reason: format!("must be in 4..=100000, got {}", self.scan),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Why the controller chose its bend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ChanceMode {
+    /// The measured angle is already in the band.
+    Done,
+    /// Aimed into the band (its probability is at least `p_reach`).
+    Reach,
+    /// Approached with the largest bend the chance constraint allows.
+    Approach,
+    /// No feasible bend has an effect: the controller stops short rather than risk an
+    /// overbend or bend without effect.
+    Stop,
+}
+
+/// One decision of the chance-constrained controller.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ChanceDecision {
+    /// The bend to apply now [rad] (0 when done or stopping).
+    pub u: f64,
+    /// Predicted mean of the next angle [rad].
+    pub predicted: f64,
+    /// Predicted standard deviation of the next angle [rad].
+    pub sd: f64,
+    /// Predicted probability of passing `x_ref + tol`.
+    pub p_overbend: f64,
+    /// Predicted probability of landing in the band.
+    pub p_in_band: f64,
+    /// Why.
+    pub mode: ChanceMode,
+    /// Model evaluations (mean and variance) the solve took.
+    pub evaluations: usize,
+}
+
+/// The predictive distribution at one input.
+#[derive(Debug, Clone, Copy)]
+struct Point {
+    u: f64,
+    mu: f64,
+    sd: f64,
+    /// `mu + z sd - x_hi`: feasible when <= 0.
+    g: f64,
+    p_band: f64,
+}
+
+/// The chance-constrained, bend-count controller over any [`SpringbackModel`]; the problem's
+/// `x_ref`, `tolerance` and input bounds are used (its weights and horizons are not).
+#[derive(Debug, Clone)]
+pub struct ChanceController<M> {
+    model: M,
+    problem: MpcProblem,
+    settings: ChanceSettings,
+    z: f64,
+}
+
+impl<M: SpringbackModel> ChanceController<M> {
+    /// A controller; problem and settings are validated here.
+    pub fn new(model: M, problem: MpcProblem, settings: ChanceSettings) -> Result<Self, MpcError> {
+        problem.validate()?;
+        settings.validate()?;
+        Ok(Self {
+            model,
+            problem,
+            settings,
+            z: normal_quantile(1.0 - settings.epsilon),
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+
+    /// The model, to update it between bends (online learning).
+    pub fn model_mut(&mut self) -> &mut M {
+        &mut self.model
+    }
+
+    /// The problem.
+    pub fn problem(&self) -> &MpcProblem {
+        &self.problem
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &ChanceSettings {
+        &self.settings
+    }
+
+    fn point(&self, x: f64, u: f64) -> Point {
+        let mu = self.model.predict(x, u);
+        let var_m = self.model.variance(x, u).unwrap_or(0.0).max(0.0);
+        let s = (x + u - mu).abs();
+        let b = self.settings.batch_rel_sd * s;
+        let sd = (var_m + self.settings.noise_sd.powi(2) + b * b).sqrt();
+        let hi = self.problem.x_ref + self.problem.tolerance;
+        let lo = self.problem.x_ref - self.problem.tolerance;
+        let p_band = if sd > 0.0 {
+            normal_cdf((hi - mu) / sd) - normal_cdf((lo - mu) / sd)
+        } else if (lo..=hi).contains(&mu) {
+            1.0
+        } else {
+            0.0
+        };
+        Point {
+            u,
+            mu,
+            sd,
+            g: mu + self.z * sd - hi,
+            p_band,
+        }
+    }
+
+    /// The decision from the measured angle `x_measured` [rad].
+    pub fn next_input(&self, x_measured: f64) -> Result<ChanceDecision, MpcError> {
+        if !x_measured.is_finite() {
+            return Err(MpcError::NotFinite {
+                field: "x_measured",
+                value: x_measured,
+            });
+        }
+        let x = x_measured;
+        let p = &self.problem;
+        let mut evals = 0usize;
+        let mut at = |u: f64| {
+            evals += 1;
+            self.point(x, u)
+        };
+        let decide = |pt: Point, mode: ChanceMode, evals: usize| {
+            let u = if matches!(mode, ChanceMode::Done | ChanceMode::Stop) {
+                0.0
+            } else {
+                pt.u
+            };
+            ChanceDecision {
+                u,
+                predicted: pt.mu,
+                sd: pt.sd,
+                p_overbend: if pt.sd > 0.0 {
+                    1.0 - normal_cdf((p.x_ref + p.tolerance - pt.mu) / pt.sd)
+                } else {
+                    f64::from(u8::from(pt.mu > p.x_ref + p.tolerance))
+                },
+                p_in_band: pt.p_band,
+                mode,
+                evaluations: evals,
+            }
+        };
+        if (x - p.x_ref).abs() <= p.tolerance {
+            let pt = at(0.0);
+            return Ok(decide(pt, ChanceMode::Done, evals));
+        }
+        let n = self.settings.scan;
+        let grid: Vec<Point> = (0..n)
+            .map(|i| at(p.u_min + (p.u_max - p.u_min) * i as f64 / (n - 1) as f64))
+            .collect();
+        let best_i = (0..n)
+            .filter(|&i| grid[i].g <= 0.0)
+            .max_by(|&a, &b| grid[a].p_band.total_cmp(&grid[b].p_band));
+        let Some(bi) = best_i else {
+            // Even the smallest bend breaks the constraint.
+            return Ok(decide(grid[0], ChanceMode::Stop, evals));
+        };
+        // Refine between the neighbours, clipped to the feasible side.
+        let mut lo = grid[bi.saturating_sub(1)];
+        let mut hi = grid[(bi + 1).min(n - 1)];
+        if lo.g > 0.0 {
+            lo = boundary(&mut at, lo, grid[bi]);
+        }
+        if hi.g > 0.0 {
+            hi = boundary(&mut at, grid[bi], hi);
+        }
+        let mut best = golden(&mut at, lo, hi, grid[bi]);
+        if best.p_band < self.settings.p_reach {
+            // Approach: the largest feasible input.
+            let last = (0..n).rev().find(|&i| grid[i].g <= 0.0).unwrap_or(bi);
+            best = if last + 1 < n {
+                boundary(&mut at, grid[last], grid[last + 1])
+            } else {
+                grid[last]
+            };
+            let mode = if best.mu - x < self.settings.min_effect {
+                ChanceMode::Stop
+            } else {
+                ChanceMode::Approach
+            };
+            return Ok(decide(best, mode, evals));
+        }
+        let mode = if best.mu - x < self.settings.min_effect {
+            ChanceMode::Stop
+        } else {
+            ChanceMode::Reach
+        };
+        Ok(decide(best, mode, evals))
+    }
+}
+
+/// The feasibility boundary between a feasible `a` and an infeasible `b` (bisection, 30
+/// steps), returned from the feasible side.
+fn boundary(at: &mut impl FnMut(f64) -> Point, a: Point, b: Point) -> Point {
+    let (mut a, mut b) = (a, b);
+    for _ in 0..30 {
+        let m = at(0.5 * (a.u + b.u));
+        if m.g <= 0.0 {
+            a = m;
+        } else {
+            b = m;
+        }
+        if (b.u - a.u).abs() <= 1e-9 {
+            break;
+        }
+    }
+    a
+}
+
+/// Golden-section maximisation of the band probability on `[lo, hi]` (both feasible), never
+/// returning worse than `start`; infeasible interior points count as worst.
+fn golden(at: &mut impl FnMut(f64) -> Point, lo: Point, hi: Point, start: Point) -> Point {
+    let r = 0.5 * (5f64.sqrt() - 1.0);
+    let score = |p: &Point| if p.g <= 0.0 { p.p_band } else { -1.0 };
+    let (mut a, mut b) = (lo.u, hi.u);
+    let mut best = [lo, hi, start]
+        .into_iter()
+        .max_by(|x, y| score(x).total_cmp(&score(y)))
+        .unwrap_or(start);
+    if b - a <= 1e-12 {
+        return best;
+    }
+    let mut c = at(b - r * (b - a));
+    let mut d = at(a + r * (b - a));
+    for _ in 0..40 {
+        if score(&c) >= score(&d) {
+            b = d.u;
+            d = c;
+            c = at(b - r * (b - a));
+        } else {
+            a = c.u;
+            c = d;
+            d = at(a + r * (b - a));
+        }
+        for p in [c, d] {
+            if score(&p) > score(&best) {
+                best = p;
+            }
+        }
+        if b - a <= 1e-7 {
+            break;
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Gardiner;
+
+    #[test]
+    fn quantiles_match_tables() {
+        // Abramowitz & Stegun 26.2 / any table of the standard normal.
+        for (p, z) in [
+            (0.5, 0.0),
+            (0.975, 1.959_963_984_540_054),
+            (0.99, 2.326_347_874_040_841),
+            (0.999, 3.090_232_306_167_813),
+            (0.01, -2.326_347_874_040_841),
+            (1e-6, -4.753_424_308_822_899),
+        ] {
+            let q = normal_quantile(p);
+            assert!((q - z).abs() < 1e-12, "{p}: {q} vs {z}");
+            assert!((normal_cdf(q) - p).abs() < 1e-15 + 1e-12 * p);
+        }
+        assert!(normal_quantile(0.0).is_infinite() && normal_quantile(1.5).is_nan());
+    }
+
+    fn controller(model: Gardiner, target_deg: f64) -> ChanceController<Gardiner> {
+        let p = MpcProblem {
+            x_ref: target_deg.to_radians(),
+            x_max: target_deg.to_radians(),
+            ..MpcProblem::paper()
+        };
+        ChanceController::new(model, p, ChanceSettings::default()).unwrap()
+    }
+
+    #[test]
+    fn settings_name_the_bad_field() {
+        for (s, field) in [
+            (
+                ChanceSettings {
+                    epsilon: 0.0,
+                    ..Default::default()
+                },
+                "epsilon",
+            ),
+            (
+                ChanceSettings {
+                    noise_sd: f64::NAN,
+                    ..Default::default()
+                },
+                "noise_sd",
+            ),
+            (
+                ChanceSettings {
+                    scan: 2,
+                    ..Default::default()
+                },
+                "scan",
+            ),
+        ] {
+            let e = s.validate().unwrap_err().to_string();
+            assert!(e.contains(field), "{e}");
+        }
+    }
+
+    #[test]
+    fn the_decision_is_the_global_optimum_of_a_dense_grid() {
+        let g = Gardiner::new(0.024035).unwrap();
+        for target in [5.0, 10.0, 20.0, 29.0, 35.0] {
+            for x_deg in [0.0, 2.0, 9.0, 15.0] {
+                if x_deg >= target - 0.65 {
+                    continue;
+                }
+                let c = controller(g, target);
+                let x = f64::to_radians(x_deg);
+                let d = c.next_input(x).unwrap();
+                // Brute force over 20001 inputs.
+                let (mut best_p, mut last_feasible) = (-1.0f64, f64::NAN);
+                for i in 0..=20_000 {
+                    let u = c.problem.u_max * i as f64 / 20_000.0;
+                    let pt = c.point(x, u);
+                    if pt.g <= 0.0 {
+                        best_p = best_p.max(pt.p_band);
+                        last_feasible = u;
+                    }
+                }
+                let here = c.point(x, d.u.max(0.0));
+                match d.mode {
+                    ChanceMode::Reach => {
+                        assert!(here.g <= 0.0, "infeasible decision");
+                        assert!(
+                            d.p_in_band >= best_p - 1e-6,
+                            "target {target}, x {x_deg}: {} < brute force {best_p}",
+                            d.p_in_band
+                        );
+                    }
+                    ChanceMode::Approach => {
+                        assert!(best_p < 0.5 + 1e-6, "band reachable: {best_p}");
+                        assert!(
+                            (d.u - last_feasible).abs() <= c.problem.u_max / 20_000.0 + 1e-9,
+                            "approach {} vs largest feasible {last_feasible}",
+                            d.u
+                        );
+                    }
+                    m => panic!("target {target}, x {x_deg}: unexpected {m:?}"),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_chance_constraint_holds_under_monte_carlo() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        // At the constraint's boundary the overbend probability must be eps: sample the
+        // predicted Gaussian and count.
+        let g = Gardiner::new(0.024035).unwrap();
+        let c = ChanceController::new(
+            g,
+            MpcProblem {
+                x_ref: 20f64.to_radians(),
+                x_max: 20f64.to_radians(),
+                ..MpcProblem::paper()
+            },
+            ChanceSettings {
+                epsilon: 0.05,
+                p_reach: 0.999_999,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let d = c.next_input(0.0).unwrap();
+        assert_eq!(d.mode, ChanceMode::Approach, "{d:?}");
+        assert!((d.p_overbend - 0.05).abs() < 1e-6, "{d:?}");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let n = 400_000;
+        let dist = Normal::new(d.predicted, d.sd).unwrap();
+        let over = (0..n)
+            .filter(|_| dist.sample(&mut rng) > c.problem.x_ref + c.problem.tolerance)
+            .count();
+        let f = over as f64 / n as f64;
+        // Binomial sd at p = 0.05, n = 4e5: 3.4e-4; 4 sd.
+        assert!((f - 0.05).abs() < 1.4e-3, "Monte Carlo {f}");
+    }
+
+    #[test]
+    fn a_state_with_no_effective_safe_bend_stops() {
+        // Already 0.7 deg short, no model variance: a tiny batch spread still allows reaching
+        // the band, but a huge one forbids every effective bend.
+        let g = Gardiner::new(0.024035).unwrap();
+        let p = MpcProblem {
+            x_ref: 20f64.to_radians(),
+            x_max: 20f64.to_radians(),
+            ..MpcProblem::paper()
+        };
+        let wide = ChanceController::new(
+            g,
+            p,
+            ChanceSettings {
+                noise_sd: 2f64.to_radians(),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let d = wide.next_input(19.3f64.to_radians()).unwrap();
+        assert_eq!((d.mode, d.u), (ChanceMode::Stop, 0.0), "{d:?}");
+        let done = wide.next_input(19.8f64.to_radians()).unwrap();
+        assert_eq!((done.mode, done.u), (ChanceMode::Done, 0.0));
+    }
+}

@@ -29,7 +29,10 @@ use std::str::FromStr;
 use std::time::Instant;
 
 use fe_plant::{BendingPlant, GripperMode, PlantConfig};
-use mpc::{Controller, Gardiner, GpEnhanced, MpcProblem, SolverSettings, Tail};
+use mpc::{
+    ChanceController, ChanceMode, ChanceSettings, Controller, Gardiner, GpEnhanced, MpcProblem,
+    SolverSettings, Tail,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -253,6 +256,18 @@ pub enum ControllerId {
         /// `Q = Qf`, with `R = 1`.
         q_over_r: f64,
     },
+    /// The chance-constrained, bend-count controller ([`mpc::ChanceController`], default
+    /// settings): `gp-chance`, `gardiner-chance`.
+    Chance {
+        /// The model.
+        model: ModelKind,
+        /// `gp-chance-online`: the GP learns every measured bend (its measured start, input
+        /// and measured result) by a rank-one extension of its factor, hyperparameters fixed,
+        /// and keeps what it learned from webbing to webbing of the same batch (a cell of the
+        /// evaluation); it forgets the oldest past [`ONLINE_MEMORY`] bends, and starts again
+        /// from the nominal model for every new batch.
+        online: bool,
+    },
     /// The fewest bends that reach the band, by search on a clone of the true plant, without
     /// noise: a lower bound no controller can beat.
     Oracle,
@@ -277,6 +292,18 @@ impl ControllerId {
                 }
             }
         }
+        v.push(ControllerId::Chance {
+            model: ModelKind::Gp,
+            online: false,
+        });
+        v.push(ControllerId::Chance {
+            model: ModelKind::Gp,
+            online: true,
+        });
+        v.push(ControllerId::Chance {
+            model: ModelKind::Gardiner,
+            online: false,
+        });
         v.push(ControllerId::Oracle);
         v.push(ControllerId::Secant);
         v
@@ -289,8 +316,16 @@ impl ControllerId {
             ControllerId::Mpc {
                 model: ModelKind::Gp,
                 ..
+            } | ControllerId::Chance {
+                model: ModelKind::Gp,
+                ..
             }
         )
+    }
+
+    /// Whether it learns from run to run (its runs in a cell are sequential).
+    pub fn learns(&self) -> bool {
+        matches!(self, ControllerId::Chance { online: true, .. })
     }
 
     /// Deterministic controllers that see no noise (the oracle) run once per condition.
@@ -299,19 +334,30 @@ impl ControllerId {
     }
 }
 
+impl ModelKind {
+    fn id(self) -> &'static str {
+        match self {
+            ModelKind::Gardiner => "gardiner",
+            ModelKind::Gp => "gp",
+        }
+    }
+}
+
 impl fmt::Display for ControllerId {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            ControllerId::Chance { model, online } => write!(
+                f,
+                "{}-chance{}",
+                model.id(),
+                if *online { "-online" } else { "" }
+            ),
             ControllerId::Mpc {
                 model,
                 tail,
                 q_over_r,
             } => {
-                let m = match model {
-                    ModelKind::Gardiner => "gardiner",
-                    ModelKind::Gp => "gp",
-                };
-                write!(f, "{m}-{tail}-qr{q_over_r}")
+                write!(f, "{}-{tail}-qr{q_over_r}", model.id())
             }
             ControllerId::Oracle => write!(f, "oracle"),
             ControllerId::Secant => write!(f, "secant"),
@@ -325,11 +371,29 @@ impl FromStr for ControllerId {
         match s {
             "oracle" => return Ok(ControllerId::Oracle),
             "secant" => return Ok(ControllerId::Secant),
+            "gp-chance" => {
+                return Ok(ControllerId::Chance {
+                    model: ModelKind::Gp,
+                    online: false,
+                })
+            }
+            "gp-chance-online" => {
+                return Ok(ControllerId::Chance {
+                    model: ModelKind::Gp,
+                    online: true,
+                })
+            }
+            "gardiner-chance" => {
+                return Ok(ControllerId::Chance {
+                    model: ModelKind::Gardiner,
+                    online: false,
+                })
+            }
             _ => {}
         }
         let bad = || {
             format!(
-                "unknown controller '{s}' (oracle, secant, or MODEL-TAIL-qrN with MODEL gardiner|gp, TAIL zero|hold, e.g. gp-zero-qr1000)"
+                "unknown controller '{s}' (oracle, secant, gp-chance, gp-chance-online, gardiner-chance, or MODEL-TAIL-qrN with MODEL gardiner|gp, TAIL zero|hold, e.g. gp-zero-qr1000)"
             )
         };
         let mut it = s.splitn(3, '-');
@@ -586,8 +650,21 @@ fn fnv1a(s: &str) -> u64 {
 enum Policy<'a> {
     Gardiner(Controller<Gardiner>),
     Gp(Controller<&'a GpEnhanced>),
-    Secant { last_springback: Option<f64> },
+    ChanceGardiner(ChanceController<Gardiner>),
+    ChanceGp(ChanceController<&'a GpEnhanced>),
+    /// `gp-chance-online`: its own copy of the GP, which learns every measured bend.
+    ChanceOnline {
+        ctl: Box<ChanceController<GpEnhanced>>,
+        learned: usize,
+    },
+    Secant {
+        last_springback: Option<f64>,
+    },
 }
+
+/// Most bends `gp-chance-online` keeps learned; past it the oldest learned bend is dropped
+/// (a refit of the remaining data with the same hyperparameters).
+pub const ONLINE_MEMORY: usize = 400;
 
 struct Limits {
     target: f64,
@@ -617,7 +694,7 @@ fn problem(target: f64, tolerance: f64, max_bends: usize, q: f64, tail: Tail) ->
 
 /// Runs one closed loop of `policy` on `plant` (consumed) with the noise stream `seed`.
 fn run_closed_loop(
-    mut policy: Policy<'_>,
+    policy: &mut Policy<'_>,
     mut plant: BendingPlant,
     lim: &Limits,
     noise_sd: f64,
@@ -647,6 +724,9 @@ fn run_closed_loop(
         solve_s: 0.0,
         decisions: 0,
     };
+    if let Policy::Secant { last_springback } = policy {
+        *last_springback = None;
+    }
     let mut x = x0;
     let mut xm = measure(x0);
     rec.measured_deg.push(xm.to_degrees());
@@ -661,9 +741,12 @@ fn run_closed_loop(
             break;
         }
         let t = Instant::now();
-        let u = match &mut policy {
+        let u = match policy {
             Policy::Gardiner(c) => c.next_input(xm)?.u,
             Policy::Gp(c) => c.next_input(xm)?.u,
+            Policy::ChanceGardiner(c) => chance_u(c.next_input(xm)?),
+            Policy::ChanceGp(c) => chance_u(c.next_input(xm)?),
+            Policy::ChanceOnline { ctl, .. } => chance_u(ctl.next_input(xm)?),
             Policy::Secant { last_springback } => {
                 let aim = lim.target - 0.5 * lim.tolerance + last_springback.unwrap_or(0.0);
                 (aim - xm).clamp(0.0, lim.u_max)
@@ -693,11 +776,16 @@ fn run_closed_loop(
         }
         rec.inputs_deg.push(u.to_degrees());
         rec.states_deg.push(x.to_degrees());
+        let xm_before = xm;
         xm = measure(x);
         rec.measured_deg.push(xm.to_degrees());
         rec.overbent |= x > lim.target + lim.tolerance;
-        if let Policy::Secant { last_springback } = &mut policy {
-            *last_springback = Some(loaded_last - xm);
+        match policy {
+            Policy::Secant { last_springback } => *last_springback = Some(loaded_last - xm),
+            Policy::ChanceOnline { ctl, learned } => {
+                learn(ctl, learned, xm_before, u, xm)?;
+            }
+            _ => {}
         }
     }
     if rec.plant_failed.is_none() && !rec.measured_converged {
@@ -712,6 +800,34 @@ fn run_closed_loop(
         && (refused || last_move < 0.1 * lim.tolerance);
     rec.plastic_rotation_deg = plastic_rotation(&rec.states_deg);
     Ok(rec)
+}
+
+/// Adds one measured bend to the online controller's GP, dropping its oldest learned bend
+/// once [`ONLINE_MEMORY`] are held.
+fn learn(
+    ctl: &mut ChanceController<GpEnhanced>,
+    learned: &mut usize,
+    x: f64,
+    u: f64,
+    x_next: f64,
+) -> Result<(), BenchError> {
+    let model = ctl.model_mut();
+    if *learned >= ONLINE_MEMORY {
+        let n0 = model.gp.len() - *learned;
+        model.gp = model.gp.refit(|i| i != n0)?;
+        *learned -= 1;
+    }
+    model.observe(mpc::Sample { x, u, x_next })?;
+    *learned += 1;
+    Ok(())
+}
+
+/// The input of a chance decision (0 when it stops or is done).
+fn chance_u(d: mpc::ChanceDecision) -> f64 {
+    match d.mode {
+        ChanceMode::Done | ChanceMode::Stop => 0.0,
+        ChanceMode::Reach | ChanceMode::Approach => d.u,
+    }
 }
 
 /// Released angle after bending a clone of `plant` by `u`.
@@ -1028,13 +1144,64 @@ pub struct EvalReport {
 }
 
 /// A unit of work: one run of one controller on one condition.
+/// A unit of work: runs of one controller on one condition, in order. A learning controller
+/// carries what it learned from run to run (the webbings of one batch), so its runs form one
+/// job; every other run is a job of its own.
 struct Job {
     cell: usize,
     controller: ControllerId,
     plant: usize,
     target: f64,
     noise_sd: f64,
-    seed: u64,
+    seeds: Vec<u64>,
+}
+
+/// The decision rule of `id` for a condition with limits `lim`.
+fn make_policy<'a>(
+    id: ControllerId,
+    models: &Models<'a>,
+    lim: &Limits,
+) -> Result<Policy<'a>, BenchError> {
+    let gp = || {
+        models
+            .gp
+            .ok_or_else(|| BenchError::Input("no GP model was trained".into()))
+    };
+    let tol = lim.tolerance;
+    Ok(match id {
+        ControllerId::Oracle | ControllerId::Secant => Policy::Secant {
+            last_springback: None,
+        },
+        ControllerId::Chance { model, online } => {
+            let p = problem(lim.target, tol, lim.max_bends, 1.0, Tail::Zero);
+            let cs = ChanceSettings::default();
+            match (model, online) {
+                (ModelKind::Gardiner, _) => {
+                    Policy::ChanceGardiner(ChanceController::new(models.gardiner, p, cs)?)
+                }
+                (ModelKind::Gp, false) => Policy::ChanceGp(ChanceController::new(gp()?, p, cs)?),
+                (ModelKind::Gp, true) => Policy::ChanceOnline {
+                    ctl: Box::new(ChanceController::new(gp()?.clone(), p, cs)?),
+                    learned: 0,
+                },
+            }
+        }
+        ControllerId::Mpc {
+            model,
+            tail,
+            q_over_r,
+        } => {
+            let p = problem(lim.target, tol, lim.max_bends, q_over_r, tail);
+            match model {
+                ModelKind::Gardiner => Policy::Gardiner(Controller::new(
+                    models.gardiner,
+                    p,
+                    SolverSettings::default(),
+                )?),
+                ModelKind::Gp => Policy::Gp(Controller::new(gp()?, p, SolverSettings::default())?),
+            }
+        }
+    })
 }
 
 /// Number of runs [`run`] will make (for a progress bar).
@@ -1146,25 +1313,35 @@ pub fn run(
                 } else {
                     1
                 };
-                for r in 0..runs {
+                let seeds: Vec<u64> = (0..runs)
+                    .map(|r| s.seed ^ fnv1a(&format!("{condition}|{r}")))
+                    .collect();
+                let mut push = |seeds: Vec<u64>| {
                     jobs.push(Job {
                         cell,
                         controller: c,
                         plant: pi,
                         target,
                         noise_sd: noise_deg.to_radians(),
-                        seed: s.seed ^ fnv1a(&format!("{condition}|{r}")),
-                    });
+                        seeds,
+                    })
+                };
+                if c.learns() {
+                    push(seeds);
+                } else {
+                    for sd in seeds {
+                        push(vec![sd]);
+                    }
                 }
             }
         }
     }
     let u_max = MpcProblem::paper().u_max;
-    let results: Vec<Result<RunRecord, BenchError>> = jobs
+    let results: Vec<Result<Vec<RunRecord>, BenchError>> = jobs
         .par_iter()
         .map(|j| {
             let start = match &starts[j.plant] {
-                Ok(p) => p.clone(),
+                Ok(p) => p,
                 Err(e) => return Err(BenchError::Input(e.clone())),
             };
             let lim = Limits {
@@ -1173,46 +1350,29 @@ pub fn run(
                 u_max,
                 max_bends: s.max_bends,
             };
-            let r = match j.controller {
-                ControllerId::Oracle => Ok(run_oracle(start, &lim)),
-                ControllerId::Secant => run_closed_loop(
-                    Policy::Secant {
-                        last_springback: None,
-                    },
-                    start,
+            let mut out = Vec::with_capacity(j.seeds.len());
+            if j.controller == ControllerId::Oracle {
+                out.push(run_oracle(start.clone(), &lim));
+                tick();
+                return Ok(out);
+            }
+            let mut policy = make_policy(j.controller, models, &lim)?;
+            for &seed in &j.seeds {
+                out.push(run_closed_loop(
+                    &mut policy,
+                    start.clone(),
                     &lim,
                     j.noise_sd,
-                    j.seed,
-                ),
-                ControllerId::Mpc {
-                    model,
-                    tail,
-                    q_over_r,
-                } => {
-                    let p = problem(j.target, tol, s.max_bends, q_over_r, tail);
-                    let policy = match model {
-                        ModelKind::Gardiner => Policy::Gardiner(Controller::new(
-                            models.gardiner,
-                            p,
-                            SolverSettings::default(),
-                        )?),
-                        ModelKind::Gp => {
-                            let gp = models.gp.ok_or_else(|| {
-                                BenchError::Input("no GP model was trained".into())
-                            })?;
-                            Policy::Gp(Controller::new(gp, p, SolverSettings::default())?)
-                        }
-                    };
-                    run_closed_loop(policy, start, &lim, j.noise_sd, j.seed)
-                }
-            };
-            tick();
-            r
+                    seed,
+                )?);
+                tick();
+            }
+            Ok(out)
         })
         .collect();
     let mut per_cell: Vec<Vec<RunRecord>> = vec![Vec::new(); keys.len()];
     for (j, r) in jobs.iter().zip(results) {
-        per_cell[j.cell].push(r?);
+        per_cell[j.cell].extend(r?);
     }
     let cells = keys
         .iter()

@@ -173,10 +173,11 @@ struct EvalArgs {
     /// Measurement noise sd [deg], comma separated; the first is the core.
     #[arg(long = "noise-deg", default_value = "0.08,0,0.2")]
     noise_deg: String,
-    /// Controllers, comma separated: MODEL-TAIL-qrN (gardiner|gp, zero|hold), oracle, secant.
+    /// Controllers, comma separated: MODEL-TAIL-qrN (gardiner|gp, zero|hold), gp-chance,
+    /// gp-chance-online, gardiner-chance, oracle, secant.
     #[arg(
         long,
-        default_value = "gardiner-zero-qr10,gardiner-zero-qr1000,gardiner-hold-qr10,gardiner-hold-qr1000,gp-zero-qr10,gp-zero-qr1000,gp-hold-qr10,gp-hold-qr1000,oracle,secant"
+        default_value = "gardiner-zero-qr10,gardiner-zero-qr1000,gardiner-hold-qr10,gardiner-hold-qr1000,gp-zero-qr10,gp-zero-qr1000,gp-hold-qr10,gp-hold-qr1000,gp-chance,gp-chance-online,gardiner-chance,oracle,secant"
     )]
     controllers: String,
     /// Runs per noisy cell (a noise-free cell is deterministic and runs once).

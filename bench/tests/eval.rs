@@ -25,6 +25,8 @@ fn settings() -> EvalSettings {
         controllers: vec![
             "gp-zero-qr1000".parse().unwrap(),
             "gardiner-zero-qr10".parse().unwrap(),
+            "gp-chance".parse().unwrap(),
+            "gp-chance-online".parse().unwrap(),
             ControllerId::Oracle,
             ControllerId::Secant,
         ],
@@ -62,8 +64,8 @@ fn small_grid_keeps_its_invariants() {
         assert_eq!(a.inputs_deg, b.inputs_deg);
     }
     // OAT: (nominal, flat, 0.08), (S-20%, flat, 0.08), (nominal, pre:6, 0.08),
-    // (nominal, flat, 0) at two targets, four controllers each.
-    assert_eq!(one.cells.len(), 4 * 2 * 4, "{:?}", one.skipped);
+    // (nominal, flat, 0) at two targets, six controllers each.
+    assert_eq!(one.cells.len(), 4 * 2 * 6, "{:?}", one.skipped);
     let tol = s.tolerance_deg;
     let mut noisy_first = std::collections::BTreeMap::new();
     for (cell, runs) in one.cells.iter().zip(&one.runs) {

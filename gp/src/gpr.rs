@@ -1215,6 +1215,46 @@ impl GaussianProcess {
         Ok(self.to_raw(mean_n, var_n, &gm, &gv))
     }
 
+    /// The prior variance `k(x, x)` of the latent function in raw units (white noise
+    /// excluded), an upper bound of the posterior variance; every kernel of this crate is
+    /// stationary, so it is the same at every `x`.
+    pub fn prior_variance(&self) -> f64 {
+        let z = vec![0.0; self.dim];
+        self.y_std * self.y_std * self.kernel.eval(&z, &z, false)
+    }
+
+    /// Posterior mean and variance at `x` without gradients, `(mean, var)` in raw units: one
+    /// kernel vector and one triangular solve, `var = k(x, x) - |L^-1 k*|^2` (about half the
+    /// work of [`GaussianProcess::predict`]).
+    pub fn predict_mean_var(&self, x: &[f64]) -> Result<(f64, f64), GpError> {
+        self.check_point(x)?;
+        let mut xn = vec![0.0; self.dim];
+        self.normalise(x, &mut xn);
+        let (mean_n, var_n) = if let Some((s2, l2)) = self.iso.filter(|_| self.dim <= 8) {
+            let isa = simd::isa();
+            let mut k = vec![0.0; self.alpha_pad.len()];
+            simd::rbf_vector(isa, self.columns(), &xn, -0.5 / l2, s2, &mut k);
+            k.truncate(self.len());
+            let mean_n = simd::dot(isa, &k, &self.alpha);
+            simd::forward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut k);
+            (mean_n, (s2 - simd::dot(isa, &k, &k)).max(0.0))
+        } else {
+            let n = self.len();
+            let mut ks = Mat::from_fn(n, 1, |i, _| {
+                self.kernel
+                    .eval(&xn, &self.x[i * self.dim..(i + 1) * self.dim], false)
+            });
+            let mean_n: f64 = (0..n).map(|i| self.alpha[i] * ks[(i, 0)]).sum();
+            solve_lower_triangular_in_place(self.chol.as_ref(), ks.as_mut(), Par::Seq);
+            let vv: f64 = (0..n).map(|i| ks[(i, 0)] * ks[(i, 0)]).sum();
+            (mean_n, (self.kernel.eval(&xn, &xn, false) - vv).max(0.0))
+        };
+        Ok((
+            self.y_mean + self.y_std * mean_n,
+            self.y_std * self.y_std * var_n,
+        ))
+    }
+
     /// A prediction in normalised units (mean, variance, their gradients) in raw units.
     fn to_raw(&self, mean_n: f64, var_n: f64, gm: &[f64], gv: &[f64]) -> Prediction {
         let s2 = self.y_std * self.y_std;

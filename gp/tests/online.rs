@@ -57,6 +57,9 @@ fn online_additions_equal_a_refit_from_scratch() {
         );
         let m = online.predict_mean(p).unwrap();
         assert!((m - b.mean).abs() <= 1e-10 * (1.0 + b.mean.abs()));
+        let (m2, v2) = online.predict_mean_var(p).unwrap();
+        assert!((m2 - a.mean).abs() <= 1e-12 * (1.0 + a.mean.abs()));
+        assert!((v2 - a.variance).abs() <= 1e-12 * (1.0 + a.variance));
     }
     assert!(
         (online.log_marginal_likelihood() - fresh.log_marginal_likelihood()).abs()

@@ -3,7 +3,10 @@
 //! size), cold and warm-started, from a virgin webbing and from just short of the target.
 use criterion::{criterion_group, criterion_main, Criterion};
 use mpc::model::gardiner;
-use mpc::{Gardiner, GpEnhanced, MpcProblem, Sample, Solver, SolverSettings};
+use mpc::{
+    ChanceController, ChanceSettings, Gardiner, GpEnhanced, MpcProblem, Sample, Solver,
+    SolverSettings,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -11,8 +14,12 @@ use std::hint::black_box;
 const C: f64 = 0.024035;
 
 fn gp_model() -> GpEnhanced {
+    gp_model_n(238)
+}
+
+fn gp_model_n(n: usize) -> GpEnhanced {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let samples: Vec<Sample> = (0..238)
+    let samples: Vec<Sample> = (0..n)
         .map(|_| {
             let x: f64 = rng.random_range(0.0..0.36);
             let u: f64 = rng.random_range(-0.05..0.53);
@@ -50,5 +57,34 @@ fn solve(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, solve);
+/// One `gp-chance` decision (scan + refinement) from a virgin webbing and from 1.5 deg short,
+/// and one online update of a GP holding 300 points.
+fn chance(c: &mut Criterion) {
+    let gp = gp_model();
+    let ctl = ChanceController::new(&gp, MpcProblem::paper(), ChanceSettings::default()).unwrap();
+    for (name, x0) in [("virgin", 0.0), ("near_target", 18.5f64.to_radians())] {
+        c.bench_function(&format!("gp_chance_decision_{name}"), |b| {
+            b.iter(|| ctl.next_input(black_box(x0)).unwrap())
+        });
+        eprintln!("gp-chance {name}: {:?}", ctl.next_input(x0).unwrap());
+    }
+    let base = gp_model_n(300);
+    let s = Sample {
+        x: 0.2,
+        u: 0.05,
+        x_next: 0.21,
+    };
+    c.bench_function("gp_online_update_n300", |b| {
+        b.iter_batched(
+            || base.clone(),
+            |mut m| {
+                m.observe(black_box(s)).unwrap();
+                m
+            },
+            criterion::BatchSize::LargeInput,
+        )
+    });
+}
+
+criterion_group!(benches, solve, chance);
 criterion_main!(benches);

@@ -266,8 +266,8 @@ impl<M: SpringbackModel> ChanceController<M> {
     }
 
     fn point(&self, x: f64, u: f64) -> Point {
-        let mu = self.model.predict(x, u);
-        let var_m = self.model.variance(x, u).unwrap_or(0.0).max(0.0);
+        let (mu, var) = self.model.predict_mean_var(x, u);
+        let var_m = var.unwrap_or(0.0).max(0.0);
         let s = (x + u - mu).abs();
         let b = self.settings.batch_rel_sd * s;
         let sd = (var_m + self.settings.noise_sd.powi(2) + b * b).sqrt();
@@ -287,6 +287,40 @@ impl<M: SpringbackModel> ChanceController<M> {
             g: mu + self.z * sd - hi,
             p_band,
         }
+    }
+
+    /// A scan point settled by the mean alone, given the model's variance bound `v_max`:
+    /// with `sigma_lo` (no model variance) and `sigma_hi` (the bound) around the true sd, a
+    /// point with `mu + z sigma_lo > x_hi` is infeasible, and one with
+    /// `mu + 8 sigma_hi < x_lo` is feasible with a band probability below `Phi(-8)`; it is
+    /// returned with the conservative `sigma_hi`. `None`: the variance is needed.
+    fn screen(&self, x: f64, u: f64, v_max: f64) -> Option<Point> {
+        let mu = self.model.predict(x, u);
+        let b = self.settings.batch_rel_sd * (x + u - mu).abs();
+        let base = self.settings.noise_sd.powi(2) + b * b;
+        let (sd_lo, sd_hi) = (base.sqrt(), (base + v_max.max(0.0)).sqrt());
+        let hi = self.problem.x_ref + self.problem.tolerance;
+        let lo = self.problem.x_ref - self.problem.tolerance;
+        let g_lo = mu + self.z * sd_lo - hi;
+        if g_lo > 0.0 {
+            return Some(Point {
+                u,
+                mu,
+                sd: sd_lo,
+                g: g_lo,
+                p_band: 0.0,
+            });
+        }
+        if mu + 8.0 * sd_hi < lo && sd_hi > 0.0 {
+            return Some(Point {
+                u,
+                mu,
+                sd: sd_hi,
+                g: mu + self.z * sd_hi - hi,
+                p_band: normal_cdf((hi - mu) / sd_hi) - normal_cdf((lo - mu) / sd_hi),
+            });
+        }
+        None
     }
 
     /// The decision from the measured angle `x_measured` [rad].
@@ -329,8 +363,15 @@ impl<M: SpringbackModel> ChanceController<M> {
             return Ok(decide(pt, ChanceMode::Done, evals));
         }
         let n = self.settings.scan;
+        let bound = self.model.variance_bound();
         let grid: Vec<Point> = (0..n)
-            .map(|i| at(p.u_min + (p.u_max - p.u_min) * i as f64 / (n - 1) as f64))
+            .map(|i| {
+                let u = p.u_min + (p.u_max - p.u_min) * i as f64 / (n - 1) as f64;
+                match bound {
+                    Some(v) => self.screen(x, u, v).unwrap_or_else(|| at(u)),
+                    None => at(u),
+                }
+            })
             .collect();
         let best_i = (0..n)
             .filter(|&i| grid[i].g <= 0.0)
@@ -357,6 +398,7 @@ impl<M: SpringbackModel> ChanceController<M> {
             } else {
                 grid[last]
             };
+            let best = at(best.u);
             let mode = if best.mu - x < self.settings.min_effect {
                 ChanceMode::Stop
             } else {
@@ -373,25 +415,29 @@ impl<M: SpringbackModel> ChanceController<M> {
     }
 }
 
-/// The feasibility boundary between a feasible `a` and an infeasible `b` (bisection, 30
-/// steps), returned from the feasible side.
+/// Resolution of the input refinements [rad] (6e-4 deg, a thousandth of the tolerance band).
+const U_TOL: f64 = 1e-5;
+
+/// The feasibility boundary between a feasible `a` and an infeasible `b` (bisection to
+/// [`U_TOL`]), returned from the feasible side.
 fn boundary(at: &mut impl FnMut(f64) -> Point, a: Point, b: Point) -> Point {
     let (mut a, mut b) = (a, b);
-    for _ in 0..30 {
+    for _ in 0..40 {
         let m = at(0.5 * (a.u + b.u));
         if m.g <= 0.0 {
             a = m;
         } else {
             b = m;
         }
-        if (b.u - a.u).abs() <= 1e-9 {
+        if (b.u - a.u).abs() <= U_TOL {
             break;
         }
     }
     a
 }
 
-/// Golden-section maximisation of the band probability on `[lo, hi]` (both feasible), never
+/// Golden-section maximisation of the band probability on `[lo, hi]` (both feasible, to
+/// [`U_TOL`]), never
 /// returning worse than `start`; infeasible interior points count as worst.
 fn golden(at: &mut impl FnMut(f64) -> Point, lo: Point, hi: Point, start: Point) -> Point {
     let r = 0.5 * (5f64.sqrt() - 1.0);
@@ -421,7 +467,7 @@ fn golden(at: &mut impl FnMut(f64) -> Point, lo: Point, hi: Point, start: Point)
                 best = p;
             }
         }
-        if b - a <= 1e-7 {
+        if b - a <= U_TOL {
             break;
         }
     }
@@ -558,7 +604,8 @@ mod tests {
         .unwrap();
         let d = c.next_input(0.0).unwrap();
         assert_eq!(d.mode, ChanceMode::Approach, "{d:?}");
-        assert!((d.p_overbend - 0.05).abs() < 1e-6, "{d:?}");
+        // On the boundary to the refinement's resolution, from the feasible side.
+        assert!(d.p_overbend <= 0.05 && d.p_overbend > 0.049, "{d:?}");
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let n = 400_000;
         let dist = Normal::new(d.predicted, d.sd).unwrap();
@@ -567,7 +614,11 @@ mod tests {
             .count();
         let f = over as f64 / n as f64;
         // Binomial sd at p = 0.05, n = 4e5: 3.4e-4; 4 sd.
-        assert!((f - 0.05).abs() < 1.4e-3, "Monte Carlo {f}");
+        assert!(
+            (f - d.p_overbend).abs() < 1.4e-3,
+            "Monte Carlo {f} vs {}",
+            d.p_overbend
+        );
     }
 
     #[test]

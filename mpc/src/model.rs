@@ -17,6 +17,15 @@ pub trait SpringbackModel: Send + Sync {
     fn variance(&self, _x: f64, _u: f64) -> Option<f64> {
         None
     }
+    /// An upper bound of [`SpringbackModel::variance`] over all inputs, where the model has
+    /// one (a GP's prior variance); lets a caller skip variance evaluations that cannot matter.
+    fn variance_bound(&self) -> Option<f64> {
+        None
+    }
+    /// `(F(x, u), variance)` in one evaluation where the model can share the work.
+    fn predict_mean_var(&self, x: f64, u: f64) -> (f64, Option<f64>) {
+        (self.predict(x, u), self.variance(x, u))
+    }
     /// A short name for tables (`gardiner`, `gp`).
     fn name(&self) -> &str;
 }
@@ -30,6 +39,12 @@ impl<M: SpringbackModel + ?Sized> SpringbackModel for &M {
     }
     fn variance(&self, x: f64, u: f64) -> Option<f64> {
         (**self).variance(x, u)
+    }
+    fn predict_mean_var(&self, x: f64, u: f64) -> (f64, Option<f64>) {
+        (**self).predict_mean_var(x, u)
+    }
+    fn variance_bound(&self) -> Option<f64> {
+        (**self).variance_bound()
     }
     fn name(&self) -> &str {
         (**self).name()
@@ -215,7 +230,16 @@ impl SpringbackModel for GpEnhanced {
         }
     }
     fn variance(&self, x: f64, u: f64) -> Option<f64> {
-        self.gp.predict(&[x, u]).ok().map(|p| p.variance)
+        self.gp.predict_mean_var(&[x, u]).ok().map(|p| p.1)
+    }
+    fn variance_bound(&self) -> Option<f64> {
+        Some(self.gp.prior_variance())
+    }
+    fn predict_mean_var(&self, x: f64, u: f64) -> (f64, Option<f64>) {
+        match self.gp.predict_mean_var(&[x, u]) {
+            Ok((m, v)) => (self.gardiner.predict(x, u) + m, Some(v)),
+            Err(_) => (f64::NAN, None),
+        }
     }
     fn name(&self) -> &str {
         "gp"

@@ -247,7 +247,8 @@ pub enum ModelKind {
 /// A controller under evaluation, with a stable id.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ControllerId {
-    /// The paper's eq.-7 MPC: `gardiner-zero-qr10`, `gp-hold-qr1000`, ...
+    /// The paper's eq.-7 MPC: `gardiner-zero-qr10`, `gp-hold-qr1000`, ...; a suffix `-m2` or
+    /// `-m3` plans that many bends (control horizon M, prediction horizon max(2, M)).
     Mpc {
         /// The model.
         model: ModelKind,
@@ -255,6 +256,8 @@ pub enum ControllerId {
         tail: Tail,
         /// `Q = Qf`, with `R = 1`.
         q_over_r: f64,
+        /// Control horizon M (1: the paper's).
+        m: usize,
     },
     /// The chance-constrained, bend-count controller ([`mpc::ChanceController`], default
     /// settings): `gp-chance`, `gardiner-chance`.
@@ -288,6 +291,7 @@ impl ControllerId {
                         model,
                         tail,
                         q_over_r,
+                        m: 1,
                     });
                 }
             }
@@ -356,8 +360,13 @@ impl fmt::Display for ControllerId {
                 model,
                 tail,
                 q_over_r,
+                m,
             } => {
-                write!(f, "{}-{tail}-qr{q_over_r}", model.id())
+                write!(f, "{}-{tail}-qr{q_over_r}", model.id())?;
+                if *m > 1 {
+                    write!(f, "-m{m}")?;
+                }
+                Ok(())
             }
             ControllerId::Oracle => write!(f, "oracle"),
             ControllerId::Secant => write!(f, "secant"),
@@ -407,6 +416,16 @@ impl FromStr for ControllerId {
             _ => return Err(bad()),
         };
         let tail: Tail = t.parse().map_err(|_| bad())?;
+        let (q, m) = match q.split_once("-m") {
+            Some((q, m)) => (q, m.parse::<usize>().map_err(|_| bad())?),
+            None => (q, 1),
+        };
+        if !(1..=mpc::problem::MAX_CONTROL_HORIZON).contains(&m) {
+            return Err(format!(
+                "controller '{s}': the control horizon must be 1..={}",
+                mpc::problem::MAX_CONTROL_HORIZON
+            ));
+        }
         let q_over_r: f64 = q
             .strip_prefix("qr")
             .and_then(|v| v.parse().ok())
@@ -418,6 +437,7 @@ impl FromStr for ControllerId {
             model,
             tail,
             q_over_r,
+            m,
         })
     }
 }
@@ -679,7 +699,23 @@ fn plastic_rotation(states_deg: &[f64]) -> f64 {
 }
 
 fn problem(target: f64, tolerance: f64, max_bends: usize, q: f64, tail: Tail) -> MpcProblem {
+    mpc_problem(target, tolerance, max_bends, q, tail, 1)
+}
+
+/// The eq.-7 problem of a cell: the paper's Table 3 with this target (also the state bound),
+/// tolerance, bends, `Q = Qf = q`, `R = 1`, control horizon `m` and prediction horizon
+/// `max(2, m)`.
+fn mpc_problem(
+    target: f64,
+    tolerance: f64,
+    max_bends: usize,
+    q: f64,
+    tail: Tail,
+    m: usize,
+) -> MpcProblem {
     MpcProblem {
+        horizon: m.max(2),
+        control_horizon: m,
         q,
         qf: q,
         r: 1.0,
@@ -1190,8 +1226,9 @@ fn make_policy<'a>(
             model,
             tail,
             q_over_r,
+            m,
         } => {
-            let p = problem(lim.target, tol, lim.max_bends, q_over_r, tail);
+            let p = mpc_problem(lim.target, tol, lim.max_bends, q_over_r, tail, m);
             match model {
                 ModelKind::Gardiner => Policy::Gardiner(Controller::new(
                     models.gardiner,

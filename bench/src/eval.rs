@@ -259,6 +259,12 @@ pub enum ControllerId {
         /// Control horizon M (1: the paper's).
         m: usize,
     },
+    /// `gardiner`, `gp`: the eq.-7 MPC with the paper's Table 3 as it stands (zero tail,
+    /// Q/R = 10, M = 1), the same as `gardiner-zero-qr10` and `gp-zero-qr10`.
+    Paper {
+        /// The model.
+        model: ModelKind,
+    },
     /// The chance-constrained, bend-count controller ([`mpc::ChanceController`], default
     /// settings): `gp-chance`, `gardiner-chance`.
     Chance {
@@ -320,6 +326,8 @@ impl ControllerId {
             ControllerId::Mpc {
                 model: ModelKind::Gp,
                 ..
+            } | ControllerId::Paper {
+                model: ModelKind::Gp
             } | ControllerId::Chance {
                 model: ModelKind::Gp,
                 ..
@@ -368,6 +376,7 @@ impl fmt::Display for ControllerId {
                 }
                 Ok(())
             }
+            ControllerId::Paper { model } => write!(f, "{}", model.id()),
             ControllerId::Oracle => write!(f, "oracle"),
             ControllerId::Secant => write!(f, "secant"),
         }
@@ -380,6 +389,16 @@ impl FromStr for ControllerId {
         match s {
             "oracle" => return Ok(ControllerId::Oracle),
             "secant" => return Ok(ControllerId::Secant),
+            "gardiner" => {
+                return Ok(ControllerId::Paper {
+                    model: ModelKind::Gardiner,
+                })
+            }
+            "gp" => {
+                return Ok(ControllerId::Paper {
+                    model: ModelKind::Gp,
+                })
+            }
             "gp-chance" => {
                 return Ok(ControllerId::Chance {
                     model: ModelKind::Gp,
@@ -402,7 +421,7 @@ impl FromStr for ControllerId {
         }
         let bad = || {
             format!(
-                "unknown controller '{s}' (oracle, secant, gp-chance, gp-chance-online, gardiner-chance, or MODEL-TAIL-qrN with MODEL gardiner|gp, TAIL zero|hold, e.g. gp-zero-qr1000)"
+                "unknown controller '{s}' (gardiner, gp, oracle, secant, gp-chance, gp-chance-online, gardiner-chance, or MODEL-TAIL-qrN[-mM] with MODEL gardiner|gp, TAIL zero|hold, e.g. gp-zero-qr1000)"
             )
         };
         let mut it = s.splitn(3, '-');
@@ -1222,6 +1241,18 @@ fn make_policy<'a>(
                 },
             }
         }
+        ControllerId::Paper { model } => {
+            return make_policy(
+                ControllerId::Mpc {
+                    model,
+                    tail: Tail::Zero,
+                    q_over_r: 10.0,
+                    m: 1,
+                },
+                models,
+                lim,
+            )
+        }
         ControllerId::Mpc {
             model,
             tail,
@@ -1576,8 +1607,10 @@ mod tests {
             assert_eq!(s.parse::<ControllerId>().unwrap(), c, "{s}");
         }
         assert_eq!(ControllerId::all()[0].to_string(), "gardiner-zero-qr10");
+        assert_eq!("gp".parse::<ControllerId>().unwrap().to_string(), "gp");
+        assert!(!"gardiner".parse::<ControllerId>().unwrap().needs_gp());
         for bad in [
-            "gp",
+            "gp-",
             "gp-zero",
             "gp-zero-10",
             "gp-tail-qr10",

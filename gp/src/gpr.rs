@@ -856,7 +856,8 @@ impl GaussianProcess {
     /// Conditions on one more observation `(x, y)` (raw units) with the hyperparameters, the
     /// normalisation and the jitter kept: the Cholesky factor grows by one row,
     /// `l = L^-1 k(X, x)`, `d = sqrt(k(x, x) + jitter - l^T l)`, and `alpha = K^-1 y` is solved
-    /// again, O(n^2) in all. No hyperparameter is refitted (see [`GaussianProcess::refit`]).
+    /// again through the grown factor, O(n^2) in all, in place. No hyperparameter is refitted
+    /// (see [`GaussianProcess::refit`]).
     pub fn add_observation(&mut self, x: &[f64], y: f64) -> Result<(), GpError> {
         self.check_point(x)?;
         if !y.is_finite() {
@@ -867,62 +868,74 @@ impl GaussianProcess {
         }
         let n = self.len();
         let dim = self.dim;
+        let isa = simd::isa();
         let mut xn = vec![0.0; dim];
         self.normalise(x, &mut xn);
-        let mut l = Mat::from_fn(n, 1, |i, _| {
-            self.kernel
-                .eval(&xn, &self.x[i * dim..(i + 1) * dim], false)
-        });
-        solve_lower_triangular_in_place(self.chol.as_ref(), l.as_mut(), Par::Seq);
-        let ll: f64 = (0..n).map(|i| l[(i, 0)] * l[(i, 0)]).sum();
-        let d2 = self.kernel.eval(&xn, &xn, true) + self.jitter_used - ll;
+        // l = L^-1 k*, through the packed rows.
+        let mut l = match self.iso.filter(|_| dim <= 8) {
+            Some((s2, l2)) => {
+                let mut k = vec![0.0; self.alpha_pad.len()];
+                simd::rbf_vector(isa, self.columns(), &xn, -0.5 / l2, s2, &mut k);
+                k.truncate(n);
+                k
+            }
+            None => (0..n)
+                .map(|i| {
+                    self.kernel
+                        .eval(&xn, &self.x[i * dim..(i + 1) * dim], false)
+                })
+                .collect(),
+        };
+        simd::forward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut l);
+        let d2 = self.kernel.eval(&xn, &xn, true) + self.jitter_used - simd::dot(isa, &l, &l);
         if !(d2 > 0.0 && d2.is_finite()) {
             return Err(GpError::NotPositiveDefinite {
                 jitter: self.jitter_used,
             });
         }
-        let mut chol = Mat::zeros(n + 1, n + 1);
-        for j in 0..n {
-            for i in j..n {
-                chol[(i, j)] = self.chol[(i, j)];
+        let d = d2.sqrt();
+        // Grow the factor: the dense copy (amortised capacity) and the packed rows.
+        // (A no-op while the capacity suffices; it doubles when it does not.)
+        let cap = (n + 1).next_power_of_two();
+        self.chol.reserve(cap, cap);
+        self.chol.resize_with(n + 1, n + 1, |i, j| {
+            if i == n && j < n {
+                l[j]
+            } else if i == n && j == n {
+                d
+            } else {
+                0.0
             }
-            chol[(n, j)] = l[(j, 0)];
+        });
+        self.chol_rows.extend_from_slice(&l);
+        self.chol_rows.push(d);
+        self.chol_inv_diag.push(1.0 / d);
+        // Data and the column layout of the fast path.
+        self.x_raw.extend_from_slice(x);
+        self.y_raw.push(y);
+        self.x.extend_from_slice(&xn);
+        let n_pad = (n + 1).div_ceil(simd::PAD) * simd::PAD;
+        if n_pad == self.alpha_pad.len() {
+            for (dd, v) in xn.iter().enumerate() {
+                self.xt_pad[dd * n_pad + n] = *v;
+            }
+        } else {
+            self.xt_pad = vec![0.0; dim * n_pad];
+            for i in 0..=n {
+                for dd in 0..dim {
+                    self.xt_pad[dd * n_pad + i] = self.x[i * dim + dd];
+                }
+            }
         }
-        chol[(n, n)] = d2.sqrt();
-        let mut x_raw = std::mem::take(&mut self.x_raw);
-        x_raw.extend_from_slice(x);
-        let mut y_raw = std::mem::take(&mut self.y_raw);
-        y_raw.push(y);
-        let yn = self.normalised_targets(&y_raw);
-        let mut alpha = Mat::from_fn(n + 1, 1, |i, _| yn[i]);
-        solve_lower_triangular_in_place(chol.as_ref(), alpha.as_mut(), Par::Seq);
-        faer::linalg::triangular_solve::solve_upper_triangular_in_place(
-            chol.transpose(),
-            alpha.as_mut(),
-            Par::Seq,
-        );
-        let alpha: Vec<f64> = alpha.col_as_slice(0).to_vec();
-        let lml = Self::lml_of(&yn, &alpha, &chol);
-        let mut xs = std::mem::take(&mut self.x);
-        xs.extend_from_slice(&xn);
-        *self = Self::assemble(
-            Conditioned {
-                kernel: self.kernel.clone(),
-                options: self.options.clone(),
-                dim,
-                x_raw,
-                y_raw,
-                x_mean: std::mem::take(&mut self.x_mean),
-                x_std: std::mem::take(&mut self.x_std),
-                y_mean: self.y_mean,
-                y_std: self.y_std,
-                x: xs,
-                alpha,
-                chol,
-                jitter_used: self.jitter_used,
-            },
-            lml,
-        );
+        // alpha = L^-T L^-1 y.
+        let yn = self.normalised_targets(&self.y_raw);
+        let mut alpha = yn.clone();
+        simd::forward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut alpha);
+        simd::backward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut alpha);
+        self.lml = Self::lml_of(&yn, &alpha, &self.chol);
+        self.alpha_pad.clone_from(&alpha);
+        self.alpha_pad.resize(n_pad, 0.0);
+        self.alpha = alpha;
         Ok(())
     }
 

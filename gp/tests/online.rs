@@ -18,12 +18,25 @@ fn data(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
 
 #[test]
 fn online_additions_equal_a_refit_from_scratch() {
-    let (x, y) = data(120, 3);
-    let kernel = Kernel::constant_rbf_white(
+    let (v, l, w) = (
         Hyper::new(1.0, 1e-5, 1e5),
         Hyper::new(1.0, 1e-5, 1e5),
         Hyper::new(1e-2, 1e-10, 1.0),
     );
+    // The paper's kernel (the isotropic fast path) and the same kernel written in another
+    // order, which takes the generic path.
+    check(Kernel::constant_rbf_white(v, l, w));
+    check(Kernel::Sum(
+        Box::new(Kernel::White { noise: w }),
+        Box::new(Kernel::Product(
+            Box::new(Kernel::Rbf { length_scale: l }),
+            Box::new(Kernel::Constant { variance: v }),
+        )),
+    ));
+}
+
+fn check(kernel: Kernel) {
+    let (x, y) = data(120, 3);
     let opts = GpOptions {
         restarts: 2,
         seed: 5,

@@ -21,6 +21,20 @@ use clap::{Args, Parser, Subcommand};
 use datagen::PlantArgs;
 use mpc::Tail;
 
+/// `println!` through [`datagen::cli_out::emit`]: a closed pipe ends quietly, a write error exits 1.
+macro_rules! outln {
+    ($($a:tt)*) => {
+        datagen::cli_out::emit("bench", &format!("{}\n", format_args!($($a)*)))
+    };
+}
+
+/// `print!` through [`datagen::cli_out::emit`].
+macro_rules! out {
+    ($($a:tt)*) => {
+        datagen::cli_out::emit("bench", &format!($($a)*))
+    };
+}
+
 #[derive(Parser)]
 #[command(
     name = "bench",
@@ -355,8 +369,8 @@ fn log(quiet: bool, msg: &str) {
 }
 
 fn print_cv(r: &cv::CvReport) {
-    println!("Prediction of x[k+1] (c = {:.5} rad)", r.c_rad);
-    print!("{}", report::cv_table(r));
+    outln!("Prediction of x[k+1] (c = {:.5} rad)", r.c_rad);
+    out!("{}", report::cv_table(r));
 }
 
 fn run_cv(d: &DataArgs, a: &CvArgs, json: Option<&Path>) -> Result<(), BenchError> {
@@ -411,9 +425,9 @@ fn run_mpc(d: &DataArgs, a: &MpcArgs, json: Option<&Path>) -> Result<(), BenchEr
     let s = a.settings()?;
     let data = data::load(&d.data, &d.plant)?;
     let (r, _) = control_study(&data, &s, false)?;
-    print!("{}", report::steps_table(&r));
+    out!("{}", report::steps_table(&r));
     if let Some(h) = report::headline(&r) {
-        println!("{}", h.text);
+        outln!("{}", h.text);
     }
     if let Some(p) = json {
         let v = serde_json::json!({ "mpc": r.to_json(), "settings": r.settings });
@@ -478,7 +492,7 @@ fn run_eval(
         None
     };
     let r = eval_study(&data, gp.as_ref(), &s, a.threads, quiet)?;
-    print!("{}", report::eval_markdown(&r));
+    out!("{}", report::eval_markdown(&r));
     if let Some(dir) = figures {
         report::write_eval_files(dir, &r)?;
     }
@@ -547,21 +561,21 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
             wall_s: wall,
         },
     )?;
-    println!(
+    outln!(
         "springback-mpc evaluation ({} triplets from {})",
         data.rows.len(),
         data.path.display()
     );
-    println!(
+    outln!(
         "  springback RMSE: Gardiner {:.4} ± {:.4} rad, Gardiner + GP {:.4} ± {:.4} rad, improvement {:.1} ± {:.1} % (paper: 0.020, 0.007, 63.6 %)",
         cvr.gardiner_rad.mean, cvr.gardiner_rad.sd, cvr.gp_rad.mean, cvr.gp_rad.sd, cvr.improvement_pct.mean, cvr.improvement_pct.sd
     );
     if let Some(h) = report::headline(&ctl) {
-        println!("  {} (paper: 3 vs 5)", h.text);
+        outln!("  {} (paper: 3 vs 5)", h.text);
     }
-    print!("{}", report::steps_table(&ctl));
-    print!("{}", report::timing_table(&t));
-    println!(
+    out!("{}", report::steps_table(&ctl));
+    out!("{}", report::timing_table(&t));
+    outln!(
         "  report: {} ({} files), {:.1} s",
         a.out.join("report.md").display(),
         files.len(),

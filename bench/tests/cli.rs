@@ -357,3 +357,34 @@ fn eval_runs_a_small_grid_and_writes_every_cell() {
     let csv = std::fs::read_to_string(figs.join("eval_cells.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 6);
 }
+
+#[test]
+fn a_closed_pipe_ends_quietly_and_a_full_disk_exits_1() {
+    let run = |stdout: std::process::Stdio| {
+        let out = Command::new(env!("CARGO_BIN_EXE_bench"))
+            .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+            .args([
+                "mpc", "--runs", "0", "--qr", "10", "--model", "gardiner", "--tail", "zero",
+            ])
+            .stdout(stdout)
+            .stderr(std::process::Stdio::piped())
+            .output()
+            .expect("run bench");
+        (
+            out.status.code().unwrap_or(-1),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let (code, err) = run(writer.into());
+    assert_eq!(code, 0, "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let (code, err) = run(full.into());
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("bench: error: writing to stdout"), "{err}");
+}

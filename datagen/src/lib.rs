@@ -14,6 +14,7 @@ use std::path::PathBuf;
 
 use fe_plant::{BendOutcome, BendingPlant, FeError, PlantConfig};
 
+pub mod cli_out;
 pub mod dataset;
 pub mod generate;
 pub mod plan;

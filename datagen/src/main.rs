@@ -10,13 +10,27 @@
 //!
 //! Every error exits with code 2 and names the flag, field, file or line at fault.
 
-use std::io::{IsTerminal, Write};
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 use datagen::generate::{self, GenerateConfig, Progress, Shard};
 use datagen::{dataset, parse_inputs_deg, run_sequence_with, DatagenError, PlantArgs};
+
+/// `println!` through [`datagen::cli_out::emit`]: a closed pipe ends quietly, a write error exits 1.
+macro_rules! outln {
+    ($($a:tt)*) => {
+        datagen::cli_out::emit("datagen", &format!("{}\n", format_args!($($a)*)))
+    };
+}
+
+/// `print!` through [`datagen::cli_out::emit`].
+macro_rules! out {
+    ($($a:tt)*) => {
+        datagen::cli_out::emit("datagen", &format!($($a)*))
+    };
+}
 
 #[derive(Parser)]
 #[command(
@@ -137,14 +151,14 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         None => generate_cmd(&cli.generate),
         Some(Command::Generate(a)) => generate_cmd(&a),
         Some(Command::PrintConfig(a)) => {
-            print!("{}", settings(&a)?.to_toml());
+            out!("{}", settings(&a)?.to_toml());
             Ok(())
         }
         Some(Command::Merge { dirs, out }) => {
             dataset::ensure_writable(&out)?;
             let merged = generate::merge(&dirs)?;
             let meta = dataset::write(&out, &merged.rows, merged.meta)?;
-            println!(
+            outln!(
                 "merged {} shards into {}: {} rows, {} sequences lost, sha256 {}",
                 dirs.len(),
                 out.join(dataset::CSV_FILE).display(),
@@ -163,22 +177,16 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             let inputs = parse_inputs_deg(&u_deg)?;
             let cfg = plant.to_config()?;
             // Rows are printed as the bends succeed: a later failure still shows them.
-            let mut out = std::io::stdout().lock();
-            writeln!(out, "step,x_k_deg,u_k_deg,x_next_deg")?;
+            outln!("step,x_k_deg,u_k_deg,x_next_deg");
             run_sequence_with(cfg, &inputs, |k, o| {
-                writeln!(
-                    out,
+                outln!(
                     "{},{},{},{}",
                     k,
                     o.x_before.to_degrees(),
                     o.u.to_degrees(),
                     o.x_after.to_degrees()
-                )
-                .and_then(|_| out.flush())
-                .map_err(|e| DatagenError::Io {
-                    path: "<stdout>".into(),
-                    reason: e.to_string(),
-                })
+                );
+                Ok(())
             })?;
             Ok(())
         }
@@ -235,7 +243,7 @@ fn generate_cmd(a: &GenerateArgs) -> Result<(), Box<dyn std::error::Error>> {
             )
         })
         .unwrap_or_default();
-    println!(
+    outln!(
         "wrote {}{}: {} rows, {} sequences lost, {:.2} s on {} threads, sha256 {}",
         cfg.out.join(dataset::CSV_FILE).display(),
         shard_txt,
@@ -251,11 +259,11 @@ fn generate_cmd(a: &GenerateArgs) -> Result<(), Box<dyn std::error::Error>> {
 fn print_summary(ds: &dataset::Dataset) {
     let s = dataset::summarize(&ds.rows, ds.meta.gardiner_c_rad);
     let m = &ds.meta;
-    println!(
+    outln!(
         "dataset {}: OK (schema, values, ordering, SHA-256)",
         ds.dir.display()
     );
-    println!(
+    outln!(
         "  rows {} in {} sequences ({} lost); seed {}; {} of {} planned triplets",
         s.rows,
         s.sequences,
@@ -265,22 +273,25 @@ fn print_summary(ds: &dataset::Dataset) {
         m.samples
     );
     if let Some(sh) = m.shard {
-        println!(
+        outln!(
             "  shard {}/{}: sequences {}..{}",
-            sh.index, sh.count, sh.first_seq, sh.end_seq
+            sh.index,
+            sh.count,
+            sh.first_seq,
+            sh.end_seq
         );
     }
-    println!(
+    outln!(
         "  x_k  in [{:8.3}, {:8.3}] deg",
         s.x_range.0.to_degrees(),
         s.x_range.1.to_degrees()
     );
-    println!(
+    outln!(
         "  u_k  in [{:8.3}, {:8.3}] deg",
         s.u_range.0.to_degrees(),
         s.u_range.1.to_degrees()
     );
-    println!(
+    outln!(
         "  Gardiner c = {:.5} rad ({:.3} deg); inputs |u| < 2c: {:.1} %; bends with no permanent set: {:.1} %; reverse bends: {:.1} %",
         m.gardiner_c_rad,
         m.gardiner_c_rad.to_degrees(),
@@ -288,7 +299,7 @@ fn print_summary(ds: &dataset::Dataset) {
         100.0 * s.no_set_fraction,
         100.0 * s.reverse_fraction
     );
-    println!(
+    outln!(
         "  RMS residual against Gardiner x[k] + g(u[k]): {:.5} rad ({:.3} deg)",
         s.gardiner_rms_rad,
         s.gardiner_rms_rad.to_degrees()

@@ -460,6 +460,101 @@ pub fn ensure_writable(dir: &Path) -> Result<(), DatagenError> {
     Ok(())
 }
 
+/// A run's hold on its output folder: an advisory lock (`.datagen.lock`, holding the
+/// writer's process id) that a second writer cannot take, and, if the folder did not exist
+/// before, its removal when the run fails (nothing is left that was not there before).
+#[derive(Debug)]
+pub struct OutputClaim {
+    dir: PathBuf,
+    lock_path: PathBuf,
+    lock: Option<std::fs::File>,
+    created: bool,
+    done: bool,
+}
+
+/// Name of the lock file inside an output folder.
+pub const LOCK_FILE: &str = ".datagen.lock";
+
+impl OutputClaim {
+    /// Creates `dir` if needed, checks that it is writable and takes its lock; a folder another
+    /// run holds is an error naming that run's process id.
+    pub fn take(dir: &Path) -> Result<Self, DatagenError> {
+        let created = !dir.exists();
+        if let Err(e) = ensure_writable(dir) {
+            if created {
+                let _ = std::fs::remove_dir(dir);
+            }
+            return Err(e);
+        }
+        let lock_path = dir.join(LOCK_FILE);
+        let mut claim = Self {
+            dir: dir.to_path_buf(),
+            lock_path: lock_path.clone(),
+            lock: None,
+            created,
+            done: false,
+        };
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&lock_path)
+            .map_err(|e| DatagenError::Io {
+                path: lock_path.clone(),
+                reason: format!("cannot create the lock file: {e}"),
+            })?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let holder = std::fs::read_to_string(&lock_path).unwrap_or_default();
+                // Not ours: leave the file to its holder.
+                claim.created = false;
+                claim.lock_path = PathBuf::new();
+                return Err(DatagenError::Io {
+                    path: dir.to_path_buf(),
+                    reason: format!(
+                        "another datagen run (process {}) is writing to this folder; wait for it or choose another --out",
+                        holder.trim().parse::<u32>().map_or("unknown".into(), |p| p.to_string())
+                    ),
+                });
+            }
+            Err(std::fs::TryLockError::Error(e)) => {
+                return Err(DatagenError::Io {
+                    path: lock_path,
+                    reason: format!("cannot lock: {e}"),
+                })
+            }
+        }
+        use std::io::Write as _;
+        let mut f = &file;
+        let _ = f.set_len(0);
+        let _ = write!(f, "{}", std::process::id());
+        let _ = f.flush();
+        claim.lock = Some(file);
+        Ok(claim)
+    }
+
+    /// The run succeeded: the folder stays.
+    pub fn commit(mut self) {
+        self.done = true;
+    }
+}
+
+impl Drop for OutputClaim {
+    fn drop(&mut self) {
+        if self.lock_path.as_os_str().is_empty() {
+            return;
+        }
+        let _ = std::fs::remove_file(&self.lock_path);
+        self.lock = None;
+        if self.created && !self.done {
+            // Only an empty folder: whatever else is in it is not ours to delete.
+            let _ = std::fs::remove_dir(&self.dir);
+        }
+    }
+}
+
 /// Writes `rows` and `meta` (its `rows` and `csv_sha256` filled in here) into `dir`, both
 /// through temporary files that are renamed only once both are written: a failure leaves the
 /// previous dataset untouched.

@@ -90,6 +90,15 @@ impl GenerateConfig {
                 reason: "must be at least 1".into(),
             });
         }
+        if self.threads > MAX_THREADS {
+            return Err(DatagenError::Flag {
+                flag: "threads",
+                reason: format!(
+                    "{} is above the maximum {MAX_THREADS} (0 means all cores)",
+                    self.threads
+                ),
+            });
+        }
         self.plan.validate()?;
         validate_plant(&self.plant)
     }
@@ -234,6 +243,31 @@ pub struct RunOutput {
     pub meta: Meta,
 }
 
+/// Most worker threads a run accepts.
+pub const MAX_THREADS: usize = 1024;
+
+/// Most triplets one run (one shard) holds in memory, about 100 bytes each with the sampling
+/// plan and the CSV text: 2 GB. A larger study runs as shards (`--shard K/N`).
+pub const MAX_ROWS_PER_RUN: usize = 20_000_000;
+
+/// Refuses a run that would hold more than [`MAX_ROWS_PER_RUN`] triplets, before any work.
+pub fn check_size(cfg: &GenerateConfig, shard: Option<Shard>) -> Result<(), DatagenError> {
+    let per_run = cfg.samples.div_ceil(shard.map_or(1, |s| s.count));
+    if per_run > MAX_ROWS_PER_RUN {
+        return Err(DatagenError::Flag {
+            flag: "samples",
+            reason: format!(
+                "{} triplets{} would hold about {:.1} GB in memory in one run; at most {MAX_ROWS_PER_RUN} per run: split the study with --shard K/N (N >= {})",
+                cfg.samples,
+                shard.map_or(String::new(), |s| format!(" in {} shards", s.count)),
+                per_run as f64 * 100.0 / 1e9,
+                cfg.samples.div_ceil(MAX_ROWS_PER_RUN)
+            ),
+        });
+    }
+    Ok(())
+}
+
 /// Runs the dataset (or one shard of it) in parallel on `cfg.thread_count()` threads. The rows
 /// do not depend on the thread count: every sequence has its own plant and random stream, and
 /// results are collected in sequence order.
@@ -243,6 +277,7 @@ pub fn run(
     progress: Progress,
 ) -> Result<RunOutput, DatagenError> {
     cfg.validate()?;
+    check_size(cfg, shard)?;
     let start = std::time::Instant::now();
     let lengths = cfg.plan.sequence_lengths(cfg.samples, cfg.seed);
     let range = shard.map_or(0..lengths.len(), |s| s.range(lengths.len()));

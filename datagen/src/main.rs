@@ -155,9 +155,27 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             Ok(())
         }
         Some(Command::Merge { dirs, out }) => {
-            dataset::ensure_writable(&out)?;
+            let same = |a: &std::path::Path, b: &std::path::Path| match (
+                a.canonicalize(),
+                b.canonicalize(),
+            ) {
+                (Ok(x), Ok(y)) => x == y,
+                _ => false,
+            };
+            if let Some(d) = dirs.iter().find(|d| same(d, &out)) {
+                return Err(DatagenError::Flag {
+                    flag: "out",
+                    reason: format!(
+                        "{} is one of the shards being merged; merge into another folder",
+                        d.display()
+                    ),
+                }
+                .into());
+            }
             let merged = generate::merge(&dirs)?;
+            let claim = dataset::OutputClaim::take(&out)?;
             let meta = dataset::write(&out, &merged.rows, merged.meta)?;
+            claim.commit();
             outln!(
                 "merged {} shards into {}: {} rows, {} sequences lost, sha256 {}",
                 dirs.len(),
@@ -196,7 +214,8 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
 fn generate_cmd(a: &GenerateArgs) -> Result<(), Box<dyn std::error::Error>> {
     let cfg = settings(a)?;
     let shard: Option<Shard> = a.shard.as_deref().map(str::parse).transpose()?;
-    dataset::ensure_writable(&cfg.out)?;
+    generate::check_size(&cfg, shard)?;
+    let claim = dataset::OutputClaim::take(&cfg.out)?;
     let progress = if a.quiet {
         Progress::Quiet
     } else if std::io::stderr().is_terminal() {
@@ -234,6 +253,7 @@ fn generate_cmd(a: &GenerateArgs) -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     let meta = dataset::write(&cfg.out, &out.rows, out.meta)?;
+    claim.commit();
     let shard_txt = meta
         .shard
         .map(|s| {

@@ -13,6 +13,7 @@ use crate::DatagenError;
 /// elements per thickness (`fe_plant::config::elements_for` for the default webbing), so that
 /// the plastic hinge stays resolved.
 #[derive(Debug, Clone, Default, clap::Args)]
+#[command(about = None, long_about = None)]
 pub struct PlantArgs {
     /// Gripper kinematics: `pivot` (the robot's joint, default) or `free` (pure moment).
     #[arg(long, value_parser = ["pivot", "free"])]

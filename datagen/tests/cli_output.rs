@@ -1,0 +1,114 @@
+//! What `datagen` does to its output folder when something is wrong: bounded threads and
+//! sizes refused before any folder is made, a second writer locked out, a merge that would
+//! overwrite one of its shards refused, and nothing left behind by a failed run.
+mod common;
+use common::datagen;
+use std::path::PathBuf;
+
+fn scratch(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("datagen-out-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn absurd_threads_and_sizes_are_refused_before_any_folder_exists() {
+    let d = scratch("bounds");
+    let out = d.join("new");
+    for (args, flag, value) in [
+        (vec!["--threads", "100000"], "--threads", "100000"),
+        (vec!["--threads", "99999999999"], "--threads", "99999999999"),
+        (
+            vec!["--samples", "1000000000000"],
+            "--samples",
+            "1000000000000",
+        ),
+    ] {
+        let mut a = args.clone();
+        a.extend(["--out", out.to_str().unwrap(), "-q"]);
+        let (code, stdout, err) = datagen(&a);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(flag) && err.contains(value), "{args:?}: {err}");
+        assert!(stdout.is_empty());
+        assert!(!out.exists(), "{args:?} created {}", out.display());
+    }
+}
+
+#[test]
+fn a_second_writer_is_locked_out_and_names_the_holder() {
+    let d = scratch("lock");
+    let out = d.join("data");
+    std::fs::create_dir_all(&out).unwrap();
+    // Hold the folder's lock as a running datagen would.
+    let lock = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .open(out.join(datagen::dataset::LOCK_FILE))
+        .unwrap();
+    lock.try_lock().unwrap();
+    std::fs::write(out.join(datagen::dataset::LOCK_FILE), "4242").unwrap();
+    let (code, _, err) = datagen(&["--samples", "20", "--out", out.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("another datagen run (process 4242)"), "{err}");
+    assert!(!out.join("triplets.csv").exists());
+    drop(lock);
+    // Released: the next run writes, and leaves no lock file behind.
+    let (code, _, err) = datagen(&["--samples", "20", "--out", out.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.join("triplets.csv").exists());
+    assert!(!out.join(datagen::dataset::LOCK_FILE).exists());
+}
+
+#[test]
+fn merge_refuses_to_overwrite_a_shard_and_a_failed_merge_leaves_nothing() {
+    let d = scratch("merge");
+    let (s1, s2) = (d.join("s1"), d.join("s2"));
+    for (k, s) in [("1/2", &s1), ("2/2", &s2)] {
+        let (code, _, err) = datagen(&[
+            "--samples",
+            "30",
+            "--shard",
+            k,
+            "--out",
+            s.to_str().unwrap(),
+            "-q",
+        ]);
+        assert_eq!(code, 0, "{err}");
+    }
+    let before = std::fs::read(s1.join("triplets.csv")).unwrap();
+    let (code, _, err) = datagen(&[
+        "merge",
+        s1.to_str().unwrap(),
+        s2.to_str().unwrap(),
+        "--out",
+        s1.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("--out") && err.contains("one of the shards"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(s1.join("triplets.csv")).unwrap(), before);
+    let m = d.join("merged");
+    let (code, _, err) = datagen(&[
+        "merge",
+        s1.to_str().unwrap(),
+        d.join("missing").to_str().unwrap(),
+        "--out",
+        m.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(!m.exists(), "a failed merge left {}", m.display());
+    let (code, _, err) = datagen(&[
+        "merge",
+        s1.to_str().unwrap(),
+        s2.to_str().unwrap(),
+        "--out",
+        m.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(m.join("triplets.csv").exists() && !m.join(datagen::dataset::LOCK_FILE).exists());
+}

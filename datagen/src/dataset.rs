@@ -91,9 +91,13 @@ pub struct Meta {
     pub rows: usize,
     /// Sequences cut short by an FE failure.
     pub lost: Vec<LostSequence>,
-    /// Worker threads used (for a merge: the largest of the shards).
+    /// Worker threads the run used (for a merge: the largest of the shards). Not written to
+    /// meta.json, like the wall time: a regenerated dataset is byte-identical, its metadata
+    /// included; the run prints both. Read (and ignored) from files that have them.
+    #[serde(default, skip_serializing)]
     pub threads: usize,
-    /// Wall time of the run [s] (for a merge: the sum of the shards').
+    /// Wall time of the run [s] (for a merge: the sum of the shards'); not written.
+    #[serde(default, skip_serializing)]
     pub wall_time_s: f64,
     /// SHA-256 of `triplets.csv`, lower-case hex.
     pub csv_sha256: String,

@@ -21,7 +21,7 @@ pub const DEFAULT_SAMPLES: usize = 238;
 /// Every setting of a dataset run: the TOML file of `--config` (unknown keys are an error) and
 /// what `datagen print-config` writes. Plan angles are in degrees, the plant in SI units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct GenerateConfig {
     /// Output folder.
     pub out: PathBuf,

@@ -74,7 +74,7 @@ pub enum DatagenError {
     #[error("merge: {0}")]
     Merge(String),
     /// More sequences were lost to FE failures than allowed.
-    #[error("{lost} sequences lost to FE failures, more than --max-lost {allowed}; nothing written (first: {first})")]
+    #[error("{lost} sequences lost to FE failures, more than --max-lost {allowed} (by default a quarter of the sequences); nothing written (first: {first})")]
     TooManyLost {
         /// Sequences lost.
         lost: usize,

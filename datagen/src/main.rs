@@ -67,7 +67,8 @@ struct GenerateArgs {
     /// Write only shard K of N (K from 1), e.g. `--shard 3/8`.
     #[arg(long)]
     shard: Option<String>,
-    /// Fail, writing nothing, if more than this many sequences are lost to FE failures.
+    /// Fail, writing nothing, if more than this many sequences are lost to FE failures
+    /// (default: a quarter of the run's sequences).
     #[arg(long)]
     max_lost: Option<usize>,
     /// No progress output.
@@ -241,16 +242,19 @@ fn generate_cmd(a: &GenerateArgs) -> Result<(), Box<dyn std::error::Error>> {
             missing
         );
     }
-    if let Some(allowed) = a.max_lost {
-        if out.meta.lost.len() > allowed {
-            let l = &out.meta.lost[0];
-            return Err(DatagenError::TooManyLost {
-                lost: out.meta.lost.len(),
-                allowed,
-                first: format!("sequence {} step {}: {}", l.seq, l.step, l.error),
-            }
-            .into());
+    let run_sequences = out
+        .meta
+        .shard
+        .map_or(out.meta.sequences, |s| s.end_seq - s.first_seq);
+    let allowed = a.max_lost.unwrap_or(run_sequences / 4);
+    if out.meta.lost.len() > allowed {
+        let l = &out.meta.lost[0];
+        return Err(DatagenError::TooManyLost {
+            lost: out.meta.lost.len(),
+            allowed,
+            first: format!("sequence {} step {}: {}", l.seq, l.step, l.error),
         }
+        .into());
     }
     let meta = dataset::write(&cfg.out, &out.rows, out.meta)?;
     claim.commit();
@@ -264,13 +268,14 @@ fn generate_cmd(a: &GenerateArgs) -> Result<(), Box<dyn std::error::Error>> {
         })
         .unwrap_or_default();
     outln!(
-        "wrote {}{}: {} rows, {} sequences lost, {:.2} s on {} threads, sha256 {}",
+        "wrote {}{}: {} rows, {} sequences lost, {:.2} s on {} thread{}, sha256 {}",
         cfg.out.join(dataset::CSV_FILE).display(),
         shard_txt,
         meta.rows,
         meta.lost.len(),
         meta.wall_time_s,
         meta.threads,
+        if meta.threads == 1 { "" } else { "s" },
         meta.csv_sha256
     );
     Ok(())

@@ -23,7 +23,7 @@ use crate::DatagenError;
 /// A draw whose loaded angle `x[k] + u[k]` would leave `[-max_loaded_deg, max_loaded_deg]` is
 /// replaced by `u ~ U[0, max_loaded_deg - x[k]]` (or the mirror image for reverse bends).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct SamplingPlan {
     /// Fewest bends in a sequence.
     pub min_bends: usize,

@@ -112,3 +112,79 @@ fn merge_refuses_to_overwrite_a_shard_and_a_failed_merge_leaves_nothing() {
     assert_eq!(code, 0, "{err}");
     assert!(m.join("triplets.csv").exists() && !m.join(datagen::dataset::LOCK_FILE).exists());
 }
+
+#[test]
+fn a_run_that_loses_most_sequences_fails_without_max_lost() {
+    // Yield 5 MPa under a pure moment: most bends are beyond the fiber resolution.
+    let d = scratch("lost");
+    let out = d.join("x");
+    let (code, _, err) = datagen(&[
+        "--samples",
+        "40",
+        "--yield-mpa",
+        "5",
+        "--gripper",
+        "free",
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("more than --max-lost 3") && err.contains("quarter"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written");
+    // Accepted when the user says so.
+    let (code, _, err) = datagen(&[
+        "--samples",
+        "40",
+        "--yield-mpa",
+        "5",
+        "--gripper",
+        "free",
+        "--max-lost",
+        "100",
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.join("triplets.csv").exists());
+}
+
+#[test]
+fn a_partial_config_takes_the_defaults_for_the_rest() {
+    let d = scratch("partial");
+    let cfg = d.join("study.toml");
+    std::fs::write(
+        &cfg,
+        "samples = 12\n[plant]\nthickness = 0.0009\n[plant.solver]\ntolerance = 1e-9\n",
+    )
+    .unwrap();
+    let (code, toml, err) = datagen(&["print-config", "--config", cfg.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    for line in [
+        "samples = 12",
+        "thickness = 0.0009",
+        "seed = 2024",
+        "out = \"data\"",
+    ] {
+        assert!(toml.lines().any(|l| l.trim() == line), "{line} in\n{toml}");
+    }
+    let out = d.join("o");
+    let (code, stdout, err) = datagen(&[
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains("12 rows"), "{stdout}");
+    // A misspelt key is still an error naming it.
+    std::fs::write(&cfg, "sample = 12\n").unwrap();
+    let (code, _, err) = datagen(&["print-config", "--config", cfg.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(err.contains("sample"), "{err}");
+}

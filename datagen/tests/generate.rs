@@ -62,7 +62,11 @@ fn default_run_writes_a_valid_dataset_identical_for_1_and_2_threads() {
 
     let ds = dataset::load(&a).unwrap();
     assert_eq!(ds.rows.len(), 238);
-    assert_eq!(ds.meta.threads, 1);
+    // The metadata too is byte-identical for any thread count (no timings in it).
+    assert_eq!(
+        std::fs::read(a.join(dataset::META_FILE)).unwrap(),
+        std::fs::read(b.join(dataset::META_FILE)).unwrap()
+    );
     assert_eq!(ds.meta.csv_sha256, dataset::sha256_hex(&ca));
     assert!(ds.meta.lost.is_empty());
     // The plan: every loaded angle within 35 deg, inputs within [-10, 30] deg, reverse bends
@@ -244,7 +248,16 @@ fn failed_bends_end_their_sequence_cleanly_and_are_counted() {
     let d = scratch("lost");
     let f = failing_config(&d);
     let out = d.join("o");
-    let (code, _, e) = datagen(&["--config", s(&f), "--out", s(&out), "-q"]);
+    // Losing most sequences needs the user's explicit --max-lost (the default allows a quarter).
+    let (code, _, e) = datagen(&[
+        "--config",
+        s(&f),
+        "--out",
+        s(&out),
+        "-q",
+        "--max-lost",
+        "1000",
+    ]);
     assert_eq!(code, 0, "{e}");
     assert!(e.contains("sequences lost to FE failures"), "{e}");
     assert!(e.contains("no convergence"), "{e}");

@@ -59,7 +59,7 @@ pub enum GripperMode {
 
 /// Newton-Raphson and stepping settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct SolverSettings {
     /// Largest gripper rotation per loading increment [rad].
     pub max_increment: f64,
@@ -96,7 +96,7 @@ impl Default for SolverSettings {
 /// Everything that defines a [`crate::BendingPlant`]. Defaults: the paper's Al 6061 webbing,
 /// `L = 6 mm`, `b = 2.5 mm`, `t = 1 mm`, `pivot` gripper with `d = L/2`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct PlantConfig {
     /// Material constants.
     pub material: Material,

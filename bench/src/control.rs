@@ -120,16 +120,65 @@ impl ControlSettings {
                 "--model, --tail and --qr each need at least one value".into(),
             ));
         }
-        if !(self.noise_deg.is_finite() && self.noise_deg >= 0.0) {
+        // In the units the user typed, before any conversion.
+        let range = |flag: &str, v: f64, lo: f64, hi: f64, open_lo: bool| {
+            let ok = v.is_finite() && (if open_lo { v > lo } else { v >= lo }) && v <= hi;
+            if ok {
+                Ok(())
+            } else {
+                Err(BenchError::Input(format!(
+                    "--{flag}: {} is not in {}{}, {}]",
+                    num(v),
+                    if open_lo { "(" } else { "[" },
+                    num(lo),
+                    num(hi)
+                )))
+            }
+        };
+        range("target-deg", self.target_deg, 0.0, 90.0, true)?;
+        range("tolerance-deg", self.tolerance_deg, 0.0, 10.0, true)?;
+        range("noise-deg", self.noise_deg, 0.0, 5.0, false)?;
+        for &qr in &self.q_over_r {
+            range("qr", qr, 0.0, 1e9, true)?;
+        }
+        if !(1..=50).contains(&self.max_bends) {
             return Err(BenchError::Input(format!(
-                "--noise-deg must be finite and >= 0, got {}",
-                self.noise_deg
+                "--max-bends: {} is not in 1..=50",
+                self.max_bends
             )));
         }
+        if self.runs > 1_000_000 {
+            return Err(BenchError::Input(format!(
+                "--runs: {} is above 1000000",
+                self.runs
+            )));
+        }
+        fn dup<T: PartialEq + std::fmt::Display>(flag: &str, v: &[T]) -> Result<(), BenchError> {
+            for (i, a) in v.iter().enumerate() {
+                if v[..i].contains(a) {
+                    return Err(BenchError::Input(format!(
+                        "--{flag}: '{a}' is listed twice"
+                    )));
+                }
+            }
+            Ok(())
+        }
+        dup("model", &self.models)?;
+        dup("tail", &self.tails)?;
+        dup("qr", &self.q_over_r)?;
         for &qr in &self.q_over_r {
             self.problem(qr, Tail::Zero).validate()?;
         }
         Ok(())
+    }
+}
+
+/// A number as a user would type it: plain, or in exponent form when very large or small.
+fn num(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && (v.abs() >= 1e7 || v.abs() < 1e-4) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
     }
 }
 
@@ -217,6 +266,9 @@ impl ControlReport {
     }
 }
 
+/// Fewest triplets the control GP is trained on (as cross-validation needs).
+pub const MIN_TRAINING_ROWS: usize = 5;
+
 /// Trains the control GP on every sample.
 pub fn train_gp(
     samples: &[Sample],
@@ -224,6 +276,12 @@ pub fn train_gp(
     restarts: usize,
     seed: u64,
 ) -> Result<GpEnhanced, BenchError> {
+    if samples.len() < MIN_TRAINING_ROWS {
+        return Err(BenchError::Input(format!(
+            "the control GP needs at least {MIN_TRAINING_ROWS} triplets, the data has {}",
+            samples.len()
+        )));
+    }
     let mut opts = GpEnhanced::default_options(seed);
     opts.restarts = restarts;
     Ok(GpEnhanced::train(

@@ -375,6 +375,7 @@ fn print_cv(r: &cv::CvReport) {
 
 fn run_cv(d: &DataArgs, a: &CvArgs, json: Option<&Path>) -> Result<(), BenchError> {
     let s = a.settings();
+    report::check_output_paths(json, None)?;
     let data = data::load(&d.data, &d.plant)?;
     let r = cv::run(&data.samples(), data.c, &s)?;
     print_cv(&r);
@@ -423,6 +424,7 @@ fn control_study(
 
 fn run_mpc(d: &DataArgs, a: &MpcArgs, json: Option<&Path>) -> Result<(), BenchError> {
     let s = a.settings()?;
+    report::check_output_paths(json, None)?;
     let data = data::load(&d.data, &d.plant)?;
     let (r, _) = control_study(&data, &s, false)?;
     out!("{}", report::steps_table(&r));

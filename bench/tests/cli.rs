@@ -228,7 +228,30 @@ fn bad_input_exits_2_with_a_named_flag() {
         (vec!["cv", "--test-fraction", "1.5"], "--test-fraction"),
         (vec!["cv", "--trials", "0"], "--trials"),
         (vec!["cv", "--folds", "1000"], "--folds"),
-        (vec!["cv", "--thickness-mm", "-1"], "--thickness-mm"),
+        (
+            vec!["cv", "--thickness-mm", "-1"],
+            "--thickness-mm: -1 is not a positive number of mm",
+        ),
+        (
+            vec!["mpc", "--tolerance-deg", "-1"],
+            "--tolerance-deg: -1 is not in (0, 10]",
+        ),
+        (
+            vec!["mpc", "--target-deg", "-20"],
+            "--target-deg: -20 is not in (0, 90]",
+        ),
+        (vec!["mpc", "--target-deg", "1000"], "--target-deg: 1000"),
+        (
+            vec!["mpc", "--qr", "1e308"],
+            "--qr: 1e308 is not in (0, 1e9]",
+        ),
+        (vec!["mpc", "--noise-deg", "100"], "--noise-deg: 100"),
+        (
+            vec!["mpc", "--model", "gp,gp"],
+            "--model: 'gp' is listed twice",
+        ),
+        (vec!["mpc", "--json", "no/such/dir/m.json"], "no/such/dir"),
+        (vec!["cv", "--json", "no/such/dir/c.json"], "no/such/dir"),
         (vec!["eval", "--batches", "nominal,S-1O%"], "S-1O%"),
         (vec!["eval", "--batches", "nominal,nominal"], "--batches"),
         (vec!["eval", "--starts", "flat,pre:abc"], "--starts"),
@@ -387,4 +410,35 @@ fn a_closed_pipe_ends_quietly_and_a_full_disk_exits_1() {
     let (code, err) = run(full.into());
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("bench: error: writing to stdout"), "{err}");
+}
+
+#[test]
+fn impossible_data_is_refused_before_work() {
+    let d = scratch("baddata");
+    // Degrees in a radian column.
+    let deg = d.join("deg.csv");
+    std::fs::write(
+        &deg,
+        "seq,step,x_k_rad,u_k_rad,x_next_rad\n0,0,0,20,16.5\n1,0,0,10,6.1\n",
+    )
+    .unwrap();
+    let (code, _, e) = bench(&["cv", "--data", deg.to_str().unwrap()]);
+    assert_eq!(code, 2, "{e}");
+    assert!(
+        e.contains("deg.csv:2: u_k_rad = 20 is beyond +-pi rad"),
+        "{e}"
+    );
+    // Three rows are too few to train the control GP on.
+    let few = d.join("few.csv");
+    let all =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/triplets.csv"))
+            .unwrap();
+    std::fs::write(
+        &few,
+        all.lines().take(4).collect::<Vec<_>>().join("\n") + "\n",
+    )
+    .unwrap();
+    let (code, _, e) = bench(&["mpc", "--data", few.to_str().unwrap(), "--runs", "1"]);
+    assert_eq!(code, 2, "{e}");
+    assert!(e.contains("at least 5 triplets, the data has 3"), "{e}");
 }

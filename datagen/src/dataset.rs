@@ -255,6 +255,20 @@ pub fn parse_csv_with(
             u_k: float(3, "u_k_rad")?,
             x_next: float(4, "x_next_rad")?,
         };
+        // A bend angle beyond half a turn is no webbing's: most likely degrees in a rad column.
+        for (name, v) in [
+            ("x_k_rad", t.x_k),
+            ("u_k_rad", t.u_k),
+            ("x_next_rad", t.x_next),
+        ] {
+            if v.abs() > std::f64::consts::PI {
+                return Err(bad_data(
+                    path,
+                    line,
+                    format!("{name} = {v} is beyond +-pi rad (+-180 deg); angles are in radians"),
+                ));
+            }
+        }
         let generated = checks == Checks::Generated;
         match rows.last() {
             Some(p) if (t.seq, t.step) <= (p.seq, p.step) => {
@@ -374,6 +388,18 @@ pub fn load(dir: &Path) -> Result<Dataset, DatagenError> {
             reason: format!(
                 "SHA-256 {sum} does not match csv_sha256 {} in {META_FILE}: the file was changed",
                 meta.csv_sha256
+            ),
+        });
+    }
+    let c = meta.plant.gardiner_c();
+    let agrees = (meta.gardiner_c_rad - c).abs() <= 1e-9 * c.abs();
+    if !agrees {
+        return Err(DatagenError::Data {
+            path: dir.join(META_FILE),
+            line: 0,
+            reason: format!(
+                "gardiner_c_rad = {} contradicts its own plant, whose c = S L / (E t) = {c}",
+                meta.gardiner_c_rad
             ),
         });
     }

@@ -61,7 +61,7 @@ pub enum DatagenError {
         reason: String,
     },
     /// A dataset file is malformed.
-    #[error("{}:{line}: {reason}", path.display())]
+    #[error("{}{}: {reason}", .path.display(), line_suffix(*.line))]
     Data {
         /// The file.
         path: PathBuf,
@@ -149,4 +149,13 @@ pub fn run_sequence_with(
 /// Runs one bend sequence `u_deg` on a virgin webbing of `cfg`, returning every outcome.
 pub fn run_sequence(cfg: PlantConfig, u_deg: &[f64]) -> Result<Vec<BendOutcome>, DatagenError> {
     run_sequence_with(cfg, u_deg, |_, _| Ok(()))
+}
+
+/// `:N` for a line number, nothing for 0 (the file as a whole).
+fn line_suffix(line: usize) -> String {
+    if line == 0 {
+        String::new()
+    } else {
+        format!(":{line}")
+    }
 }

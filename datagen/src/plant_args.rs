@@ -109,6 +109,51 @@ impl PlantArgs {
             && self.verify_mesh_pct.is_none()
     }
 
+    /// Each numeric flag checked in the unit the user typed it in, so that a message quotes
+    /// the value as given (`--thickness-mm: -1 ...`, not the metres it becomes).
+    fn check_units(&self) -> Result<(), DatagenError> {
+        let positive = [
+            ("length-mm", self.length_mm, "mm"),
+            ("width-mm", self.width_mm, "mm"),
+            ("thickness-mm", self.thickness_mm, "mm"),
+            ("youngs-gpa", self.youngs_gpa, "GPa"),
+            ("yield-mpa", self.yield_mpa, "MPa"),
+            ("pivot-mm", self.pivot_mm, "mm"),
+        ];
+        for (flag, v, unit) in positive {
+            if let Some(v) = v {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(DatagenError::Flag {
+                        flag,
+                        reason: format!("{v} is not a positive number of {unit}"),
+                    });
+                }
+            }
+        }
+        for (flag, v) in [
+            ("hardening-mpa", self.hardening_mpa),
+            ("verify-mesh-pct", self.verify_mesh_pct),
+        ] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(DatagenError::Flag {
+                        flag,
+                        reason: format!("{v} must be finite and >= 0"),
+                    });
+                }
+            }
+        }
+        if let Some(v) = self.poisson {
+            if !(v.is_finite() && v > -1.0 && v < 0.5) {
+                return Err(DatagenError::Flag {
+                    flag: "poisson",
+                    reason: format!("{v} is not in (-1, 0.5)"),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// DESIGN.md's default webbing with these flags applied, validated.
     pub fn to_config(&self) -> Result<PlantConfig, DatagenError> {
         self.apply(PlantConfig::default())
@@ -117,6 +162,7 @@ impl PlantArgs {
     /// `base` with the given flags applied, validated; an invalid value is reported with its
     /// flag.
     pub fn apply(&self, base: PlantConfig) -> Result<PlantConfig, DatagenError> {
+        self.check_units()?;
         let mut cfg = base;
         if let Some(v) = self.length_mm {
             cfg.length = v * 1e-3;

@@ -71,6 +71,30 @@ fn bad_flags_exit_2_and_name_the_flag() {
         );
         assert!(stdout.is_empty(), "{args:?}: nothing on stdout");
     }
+    // The value is quoted as the user typed it, in the flag's unit, not in SI.
+    for (args, quoted) in [
+        (
+            vec!["--thickness-mm", "-1"],
+            "--thickness-mm: -1 is not a positive number of mm",
+        ),
+        (
+            vec!["--yield-mpa", "0"],
+            "--yield-mpa: 0 is not a positive number of MPa",
+        ),
+        (
+            vec!["--youngs-gpa", "-3"],
+            "--youngs-gpa: -3 is not a positive number of GPa",
+        ),
+        (
+            vec!["--poisson", "0.7"],
+            "--poisson: 0.7 is not in (-1, 0.5)",
+        ),
+    ] {
+        let mut all = vec!["bend", "--u-deg", "10"];
+        all.extend(args.iter());
+        let (_, _, stderr) = datagen(&all);
+        assert!(stderr.contains(quoted), "{args:?}: {stderr}");
+    }
     for list in ["10,abc", "10,NaN", ""] {
         let (code, stdout, stderr) = datagen(&["bend", "--u-deg", list]);
         assert_eq!(code, 2, "{list}");

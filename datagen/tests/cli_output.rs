@@ -188,3 +188,35 @@ fn a_partial_config_takes_the_defaults_for_the_rest() {
     assert_eq!(code, 2);
     assert!(err.contains("sample"), "{err}");
 }
+
+#[test]
+fn check_refuses_metadata_that_contradicts_itself_and_quotes_lines_sensibly() {
+    let d = scratch("check");
+    let data = d.join("d");
+    let src = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../data"));
+    std::fs::create_dir_all(&data).unwrap();
+    for f in ["triplets.csv", "meta.json"] {
+        std::fs::copy(src.join(f), data.join(f)).unwrap();
+    }
+    let (code, _, err) = datagen(&["check", data.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    // c that its own plant does not give.
+    let meta = std::fs::read_to_string(data.join("meta.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&meta).unwrap();
+    v["gardiner_c_rad"] = serde_json::json!(0.5);
+    std::fs::write(data.join("meta.json"), v.to_string()).unwrap();
+    let (code, _, err) = datagen(&["check", data.to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("gardiner_c_rad = 0.5 contradicts"), "{err}");
+    // A changed CSV: the whole file is named, without a line 0.
+    std::fs::write(data.join("meta.json"), meta).unwrap();
+    let mut csv = std::fs::read_to_string(data.join("triplets.csv")).unwrap();
+    csv = csv.replacen("0,0,0,", "0,0,0.0,", 1);
+    std::fs::write(data.join("triplets.csv"), csv).unwrap();
+    let (code, _, err) = datagen(&["check", data.to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("triplets.csv: SHA-256") && !err.contains(":0:"),
+        "{err}"
+    );
+}

@@ -371,8 +371,11 @@ fn check_and_merge_name_the_line_of_a_corrupted_csv() {
         );
         lines[line - 1] = saved;
     }
-    // A valid CSV edited by hand: the checksum catches it.
-    std::fs::write(out.join(CSV_FILE), csv.replacen("0,0,0,", "0,0,0,1", 1)).unwrap();
+    // A valid CSV edited by hand (a digit appended to the first row: the same values, other
+    // bytes): the checksum catches it.
+    let mut edited: Vec<String> = csv.lines().map(String::from).collect();
+    edited[1].push('0');
+    std::fs::write(out.join(CSV_FILE), edited.join("\n") + "\n").unwrap();
     let (code, _, e) = datagen(&["check", s(&out)]);
     assert_eq!(code, 2);
     assert!(e.contains("SHA-256"), "{e}");

@@ -152,8 +152,11 @@ pub fn run(samples: &[Sample], c: f64, s: &CvSettings) -> Result<CvReport, Bench
             samples.len()
         )));
     }
-    if s.trials == 0 {
-        return Err(BenchError::Input("--trials must be at least 1".into()));
+    if s.trials == 0 && s.folds < 2 {
+        return Err(BenchError::Input(
+            "--trials 0 and --folds below 2 measure nothing: give at least one trial or two folds"
+                .into(),
+        ));
     }
     if s.folds > samples.len() {
         return Err(BenchError::Input(format!(
@@ -210,7 +213,9 @@ pub fn run(samples: &[Sample], c: f64, s: &CvSettings) -> Result<CvReport, Bench
             }
         }
     }
-    let col = |f: fn(&SplitResult) -> f64| trials.iter().map(f).collect::<Vec<f64>>();
+    // The summary is over the random splits, or over the folds when there are none.
+    let summary = if trials.is_empty() { &folds } else { &trials };
+    let col = |f: fn(&SplitResult) -> f64| summary.iter().map(f).collect::<Vec<f64>>();
     Ok(CvReport {
         settings: *s,
         c_rad: c,

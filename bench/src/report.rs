@@ -143,15 +143,21 @@ pub fn steps_table(rep: &ControlReport) -> String {
             .map(|v| v.map_or("-".into(), |n| n.to_string()))
             .collect();
         let conv = r.steps_noisy.iter().filter(|v| v.is_some()).count();
-        let mfe = r
-            .final_errors_noisy_deg
-            .iter()
-            .map(|e| e.abs())
-            .sum::<f64>()
-            / r.final_errors_noisy_deg.len().max(1) as f64;
+        let mfe = if r.final_errors_noisy_deg.is_empty() {
+            "-".to_string()
+        } else {
+            format!(
+                "{:.3}",
+                r.final_errors_noisy_deg
+                    .iter()
+                    .map(|e| e.abs())
+                    .sum::<f64>()
+                    / r.final_errors_noisy_deg.len() as f64
+            )
+        };
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {:+.3} | {} | {}/{} | {:.3} |",
+            "| {} | {} | {} | {} | {} | {:+.3} | {} | {}/{} | {} |",
             r.model,
             r.tail,
             r.q_over_r,
@@ -204,7 +210,12 @@ pub fn cv_table(cv: &CvReport) -> String {
     }
     let _ = writeln!(
         s,
-        "| **mean ± sd (trials)** | | **{:.5} ± {:.5}** | **{:.5} ± {:.5}** | **{:.1} ± {:.1}** |",
+        "| **mean ± sd ({})** | | **{:.5} ± {:.5}** | **{:.5} ± {:.5}** | **{:.1} ± {:.1}** |",
+        if cv.trials.is_empty() {
+            "folds"
+        } else {
+            "trials"
+        },
         cv.gardiner_rad.mean,
         cv.gardiner_rad.sd,
         cv.gp_rad.mean,

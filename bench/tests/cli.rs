@@ -226,7 +226,7 @@ fn bad_input_exits_2_with_a_named_flag() {
         ),
         (vec!["cv", "--data", "no/such.csv"], "no/such.csv"),
         (vec!["cv", "--test-fraction", "1.5"], "--test-fraction"),
-        (vec!["cv", "--trials", "0"], "--trials"),
+        (vec!["cv", "--trials", "0", "--folds", "0"], "--trials 0"),
         (vec!["cv", "--folds", "1000"], "--folds"),
         (
             vec!["cv", "--thickness-mm", "-1"],
@@ -441,4 +441,22 @@ fn impossible_data_is_refused_before_work() {
     let (code, _, e) = bench(&["mpc", "--data", few.to_str().unwrap(), "--runs", "1"]);
     assert_eq!(code, 2, "{e}");
     assert!(e.contains("at least 5 triplets, the data has 3"), "{e}");
+}
+
+#[test]
+fn kfold_runs_alone_and_zero_noisy_runs_print_no_mean() {
+    let (code, out, e) = bench(&["cv", "--trials", "0", "--folds", "3", "--restarts", "0"]);
+    assert_eq!(code, 0, "{e}");
+    assert!(
+        out.contains("mean ± sd (folds)") && out.contains("fold 3"),
+        "{out}"
+    );
+    let (code, out, e) = bench(&[
+        "mpc", "--runs", "0", "--qr", "10", "--model", "gardiner", "--tail", "zero",
+    ]);
+    assert_eq!(code, 0, "{e}");
+    assert!(
+        !out.contains("-0.000") && out.contains("| 0/0 | - |"),
+        "{out}"
+    );
 }

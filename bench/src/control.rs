@@ -37,6 +37,7 @@ impl Plant for FePlant {
 
 /// Settings of the closed-loop study.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ControlSettings {
     /// Target angle [deg].
     pub target_deg: f64,

@@ -9,6 +9,7 @@ use crate::BenchError;
 
 /// Settings of the cross-validation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct CvSettings {
     /// Random 80/20 splits (the paper's 4 trials).
     pub trials: usize,

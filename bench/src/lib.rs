@@ -8,6 +8,7 @@
 
 use std::path::PathBuf;
 
+pub mod config;
 pub mod control;
 pub mod cv;
 pub mod data;

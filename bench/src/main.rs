@@ -13,9 +13,10 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
+use bench::config::{BenchConfig, EvalConfig};
 use bench::control::{self, ControlSettings};
 use bench::cv::{self, CvSettings};
-use bench::eval::{self, Batch, ControllerId, Design, EvalSettings, Start};
+use bench::eval::{self, ControllerId, Design, EvalSettings, Start};
 use bench::{data, report, timing, BenchError};
 use clap::{Args, Parser, Subcommand};
 use datagen::PlantArgs;
@@ -51,43 +52,73 @@ struct Cli {
 }
 
 #[derive(Args, Clone)]
+struct ConfigArg {
+    /// Settings file (TOML, see `bench print-config`): defaults < file < flags; a file may
+    /// hold only some keys.
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+impl ConfigArg {
+    fn load(&self) -> Result<BenchConfig, BenchError> {
+        BenchConfig::load(self.config.as_deref())
+    }
+}
+
+#[derive(Args, Clone)]
 struct DataArgs {
-    /// The dataset CSV (`meta.json` beside it supplies the plant and c).
-    #[arg(long, default_value = "data/triplets.csv")]
-    data: PathBuf,
+    /// The dataset CSV (`meta.json` beside it supplies the plant and c) [default:
+    /// data/triplets.csv].
+    #[arg(long)]
+    data: Option<PathBuf>,
     /// Plant flags: override the plant of meta.json (or define it without one).
     #[command(flatten)]
     plant: PlantArgs,
 }
 
+impl DataArgs {
+    fn path(&self, cfg: &BenchConfig) -> PathBuf {
+        self.data.clone().unwrap_or_else(|| cfg.data.clone())
+    }
+}
+
+/// Sets `$dst` to `$src` when the flag was given.
+macro_rules! over {
+    ($dst:expr, $src:expr) => {
+        if let Some(v) = $src.clone() {
+            $dst = v;
+        }
+    };
+}
+
 #[derive(Args, Clone)]
 struct CvArgs {
-    /// Random train/test splits.
-    #[arg(long, default_value_t = 4)]
-    trials: usize,
-    /// Test fraction of each split.
-    #[arg(long, default_value_t = 0.2)]
-    test_fraction: f64,
-    /// Folds of the k-fold run (0 or 1: none).
-    #[arg(long, default_value_t = 5)]
-    folds: usize,
-    /// Seed of the splits and the GP restarts.
-    #[arg(long = "cv-seed", default_value_t = 2024)]
-    cv_seed: u64,
-    /// GP restarts per fit.
-    #[arg(long, default_value_t = bench::cv::CV_RESTARTS)]
-    restarts: usize,
+    /// Random train/test splits [default: 4].
+    #[arg(long)]
+    trials: Option<usize>,
+    /// Test fraction of each split [default: 0.2].
+    #[arg(long)]
+    test_fraction: Option<f64>,
+    /// Folds of the k-fold run (0 or 1: none) [default: 5].
+    #[arg(long)]
+    folds: Option<usize>,
+    /// Seed of the splits and the GP restarts [default: 2024].
+    #[arg(long = "cv-seed")]
+    cv_seed: Option<u64>,
+    /// GP restarts per fit [default: 20].
+    #[arg(long)]
+    restarts: Option<usize>,
 }
 
 impl CvArgs {
-    fn settings(&self) -> CvSettings {
-        CvSettings {
-            trials: self.trials,
-            test_fraction: self.test_fraction,
-            folds: self.folds,
-            seed: self.cv_seed,
-            restarts: self.restarts,
-        }
+    fn settings(&self, cfg: &BenchConfig) -> CvSettings {
+        let mut s = cfg.cv;
+        over!(s.trials, self.trials);
+        over!(s.test_fraction, self.test_fraction);
+        over!(s.folds, self.folds);
+        over!(s.seed, self.cv_seed);
+        over!(s.restarts, self.restarts);
+        s
     }
 }
 
@@ -101,69 +132,78 @@ fn parse_list<T>(
         .collect()
 }
 
+fn numbers(flag: &str, s: &str) -> Result<Vec<f64>, BenchError> {
+    parse_list(flag, s, |v| {
+        v.parse::<f64>()
+            .map_err(|_| format!("'{v}' is not a number"))
+    })
+}
+
 #[derive(Args, Clone)]
 struct MpcArgs {
-    /// Noisy runs per configuration.
-    #[arg(long, default_value_t = 10)]
-    runs: usize,
-    /// Target angle [deg] (also the upper state bound).
-    #[arg(long, default_value_t = 20.0)]
-    target_deg: f64,
-    /// Tolerance [deg].
-    #[arg(long, default_value_t = 0.65)]
-    tolerance_deg: f64,
-    /// Most bends per webbing.
-    #[arg(long, default_value_t = 5)]
-    max_bends: usize,
-    /// Measurement noise sd of the noisy runs [deg].
-    #[arg(long, default_value_t = 0.08)]
-    noise_deg: f64,
-    /// Q/R values, comma separated (Q = Qf, R = 1).
-    #[arg(long, default_value = "10,1000")]
-    qr: String,
-    /// Control-horizon conventions, comma separated: zero, hold.
-    #[arg(long, default_value = "zero,hold")]
-    tail: String,
-    /// Models, comma separated: gardiner, gp.
-    #[arg(long, default_value = "gardiner,gp")]
-    model: String,
-    /// Seed of the first noisy run.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// Prediction horizon P.
-    #[arg(long, default_value_t = 2)]
-    horizon: usize,
-    /// Control horizon M.
-    #[arg(long, default_value_t = 1)]
-    control_horizon: usize,
-    /// GP restarts of the control model.
-    #[arg(long = "gp-restarts", default_value_t = 10)]
-    gp_restarts: usize,
-    /// Seed of the control model's fit.
-    #[arg(long, default_value_t = 2024)]
-    gp_seed: u64,
+    /// Noisy runs per configuration [default: 10].
+    #[arg(long)]
+    runs: Option<usize>,
+    /// Target angle [deg] (also the upper state bound) [default: 20].
+    #[arg(long)]
+    target_deg: Option<f64>,
+    /// Tolerance [deg] [default: 0.65].
+    #[arg(long)]
+    tolerance_deg: Option<f64>,
+    /// Most bends per webbing [default: 5].
+    #[arg(long)]
+    max_bends: Option<usize>,
+    /// Measurement noise sd of the noisy runs [deg] [default: 0.08].
+    #[arg(long)]
+    noise_deg: Option<f64>,
+    /// Q/R values, comma separated (Q = Qf, R = 1) [default: 10,1000].
+    #[arg(long)]
+    qr: Option<String>,
+    /// Control-horizon conventions, comma separated: zero, hold [default: zero,hold].
+    #[arg(long)]
+    tail: Option<String>,
+    /// Models, comma separated: gardiner, gp [default: gardiner,gp].
+    #[arg(long)]
+    model: Option<String>,
+    /// Seed of the first noisy run [default: 1].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Prediction horizon P [default: 2].
+    #[arg(long)]
+    horizon: Option<usize>,
+    /// Control horizon M [default: 1].
+    #[arg(long)]
+    control_horizon: Option<usize>,
+    /// GP restarts of the control model [default: 10].
+    #[arg(long = "gp-restarts")]
+    gp_restarts: Option<usize>,
+    /// Seed of the control model's fit [default: 2024].
+    #[arg(long)]
+    gp_seed: Option<u64>,
 }
 
 impl MpcArgs {
-    fn settings(&self) -> Result<ControlSettings, BenchError> {
-        let s = ControlSettings {
-            target_deg: self.target_deg,
-            tolerance_deg: self.tolerance_deg,
-            max_bends: self.max_bends,
-            noise_deg: self.noise_deg,
-            runs: self.runs,
-            seed: self.seed,
-            q_over_r: parse_list("qr", &self.qr, |v| {
-                v.parse::<f64>()
-                    .map_err(|_| format!("'{v}' is not a number"))
-            })?,
-            tails: parse_list("tail", &self.tail, |v| v.parse::<Tail>())?,
-            models: parse_list("model", &self.model, |v| Ok(v.to_string()))?,
-            horizon: self.horizon,
-            control_horizon: self.control_horizon,
-            restarts: self.gp_restarts,
-            gp_seed: self.gp_seed,
-        };
+    fn settings(&self, cfg: &BenchConfig) -> Result<ControlSettings, BenchError> {
+        let mut s = cfg.mpc.clone();
+        over!(s.target_deg, self.target_deg);
+        over!(s.tolerance_deg, self.tolerance_deg);
+        over!(s.max_bends, self.max_bends);
+        over!(s.noise_deg, self.noise_deg);
+        over!(s.runs, self.runs);
+        over!(s.seed, self.seed);
+        if let Some(v) = &self.qr {
+            s.q_over_r = numbers("qr", v)?;
+        }
+        if let Some(v) = &self.tail {
+            s.tails = parse_list("tail", v, |t| t.parse::<Tail>())?;
+        }
+        if let Some(v) = &self.model {
+            s.models = parse_list("model", v, |m| Ok(m.to_string()))?;
+        }
+        over!(s.horizon, self.horizon);
+        over!(s.control_horizon, self.control_horizon);
+        over!(s.restarts, self.gp_restarts);
+        over!(s.gp_seed, self.gp_seed);
         s.validate()?;
         Ok(s)
     }
@@ -171,113 +211,113 @@ impl MpcArgs {
 
 #[derive(Args, Clone)]
 struct EvalArgs {
-    /// Targets [deg], comma separated; those above 30 are reported as extrapolation.
-    #[arg(long = "targets-deg", default_value = "5,10,15,20,25,30,35,40")]
-    targets_deg: String,
-    /// Plant batches, comma separated (nominal, S-10%, ..., fine-mesh, free-gripper); the
-    /// first is the core of the `oat` design.
-    #[arg(
-        long,
-        default_value = "nominal,S-10%,S+10%,S-20%,S+20%,t-5%,t+5%,E-5%,E+5%,d-20%,d+20%,fine-mesh,free-gripper"
-    )]
-    batches: String,
-    /// Starts, comma separated: flat, pre:U1[,U2...] (inputs in deg); the first is the core.
-    #[arg(long, default_value = "flat,pre:8,pre:14,pre:14,8.8,pre:25,-8")]
-    starts: String,
-    /// Measurement noise sd [deg], comma separated; the first is the core.
-    #[arg(long = "noise-deg", default_value = "0.08,0,0.2")]
-    noise_deg: String,
-    /// Controllers, comma separated: MODEL-TAIL-qrN (gardiner|gp, zero|hold), gp-chance,
-    /// gp-chance-online, gardiner-chance, oracle, secant.
-    #[arg(
-        long,
-        default_value = "gardiner-zero-qr10,gardiner-zero-qr1000,gardiner-hold-qr10,gardiner-hold-qr1000,gp-zero-qr10,gp-zero-qr1000,gp-hold-qr10,gp-hold-qr1000,gp-chance,gp-chance-online,gardiner-chance,oracle,secant"
-    )]
-    controllers: String,
-    /// Runs per noisy cell (a noise-free cell is deterministic and runs once).
-    #[arg(long, default_value_t = 100)]
-    runs: usize,
-    /// Seed of the noise streams.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// Tolerance [deg].
-    #[arg(long = "tolerance-deg", default_value_t = 0.65)]
-    tolerance_deg: f64,
-    /// Most bends per run.
-    #[arg(long = "max-bends", default_value_t = 5)]
-    max_bends: usize,
+    /// Targets [deg], comma separated; those above 30 are reported as extrapolation
+    /// [default: 5,10,15,20,25,30,35,40].
+    #[arg(long = "targets-deg")]
+    targets_deg: Option<String>,
+    /// Plant batches, comma separated; the first is the core of the `oat` design [default:
+    /// nominal,S-10%,S+10%,S-20%,S+20%,t-5%,t+5%,E-5%,E+5%,d-20%,d+20%,fine-mesh,free-gripper].
+    #[arg(long)]
+    batches: Option<String>,
+    /// Starts, comma separated: flat, pre:U1[,U2...] (inputs in deg); the first is the core
+    /// [default: flat,pre:8,pre:14,pre:14,8.8,pre:25,-8].
+    #[arg(long)]
+    starts: Option<String>,
+    /// Measurement noise sd [deg], comma separated; the first is the core [default:
+    /// 0.08,0,0.2].
+    #[arg(long = "noise-deg")]
+    noise_deg: Option<String>,
+    /// Controllers, comma separated: gardiner, gp, MODEL-TAIL-qrN[-mM] (gardiner|gp,
+    /// zero|hold), gp-chance, gp-chance-online, gardiner-chance, oracle, secant [default: the
+    /// eight eq.-7 configurations, the three chance controllers, oracle, secant].
+    #[arg(long)]
+    controllers: Option<String>,
+    /// Runs per noisy cell (a noise-free cell is deterministic and runs once) [default: 100].
+    #[arg(long)]
+    runs: Option<usize>,
+    /// Seed of the noise streams [default: 1].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Tolerance [deg] [default: 0.65].
+    #[arg(long = "tolerance-deg")]
+    tolerance_deg: Option<f64>,
+    /// Most bends per run [default: 5].
+    #[arg(long = "max-bends")]
+    max_bends: Option<usize>,
     /// oat: each axis varied alone around the core, crossed with every target; full: the
-    /// full factorial.
-    #[arg(long, default_value = "oat")]
-    design: String,
-    /// GP restarts of the control model.
-    #[arg(long = "gp-restarts", default_value_t = 10)]
-    gp_restarts: usize,
-    /// Seed of the control model's fit.
-    #[arg(long = "gp-seed", default_value_t = 2024)]
-    gp_seed: u64,
-    /// Worker threads (0: all cores).
-    #[arg(long, default_value_t = 0)]
-    threads: usize,
+    /// full factorial [default: oat].
+    #[arg(long)]
+    design: Option<String>,
+    /// GP restarts of the control model [default: 10].
+    #[arg(long = "gp-restarts")]
+    gp_restarts: Option<usize>,
+    /// Seed of the control model's fit [default: 2024].
+    #[arg(long = "gp-seed")]
+    gp_seed: Option<u64>,
+    /// Worker threads (0: all cores) [default: 0].
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
-/// Most worker threads `--threads` accepts.
-const MAX_THREADS: usize = 1024;
-
 impl EvalArgs {
-    fn settings(&self) -> Result<EvalSettings, BenchError> {
-        let num = |flag: &str, s: &str| {
-            parse_list(flag, s, |v| {
-                v.parse::<f64>()
-                    .map_err(|_| format!("'{v}' is not a number"))
-            })
-        };
-        let s = EvalSettings {
-            targets_deg: num("targets-deg", &self.targets_deg)?,
-            batches: parse_list("batches", &self.batches, |v| v.parse::<Batch>())?,
-            starts: Start::parse_list(&self.starts)
-                .map_err(|e| BenchError::Input(format!("--starts: {e}")))?,
-            noise_deg: num("noise-deg", &self.noise_deg)?,
-            controllers: parse_list("controllers", &self.controllers, |v| {
-                v.parse::<ControllerId>()
-            })?,
-            runs: self.runs,
-            seed: self.seed,
-            tolerance_deg: self.tolerance_deg,
-            max_bends: self.max_bends,
-            design: self
-                .design
-                .parse::<Design>()
-                .map_err(|e| BenchError::Input(format!("--design: {e}")))?,
-        };
-        s.validate()?;
-        if self.threads > MAX_THREADS {
-            return Err(BenchError::Input(format!(
-                "--threads: {} is above the maximum {MAX_THREADS}",
-                self.threads
-            )));
+    /// The file's (or the default) evaluation settings with the given flags over them.
+    fn config(&self, cfg: &BenchConfig) -> Result<EvalConfig, BenchError> {
+        let mut e = cfg.eval.clone();
+        let split = |s: &str| s.split(',').map(|v| v.trim().to_string()).collect();
+        if let Some(v) = &self.targets_deg {
+            e.targets_deg = numbers("targets-deg", v)?;
         }
-        Ok(s)
+        if let Some(v) = &self.batches {
+            e.batches = split(v);
+        }
+        if let Some(v) = &self.starts {
+            e.starts = Start::parse_list(v)
+                .map_err(|err| BenchError::Input(format!("--starts: {err}")))?
+                .iter()
+                .map(Start::to_string)
+                .collect();
+        }
+        if let Some(v) = &self.noise_deg {
+            e.noise_deg = numbers("noise-deg", v)?;
+        }
+        if let Some(v) = &self.controllers {
+            e.controllers = split(v);
+        }
+        over!(e.runs, self.runs);
+        over!(e.seed, self.seed);
+        over!(e.tolerance_deg, self.tolerance_deg);
+        over!(e.max_bends, self.max_bends);
+        if let Some(v) = &self.design {
+            e.design = v
+                .parse::<Design>()
+                .map_err(|err| BenchError::Input(format!("--design: {err}")))?;
+        }
+        over!(e.gp_restarts, self.gp_restarts);
+        over!(e.gp_seed, self.gp_seed);
+        over!(e.threads, self.threads);
+        Ok(e)
     }
 }
 
 #[derive(Args, Clone)]
 struct AllArgs {
     #[command(flatten)]
+    config: ConfigArg,
+    #[command(flatten)]
     data: DataArgs,
-    /// Report folder.
-    #[arg(long, default_value = "target/report")]
-    out: PathBuf,
-    /// No progress bar.
+    /// Report folder [default: target/report].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// No progress bar or progress lines.
     #[arg(long, short)]
     quiet: bool,
     #[command(flatten)]
     cv: CvArgs,
     #[command(flatten)]
     mpc: MpcArgs,
-    /// Runs per noisy cell of the main job's reduced evaluation grid.
-    #[arg(long = "eval-runs", default_value_t = 5)]
-    eval_runs: usize,
+    /// Runs per noisy cell of the main job's reduced evaluation grid [default: 5].
+    #[arg(long = "eval-runs")]
+    eval_runs: Option<usize>,
 }
 
 #[derive(Subcommand)]
@@ -286,6 +326,8 @@ enum Command {
     #[command(allow_negative_numbers = true)]
     Cv {
         #[command(flatten)]
+        config: ConfigArg,
+        #[command(flatten)]
         data: DataArgs,
         #[command(flatten)]
         cv: CvArgs,
@@ -293,9 +335,12 @@ enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
     },
-    /// Closed loops of Gardiner-MPC and GP-MPC on the FE plant.
+    /// Closed loops of Gardiner-MPC and GP-MPC on the FE plant (plant flags change plant
+    /// and model together: the matched study).
     #[command(allow_negative_numbers = true)]
     Mpc {
+        #[command(flatten)]
+        config: ConfigArg,
         #[command(flatten)]
         data: DataArgs,
         #[command(flatten)]
@@ -308,9 +353,12 @@ enum Command {
     /// seeds); prints the pooled tables.
     #[command(allow_negative_numbers = true)]
     Eval {
-        /// The nominal dataset the controllers' models are trained on.
-        #[arg(long, default_value = "data/triplets.csv")]
-        data: PathBuf,
+        #[command(flatten)]
+        config: ConfigArg,
+        /// The nominal dataset the controllers' models are trained on [default:
+        /// data/triplets.csv].
+        #[arg(long)]
+        data: Option<PathBuf>,
         #[command(flatten)]
         eval: EvalArgs,
         /// Write `{"eval": ...}` (every cell) here.
@@ -319,9 +367,15 @@ enum Command {
         /// Write the figures and the per-run CSV into this folder.
         #[arg(long)]
         figures: Option<PathBuf>,
-        /// No progress bar.
+        /// No progress bar or progress lines.
         #[arg(long, short)]
         quiet: bool,
+    },
+    /// Print every setting as TOML (the defaults, or a --config file's over them): edit a
+    /// copy and pass it with --config.
+    PrintConfig {
+        #[command(flatten)]
+        config: ConfigArg,
     },
 }
 
@@ -329,15 +383,36 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let r = match cli.command {
         None => run_all(&cli.all),
-        Some(Command::Cv { data, cv, json }) => run_cv(&data, &cv, json.as_deref()),
-        Some(Command::Mpc { data, mpc, json }) => run_mpc(&data, &mpc, json.as_deref()),
+        Some(Command::Cv {
+            config,
+            data,
+            cv,
+            json,
+        }) => config
+            .load()
+            .and_then(|c| run_cv(&c, &data, &cv, json.as_deref())),
+        Some(Command::Mpc {
+            config,
+            data,
+            mpc,
+            json,
+        }) => config
+            .load()
+            .and_then(|c| run_mpc(&c, &data, &mpc, json.as_deref())),
         Some(Command::Eval {
+            config,
             data,
             eval,
             json,
             figures,
             quiet,
-        }) => run_eval(&data, &eval, json.as_deref(), figures.as_deref(), quiet),
+        }) => config.load().and_then(|c| {
+            let path = data.unwrap_or_else(|| c.data.clone());
+            run_eval(&c, &path, &eval, json.as_deref(), figures.as_deref(), quiet)
+        }),
+        Some(Command::PrintConfig { config }) => config.load().map(|c| {
+            out!("{}", c.to_toml());
+        }),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -373,10 +448,15 @@ fn print_cv(r: &cv::CvReport) {
     out!("{}", report::cv_table(r));
 }
 
-fn run_cv(d: &DataArgs, a: &CvArgs, json: Option<&Path>) -> Result<(), BenchError> {
-    let s = a.settings();
+fn run_cv(
+    cfg: &BenchConfig,
+    d: &DataArgs,
+    a: &CvArgs,
+    json: Option<&Path>,
+) -> Result<(), BenchError> {
+    let s = a.settings(cfg);
     report::check_output_paths(json, None)?;
-    let data = data::load(&d.data, &d.plant)?;
+    let data = data::load(&d.path(cfg), &d.plant)?;
     let r = cv::run(&data.samples(), data.c, &s)?;
     print_cv(&r);
     if let Some(p) = json {
@@ -422,10 +502,15 @@ fn control_study(
     Ok((r, gp))
 }
 
-fn run_mpc(d: &DataArgs, a: &MpcArgs, json: Option<&Path>) -> Result<(), BenchError> {
-    let s = a.settings()?;
+fn run_mpc(
+    cfg: &BenchConfig,
+    d: &DataArgs,
+    a: &MpcArgs,
+    json: Option<&Path>,
+) -> Result<(), BenchError> {
+    let s = a.settings(cfg)?;
     report::check_output_paths(json, None)?;
-    let data = data::load(&d.data, &d.plant)?;
+    let data = data::load(&d.path(cfg), &d.plant)?;
     let (r, _) = control_study(&data, &s, false)?;
     out!("{}", report::steps_table(&r));
     if let Some(h) = report::headline(&r) {
@@ -473,13 +558,15 @@ fn eval_study(
 }
 
 fn run_eval(
+    cfg: &BenchConfig,
     data_path: &Path,
     a: &EvalArgs,
     json: Option<&Path>,
     figures: Option<&Path>,
     quiet: bool,
 ) -> Result<(), BenchError> {
-    let s = a.settings()?;
+    let e = a.config(cfg)?;
+    let s = e.settings()?;
     report::check_output_paths(json, figures)?;
     let data = data::load(data_path, &PlantArgs::default())?;
     let gp = if s.controllers.iter().any(ControllerId::needs_gp) {
@@ -487,13 +574,13 @@ fn run_eval(
         Some(control::train_gp(
             &data.samples(),
             data.c,
-            a.gp_restarts,
-            a.gp_seed,
+            e.gp_restarts,
+            e.gp_seed,
         )?)
     } else {
         None
     };
-    let r = eval_study(&data, gp.as_ref(), &s, a.threads, quiet)?;
+    let r = eval_study(&data, gp.as_ref(), &s, e.threads, quiet)?;
     out!("{}", report::eval_markdown(&r));
     if let Some(dir) = figures {
         report::write_eval_files(dir, &r)?;
@@ -510,12 +597,15 @@ fn run_eval(
 
 fn run_all(a: &AllArgs) -> Result<(), BenchError> {
     let t0 = Instant::now();
-    let cs = a.cv.settings();
-    let ms = a.mpc.settings()?;
-    let data = data::load(&a.data.data, &a.data.plant)?;
-    std::fs::create_dir_all(&a.out).map_err(|e| {
+    let cfg = a.config.load()?;
+    let cs = a.cv.settings(&cfg);
+    let ms = a.mpc.settings(&cfg)?;
+    let out_dir = a.out.clone().unwrap_or_else(|| cfg.out.clone());
+    let eval_runs = a.eval_runs.unwrap_or(cfg.main_eval_runs);
+    let data = data::load(&a.data.path(&cfg), &a.data.plant)?;
+    std::fs::create_dir_all(&out_dir).map_err(|e| {
         BenchError::Io(
-            a.out.clone(),
+            out_dir.clone(),
             format!("cannot create the report folder: {e}"),
         )
     })?;
@@ -537,7 +627,7 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
         None => control::train_gp(&data.samples(), data.c, ms.restarts, ms.gp_seed)?,
     };
     let es = EvalSettings {
-        runs: a.eval_runs,
+        runs: eval_runs,
         ..EvalSettings::reduced()
     };
     let ev = eval_study(&data, Some(&gp), &es, 0, a.quiet)?;
@@ -552,7 +642,7 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
     let t = timing::measure(&data.plant, &gp, ctl.gp_fit_s, episode_s)?;
     let wall = t0.elapsed().as_secs_f64();
     let files = report::write(
-        &a.out,
+        &out_dir,
         &report::Inputs {
             data: &data,
             cv: &cvr,
@@ -579,7 +669,7 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
     out!("{}", report::timing_table(&t));
     outln!(
         "  report: {} ({} files), {:.1} s",
-        a.out.join("report.md").display(),
+        out_dir.join("report.md").display(),
         files.len(),
         t0.elapsed().as_secs_f64()
     );

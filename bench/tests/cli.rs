@@ -460,3 +460,58 @@ fn kfold_runs_alone_and_zero_noisy_runs_print_no_mean() {
         "{out}"
     );
 }
+
+#[test]
+fn config_files_layer_under_the_flags_and_print_config_reads_back() {
+    let d = scratch("config");
+    let (code, toml, e) = bench(&["print-config"]);
+    assert_eq!(code, 0, "{e}");
+    for key in [
+        "[cv]",
+        "[mpc]",
+        "[eval]",
+        "main_eval_runs = 5",
+        "runs = 100",
+    ] {
+        assert!(toml.contains(key), "{key} in\n{toml}");
+    }
+    // The printed file reads back unchanged.
+    let full = d.join("full.toml");
+    std::fs::write(&full, &toml).unwrap();
+    let (code, again, e) = bench(&["print-config", "--config", full.to_str().unwrap()]);
+    assert_eq!(code, 0, "{e}");
+    assert_eq!(again, toml);
+    // A partial file: only the keys it names change; a flag beats the file.
+    let part = d.join("part.toml");
+    std::fs::write(
+        &part,
+        "[mpc]\nruns = 1\nmodels = [\"gardiner\"]\ntails = [\"zero\"]\nq_over_r = [10.0]\n",
+    )
+    .unwrap();
+    let (code, out, e) = bench(&["mpc", "--config", part.to_str().unwrap()]);
+    assert_eq!(code, 0, "{e}");
+    assert!(
+        out.contains("bends, 1 noisy runs") && out.lines().count() == 3,
+        "{out}"
+    );
+    let (code, out, e) = bench(&["mpc", "--config", part.to_str().unwrap(), "--runs", "2"]);
+    assert_eq!(code, 0, "{e}");
+    assert!(out.contains("bends, 2 noisy runs"), "{out}");
+    // The eval section, and a misspelt key named.
+    let ev = d.join("eval.toml");
+    std::fs::write(
+        &ev,
+        "[eval]\ntargets_deg = [12.0]\nbatches = [\"S+10%\"]\nstarts = [\"flat\"]\nnoise_deg = [0.0]\ncontrollers = [\"secant\"]\n",
+    )
+    .unwrap();
+    let (code, out, e) = bench(&["eval", "--config", ev.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 0, "{e}");
+    assert!(
+        out.contains("| S+10% |") && out.contains("| secant |"),
+        "{out}"
+    );
+    std::fs::write(&ev, "[eval]\nrun = 3\n").unwrap();
+    let (code, _, e) = bench(&["eval", "--config", ev.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(e.contains("unknown field `run`"), "{e}");
+}

@@ -1,0 +1,202 @@
+//! Every setting of `bench` in one TOML file (`bench print-config` writes it, `--config FILE`
+//! reads it): the defaults, then the file, then the flags. A file may hold only some keys;
+//! a misspelt key is an error naming it.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::ControlSettings;
+use crate::cv::CvSettings;
+use crate::eval::{Batch, ControllerId, Design, EvalSettings, Start};
+use crate::BenchError;
+
+/// The settings of the evaluation (`bench eval`) as written in a file: lists of the ids the
+/// flags take.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Targets [deg].
+    pub targets_deg: Vec<f64>,
+    /// Batch names (`nominal`, `S-10%`, ...).
+    pub batches: Vec<String>,
+    /// Starts, one per entry (`flat`, `pre:14,8.8`).
+    pub starts: Vec<String>,
+    /// Noise levels [deg].
+    pub noise_deg: Vec<f64>,
+    /// Controller ids.
+    pub controllers: Vec<String>,
+    /// Runs per noisy cell.
+    pub runs: usize,
+    /// Seed of the noise streams.
+    pub seed: u64,
+    /// Tolerance [deg].
+    pub tolerance_deg: f64,
+    /// Most bends per run.
+    pub max_bends: usize,
+    /// `oat` or `full`.
+    pub design: Design,
+    /// GP restarts of the control model.
+    pub gp_restarts: usize,
+    /// Seed of the control model's fit.
+    pub gp_seed: u64,
+    /// Worker threads (0: all cores).
+    pub threads: usize,
+}
+
+/// Most worker threads `bench` accepts.
+pub const MAX_THREADS: usize = 1024;
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        let s = EvalSettings::default();
+        Self {
+            targets_deg: s.targets_deg,
+            batches: s.batches.iter().map(Batch::to_string).collect(),
+            starts: s.starts.iter().map(Start::to_string).collect(),
+            noise_deg: s.noise_deg,
+            controllers: s.controllers.iter().map(ControllerId::to_string).collect(),
+            runs: s.runs,
+            seed: s.seed,
+            tolerance_deg: s.tolerance_deg,
+            max_bends: s.max_bends,
+            design: s.design,
+            gp_restarts: 10,
+            gp_seed: 2024,
+            threads: 0,
+        }
+    }
+}
+
+impl EvalConfig {
+    /// The validated evaluation settings; a bad entry is named by its flag and value.
+    pub fn settings(&self) -> Result<EvalSettings, BenchError> {
+        let each = |flag: &str, v: &[String]| -> Result<Vec<String>, BenchError> {
+            if v.is_empty() {
+                return Err(BenchError::Input(format!("--{flag}: no value given")));
+            }
+            Ok(v.to_vec())
+        };
+        let batches = each("batches", &self.batches)?
+            .iter()
+            .map(|b| {
+                b.parse::<Batch>()
+                    .map_err(|e| BenchError::Input(format!("--batches: {e}")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut starts = Vec::new();
+        for s in each("starts", &self.starts)? {
+            let v =
+                Start::parse_list(&s).map_err(|e| BenchError::Input(format!("--starts: {e}")))?;
+            if v.len() != 1 {
+                return Err(BenchError::Input(format!(
+                    "--starts: '{s}' is {} starts in one entry; write one per entry",
+                    v.len()
+                )));
+            }
+            starts.extend(v);
+        }
+        let controllers = each("controllers", &self.controllers)?
+            .iter()
+            .map(|c| {
+                c.parse::<ControllerId>()
+                    .map_err(|e| BenchError::Input(format!("--controllers: {e}")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let s = EvalSettings {
+            targets_deg: self.targets_deg.clone(),
+            batches,
+            starts,
+            noise_deg: self.noise_deg.clone(),
+            controllers,
+            runs: self.runs,
+            seed: self.seed,
+            tolerance_deg: self.tolerance_deg,
+            max_bends: self.max_bends,
+            design: self.design,
+        };
+        s.validate()?;
+        if self.threads > MAX_THREADS {
+            return Err(BenchError::Input(format!(
+                "--threads: {} is above the maximum {MAX_THREADS}",
+                self.threads
+            )));
+        }
+        Ok(s)
+    }
+}
+
+/// Every setting of `bench`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BenchConfig {
+    /// The dataset CSV.
+    pub data: PathBuf,
+    /// Report folder of the main job.
+    pub out: PathBuf,
+    /// Runs per noisy cell of the main job's reduced evaluation grid.
+    pub main_eval_runs: usize,
+    /// Cross-validation.
+    pub cv: CvSettings,
+    /// Closed loops (`bench mpc` and the main job).
+    pub mpc: ControlSettings,
+    /// The blind evaluation (`bench eval`).
+    pub eval: EvalConfig,
+}
+
+impl Default for BenchConfig {
+    fn default() -> Self {
+        Self {
+            data: PathBuf::from("data/triplets.csv"),
+            out: PathBuf::from("target/report"),
+            main_eval_runs: 5,
+            cv: CvSettings::default(),
+            mpc: ControlSettings::default(),
+            eval: EvalConfig::default(),
+        }
+    }
+}
+
+impl BenchConfig {
+    /// Reads a (possibly partial) config file.
+    pub fn read(path: &Path) -> Result<Self, BenchError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| BenchError::Io(path.to_path_buf(), e.to_string()))?;
+        toml::from_str(&text).map_err(|e| BenchError::Io(path.to_path_buf(), e.to_string()))
+    }
+
+    /// The defaults, or the file's settings over them.
+    pub fn load(path: Option<&Path>) -> Result<Self, BenchError> {
+        path.map_or_else(|| Ok(Self::default()), Self::read)
+    }
+
+    /// The config as commented TOML (what `bench print-config` writes).
+    pub fn to_toml(&self) -> String {
+        let body = toml::to_string(self).unwrap_or_default();
+        format!(
+            "# bench settings (DESIGN.md). Edit a copy and pass it with --config FILE; flags\n\
+             # override it, and keys left out keep their defaults. Unknown keys are an error.\n\
+             # Angles in degrees; [mpc] is the main job's and bench mpc's closed loops,\n\
+             # [eval] is bench eval's grid, main_eval_runs the main job's reduced grid.\n\n{body}"
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_printed_config_reads_back_and_a_partial_one_keeps_the_defaults() {
+        let d = BenchConfig::default();
+        let back: BenchConfig = toml::from_str(&d.to_toml()).unwrap();
+        assert_eq!(back, d);
+        assert_eq!(back.eval.settings().unwrap(), EvalSettings::default());
+        let p: BenchConfig = toml::from_str("[mpc]\nruns = 3\n[eval]\nruns = 7\n").unwrap();
+        assert_eq!((p.mpc.runs, p.eval.runs), (3, 7));
+        assert_eq!(p.mpc.target_deg, d.mpc.target_deg);
+        assert_eq!(p.cv, d.cv);
+        let e = toml::from_str::<BenchConfig>("[mpc]\nrun = 3\n").unwrap_err();
+        assert!(e.to_string().contains("run"), "{e}");
+    }
+}

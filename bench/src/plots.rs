@@ -87,7 +87,7 @@ pub fn residual_maps(
     fields: &[Field<'_>],
     data: &[(f64, f64)],
 ) -> Result<(), BenchError> {
-    let root = SVGBackend::new(path, (560 * fields.len() as u32, 520)).into_drawing_area();
+    let root = SVGBackend::new(path, (640 * fields.len() as u32, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(perr)?;
     let panels = root.split_evenly((1, fields.len()));
     for (area, f) in panels.iter().zip(fields) {
@@ -100,12 +100,11 @@ pub fn residual_maps(
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
                 (a.min(*v), b.max(*v))
             });
-        let caption = format!(
-            "{} [deg]: {:.3} (dark) .. {:.3} (yellow)",
-            f.title, vlo, vhi
-        );
-        let mut ch = ChartBuilder::on(area)
-            .caption(caption, ("sans-serif", 16))
+        let vhi = vhi.max(vlo + 1e-12);
+        // The map on the left, its colour bar on the right.
+        let (map_area, bar_area) = area.split_horizontally(area.dim_in_pixel().0 - 110);
+        let mut ch = ChartBuilder::on(&map_area)
+            .caption(format!("{} [deg]", f.title), ("sans-serif", 16))
             .margin(10)
             .x_label_area_size(40)
             .y_label_area_size(50)
@@ -122,7 +121,7 @@ pub fn residual_maps(
         let mut cells = Vec::new();
         for (i, &x) in f.xs.iter().enumerate() {
             for (j, &u) in f.us.iter().enumerate() {
-                let c = ViridisRGB.get_color_normalized(f.values[i][j], vlo, vhi.max(vlo + 1e-12));
+                let c = ViridisRGB.get_color_normalized(f.values[i][j], vlo, vhi);
                 cells.push(Rectangle::new(
                     [(x - 0.5 * dx, u - 0.5 * du), (x + 0.5 * dx, u + 0.5 * du)],
                     c.filled(),
@@ -134,6 +133,40 @@ pub fn residual_maps(
             data.iter()
                 .map(|&(x, u)| Circle::new((x, u), 2, WHITE.filled())),
         )
+        .map_err(perr)?
+        .label("training inputs (x[k], u[k])")
+        .legend(|(x, y)| Circle::new((x, y), 3, BLACK.filled()));
+        ch.configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(perr)?;
+        let mut bar = ChartBuilder::on(&bar_area)
+            .margin_top(36)
+            .margin_bottom(50)
+            .margin_right(10)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..1.0, vlo..vhi)
+            .map_err(perr)?;
+        bar.configure_mesh()
+            .disable_mesh()
+            .disable_x_axis()
+            .y_desc("deg")
+            .y_label_formatter(&|v| format!("{v:.3}"))
+            .draw()
+            .map_err(perr)?;
+        let steps = 64;
+        bar.draw_series((0..steps).map(|k| {
+            let a = vlo + (vhi - vlo) * k as f64 / steps as f64;
+            let b = vlo + (vhi - vlo) * (k + 1) as f64 / steps as f64;
+            Rectangle::new(
+                [(0.0, a), (1.0, b)],
+                ViridisRGB
+                    .get_color_normalized(0.5 * (a + b), vlo, vhi)
+                    .filled(),
+            )
+        }))
         .map_err(perr)?;
     }
     root.present().map_err(perr)
@@ -174,6 +207,16 @@ pub fn episodes(path: &Path, rep: &ControlReport, inputs: bool) -> Result<(), Be
                     .map(|(k, x)| (k as f64, x.to_degrees()))
                     .collect()
             };
+            // Configurations that take the same path would hide each other: each is shifted
+            // sideways by a few hundredths of a bend.
+            let n = rep.results.len().max(1) as f64;
+            let i = rep
+                .results
+                .iter()
+                .position(|q| std::ptr::eq(q, r))
+                .unwrap_or(0) as f64;
+            let dx = 0.05 * (i - 0.5 * (n - 1.0));
+            let v = v.into_iter().map(|(k, y)| (k + dx, y)).collect();
             (label, v)
         })
         .collect();
@@ -198,7 +241,15 @@ pub fn episodes(path: &Path, rep: &ControlReport, inputs: bool) -> Result<(), Be
         .build_cartesian_2d(-0.2..(s.max_bends as f64 + 0.2), ylo..yhi)
         .map_err(perr)?;
     ch.configure_mesh()
-        .x_desc("bend")
+        .x_labels(s.max_bends + 1)
+        .x_label_formatter(&|x| {
+            if (x - x.round()).abs() < 1e-6 {
+                format!("{}", x.round())
+            } else {
+                String::new()
+            }
+        })
+        .x_desc("bend (series shifted sideways to stay visible)")
         .y_desc(if inputs { "u [deg]" } else { "x [deg]" })
         .draw()
         .map_err(perr)?;
@@ -211,7 +262,9 @@ pub fn episodes(path: &Path, rep: &ControlReport, inputs: bool) -> Result<(), Be
             [(-0.2, a), (s.max_bends as f64 + 0.2, b)],
             GREEN.mix(0.15).filled(),
         )])
-        .map_err(perr)?;
+        .map_err(perr)?
+        .label(format!("target {} ± {} deg", s.target_deg, s.tolerance_deg))
+        .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 18, y + 5)], GREEN.mix(0.3).filled()));
     }
     for (i, (label, v)) in series.iter().enumerate() {
         let c = PALETTE[i % PALETTE.len()];

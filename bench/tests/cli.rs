@@ -515,3 +515,39 @@ fn config_files_layer_under_the_flags_and_print_config_reads_back() {
     assert_eq!(code, 2);
     assert!(e.contains("unknown field `run`"), "{e}");
 }
+
+#[test]
+fn help_opens_with_the_program_and_docs_point_inside_the_repository() {
+    let (code, out, _) = bench(&["--help"]);
+    assert_eq!(code, 0);
+    assert!(
+        out.starts_with("springback-mpc: the paper's evaluation"),
+        "{out}"
+    );
+    // A clone has DESIGN.md, not the brief outside the repository it was written from.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    assert!(root.join("DESIGN.md").exists());
+    let mut stack = vec![root.clone()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            let name = p.file_name().unwrap().to_string_lossy().to_string();
+            if name.starts_with('.') || name == "target" {
+                continue;
+            }
+            if p.is_dir() {
+                stack.push(p);
+            } else if [".rs", ".md", ".toml", ".py"]
+                .iter()
+                .any(|x| name.ends_with(x))
+            {
+                let text = std::fs::read_to_string(&p).unwrap_or_default();
+                assert!(
+                    !text.contains(&format!("..{}shared", '/')),
+                    "{} cites a file outside the repository",
+                    p.display()
+                );
+            }
+        }
+    }
+}

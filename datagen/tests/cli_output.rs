@@ -220,3 +220,24 @@ fn check_refuses_metadata_that_contradicts_itself_and_quotes_lines_sensibly() {
         "{err}"
     );
 }
+
+#[test]
+fn help_opens_with_the_program_and_one_thread_is_singular() {
+    for args in [vec!["--help"], vec!["help"]] {
+        let (code, out, _) = datagen(&args);
+        assert_eq!(code, 0);
+        assert!(out.starts_with("FE bend data for springback-mpc"), "{out}");
+    }
+    let d = scratch("one-thread");
+    let (code, out, err) = datagen(&[
+        "--samples",
+        "10",
+        "--threads",
+        "1",
+        "--out",
+        d.join("o").to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains(" on 1 thread, "), "{out}");
+}

@@ -669,6 +669,24 @@ pub struct RunRecord {
 }
 
 impl RunRecord {
+    /// A run that has not bent yet, from the true angle `x0` [rad] (measured as itself until
+    /// a measurement replaces it).
+    fn starting_at(x0: f64, lim: &Limits) -> Self {
+        Self {
+            states_deg: vec![x0.to_degrees()],
+            measured_deg: vec![x0.to_degrees()],
+            inputs_deg: Vec::new(),
+            overbent: x0 > lim.target + lim.tolerance,
+            success: false,
+            measured_converged: false,
+            stalled: false,
+            plant_failed: None,
+            plastic_rotation_deg: 0.0,
+            solve_s: 0.0,
+            decisions: 0,
+        }
+    }
+
     /// Bends applied.
     pub fn bends(&self) -> usize {
         self.inputs_deg.len()
@@ -766,25 +784,13 @@ fn run_closed_loop(
         }
     };
     let x0 = plant.angle();
-    let mut rec = RunRecord {
-        states_deg: vec![x0.to_degrees()],
-        measured_deg: Vec::new(),
-        inputs_deg: Vec::new(),
-        overbent: x0 > lim.target + lim.tolerance,
-        success: false,
-        measured_converged: false,
-        stalled: false,
-        plant_failed: None,
-        plastic_rotation_deg: 0.0,
-        solve_s: 0.0,
-        decisions: 0,
-    };
+    let mut rec = RunRecord::starting_at(x0, lim);
     if let Policy::Secant { last_springback } = policy {
         *last_springback = None;
     }
     let mut x = x0;
     let mut xm = measure(x0);
-    rec.measured_deg.push(xm.to_degrees());
+    rec.measured_deg[0] = xm.to_degrees();
     let mut last_move = f64::INFINITY;
     let mut refused = false;
     for _ in 0..lim.max_bends {
@@ -901,19 +907,7 @@ fn run_oracle(start: BendingPlant, lim: &Limits) -> RunRecord {
     let t = Instant::now();
     let mut plant = start;
     let x0 = plant.angle();
-    let mut rec = RunRecord {
-        states_deg: vec![x0.to_degrees()],
-        measured_deg: vec![x0.to_degrees()],
-        inputs_deg: Vec::new(),
-        overbent: x0 > lim.target + lim.tolerance,
-        success: false,
-        measured_converged: false,
-        stalled: false,
-        plant_failed: None,
-        plastic_rotation_deg: 0.0,
-        solve_s: 0.0,
-        decisions: 0,
-    };
+    let mut rec = RunRecord::starting_at(x0, lim);
     let mut x = x0;
     for _ in 0..lim.max_bends {
         if (x - lim.target).abs() <= lim.tolerance || x > lim.target {
@@ -1079,19 +1073,6 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
     v[rank.min(v.len()) - 1]
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 fn summarise(key: &CellKey, start_deg: f64, runs: &[RunRecord], max_bends: usize) -> Cell {
     let n = runs.len();
     let count = |f: &dyn Fn(&RunRecord) -> bool| runs.iter().filter(|r| f(r)).count();
@@ -1126,7 +1107,7 @@ fn summarise(key: &CellKey, start_deg: f64, runs: &[RunRecord], max_bends: usize
         success,
         success_ci95: wilson95(success, n),
         bends_mean: bends.iter().sum::<f64>() / n.max(1) as f64,
-        bends_median: median(&mut bends),
+        bends_median: crate::timing::median(bends.clone()),
         bends_p90: quantile(&mut bends, 0.9),
         bends_hist: hist,
         true_error_abs_mean_deg: err,
@@ -1640,7 +1621,7 @@ mod tests {
     fn quantiles_use_nearest_rank() {
         let mut v = vec![5.0, 1.0, 2.0, 3.0, 4.0, 1.0, 1.0, 2.0, 2.0, 9.0];
         assert_eq!(quantile(&mut v, 0.9), 5.0);
-        assert_eq!(median(&mut v), 2.0);
+        assert_eq!(crate::timing::median(v), 2.0);
         assert_eq!(quantile(&mut [7.0], 0.9), 7.0);
     }
 

@@ -172,6 +172,25 @@ pub fn residual_maps(
     root.present().map_err(perr)
 }
 
+/// A tick label only at whole numbers (bends).
+fn integer_tick(x: &f64) -> String {
+    if (x - x.round()).abs() < 1e-6 {
+        format!("{}", x.round())
+    } else {
+        String::new()
+    }
+}
+
+/// The name of category `x` (an axis of whole-numbered categories), blank between them.
+fn category_tick(labels: &[String], x: f64) -> String {
+    let i = x.round();
+    if (x - i).abs() < 1e-6 && i >= 0.0 {
+        labels.get(i as usize).cloned().unwrap_or_default()
+    } else {
+        String::new()
+    }
+}
+
 const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
@@ -242,13 +261,7 @@ pub fn episodes(path: &Path, rep: &ControlReport, inputs: bool) -> Result<(), Be
         .map_err(perr)?;
     ch.configure_mesh()
         .x_labels(s.max_bends + 1)
-        .x_label_formatter(&|x| {
-            if (x - x.round()).abs() < 1e-6 {
-                format!("{}", x.round())
-            } else {
-                String::new()
-            }
-        })
+        .x_label_formatter(&integer_tick)
         .x_desc("bend (series shifted sideways to stay visible)")
         .y_desc(if inputs { "u [deg]" } else { "x [deg]" })
         .draw()
@@ -331,14 +344,7 @@ pub fn overbend_by_batch(path: &Path, e: &crate::eval::EvalReport) -> Result<(),
     ch.configure_mesh()
         .disable_x_mesh()
         .x_labels(groups.len().max(1))
-        .x_label_formatter(&|x| {
-            let i = x.round();
-            if (x - i).abs() < 1e-6 && i >= 0.0 {
-                labels.get(i as usize).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        })
+        .x_label_formatter(&|x| category_tick(&labels, *x))
         .x_desc("batch")
         .y_desc("P(overbent)")
         .draw()
@@ -424,14 +430,7 @@ pub fn bends_distribution(path: &Path, e: &crate::eval::EvalReport) -> Result<()
     ch.configure_mesh()
         .disable_y_mesh()
         .y_labels(n)
-        .y_label_formatter(&|y| {
-            let i = y.round();
-            if (y - i).abs() < 1e-6 && i >= 0.0 {
-                labels.get(i as usize).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        })
+        .y_label_formatter(&|y| category_tick(&labels, *y))
         .x_desc("fraction of runs")
         .draw()
         .map_err(perr)?;
@@ -590,13 +589,7 @@ pub fn noisy_runs(
         .map_err(perr)?;
     ch.configure_mesh()
         .x_labels(kmax.max(2))
-        .x_label_formatter(&|x| {
-            if (x - x.round()).abs() < 1e-6 {
-                format!("{}", x.round())
-            } else {
-                String::new()
-            }
-        })
+        .x_label_formatter(&integer_tick)
         .x_desc("bend")
         .y_desc("x [deg]")
         .draw()

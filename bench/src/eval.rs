@@ -17,11 +17,11 @@
 //! `target + tolerance`), success (true final angle within tolerance), false convergence
 //! (measured within tolerance, truly outside), stall (ended short, the controller chose not
 //! to bend or its last bend moved the true angle by less than a tenth of the tolerance),
-//! reverse bends, bends, true final error, the accumulated permanent rotation
-//! `sum_k |x[k+1] - x[k]|` (a fatigue proxy: low-cycle fatigue grows with the plastic strain
-//! range, which a reverse bend doubles; the fibers' peak plastic strain is not used because at
-//! a perfectly plastic hinge it is a point value that depends on the mesh), and the
-//! controller's solve time. Counts carry Wilson 95 % intervals.
+//! reverse bends, bends, true final error, the plastic work the bends dissipated (the fatigue
+//! proxy, [`fe_plant::BendingPlant::plastic_work`]; the fibers' peak plastic strain is not
+//! used because at a perfectly plastic hinge it is a point value that depends on the mesh),
+//! the accumulated permanent rotation `sum_k |x[k+1] - x[k]|`, and the controller's solve
+//! time. Counts carry Wilson 95 % intervals.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -662,6 +662,8 @@ pub struct RunRecord {
     pub plant_failed: Option<String>,
     /// Accumulated permanent rotation `sum_k |x[k+1] - x[k]|` of the run's bends [deg].
     pub plastic_rotation_deg: f64,
+    /// Plastic work the run's bends dissipated in the webbing [mJ] (pre-bends excluded).
+    pub plastic_work_mj: f64,
     /// Total solve time of the controller [s].
     pub solve_s: f64,
     /// Decisions taken.
@@ -682,6 +684,7 @@ impl RunRecord {
             stalled: false,
             plant_failed: None,
             plastic_rotation_deg: 0.0,
+            plastic_work_mj: 0.0,
             solve_s: 0.0,
             decisions: 0,
         }
@@ -784,6 +787,7 @@ fn run_closed_loop(
         }
     };
     let x0 = plant.angle();
+    let work0 = plant.plastic_work();
     let mut rec = RunRecord::starting_at(x0, lim);
     if let Policy::Secant { last_springback } = policy {
         *last_springback = None;
@@ -860,6 +864,7 @@ fn run_closed_loop(
         && x < lim.target - lim.tolerance
         && (refused || last_move < 0.1 * lim.tolerance);
     rec.plastic_rotation_deg = plastic_rotation(&rec.states_deg);
+    rec.plastic_work_mj = 1e3 * (plant.plastic_work() - work0);
     Ok(rec)
 }
 
@@ -907,6 +912,7 @@ fn run_oracle(start: BendingPlant, lim: &Limits) -> RunRecord {
     let t = Instant::now();
     let mut plant = start;
     let x0 = plant.angle();
+    let work0 = plant.plastic_work();
     let mut rec = RunRecord::starting_at(x0, lim);
     let mut x = x0;
     for _ in 0..lim.max_bends {
@@ -933,6 +939,7 @@ fn run_oracle(start: BendingPlant, lim: &Limits) -> RunRecord {
     rec.measured_converged = ok && (x - lim.target).abs() <= lim.tolerance;
     rec.success = rec.measured_converged;
     rec.plastic_rotation_deg = plastic_rotation(&rec.states_deg);
+    rec.plastic_work_mj = 1e3 * (plant.plastic_work() - work0);
     rec.solve_s = t.elapsed().as_secs_f64();
     rec
 }
@@ -1033,6 +1040,8 @@ pub struct Cell {
     pub plant_error: Option<String>,
     /// Mean accumulated permanent rotation per run [deg].
     pub plastic_rotation_mean_deg: f64,
+    /// Mean plastic work per run [mJ] (the fatigue proxy; mesh-objective).
+    pub plastic_work_mean_mj: f64,
     /// Mean solve time per decision [us].
     pub solve_us_mean: f64,
 }
@@ -1123,6 +1132,11 @@ fn summarise(key: &CellKey, start_deg: f64, runs: &[RunRecord], max_bends: usize
             f64::NAN
         } else {
             done.iter().map(|r| r.plastic_rotation_deg).sum::<f64>() / done.len() as f64
+        },
+        plastic_work_mean_mj: if done.is_empty() {
+            f64::NAN
+        } else {
+            done.iter().map(|r| r.plastic_work_mj).sum::<f64>() / done.len() as f64
         },
         solve_us_mean: runs.iter().map(|r| r.solve_s).sum::<f64>() * 1e6 / decisions.max(1) as f64,
     }

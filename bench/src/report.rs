@@ -763,7 +763,7 @@ pub fn eval_markdown(e: &crate::eval::EvalReport) -> String {
     );
     let _ = writeln!(
         md,
-        "| controller | runs | false converged | stalled | plant failed | reverse bends | mean permanent rotation [deg] | solve [us] |\n|---|---|---|---|---|---|---|---|"
+        "| controller | runs | false converged | stalled | plant failed | reverse bends | mean plastic work [mJ] | mean permanent rotation [deg] | solve [us] |\n|---|---|---|---|---|---|---|---|---|"
     );
     for c in e.controllers() {
         let cells: Vec<&crate::eval::Cell> = e.cells.iter().filter(|x| x.controller == c).collect();
@@ -780,11 +780,12 @@ pub fn eval_markdown(e: &crate::eval::EvalReport) -> String {
         };
         let _ = writeln!(
             md,
-            "| {c} | {n} | {} | {} | {} | {} | {:.2} | {:.1} |",
+            "| {c} | {n} | {} | {} | {} | {} | {:.2} | {:.2} | {:.1} |",
             sum(|x| x.false_converged),
             sum(|x| x.stalled),
             sum(|x| x.plant_failed),
             sum(|x| x.reverse_bends),
+            w(|x| x.plastic_work_mean_mj),
             w(|x| x.plastic_rotation_mean_deg),
             w(|x| x.solve_us_mean)
         );
@@ -869,12 +870,12 @@ pub fn write_eval_files(
         .map_err(|err| BenchError::Io(dir.to_path_buf(), err.to_string()))?;
     let mut files = Vec::new();
     let mut s = String::from(
-        "controller,batch,target_deg,start,noise_deg,extrapolation,start_deg,runs,overbent,overbent_lo,overbent_hi,success,success_lo,success_hi,bends_mean,bends_median,bends_p90,true_error_abs_mean_deg,false_converged,stalled,reverse_bends,plant_failed,plastic_rotation_mean_deg,solve_us_mean\n",
+        "controller,batch,target_deg,start,noise_deg,extrapolation,start_deg,runs,overbent,overbent_lo,overbent_hi,success,success_lo,success_hi,bends_mean,bends_median,bends_p90,true_error_abs_mean_deg,false_converged,stalled,reverse_bends,plant_failed,plastic_work_mean_mj,plastic_rotation_mean_deg,solve_us_mean\n",
     );
     for c in &e.cells {
         let _ = writeln!(
             s,
-            "{},{},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             c.controller,
             c.batch,
             c.target_deg,
@@ -897,6 +898,7 @@ pub fn write_eval_files(
             c.stalled,
             c.reverse_bends,
             c.plant_failed,
+            c.plastic_work_mean_mj,
             c.plastic_rotation_mean_deg,
             c.solve_us_mean
         );

@@ -99,6 +99,13 @@ fn small_grid_keeps_its_invariants() {
         assert!(cell.overbent_ci95[1] >= cell.overbent as f64 / cell.runs as f64);
         assert_eq!(cell.bends_hist.iter().sum::<usize>(), cell.runs);
         for r in runs {
+            // Plastic work: none without a bend, some for any bend from flat to 12 deg or more.
+            assert!(r.plastic_work_mj.is_finite() && r.plastic_work_mj >= 0.0);
+            if r.inputs_deg.is_empty() {
+                assert_eq!(r.plastic_work_mj, 0.0);
+            } else if cell.start == "flat" && r.plant_failed.is_none() {
+                assert!(r.plastic_work_mj > 0.0, "{r:?}");
+            }
             assert_eq!(r.states_deg.len(), r.inputs_deg.len() + 1);
             assert_eq!(r.measured_deg.len(), r.states_deg.len());
             assert!(r.states_deg.iter().all(|x| x.is_finite()));

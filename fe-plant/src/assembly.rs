@@ -99,6 +99,8 @@ pub(crate) struct Beam {
     f_abs: Vec<f64>,
     /// Length of the webbing [m].
     length: f64,
+    /// Plastic work dissipated over every committed increment so far [J].
+    pub plastic_work: f64,
     force_scale: f64,
     moment_scale: f64,
 }
@@ -148,6 +150,7 @@ impl Beam {
             f_int: vec![0.0; ndof],
             f_abs: vec![0.0; ndof],
             length: cfg.length,
+            plastic_work: 0.0,
             force_scale: my / cfg.length,
             moment_scale: my,
         }
@@ -166,6 +169,29 @@ impl Beam {
     /// Initial coordinates of the end node.
     pub fn end_node(&self) -> [f64; 2] {
         self.nodes[self.nodes.len() - 1]
+    }
+
+    /// Plastic work of the trial increment [J]: `sum` over fibers of their volume
+    /// `w_g l_e b t / n` times [`crate::material::fiber_dissipation`].
+    fn increment_plastic_work(&self) -> f64 {
+        let (_, w) = self.kind.rule();
+        let le = self.length / (self.sections.len() / self.points) as f64;
+        let mut sum = 0.0;
+        let mut base = 0;
+        for (k, sec) in self.sections.iter().enumerate() {
+            let vol = w[k % self.points] * le * sec.width * sec.thickness / sec.fibers as f64;
+            for i in base..base + sec.fibers {
+                sum += vol
+                    * crate::material::fiber_dissipation(
+                        &sec.material,
+                        sec.kind,
+                        self.committed[i],
+                        self.trial[i],
+                    );
+            }
+            base += sec.fibers;
+        }
+        sum
     }
 
     /// Committed fiber states, `[element][integration point][fiber]`.
@@ -426,6 +452,7 @@ impl Beam {
             if residual <= tolerance.max(self.roundoff_floor(&free))
                 || (stalled && residual <= kink_tolerance)
             {
+                self.plastic_work += self.increment_plastic_work();
                 self.committed.copy_from_slice(&self.trial);
                 self.force_committed.copy_from_slice(&self.force_trial);
                 // The stored internal force is the webbing's own, without the springs.

@@ -336,6 +336,35 @@ pub(crate) fn uniaxial_trial(mat: &Material, committed: FiberState, eps: f64) ->
     }
 }
 
+/// Plastic work per unit volume of one converged increment of a fiber, from its committed
+/// state `a` to its new state `b` (backward Euler, so the work is that of the stress the
+/// return map ends on): uniaxial, `sigma dEps_p` with `sigma = alpha + (S + beta H eps_bar) sign`
+/// on the moved and grown surface; plane strain (perfectly plastic), `S dEps_bar` with
+/// `dEps_bar = sqrt(2/3 (dx^2 + dy^2 + (dx + dy)^2))` (`eps_p_z = -(eps_p_x + eps_p_y)`).
+pub(crate) fn fiber_dissipation(
+    mat: &Material,
+    kind: SectionKind,
+    a: FiberState,
+    b: FiberState,
+) -> f64 {
+    let dx = b.eps_p_x - a.eps_p_x;
+    let dy = b.eps_p_y - a.eps_p_y;
+    if dx == 0.0 && dy == 0.0 {
+        return 0.0;
+    }
+    match kind {
+        SectionKind::Uniaxial => {
+            let beta = mat.hardening.isotropic_fraction();
+            let radius = mat.yield_stress + beta * mat.hardening_modulus * b.eps_bar;
+            (b.back_stress + radius * dx.signum()) * dx
+        }
+        SectionKind::PlaneStrain => {
+            let d_bar = (2.0 / 3.0 * (dx * dx + dy * dy + (dx + dy) * (dx + dy))).sqrt();
+            mat.yield_stress * d_bar
+        }
+    }
+}
+
 /// Plane strain (`eps_y = 0`, `sigma_z = 0`) J2 return map.
 ///
 /// With `f = 1/2 sigma^T P sigma - S^2/3`, `P = 1/3 [[2,-1],[-1,2]]`, plane-stress elasticity

@@ -95,6 +95,8 @@ pub struct BendOutcome {
     /// mode typically under the chord's compression). Its rotation is concentrated at an
     /// integration point, so local strains there depend on the mesh while the angles converge.
     pub fully_plastic_at: Option<f64>,
+    /// Plastic work this bend dissipated [J].
+    pub plastic_work: f64,
 }
 
 impl BendOutcome {
@@ -166,6 +168,14 @@ impl BendingPlant {
             y: x0[1] + self.beam.disp[e + 1],
             theta: self.beam.disp[e + 2],
         }
+    }
+
+    /// Plastic work dissipated in the webbing over every bend so far [J]: per converged
+    /// increment, every fiber's volume times `sigma . d eps_p` of its return map (see
+    /// `material::fiber_dissipation`). A mesh-objective measure of what the bends cost the
+    /// metal, unlike a point's peak plastic strain at a perfectly plastic hinge.
+    pub fn plastic_work(&self) -> f64 {
+        self.beam.plastic_work
     }
 
     /// Committed fiber states, laid out `[element][gauss point][fiber]`.
@@ -243,6 +253,7 @@ impl BendingPlant {
 
     fn bend_inner(&mut self, u: f64) -> Result<BendOutcome, FeError> {
         let start = self.end_pose();
+        let work_before = self.beam.plastic_work;
         self.check_resolution(start.theta + u)?;
         let e = self.beam.end_dof();
         let mut stats = Stats::default();
@@ -330,6 +341,7 @@ impl BendingPlant {
             cutbacks: stats.cutbacks,
             path,
             fully_plastic_at,
+            plastic_work: self.beam.plastic_work - work_before,
         };
         self.check_released(&out)?;
         Ok(out)

@@ -67,14 +67,26 @@ impl Isa {
     }
 }
 
-/// The widest instruction set this CPU has.
+/// The widest instruction set this CPU has, or the portable path when the environment variable
+/// [`FORCE_ENV`] is `portable`; chosen once per process.
 #[inline]
 pub(crate) fn isa() -> Isa {
-    Isa::VECTOR
-        .into_iter()
-        .find(|v| v.supported())
-        .unwrap_or(Isa::Portable)
+    static CHOSEN: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+    *CHOSEN.get_or_init(|| {
+        if std::env::var(FORCE_ENV).is_ok_and(|v| v == "portable") {
+            return Isa::Portable;
+        }
+        Isa::VECTOR
+            .into_iter()
+            .find(|v| v.supported())
+            .unwrap_or(Isa::Portable)
+    })
 }
+
+/// Setting this environment variable to `portable` makes [`isa`] choose the portable path
+/// whatever the CPU (read once per process): CI runs the GP and MPC tests so too, and every
+/// variant is checked against the others on any machine.
+pub(crate) const FORCE_ENV: &str = "SPRINGBACK_SIMD";
 
 /// Every instruction set this CPU can run (for tests that compare the variants).
 #[cfg(test)]

@@ -1540,10 +1540,22 @@ fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> Kernel {
         .par_iter()
         .map(|s| search(&kernel, profile.as_ref(), data, s, opts))
         .collect();
+    // Ranked by the likelihood the fit ends with (the Gram matrix with the jitter on its
+    // diagonal), not by each search's own objective: the profiled search keeps the jitter
+    // inside its variance, and two optima within ~1e-6 of each other could swap order.
+    let mut ev = data.evaluator(opts.jitter, 0);
     let mut best: Option<(f64, Vec<f64>)> = None;
     for (f, theta) in results {
-        if f < BAD_NEG_LML && best.as_ref().is_none_or(|(bf, _)| f < *bf) {
-            best = Some((f, theta));
+        if f >= BAD_NEG_LML {
+            continue;
+        }
+        let mut k = kernel.clone();
+        if k.set_theta(&theta).is_err() {
+            continue;
+        }
+        let exact = ev.neg_lml(&k, None).unwrap_or(BAD_NEG_LML);
+        if exact < BAD_NEG_LML && best.as_ref().is_none_or(|(bf, _)| exact < *bf) {
+            best = Some((exact, theta));
         }
     }
     let mut out = kernel;

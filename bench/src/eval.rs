@@ -1219,7 +1219,12 @@ fn make_policy<'a>(
     };
     let tol = lim.tolerance;
     Ok(match id {
-        ControllerId::Oracle | ControllerId::Secant => Policy::Secant {
+        ControllerId::Oracle => {
+            return Err(BenchError::Input(
+                "the oracle searches the plant; it has no decision rule".into(),
+            ))
+        }
+        ControllerId::Secant => Policy::Secant {
             last_springback: None,
         },
         ControllerId::Chance { model, online } => {
@@ -1458,7 +1463,7 @@ pub fn run(
 }
 
 /// Pooled counts over a set of cells.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Pooled {
     /// Runs.
     pub runs: usize,
@@ -1468,12 +1473,6 @@ pub struct Pooled {
     pub success: usize,
     /// Sum of bends.
     pub bends: usize,
-    /// Runs that failed in the plant.
-    pub plant_failed: usize,
-    /// False convergences.
-    pub false_converged: usize,
-    /// Stalls.
-    pub stalled: usize,
 }
 
 impl Pooled {
@@ -1487,9 +1486,6 @@ impl Pooled {
             .enumerate()
             .map(|(k, n)| k * n)
             .sum::<usize>();
-        self.plant_failed += c.plant_failed;
-        self.false_converged += c.false_converged;
-        self.stalled += c.stalled;
     }
 
     /// Mean bends per run.
@@ -1527,6 +1523,12 @@ impl EvalReport {
             out.entry((c.controller.clone(), g)).or_default().add(c);
         }
         (groups, out)
+    }
+
+    /// Whether `c` is at the core start and noise level with an in-range target: the cells
+    /// the per-batch tables and figures pool.
+    pub fn is_core(&self, c: &Cell) -> bool {
+        c.start == self.core_start && c.noise_deg == self.core_noise_deg && !c.extrapolation
     }
 
     /// `results.json`'s `eval` object.

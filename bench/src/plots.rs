@@ -191,7 +191,8 @@ fn category_tick(labels: &[String], x: f64) -> String {
     }
 }
 
-const PALETTE: [RGBColor; 8] = [
+/// Series colours (matplotlib's tab10), cycled.
+const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -200,6 +201,8 @@ const PALETTE: [RGBColor; 8] = [
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
     RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
 
 /// Noise-free trajectories (`inputs = false`: angle after each bend, with the target band) or
@@ -301,26 +304,10 @@ pub fn episodes(path: &Path, rep: &ControlReport, inputs: bool) -> Result<(), Be
     root.present().map_err(perr)
 }
 
-const PALETTE10: [RGBColor; 10] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-    RGBColor(188, 189, 34),
-    RGBColor(23, 190, 207),
-];
-
 /// Overbend probability per batch and controller (core start and noise, targets up to the
 /// interpolation limit pooled), with Wilson 95 % intervals.
 pub fn overbend_by_batch(path: &Path, e: &crate::eval::EvalReport) -> Result<(), BenchError> {
-    let core = |c: &crate::eval::Cell| {
-        c.start == e.core_start && c.noise_deg == e.core_noise_deg && !c.extrapolation
-    };
-    let (groups, pooled) = e.pool(core, |c| c.batch.clone());
+    let (groups, pooled) = e.pool(|c| e.is_core(c), |c| c.batch.clone());
     let ctls = e.controllers();
     let nb = groups.len().max(1) as f64;
     let root = SVGBackend::new(path, (1100, 620)).into_drawing_area();
@@ -351,7 +338,7 @@ pub fn overbend_by_batch(path: &Path, e: &crate::eval::EvalReport) -> Result<(),
         .map_err(perr)?;
     let w = 0.8 / ctls.len().max(1) as f64;
     for (ci, c) in ctls.iter().enumerate() {
-        let col = PALETTE10[ci % PALETTE10.len()];
+        let col = PALETTE[ci % PALETTE.len()];
         let pts: Vec<(f64, f64, f64, f64)> = groups
             .iter()
             .enumerate()

@@ -675,7 +675,8 @@ fn pooled_table(
 /// holds them. Intervals are Wilson 95 % over the pooled runs.
 pub fn eval_markdown(e: &crate::eval::EvalReport) -> String {
     let mut md = String::new();
-    let core = |c: &crate::eval::Cell| c.start == e.core_start && c.noise_deg == e.core_noise_deg;
+    let core_condition =
+        |c: &crate::eval::Cell| c.start == e.core_start && c.noise_deg == e.core_noise_deg;
     let runs: usize = e.cells.iter().map(|c| c.runs).sum();
     let _ = writeln!(
         md,
@@ -709,7 +710,7 @@ pub fn eval_markdown(e: &crate::eval::EvalReport) -> String {
     );
     md.push_str(&pooled_table(
         e,
-        |c| core(c) && !c.extrapolation,
+        |c| e.is_core(c),
         |c| c.batch.clone(),
         "controller \\ batch",
         entry,
@@ -721,7 +722,7 @@ pub fn eval_markdown(e: &crate::eval::EvalReport) -> String {
     );
     md.push_str(&pooled_table(
         e,
-        |c| core(c),
+        |c| core_condition(c),
         |c| {
             if c.extrapolation {
                 format!("{} (extrapolation)", c.target_deg)
@@ -808,10 +809,7 @@ pub fn eval_markdown(e: &crate::eval::EvalReport) -> String {
 /// overbent runs, then the most successes, then the fewest bends, oracle excluded; "no clear
 /// winner" when the runner-up's overbent and success intervals overlap the winner's.
 fn eval_winners(e: &crate::eval::EvalReport) -> String {
-    let core = |c: &crate::eval::Cell| {
-        c.start == e.core_start && c.noise_deg == e.core_noise_deg && !c.extrapolation
-    };
-    let (groups, pooled) = e.pool(core, |c| c.batch.clone());
+    let (groups, pooled) = e.pool(|c| e.is_core(c), |c| c.batch.clone());
     let mut s = String::from(
         "\n**Which controller wins where** (per batch: fewest overbent, then most successes, then fewest bends; the oracle is the bound, not a contender):\n\n| batch | best | overbent % | success % | bends | runner-up | clear? |\n|---|---|---|---|---|---|---|\n",
     );

@@ -455,6 +455,14 @@ impl Beam {
                 self.plastic_work += self.increment_plastic_work();
                 self.committed.copy_from_slice(&self.trial);
                 self.force_committed.copy_from_slice(&self.force_trial);
+                // The sections' remembered response was computed from the old committed fibers.
+                for st in self
+                    .force_committed
+                    .iter_mut()
+                    .chain(self.force_trial.iter_mut())
+                {
+                    st.forget();
+                }
                 // The stored internal force is the webbing's own, without the springs.
                 if let Some(sp) = spring {
                     let e = self.end_dof();

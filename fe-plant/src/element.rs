@@ -181,6 +181,27 @@ pub struct ForceState {
     pub q: [f64; 3],
     /// Section deformations `(eps0, kappa)` per integration point.
     pub e: [[f64; 2]; LOBATTO_POINTS],
+    /// The sections' response at `e` from the committed fibers, as the last state
+    /// determination left them (the fibers' trial states hold the same evaluation): the next
+    /// call starts from it instead of evaluating the same sections again. Valid only while
+    /// the committed fibers are the ones it was computed from ([`ForceState::forget`]).
+    sections: Option<[SectionEval; LOBATTO_POINTS]>,
+}
+
+impl ForceState {
+    /// Drops the remembered section response: called when the committed fibers change (a
+    /// commit) or the fibers' trial states no longer match `e` (a failed determination).
+    pub fn forget(&mut self) {
+        self.sections = None;
+    }
+}
+
+/// One section's resultants `s = (N, M)` and regularised flexibility `f_s` at the element's
+/// section deformations.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SectionEval {
+    s: Vector2<f64>,
+    fs: Matrix2<f64>,
 }
 
 /// Iterations of the force-based element's state determination before it gives up.
@@ -231,6 +252,8 @@ pub fn force_element(
         *state = s;
         return Some(r);
     }
+    // The failed attempt overwrote the fibers' trial states.
+    state.forget();
     let (xi, w) = rule;
     let mut v_c = Vector3::zeros();
     for g in 0..sections.len() {
@@ -282,7 +305,13 @@ fn force_iterations(
     let mut q = Vector3::from_column_slice(&state.q);
     let mut e = state.e;
     let mut de = [[0.0f64; 2]; LOBATTO_POINTS];
-    let mut flex = [Matrix2::zeros(); LOBATTO_POINTS];
+    let mut evals = [SectionEval {
+        s: Vector2::zeros(),
+        fs: Matrix2::zeros(),
+    }; LOBATTO_POINTS];
+    // The first iteration reuses the sections' response at `e` if the last determination
+    // left it (same committed fibers, same `e`: the same numbers an evaluation would give).
+    let mut known = state.sections.take();
     for _ in 0..FORCE_ITERATIONS {
         let mut f_el = Matrix3::zeros();
         let mut v_e = Vector3::zeros();
@@ -291,28 +320,38 @@ fn force_iterations(
         for g in 0..np {
             let sec = &sections[g];
             let nf = sec.fibers;
-            let r = sec.evaluate(
-                &committed[offset..offset + nf],
-                e[g][0],
-                e[g][1],
-                Some(&mut trial[offset..offset + nf]),
-            );
+            let ev = match &known {
+                Some(k) => k[g],
+                None => {
+                    let r = sec.evaluate(
+                        &committed[offset..offset + nf],
+                        e[g][0],
+                        e[g][1],
+                        Some(&mut trial[offset..offset + nf]),
+                    );
+                    let ks = Matrix2::new(
+                        r.tangent[0][0],
+                        r.tangent[0][1],
+                        r.tangent[1][0],
+                        r.tangent[1][1],
+                    );
+                    SectionEval {
+                        s: Vector2::new(r.axial, r.moment),
+                        fs: (ks + sec.elastic_tangent() * FLEXIBILITY_REGULARISATION)
+                            .try_inverse()?,
+                    }
+                }
+            };
             offset += nf;
+            evals[g] = ev;
             let bg = force_interpolation(xi[g]);
-            let res = bg * q - Vector2::new(r.axial, r.moment);
+            let res = bg * q - ev.s;
             unbalance = unbalance
                 .max((res[0] / n_y).abs())
                 .max((res[1] / m_y).abs());
-            let ks = Matrix2::new(
-                r.tangent[0][0],
-                r.tangent[0][1],
-                r.tangent[1][0],
-                r.tangent[1][1],
-            );
-            let fs = (ks + sec.elastic_tangent() * FLEXIBILITY_REGULARISATION).try_inverse()?;
+            let fs = ev.fs;
             let d = fs * res;
             de[g] = [d[0], d[1]];
-            flex[g] = fs;
             let wl = w[g] * l0;
             f_el += bg.transpose() * fs * bg * wl;
             v_e += bg.transpose() * Vector2::new(e[g][0] + d[0], e[g][1] + d[1]) * wl;
@@ -329,10 +368,12 @@ fn force_iterations(
         if unbalance <= FORCE_TOLERANCE && small <= FORCE_TOLERANCE {
             state.q = [q[0], q[1], q[2]];
             state.e = e;
+            state.sections = Some(evals);
             return Some(BasicResponse { q, k });
         }
+        known = None;
         for g in 0..np {
-            let step = flex[g] * (force_interpolation(xi[g]) * dq);
+            let step = evals[g].fs * (force_interpolation(xi[g]) * dq);
             e[g][0] += de[g][0] + step[0];
             e[g][1] += de[g][1] + step[1];
         }
@@ -630,6 +671,48 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn remembered_sections_give_the_evaluated_answer() {
+        // A converged determination remembers its sections; the next call from that state
+        // must give, bit for bit, what it gives when the sections are evaluated afresh (the
+        // same q, tangent, element state and fiber trial states).
+        let zero = vec![FiberState::default(); LOBATTO_POINTS * 24];
+        let secs = force_sections();
+        let run = |v: Vector3<f64>, state: &mut ForceState, trial: &mut Vec<FiberState>| {
+            force_element(
+                &secs,
+                ElementKind::Force.rule(),
+                0.75e-3,
+                v,
+                &zero,
+                trial,
+                state,
+                &ForceState::default(),
+                0.115,
+            )
+            .expect("converges")
+        };
+        let v0 = Vector3::new(-2e-6, -0.02, 0.03);
+        let mut state = ForceState::default();
+        let mut trial = zero.clone();
+        run(v0, &mut state, &mut trial);
+        assert!(state.sections.is_some());
+        for v in [
+            v0,
+            Vector3::new(-2.5e-6, -0.022, 0.033),
+            Vector3::new(0.0, -0.01, 0.01),
+        ] {
+            let (mut a, mut ta) = (state, trial.clone());
+            let (mut b, mut tb) = (state, trial.clone());
+            b.forget();
+            let (ra, rb) = (run(v, &mut a, &mut ta), run(v, &mut b, &mut tb));
+            assert_eq!(ra.q, rb.q);
+            assert_eq!(ra.k, rb.k);
+            assert_eq!((a.q, a.e), (b.q, b.e));
+            assert_eq!(ta, tb);
         }
     }
 

@@ -336,6 +336,39 @@ pub(crate) fn uniaxial_trial(mat: &Material, committed: FiberState, eps: f64) ->
     }
 }
 
+/// [`uniaxial_trial`] at `H = 0` (elastic-perfectly plastic, the default material), with the
+/// hardening terms dropped: `sigma_tr = E (eps - eps_p)`; if `|sigma_tr - alpha| > S`,
+/// `dg = (|xi| - S) / E`, `eps_p += dg sign(xi)`, `eps_bar += dg`, `sigma = alpha + S sign(xi)`,
+/// tangent 0; else elastic. Bit for bit the general law's answer when `H = 0` (a test), and
+/// the inner loop of every default section evaluation.
+#[inline(always)]
+pub(crate) fn epp_trial(mat: &Material, committed: FiberState, eps: f64) -> FiberResponse {
+    let e = mat.youngs_modulus;
+    let s = mat.yield_stress;
+    let trial = e * (eps - committed.eps_p_x);
+    let xi = trial - committed.back_stress;
+    if xi.abs() <= s * (1.0 + YIELD_TOL) {
+        FiberResponse {
+            stress: trial,
+            tangent: e,
+            state: committed,
+        }
+    } else {
+        let sign = xi.signum();
+        let d_gamma = (xi.abs() - s) / e;
+        FiberResponse {
+            stress: committed.back_stress + s * sign,
+            tangent: 0.0,
+            state: FiberState {
+                eps_p_x: committed.eps_p_x + d_gamma * sign,
+                eps_p_y: 0.0,
+                back_stress: committed.back_stress,
+                eps_bar: committed.eps_bar + d_gamma,
+            },
+        }
+    }
+}
+
 /// Plastic work per unit volume of one converged increment of a fiber, from its committed
 /// state `a` to its new state `b` (backward Euler, so the work is that of the stress the
 /// return map ends on): uniaxial, `sigma dEps_p` with `sigma = alpha + (S + beta H eps_bar) sign`
@@ -453,6 +486,48 @@ mod tests {
         let h = 1e-9;
         let f = |e: f64| fiber_trial(&m, kind, st, e).stress;
         (-f(eps + 2.0 * h) + 8.0 * f(eps + h) - 8.0 * f(eps - h) + f(eps - 2.0 * h)) / (12.0 * h)
+    }
+
+    #[test]
+    fn perfectly_plastic_law_is_the_general_law_at_zero_hardening() {
+        // A seeded sweep over committed states (plastic strain, back stress, accumulated
+        // strain) and total strains from deep elastic to far past yield, every hardening kind.
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut uniform = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let e_y = Material::AL6061.yield_stress / Material::AL6061.youngs_modulus;
+        for hardening in [Hardening::Isotropic, Hardening::Kinematic, Hardening::Mixed] {
+            let m = Material {
+                hardening,
+                ..Material::AL6061
+            };
+            for _ in 0..20_000 {
+                let st = FiberState {
+                    eps_p_x: 5.0 * e_y * uniform(),
+                    eps_p_y: 0.0,
+                    back_stress: if uniform() > 0.0 {
+                        0.0
+                    } else {
+                        1e8 * uniform()
+                    },
+                    eps_bar: 10.0 * e_y * uniform().abs(),
+                };
+                // Include the yield surface itself, where the tolerance decides.
+                let eps = if uniform() > 0.8 {
+                    st.eps_p_x
+                        + (st.back_stress + m.yield_stress * uniform().signum()) / m.youngs_modulus
+                } else {
+                    8.0 * e_y * uniform()
+                };
+                let (a, b) = (epp_trial(&m, st, eps), uniaxial_trial(&m, st, eps));
+                assert_eq!(a, b, "{hardening:?} {st:?} eps {eps}");
+                assert_eq!(a.stress.to_bits(), b.stress.to_bits());
+            }
+        }
     }
 
     #[test]

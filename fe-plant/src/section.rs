@@ -14,7 +14,8 @@
 //! output, so they cannot drift apart.
 
 use crate::material::{
-    on_yield_surface, plane_strain_trial, uniaxial_trial, FiberState, Material, SectionKind,
+    epp_trial, on_yield_surface, plane_strain_trial, uniaxial_trial, FiberState, Material,
+    SectionKind,
 };
 
 /// Stress resultants and tangent of a section.
@@ -100,15 +101,65 @@ impl Section {
         committed: &[FiberState],
         eps0: f64,
         kappa: f64,
-        mut trial: Option<&mut [FiberState]>,
+        trial: Option<&mut [FiberState]>,
     ) -> SectionResponse {
         debug_assert_eq!(committed.len(), self.fibers);
+        let m = &self.material;
+        match (self.kind, trial) {
+            // Perfectly plastic (the default): the same law without the hardening terms.
+            (SectionKind::Uniaxial, Some(t)) if m.hardening_modulus == 0.0 => {
+                self.integrate(committed, eps0, kappa, |st, eps| epp_trial(m, st, eps), t)
+            }
+            (SectionKind::Uniaxial, Some(t)) => self.integrate(
+                committed,
+                eps0,
+                kappa,
+                |st, eps| uniaxial_trial(m, st, eps),
+                t,
+            ),
+            (SectionKind::Uniaxial, None) => self.integrate(
+                committed,
+                eps0,
+                kappa,
+                |st, eps| uniaxial_trial(m, st, eps),
+                Discard,
+            ),
+            (SectionKind::PlaneStrain, Some(t)) => self.integrate(
+                committed,
+                eps0,
+                kappa,
+                |st, eps| plane_strain_trial(m, st, eps),
+                t,
+            ),
+            (SectionKind::PlaneStrain, None) => self.integrate(
+                committed,
+                eps0,
+                kappa,
+                |st, eps| plane_strain_trial(m, st, eps),
+                Discard,
+            ),
+        }
+    }
+
+    /// The fiber integration of [`Section::evaluate`] for one fiber law, monomorphised so that
+    /// the law is inlined into the loop: `N = sum sigma_i A_i`, `M = -sum sigma_i y_i A_i`,
+    /// `k_s = sum Et_i A_i [[1, -y_i], [-y_i, y_i^2]]`.
+    #[inline(always)]
+    fn integrate(
+        &self,
+        committed: &[FiberState],
+        eps0: f64,
+        kappa: f64,
+        law: impl Fn(FiberState, f64) -> crate::material::FiberResponse,
+        mut sink: impl TrialSink,
+    ) -> SectionResponse {
         let area = self.width * self.thickness / self.fibers as f64;
-        // The layer thickness and the fiber law's branch, once per section (the same
-        // arithmetic as `fiber_height` and `fiber_trial` per fiber).
+        // The layer thickness once per section (the same arithmetic as `fiber_height`).
         let h = self.layer_thickness();
         let mut out = SectionResponse::default();
-        let mut add = |i: usize, r: crate::material::FiberResponse, y: f64| {
+        for (i, &st) in committed.iter().enumerate() {
+            let y = self.height_in_layers(i, h);
+            let r = law(st, eps0 - y * kappa);
             let fa = r.stress * area;
             let ka = r.tangent * area;
             out.axial += fa;
@@ -116,28 +167,31 @@ impl Section {
             out.tangent[0][0] += ka;
             out.tangent[0][1] -= ka * y;
             out.tangent[1][1] += ka * y * y;
-            if let Some(t) = trial.as_deref_mut() {
-                t[i] = r.state;
-            }
-        };
-        let m = &self.material;
-        match self.kind {
-            SectionKind::Uniaxial => {
-                for (i, &st) in committed.iter().enumerate() {
-                    let y = self.height_in_layers(i, h);
-                    add(i, uniaxial_trial(m, st, eps0 - y * kappa), y);
-                }
-            }
-            SectionKind::PlaneStrain => {
-                for (i, &st) in committed.iter().enumerate() {
-                    let y = self.height_in_layers(i, h);
-                    add(i, plane_strain_trial(m, st, eps0 - y * kappa), y);
-                }
-            }
+            sink.put(i, r.state);
         }
         out.tangent[1][0] = out.tangent[0][1];
         out
     }
+}
+
+/// Where [`Section::integrate`] puts the fibers' trial states: a slice, or nowhere.
+trait TrialSink {
+    fn put(&mut self, i: usize, state: FiberState);
+}
+
+impl TrialSink for &mut [FiberState] {
+    #[inline(always)]
+    fn put(&mut self, i: usize, state: FiberState) {
+        self[i] = state;
+    }
+}
+
+/// Discards the trial states (an output-only evaluation).
+struct Discard;
+
+impl TrialSink for Discard {
+    #[inline(always)]
+    fn put(&mut self, _: usize, _: FiberState) {}
 }
 
 #[cfg(test)]

@@ -28,13 +28,14 @@
 //!    below the re-yield threshold changes nothing), return `u = 0` with the reason, rather
 //!    than spend bends that do nothing.
 //!
-//! The solve is global on the input interval: a scan of `scan` points, then golden-section
-//! refinement of the band probability between the best feasible scan point's neighbours, with
-//! the feasibility boundary located by bisection from the feasible side. The result is tested
+//! The solve is global on the input interval: a scan of `scan` points, then Brent's minimiser
+//! refines the band probability between the best feasible scan point's neighbours, with the
+//! feasibility boundary located by Brent's zero finder and taken from the feasible side. The result is tested
 //! against brute force on a dense grid, and the constraint against Monte Carlo sampling.
 
 use serde::{Deserialize, Serialize};
 
+use crate::brent::{fmin, zeroin};
 use crate::model::SpringbackModel;
 use crate::problem::MpcProblem;
 use crate::MpcError;
@@ -384,7 +385,7 @@ impl<M: SpringbackModel> ChanceController<M> {
         let mut lo = grid[bi.saturating_sub(1)];
         let mut hi = grid[(bi + 1).min(n - 1)];
         if lo.g > 0.0 {
-            lo = boundary(&mut at, lo, grid[bi]);
+            lo = boundary(&mut at, grid[bi], lo);
         }
         if hi.g > 0.0 {
             hi = boundary(&mut at, grid[bi], hi);
@@ -418,59 +419,57 @@ impl<M: SpringbackModel> ChanceController<M> {
 /// Resolution of the input refinements [rad] (6e-4 deg, a thousandth of the tolerance band).
 const U_TOL: f64 = 1e-5;
 
-/// The feasibility boundary between a feasible `a` and an infeasible `b` (bisection to
-/// [`U_TOL`]), returned from the feasible side.
-fn boundary(at: &mut impl FnMut(f64) -> Point, a: Point, b: Point) -> Point {
-    let (mut a, mut b) = (a, b);
-    for _ in 0..40 {
-        let m = at(0.5 * (a.u + b.u));
-        if m.g <= 0.0 {
-            a = m;
-        } else {
-            b = m;
+/// The feasibility boundary between a feasible point and an infeasible one (either may have
+/// the larger input): Brent's zero finder on `g(u)` to [`U_TOL`], returning the feasible point
+/// nearest the boundary among those it evaluated (never worse than `feasible`).
+fn boundary(at: &mut impl FnMut(f64) -> Point, feasible: Point, infeasible: Point) -> Point {
+    let mut best = feasible;
+    let mut f = |u: f64| {
+        let p = at(u);
+        if p.g <= 0.0 && (p.u - infeasible.u).abs() < (best.u - infeasible.u).abs() {
+            best = p;
         }
-        if (b.u - a.u).abs() <= U_TOL {
-            break;
-        }
-    }
-    a
+        p.g
+    };
+    // A feasible best point within the tolerance of the root ends the search.
+    zeroin(
+        &mut f,
+        feasible.u,
+        feasible.g,
+        infeasible.u,
+        infeasible.g,
+        U_TOL,
+        60,
+        |g| g <= 0.0,
+    );
+    best
 }
 
-/// Golden-section maximisation of the band probability on `[lo, hi]` (both feasible, to
-/// [`U_TOL`]), never
-/// returning worse than `start`; infeasible interior points count as worst.
+/// Maximises the band probability on `[lo, hi]` (both feasible) by Brent's minimiser of its
+/// negative to [`U_TOL`], infeasible interior points counting as worst; returns the best point
+/// it evaluated, never worse than `lo`, `hi` or `start`.
 fn golden(at: &mut impl FnMut(f64) -> Point, lo: Point, hi: Point, start: Point) -> Point {
-    let r = 0.5 * (5f64.sqrt() - 1.0);
     let score = |p: &Point| if p.g <= 0.0 { p.p_band } else { -1.0 };
-    let (mut a, mut b) = (lo.u, hi.u);
     let mut best = [lo, hi, start]
         .into_iter()
         .max_by(|x, y| score(x).total_cmp(&score(y)))
         .unwrap_or(start);
-    if b - a <= 1e-12 {
+    if hi.u - lo.u <= 1e-12 {
         return best;
     }
-    let mut c = at(b - r * (b - a));
-    let mut d = at(a + r * (b - a));
-    for _ in 0..40 {
-        if score(&c) >= score(&d) {
-            b = d.u;
-            d = c;
-            c = at(b - r * (b - a));
-        } else {
-            a = c.u;
-            c = d;
-            d = at(a + r * (b - a));
-        }
-        for p in [c, d] {
+    fmin(
+        |u| {
+            let p = at(u);
             if score(&p) > score(&best) {
                 best = p;
             }
-        }
-        if b - a <= U_TOL {
-            break;
-        }
-    }
+            -score(&p)
+        },
+        lo.u,
+        hi.u,
+        U_TOL,
+        60,
+    );
     best
 }
 

@@ -42,6 +42,7 @@
 //! # Ok::<(), mpc::MpcError>(())
 //! ```
 
+mod brent;
 pub mod chance;
 pub mod controller;
 mod error;

@@ -180,6 +180,12 @@ struct MpcArgs {
     /// Seed of the control model's fit [default: 2024].
     #[arg(long)]
     gp_seed: Option<u64>,
+    /// Controller ids, comma separated, as `bench eval` names them (gp-chance,
+    /// gp-chance-online, gardiner-chance, oracle, secant, gardiner, gp, MODEL-TAIL-qrN[-mM]):
+    /// run these on the matched plant instead of the model x tail x Q/R study, one noise-free
+    /// and `--runs` noisy episodes each, with paired noise draws.
+    #[arg(long)]
+    controllers: Option<String>,
 }
 
 impl MpcArgs {
@@ -510,6 +516,9 @@ fn run_mpc(
 ) -> Result<(), BenchError> {
     let s = a.settings(cfg)?;
     report::check_output_paths(json, None)?;
+    if let Some(ids) = &a.controllers {
+        return run_mpc_controllers(cfg, d, &s, ids, json);
+    }
     let data = data::load(&d.path(cfg), &d.plant)?;
     let (r, _) = control_study(&data, &s, false)?;
     out!("{}", report::steps_table(&r));
@@ -518,6 +527,65 @@ fn run_mpc(
     }
     if let Some(p) = json {
         let v = serde_json::json!({ "mpc": r.to_json(), "settings": r.settings });
+        report::write_atomic(
+            p,
+            (serde_json::to_string_pretty(&v).unwrap_or_default() + "\n").as_bytes(),
+        )?;
+    }
+    Ok(())
+}
+
+/// `bench mpc --controllers`: the listed controllers on the matched plant (the plant flags
+/// change the plant and the models' Gardiner constant together), through the evaluation's
+/// engine on a one-cell grid per noise level: batch `nominal` of that plant, start `flat`,
+/// the study's target, tolerance, bends, runs and seed.
+fn run_mpc_controllers(
+    cfg: &BenchConfig,
+    d: &DataArgs,
+    s: &ControlSettings,
+    ids: &str,
+    json: Option<&Path>,
+) -> Result<(), BenchError> {
+    let controllers = ids
+        .split(',')
+        .map(|c| {
+            c.trim()
+                .parse::<ControllerId>()
+                .map_err(|e| BenchError::Input(format!("--controllers: {e}")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut noise_deg = vec![s.noise_deg];
+    if s.noise_deg != 0.0 {
+        noise_deg.push(0.0);
+    }
+    let es = EvalSettings {
+        targets_deg: vec![s.target_deg],
+        batches: vec![eval::Batch::Nominal],
+        starts: vec![Start::Flat],
+        noise_deg,
+        controllers,
+        runs: s.runs,
+        seed: s.seed,
+        tolerance_deg: s.tolerance_deg,
+        max_bends: s.max_bends,
+        design: Design::Oat,
+    };
+    es.validate()?;
+    let data = data::load(&d.path(cfg), &d.plant)?;
+    let gp = if es.controllers.iter().any(ControllerId::needs_gp) {
+        Some(control::train_gp(
+            &data.samples(),
+            data.c,
+            s.restarts,
+            s.gp_seed,
+        )?)
+    } else {
+        None
+    };
+    let r = eval_study(&data, gp.as_ref(), &es, 0, false)?;
+    out!("{}", report::controllers_table(&r));
+    if let Some(p) = json {
+        let v = serde_json::json!({ "controllers": r.to_json() });
         report::write_atomic(
             p,
             (serde_json::to_string_pretty(&v).unwrap_or_default() + "\n").as_bytes(),

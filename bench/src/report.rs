@@ -671,6 +671,36 @@ fn pooled_table(
     s
 }
 
+/// The per-controller table of `bench mpc --controllers`: one row per controller and noise
+/// level, with success and overbend rates and their Wilson 95 % intervals,
+/// the bends taken and the mean true final error.
+pub fn controllers_table(e: &crate::eval::EvalReport) -> String {
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "| controller | noise sd [deg] | runs | success % [95 % CI] | overbent % [95 % CI] | bends mean | median | p90 | stalled | mean abs true error [deg] | solve [us] |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
+    for c in &e.cells {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {:.2} | {} | {} | {} | {:.3} | {:.0} |",
+            c.controller,
+            c.noise_deg,
+            c.runs,
+            pct_ci(c.success, c.runs),
+            pct_ci(c.overbent, c.runs),
+            c.bends_mean,
+            c.bends_median,
+            c.bends_p90,
+            c.stalled,
+            c.true_error_abs_mean_deg,
+            c.solve_us_mean
+        );
+    }
+    md
+}
+
 /// The evaluation's pooled tables (markdown), as `bench eval` prints them and report.md
 /// holds them. Intervals are Wilson 95 % over the pooled runs.
 pub fn eval_markdown(e: &crate::eval::EvalReport) -> String {

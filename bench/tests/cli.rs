@@ -116,6 +116,55 @@ fn mpc_runs_the_chosen_configurations() {
 }
 
 #[test]
+fn mpc_runs_controllers_by_id_on_the_matched_plant() {
+    let d = scratch("mpc-ids");
+    let json = d.join("ids.json");
+    let (code, out, e) = bench(&[
+        "mpc",
+        "--controllers",
+        "gp-chance,secant,oracle",
+        "--runs",
+        "3",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{e}");
+    for row in [
+        "| gp-chance | 0.08 | 3 |",
+        "| secant | 0 | 1 |",
+        "| oracle | 0 | 1 |",
+    ] {
+        assert!(out.contains(row), "{row} missing in\n{out}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let cells = v["controllers"]["cells"].as_array().unwrap();
+    // Three controllers at the noisy level and without noise.
+    assert_eq!(cells.len(), 6);
+    let cell = |id: &str, noise: f64| {
+        cells
+            .iter()
+            .find(|c| c["controller"] == id && c["noise_deg"].as_f64() == Some(noise))
+            .unwrap_or_else(|| panic!("no {id} cell at {noise}"))
+    };
+    for c in cells {
+        assert_eq!(
+            (c["target_deg"].as_f64(), c["batch"].as_str()),
+            (Some(20.0), Some("nominal"))
+        );
+    }
+    let chance = cell("gp-chance", 0.0);
+    let oracle = cell("oracle", 0.0);
+    assert_eq!(
+        (chance["success"].as_u64(), chance["overbent"].as_u64()),
+        (Some(1), Some(0))
+    );
+    // Nobody reaches the band in fewer bends than the oracle.
+    assert!(oracle["bends_mean"].as_f64() <= chance["bends_mean"].as_f64());
+    assert_eq!(cell("gp-chance", 0.08)["runs"].as_u64(), Some(3));
+}
+
+#[test]
 fn main_job_writes_the_report() {
     let d = scratch("all");
     let (code, out, e) = bench(&[
@@ -251,6 +300,10 @@ fn bad_input_exits_2_with_a_named_flag() {
             "--model: 'gp' is listed twice",
         ),
         (vec!["mpc", "--json", "no/such/dir/m.json"], "no/such/dir"),
+        (
+            vec!["mpc", "--controllers", "gp,pid"],
+            "--controllers: unknown controller 'pid'",
+        ),
         (vec!["cv", "--json", "no/such/dir/c.json"], "no/such/dir"),
         (vec!["eval", "--batches", "nominal,S-1O%"], "S-1O%"),
         (vec!["eval", "--batches", "nominal,nominal"], "--batches"),

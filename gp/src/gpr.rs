@@ -115,7 +115,6 @@ pub struct GaussianProcess {
     /// Normalised inputs.
     x: Vec<f64>,
     alpha: Vec<f64>,
-    chol: Mat<f64>,
     jitter_used: f64,
     lml: f64,
     /// `(variance, length^2)` when the kernel is `constant * rbf [+ white]` (fast path).
@@ -124,11 +123,16 @@ pub struct GaussianProcess {
     /// both padded with zeros to a multiple of 4 (padded terms have `alpha = 0`).
     xt_pad: Vec<f64>,
     alpha_pad: Vec<f64>,
-    /// The Cholesky factor's rows packed (row `i` holds `L[i, 0..=i]` from offset
-    /// `i (i + 1) / 2`), so forward substitution is a sequence of contiguous dot products.
+    /// The Cholesky factor `L` (`K + jitter I = L L^T`), its rows packed (row `i` holds
+    /// `L[i, 0..=i]` from offset `i (i + 1) / 2`), so forward substitution is a sequence of
+    /// contiguous dot products and an added observation appends one row. The only copy of
+    /// the factor the model keeps.
     chol_rows: Vec<f64>,
     /// `1 / L_ii`.
     chol_inv_diag: Vec<f64>,
+    /// The whitened targets `z = L^-1 y_n` (`alpha = L^-T z`): an added observation extends
+    /// them by one entry instead of a forward solve.
+    whitened: Vec<f64>,
 }
 
 /// The serialised form: kernel, options, raw data and the jitter; the factorisation is
@@ -817,9 +821,12 @@ impl GaussianProcess {
                 chol_rows.push(c.chol[(i, j)]);
             }
         }
-        let chol_inv_diag = (0..n).map(|i| 1.0 / c.chol[(i, i)]).collect();
+        let chol_inv_diag: Vec<f64> = (0..n).map(|i| 1.0 / c.chol[(i, i)]).collect();
+        let mut whitened: Vec<f64> = c.y_raw.iter().map(|v| (v - c.y_mean) / c.y_std).collect();
+        simd::forward_packed(simd::isa(), &chol_rows, &chol_inv_diag, &mut whitened);
         Self {
             iso,
+            whitened,
             xt_pad,
             alpha_pad,
             chol_rows,
@@ -835,18 +842,26 @@ impl GaussianProcess {
             y_std: c.y_std,
             x: c.x,
             alpha: c.alpha,
-            chol: c.chol,
             jitter_used: c.jitter_used,
             lml,
         }
     }
 
-    /// `log p = -1/2 y^T alpha - sum_i ln L_ii - n/2 ln(2 pi)` of normalised targets.
-    fn lml_of(yn: &[f64], alpha: &[f64], chol: &Mat<f64>) -> f64 {
+    /// `log p = -1/2 y^T alpha - sum_i ln L_ii - n/2 ln(2 pi)` of normalised targets, with the
+    /// factor's packed rows.
+    fn lml_of(yn: &[f64], alpha: &[f64], chol_rows: &[f64]) -> f64 {
         let n = yn.len();
         let fit: f64 = yn.iter().zip(alpha).map(|(y, a)| y * a).sum();
-        let log_det: f64 = (0..n).map(|i| chol[(i, i)].ln()).sum();
+        let log_det: f64 = (0..n).map(|i| chol_rows[i * (i + 1) / 2 + i].ln()).sum();
         -0.5 * fit - log_det - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln()
+    }
+
+    /// `k(X, x)` at a normalised point, through the kernel tree (the generic path).
+    fn kernel_vector(&self, xn: &[f64]) -> Vec<f64> {
+        self.x
+            .chunks(self.dim)
+            .map(|xi| self.kernel.eval(xn, xi, false))
+            .collect()
     }
 
     fn normalised_targets(&self, y: &[f64]) -> Vec<f64> {
@@ -855,8 +870,9 @@ impl GaussianProcess {
 
     /// Conditions on one more observation `(x, y)` (raw units) with the hyperparameters, the
     /// normalisation and the jitter kept: the Cholesky factor grows by one row,
-    /// `l = L^-1 k(X, x)`, `d = sqrt(k(x, x) + jitter - l^T l)`, and `alpha = K^-1 y` is solved
-    /// again through the grown factor, O(n^2) in all, in place. No hyperparameter is refitted
+    /// `l = L^-1 k(X, x)`, `d = sqrt(k(x, x) + jitter - l^T l)`, the whitened targets
+    /// `z = L^-1 y` grow by `(y - l^T z) / d`, and `alpha = L^-T z` is solved again through the
+    /// grown factor: two triangular solves, O(n^2) in all, in place. No hyperparameter is refitted
     /// (see [`GaussianProcess::refit`]).
     pub fn add_observation(&mut self, x: &[f64], y: f64) -> Result<(), GpError> {
         self.check_point(x)?;
@@ -894,19 +910,7 @@ impl GaussianProcess {
             });
         }
         let d = d2.sqrt();
-        // Grow the factor: the dense copy (amortised capacity) and the packed rows.
-        // (A no-op while the capacity suffices; it doubles when it does not.)
-        let cap = (n + 1).next_power_of_two();
-        self.chol.reserve(cap, cap);
-        self.chol.resize_with(n + 1, n + 1, |i, j| {
-            if i == n && j < n {
-                l[j]
-            } else if i == n && j == n {
-                d
-            } else {
-                0.0
-            }
-        });
+        // Grow the factor by its row n.
         self.chol_rows.extend_from_slice(&l);
         self.chol_rows.push(d);
         self.chol_inv_diag.push(1.0 / d);
@@ -927,12 +931,14 @@ impl GaussianProcess {
                 }
             }
         }
-        // alpha = L^-T L^-1 y.
+        // alpha = L^-T z, with z = L^-1 y_n grown by its last entry: the forward solve's row
+        // n, (y_n - l . z) / d, the same arithmetic as a solve from scratch.
         let yn = self.normalised_targets(&self.y_raw);
-        let mut alpha = yn.clone();
-        simd::forward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut alpha);
+        let z_new = (yn[n] - simd::dot(isa, &l, &self.whitened)) * self.chol_inv_diag[n];
+        self.whitened.push(z_new);
+        let mut alpha = self.whitened.clone();
         simd::backward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut alpha);
-        self.lml = Self::lml_of(&yn, &alpha, &self.chol);
+        self.lml = Self::lml_of(&yn, &alpha, &self.chol_rows);
         self.alpha_pad.clone_from(&alpha);
         self.alpha_pad.resize(n_pad, 0.0);
         self.alpha = alpha;
@@ -1191,11 +1197,8 @@ impl GaussianProcess {
         let n = self.len();
         let mut xn = vec![0.0; self.dim];
         self.normalise(x, &mut xn);
-        let mut ks = Mat::from_fn(n, 1, |i, _| {
-            self.kernel
-                .eval(&xn, &self.x[i * self.dim..(i + 1) * self.dim], false)
-        });
-        let mean_n: f64 = (0..n).map(|i| self.alpha[i] * ks[(i, 0)]).sum();
+        let mut ks = self.kernel_vector(&xn);
+        let mean_n: f64 = (0..n).map(|i| self.alpha[i] * ks[i]).sum();
         // Gradient of the mean.
         let mut gm = vec![0.0; self.dim];
         for i in 0..n {
@@ -1207,21 +1210,18 @@ impl GaussianProcess {
             );
         }
         // v = L^-1 k*, w = L^-T v = K^-1 k*.
-        solve_lower_triangular_in_place(self.chol.as_ref(), ks.as_mut(), Par::Seq);
-        let vv: f64 = (0..n).map(|i| ks[(i, 0)] * ks[(i, 0)]).sum();
+        let isa = simd::isa();
+        simd::forward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut ks);
+        let vv: f64 = ks.iter().map(|v| v * v).sum();
         let prior = self.kernel.eval(&xn, &xn, false);
         let var_n = (prior - vv).max(0.0);
-        faer::linalg::triangular_solve::solve_upper_triangular_in_place(
-            self.chol.as_ref().transpose(),
-            ks.as_mut(),
-            Par::Seq,
-        );
+        simd::backward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut ks);
         let mut gv = vec![0.0; self.dim];
         for i in 0..n {
             self.kernel.add_grad_input(
                 &xn,
                 &self.x[i * self.dim..(i + 1) * self.dim],
-                -2.0 * ks[(i, 0)],
+                -2.0 * ks[i],
                 &mut gv,
             );
         }
@@ -1252,14 +1252,10 @@ impl GaussianProcess {
             simd::forward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut k);
             (mean_n, (s2 - simd::dot(isa, &k, &k)).max(0.0))
         } else {
-            let n = self.len();
-            let mut ks = Mat::from_fn(n, 1, |i, _| {
-                self.kernel
-                    .eval(&xn, &self.x[i * self.dim..(i + 1) * self.dim], false)
-            });
-            let mean_n: f64 = (0..n).map(|i| self.alpha[i] * ks[(i, 0)]).sum();
-            solve_lower_triangular_in_place(self.chol.as_ref(), ks.as_mut(), Par::Seq);
-            let vv: f64 = (0..n).map(|i| ks[(i, 0)] * ks[(i, 0)]).sum();
+            let mut ks = self.kernel_vector(&xn);
+            let mean_n: f64 = self.alpha.iter().zip(&ks).map(|(a, k)| a * k).sum();
+            simd::forward_packed(simd::isa(), &self.chol_rows, &self.chol_inv_diag, &mut ks);
+            let vv: f64 = ks.iter().map(|v| v * v).sum();
             (mean_n, (self.kernel.eval(&xn, &xn, false) - vv).max(0.0))
         };
         Ok((
@@ -1363,7 +1359,15 @@ impl GaussianProcess {
                 self.y_mean + self.y_std * (0..n).map(|i| self.alpha[i] * v[(i, j)]).sum::<f64>()
             })
             .collect();
-        solve_lower_triangular_in_place(self.chol.as_ref(), v.as_mut(), Par::Seq);
+        let isa = simd::isa();
+        for j in 0..m {
+            simd::forward_packed(
+                isa,
+                &self.chol_rows,
+                &self.chol_inv_diag,
+                v.col_as_slice_mut(j),
+            );
+        }
         let s2 = self.y_std * self.y_std;
         let cov = Mat::from_fn(m, m, |a, b| {
             let prior = self.kernel.eval(&pts[a], &pts[b], false);

@@ -98,3 +98,40 @@ fn check(kernel: Kernel) {
     assert!(online.add_observation(&[0.1], 0.0).is_err());
     assert_eq!(online.len(), 121);
 }
+
+#[test]
+fn hundreds_of_additions_keep_the_variance_of_a_fresh_factorisation() {
+    // Every addition grows the factor and the whitened targets by one row; after 300 of them
+    // on a model fitted on 20 points, the mean and the variance must still be those of a
+    // factorisation from scratch of all 320 (no drift accumulates).
+    let (x, y) = data(320, 11);
+    let opts = GpOptions {
+        restarts: 1,
+        seed: 3,
+        normalize_x: true,
+        normalize_y: true,
+        ..GpOptions::default()
+    };
+    let k = Kernel::constant_rbf_white(
+        Hyper::new(1.0, 1e-5, 1e5),
+        Hyper::new(1.0, 1e-5, 1e5),
+        Hyper::new(1e-2, 1e-10, 1.0),
+    );
+    let mut online = GaussianProcess::fit(k, &x[..40], 2, &y[..20], &opts).unwrap();
+    for i in 20..320 {
+        online.add_observation(&x[2 * i..2 * i + 2], y[i]).unwrap();
+    }
+    let fresh = online.refit(|_| true).unwrap();
+    let prior = fresh.prior_variance();
+    let (tx, _) = data(40, 12);
+    for p in tx.chunks(2) {
+        let (m, v) = online.predict_mean_var(p).unwrap();
+        let b = fresh.predict(p).unwrap();
+        assert!((m - b.mean).abs() <= 1e-10 * (1.0 + b.mean.abs()), "{m} vs {}", b.mean);
+        assert!(
+            (v - b.variance).abs() <= 1e-9 * prior,
+            "variance {v} vs {} (prior {prior})",
+            b.variance
+        );
+    }
+}

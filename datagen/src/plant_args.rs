@@ -10,8 +10,8 @@ use crate::DatagenError;
 /// webbing, or the `[plant]` table of a `--config` file); a flag left out keeps the base value.
 /// `--length-mm` without `--pivot-mm` puts the pivot at the new `L/2` (the default pivot);
 /// `--length-mm` or `--thickness-mm` without `--elements` keeps the base mesh's density in
-/// elements per thickness (`fe_plant::config::elements_for` for the default webbing), so that
-/// the plastic hinge stays resolved.
+/// elements per thickness, rounded up to an even count (`fe_plant::config::mesh_at_density`;
+/// `elements_for` for the default webbing), so that the plastic hinge stays resolved.
 #[derive(Debug, Clone, Default, clap::Args)]
 #[command(about = None, long_about = None)]
 pub struct PlantArgs {
@@ -202,10 +202,7 @@ impl PlantArgs {
             cfg.elements = v;
         } else if self.length_mm.is_some() || self.thickness_mm.is_some() {
             let density = base.elements as f64 * base.thickness / base.length;
-            let n = (density * cfg.length / cfg.thickness).ceil();
-            if n.is_finite() && n >= 1.0 {
-                cfg.elements = (n as usize).clamp(4, fe_plant::config::MAX_ELEMENTS);
-            }
+            cfg.elements = fe_plant::config::mesh_at_density(density, cfg.length, cfg.thickness);
         }
         if let Some(s) = &self.element {
             cfg.element = s.parse().map_err(|reason| DatagenError::Flag {

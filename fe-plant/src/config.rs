@@ -127,13 +127,29 @@ pub const DEFAULT_ELEMENTS: usize = 8;
 pub const DEFAULT_SLENDERNESS: f64 = 6.0;
 
 /// The default mesh for a webbing of `length` and `thickness`: the default webbing's density,
-/// [`DEFAULT_ELEMENTS`] per [`DEFAULT_SLENDERNESS`] thicknesses, `ceil(8 (L/t) / 6)`, at least
-/// 4 and at most [`MAX_ELEMENTS`]. A plastic hinge is a few thicknesses long whatever the
-/// length, so a fixed element count under-resolves long webbings.
+/// [`DEFAULT_ELEMENTS`] per [`DEFAULT_SLENDERNESS`] thicknesses ([`mesh_at_density`]).
 pub fn elements_for(length: f64, thickness: f64) -> usize {
-    let n = (DEFAULT_ELEMENTS as f64 * (length / thickness) / DEFAULT_SLENDERNESS).ceil();
+    mesh_at_density(
+        DEFAULT_ELEMENTS as f64 / DEFAULT_SLENDERNESS,
+        length,
+        thickness,
+    )
+}
+
+/// A mesh of `density` elements per thickness along a webbing of `length` and `thickness`:
+/// `ceil(density L / t)` rounded up to an even count, at least 4 and at most
+/// [`MAX_ELEMENTS`]. A plastic hinge is a few thicknesses long whatever the length, so a fixed
+/// element count under-resolves long webbings. Even, because the pivot gripper's webbing forms
+/// a hinge at mid-length, which a node must resolve: with an element across it, the
+/// springback of a 20-deg bend is 1.5-3 % off the converged value whatever the element count
+/// (odd meshes converge to it from one side, even ones within 0.3 %), and it jumped by that
+/// much wherever a thickness change moved the count from even to odd.
+pub fn mesh_at_density(density: f64, length: f64, thickness: f64) -> usize {
+    // `- 1e-9`: a ratio that is an integer up to rounding (8 / 0.8) does not gain an element.
+    let n = (density * length / thickness - 1e-9).ceil();
     if n.is_finite() {
-        (n as usize).clamp(4, MAX_ELEMENTS)
+        let n = n.clamp(4.0, MAX_ELEMENTS as f64) as usize;
+        n + n % 2
     } else {
         DEFAULT_ELEMENTS
     }

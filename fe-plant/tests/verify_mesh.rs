@@ -24,8 +24,9 @@ fn default_webbing_passes_verification_with_the_same_answer() {
 #[test]
 fn a_mesh_sensitive_bend_is_an_error_and_the_state_is_kept() {
     // A sweep case: short pivot distance (d/L = 0.22), plane strain. Its second bend (to a
-    // loaded 30.5 deg) releases to 26.60 deg on 11 elements x 24 fibers and to 26.04 deg on
-    // 22 x 48 (tests/sweep.rs found it).
+    // loaded 30.5 deg) releases to 26.39 deg on the default 12 elements x 24 fibers and to
+    // 26.12 deg on 24 x 48 (tests/sweep.rs found it; on 11 x 24 and 22 x 48, before the
+    // default meshes were made even, 26.60 and 26.04).
     let length = 8.17e-3;
     let mut cfg = PlantConfig {
         material: Material {
@@ -50,7 +51,7 @@ fn a_mesh_sensitive_bend_is_an_error_and_the_state_is_kept() {
     match p.bend(f64::to_radians(22.755)) {
         Err(e @ FeError::MeshSensitive { .. }) => {
             let text = e.to_string();
-            assert!(text.contains("a 2x refined run gives 26.0"), "{text}");
+            assert!(text.contains("a 2x refined run gives 26.12"), "{text}");
             assert!(text.contains("refine the mesh"), "{text}");
         }
         other => panic!("expected MeshSensitive, got {other:?}"),

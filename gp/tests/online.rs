@@ -127,7 +127,11 @@ fn hundreds_of_additions_keep_the_variance_of_a_fresh_factorisation() {
     for p in tx.chunks(2) {
         let (m, v) = online.predict_mean_var(p).unwrap();
         let b = fresh.predict(p).unwrap();
-        assert!((m - b.mean).abs() <= 1e-10 * (1.0 + b.mean.abs()), "{m} vs {}", b.mean);
+        assert!(
+            (m - b.mean).abs() <= 1e-10 * (1.0 + b.mean.abs()),
+            "{m} vs {}",
+            b.mean
+        );
         assert!(
             (v - b.variance).abs() <= 1e-9 * prior,
             "variance {v} vs {} (prior {prior})",

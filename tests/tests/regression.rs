@@ -32,12 +32,14 @@ fn committed_dataset_matches_its_metadata() {
 }
 
 #[test]
-fn first_sequences_regenerate_byte_identical() {
+fn every_sequence_regenerates_byte_identical() {
+    // The committed data are the plant's own output: every sequence is regenerated from its
+    // plan and seed and must match byte for byte (about a second in release).
     let ds = dataset::load(&root().join("data")).unwrap();
     let m = &ds.meta;
     let lengths = m.plan.sequence_lengths(m.samples, m.seed);
     assert_eq!(lengths.len(), m.sequences);
-    for seq in 0..6 {
+    for seq in 0..m.sequences {
         let regen = run_planned_sequence(&m.plant, &m.plan, m.seed, seq, lengths[seq]);
         assert!(regen.lost.is_none());
         let committed: Vec<_> = ds.rows.iter().filter(|r| r.seq == seq).copied().collect();

@@ -2,8 +2,8 @@
 //! pivot a distance `d` behind it, which shortens the chord by ~ `L u^2 / 12` more than a
 //! circular arc would (for `d = L/2`), so the webbing is compressed (plastically at large `u`)
 //! and carries a shear force, and the moment is not uniform. The test checks convergence
-//! under mesh and fiber refinement for the default `d = L/2` and tabulates the springback
-//! against the `free` gripper for several `u` and `d` (run with `--nocapture` to see it).
+//! under mesh and fiber refinement for several `u` and `d` (1 % of the 4x refined springback)
+//! and tabulates the springback against the `free` gripper (run with `--nocapture` to see it).
 mod common;
 use common::*;
 use fe_plant::{GripperMode, PlantConfig};
@@ -50,17 +50,24 @@ fn pivot_springback_converges_and_is_tabulated() {
                 fine.to_degrees(),
                 fine / free
             );
-            // With d = L/2 (the default) the mesh converges: the default mesh is within 1 % of
-            // the 4x mesh up to 30 deg (the plant's accuracy target; the README's mesh table
-            // has every u to 45 deg), and so is the 2x mesh. Other d make a shear-dominated
-            // S-shape with plastic hinges at one or both ends, which converge slowly: tabulated
-            // here, measured over the whole range by the sweep (tests/sweep.rs).
-            if d == 0.5 {
-                assert_close("pivot springback, default vs 4x", coarse, fine, 0.01 * fine);
-                assert_close("pivot springback, 2x vs 4x", mid, fine, 0.01 * fine);
-            }
+            // The mesh converges: the default mesh is within 1 % of the 4x mesh up to 30 deg
+            // (the plant's accuracy target; the README's mesh table has every u to 45 deg for
+            // d = L/2), and so is the 2x mesh, for every d whose runs converged. (Measured:
+            // 0.3 % at most, d = L/2 at 20 and 30 deg; 0.2 % for d = L, 0.1 % for d = L/4.) On
+            // 8 and 16 elements, d = L/4 past 10 deg stalls in Newton: a NoConvergence error,
+            // never a number (issue 12's open item), so those rows print NaN.
             if fine.is_nan() {
                 continue;
+            }
+            for (what, v) in [("default vs 4x", coarse), ("2x vs 4x", mid)] {
+                if !v.is_nan() {
+                    assert_close(
+                        &format!("pivot springback at u {u}, d/L {d}, {what}"),
+                        v,
+                        fine,
+                        0.01 * fine,
+                    );
+                }
             }
             assert!(
                 fine > 0.0 && fine < free,

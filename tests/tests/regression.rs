@@ -32,6 +32,52 @@ fn committed_dataset_matches_its_metadata() {
 }
 
 #[test]
+fn no_committed_row_moves_against_its_bend_beyond_the_re_yield_drift() {
+    // A bend that extends the webbing's loaded range (past the largest loaded angle so far,
+    // or below the smallest) must move the released angle its own way. A re-bend inside that
+    // range is elastic in a pure moment; under the pivot's (N, M) path it can re-yield fibers
+    // that the residual stresses left at yield near the neutral axis, and the angle then
+    // drifts back by a small fraction of the input (`cargo run --release -p fe-plant
+    // --example drift`). Measured on the committed rows: at most 1.1e-4 of |u|; the bound
+    // here is 1e-3 of |u|, and the plant's own check allows 5e-3.
+    let ds = dataset::load(&root().join("data")).unwrap();
+    let (mut inside, mut worst) = (0, 0.0f64);
+    let mut range = (0.0f64, 0.0f64);
+    for (i, r) in ds.rows.iter().enumerate() {
+        if r.step == 0 {
+            range = (0.0, 0.0);
+        }
+        let loaded = r.x_k + r.u_k;
+        let against = -(r.x_next - r.x_k) * r.u_k.signum();
+        let extends = loaded > range.1 || loaded < range.0;
+        let at = format!("row {} (seq {} step {})", i + 1, r.seq, r.step);
+        if extends {
+            assert!(
+                against <= 1e-9,
+                "{at}: a bend past the loaded range moved back {against} rad"
+            );
+        } else {
+            inside += 1;
+            worst = worst.max(against / r.u_k.abs());
+            assert!(
+                against <= 1e-3 * r.u_k.abs(),
+                "{at}: a re-bend moved back {against} rad for u = {} rad",
+                r.u_k
+            );
+        }
+        range = (range.0.min(loaded), range.1.max(loaded));
+    }
+    assert!(
+        inside >= 20,
+        "only {inside} re-bends inside the loaded range"
+    );
+    assert!(
+        worst > 0.0,
+        "the pivot's re-yield drift is real and must show"
+    );
+}
+
+#[test]
 fn every_sequence_regenerates_byte_identical() {
     // The committed data are the plant's own output: every sequence is regenerated from its
     // plan and seed and must match byte for byte (about a second in release).

@@ -98,6 +98,18 @@ fn every_sequence_regenerates_byte_identical() {
 }
 
 #[test]
+fn golden_values_belong_to_the_committed_dataset() {
+    // A regenerated dataset must come with regenerated golden values (and a commit saying
+    // why they moved), never with the old ones silently passing or failing.
+    let ds = dataset::load(&root().join("data")).unwrap();
+    assert_eq!(
+        golden()["data_sha256"].as_str(),
+        Some(ds.meta.csv_sha256.as_str()),
+        "tests/golden.json was computed on another dataset"
+    );
+}
+
+#[test]
 fn prediction_rmse_matches_golden_and_the_gp_beats_gardiner() {
     let g = golden();
     let data = bench::data::load(&root().join("data/triplets.csv"), &PlantArgs::default()).unwrap();

@@ -112,7 +112,12 @@ fn mpc_runs_the_chosen_configurations() {
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let e10 = &v["mpc"]["gardiner"]["zero"]["10"];
     assert_eq!(e10["steps_noisy"].as_array().unwrap().len(), 2);
-    assert!(e10["final_error_deg"].is_number());
+    // Gardiner-MPC at Q/R = 10 reaches the 20-deg band in one bend on the matched plant.
+    assert_eq!(e10["steps_noise_free"].as_u64(), Some(1), "{e10}");
+    assert!(
+        e10["final_error_deg"].as_f64().unwrap().abs() <= 0.65,
+        "{e10}"
+    );
 }
 
 #[test]
@@ -191,14 +196,61 @@ fn main_job_writes_the_report() {
         out.contains("springback RMSE") && out.contains("GP-MPC"),
         "{out}"
     );
+    // Every table: its header, at least the rows this run must produce (one trial and two
+    // folds; the 238 committed samples; a 41 x 41 residual grid; 8 configurations), every row
+    // as wide as the header, every number finite.
+    for (f, header, min_rows) in [
+        (
+            "cv.csv",
+            "split,index,n_train,n_test,gardiner_rad,gp_rad",
+            3,
+        ),
+        (
+            "parity.csv",
+            "x_k_rad,u_k_rad,x_next_fe_rad,x_next_gardiner_rad,x_next_gp_rad",
+            238,
+        ),
+        (
+            "episodes.csv",
+            "model,tail,q_over_r,run,noise_sd_deg,bend,x_true_deg",
+            8,
+        ),
+        ("steps.csv", "model,tail,q_over_r,run,steps", 8),
+        (
+            "residual_grid.csv",
+            "x_k_rad,u_k_rad,residual_mean_rad,residual_sd_rad",
+            1681,
+        ),
+        (
+            "eval_cells.csv",
+            "controller,batch,target_deg,start,noise_deg",
+            50,
+        ),
+        (
+            "eval_runs.csv",
+            "controller,batch,target_deg,start,noise_deg,run,bend",
+            50,
+        ),
+    ] {
+        let mut rd = csv::Reader::from_path(d.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        let head = rd.headers().unwrap().iter().collect::<Vec<_>>().join(",");
+        assert!(head.starts_with(header), "{f}: header {head}");
+        let width = rd.headers().unwrap().len();
+        let mut rows = 0;
+        for (i, rec) in rd.records().enumerate() {
+            let rec = rec.unwrap_or_else(|e| panic!("{f} record {}: {e}", i + 1));
+            rows += 1;
+            assert_eq!(rec.len(), width, "{f} record {}: {rec:?}", i + 1);
+            for v in &rec {
+                if let Ok(x) = v.parse::<f64>() {
+                    assert!(x.is_finite(), "{f} record {}: {v}", i + 1);
+                }
+            }
+        }
+        assert!(rows >= min_rows, "{f}: {rows} rows");
+    }
+    // Every figure: a complete SVG with marks and labelled axes.
     for f in [
-        "report.md",
-        "results.json",
-        "cv.csv",
-        "parity.csv",
-        "episodes.csv",
-        "steps.csv",
-        "residual_grid.csv",
         "parity.svg",
         "residual.svg",
         "trajectories.svg",
@@ -207,20 +259,46 @@ fn main_job_writes_the_report() {
         "noisy_runs.svg",
         "overbend.svg",
         "bends.svg",
-        "eval_cells.csv",
-        "eval_runs.csv",
     ] {
-        let p = d.join(f);
+        let svg = std::fs::read_to_string(d.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
         assert!(
-            p.exists() && std::fs::metadata(&p).unwrap().len() > 100,
-            "{f}"
+            svg.contains("<svg") && svg.trim_end().ends_with("</svg>"),
+            "{f}: not a complete SVG"
         );
+        let marks = ["<path", "<polyline", "<circle", "<rect", "<line"]
+            .iter()
+            .map(|m| svg.matches(m).count())
+            .sum::<usize>();
+        assert!(marks >= 50, "{f}: {marks} marks");
+        assert!(
+            svg.matches("<text").count() >= 10,
+            "{f}: axis labels missing"
+        );
+    }
+    let report = std::fs::read_to_string(d.join("report.md")).unwrap();
+    for section in [
+        "## Headline",
+        "## 1. Prediction",
+        "## 2. Control",
+        "## 3. Evaluation",
+        "## 4. Timings",
+    ] {
+        assert!(report.contains(section), "report.md lacks {section}");
     }
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("results.json")).unwrap()).unwrap();
-    for k in ["gardiner_rad", "gp_rad", "improvement_pct", "trials"] {
-        assert!(!v["rmse"][k].is_null(), "rmse.{k}");
-    }
+    assert!(v["rmse"]["trials"].is_array(), "rmse.trials");
+    // One split of the committed data: Gardiner's RMSE is the paper's order (0.02 rad), the
+    // GP's below it, the improvement their ratio.
+    let rm = |k: &str| v["rmse"][k]["mean"].as_f64().or(v["rmse"][k].as_f64());
+    let (g, gp, imp) = (
+        rm("gardiner_rad").unwrap(),
+        rm("gp_rad").unwrap(),
+        rm("improvement_pct").unwrap(),
+    );
+    assert!((0.005..0.05).contains(&g), "Gardiner RMSE {g}");
+    assert!(gp > 0.0 && gp < g, "GP RMSE {gp} vs Gardiner {g}");
+    assert!(imp > 0.0 && imp < 100.0, "improvement {imp}");
     for k in [
         "fe_bend_s",
         "dataset_s",
@@ -229,7 +307,9 @@ fn main_job_writes_the_report() {
         "mpc_solve_s",
         "episode_s",
     ] {
-        assert!(v["timings"][k].as_f64().unwrap() > 0.0, "timings.{k}");
+        let t = v["timings"][k].as_f64().unwrap();
+        // Medians in seconds: positive, and no single operation of this run takes a minute.
+        assert!(t > 0.0 && t < 60.0, "timings.{k} = {t}");
     }
     for m in ["gardiner", "gp"] {
         for t in ["zero", "hold"] {

@@ -16,13 +16,13 @@ use crate::BenchError;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EvalConfig {
-    /// Targets [deg].
+    /// Targets \[deg\].
     pub targets_deg: Vec<f64>,
     /// Batch names (`nominal`, `S-10%`, ...).
     pub batches: Vec<String>,
     /// Starts, one per entry (`flat`, `pre:14,8.8`).
     pub starts: Vec<String>,
-    /// Noise levels [deg].
+    /// Noise levels \[deg\].
     pub noise_deg: Vec<f64>,
     /// Controller ids.
     pub controllers: Vec<String>,
@@ -30,7 +30,7 @@ pub struct EvalConfig {
     pub runs: usize,
     /// Seed of the noise streams.
     pub seed: u64,
-    /// Tolerance [deg].
+    /// Tolerance \[deg\].
     pub tolerance_deg: f64,
     /// Most bends per run.
     pub max_bends: usize,

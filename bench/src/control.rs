@@ -39,13 +39,13 @@ impl Plant for FePlant {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ControlSettings {
-    /// Target angle [deg].
+    /// Target angle \[deg\].
     pub target_deg: f64,
-    /// Tolerance [deg].
+    /// Tolerance \[deg\].
     pub tolerance_deg: f64,
     /// Most bends per webbing.
     pub max_bends: usize,
-    /// Measurement noise standard deviation of the noisy runs [deg].
+    /// Measurement noise standard deviation of the noisy runs \[deg\].
     pub noise_deg: f64,
     /// Number of noisy runs per configuration.
     pub runs: usize,
@@ -194,14 +194,14 @@ pub struct ConfigResult {
     pub q_over_r: f64,
     /// Bends to convergence of each noisy run.
     pub steps_noisy: Vec<Option<usize>>,
-    /// Final true errors of the noisy runs [deg].
+    /// Final true errors of the noisy runs \[deg\].
     pub final_errors_noisy_deg: Vec<f64>,
     /// The noise-free episode.
     pub episode: Episode,
     /// The noisy episodes, in run order (for the figures; not in results.json).
     #[serde(skip)]
     pub noisy: Vec<Episode>,
-    /// Wall time of the noise-free episode [s].
+    /// Wall time of the noise-free episode \[s\].
     pub episode_s: f64,
 }
 
@@ -216,7 +216,7 @@ impl ConfigResult {
         &self.episode.outcome
     }
 
-    /// Final true error of the noise-free episode [deg].
+    /// Final true error of the noise-free episode \[deg\].
     pub fn final_error_deg(&self) -> f64 {
         self.episode.final_error.to_degrees()
     }
@@ -229,7 +229,7 @@ pub struct ControlReport {
     pub settings: ControlSettings,
     /// One entry per (model, tail, Q/R), in that nesting order.
     pub results: Vec<ConfigResult>,
-    /// Wall time of the control GP's fit [s].
+    /// Wall time of the control GP's fit \[s\].
     pub gp_fit_s: f64,
 }
 

@@ -47,9 +47,9 @@ pub struct SplitResult {
     pub n_train: usize,
     /// Test samples.
     pub n_test: usize,
-    /// Gardiner RMSE of `x[k+1]` on the test set [rad].
+    /// Gardiner RMSE of `x[k+1]` on the test set \[rad\].
     pub gardiner_rad: f64,
-    /// Gardiner + GP RMSE on the test set [rad].
+    /// Gardiner + GP RMSE on the test set \[rad\].
     pub gp_rad: f64,
     /// `100 (1 - gp / gardiner)`.
     pub improvement_pct: f64,
@@ -85,23 +85,23 @@ impl MeanSd {
 pub struct CvReport {
     /// Settings used.
     pub settings: CvSettings,
-    /// Gardiner constant used [rad].
+    /// Gardiner constant used \[rad\].
     pub c_rad: f64,
     /// The random splits.
     pub trials: Vec<SplitResult>,
     /// The folds.
     pub folds: Vec<SplitResult>,
-    /// Mean ± sd over the trials of the Gardiner RMSE [rad].
+    /// Mean ± sd over the trials of the Gardiner RMSE \[rad\].
     pub gardiner_rad: MeanSd,
-    /// Mean ± sd over the trials of the GP RMSE [rad].
+    /// Mean ± sd over the trials of the GP RMSE \[rad\].
     pub gp_rad: MeanSd,
     /// Mean ± sd over the trials of the improvement [%].
     pub improvement_pct: MeanSd,
-    /// Out-of-fold predictions of every sample (k-fold): `(x_next, gardiner, gp)` [rad].
+    /// Out-of-fold predictions of every sample (k-fold): `(x_next, gardiner, gp)` \[rad\].
     pub out_of_fold: Vec<[f64; 3]>,
 }
 
-/// Test predictions of one split: `(sample index, Gardiner, GP)` [rad].
+/// Test predictions of one split: `(sample index, Gardiner, GP)` \[rad\].
 type Predictions = Vec<(usize, f64, f64)>;
 
 fn rmse(e: impl Iterator<Item = f64>) -> f64 {

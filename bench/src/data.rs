@@ -19,7 +19,7 @@ pub struct Data {
     pub rows: Vec<Triplet>,
     /// The plant (from `meta.json`, with any plant flags applied).
     pub plant: PlantConfig,
-    /// Gardiner constant `c` of that plant [rad].
+    /// Gardiner constant `c` of that plant \[rad\].
     pub c: f64,
     /// SHA-256 of the CSV from `meta.json`, when there is one.
     pub sha256: Option<String>,

@@ -41,7 +41,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::BenchError;
 
-/// Targets at or below this angle [deg] are inside the training data's range; the ones
+/// Targets at or below this angle \[deg\] are inside the training data's range; the ones
 /// above are reported apart, as extrapolation (the dataset's loaded angles stop at 35 deg
 /// and few released angles pass 30).
 pub const INTERPOLATION_LIMIT_DEG: f64 = 30.0;
@@ -171,7 +171,7 @@ impl FromStr for Batch {
 pub enum Start {
     /// A virgin, flat webbing.
     Flat,
-    /// Pre-bent by these inputs [deg], in order (`pre:14,8.8`).
+    /// Pre-bent by these inputs \[deg\], in order (`pre:14,8.8`).
     Pre(Vec<f64>),
 }
 
@@ -487,13 +487,13 @@ impl FromStr for Design {
 /// Settings of an evaluation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EvalSettings {
-    /// Targets [deg]; those above [`INTERPOLATION_LIMIT_DEG`] are reported as extrapolation.
+    /// Targets \[deg\]; those above [`INTERPOLATION_LIMIT_DEG`] are reported as extrapolation.
     pub targets_deg: Vec<f64>,
     /// Plant batches; the first is the core of the `oat` design.
     pub batches: Vec<Batch>,
     /// Starts; the first is the core.
     pub starts: Vec<Start>,
-    /// Measurement noise standard deviations [deg]; the first is the core.
+    /// Measurement noise standard deviations \[deg\]; the first is the core.
     pub noise_deg: Vec<f64>,
     /// Controllers.
     pub controllers: Vec<ControllerId>,
@@ -501,7 +501,7 @@ pub struct EvalSettings {
     pub runs: usize,
     /// Seed of the noise streams.
     pub seed: u64,
-    /// Tolerance [deg].
+    /// Tolerance \[deg\].
     pub tolerance_deg: f64,
     /// Most bends per run.
     pub max_bends: usize,
@@ -644,11 +644,11 @@ pub struct Models<'a> {
 /// One run of one controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
-    /// True angles, start included [deg].
+    /// True angles, start included \[deg\].
     pub states_deg: Vec<f64>,
-    /// Measured angles, one per state [deg].
+    /// Measured angles, one per state \[deg\].
     pub measured_deg: Vec<f64>,
-    /// Inputs applied [deg].
+    /// Inputs applied \[deg\].
     pub inputs_deg: Vec<f64>,
     /// The true angle was ever beyond `target + tolerance`.
     pub overbent: bool,
@@ -660,18 +660,18 @@ pub struct RunRecord {
     pub stalled: bool,
     /// The plant's error, when a bend failed.
     pub plant_failed: Option<String>,
-    /// Accumulated permanent rotation `sum_k |x[k+1] - x[k]|` of the run's bends [deg].
+    /// Accumulated permanent rotation `sum_k |x[k+1] - x[k]|` of the run's bends \[deg\].
     pub plastic_rotation_deg: f64,
-    /// Plastic work the run's bends dissipated in the webbing [mJ] (pre-bends excluded).
+    /// Plastic work the run's bends dissipated in the webbing \[mJ\] (pre-bends excluded).
     pub plastic_work_mj: f64,
-    /// Total solve time of the controller [s].
+    /// Total solve time of the controller \[s\].
     pub solve_s: f64,
     /// Decisions taken.
     pub decisions: usize,
 }
 
 impl RunRecord {
-    /// A run that has not bent yet, from the true angle `x0` [rad] (measured as itself until
+    /// A run that has not bent yet, from the true angle `x0` \[rad\] (measured as itself until
     /// a measurement replaces it).
     fn starting_at(x0: f64, lim: &Limits) -> Self {
         Self {
@@ -733,7 +733,7 @@ struct Limits {
     max_bends: usize,
 }
 
-/// `sum_k |x[k+1] - x[k]|` over the true states [deg].
+/// `sum_k |x[k+1] - x[k]|` over the true states \[deg\].
 fn plastic_rotation(states_deg: &[f64]) -> f64 {
     states_deg.windows(2).map(|w| (w[1] - w[0]).abs()).sum()
 }
@@ -997,15 +997,15 @@ pub struct Cell {
     pub controller: String,
     /// Batch name.
     pub batch: String,
-    /// Target [deg].
+    /// Target \[deg\].
     pub target_deg: f64,
     /// Start.
     pub start: String,
-    /// Measurement noise sd [deg].
+    /// Measurement noise sd \[deg\].
     pub noise_deg: f64,
     /// Whether the target lies beyond [`INTERPOLATION_LIMIT_DEG`].
     pub extrapolation: bool,
-    /// True starting angle [deg].
+    /// True starting angle \[deg\].
     pub start_deg: f64,
     /// Runs (1 for a deterministic cell: no noise, or the oracle).
     pub runs: usize,
@@ -1025,7 +1025,7 @@ pub struct Cell {
     pub bends_p90: f64,
     /// Runs by bends applied: entry `k` counts runs with `k` bends.
     pub bends_hist: Vec<usize>,
-    /// Mean `|x_final - target|` over runs the plant completed [deg].
+    /// Mean `|x_final - target|` over runs the plant completed \[deg\].
     pub true_error_abs_mean_deg: f64,
     /// Runs that stopped on a measurement within tolerance while truly outside.
     pub false_converged: usize,
@@ -1038,11 +1038,11 @@ pub struct Cell {
     /// The first plant failure's message.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plant_error: Option<String>,
-    /// Mean accumulated permanent rotation per run [deg].
+    /// Mean accumulated permanent rotation per run \[deg\].
     pub plastic_rotation_mean_deg: f64,
-    /// Mean plastic work per run [mJ] (the fatigue proxy; mesh-objective).
+    /// Mean plastic work per run \[mJ\] (the fatigue proxy; mesh-objective).
     pub plastic_work_mean_mj: f64,
-    /// Mean solve time per decision [us].
+    /// Mean solve time per decision \[us\].
     pub solve_us_mean: f64,
 }
 
@@ -1158,7 +1158,7 @@ pub struct Skipped {
     pub batch: String,
     /// Start.
     pub start: String,
-    /// Target [deg].
+    /// Target \[deg\].
     pub target_deg: f64,
     /// Why.
     pub reason: String,
@@ -1179,17 +1179,17 @@ pub struct EvalReport {
     pub design: Design,
     /// Runs per noisy cell.
     pub runs_per_cell: usize,
-    /// Tolerance [deg].
+    /// Tolerance \[deg\].
     pub tolerance_deg: f64,
     /// Noise seed.
     pub seed: u64,
     /// The core start (the first given).
     pub core_start: String,
-    /// The core noise level (the first given) [deg].
+    /// The core noise level (the first given) \[deg\].
     pub core_noise_deg: f64,
     /// Batches in the order given.
     pub batches: Vec<String>,
-    /// Wall time [s].
+    /// Wall time \[s\].
     pub wall_s: f64,
 }
 

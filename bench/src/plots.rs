@@ -22,7 +22,7 @@ fn span(v: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// Parity plot: out-of-fold predicted `x[k+1]` against the FE value, both models [deg].
+/// Parity plot: out-of-fold predicted `x[k+1]` against the FE value, both models \[deg\].
 pub fn parity(path: &Path, oof: &[[f64; 3]]) -> Result<(), BenchError> {
     let pts: Vec<[f64; 3]> = oof.iter().map(|r| r.map(f64::to_degrees)).collect();
     let (lo, hi) = span(pts.iter().flat_map(|r| r.iter().copied()));
@@ -72,9 +72,9 @@ pub fn parity(path: &Path, oof: &[[f64; 3]]) -> Result<(), BenchError> {
 pub struct Field<'a> {
     /// Title.
     pub title: &'a str,
-    /// Grid in x [deg].
+    /// Grid in x \[deg\].
     pub xs: &'a [f64],
-    /// Grid in u [deg].
+    /// Grid in u \[deg\].
     pub us: &'a [f64],
     /// Values (deg).
     pub values: &'a [Vec<f64>],

@@ -274,7 +274,7 @@ pub struct Inputs<'a> {
     pub gp: &'a mpc::GpEnhanced,
     /// The evaluation on blind plates (the main job's reduced grid).
     pub eval: &'a crate::eval::EvalReport,
-    /// Wall time of the main job so far [s].
+    /// Wall time of the main job so far \[s\].
     pub wall_s: f64,
 }
 

@@ -20,18 +20,18 @@ pub const CSV_FILE: &str = "triplets.csv";
 /// File name of the metadata inside a dataset folder.
 pub const META_FILE: &str = "meta.json";
 
-/// One bend: `(x[k], u[k], x[k+1])` of step `step` of sequence `seq` [rad].
+/// One bend: `(x[k], u[k], x[k+1])` of step `step` of sequence `seq` \[rad\].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Triplet {
     /// Sequence index (one virgin webbing per sequence).
     pub seq: usize,
     /// Bend index within the sequence, from 0.
     pub step: usize,
-    /// Pre-bending angle `x[k]` [rad].
+    /// Pre-bending angle `x[k]` \[rad\].
     pub x_k: f64,
-    /// Bending input `u[k]` [rad].
+    /// Bending input `u[k]` \[rad\].
     pub u_k: f64,
-    /// Post-springback angle `x[k+1]` [rad].
+    /// Post-springback angle `x[k+1]` \[rad\].
     pub x_next: f64,
 }
 
@@ -75,7 +75,7 @@ pub struct Meta {
     /// `null` for custom constants.
     #[serde(default)]
     pub material: Option<String>,
-    /// Gardiner constant `c = S L/(E t)` of the plant [rad].
+    /// Gardiner constant `c = S L/(E t)` of the plant \[rad\].
     pub gardiner_c_rad: f64,
     /// The sampling plan.
     pub plan: SamplingPlan,
@@ -96,7 +96,7 @@ pub struct Meta {
     /// included; the run prints both. Read (and ignored) from files that have them.
     #[serde(default, skip_serializing)]
     pub threads: usize,
-    /// Wall time of the run [s] (for a merge: the sum of the shards'); not written.
+    /// Wall time of the run \[s\] (for a merge: the sum of the shards'); not written.
     #[serde(default, skip_serializing)]
     pub wall_time_s: f64,
     /// SHA-256 of `triplets.csv`, lower-case hex.
@@ -631,9 +631,9 @@ pub struct Summary {
     pub rows: usize,
     /// Distinct sequences.
     pub sequences: usize,
-    /// Range of `x[k]` [rad].
+    /// Range of `x[k]` \[rad\].
     pub x_range: (f64, f64),
-    /// Range of `u[k]` [rad].
+    /// Range of `u[k]` \[rad\].
     pub u_range: (f64, f64),
     /// Fraction of inputs inside Gardiner's elastic range `|u| < 2c`.
     pub elastic_input_fraction: f64,
@@ -641,11 +641,11 @@ pub struct Summary {
     pub no_set_fraction: f64,
     /// Fraction of reverse bends (`u < 0`).
     pub reverse_fraction: f64,
-    /// RMS of the residual `x[k+1] - (x[k] + g(u[k]))` against Gardiner [rad].
+    /// RMS of the residual `x[k+1] - (x[k] + g(u[k]))` against Gardiner \[rad\].
     pub gardiner_rms_rad: f64,
 }
 
-/// Summarises `rows` with the Gardiner constant `c` [rad].
+/// Summarises `rows` with the Gardiner constant `c` \[rad\].
 pub fn summarize(rows: &[Triplet], c: f64) -> Summary {
     let n = rows.len().max(1) as f64;
     let range = |f: &dyn Fn(&Triplet) -> f64| {

@@ -88,7 +88,7 @@ pub enum DatagenError {
     Bend {
         /// 0-based index of the bend in its sequence.
         step: usize,
-        /// The bending input [deg].
+        /// The bending input \[deg\].
         u_deg: f64,
         /// The plant's error.
         source: FeError,

@@ -29,11 +29,11 @@ pub struct SamplingPlan {
     pub min_bends: usize,
     /// Most bends in a sequence.
     pub max_bends: usize,
-    /// Lower end of the input range [deg] (reverse bends).
+    /// Lower end of the input range \[deg\] (reverse bends).
     pub u_min_deg: f64,
-    /// Upper end of the input range [deg].
+    /// Upper end of the input range \[deg\].
     pub u_max_deg: f64,
-    /// Largest loaded angle `|x[k] + u[k]|` [deg].
+    /// Largest loaded angle `|x[k] + u[k]|` \[deg\].
     pub max_loaded_deg: f64,
     /// Probability of a reverse bend.
     pub reverse_fraction: f64,
@@ -41,7 +41,7 @@ pub struct SamplingPlan {
     pub transition_fraction: f64,
     /// Probability of a small corrective bend.
     pub corrective_fraction: f64,
-    /// Largest corrective bend [deg].
+    /// Largest corrective bend \[deg\].
     pub corrective_max_deg: f64,
 }
 
@@ -175,8 +175,8 @@ impl SamplingPlan {
         lengths
     }
 
-    /// Draws the next bending input [rad] for a webbing now at `x` [rad], with Gardiner
-    /// constant `c` [rad].
+    /// Draws the next bending input \[rad\] for a webbing now at `x` \[rad\], with Gardiner
+    /// constant `c` \[rad\].
     pub fn draw_input(&self, rng: &mut ChaCha8Rng, x: f64, c: f64) -> f64 {
         let r: f64 = rng.random();
         let u_min = self.u_min_deg.to_radians();

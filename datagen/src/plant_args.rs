@@ -18,29 +18,29 @@ pub struct PlantArgs {
     /// Gripper kinematics: `pivot` (the robot's joint, default) or `free` (pure moment).
     #[arg(long, value_parser = ["pivot", "free"])]
     pub gripper: Option<String>,
-    /// Free length L between the jaws [mm] (default 6).
+    /// Free length L between the jaws in mm (default 6).
     #[arg(long)]
     pub length_mm: Option<f64>,
-    /// Width b [mm], uniform along the length (default 2.5).
+    /// Width b in mm, uniform along the length (default 2.5).
     #[arg(long)]
     pub width_mm: Option<f64>,
-    /// Thickness t [mm] (default 1).
+    /// Thickness t in mm (default 1).
     #[arg(long)]
     pub thickness_mm: Option<f64>,
     /// Material grade: al6061 (default), ti-grade2, ti-grade4, ti6al4v, ss316l (constants and
     /// sources in `fe_plant::Grade`); --youngs-gpa, --poisson, --yield-mpa override them.
     #[arg(long)]
     pub material: Option<String>,
-    /// Young's modulus E [GPa] (default 68.9, Al 6061).
+    /// Young's modulus E in GPa (default 68.9, Al 6061).
     #[arg(long)]
     pub youngs_gpa: Option<f64>,
     /// Poisson's ratio (default 0.33).
     #[arg(long)]
     pub poisson: Option<f64>,
-    /// Yield stress S [MPa] (default 276).
+    /// Yield stress S in MPa (default 276).
     #[arg(long)]
     pub yield_mpa: Option<f64>,
-    /// Linear hardening: plastic modulus H [MPa] (d sigma / d eps_p; default 0, perfectly
+    /// Linear hardening: plastic modulus H in MPa (d sigma / d eps_p; default 0, perfectly
     /// plastic; uniaxial section only).
     #[arg(long)]
     pub hardening_mpa: Option<f64>,
@@ -48,7 +48,7 @@ pub struct PlantArgs {
     /// mixed (half each).
     #[arg(long, value_parser = ["isotropic", "kinematic", "mixed"])]
     pub hardening: Option<String>,
-    /// Pivot distance d behind the end [mm] (pivot gripper; default L/2).
+    /// Pivot distance d behind the end in mm (pivot gripper; default L/2).
     #[arg(long)]
     pub pivot_mm: Option<f64>,
     /// Beam elements along L (default 8 for L/t = 6, scaled with L/t).

@@ -1,7 +1,7 @@
 //! Closed-form references: Gardiner's springback equation and the elastic-plastic
 //! moment-curvature relation of a rectangular EPP section under pure bending.
 
-/// Gardiner's post-springback angle of a virgin strip bent to the loaded angle `a` [rad]:
+/// Gardiner's post-springback angle of a virgin strip bent to the loaded angle `a` \[rad\]:
 /// `g(a) = 4 c^3 / a^2 + a - 3 c` for `|a| >= 2c`, `0` for `|a| < 2c` (elastic), odd in `a`;
 /// `c = S L / (E t)`.
 pub fn gardiner(a: f64, c: f64) -> f64 {

@@ -39,7 +39,7 @@ const LINE_SEARCH_STEPS: usize = 8;
 /// closer minimum).
 const LINE_SEARCH_SLOPE: f64 = 0.5;
 
-/// Largest change of any nodal rotation in one Newton iteration [rad]. A longer step is scaled
+/// Largest change of any nodal rotation in one Newton iteration \[rad\]. A longer step is scaled
 /// down as a whole (a trust region): on a nearly singular tangent (a section close to fully
 /// plastic) an unlimited Newton step can land on a spurious far-away equilibrium where every
 /// fiber sits on its yield surface.
@@ -97,9 +97,9 @@ pub(crate) struct Beam {
     pub f_int: Vec<f64>,
     /// Sum of the magnitudes of the element forces at each dof (last assembly).
     f_abs: Vec<f64>,
-    /// Length of the webbing [m].
+    /// Length of the webbing \[m\].
     length: f64,
-    /// Plastic work dissipated over every committed increment so far [J].
+    /// Plastic work dissipated over every committed increment so far \[J\].
     pub plastic_work: f64,
     force_scale: f64,
     moment_scale: f64,
@@ -328,7 +328,7 @@ impl Beam {
         }
     }
 
-    /// The first integration point (arc length `s` [m] and curvature [1/m]) whose section
+    /// The first integration point (arc length `s` \[m\] and curvature [1/m]) whose section
     /// yields through its whole thickness at the committed state, if any.
     pub fn fully_plastic_section(&self) -> Option<(f64, f64)> {
         let fpe = self.fibers_per_element;

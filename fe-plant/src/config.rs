@@ -11,16 +11,16 @@ use crate::material::{Grade, Material, SectionKind};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case")]
 pub enum WidthProfile {
-    /// Constant width `b` [m].
+    /// Constant width `b` \[m\].
     Uniform {
-        /// Width [m].
+        /// Width \[m\].
         width: f64,
     },
     /// Width varying linearly from `start` at the held eyelet (`s = 0`) to `end` at the bent one.
     Linear {
-        /// Width at `s = 0` [m].
+        /// Width at `s = 0` \[m\].
         start: f64,
-        /// Width at `s = L` [m].
+        /// Width at `s = L` \[m\].
         end: f64,
     },
 }
@@ -52,7 +52,7 @@ pub enum GripperMode {
     /// The end rotates rigidly about a pivot fixed in space for the bend, on the end tangent a
     /// distance `distance` behind the end, located afresh at every grip.
     Pivot {
-        /// Pivot distance `d` behind the end [m].
+        /// Pivot distance `d` behind the end \[m\].
         distance: f64,
     },
 }
@@ -61,7 +61,7 @@ pub enum GripperMode {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSettings {
-    /// Largest gripper rotation per loading increment [rad].
+    /// Largest gripper rotation per loading increment \[rad\].
     pub max_increment: f64,
     /// Number of equal increments of the release ramp.
     pub release_increments: usize,
@@ -102,11 +102,11 @@ pub struct PlantConfig {
     pub material: Material,
     /// Fiber law.
     pub section: SectionKind,
-    /// Free length `L` between the jaws [m].
+    /// Free length `L` between the jaws \[m\].
     pub length: f64,
     /// Width along the axis.
     pub width: WidthProfile,
-    /// Thickness `t` [m].
+    /// Thickness `t` \[m\].
     pub thickness: f64,
     /// Beam element formulation (`force`, the default, or `displacement`).
     #[serde(default)]
@@ -204,7 +204,7 @@ impl PlantConfig {
         self
     }
 
-    /// Gardiner constant `c = S L / (E t)` [rad], with the effective modulus and flow stress of
+    /// Gardiner constant `c = S L / (E t)` \[rad\], with the effective modulus and flow stress of
     /// the section kind (`E/(1-nu^2)` and `2S/sqrt(3)` in plane strain).
     pub fn gardiner_c(&self) -> f64 {
         self.material.flow_stress(self.section) * self.length

@@ -228,7 +228,7 @@ const FORCE_TOLERANCE: f64 = 1e-10;
 /// by Newton on both: with `f_g = k_s,g^-1`, the unbalance `r_g = b_g q - s_g(e_g)` and the
 /// flexibility `F = L0 sum w_g b_g^T f_g b_g`,
 /// `dq = F^-1 (v - L0 sum w_g b_g^T (e_g + f_g r_g))`, `e_g += f_g (r_g + b_g dq)`, `q += dq`,
-/// until the unbalance and the force correction `dq` are below [`FORCE_TOLERANCE`] of the
+/// until the unbalance and the force correction `dq` are below `FORCE_TOLERANCE` (1e-10) of the
 /// reference moment `m_ref` (the webbing's, see `assembly`) and of the axial force
 /// `6 m_ref / t` that stresses the outer fibers as much. The consistent tangent is `k_b = F^-1` at the converged
 /// state. Every fiber is evaluated from its committed state (backward Euler over the whole

@@ -52,7 +52,7 @@ pub enum FeError {
          modulus > 0"
     )]
     BeyondResolution {
-        /// The loaded angle asked for [deg].
+        /// The loaded angle asked for \[deg\].
         loaded_deg: f64,
         /// Why: where and at what the section yields through.
         why: String,
@@ -70,11 +70,11 @@ pub enum FeError {
          solver.verify_mesh"
     )]
     MeshSensitive {
-        /// Released angle on the plant's mesh [deg].
+        /// Released angle on the plant's mesh \[deg\].
         x_deg: f64,
         /// What the refined run gave.
         detail: String,
-        /// Allowed difference [deg].
+        /// Allowed difference \[deg\].
         tolerance_deg: f64,
     },
     /// A bending input is not a finite number.

@@ -89,13 +89,13 @@ impl std::str::FromStr for Hardening {
 /// default, with optional linear hardening.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Material {
-    /// Young's modulus `E` [Pa].
+    /// Young's modulus `E` \[Pa\].
     pub youngs_modulus: f64,
     /// Poisson's ratio `nu` [-].
     pub poisson: f64,
-    /// Uniaxial yield stress `S` [Pa].
+    /// Uniaxial yield stress `S` \[Pa\].
     pub yield_stress: f64,
-    /// Plastic hardening modulus `H` [Pa] (0: perfectly plastic, the default).
+    /// Plastic hardening modulus `H` \[Pa\] (0: perfectly plastic, the default).
     #[serde(default)]
     pub hardening_modulus: f64,
     /// How the hardening moves the yield surface.
@@ -146,7 +146,7 @@ impl Material {
 /// The metals fixation plates are made of, with typical room-temperature constants (the
 /// annealed or mill-annealed condition plates are formed in). Values and sources:
 ///
-/// | id | alloy | E [GPa] | nu | S [MPa] | source |
+/// | id | alloy | E \[GPa\] | nu | S \[MPa\] | source |
 /// |---|---|---|---|---|---|
 /// | `al6061` | Al 6061-T6 (the paper's) | 68.9 | 0.33 | 276 | ASM Aerospace Specification Metals, Al 6061-T6 data sheet |
 /// | `ti-grade2` | CP titanium grade 2 | 105 | 0.37 | 275 | ASTM F67 grade 2 minimum yield; ASM Handbook vol. 2, CP Ti |
@@ -236,7 +236,7 @@ pub struct FiberState {
     pub eps_p_x: f64,
     /// Plastic strain across the width (plane strain only).
     pub eps_p_y: f64,
-    /// Back stress `alpha` [Pa] (kinematic hardening, uniaxial).
+    /// Back stress `alpha` \[Pa\] (kinematic hardening, uniaxial).
     pub back_stress: f64,
     /// Accumulated plastic strain `eps_bar` (isotropic hardening, uniaxial).
     pub eps_bar: f64,
@@ -245,9 +245,9 @@ pub struct FiberState {
 /// Result of a trial evaluation of one fiber.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FiberResponse {
-    /// Axial stress `sigma_x` [Pa].
+    /// Axial stress `sigma_x` \[Pa\].
     pub stress: f64,
-    /// Algorithmic tangent `d sigma_x / d eps_x` [Pa].
+    /// Algorithmic tangent `d sigma_x / d eps_x` \[Pa\].
     pub tangent: f64,
     /// Trial state, to be committed when the increment converges.
     pub state: FiberState,

@@ -33,20 +33,20 @@ use crate::material::FiberState;
 /// Position and rotation of the end section `s = L`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct EndPose {
-    /// x coordinate [m] (the webbing starts along x from the clamp at the origin).
+    /// x coordinate \[m\] (the webbing starts along x from the clamp at the origin).
     pub x: f64,
-    /// y coordinate [m].
+    /// y coordinate \[m\].
     pub y: f64,
-    /// Rotation relative to the clamped end [rad].
+    /// Rotation relative to the clamped end \[rad\].
     pub theta: f64,
 }
 
 /// Loads the gripper applies to the end node (global axes, moment about the end node).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct EndLoad {
-    /// Force along x [N].
+    /// Force along x \[N\].
     pub fx: f64,
-    /// Force along y [N].
+    /// Force along y \[N\].
     pub fy: f64,
     /// Moment [N m].
     pub moment: f64,
@@ -66,13 +66,13 @@ pub struct PathPoint {
 /// Everything one bend produced.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BendOutcome {
-    /// Pre-bending angle `x[k]` [rad].
+    /// Pre-bending angle `x[k]` \[rad\].
     pub x_before: f64,
-    /// Bending input `u[k]` [rad].
+    /// Bending input `u[k]` \[rad\].
     pub u: f64,
-    /// Post-springback angle `x[k+1]` [rad].
+    /// Post-springback angle `x[k+1]` \[rad\].
     pub x_after: f64,
-    /// Loaded angle `x[k] + u[k]` [rad].
+    /// Loaded angle `x[k] + u[k]` \[rad\].
     pub loaded_angle: f64,
     /// End pose while the gripper holds.
     pub loaded_end: EndPose,
@@ -90,17 +90,17 @@ pub struct BendOutcome {
     pub cutbacks: usize,
     /// Converged increments in order.
     pub path: Vec<PathPoint>,
-    /// Arc length [m] of the first section that yields through its whole thickness at the
+    /// Arc length \[m\] of the first section that yields through its whole thickness at the
     /// loaded state, if one does: a plastic hinge of the perfectly plastic webbing (in pivot
     /// mode typically under the chord's compression). Its rotation is concentrated at an
     /// integration point, so local strains there depend on the mesh while the angles converge.
     pub fully_plastic_at: Option<f64>,
-    /// Plastic work this bend dissipated [J].
+    /// Plastic work this bend dissipated \[J\].
     pub plastic_work: f64,
 }
 
 impl BendOutcome {
-    /// Springback `x[k] + u[k] - x[k+1]` [rad].
+    /// Springback `x[k] + u[k] - x[k+1]` \[rad\].
     pub fn springback(&self) -> f64 {
         self.loaded_angle - self.x_after
     }
@@ -149,7 +149,7 @@ impl BendingPlant {
         &self.config
     }
 
-    /// Current released angle `x[k]` [rad].
+    /// Current released angle `x[k]` \[rad\].
     pub fn angle(&self) -> f64 {
         self.end_pose().theta
     }
@@ -170,7 +170,7 @@ impl BendingPlant {
         }
     }
 
-    /// Plastic work dissipated in the webbing over every bend so far [J]: per converged
+    /// Plastic work dissipated in the webbing over every bend so far \[J\]: per converged
     /// increment, every fiber's volume times `sigma . d eps_p` of its return map (see
     /// `material::fiber_dissipation`). A mesh-objective measure of what the bends cost the
     /// metal, unlike a point's peak plastic strain at a perfectly plastic hinge.
@@ -202,7 +202,7 @@ impl BendingPlant {
         }
     }
 
-    /// Applies bend `u` [rad] (relative to the current released pose) and releases.
+    /// Applies bend `u` \[rad\] (relative to the current released pose) and releases.
     /// On error the plant keeps its state from before the bend.
     pub fn bend(&mut self, u: f64) -> Result<BendOutcome, FeError> {
         if !u.is_finite() {
@@ -621,7 +621,7 @@ impl BendingPlant {
     }
 }
 
-/// Absolute part of the released-angle range check's tolerance [rad].
+/// Absolute part of the released-angle range check's tolerance \[rad\].
 pub const ANGLE_TOL_ABS: f64 = 1e-7;
 /// Relative part (of `|u|`) of the released-angle range check's tolerance in `free` mode: under
 /// a pure moment a re-bend below the largest earlier loaded angle retraces the unloading path

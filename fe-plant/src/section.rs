@@ -21,7 +21,7 @@ use crate::material::{
 /// Stress resultants and tangent of a section.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SectionResponse {
-    /// Axial force `N` [N].
+    /// Axial force `N` \[N\].
     pub axial: f64,
     /// Bending moment `M` [N m].
     pub moment: f64,
@@ -36,9 +36,9 @@ pub struct Section {
     pub material: Material,
     /// Fiber law.
     pub kind: SectionKind,
-    /// Width `b` [m].
+    /// Width `b` \[m\].
     pub width: f64,
-    /// Thickness `t` [m].
+    /// Thickness `t` \[m\].
     pub thickness: f64,
     /// Number of layers through the thickness.
     pub fibers: usize,

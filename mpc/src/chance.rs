@@ -113,14 +113,14 @@ pub fn normal_quantile(p: f64) -> f64 {
 pub struct ChanceSettings {
     /// Largest accepted probability of passing `x_ref + tol` with one bend.
     pub epsilon: f64,
-    /// Standard deviation of the angle measurement [rad].
+    /// Standard deviation of the angle measurement \[rad\].
     pub noise_sd: f64,
     /// Batch-to-batch spread of the springback, relative to the predicted springback.
     pub batch_rel_sd: f64,
     /// Band probability at which the controller aims into the band now; below it, it
     /// approaches with the largest feasible bend.
     pub p_reach: f64,
-    /// Smallest predicted change of a bend worth making [rad].
+    /// Smallest predicted change of a bend worth making \[rad\].
     pub min_effect: f64,
     /// Scan points over the input interval.
     pub scan: usize,
@@ -196,11 +196,11 @@ pub enum ChanceMode {
 /// One decision of the chance-constrained controller.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ChanceDecision {
-    /// The bend to apply now [rad] (0 when done or stopping).
+    /// The bend to apply now \[rad\] (0 when done or stopping).
     pub u: f64,
-    /// Predicted mean of the next angle [rad].
+    /// Predicted mean of the next angle \[rad\].
     pub predicted: f64,
-    /// Predicted standard deviation of the next angle [rad].
+    /// Predicted standard deviation of the next angle \[rad\].
     pub sd: f64,
     /// Predicted probability of passing `x_ref + tol`.
     pub p_overbend: f64,
@@ -324,7 +324,7 @@ impl<M: SpringbackModel> ChanceController<M> {
         None
     }
 
-    /// The decision from the measured angle `x_measured` [rad].
+    /// The decision from the measured angle `x_measured` \[rad\].
     pub fn next_input(&self, x_measured: f64) -> Result<ChanceDecision, MpcError> {
         if !x_measured.is_finite() {
             return Err(MpcError::NotFinite {
@@ -416,7 +416,7 @@ impl<M: SpringbackModel> ChanceController<M> {
     }
 }
 
-/// Resolution of the input refinements [rad] (6e-4 deg, a thousandth of the tolerance band).
+/// Resolution of the input refinements \[rad\] (6e-4 deg, a thousandth of the tolerance band).
 const U_TOL: f64 = 1e-5;
 
 /// The feasibility boundary between a feasible point and an infeasible one (either may have

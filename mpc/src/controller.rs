@@ -16,16 +16,16 @@ use crate::MpcError;
 /// The plant as the controller sees it: apply a bend, get the measured angle back. The FE
 /// plant plugs in from the bench crate; the plant never sees the controller.
 pub trait Plant {
-    /// Applies the bending input `u` [rad] and returns the angle after release [rad].
+    /// Applies the bending input `u` \[rad\] and returns the angle after release \[rad\].
     fn bend(&mut self, u: f64) -> Result<f64, Box<dyn std::error::Error + Send + Sync>>;
 }
 
 /// One controller decision.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Decision {
-    /// The input to apply now, `u[k]` [rad].
+    /// The input to apply now, `u[k]` \[rad\].
     pub u: f64,
-    /// The model's prediction of the angle after it, `F(x[k], u[k])` [rad].
+    /// The model's prediction of the angle after it, `F(x[k], u[k])` \[rad\].
     pub predicted: f64,
     /// How the solve went.
     pub status: SolveStatus,
@@ -70,7 +70,7 @@ impl<M: SpringbackModel> Controller<M> {
         self.has_plan = false;
     }
 
-    /// Solves the problem from the measured angle `x_measured` [rad] and returns the input to
+    /// Solves the problem from the measured angle `x_measured` \[rad\] and returns the input to
     /// apply now. Errors only on a non-finite measurement.
     pub fn next_input(&mut self, x_measured: f64) -> Result<Decision, MpcError> {
         if !x_measured.is_finite() {
@@ -158,31 +158,31 @@ impl Outcome {
 pub struct SolveRecord {
     /// The decision.
     pub decision: Decision,
-    /// Wall time of the solve [s].
+    /// Wall time of the solve \[s\].
     pub time_s: f64,
 }
 
 /// A closed-loop run on one webbing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Episode {
-    /// True angles `x[0..]` [rad] (the plant's, before measurement noise).
+    /// True angles `x[0..]` \[rad\] (the plant's, before measurement noise).
     pub states: Vec<f64>,
-    /// Measured angles [rad], one per state.
+    /// Measured angles \[rad\], one per state.
     pub measured: Vec<f64>,
-    /// Inputs applied [rad].
+    /// Inputs applied \[rad\].
     pub inputs: Vec<f64>,
     /// The solves, one per input (a last solve that chose not to bend included).
     pub solves: Vec<SolveRecord>,
     /// How it ended.
     pub outcome: Outcome,
-    /// Final true error `x - x_ref` [rad].
+    /// Final true error `x - x_ref` \[rad\].
     pub final_error: f64,
 }
 
 /// Runs the closed loop: measure, solve, bend, until the measured angle is within tolerance,
 /// the target is passed, the controller stops, the plant fails, or `max_bends` bends are used.
 /// The plant starts at the true angle `x0`; measurements add zero-mean Gaussian noise of
-/// standard deviation `noise_sd` [rad] drawn from ChaCha8 seeded with `seed`.
+/// standard deviation `noise_sd` \[rad\] drawn from ChaCha8 seeded with `seed`.
 pub fn run_episode<M: SpringbackModel, P: Plant + ?Sized>(
     controller: &mut Controller<M>,
     plant: &mut P,

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::MpcError;
 
-/// A one-step springback model, what the controller needs: `x[k+1] = F(x[k], u[k])` [rad] and
+/// A one-step springback model, what the controller needs: `x[k+1] = F(x[k], u[k])` \[rad\] and
 /// its partial derivatives. Implementations are cheap, allocation-free and never panic; a
 /// prediction that cannot be made is NaN (the solver treats it as infeasible).
 pub trait SpringbackModel: Send + Sync {
@@ -51,7 +51,7 @@ impl<M: SpringbackModel + ?Sized> SpringbackModel for &M {
     }
 }
 
-/// Gardiner's springback of a virgin strip (EPP, pure bending) at loaded angle `a` [rad]:
+/// Gardiner's springback of a virgin strip (EPP, pure bending) at loaded angle `a` \[rad\]:
 /// `g(a) = 4 c^3 / a^2 + a - 3 c` for `|a| >= 2c`, `0` for `|a| < 2c`, odd in `a`.
 #[inline]
 pub fn gardiner(a: f64, c: f64) -> f64 {
@@ -79,12 +79,12 @@ pub fn gardiner_slope(a: f64, c: f64) -> f64 {
 /// bend of a virgin strip, `x[k+1] = x[k] + g(u[k])`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Gardiner {
-    /// Gardiner constant `c = S L / (E t)` [rad].
+    /// Gardiner constant `c = S L / (E t)` \[rad\].
     pub c: f64,
 }
 
 impl Gardiner {
-    /// The model with constant `c` [rad]; `c` must be finite and positive.
+    /// The model with constant `c` \[rad\]; `c` must be finite and positive.
     pub fn new(c: f64) -> Result<Self, MpcError> {
         if !c.is_finite() {
             return Err(MpcError::NotFinite {
@@ -101,8 +101,8 @@ impl Gardiner {
         Ok(Self { c })
     }
 
-    /// `c = S L / (E t)` from yield stress `S` [Pa], modulus `E` [Pa], bending length `L` [m]
-    /// and thickness `t` [m].
+    /// `c = S L / (E t)` from yield stress `S` \[Pa\], modulus `E` \[Pa\], bending length `L` \[m\]
+    /// and thickness `t` \[m\].
     pub fn from_material(
         yield_stress: f64,
         youngs_modulus: f64,
@@ -127,7 +127,7 @@ impl SpringbackModel for Gardiner {
     }
 }
 
-/// One training sample `(x[k], u[k], x[k+1])` [rad].
+/// One training sample `(x[k], u[k], x[k+1])` \[rad\].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
     /// Pre-bending angle.
@@ -209,7 +209,7 @@ impl GpEnhanced {
         Ok(())
     }
 
-    /// The GP residual `m(x, u)` alone [rad].
+    /// The GP residual `m(x, u)` alone \[rad\].
     pub fn residual(&self, x: f64, u: f64) -> f64 {
         self.gp.predict_mean(&[x, u]).unwrap_or(f64::NAN)
     }

@@ -58,17 +58,17 @@ pub struct MpcProblem {
     pub r: f64,
     /// Terminal weight on the tracking error.
     pub qf: f64,
-    /// Lower input bound [rad].
+    /// Lower input bound \[rad\].
     pub u_min: f64,
-    /// Upper input bound [rad].
+    /// Upper input bound \[rad\].
     pub u_max: f64,
-    /// Lower state bound [rad].
+    /// Lower state bound \[rad\].
     pub x_min: f64,
-    /// Upper state bound [rad].
+    /// Upper state bound \[rad\].
     pub x_max: f64,
-    /// Target angle [rad].
+    /// Target angle \[rad\].
     pub x_ref: f64,
-    /// Convergence tolerance on `|x - x_ref|` [rad].
+    /// Convergence tolerance on `|x - x_ref|` \[rad\].
     pub tolerance: f64,
     /// Most bends per webbing.
     pub max_bends: usize,

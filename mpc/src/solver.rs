@@ -56,7 +56,7 @@ use crate::MpcError;
 pub struct SolverSettings {
     /// Grid intervals per input over the input box (the scan that makes the solver global).
     pub grid: usize,
-    /// Absolute tolerance on the inputs of the refinement [rad].
+    /// Absolute tolerance on the inputs of the refinement \[rad\].
     pub tol_u: f64,
     /// Iteration limit of each 1-D refinement.
     pub max_iter: usize,
@@ -81,7 +81,7 @@ pub struct SolveStatus {
     pub feasible: bool,
     /// Model rollouts (cost evaluations) used.
     pub iterations: usize,
-    /// Largest state-bound violation of the returned inputs [rad] (0 when feasible).
+    /// Largest state-bound violation of the returned inputs \[rad\] (0 when feasible).
     pub violation: f64,
     /// Cost of the returned inputs.
     pub cost: f64,
@@ -208,7 +208,7 @@ pub struct Solver {
     memo_len: usize,
 }
 
-/// Tolerance [rad] of the first search for a feasibility boundary (see `Solver::boundary`):
+/// Tolerance \[rad\] of the first search for a feasibility boundary (see `Solver::boundary`):
 /// 0.006 deg, far below the resolution of a bend and of the models.
 const BOUNDARY_COARSE: f64 = 1e-4;
 

@@ -1,11 +1,25 @@
 //! Fits the springback residual GP on a dataset CSV (`seq,step,x_k_rad,u_k_rad,x_next_rad`) and
-//! prints the fit time and likelihood: `cargo run --release -p gp --example fit_real -- FILE C`.
+//! prints the fit time and likelihood: `cargo run --release -p gp --example fit_real -- [FILE [C]]` (C defaults to the
+//! dataset's own, from the meta.json beside it).
 use gp::{GaussianProcess, GpOptions, Hyper, Kernel};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let file = args.get(1).map_or("data/triplets.csv", String::as_str);
-    let c: f64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(0.024035);
+    // Gardiner's c: the argument, else the dataset's own (meta.json beside the CSV, written by
+    // datagen from the plant that generated the data).
+    let c: f64 = match args.get(2) {
+        Some(s) => s.parse().expect("C must be a number [rad]"),
+        None => {
+            let meta = std::path::Path::new(file).with_file_name("meta.json");
+            let text = std::fs::read_to_string(&meta)
+                .unwrap_or_else(|e| panic!("no C given and {}: {e}", meta.display()));
+            let v: serde_json::Value = serde_json::from_str(&text).expect("meta.json parses");
+            v["gardiner_c_rad"]
+                .as_f64()
+                .expect("meta.json has gardiner_c_rad")
+        }
+    };
     let text = std::fs::read_to_string(file).expect("read the CSV");
     let mut x = Vec::new();
     let mut y = Vec::new();

@@ -15,7 +15,15 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
 path = sys.argv[1] if len(sys.argv) > 1 else "data/triplets.csv"
-c = float(sys.argv[2]) if len(sys.argv) > 2 else 0.024035
+if len(sys.argv) > 2:
+    c = float(sys.argv[2])
+else:
+    # The dataset's own Gardiner constant, from the meta.json datagen wrote beside it.
+    import json
+    import os
+
+    with open(os.path.join(os.path.dirname(path) or ".", "meta.json")) as f:
+        c = json.load(f)["gardiner_c_rad"]
 d = np.loadtxt(path, delimiter=",", skiprows=1)
 xk, u, xn = d[:, 2], d[:, 3], d[:, 4]
 m = np.abs(u)

@@ -11,7 +11,10 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
 
-const C: f64 = 0.024035;
+/// The default webbing's Gardiner constant [rad], from the plant.
+fn gardiner_c() -> f64 {
+    fe_plant::PlantConfig::default().gardiner_c()
+}
 
 fn gp_model() -> GpEnhanced {
     gp_model_n(238)
@@ -23,7 +26,7 @@ fn gp_model_n(n: usize) -> GpEnhanced {
         .map(|_| {
             let x: f64 = rng.random_range(0.0..0.36);
             let u: f64 = rng.random_range(-0.05..0.53);
-            let g = gardiner(u, C);
+            let g = gardiner(u, gardiner_c());
             Sample {
                 x,
                 u,
@@ -32,7 +35,7 @@ fn gp_model_n(n: usize) -> GpEnhanced {
         })
         .collect();
     GpEnhanced::train(
-        Gardiner::new(C).unwrap(),
+        Gardiner::new(gardiner_c()).unwrap(),
         &samples,
         GpEnhanced::default_kernel(),
         &GpEnhanced::default_options(1),
@@ -42,7 +45,7 @@ fn gp_model_n(n: usize) -> GpEnhanced {
 
 fn solve(c: &mut Criterion) {
     let p = MpcProblem::paper();
-    let g = Gardiner::new(C).unwrap();
+    let g = Gardiner::new(gardiner_c()).unwrap();
     let gp = gp_model();
     let mut solver = Solver::new(SolverSettings::default());
     for (name, x0) in [("virgin", 0.0), ("near_target", 18.8f64.to_radians())] {

@@ -416,12 +416,19 @@ impl<M: SpringbackModel> ChanceController<M> {
     }
 }
 
-/// Resolution of the input refinements \[rad\] (6e-4 deg, a thousandth of the tolerance band).
+/// Resolution of the band-probability maximisation \[rad\] (6e-4 deg, a thousandth of the
+/// tolerance band; an interior maximum is flat, so it costs `P''/2 du^2`, about 1e-7).
 const U_TOL: f64 = 1e-5;
 
+/// Resolution of the feasibility boundary \[rad\]. Where the band probability peaks at the
+/// constraint (it grows with `u` up to the boundary) an error `du` there costs `dP/du du`
+/// (about 30 per rad at a 5-deg target), so the boundary is located to 1e-8 rad: Brent's
+/// zero finder converges superlinearly and this costs one or two evaluations over 1e-5.
+const BOUNDARY_TOL: f64 = 1e-8;
+
 /// The feasibility boundary between a feasible point and an infeasible one (either may have
-/// the larger input): Brent's zero finder on `g(u)` to [`U_TOL`], returning the feasible point
-/// nearest the boundary among those it evaluated (never worse than `feasible`).
+/// the larger input): Brent's zero finder on `g(u)` to [`BOUNDARY_TOL`], returning the
+/// feasible point nearest the boundary among those it evaluated (never worse than `feasible`).
 fn boundary(at: &mut impl FnMut(f64) -> Point, feasible: Point, infeasible: Point) -> Point {
     let mut best = feasible;
     let mut f = |u: f64| {
@@ -438,7 +445,7 @@ fn boundary(at: &mut impl FnMut(f64) -> Point, feasible: Point, infeasible: Poin
         feasible.g,
         infeasible.u,
         infeasible.g,
-        U_TOL,
+        BOUNDARY_TOL,
         60,
         |g| g <= 0.0,
     );
@@ -537,7 +544,7 @@ mod tests {
 
     #[test]
     fn the_decision_is_the_global_optimum_of_a_dense_grid() {
-        let g = Gardiner::new(0.024035).unwrap();
+        let g = Gardiner::new(fe_plant::PlantConfig::default().gardiner_c()).unwrap();
         for target in [5.0, 10.0, 20.0, 29.0, 35.0] {
             for x_deg in [0.0, 2.0, 9.0, 15.0] {
                 if x_deg >= target - 0.65 {
@@ -586,7 +593,7 @@ mod tests {
         use rand_distr::{Distribution, Normal};
         // At the constraint's boundary the overbend probability must be eps: sample the
         // predicted Gaussian and count.
-        let g = Gardiner::new(0.024035).unwrap();
+        let g = Gardiner::new(fe_plant::PlantConfig::default().gardiner_c()).unwrap();
         let c = ChanceController::new(
             g,
             MpcProblem {
@@ -624,7 +631,7 @@ mod tests {
     fn a_state_with_no_effective_safe_bend_stops() {
         // Already 0.7 deg short, no model variance: a tiny batch spread still allows reaching
         // the band, but a huge one forbids every effective bend.
-        let g = Gardiner::new(0.024035).unwrap();
+        let g = Gardiner::new(fe_plant::PlantConfig::default().gardiner_c()).unwrap();
         let p = MpcProblem {
             x_ref: 20f64.to_radians(),
             x_max: 20f64.to_radians(),

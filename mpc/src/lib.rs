@@ -20,8 +20,9 @@
 //! ```
 //! use mpc::{Controller, Gardiner, MpcProblem, Plant, SolverSettings};
 //!
-//! // The paper's problem (Table 3) with the Gardiner model of the default webbing.
-//! let model = Gardiner::from_material(276e6, 68.9e9, 6e-3, 1e-3)?;
+//! // The paper's problem (Table 3) with the Gardiner model of the default webbing, whose
+//! // constant c = S L / (E t) the plant derives (from its section and material).
+//! let model = Gardiner::new(fe_plant::PlantConfig::default().gardiner_c())?;
 //! let mut ctl = Controller::new(model, MpcProblem::paper(), SolverSettings::default())?;
 //! // Once per bend: the measured angle in, the bend to apply out.
 //! let d = ctl.next_input(0.0)?;

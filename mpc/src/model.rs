@@ -100,17 +100,6 @@ impl Gardiner {
         }
         Ok(Self { c })
     }
-
-    /// `c = S L / (E t)` from yield stress `S` \[Pa\], modulus `E` \[Pa\], bending length `L` \[m\]
-    /// and thickness `t` \[m\].
-    pub fn from_material(
-        yield_stress: f64,
-        youngs_modulus: f64,
-        length: f64,
-        thickness: f64,
-    ) -> Result<Self, MpcError> {
-        Self::new(yield_stress * length / (youngs_modulus * thickness))
-    }
 }
 
 impl SpringbackModel for Gardiner {

@@ -1,7 +1,7 @@
 //! Closed loops on toy plants whose springback is known.
 mod common;
 
-use common::{brute_force, C};
+use common::{brute_force, c};
 use mpc::model::gardiner;
 use mpc::{run_episode, Controller, Gardiner, MpcProblem, Outcome, Plant, SolverSettings};
 
@@ -14,7 +14,7 @@ struct ToyPlant {
 
 impl Plant for ToyPlant {
     fn bend(&mut self, u: f64) -> Result<f64, Box<dyn std::error::Error + Send + Sync>> {
-        let springback = u - gardiner(u, C);
+        let springback = u - gardiner(u, c());
         self.x += u - self.scale * springback;
         Ok(self.x)
     }
@@ -28,7 +28,7 @@ impl Plant for Broken {
 }
 
 fn controller(p: MpcProblem) -> Controller<Gardiner> {
-    Controller::new(Gardiner::new(C).unwrap(), p, SolverSettings::default()).unwrap()
+    Controller::new(Gardiner::new(c()).unwrap(), p, SolverSettings::default()).unwrap()
 }
 
 #[test]
@@ -48,7 +48,7 @@ fn exact_model_and_aggressive_weights_converge_in_one_bend() {
 
 /// The same loop with a brute-force optimiser: an independent oracle of the whole episode.
 fn oracle_episode(p: &MpcProblem, scale: f64) -> (Vec<f64>, Option<usize>) {
-    let model = Gardiner::new(C).unwrap();
+    let model = Gardiner::new(c()).unwrap();
     let mut plant = ToyPlant { x: 0.0, scale };
     let mut inputs = Vec::new();
     let mut x = 0.0;
@@ -103,14 +103,14 @@ fn less_springback_than_modelled_lands_past_the_prediction() {
     // bend lands beyond the model's landing point; the episode then judges the measured angle:
     // within tolerance it converges, beyond it the target is passed (and the loop stops).
     let p = MpcProblem::paper_aggressive();
-    let mut c = controller(p);
+    let mut ctl = controller(p);
     let mut plant = ToyPlant {
         x: 0.0,
         scale: 0.85,
     };
-    let ep = run_episode(&mut c, &mut plant, 0.0, 0.0, 1).unwrap();
+    let ep = run_episode(&mut ctl, &mut plant, 0.0, 0.0, 1).unwrap();
     let d = ep.solves[0].decision;
-    let expect_x1 = d.u - 0.85 * (d.u - gardiner(d.u, C));
+    let expect_x1 = d.u - 0.85 * (d.u - gardiner(d.u, c()));
     assert!((ep.states[1] - expect_x1).abs() < 1e-15);
     assert!(ep.states[1] > d.predicted);
     let want = if (expect_x1 - p.x_ref).abs() <= p.tolerance {

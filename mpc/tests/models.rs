@@ -2,7 +2,7 @@
 //! conventions, problem validation.
 mod common;
 
-use common::{gp_model, true_law, C};
+use common::{c, gp_model, true_law};
 use mpc::model::{gardiner, gardiner_slope};
 use mpc::solver::{evaluate, predict_trajectory};
 use mpc::{Gardiner, MpcError, MpcProblem, SpringbackModel, Tail};
@@ -27,7 +27,7 @@ fn fd_check<M: SpringbackModel>(model: &M, x: f64, u: f64, tol: f64) {
 
 #[test]
 fn derivatives_match_finite_differences() {
-    let g = Gardiner::new(C).unwrap();
+    let g = Gardiner::new(c()).unwrap();
     let gp = gp_model();
     for x in [0.0, 0.1, 0.3] {
         // Away from the kink at |u| = 2c (where g is C^1 but not C^2).
@@ -40,31 +40,29 @@ fn derivatives_match_finite_differences() {
 
 #[test]
 fn gardiner_is_continuous_and_c1_at_the_elastic_limit() {
-    let a = 2.0 * C;
+    let a = 2.0 * c();
     for s in [1.0, -1.0] {
         let e = 1e-9;
-        let inside = gardiner(s * (a - e), C);
-        let outside = gardiner(s * (a + e), C);
+        let inside = gardiner(s * (a - e), c());
+        let outside = gardiner(s * (a + e), c());
         assert_eq!(inside, 0.0);
         assert!(outside.abs() < 1e-16, "g jumps at 2c: {outside}");
-        assert_eq!(gardiner_slope(s * (a - e), C), 0.0);
-        assert!(gardiner_slope(s * (a + e), C) < 1e-7, "g' jumps at 2c");
-        assert_eq!(gardiner(s * a, C), 0.0);
+        assert_eq!(gardiner_slope(s * (a - e), c()), 0.0);
+        assert!(gardiner_slope(s * (a + e), c()) < 1e-7, "g' jumps at 2c");
+        assert_eq!(gardiner(s * a, c()), 0.0);
     }
     // Odd function, the textbook value at a = 4c: 4c^3/16c^2 + 4c - 3c = 1.25 c.
-    assert!((gardiner(4.0 * C, C) - 1.25 * C).abs() < 1e-16);
-    assert_eq!(gardiner(-0.3, C), -gardiner(0.3, C));
+    assert!((gardiner(4.0 * c(), c()) - 1.25 * c()).abs() < 1e-16);
+    assert_eq!(gardiner(-0.3, c()), -gardiner(0.3, c()));
     // Large bends: the permanent set is a - 3c + 4c^3/a^2.
-    assert!((gardiner(1.0, C) - (1.0 - 3.0 * C + 4.0 * C * C * C)).abs() < 1e-15);
-    let m = Gardiner::from_material(276e6, 68.9e9, 6e-3, 1e-3).unwrap();
-    assert!((m.c - 0.024035).abs() < 1e-5);
+    assert!((gardiner(1.0, c()) - (1.0 - 3.0 * c() + 4.0 * c() * c() * c())).abs() < 1e-15);
     assert!(Gardiner::new(0.0).is_err() && Gardiner::new(f64::NAN).is_err());
 }
 
 #[test]
 fn gp_model_learns_the_residual() {
     let gp = gp_model();
-    let g = Gardiner::new(C).unwrap();
+    let g = Gardiner::new(c()).unwrap();
     let (mut e_gp, mut e_g) = (0.0f64, 0.0f64);
     for i in 0..50 {
         let x = 0.3 * (i as f64) / 50.0;
@@ -82,7 +80,7 @@ fn gp_model_learns_the_residual() {
 
 #[test]
 fn zero_and_hold_tails_give_the_predictions_they_define() {
-    let g = Gardiner::new(C).unwrap();
+    let g = Gardiner::new(c()).unwrap();
     let x0 = 0.05;
     let u = [0.12];
     let mut out = [0.0; 3];
@@ -91,27 +89,27 @@ fn zero_and_hold_tails_give_the_predictions_they_define() {
         ..MpcProblem::paper()
     };
     predict_trajectory(&g, &zero, x0, &u, &mut out).unwrap();
-    let x1 = x0 + gardiner(0.12, C);
+    let x1 = x0 + gardiner(0.12, c());
     assert_eq!(out, [x1, x1, x1], "zero: no further bend");
     let hold = MpcProblem {
         tail: Tail::Hold,
         ..zero
     };
     predict_trajectory(&g, &hold, x0, &u, &mut out).unwrap();
-    let x2 = x1 + gardiner(0.12, C);
+    let x2 = x1 + gardiner(0.12, c());
     assert_eq!(
         out,
-        [x1, x2, x2 + gardiner(0.12, C)],
+        [x1, x2, x2 + gardiner(0.12, c())],
         "hold: bend again by u"
     );
     // The costs: sum_{j<P} Q e_j^2 + R u_j^2 + Qf e_P^2.
     let e = |x: f64| x - zero.x_ref;
-    let (c, _) = evaluate(&g, &zero, x0, &u).unwrap();
+    let (cost, _) = evaluate(&g, &zero, x0, &u).unwrap();
     let want = 10.0 * (e(x0).powi(2) + e(x1).powi(2) + e(x1).powi(2))
         + 0.12f64.powi(2)
         + 10.0 * e(x1).powi(2);
-    assert!((c - want).abs() < 1e-14, "{c} vs {want}");
-    let (c, _) = evaluate(&g, &hold, x0, &u).unwrap();
+    assert!((cost - want).abs() < 1e-14, "{cost} vs {want}");
+    let (cost, _) = evaluate(&g, &hold, x0, &u).unwrap();
     assert!(
         evaluate(&g, &hold, x0, &[0.1, 0.2]).is_err(),
         "M = 1 takes one input"
@@ -122,8 +120,8 @@ fn zero_and_hold_tails_give_the_predictions_they_define() {
     );
     let want = 10.0 * (e(x0).powi(2) + e(x1).powi(2) + e(x2).powi(2))
         + 3.0 * 0.12f64.powi(2)
-        + 10.0 * e(x2 + gardiner(0.12, C)).powi(2);
-    assert!((c - want).abs() < 1e-14, "{c} vs {want}");
+        + 10.0 * e(x2 + gardiner(0.12, c())).powi(2);
+    assert!((cost - want).abs() < 1e-14, "{cost} vs {want}");
 }
 
 #[test]

@@ -2,7 +2,7 @@
 //! tail conventions, many random states); constraints at the solution; warm starts.
 mod common;
 
-use common::{brute_force, gp_model, C};
+use common::{brute_force, c, gp_model};
 use mpc::solver::evaluate;
 use mpc::{Gardiner, MpcProblem, Solver, SolverSettings, SpringbackModel, Tail};
 use rand::{Rng, SeedableRng};
@@ -62,7 +62,7 @@ fn check<M: SpringbackModel>(model: &M, p: &MpcProblem, xs: &[f64], n_brute: usi
 
 #[test]
 fn m1_global_optimum_matches_brute_force_gardiner() {
-    let model = Gardiner::new(C).unwrap();
+    let model = Gardiner::new(c()).unwrap();
     for (qr, tail, horizon) in [
         (10.0, Tail::Zero, 2),
         (1000.0, Tail::Zero, 2),
@@ -97,7 +97,7 @@ fn m1_global_optimum_matches_brute_force_gp() {
 
 #[test]
 fn m2_global_optimum_matches_brute_force() {
-    let g = Gardiner::new(C).unwrap();
+    let g = Gardiner::new(c()).unwrap();
     let gp = gp_model();
     for (tail, horizon) in [(Tail::Zero, 2), (Tail::Hold, 3)] {
         let p = MpcProblem {
@@ -113,7 +113,7 @@ fn m2_global_optimum_matches_brute_force() {
 
 #[test]
 fn state_bounds_hold_and_infeasible_states_get_the_least_violating_input() {
-    let model = Gardiner::new(C).unwrap();
+    let model = Gardiner::new(c()).unwrap();
     // A narrow state box: the optimum sits on the bound x <= 12 deg.
     let p = MpcProblem {
         x_max: deg(12.0),
@@ -141,7 +141,7 @@ fn state_bounds_hold_and_infeasible_states_get_the_least_violating_input() {
 
 #[test]
 fn warm_start_gives_the_same_optimum() {
-    let model = Gardiner::new(C).unwrap();
+    let model = Gardiner::new(c()).unwrap();
     let p = MpcProblem::paper();
     let mut solver = Solver::new(SolverSettings::default());
     for x0 in states(20, 9) {
@@ -163,13 +163,13 @@ fn a_local_solver_on_the_wrong_side_would_stall_here() {
     // (u = 0) and bend again past the dead zone. Show both exist and the solver picks the
     // global one (checked against brute force above); here: the two are within 10 % of each
     // other for some state, i.e. the test states exercise the hard case.
-    let model = Gardiner::new(C).unwrap();
+    let model = Gardiner::new(c()).unwrap();
     let p = MpcProblem::paper();
     let mut hard = 0;
     for x0 in states(60, 1).into_iter().skip(1).step_by(2) {
         let (c0, _) = evaluate(&model, &p, x0, &[0.0]).unwrap();
         let (ub, cb) = brute_force(&model, &p, x0, 2001).unwrap();
-        if ub[0] > 2.0 * C && (c0 - cb) / cb < 0.1 {
+        if ub[0] > 2.0 * c() && (c0 - cb) / cb < 0.1 {
             hard += 1;
         }
     }

@@ -8,13 +8,15 @@ use mpc::{Gardiner, GpEnhanced, MpcProblem, Sample, SpringbackModel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// The default webbing's Gardiner constant [rad].
-pub const C: f64 = 0.024035;
+/// The default webbing's Gardiner constant \[rad\], from the plant (`c = S L / (E t)`).
+pub fn c() -> f64 {
+    fe_plant::PlantConfig::default().gardiner_c()
+}
 
 /// A synthetic "true" plant: 10 % more permanent set than Gardiner (less springback, as the
 /// pivot gripper gives) plus a small state dependence; continuous, like the real plant.
 pub fn true_law(x: f64, u: f64) -> f64 {
-    let g = gardiner(u, C);
+    let g = gardiner(u, c());
     x + 1.1 * g + 0.004 * (3.0 * x).sin() * u
 }
 
@@ -35,7 +37,7 @@ pub fn gp_model() -> GpEnhanced {
     let mut opts = GpEnhanced::default_options(3);
     opts.restarts = 2;
     GpEnhanced::train(
-        Gardiner::new(C).unwrap(),
+        Gardiner::new(c()).unwrap(),
         &samples,
         GpEnhanced::default_kernel(),
         &opts,

@@ -1,6 +1,7 @@
 //! Fits the springback residual GP on a dataset CSV (`seq,step,x_k_rad,u_k_rad,x_next_rad`) and
-//! prints the fit time and likelihood: `cargo run --release -p gp --example fit_real -- [FILE [C]]` (C defaults to the
-//! dataset's own, from the meta.json beside it).
+//! prints the fit time and likelihood:
+//! `cargo run --release -p gp --example fit_real -- [FILE [C]]` (C defaults to the dataset's
+//! own, from the meta.json beside it).
 use gp::{GaussianProcess, GpOptions, Hyper, Kernel};
 
 fn main() {

@@ -5,8 +5,8 @@
 //!
 //! `cargo run --release -p bench --example cv_splits > target/cv_splits.json`
 use bench::cv::CvSettings;
+use bench::split::{kfold, shuffle_split};
 use datagen::PlantArgs;
-use gp::split::{kfold, shuffle_split};
 
 fn main() {
     let data = bench::data::load(

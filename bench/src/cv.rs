@@ -1,6 +1,6 @@
 //! Prediction accuracy: Gardiner vs Gardiner + GP over random splits and k-fold.
 
-use gp::split::{kfold, shuffle_split};
+use crate::split::{kfold, shuffle_split};
 use mpc::{Gardiner, GpEnhanced, Sample, SpringbackModel};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

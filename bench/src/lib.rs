@@ -15,6 +15,7 @@ pub mod data;
 pub mod eval;
 pub mod plots;
 pub mod report;
+pub mod split;
 pub mod timing;
 
 /// Errors of the harness.

@@ -4,7 +4,7 @@
 //! hyperparameters in log space ([`kernel`]), the log marginal likelihood with its analytic
 //! gradient through one Cholesky factorisation, maximum likelihood by a projected BFGS in log
 //! space with seeded restarts ([`optim`]), predictions of mean and variance with their input
-//! gradients ([`GaussianProcess`]), and deterministic cross-validation splits ([`split`]).
+//! gradients ([`GaussianProcess`]).
 //!
 //! ```
 //! use gp::{GaussianProcess, GpOptions, Hyper, Kernel};
@@ -22,7 +22,6 @@ pub mod gpr;
 pub mod kernel;
 pub mod optim;
 mod simd;
-pub mod split;
 
 pub use error::GpError;
 pub use gpr::{GaussianProcess, GpOptions, Prediction};

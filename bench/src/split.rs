@@ -1,4 +1,5 @@
-//! Deterministic model-selection splits: seeded shuffle splits and k-fold.
+//! Deterministic model-selection splits of the cross-validation: seeded shuffle splits and
+//! k-fold.
 
 use rand::seq::SliceRandom;
 use rand::SeedableRng;

@@ -45,10 +45,10 @@ fn pipeline(c: &mut Criterion) {
     let mut solver = Solver::new(SolverSettings::default());
     for (name, x0) in [("virgin", 0.0), ("near_target", 18.8f64.to_radians())] {
         c.bench_function(&format!("mpc_solve_gp_{name}"), |b| {
-            b.iter(|| solver.solve(&gp, &p, black_box(x0), None))
+            b.iter(|| solver.solve(&gp, &p, black_box(x0), None).unwrap())
         });
         c.bench_function(&format!("mpc_solve_gardiner_{name}"), |b| {
-            b.iter(|| solver.solve(&gp.gardiner, &p, black_box(x0), None))
+            b.iter(|| solver.solve(&gp.gardiner, &p, black_box(x0), None).unwrap())
         });
     }
     let mut ctl = Controller::new(&gp, p, SolverSettings::default()).unwrap();

@@ -110,10 +110,11 @@ pub fn measure(
     for &x in &states {
         for _ in 0..100 {
             let t = Instant::now();
-            std::hint::black_box(solver.solve(gp, &p, x, None));
+            std::hint::black_box(solver.solve(gp, &p, x, None)?);
             solves.push(t.elapsed().as_secs_f64());
         }
     }
+    solver.solve(&gp.gardiner, &p, 0.0, None)?;
     let solve_g = time(2000, || solver.solve(&gp.gardiner, &p, 0.0, None));
     Ok(Timings {
         fe_bend_s: median(bends),

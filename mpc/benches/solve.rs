@@ -50,12 +50,12 @@ fn solve(c: &mut Criterion) {
     let mut solver = Solver::new(SolverSettings::default());
     for (name, x0) in [("virgin", 0.0), ("near_target", 18.8f64.to_radians())] {
         c.bench_function(&format!("mpc_solve_p2_m1_gardiner_{name}"), |b| {
-            b.iter(|| solver.solve(&g, &p, black_box(x0), None))
+            b.iter(|| solver.solve(&g, &p, black_box(x0), None).unwrap())
         });
         c.bench_function(&format!("mpc_solve_p2_m1_gp_{name}"), |b| {
-            b.iter(|| solver.solve(&gp, &p, black_box(x0), None))
+            b.iter(|| solver.solve(&gp, &p, black_box(x0), None).unwrap())
         });
-        let st = solver.solve(&gp, &p, x0, None);
+        let st = solver.solve(&gp, &p, x0, None).unwrap();
         eprintln!("gp {name}: {st:?}");
     }
 }

@@ -96,7 +96,7 @@ impl<M: SpringbackModel> Controller<M> {
             } else {
                 None
             },
-        );
+        )?;
         let u = self.solver.inputs(m);
         self.plan[..m].copy_from_slice(u);
         self.has_plan = true;

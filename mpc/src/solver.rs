@@ -262,21 +262,36 @@ impl Solver {
         &self.u[..m.min(MAX_CONTROL_HORIZON)]
     }
 
-    /// Solves `problem` (validated by the caller) from the measured state `x0`, optionally
-    /// warm-started from a previous plan `warm` (its first `M` values; the cell around it is
+    /// Solves `problem` from the measured state `x0`, optionally warm-started from a previous
+    /// plan `warm` (its first `M` values, clamped to the input bounds; the cell around it is
     /// refined as well as the scan's candidates). Returns the status; the inputs are in
-    /// [`Solver::inputs`].
+    /// [`Solver::inputs`]. An invalid problem ([`MpcProblem::validate`]: bounds, weights,
+    /// horizons up to [`MAX_CONTROL_HORIZON`]) or a non-finite `x0` or warm start is an error
+    /// naming the field, before any work.
     pub fn solve<M: SpringbackModel + ?Sized>(
         &mut self,
         model: &M,
         problem: &MpcProblem,
         x0: f64,
         warm: Option<&[f64]>,
-    ) -> SolveStatus {
+    ) -> Result<SolveStatus, MpcError> {
+        problem.validate()?;
+        if !x0.is_finite() {
+            return Err(MpcError::NotFinite {
+                field: "x0",
+                value: x0,
+            });
+        }
+        if let Some(&v) = warm.and_then(|w| w.iter().find(|v| !v.is_finite())) {
+            return Err(MpcError::NotFinite {
+                field: "warm",
+                value: v,
+            });
+        }
         self.evals = 0;
         self.converged = true;
         self.memo_len = 0;
-        let m = problem.control_horizon.clamp(1, MAX_CONTROL_HORIZON);
+        let m = problem.control_horizon;
         let mut w = [f64::NAN; MAX_CONTROL_HORIZON];
         if let Some(ws) = warm {
             for (a, b) in w.iter_mut().zip(ws) {
@@ -299,7 +314,7 @@ impl Solver {
         };
         let (cost, slack) = self.level(&cx, 0);
         let violation = slack.max(0.0);
-        SolveStatus {
+        Ok(SolveStatus {
             converged: self.converged,
             feasible: slack <= 0.0,
             iterations: self.evals,
@@ -309,7 +324,7 @@ impl Solver {
                 f64::INFINITY
             },
             cost,
-        }
+        })
     }
 
     /// The rollout of the current inputs with the derivative along the last free input (all

@@ -31,7 +31,7 @@ fn check<M: SpringbackModel>(model: &M, p: &MpcProblem, xs: &[f64], n_brute: usi
     let mut solver = Solver::new(SolverSettings::default());
     let m = p.control_horizon;
     for &x0 in xs {
-        let status = solver.solve(model, p, x0, None);
+        let status = solver.solve(model, p, x0, None).unwrap();
         let u = solver.inputs(m).to_vec();
         let (cost, slack) = evaluate(model, p, x0, &u).unwrap();
         assert!(
@@ -122,7 +122,7 @@ fn state_bounds_hold_and_infeasible_states_get_the_least_violating_input() {
         ..MpcProblem::paper()
     };
     let mut solver = Solver::new(SolverSettings::default());
-    let st = solver.solve(&model, &p, deg(3.0), None);
+    let st = solver.solve(&model, &p, deg(3.0), None).unwrap();
     assert!(st.feasible && st.converged, "{st:?}");
     let u = solver.inputs(1)[0];
     let x1 = model.predict(deg(3.0), u);
@@ -133,7 +133,7 @@ fn state_bounds_hold_and_infeasible_states_get_the_least_violating_input() {
 
     // Already above the bound: no input is feasible; the solver says so and returns the input
     // of least violation (no bend).
-    let st = solver.solve(&model, &p, deg(14.0), None);
+    let st = solver.solve(&model, &p, deg(14.0), None).unwrap();
     assert!(!st.feasible);
     assert!((st.violation - deg(2.0)).abs() < 1e-12, "{st:?}");
     assert_eq!(solver.inputs(1)[0], 0.0);
@@ -145,10 +145,10 @@ fn warm_start_gives_the_same_optimum() {
     let p = MpcProblem::paper();
     let mut solver = Solver::new(SolverSettings::default());
     for x0 in states(20, 9) {
-        let cold = solver.solve(&model, &p, x0, None);
+        let cold = solver.solve(&model, &p, x0, None).unwrap();
         let u = solver.inputs(1)[0];
         for w in [0.0, deg(5.0), deg(29.0), u] {
-            let warm = solver.solve(&model, &p, x0, Some(&[w]));
+            let warm = solver.solve(&model, &p, x0, Some(&[w])).unwrap();
             assert!(
                 warm.cost <= cold.cost * (1.0 + 1e-12),
                 "{warm:?} vs {cold:?}"
@@ -174,4 +174,42 @@ fn a_local_solver_on_the_wrong_side_would_stall_here() {
         }
     }
     assert!(hard >= 3, "only {hard} states with two competing minima");
+}
+
+#[test]
+fn the_solver_refuses_what_it_cannot_solve_and_names_it() {
+    // A problem is validated by the solver itself (it used to clamp M silently), and the
+    // measured state and a warm start must be numbers.
+    let g = Gardiner::new(c()).unwrap();
+    let mut solver = Solver::new(SolverSettings::default());
+    let p = MpcProblem::paper();
+    let cases: [(MpcProblem, f64, Option<&[f64]>, &str); 5] = [
+        (
+            MpcProblem {
+                control_horizon: 4,
+                horizon: 4,
+                ..p
+            },
+            0.0,
+            None,
+            "control_horizon",
+        ),
+        (
+            MpcProblem {
+                control_horizon: 0,
+                ..p
+            },
+            0.0,
+            None,
+            "horizon",
+        ),
+        (MpcProblem { u_min: 1.0, ..p }, 0.0, None, "input bounds"),
+        (p, f64::NAN, None, "x0"),
+        (p, 0.0, Some(&[f64::INFINITY]), "warm"),
+    ];
+    for (q, x0, warm, field) in cases {
+        let e = solver.solve(&g, &q, x0, warm).unwrap_err().to_string();
+        assert!(e.contains(field), "{field}: {e}");
+    }
+    assert!(solver.solve(&g, &p, 0.0, None).unwrap().feasible);
 }

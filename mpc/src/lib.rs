@@ -12,8 +12,9 @@
 //! * [`chance`]: [`ChanceController`] (`gp-chance`), which bounds the probability of an
 //!   overbend with the model's predictive variance and picks the bend most likely to land in
 //!   the band;
-//! * [`controller`]: [`Controller::next_input`] once per bend, the [`Plant`] trait, and
-//!   [`run_episode`], the closed loop with seeded measurement noise.
+//! * [`controller`]: [`Controller::next_input`] once per bend;
+//! * [`episode`]: the [`Plant`] trait and [`run_episode`], the closed loop with seeded
+//!   measurement noise (the simulator beside the controller, not inside it).
 //!
 //! Angles are radians throughout.
 //!
@@ -46,13 +47,15 @@
 mod brent;
 pub mod chance;
 pub mod controller;
+pub mod episode;
 mod error;
 pub mod model;
 pub mod problem;
 pub mod solver;
 
 pub use chance::{ChanceController, ChanceDecision, ChanceMode, ChanceSettings};
-pub use controller::{run_episode, Controller, Decision, Episode, Outcome, Plant};
+pub use controller::{Controller, Decision};
+pub use episode::{run_episode, Episode, Outcome, Plant, SolveRecord};
 pub use error::MpcError;
 pub use model::{Gardiner, GpEnhanced, Sample, SpringbackModel};
 pub use problem::{MpcProblem, Tail};

@@ -59,10 +59,9 @@ pub(crate) fn exp4(x: [f64; 4]) -> [f64; 4] {
 /// below `eps^2` of the signal variance perturbs `K` by at most `n eps^2 s2`, `1 / (n eps)`
 /// (over `1e13` for `n < 1000`) below the rounding of its diagonal. Kept, they are harmless in
 /// themselves, but the Cholesky factor of a Gram matrix that holds them decays through them
-/// into subnormal numbers, which this CPU computes an order of magnitude slower: on the
-/// springback data, one factorisation in seven at small length scales took 1-3 ms instead of
-/// 0.25 ms, over 40 % of a 10-restart fit. With the flush there, no factor entry falls below
-/// `1e-290`, and the fitted likelihood is the same to the last bit.
+/// into subnormal numbers, on which floating-point units are an order of magnitude slower
+/// (the README's timing notes say how much it cost). With the flush, the factor of a Gram
+/// matrix stays in normal numbers.
 pub(crate) const FLUSH_ARG: f64 = -72.0;
 
 /// [`exp4`] with arguments below [`FLUSH_ARG`] giving exactly `0`.

@@ -1454,10 +1454,9 @@ impl<'a> Data<'a> {
 /// log-hyperparameters. Returns the minimum and the kernel's log-hyperparameters there.
 ///
 /// The first iteration is taken in the kernel's own coordinates, as scikit-learn's optimiser
-/// takes it, because where it lands decides the basin: on the springback data the profiled
-/// search from the default start `(1, 1, 1e-2)` stays in a weak local optimum on 89 of 90
-/// training splits, while this first step leaves it as L-BFGS-B does (mean LML 31.5 over the
-/// 90 splits without restarts, scikit-learn 31.5, the profiled search alone -15.3).
+/// takes it, because where it lands decides the basin: from the default start
+/// `(1, 1, 1e-2)` the profiled search alone can stay in a weak local optimum that this first
+/// step leaves, as L-BFGS-B does (the README has the measurement against scikit-learn).
 fn search(
     kernel: &Kernel,
     profile: Option<&profile::Profile>,

@@ -61,8 +61,8 @@ impl Default for EvalConfig {
             tolerance_deg: s.tolerance_deg,
             max_bends: s.max_bends,
             design: s.design,
-            gp_restarts: 10,
-            gp_seed: 2024,
+            gp_restarts: mpc::GpEnhanced::DEFAULT_RESTARTS,
+            gp_seed: mpc::GpEnhanced::DEFAULT_SEED,
             threads: 0,
         }
     }

@@ -35,6 +35,43 @@ impl Plant for FePlant {
     }
 }
 
+/// The model an MPC controller predicts with (`gardiner`, `gp` in flags and files).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelKind {
+    /// Gardiner's closed form with the dataset's `c`.
+    Gardiner,
+    /// Gardiner + the GP trained on the dataset.
+    Gp,
+}
+
+impl ModelKind {
+    /// The id used in flags, files and controller ids.
+    pub fn id(self) -> &'static str {
+        match self {
+            ModelKind::Gardiner => "gardiner",
+            ModelKind::Gp => "gp",
+        }
+    }
+}
+
+impl std::fmt::Display for ModelKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.id())
+    }
+}
+
+impl std::str::FromStr for ModelKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "gardiner" => Ok(ModelKind::Gardiner),
+            "gp" => Ok(ModelKind::Gp),
+            other => Err(format!("unknown model '{other}' (gardiner|gp)")),
+        }
+    }
+}
+
 /// Settings of the closed-loop study.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -55,8 +92,8 @@ pub struct ControlSettings {
     pub q_over_r: Vec<f64>,
     /// Control-horizon conventions.
     pub tails: Vec<Tail>,
-    /// Models: `gardiner`, `gp`.
-    pub models: Vec<String>,
+    /// Models.
+    pub models: Vec<ModelKind>,
     /// Prediction horizon P.
     pub horizon: usize,
     /// Control horizon M.
@@ -68,21 +105,25 @@ pub struct ControlSettings {
 }
 
 impl Default for ControlSettings {
+    /// The paper's study: its problem (`MpcProblem::paper`, Table 3: target, tolerance,
+    /// bends, horizons) with both models, both tails, Q/R 10 and 1000, 10 noisy runs at
+    /// 0.08 deg, and the control model's default fit.
     fn default() -> Self {
+        let p = MpcProblem::paper();
         Self {
-            target_deg: 20.0,
-            tolerance_deg: 0.65,
-            max_bends: 5,
+            target_deg: p.x_ref.to_degrees(),
+            tolerance_deg: p.tolerance.to_degrees(),
+            max_bends: p.max_bends,
             noise_deg: 0.08,
             runs: 10,
             seed: 1,
-            q_over_r: vec![10.0, 1000.0],
+            q_over_r: vec![p.q / p.r, 1000.0],
             tails: vec![Tail::Zero, Tail::Hold],
-            models: vec!["gardiner".into(), "gp".into()],
-            horizon: 2,
-            control_horizon: 1,
-            restarts: 10,
-            gp_seed: 2024,
+            models: vec![ModelKind::Gardiner, ModelKind::Gp],
+            horizon: p.horizon,
+            control_horizon: p.control_horizon,
+            restarts: GpEnhanced::DEFAULT_RESTARTS,
+            gp_seed: GpEnhanced::DEFAULT_SEED,
         }
     }
 }
@@ -109,13 +150,6 @@ impl ControlSettings {
 
     /// Checks the settings before any work.
     pub fn validate(&self) -> Result<(), BenchError> {
-        for m in &self.models {
-            if m != "gardiner" && m != "gp" {
-                return Err(BenchError::Input(format!(
-                    "--model: unknown model '{m}' (gardiner|gp)"
-                )));
-            }
-        }
         if self.models.is_empty() || self.tails.is_empty() || self.q_over_r.is_empty() {
             return Err(BenchError::Input(
                 "--model, --tail and --qr each need at least one value".into(),
@@ -356,12 +390,14 @@ pub fn run(
     for m in &s.models {
         for &tail in &s.tails {
             for &qr in &s.q_over_r {
-                let r = if m == "gp" {
-                    let gp =
-                        gp.ok_or_else(|| BenchError::Input("the GP model was not trained".into()))?;
-                    run_config(gp, plant, s, qr, tail, tick)?
-                } else {
-                    run_config(g, plant, s, qr, tail, tick)?
+                let r = match m {
+                    ModelKind::Gp => {
+                        let gp = gp.ok_or_else(|| {
+                            BenchError::Input("the GP model was not trained".into())
+                        })?;
+                        run_config(gp, plant, s, qr, tail, tick)?
+                    }
+                    ModelKind::Gardiner => run_config(g, plant, s, qr, tail, tick)?,
                 };
                 results.push(r);
             }

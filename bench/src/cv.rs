@@ -34,7 +34,7 @@ impl Default for CvSettings {
             trials: 4,
             test_fraction: 0.2,
             folds: 5,
-            seed: 2024,
+            seed: mpc::GpEnhanced::DEFAULT_SEED,
             restarts: CV_RESTARTS,
         }
     }

@@ -235,14 +235,7 @@ impl fmt::Display for Start {
     }
 }
 
-/// The model an MPC controller predicts with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub enum ModelKind {
-    /// Gardiner's closed form with the nominal dataset's `c`.
-    Gardiner,
-    /// Gardiner + the GP trained on the nominal dataset.
-    Gp,
-}
+pub use crate::control::ModelKind;
 
 /// A controller under evaluation, with a stable id.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -343,15 +336,6 @@ impl ControllerId {
     /// Deterministic controllers that see no noise (the oracle) run once per condition.
     fn sees_noise(&self) -> bool {
         !matches!(self, ControllerId::Oracle)
-    }
-}
-
-impl ModelKind {
-    fn id(self) -> &'static str {
-        match self {
-            ModelKind::Gardiner => "gardiner",
-            ModelKind::Gp => "gp",
-        }
     }
 }
 

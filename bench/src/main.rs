@@ -204,7 +204,7 @@ impl MpcArgs {
             s.tails = parse_list("tail", v, |t| t.parse::<Tail>())?;
         }
         if let Some(v) = &self.model {
-            s.models = parse_list("model", v, |m| Ok(m.to_string()))?;
+            s.models = parse_list("model", v, |m| m.parse::<control::ModelKind>())?;
         }
         over!(s.horizon, self.horizon);
         over!(s.control_horizon, self.control_horizon);
@@ -480,7 +480,7 @@ fn control_study(
     s: &ControlSettings,
     quiet: bool,
 ) -> Result<(control::ControlReport, Option<mpc::GpEnhanced>), BenchError> {
-    let (gp, fit_s) = if s.models.iter().any(|m| m == "gp") {
+    let (gp, fit_s) = if s.models.contains(&control::ModelKind::Gp) {
         log(quiet, "fitting the control GP on all data");
         let t = Instant::now();
         let gp = control::train_gp(&data.samples(), data.c, s.restarts, s.gp_seed)?;

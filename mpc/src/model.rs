@@ -150,10 +150,17 @@ impl GpEnhanced {
         )
     }
 
-    /// Default fit options: 10 seeded restarts, inputs and targets normalised.
+    /// Seeded restarts of the default fit.
+    pub const DEFAULT_RESTARTS: usize = 10;
+
+    /// Seed of the default fit (the project's seed, as the dataset's).
+    pub const DEFAULT_SEED: u64 = 2024;
+
+    /// Default fit options: [`Self::DEFAULT_RESTARTS`] seeded restarts, inputs and targets
+    /// normalised.
     pub fn default_options(seed: u64) -> GpOptions {
         GpOptions {
-            restarts: 10,
+            restarts: Self::DEFAULT_RESTARTS,
             seed,
             normalize_x: true,
             normalize_y: true,

@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::GpError;
 use crate::kernel::{sq_dist, Hyper, Kernel};
-use crate::optim::{cauchy_step, minimize_box};
+use crate::optim::{cauchy_step, minimize_box, Termination};
 use crate::simd;
 
 mod profile;
@@ -133,6 +133,9 @@ pub struct GaussianProcess {
     /// The whitened targets `z = L^-1 y_n` (`alpha = L^-T z`): an added observation extends
     /// them by one entry instead of a forward solve.
     whitened: Vec<f64>,
+    /// How the hyperparameter search of the fit went (`None` without one: fixed
+    /// hyperparameters, a refit, a model loaded from JSON).
+    fit_report: Option<FitReport>,
 }
 
 /// The serialised form: kernel, options, raw data and the jitter; the factorisation is
@@ -651,6 +654,36 @@ impl Factor {
     }
 }
 
+/// How one start of the maximum-likelihood search ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StartReport {
+    /// Where it started: the kernel's free log-hyperparameters.
+    pub start: Vec<f64>,
+    /// Where it ended.
+    pub theta: Vec<f64>,
+    /// The log marginal likelihood there (the final factorisation's: jitter on the diagonal);
+    /// `-inf` where the Gram matrix was not positive definite.
+    pub lml: f64,
+    /// Why its local search stopped (`None`: it never left the first step, no positive
+    /// definite point on its path).
+    pub termination: Option<Termination>,
+    /// Iterations of the local search.
+    pub iterations: usize,
+    /// Per free hyperparameter: the end point is on a bound of its box (within 1e-6 in log
+    /// space), where the likelihood may want to go further than the bounds allow.
+    pub at_bound: Vec<bool>,
+}
+
+/// The maximum-likelihood search of a fit: every start (the kernel's own first, then the
+/// seeded restarts) and which one the fit kept.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FitReport {
+    /// One entry per start, in start order.
+    pub starts: Vec<StartReport>,
+    /// Index of the start the fit kept (the highest likelihood, the first among equals).
+    pub best: Option<usize>,
+}
+
 /// What a conditioned GP consists of, before its fast-path layouts are built.
 struct Conditioned {
     kernel: Kernel,
@@ -756,8 +789,11 @@ impl GaussianProcess {
             d2: &d2,
         };
         let mut kernel = kernel;
+        let mut report = None;
         if opts.optimize && kernel.n_free() > 0 {
-            kernel = optimize(kernel, &data, opts);
+            let (k, r) = optimize(kernel, &data, opts);
+            kernel = k;
+            report = Some(r);
         }
         // Final factorisation with the jitter ladder.
         let mut jitter = opts.jitter;
@@ -778,7 +814,7 @@ impl GaussianProcess {
             ev.fill(&kernel, false);
         };
         let Factor { l: chol, alpha, .. } = ev.fac;
-        Ok(Self::assemble(
+        let mut gp = Self::assemble(
             Conditioned {
                 kernel,
                 options: opts.clone(),
@@ -795,7 +831,9 @@ impl GaussianProcess {
                 jitter_used: jitter,
             },
             lml,
-        ))
+        );
+        gp.fit_report = report;
+        Ok(gp)
     }
 
     /// Builds the model and its fast-path layouts from a conditioned state.
@@ -827,6 +865,7 @@ impl GaussianProcess {
         Self {
             iso,
             whitened,
+            fit_report: None,
             xt_pad,
             alpha_pad,
             chol_rows,
@@ -1001,6 +1040,12 @@ impl GaussianProcess {
             },
             lml,
         ))
+    }
+
+    /// How the fit's maximum-likelihood search went: every start, its termination reason and
+    /// the hyperparameters that ended on a bound (`None` when the fit did not search).
+    pub fn fit_report(&self) -> Option<&FitReport> {
+        self.fit_report.as_ref()
     }
 
     /// The fitted kernel.
@@ -1457,13 +1502,21 @@ impl<'a> Data<'a> {
 /// takes it, because where it lands decides the basin: from the default start
 /// `(1, 1, 1e-2)` the profiled search alone can stay in a weak local optimum that this first
 /// step leaves, as L-BFGS-B does (the README has the measurement against scikit-learn).
+/// The end of one local search: its objective, log-hyperparameters, and how it stopped.
+struct Searched {
+    f: f64,
+    theta: Vec<f64>,
+    termination: Option<Termination>,
+    iterations: usize,
+}
+
 fn search(
     kernel: &Kernel,
     profile: Option<&profile::Profile>,
     data: &Data<'_>,
     start: &[f64],
     opts: &GpOptions,
-) -> (f64, Vec<f64>) {
+) -> Searched {
     let bounds = kernel.log_bounds();
     let mut ev = data.evaluator(opts.jitter, bounds.len());
     let mut work = kernel.clone();
@@ -1482,7 +1535,12 @@ fn search(
     };
     let Some(p) = profile else {
         let r = minimize_box(f, &first, &bounds, opts.max_iter, opts.gtol, opts.ftol);
-        return (r.f, r.x);
+        return Searched {
+            f: r.f,
+            theta: r.x,
+            termination: Some(r.termination),
+            iterations: r.iterations,
+        };
     };
     // The profiled likelihood has the jitter inside lam: the same buffers, without it.
     ev.jitter = 0.0;
@@ -1500,20 +1558,30 @@ fn search(
     if r.f >= BAD_NEG_LML && f_first < BAD_NEG_LML {
         // No positive-definite point in the profiled search (it starts from the first step's
         // point, where the profiled value is at most `f_first`): keep the first step.
-        return (f_first, first);
+        return Searched {
+            f: f_first,
+            theta: first,
+            termination: None,
+            iterations: r.iterations,
+        };
     }
     // The hyperparameters at the minimum (from the cached factorisation if the optimiser's
     // last call was there).
     let theta = p
         .neg_lml(&mut ev, &r.x, None)
         .map_or_else(|| first.clone(), |(_, t)| t);
-    (r.f, theta)
+    Searched {
+        f: r.f,
+        theta,
+        termination: Some(r.termination),
+        iterations: r.iterations,
+    }
 }
 
 /// Maximum likelihood: the kernel's own values as the first start, then `restarts` starts drawn
 /// log-uniformly in the bounds from `ChaCha8(seed)`; the best optimum wins. The draws are a
 /// prefix-stable stream, so more restarts can only raise the optimum.
-fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> Kernel {
+fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> (Kernel, FitReport) {
     let bounds = kernel.log_bounds();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
     let mut starts = vec![kernel.theta()];
@@ -1539,7 +1607,7 @@ fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> Kernel {
     } else {
         None
     };
-    let results: Vec<(f64, Vec<f64>)> = starts
+    let results: Vec<Searched> = starts
         .par_iter()
         .map(|s| search(&kernel, profile.as_ref(), data, s, opts))
         .collect();
@@ -1547,24 +1615,41 @@ fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> Kernel {
     // diagonal), not by each search's own objective: the profiled search keeps the jitter
     // inside its variance, and two optima within ~1e-6 of each other could swap order.
     let mut ev = data.evaluator(opts.jitter, 0);
+    let mut report = FitReport::default();
     let mut best: Option<(f64, Vec<f64>)> = None;
-    for (f, theta) in results {
-        if f >= BAD_NEG_LML {
-            continue;
-        }
+    for (i, (r, start)) in results.into_iter().zip(starts).enumerate() {
+        let mut exact = BAD_NEG_LML;
         let mut k = kernel.clone();
-        if k.set_theta(&theta).is_err() {
-            continue;
+        if r.f < BAD_NEG_LML && k.set_theta(&r.theta).is_ok() {
+            exact = ev.neg_lml(&k, None).unwrap_or(BAD_NEG_LML);
         }
-        let exact = ev.neg_lml(&k, None).unwrap_or(BAD_NEG_LML);
         if exact < BAD_NEG_LML && best.as_ref().is_none_or(|(bf, _)| exact < *bf) {
-            best = Some((exact, theta));
+            best = Some((exact, r.theta.clone()));
+            report.best = Some(i);
         }
+        let at_bound = r
+            .theta
+            .iter()
+            .zip(&bounds)
+            .map(|(&t, &(lo, hi))| (t - lo).abs() <= 1e-6 || (hi - t).abs() <= 1e-6)
+            .collect();
+        report.starts.push(StartReport {
+            start,
+            theta: r.theta,
+            lml: if exact < BAD_NEG_LML {
+                -exact
+            } else {
+                f64::NEG_INFINITY
+            },
+            termination: r.termination,
+            iterations: r.iterations,
+            at_bound,
+        });
     }
     let mut out = kernel;
     if let Some((_, theta)) = best {
         // The best start's vector has the kernel's length by construction.
         let _ = out.set_theta(&theta);
     }
-    out
+    (out, report)
 }

@@ -24,5 +24,6 @@ pub mod optim;
 mod simd;
 
 pub use error::GpError;
-pub use gpr::{GaussianProcess, GpOptions, Prediction};
+pub use gpr::{FitReport, GaussianProcess, GpOptions, Prediction, StartReport};
 pub use kernel::{Hyper, Kernel};
+pub use optim::Termination;

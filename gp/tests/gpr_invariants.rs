@@ -618,3 +618,50 @@ fn ard_fast_path_agrees_with_the_generic_kernel_evaluation() {
         }
     }
 }
+
+#[test]
+fn the_fit_reports_every_start_and_the_bounds_it_ends_on() {
+    // Every start is reported in start order with its end point and termination; the kept
+    // start is the highest likelihood and is the model's own.
+    let (x, y) = data_2d_noisy();
+    let gp = GaussianProcess::fit(noisy_kernel(), &x, 2, &y, &opts(4)).unwrap();
+    let r = gp.fit_report().expect("a fit that searched reports it");
+    assert_eq!(r.starts.len(), 5);
+    assert_eq!(
+        r.starts[0].start,
+        noisy_kernel().theta(),
+        "the kernel's own start first"
+    );
+    let best = r.best.expect("some start succeeded");
+    let top = r
+        .starts
+        .iter()
+        .map(|s| s.lml)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert_eq!(r.starts[best].lml, top);
+    assert!(
+        r.starts[..best].iter().all(|s| s.lml < top),
+        "first among equals"
+    );
+    assert!((top - gp.log_marginal_likelihood()).abs() <= 1e-9 * top.abs());
+    assert_eq!(r.starts[best].theta, gp.kernel().theta());
+    for s in &r.starts {
+        assert_eq!(s.at_bound.len(), 3);
+        assert!(s.termination.is_some(), "{s:?}");
+    }
+    // Noise-free data push the noise variance to its lower bound, and the report says so.
+    let (x, y) = data_2d();
+    let gp = GaussianProcess::fit(noisy_kernel(), &x, 2, &y, &opts(0)).unwrap();
+    let r = gp.fit_report().unwrap();
+    assert_eq!(r.starts[0].at_bound, vec![false, false, true], "{r:?}");
+    // No search, no report; nor after a refit.
+    let fixed = GpOptions {
+        optimize: false,
+        ..opts(0)
+    };
+    assert!(GaussianProcess::fit(noisy_kernel(), &x, 2, &y, &fixed)
+        .unwrap()
+        .fit_report()
+        .is_none());
+    assert!(gp.refit(|_| true).unwrap().fit_report().is_none());
+}

@@ -547,12 +547,14 @@ mod tests {
             starts
                 .iter()
                 .map(|s| super::super::search(&k, None, &data, s, &opts))
+                .map(|r| (r.f, r.theta))
                 .collect(),
         );
         let prof = best(
             starts
                 .iter()
                 .map(|s| super::super::search(&k, Some(&p), &data, s, &opts))
+                .map(|r| (r.f, r.theta))
                 .collect(),
         );
         assert!(

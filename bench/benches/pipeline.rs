@@ -6,13 +6,12 @@ use std::path::Path;
 
 use bench::control::{train_gp, FePlant};
 use criterion::{criterion_group, criterion_main, Criterion};
-use datagen::PlantArgs;
 use fe_plant::BendingPlant;
 use mpc::{run_episode, Controller, MpcProblem, Solver, SolverSettings, SpringbackModel};
 
 fn pipeline(c: &mut Criterion) {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/triplets.csv");
-    let data = bench::data::load(&file, &PlantArgs::default()).expect("committed data");
+    let data = bench::data::load(&file).expect("committed data");
     let samples = data.samples();
 
     c.bench_function("fe_bend_20deg", |b| {

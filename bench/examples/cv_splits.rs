@@ -6,14 +6,10 @@
 //! `cargo run --release -p bench --example cv_splits > target/cv_splits.json`
 use bench::cv::CvSettings;
 use bench::split::{kfold, shuffle_split};
-use datagen::PlantArgs;
 
 fn main() {
-    let data = bench::data::load(
-        std::path::Path::new("data/triplets.csv"),
-        &PlantArgs::default(),
-    )
-    .expect("the committed dataset loads");
+    let data = bench::data::load(std::path::Path::new("data/triplets.csv"))
+        .expect("the committed dataset loads");
     let s = CvSettings::default();
     let n = data.samples().len();
     let train = |splits: Vec<(Vec<usize>, Vec<usize>)>| -> Vec<Vec<usize>> {

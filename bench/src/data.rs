@@ -4,7 +4,6 @@
 use std::path::{Path, PathBuf};
 
 use datagen::dataset::{self, Triplet, META_FILE};
-use datagen::PlantArgs;
 use fe_plant::PlantConfig;
 use mpc::Sample;
 
@@ -42,23 +41,22 @@ impl Data {
 }
 
 /// Reads `file` (a `triplets.csv`). With a `meta.json` beside it the dataset is checked against
-/// it (checksum, rows, datagen's sequence structure) and its plant is the base; plant flags,
-/// where given, override it. Without `meta.json` (data from elsewhere) only the file format is
-/// checked (header, fields, finite values, rows ordered by `(seq, step)`; sequences may start
-/// bent and steps may skip), and the plant flags (or DESIGN.md's default webbing, if none are
-/// given) define `c`.
-pub fn load(file: &Path, flags: &PlantArgs) -> Result<Data, BenchError> {
+/// it (checksum, rows, datagen's sequence structure) and its plant is the data's plant.
+/// Without `meta.json` (data from elsewhere) only the file format is checked (header, fields,
+/// finite values, rows ordered by `(seq, step)`; sequences may start bent and steps may skip),
+/// and DESIGN.md's default webbing defines `c` unless [`Data::with_plant`] replaces it.
+pub fn load(file: &Path) -> Result<Data, BenchError> {
     let dir = file
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     let meta_path = dir.join(META_FILE);
     let is_canonical = file.file_name().is_some_and(|n| n == dataset::CSV_FILE);
-    let (rows, base, sha, mut source) = if meta_path.exists() && is_canonical {
+    let (rows, plant, sha, source) = if meta_path.exists() && is_canonical {
         let ds = dataset::load(dir)?;
         (
             ds.rows,
-            Some(ds.meta.plant),
+            ds.meta.plant,
             Some(ds.meta.csv_sha256),
             format!("{}", meta_path.display()),
         )
@@ -66,29 +64,14 @@ pub fn load(file: &Path, flags: &PlantArgs) -> Result<Data, BenchError> {
         // Data from elsewhere: the file format, not datagen's sequence structure.
         (
             dataset::read_csv_with(file, dataset::Checks::Format)?,
+            PlantConfig::default(),
             None,
-            None,
-            String::new(),
+            "DESIGN.md default webbing (no meta.json beside the data)".into(),
         )
     };
     if rows.is_empty() {
         return Err(BenchError::Input(format!("{}: no rows", file.display())));
     }
-    let plant = match (base, !flags.is_empty()) {
-        (Some(b), false) => b,
-        (Some(b), true) => {
-            source = format!("{source} with plant flags");
-            flags.apply(b)?
-        }
-        (None, true) => {
-            source = "plant flags".into();
-            flags.to_config()?
-        }
-        (None, false) => {
-            source = "DESIGN.md default webbing (no meta.json beside the data)".into();
-            PlantConfig::default()
-        }
-    };
     Ok(Data {
         path: file.to_path_buf(),
         rows,
@@ -97,4 +80,22 @@ pub fn load(file: &Path, flags: &PlantArgs) -> Result<Data, BenchError> {
         sha256: sha,
         c_source: source,
     })
+}
+
+impl Data {
+    /// The same triplets with `plant` (the plant flags applied to [`Data::plant`]) as their
+    /// plant: the *matched* study's plant and Gardiner constant, `c` derived from it.
+    pub fn with_plant(self, plant: PlantConfig) -> Data {
+        let c_source = if self.sha256.is_some() {
+            format!("{} with plant flags", self.c_source)
+        } else {
+            "plant flags".into()
+        };
+        Data {
+            c: plant.gardiner_c(),
+            plant,
+            c_source,
+            ..self
+        }
+    }
 }

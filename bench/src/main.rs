@@ -122,6 +122,16 @@ impl CvArgs {
     }
 }
 
+/// The dataset at `path` with the plant flags, if any, applied to its plant.
+fn load_data(path: &Path, flags: &PlantArgs) -> Result<data::Data, BenchError> {
+    let d = data::load(path)?;
+    if flags.is_empty() {
+        return Ok(d);
+    }
+    let plant = flags.apply(d.plant)?;
+    Ok(d.with_plant(plant))
+}
+
 fn parse_list<T>(
     flag: &str,
     s: &str,
@@ -462,7 +472,7 @@ fn run_cv(
 ) -> Result<(), BenchError> {
     let s = a.settings(cfg);
     report::check_output_paths(json, None)?;
-    let data = data::load(&d.path(cfg), &d.plant)?;
+    let data = load_data(&d.path(cfg), &d.plant)?;
     let r = cv::run(&data.samples(), data.c, &s)?;
     print_cv(&r);
     if let Some(p) = json {
@@ -519,7 +529,7 @@ fn run_mpc(
     if let Some(ids) = &a.controllers {
         return run_mpc_controllers(cfg, d, &s, ids, json);
     }
-    let data = data::load(&d.path(cfg), &d.plant)?;
+    let data = load_data(&d.path(cfg), &d.plant)?;
     let (r, _) = control_study(&data, &s, false)?;
     out!("{}", report::steps_table(&r));
     if let Some(h) = report::headline(&r) {
@@ -571,7 +581,7 @@ fn run_mpc_controllers(
         design: Design::Oat,
     };
     es.validate()?;
-    let data = data::load(&d.path(cfg), &d.plant)?;
+    let data = load_data(&d.path(cfg), &d.plant)?;
     let gp = if es.controllers.iter().any(ControllerId::needs_gp) {
         Some(control::train_gp(
             &data.samples(),
@@ -636,7 +646,7 @@ fn run_eval(
     let e = a.config(cfg)?;
     let s = e.settings()?;
     report::check_output_paths(json, figures)?;
-    let data = data::load(data_path, &PlantArgs::default())?;
+    let data = data::load(data_path)?;
     let gp = if s.controllers.iter().any(ControllerId::needs_gp) {
         log(quiet, "fitting the control GP on all data");
         Some(control::train_gp(
@@ -670,7 +680,7 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
     let ms = a.mpc.settings(&cfg)?;
     let out_dir = a.out.clone().unwrap_or_else(|| cfg.out.clone());
     let eval_runs = a.eval_runs.unwrap_or(cfg.main_eval_runs);
-    let data = data::load(&a.data.path(&cfg), &a.data.plant)?;
+    let data = load_data(&a.data.path(&cfg), &a.data.plant)?;
     std::fs::create_dir_all(&out_dir).map_err(|e| {
         BenchError::Io(
             out_dir.clone(),

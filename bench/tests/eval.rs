@@ -7,11 +7,9 @@ use fe_plant::PlantConfig;
 use mpc::{Gardiner, GpEnhanced};
 
 fn gp() -> (GpEnhanced, f64) {
-    let data = bench::data::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/triplets.csv"),
-        &datagen::PlantArgs::default(),
-    )
-    .expect("the committed dataset");
+    let data =
+        bench::data::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/triplets.csv"))
+            .expect("the committed dataset");
     let g = bench::control::train_gp(&data.samples(), data.c, 0, 2024).expect("fit");
     (g, data.c)
 }

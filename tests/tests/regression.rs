@@ -7,7 +7,6 @@ use bench::control::{self, ControlSettings};
 use bench::cv::{self, CvSettings};
 use datagen::dataset;
 use datagen::generate::run_planned_sequence;
-use datagen::PlantArgs;
 use mpc::Tail;
 
 fn root() -> PathBuf {
@@ -112,7 +111,7 @@ fn golden_values_belong_to_the_committed_dataset() {
 #[test]
 fn prediction_rmse_matches_golden_and_the_gp_beats_gardiner() {
     let g = golden();
-    let data = bench::data::load(&root().join("data/triplets.csv"), &PlantArgs::default()).unwrap();
+    let data = bench::data::load(&root().join("data/triplets.csv")).unwrap();
     let r = cv::run(&data.samples(), data.c, &CvSettings::default()).unwrap();
     let gr = &g["rmse"];
     let rel = gr["rel_tol"].as_f64().unwrap();
@@ -173,7 +172,7 @@ const SKLEARN_LML_TOL: f64 = 1e-5;
 #[test]
 fn closed_loop_steps_match_golden() {
     let g = golden();
-    let data = bench::data::load(&root().join("data/triplets.csv"), &PlantArgs::default()).unwrap();
+    let data = bench::data::load(&root().join("data/triplets.csv")).unwrap();
     let s = ControlSettings {
         runs: 0,
         ..ControlSettings::default()

@@ -122,6 +122,12 @@ impl CvArgs {
     }
 }
 
+/// Writes `v` as pretty JSON (with a final newline) to `path`, atomically.
+fn write_json(path: &Path, v: &serde_json::Value) -> Result<(), BenchError> {
+    let text = serde_json::to_string_pretty(v).unwrap_or_default() + "\n";
+    report::write_atomic(path, text.as_bytes())
+}
+
 /// The dataset at `path` with the plant flags, if any, applied to its plant.
 fn load_data(path: &Path, flags: &PlantArgs) -> Result<data::Data, BenchError> {
     let d = data::load(path)?;
@@ -477,10 +483,7 @@ fn run_cv(
     print_cv(&r);
     if let Some(p) = json {
         let v = serde_json::json!({ "rmse": report::rmse_json(&r) });
-        report::write_atomic(
-            p,
-            (serde_json::to_string_pretty(&v).unwrap_or_default() + "\n").as_bytes(),
-        )?;
+        write_json(p, &v)?;
     }
     Ok(())
 }
@@ -537,10 +540,7 @@ fn run_mpc(
     }
     if let Some(p) = json {
         let v = serde_json::json!({ "mpc": r.to_json(), "settings": r.settings });
-        report::write_atomic(
-            p,
-            (serde_json::to_string_pretty(&v).unwrap_or_default() + "\n").as_bytes(),
-        )?;
+        write_json(p, &v)?;
     }
     Ok(())
 }
@@ -596,10 +596,7 @@ fn run_mpc_controllers(
     out!("{}", report::controllers_table(&r));
     if let Some(p) = json {
         let v = serde_json::json!({ "controllers": r.to_json() });
-        report::write_atomic(
-            p,
-            (serde_json::to_string_pretty(&v).unwrap_or_default() + "\n").as_bytes(),
-        )?;
+        write_json(p, &v)?;
     }
     Ok(())
 }
@@ -665,10 +662,7 @@ fn run_eval(
     }
     if let Some(p) = json {
         let v = serde_json::json!({ "eval": r.to_json() });
-        report::write_atomic(
-            p,
-            (serde_json::to_string_pretty(&v).unwrap_or_default() + "\n").as_bytes(),
-        )?;
+        write_json(p, &v)?;
     }
     Ok(())
 }

@@ -186,6 +186,36 @@ fn check_released_range(path: &Path, line: usize, t: &Triplet) -> Result<(), Dat
     ))
 }
 
+/// The plan's cap on every row of a dataset it generated: a draw whose loaded angle
+/// `|x_k + u_k|` would pass `max_loaded_deg` is redrawn inside it, so no row can lie beyond it
+/// by more than the plant's own release tolerance at the cap (a webbing that sprang back a
+/// hair past the cap is bent by 0 there).
+fn check_loaded_cap(
+    path: &Path,
+    rows: &[Triplet],
+    plan: &crate::plan::SamplingPlan,
+) -> Result<(), DatagenError> {
+    use fe_plant::plant::{ANGLE_TOL_ABS, ANGLE_TOL_REL_PIVOT};
+    let cap = plan.max_loaded_deg.to_radians();
+    let tol = ANGLE_TOL_ABS + ANGLE_TOL_REL_PIVOT * cap;
+    match rows.iter().position(|r| (r.x_k + r.u_k).abs() > cap + tol) {
+        None => Ok(()),
+        Some(i) => {
+            let r = rows[i];
+            Err(bad_data(
+                path,
+                i + 2,
+                format!(
+                    "loaded-angle-cap: x_k + u_k = {} rad, beyond the plan's max_loaded_deg = {} \
+                     ({cap} rad): the plan that made these data never draws such a bend",
+                    r.x_k + r.u_k,
+                    plan.max_loaded_deg
+                ),
+            ))
+        }
+    }
+}
+
 /// Parses and validates CSV text written by datagen (see [`Checks::Generated`]). Errors carry
 /// the line number (1 = header).
 pub fn parse_csv(path: &Path, bytes: &[u8]) -> Result<Vec<Triplet>, DatagenError> {
@@ -391,6 +421,7 @@ pub fn load(dir: &Path) -> Result<Dataset, DatagenError> {
             ),
         });
     }
+    check_loaded_cap(&path, &rows, &meta.plan)?;
     let c = meta.plant.gardiner_c();
     let agrees = (meta.gardiner_c_rad - c).abs() <= 1e-9 * c.abs();
     if !agrees {

@@ -414,3 +414,47 @@ fn a_physically_impossible_row_is_refused_with_its_line() {
               0,1,0.25,-0.1,0.2\n";
     assert!(dataset::parse_csv(std::path::Path::new("t.csv"), ok.as_bytes()).is_ok());
 }
+
+#[test]
+fn a_row_beyond_the_plans_loaded_angle_cap_is_refused_with_its_line() {
+    // A consistent dataset (checksum and sequence structure intact) whose last row of the first
+    // sequence was bent past the plan's max_loaded_deg: no datagen run can have made it.
+    let d = scratch("cap");
+    let out = d.join("o");
+    assert_eq!(datagen(&["--out", s(&out), "--samples", "20", "-q"]).0, 0);
+    let csv = std::fs::read_to_string(out.join(CSV_FILE)).unwrap();
+    let mut lines: Vec<String> = csv.lines().map(String::from).collect();
+    // The last row of sequence 0 (its x_next feeds no later row).
+    let last = (1..lines.len())
+        .rev()
+        .find(|&i| lines[i].starts_with("0,"))
+        .unwrap();
+    let f: Vec<String> = lines[last].split(',').map(String::from).collect();
+    let x_k: f64 = f[2].parse().unwrap();
+    let cap = 35f64.to_radians();
+    let u = cap + 0.01 - x_k;
+    lines[last] = format!("{},{},{x_k},{u},{}", f[0], f[1], x_k + u - 0.002);
+    let text = lines.join("\n") + "\n";
+    std::fs::write(out.join(CSV_FILE), &text).unwrap();
+    let meta_path = out.join(META_FILE);
+    let mut meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&meta_path).unwrap()).unwrap();
+    meta["csv_sha256"] = dataset::sha256_hex(text.as_bytes()).into();
+    std::fs::write(&meta_path, serde_json::to_string_pretty(&meta).unwrap()).unwrap();
+    let (code, _, e) = datagen(&["check", s(&out)]);
+    assert_eq!(code, 2, "{e}");
+    assert!(e.contains("loaded-angle-cap"), "{e}");
+    assert!(
+        e.contains(&format!("triplets.csv:{}:", last + 1)),
+        "names the line: {e}"
+    );
+    // At the cap itself it passes.
+    let u = cap - x_k;
+    lines[last] = format!("{},{},{x_k},{u},{}", f[0], f[1], x_k + u - 0.002);
+    let text = lines.join("\n") + "\n";
+    std::fs::write(out.join(CSV_FILE), &text).unwrap();
+    meta["csv_sha256"] = dataset::sha256_hex(text.as_bytes()).into();
+    std::fs::write(&meta_path, serde_json::to_string_pretty(&meta).unwrap()).unwrap();
+    let (code, _, e) = datagen(&["check", s(&out)]);
+    assert_eq!(code, 0, "{e}");
+}

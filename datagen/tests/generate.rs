@@ -432,16 +432,22 @@ fn a_row_beyond_the_plans_loaded_angle_cap_is_refused_with_its_line() {
     let f: Vec<String> = lines[last].split(',').map(String::from).collect();
     let x_k: f64 = f[2].parse().unwrap();
     let cap = 35f64.to_radians();
-    let u = cap + 0.01 - x_k;
-    lines[last] = format!("{},{},{x_k},{u},{}", f[0], f[1], x_k + u - 0.002);
-    let text = lines.join("\n") + "\n";
-    std::fs::write(out.join(CSV_FILE), &text).unwrap();
     let meta_path = out.join(META_FILE);
     let mut meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&meta_path).unwrap()).unwrap();
-    meta["csv_sha256"] = dataset::sha256_hex(text.as_bytes()).into();
-    std::fs::write(&meta_path, serde_json::to_string_pretty(&meta).unwrap()).unwrap();
-    let (code, _, e) = datagen(&["check", s(&out)]);
+    // The row bent to `loaded` (released 0.002 rad short of it), the checksum updated: what
+    // `datagen check` says.
+    let mut check_at = |loaded: f64| {
+        let u = loaded - x_k;
+        lines[last] = format!("{},{},{x_k},{u},{}", f[0], f[1], loaded - 0.002);
+        let text = lines.join("\n") + "\n";
+        std::fs::write(out.join(CSV_FILE), &text).unwrap();
+        meta["csv_sha256"] = dataset::sha256_hex(text.as_bytes()).into();
+        std::fs::write(&meta_path, serde_json::to_string_pretty(&meta).unwrap()).unwrap();
+        let (code, _, e) = datagen(&["check", s(&out)]);
+        (code, e)
+    };
+    let (code, e) = check_at(cap + 0.01);
     assert_eq!(code, 2, "{e}");
     assert!(e.contains("loaded-angle-cap"), "{e}");
     assert!(
@@ -449,12 +455,6 @@ fn a_row_beyond_the_plans_loaded_angle_cap_is_refused_with_its_line() {
         "names the line: {e}"
     );
     // At the cap itself it passes.
-    let u = cap - x_k;
-    lines[last] = format!("{},{},{x_k},{u},{}", f[0], f[1], x_k + u - 0.002);
-    let text = lines.join("\n") + "\n";
-    std::fs::write(out.join(CSV_FILE), &text).unwrap();
-    meta["csv_sha256"] = dataset::sha256_hex(text.as_bytes()).into();
-    std::fs::write(&meta_path, serde_json::to_string_pretty(&meta).unwrap()).unwrap();
-    let (code, _, e) = datagen(&["check", s(&out)]);
+    let (code, e) = check_at(cap);
     assert_eq!(code, 0, "{e}");
 }

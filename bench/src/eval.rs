@@ -634,6 +634,9 @@ pub struct RunRecord {
     pub measured_deg: Vec<f64>,
     /// Inputs applied \[deg\].
     pub inputs_deg: Vec<f64>,
+    /// The angle the controller expected after each input \[deg\] (NaN when it stated
+    /// none: the secant rule's first bend; the oracle's is the searched plant's).
+    pub predicted_deg: Vec<f64>,
     /// The true angle was ever beyond `target + tolerance`.
     pub overbent: bool,
     /// The true final angle is within tolerance.
@@ -662,6 +665,7 @@ impl RunRecord {
             states_deg: vec![x0.to_degrees()],
             measured_deg: vec![x0.to_degrees()],
             inputs_deg: Vec::new(),
+            predicted_deg: Vec::new(),
             overbent: x0 > lim.target + lim.tolerance,
             success: false,
             measured_converged: false,
@@ -691,7 +695,7 @@ fn fnv1a(s: &str) -> u64 {
 }
 
 /// The decision rule of one run (an MPC or the secant rule).
-enum Policy<'a> {
+pub(crate) enum Policy<'a> {
     Gardiner(Controller<Gardiner>),
     Gp(Controller<&'a GpEnhanced>),
     ChanceGardiner(ChanceController<Gardiner>),
@@ -706,15 +710,134 @@ enum Policy<'a> {
     },
 }
 
+impl<'a> Policy<'a> {
+    /// The bend to apply at the measured angle `xm` \[rad\] and the angle the rule expects
+    /// after it (NaN when it expects none), 0 when it chooses not to bend.
+    fn decide(&mut self, xm: f64, lim: &Limits) -> Result<(f64, f64), BenchError> {
+        Ok(match self {
+            Policy::Gardiner(c) => decision(c.next_input(xm)?),
+            Policy::Gp(c) => decision(c.next_input(xm)?),
+            Policy::ChanceGardiner(c) => chance(c.next_input(xm)?),
+            Policy::ChanceGp(c) => chance(c.next_input(xm)?),
+            Policy::ChanceOnline { ctl, .. } => chance(ctl.next_input(xm)?),
+            Policy::Secant { last_springback } => {
+                let aim = lim.target - 0.5 * lim.tolerance;
+                let u = (aim + last_springback.unwrap_or(0.0) - xm).clamp(0.0, lim.u_max);
+                (
+                    u,
+                    if last_springback.is_some() {
+                        aim
+                    } else {
+                        f64::NAN
+                    },
+                )
+            }
+        })
+    }
+
+    /// What the rule learns from one bend: from the measured `xm` by `u` to the measured
+    /// `xm_next` (the secant rule its springback, the online controller the whole bend).
+    fn observe(&mut self, xm: f64, u: f64, xm_next: f64) -> Result<(), BenchError> {
+        match self {
+            Policy::Secant { last_springback } => *last_springback = Some(xm + u - xm_next),
+            Policy::ChanceOnline { ctl, learned } => learn(ctl, learned, xm, u, xm_next)?,
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// The rule of `id` for the next webbing of the same plate, with limits `lim`: a rule
+    /// that learns keeps what it learned; the others start afresh.
+    pub(crate) fn next_webbing(
+        self,
+        id: ControllerId,
+        models: &Models<'a>,
+        lim: &Limits,
+    ) -> Result<Policy<'a>, BenchError> {
+        match self {
+            Policy::ChanceOnline { ctl, learned } => {
+                let p = problem(lim.target, lim.tolerance, lim.max_bends, 1.0, Tail::Zero);
+                let cs = *ctl.settings();
+                Ok(Policy::ChanceOnline {
+                    ctl: Box::new(ChanceController::new(ctl.into_model(), p, cs)?),
+                    learned,
+                })
+            }
+            _ => make_policy(id, models, lim),
+        }
+    }
+}
+
+/// An eq.-7 decision as (input, predicted angle).
+fn decision(d: mpc::Decision) -> (f64, f64) {
+    (d.u, d.predicted)
+}
+
+/// A chance decision as (input, predicted mean), the input 0 when it stops or is done.
+fn chance(d: mpc::ChanceDecision) -> (f64, f64) {
+    match d.mode {
+        ChanceMode::Done | ChanceMode::Stop => (0.0, f64::NAN),
+        ChanceMode::Reach | ChanceMode::Approach => (d.u, d.predicted),
+    }
+}
+
+/// What a closed loop bends: a webbing's plant, or the same seen mirrored ([`Mirrored`]).
+pub(crate) trait Webbing: Clone {
+    /// The released angle now \[rad\].
+    fn angle(&self) -> f64;
+    /// Bends by `u` \[rad\] and returns the released angle.
+    fn bend(&mut self, u: f64) -> Result<f64, fe_plant::FeError>;
+    /// Plastic work dissipated so far \[J\].
+    fn plastic_work(&self) -> f64;
+}
+
+impl Webbing for BendingPlant {
+    fn angle(&self) -> f64 {
+        BendingPlant::angle(self)
+    }
+    fn bend(&mut self, u: f64) -> Result<f64, fe_plant::FeError> {
+        BendingPlant::bend(self, u).map(|o| o.x_after)
+    }
+    fn plastic_work(&self) -> f64 {
+        BendingPlant::plastic_work(self)
+    }
+}
+
+/// A plant seen with its angles and inputs multiplied by `sign` (+1 or -1): a controller
+/// that bends toward positive angles bends the webbing toward `sign`. A virgin webbing is
+/// symmetric, so its mirror image is the same webbing.
+#[derive(Clone)]
+pub(crate) struct Mirrored<W> {
+    pub(crate) plant: W,
+    pub(crate) sign: f64,
+}
+
+impl<W: Webbing> Webbing for Mirrored<W> {
+    fn angle(&self) -> f64 {
+        self.sign * self.plant.angle()
+    }
+    fn bend(&mut self, u: f64) -> Result<f64, fe_plant::FeError> {
+        self.plant.bend(self.sign * u).map(|x| self.sign * x)
+    }
+    fn plastic_work(&self) -> f64 {
+        self.plant.plastic_work()
+    }
+}
+
 /// Most bends `gp-chance-online` keeps learned; past it the oldest learned bend is dropped
 /// (a refit of the remaining data with the same hyperparameters).
 pub const ONLINE_MEMORY: usize = 400;
 
-struct Limits {
-    target: f64,
-    tolerance: f64,
-    u_max: f64,
-    max_bends: usize,
+/// A run's band and bounds \[rad\].
+pub(crate) struct Limits {
+    /// Target angle.
+    pub(crate) target: f64,
+    /// Half-width of the band around it.
+    pub(crate) tolerance: f64,
+    /// Largest input.
+    pub(crate) u_max: f64,
+    /// Most bends.
+    pub(crate) max_bends: usize,
 }
 
 /// `sum_k |x[k+1] - x[k]|` over the true states \[deg\].
@@ -753,9 +876,9 @@ fn mpc_problem(
 }
 
 /// Runs one closed loop of `policy` on `plant` (consumed) with the noise stream `seed`.
-fn run_closed_loop(
+pub(crate) fn run_closed_loop<W: Webbing>(
     policy: &mut Policy<'_>,
-    mut plant: BendingPlant,
+    mut plant: W,
     lim: &Limits,
     noise_sd: f64,
     seed: u64,
@@ -790,17 +913,7 @@ fn run_closed_loop(
             break;
         }
         let t = Instant::now();
-        let u = match policy {
-            Policy::Gardiner(c) => c.next_input(xm)?.u,
-            Policy::Gp(c) => c.next_input(xm)?.u,
-            Policy::ChanceGardiner(c) => chance_u(c.next_input(xm)?),
-            Policy::ChanceGp(c) => chance_u(c.next_input(xm)?),
-            Policy::ChanceOnline { ctl, .. } => chance_u(ctl.next_input(xm)?),
-            Policy::Secant { last_springback } => {
-                let aim = lim.target - 0.5 * lim.tolerance + last_springback.unwrap_or(0.0);
-                (aim - xm).clamp(0.0, lim.u_max)
-            }
-        };
+        let (u, predicted) = policy.decide(xm, lim)?;
         rec.solve_s += t.elapsed().as_secs_f64();
         rec.decisions += 1;
         if !u.is_finite() {
@@ -812,11 +925,10 @@ fn run_closed_loop(
             refused = true;
             break;
         }
-        let loaded_last = xm + u;
         match plant.bend(u) {
-            Ok(o) => {
-                last_move = (o.x_after - x).abs();
-                x = o.x_after;
+            Ok(x_after) => {
+                last_move = (x_after - x).abs();
+                x = x_after;
             }
             Err(e) => {
                 rec.plant_failed = Some(e.to_string());
@@ -824,18 +936,13 @@ fn run_closed_loop(
             }
         }
         rec.inputs_deg.push(u.to_degrees());
+        rec.predicted_deg.push(predicted.to_degrees());
         rec.states_deg.push(x.to_degrees());
         let xm_before = xm;
         xm = measure(x);
         rec.measured_deg.push(xm.to_degrees());
         rec.overbent |= x > lim.target + lim.tolerance;
-        match policy {
-            Policy::Secant { last_springback } => *last_springback = Some(loaded_last - xm),
-            Policy::ChanceOnline { ctl, learned } => {
-                learn(ctl, learned, xm_before, u, xm)?;
-            }
-            _ => {}
-        }
+        policy.observe(xm_before, u, xm)?;
     }
     if rec.plant_failed.is_none() && !rec.measured_converged {
         // The last measurement of a run that used every bend.
@@ -872,19 +979,11 @@ fn learn(
     Ok(())
 }
 
-/// The input of a chance decision (0 when it stops or is done).
-fn chance_u(d: mpc::ChanceDecision) -> f64 {
-    match d.mode {
-        ChanceMode::Done | ChanceMode::Stop => 0.0,
-        ChanceMode::Reach | ChanceMode::Approach => d.u,
-    }
-}
-
 /// Released angle after bending a clone of `plant` by `u`.
-fn try_bend(plant: &BendingPlant, u: f64) -> Result<(f64, BendingPlant), fe_plant::FeError> {
+fn try_bend<W: Webbing>(plant: &W, u: f64) -> Result<(f64, W), fe_plant::FeError> {
     let mut p = plant.clone();
-    let o = p.bend(u)?;
-    Ok((o.x_after, p))
+    let x = p.bend(u)?;
+    Ok((x, p))
 }
 
 /// The oracle: for each bend, the input that lands closest to the target (a bracketed
@@ -892,7 +991,7 @@ fn try_bend(plant: &BendingPlant, u: f64) -> Result<(f64, BendingPlant), fe_plan
 /// even `u_max` falls short, it bends by `u_max` and searches again at the next bend
 /// (the released angle grows with the input, so the largest bend is the one that leaves the
 /// fewest bends to go).
-fn run_oracle(start: BendingPlant, lim: &Limits) -> RunRecord {
+pub(crate) fn run_oracle<W: Webbing>(start: W, lim: &Limits) -> RunRecord {
     let t = Instant::now();
     let mut plant = start;
     let x0 = plant.angle();
@@ -913,6 +1012,7 @@ fn run_oracle(start: BendingPlant, lim: &Limits) -> RunRecord {
         };
         let (u, xn, p) = step;
         rec.inputs_deg.push(u.to_degrees());
+        rec.predicted_deg.push(xn.to_degrees());
         rec.states_deg.push(xn.to_degrees());
         rec.measured_deg.push(xn.to_degrees());
         rec.overbent |= xn > lim.target + lim.tolerance;
@@ -928,11 +1028,11 @@ fn run_oracle(start: BendingPlant, lim: &Limits) -> RunRecord {
     rec
 }
 
-fn oracle_bend(
-    plant: &BendingPlant,
+fn oracle_bend<W: Webbing>(
+    plant: &W,
     x: f64,
     lim: &Limits,
-) -> Result<(f64, f64, BendingPlant), fe_plant::FeError> {
+) -> Result<(f64, f64, W), fe_plant::FeError> {
     let (x_hi, p_hi) = try_bend(plant, lim.u_max)?;
     if x_hi <= lim.target {
         return Ok((lim.u_max, x_hi, p_hi));
@@ -1191,7 +1291,7 @@ struct Job {
 }
 
 /// The decision rule of `id` for a condition with limits `lim`.
-fn make_policy<'a>(
+pub(crate) fn make_policy<'a>(
     id: ControllerId,
     models: &Models<'a>,
     lim: &Limits,

@@ -13,6 +13,7 @@ pub mod control;
 pub mod cv;
 pub mod data;
 pub mod eval;
+pub mod plate;
 pub mod plots;
 pub mod report;
 pub mod split;

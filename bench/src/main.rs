@@ -17,6 +17,7 @@ use bench::config::{BenchConfig, EvalConfig};
 use bench::control::{self, ControlSettings};
 use bench::cv::{self, CvSettings};
 use bench::eval::{self, ControllerId, Design, EvalSettings, Start};
+use bench::plate::{self, curve::Curve, PlateSettings, Strategy};
 use bench::{data, report, timing, BenchError};
 use clap::{Args, Parser, Subcommand};
 use datagen::PlantArgs;
@@ -322,6 +323,102 @@ impl EvalArgs {
 }
 
 #[derive(Args, Clone)]
+struct PlateArgs {
+    /// The target curve: a CSV with the header `x_mm,y_mm`, or a built-in: arc, mandible,
+    /// s-curve (a file of such a name: write ./NAME) [default: mandible].
+    #[arg(long)]
+    curve: Option<String>,
+    /// The controller of every webbing, as `bench eval` names them [default:
+    /// gp-chance-online].
+    #[arg(long)]
+    controller: Option<String>,
+    /// Eyelets [default: as many as the curve holds].
+    #[arg(long)]
+    eyelets: Option<usize>,
+    /// Eyelet centre to centre on the flat plate, in mm [default: 8].
+    #[arg(long = "pitch-mm")]
+    pitch_mm: Option<f64>,
+    /// Eyelet centre to the webbing's hinge, in mm [default: half the pitch].
+    #[arg(long = "hinge-mm")]
+    hinge_mm: Option<f64>,
+    /// Eyelet tolerance of the re-targeting strategies, in mm: each webbing's band is it
+    /// over the hinge's lever [default: 0.1].
+    #[arg(long = "tolerance-mm")]
+    tolerance_mm: Option<f64>,
+    /// Band of the `fixed` strategy, in deg [default: 0.65].
+    #[arg(long = "tolerance-deg")]
+    tolerance_deg: Option<f64>,
+    /// Largest target angle of a webbing, in deg [default: 30].
+    #[arg(long = "reach-deg")]
+    reach_deg: Option<f64>,
+    /// Most bends per webbing [default: 5].
+    #[arg(long = "max-bends")]
+    max_bends: Option<usize>,
+    /// Measurement noise sd, in deg [default: 0.08].
+    #[arg(long = "noise-deg")]
+    noise_deg: Option<f64>,
+    /// Measurements of a finished webbing averaged before re-targeting (independent noise
+    /// draws) [default: 1].
+    #[arg(long)]
+    measurements: Option<usize>,
+    /// Plates bent per strategy (noise seeds) [default: 10].
+    #[arg(long)]
+    runs: Option<usize>,
+    /// Seed of the noise streams and the scatter [default: 1].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Strategies, comma separated: retarget, fixed, reversed [default: all three].
+    #[arg(long)]
+    strategies: Option<String>,
+    /// The plate's material batch, as `bench eval` names them (the model stays nominal)
+    /// [default: nominal].
+    #[arg(long)]
+    batch: Option<String>,
+    /// Per-webbing scatter of the yield stress, sd in % [default: 0].
+    #[arg(long = "scatter-pct")]
+    scatter_pct: Option<f64>,
+    /// GP restarts of the control model [default: 10].
+    #[arg(long = "gp-restarts")]
+    gp_restarts: Option<usize>,
+    /// Seed of the control model's fit [default: 2024].
+    #[arg(long = "gp-seed")]
+    gp_seed: Option<u64>,
+}
+
+impl PlateArgs {
+    fn settings(&self) -> Result<PlateSettings, BenchError> {
+        let mut s = PlateSettings::default();
+        if let Some(c) = &self.controller {
+            s.controller = c
+                .parse::<ControllerId>()
+                .map_err(|e| BenchError::Input(format!("--controller: {e}")))?;
+        }
+        s.eyelets = self.eyelets.or(s.eyelets);
+        over!(s.pitch_mm, self.pitch_mm);
+        s.hinge_mm = self.hinge_mm.or(s.hinge_mm);
+        over!(s.tolerance_mm, self.tolerance_mm);
+        over!(s.tolerance_deg, self.tolerance_deg);
+        over!(s.reach_deg, self.reach_deg);
+        over!(s.max_bends, self.max_bends);
+        over!(s.noise_deg, self.noise_deg);
+        over!(s.measurements, self.measurements);
+        over!(s.runs, self.runs);
+        over!(s.seed, self.seed);
+        over!(s.scatter_pct, self.scatter_pct);
+        if let Some(v) = &self.strategies {
+            s.strategies = parse_list("strategies", v, |t| t.parse::<Strategy>())?;
+        }
+        if let Some(b) = &self.batch {
+            s.batch = b
+                .parse::<eval::Batch>()
+                .map_err(|e| BenchError::Input(format!("--batch: {e}")))?;
+        }
+        s.validate()?;
+        Ok(s)
+    }
+}
+
+#[derive(Args, Clone)]
 struct AllArgs {
     #[command(flatten)]
     config: ConfigArg,
@@ -393,6 +490,31 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// A whole plate bent to a target curve, webbing by webbing, under each strategy
+    /// (re-targeting, fixed targets, reversed order); prints the table.
+    #[command(allow_negative_numbers = true)]
+    Plate {
+        #[command(flatten)]
+        config: ConfigArg,
+        /// The nominal dataset the controllers' models are trained on [default:
+        /// data/triplets.csv].
+        #[arg(long)]
+        data: Option<PathBuf>,
+        #[command(flatten)]
+        plate: PlateArgs,
+        /// Write `{"plate": ...}` here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write the bending plan (every bend) as CSV here.
+        #[arg(long)]
+        plan: Option<PathBuf>,
+        /// Write the figure (SVG) here.
+        #[arg(long)]
+        figure: Option<PathBuf>,
+        /// No progress lines.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Print every setting as TOML (the defaults, or a --config file's over them): edit a
     /// copy and pass it with --config.
     PrintConfig {
@@ -431,6 +553,28 @@ fn main() -> ExitCode {
         }) => config.load().and_then(|c| {
             let path = data.unwrap_or_else(|| c.data.clone());
             run_eval(&c, &path, &eval, json.as_deref(), figures.as_deref(), quiet)
+        }),
+        Some(Command::Plate {
+            config,
+            data,
+            plate,
+            json,
+            plan,
+            figure,
+            quiet,
+        }) => config.load().and_then(|c| {
+            let path = data.unwrap_or_else(|| c.data.clone());
+            run_plate(
+                &c,
+                &path,
+                &plate,
+                &PlateOutputs {
+                    json: json.as_deref(),
+                    plan: plan.as_deref(),
+                    figure: figure.as_deref(),
+                },
+                quiet,
+            )
         }),
         Some(Command::PrintConfig { config }) => config.load().map(|c| {
             out!("{}", c.to_toml());
@@ -662,6 +806,78 @@ fn run_eval(
     }
     if let Some(p) = json {
         let v = serde_json::json!({ "eval": r.to_json() });
+        write_json(p, &v)?;
+    }
+    Ok(())
+}
+
+/// Where `bench plate` writes its files.
+struct PlateOutputs<'a> {
+    json: Option<&'a Path>,
+    plan: Option<&'a Path>,
+    figure: Option<&'a Path>,
+}
+
+/// The plate study on the nominal dataset's plant with its models.
+fn plate_study(
+    data: &data::Data,
+    gp: Option<&mpc::GpEnhanced>,
+    curve: &Curve,
+    s: &PlateSettings,
+    quiet: bool,
+) -> Result<plate::PlateReport, BenchError> {
+    let models = eval::Models {
+        gardiner: mpc::Gardiner::new(data.c)?,
+        gp,
+    };
+    log(
+        quiet,
+        &format!(
+            "plate: {} plates x {} strategies on `{}`",
+            s.runs,
+            s.strategies.len(),
+            curve.name()
+        ),
+    );
+    plate::run(curve, &data.plant, &models, s)
+}
+
+fn run_plate(
+    cfg: &BenchConfig,
+    data_path: &Path,
+    a: &PlateArgs,
+    out: &PlateOutputs<'_>,
+    quiet: bool,
+) -> Result<(), BenchError> {
+    let s = a.settings()?;
+    for p in [out.json, out.plan, out.figure].into_iter().flatten() {
+        report::check_output_paths(Some(p), None)?;
+    }
+    let curve = Curve::resolve(a.curve.as_deref().unwrap_or(plate::DEFAULT_CURVE))?;
+    // The plan (and the reach) is checked before the model is trained.
+    plate::plan(&curve, &s)?;
+    let data = data::load(data_path)?;
+    let gp = if s.controller.needs_gp() {
+        log(quiet, "fitting the control GP on all data");
+        Some(control::train_gp(
+            &data.samples(),
+            data.c,
+            a.gp_restarts.unwrap_or(cfg.eval.gp_restarts),
+            a.gp_seed.unwrap_or(cfg.eval.gp_seed),
+        )?)
+    } else {
+        None
+    };
+    let r = plate_study(&data, gp.as_ref(), &curve, &s, quiet)?;
+    out!("{}", report::plate_table(&r));
+    if let Some(p) = out.plan {
+        report::write_atomic(p, r.plan_csv().as_bytes())?;
+    }
+    if let Some(p) = out.figure {
+        report::plate_figure(p, &r)?;
+    }
+    if let Some(p) = out.json {
+        let v = serde_json::json!({ "plate": r.to_json() });
         write_json(p, &v)?;
     }
     Ok(())

@@ -640,3 +640,162 @@ pub fn noisy_runs(
         .map_err(perr)?;
     root.present().map_err(perr)
 }
+
+/// The plate study: left, the target curve with the flat plate before bending and the bent
+/// plate of every strategy (plate 0); right, each eyelet's distance to the curve over every
+/// plate (points) and its mean (line), per strategy.
+pub fn plate(path: &Path, p: &crate::plate::PlateReport) -> Result<(), BenchError> {
+    let root = SVGBackend::new(path, (1300, 620)).into_drawing_area();
+    root.fill(&WHITE).map_err(perr)?;
+    let (left, right) = root.split_horizontally(660);
+    // Geometry, equal scales: the flat plate lies along eyelet 0's heading.
+    let heading = p.heading_deg.to_radians();
+    let flat: Vec<(f64, f64)> = (0..p.eyelets)
+        .map(|i| {
+            let d = i as f64 * p.pitch_mm;
+            (
+                p.planned_mm[0][0] + d * heading.cos(),
+                p.planned_mm[0][1] + d * heading.sin(),
+            )
+        })
+        .collect();
+    let all = p
+        .curve_mm
+        .iter()
+        .map(|q| (q[0], q[1]))
+        .chain(flat.iter().copied());
+    let (xs, ys): (Vec<f64>, Vec<f64>) = all.unzip();
+    let (x0, x1) = span(xs.into_iter());
+    let (y0, y1) = span(ys.into_iter());
+    let half = 0.5 * (x1 - x0).max(y1 - y0);
+    let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    let mut ch = ChartBuilder::on(&left)
+        .caption(
+            format!(
+                "Plate on `{}` ({} eyelets, {})",
+                p.curve, p.eyelets, p.controller
+            ),
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(cx - half..cx + half, cy - half..cy + half)
+        .map_err(perr)?;
+    ch.configure_mesh()
+        .x_desc("x [mm]")
+        .y_desc("y [mm]")
+        .draw()
+        .map_err(perr)?;
+    ch.draw_series(LineSeries::new(
+        p.curve_mm.iter().map(|q| (q[0], q[1])),
+        BLACK.stroke_width(2),
+    ))
+    .map_err(perr)?
+    .label("target curve")
+    .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK.stroke_width(2)));
+    ch.draw_series(LineSeries::new(
+        flat.iter().copied(),
+        RGBColor(150, 150, 150),
+    ))
+    .map_err(perr)?
+    .label("flat plate (before)")
+    .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], RGBColor(150, 150, 150)));
+    ch.draw_series(
+        flat.iter()
+            .map(|&q| Circle::new(q, 3, RGBColor(150, 150, 150).filled())),
+    )
+    .map_err(perr)?;
+    let colours = [BLUE, RED, GREEN, MAGENTA, CYAN];
+    for (k, s) in p.strategies.iter().enumerate() {
+        let col = colours[k % colours.len()];
+        let Some(r) = p
+            .runs
+            .iter()
+            .find(|r| r.strategy == s.strategy && r.run == 0)
+        else {
+            continue;
+        };
+        ch.draw_series(LineSeries::new(
+            r.centres_mm.iter().map(|q| (q[0], q[1])),
+            col.mix(0.8),
+        ))
+        .map_err(perr)?
+        .label(format!("after: {}", s.strategy))
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], col));
+        ch.draw_series(
+            r.centres_mm
+                .iter()
+                .map(|q| Circle::new((q[0], q[1]), 4, col.stroke_width(1))),
+        )
+        .map_err(perr)?;
+    }
+    ch.configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .map_err(perr)?;
+    // Deviation per eyelet.
+    let n = p.eyelets.saturating_sub(1).max(1);
+    let dmax = p
+        .runs
+        .iter()
+        .flat_map(|r| r.deviation_mm.iter().copied())
+        .fold(p.tolerance_mm, f64::max);
+    let mut ch = ChartBuilder::on(&right)
+        .caption("Eyelet distance to the curve", ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.5..n as f64 + 0.5, 0.0..1.08 * dmax)
+        .map_err(perr)?;
+    ch.configure_mesh()
+        .x_desc("eyelet")
+        .y_desc("distance [mm]")
+        .x_label_formatter(&integer_tick)
+        .draw()
+        .map_err(perr)?;
+    ch.draw_series(LineSeries::new(
+        [(0.5, p.tolerance_mm), (n as f64 + 0.5, p.tolerance_mm)],
+        BLACK.mix(0.5),
+    ))
+    .map_err(perr)?
+    .label(format!("tolerance {} mm", p.tolerance_mm))
+    .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK.mix(0.5)));
+    for (k, s) in p.strategies.iter().enumerate() {
+        let col = colours[k % colours.len()];
+        let mine: Vec<&crate::plate::PlateRun> =
+            p.runs.iter().filter(|r| r.strategy == s.strategy).collect();
+        let dx = 0.12 * (k as f64 - 0.5 * (p.strategies.len() as f64 - 1.0));
+        ch.draw_series(mine.iter().flat_map(|r| {
+            r.deviation_mm
+                .iter()
+                .enumerate()
+                .map(move |(i, &d)| Circle::new(((i + 1) as f64 + dx, d), 2, col.mix(0.4).filled()))
+        }))
+        .map_err(perr)?;
+        let m = mine.len().max(1) as f64;
+        ch.draw_series(LineSeries::new(
+            (0..n).map(|i| {
+                let mean = mine
+                    .iter()
+                    .map(|r| r.deviation_mm.get(i).copied().unwrap_or(0.0))
+                    .sum::<f64>()
+                    / m;
+                ((i + 1) as f64 + dx, mean)
+            }),
+            col.stroke_width(2),
+        ))
+        .map_err(perr)?
+        .label(s.strategy.clone())
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], col.stroke_width(2)));
+    }
+    ch.configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .map_err(perr)?;
+    root.present().map_err(perr)
+}

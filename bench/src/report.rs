@@ -17,6 +17,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), BenchError> {
     Ok(datagen::dataset::write_atomic(path, bytes)?)
 }
 
+/// Draws the plate study's figure into `path` (atomically).
+pub fn plate_figure(path: &Path, p: &crate::plate::PlateReport) -> Result<(), BenchError> {
+    figure(path, |t| crate::plots::plate(t, p))
+}
+
 /// A deferred figure drawing into the given path.
 type Drawer<'a> = Box<dyn FnOnce(&Path) -> Result<(), BenchError> + 'a>;
 
@@ -971,4 +976,49 @@ pub fn write_eval_files(
         files.push(p);
     }
     Ok(files)
+}
+
+/// The plate study's table (markdown), one row per strategy.
+pub fn plate_table(p: &crate::plate::PlateReport) -> String {
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "Curve `{}`: {} eyelets at {} mm (hinge {} mm), controller `{}`, batch `{}`, noise {} deg ({} measurement{} per finished webbing), {} plate{} per strategy, eyelet tolerance {} mm, seed {}.\n",
+        p.curve,
+        p.eyelets,
+        p.pitch_mm,
+        p.hinge_mm,
+        p.controller,
+        p.batch,
+        p.noise_deg,
+        p.measurements,
+        if p.measurements == 1 { "" } else { "s" },
+        p.strategies.first().map_or(0, |s| s.runs),
+        if p.strategies.first().map_or(0, |s| s.runs) == 1 { "" } else { "s" },
+        p.tolerance_mm,
+        p.seed
+    );
+    let _ = writeln!(
+        md,
+        "| strategy | band [deg] | RMS deviation [mm] (mean / worst plate) | max deviation [mm] | plates within tolerance | bends per plate | overbent webbings | failed | time [s] |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+    for s in &p.strategies {
+        let _ = writeln!(
+            md,
+            "| {} | {:.2} | {:.3} / {:.3} | {:.3} | {}/{} | {:.1} | {} | {} | {:.1} |",
+            s.strategy,
+            s.band_deg,
+            s.rms_mm,
+            s.rms_mm_worst,
+            s.max_mm,
+            s.within_tolerance,
+            s.runs,
+            s.bends_mean,
+            s.overbent,
+            s.failed,
+            s.time_s
+        );
+    }
+    md
 }

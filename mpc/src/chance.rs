@@ -256,6 +256,11 @@ impl<M: SpringbackModel> ChanceController<M> {
         &mut self.model
     }
 
+    /// The model, handed on (to a controller of the next webbing, with what it learned).
+    pub fn into_model(self) -> M {
+        self.model
+    }
+
     /// The problem.
     pub fn problem(&self) -> &MpcProblem {
         &self.problem

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::ControlSettings;
 use crate::cv::CvSettings;
 use crate::eval::{Batch, ControllerId, Design, EvalSettings, Start};
+use crate::plate::{PlateSettings, Strategy};
 use crate::BenchError;
 
 /// The settings of the evaluation (`bench eval`) as written in a file: lists of the ids the
@@ -126,6 +127,99 @@ impl EvalConfig {
     }
 }
 
+/// The settings of the plate study (`bench plate`) as written in a file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlateConfig {
+    /// The curve: a built-in name or a CSV path.
+    pub curve: String,
+    /// Controller id.
+    pub controller: String,
+    /// Eyelets (0: as many as the curve holds).
+    pub eyelets: usize,
+    /// Pitch \[mm\].
+    pub pitch_mm: f64,
+    /// Eyelet centre to hinge \[mm\] (0: half the pitch).
+    pub hinge_mm: f64,
+    /// Eyelet tolerance \[mm\].
+    pub tolerance_mm: f64,
+    /// Band of `fixed` \[deg\].
+    pub tolerance_deg: f64,
+    /// Largest target angle \[deg\].
+    pub reach_deg: f64,
+    /// Most bends per webbing.
+    pub max_bends: usize,
+    /// Measurement noise sd \[deg\].
+    pub noise_deg: f64,
+    /// Measurements averaged per finished webbing.
+    pub measurements: usize,
+    /// Plates per strategy.
+    pub runs: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Strategy names.
+    pub strategies: Vec<String>,
+    /// Batch name.
+    pub batch: String,
+    /// Per-webbing yield scatter, sd \[%\].
+    pub scatter_pct: f64,
+}
+
+impl Default for PlateConfig {
+    fn default() -> Self {
+        let s = PlateSettings::default();
+        Self {
+            curve: crate::plate::DEFAULT_CURVE.to_string(),
+            controller: s.controller.to_string(),
+            eyelets: s.eyelets.unwrap_or(0),
+            pitch_mm: s.pitch_mm,
+            hinge_mm: s.hinge_mm.unwrap_or(0.0),
+            tolerance_mm: s.tolerance_mm,
+            tolerance_deg: s.tolerance_deg,
+            reach_deg: s.reach_deg,
+            max_bends: s.max_bends,
+            noise_deg: s.noise_deg,
+            measurements: s.measurements,
+            runs: s.runs,
+            seed: s.seed,
+            strategies: s.strategies.iter().map(Strategy::to_string).collect(),
+            batch: s.batch.to_string(),
+            scatter_pct: s.scatter_pct,
+        }
+    }
+}
+
+impl PlateConfig {
+    /// The settings the file describes (not yet validated: the flags go over them first).
+    pub fn settings(&self) -> Result<PlateSettings, BenchError> {
+        let key = |k: &str, e: String| BenchError::Input(format!("[plate] {k}: {e}"));
+        Ok(PlateSettings {
+            eyelets: (self.eyelets > 0).then_some(self.eyelets),
+            pitch_mm: self.pitch_mm,
+            hinge_mm: (self.hinge_mm != 0.0).then_some(self.hinge_mm),
+            tolerance_mm: self.tolerance_mm,
+            tolerance_deg: self.tolerance_deg,
+            reach_deg: self.reach_deg,
+            max_bends: self.max_bends,
+            noise_deg: self.noise_deg,
+            measurements: self.measurements,
+            runs: self.runs,
+            seed: self.seed,
+            controller: self
+                .controller
+                .parse::<ControllerId>()
+                .map_err(|e| key("controller", e))?,
+            strategies: self
+                .strategies
+                .iter()
+                .map(|v| v.parse::<Strategy>().map_err(|e| key("strategies", e)))
+                .collect::<Result<_, _>>()?,
+            batch: self.batch.parse::<Batch>().map_err(|e| key("batch", e))?,
+            scatter_pct: self.scatter_pct,
+        })
+    }
+}
+
 /// Every setting of `bench`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -136,12 +230,17 @@ pub struct BenchConfig {
     pub out: PathBuf,
     /// Runs per noisy cell of the main job's reduced evaluation grid.
     pub main_eval_runs: usize,
+    /// Plates per strategy of the main job's plate example.
+    pub main_plate_runs: usize,
     /// Cross-validation.
     pub cv: CvSettings,
     /// Closed loops (`bench mpc` and the main job).
     pub mpc: ControlSettings,
     /// The blind evaluation (`bench eval`).
     pub eval: EvalConfig,
+    /// The plate study (`bench plate`; the main job's example takes its curve and
+    /// controller).
+    pub plate: PlateConfig,
 }
 
 impl Default for BenchConfig {
@@ -150,9 +249,11 @@ impl Default for BenchConfig {
             data: PathBuf::from("data/triplets.csv"),
             out: PathBuf::from("target/report"),
             main_eval_runs: 5,
+            main_plate_runs: 2,
             cv: CvSettings::default(),
             mpc: ControlSettings::default(),
             eval: EvalConfig::default(),
+            plate: PlateConfig::default(),
         }
     }
 }
@@ -177,7 +278,9 @@ impl BenchConfig {
             "# bench settings (DESIGN.md). Edit a copy and pass it with --config FILE; flags\n\
              # override it, and keys left out keep their defaults. Unknown keys are an error.\n\
              # Angles in degrees; [mpc] is the main job's and bench mpc's closed loops,\n\
-             # [eval] is bench eval's grid, main_eval_runs the main job's reduced grid.\n\n{body}"
+             # [eval] is bench eval's grid, main_eval_runs the main job's reduced grid,\n\
+             # [plate] is bench plate's study (eyelets = 0: as many as the curve holds;\n\
+             # hinge_mm = 0: half the pitch), main_plate_runs the main job's example.\n\n{body}"
         )
     }
 }
@@ -192,6 +295,7 @@ mod tests {
         let back: BenchConfig = toml::from_str(&d.to_toml()).unwrap();
         assert_eq!(back, d);
         assert_eq!(back.eval.settings().unwrap(), EvalSettings::default());
+        assert_eq!(back.plate.settings().unwrap(), PlateSettings::default());
         let p: BenchConfig = toml::from_str("[mpc]\nruns = 3\n[eval]\nruns = 7\n").unwrap();
         assert_eq!((p.mpc.runs, p.eval.runs), (3, 7));
         assert_eq!(p.mpc.target_deg, d.mpc.target_deg);

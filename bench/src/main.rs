@@ -338,7 +338,8 @@ struct PlateArgs {
     /// Eyelet centre to centre on the flat plate, in mm [default: 8].
     #[arg(long = "pitch-mm")]
     pitch_mm: Option<f64>,
-    /// Eyelet centre to the webbing's hinge, in mm [default: half the pitch].
+    /// Eyelet centre to the webbing's hinge, in mm, at most half the pitch [default: half the
+    /// pitch].
     #[arg(long = "hinge-mm")]
     hinge_mm: Option<f64>,
     /// Eyelet tolerance of the re-targeting strategies, in mm: each webbing's band is it
@@ -386,8 +387,10 @@ struct PlateArgs {
 }
 
 impl PlateArgs {
-    fn settings(&self) -> Result<PlateSettings, BenchError> {
-        let mut s = PlateSettings::default();
+    /// The file's (or the default) plate settings with the given flags over them, and the
+    /// curve's name.
+    fn settings(&self, cfg: &BenchConfig) -> Result<(PlateSettings, String), BenchError> {
+        let mut s = cfg.plate.settings()?;
         if let Some(c) = &self.controller {
             s.controller = c
                 .parse::<ControllerId>()
@@ -414,7 +417,11 @@ impl PlateArgs {
                 .map_err(|e| BenchError::Input(format!("--batch: {e}")))?;
         }
         s.validate()?;
-        Ok(s)
+        let curve = self
+            .curve
+            .clone()
+            .unwrap_or_else(|| cfg.plate.curve.clone());
+        Ok((s, curve))
     }
 }
 
@@ -849,11 +856,11 @@ fn run_plate(
     out: &PlateOutputs<'_>,
     quiet: bool,
 ) -> Result<(), BenchError> {
-    let s = a.settings()?;
+    let (s, curve) = a.settings(cfg)?;
     for p in [out.json, out.plan, out.figure].into_iter().flatten() {
         report::check_output_paths(Some(p), None)?;
     }
-    let curve = Curve::resolve(a.curve.as_deref().unwrap_or(plate::DEFAULT_CURVE))?;
+    let curve = Curve::resolve(&curve)?;
     // The plan (and the reach) is checked before the model is trained.
     plate::plan(&curve, &s)?;
     let data = data::load(data_path)?;
@@ -919,6 +926,13 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
         ..EvalSettings::reduced()
     };
     let ev = eval_study(&data, Some(&gp), &es, 0, a.quiet)?;
+    let ps = PlateSettings {
+        runs: cfg.main_plate_runs,
+        ..cfg.plate.settings()?
+    };
+    ps.validate()?;
+    let curve = Curve::resolve(&cfg.plate.curve)?;
+    let plate_r = plate_study(&data, Some(&gp), &curve, &ps, a.quiet)?;
     log(a.quiet, "timings");
     let episode_s = timing::median(
         ctl.results
@@ -938,6 +952,7 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
             timings: &t,
             gp: &gp,
             eval: &ev,
+            plate: &plate_r,
             wall_s: wall,
         },
     )?;

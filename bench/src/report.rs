@@ -17,6 +17,21 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), BenchError> {
     Ok(datagen::dataset::write_atomic(path, bytes)?)
 }
 
+/// Writes the plate study's plan CSV and figure into `out`.
+fn put_plate(
+    out: &Path,
+    p: &crate::plate::PlateReport,
+    files: &mut Vec<PathBuf>,
+) -> Result<(), BenchError> {
+    let csv = out.join("plate_plan.csv");
+    write_atomic(&csv, p.plan_csv().as_bytes())?;
+    files.push(csv);
+    let svg = out.join("plate.svg");
+    plate_figure(&svg, p)?;
+    files.push(svg);
+    Ok(())
+}
+
 /// Draws the plate study's figure into `path` (atomically).
 pub fn plate_figure(path: &Path, p: &crate::plate::PlateReport) -> Result<(), BenchError> {
     figure(path, |t| crate::plots::plate(t, p))
@@ -279,6 +294,8 @@ pub struct Inputs<'a> {
     pub gp: &'a mpc::GpEnhanced,
     /// The evaluation on blind plates (the main job's reduced grid).
     pub eval: &'a crate::eval::EvalReport,
+    /// The whole-plate example.
+    pub plate: &'a crate::plate::PlateReport,
     /// Wall time of the main job so far \[s\].
     pub wall_s: f64,
 }
@@ -479,6 +496,7 @@ pub fn write(out: &Path, r: &Inputs<'_>) -> Result<Vec<PathBuf>, BenchError> {
         files.push(p);
     }
     files.extend(write_eval_files(out, r.eval)?);
+    put_plate(out, r.plate, &mut files)?;
     // results.json
     let head = headline(r.control);
     let results = json!({
@@ -487,6 +505,7 @@ pub fn write(out: &Path, r: &Inputs<'_>) -> Result<Vec<PathBuf>, BenchError> {
         "headline": head.as_ref().map(|h| json!({"gp_steps": h.gp, "gardiner_steps": h.gardiner, "q_over_r": h.q_over_r, "text": h.text})),
         "timings": r.timings,
         "eval": r.eval.to_json(),
+        "plate": r.plate.to_json(),
         "settings": {
             "data": r.data.path.display().to_string(),
             "data_sha256": r.data.sha256,
@@ -594,7 +613,14 @@ pub fn write(out: &Path, r: &Inputs<'_>) -> Result<Vec<PathBuf>, BenchError> {
     );
     md.push_str(&eval_markdown(r.eval));
     let _ = writeln!(md, "\nFigures: `overbend.svg` (overbend probability per batch and controller), `bends.svg` (how runs end). Data: `eval_cells.csv`, `eval_runs.csv`.\n");
-    let _ = writeln!(md, "## 4. Timings\n");
+    let _ = writeln!(md, "## 4. The whole plate\n");
+    let _ = writeln!(
+        md,
+        "A plate bent webbing by webbing to a contour: the planner places the eyelets on the curve, bends from eyelet 0 outward and re-targets the webbings not yet bent from the angles it measured (`retarget`); compared with every webbing bent to its original target (`fixed`) and with the reversed order (`reversed`). The main job's example; the study: `cargo run --release -p bench -- plate --curve mandible --runs 20`.\n"
+    );
+    md.push_str(&plate_table(r.plate));
+    let _ = writeln!(md, "\nFigure: `plate.svg` (the curve, the flat plate, the bent plates, each eyelet's distance to the curve). Data: `plate_plan.csv` (every bend, as a robot follows it).\n");
+    let _ = writeln!(md, "## 5. Timings\n");
     md.push_str(&timing_table(r.timings));
     let _ = writeln!(md, "\nMain job wall time: {:.1} s.", r.wall_s);
     write_atomic(&out.join("report.md"), md.as_bytes())?;

@@ -231,6 +231,12 @@ fn main_job_writes_the_report() {
             "controller,batch,target_deg,start,noise_deg,run,bend",
             50,
         ),
+        // Two plates per strategy on the mandible, 15 webbings each, at least one bend each.
+        (
+            "plate_plan.csv",
+            "strategy,run,webbing,bend,target_deg,u_deg,predicted_deg,measured_deg,true_deg",
+            3 * 2 * 15,
+        ),
     ] {
         let mut rd = csv::Reader::from_path(d.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
         let head = rd.headers().unwrap().iter().collect::<Vec<_>>().join(",");
@@ -259,6 +265,7 @@ fn main_job_writes_the_report() {
         "noisy_runs.svg",
         "overbend.svg",
         "bends.svg",
+        "plate.svg",
     ] {
         let svg = std::fs::read_to_string(d.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
         assert!(
@@ -281,7 +288,8 @@ fn main_job_writes_the_report() {
         "## 1. Prediction",
         "## 2. Control",
         "## 3. Evaluation",
-        "## 4. Timings",
+        "## 4. The whole plate",
+        "## 5. Timings",
     ] {
         assert!(report.contains(section), "report.md lacks {section}");
     }
@@ -327,6 +335,19 @@ fn main_job_writes_the_report() {
     assert_eq!(v["eval"]["skipped"].as_array().unwrap().len(), 1);
     let md = std::fs::read_to_string(d.join("report.md")).unwrap();
     assert!(md.contains("Which controller wins where") && md.contains("| free-gripper |"));
+    // The plate example: the three strategies on 16 eyelets of the mandible.
+    let plate = &v["plate"];
+    assert_eq!(plate["curve"], "mandible");
+    assert_eq!(plate["eyelets"], 16);
+    let names: Vec<&str> = plate["strategies"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["strategy"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["retarget", "fixed", "reversed"]);
+    assert_eq!(plate["runs"].as_array().unwrap().len(), 6);
+    assert!(md.contains("| retarget | 1.43 |"), "{md}");
     let svg = std::fs::read_to_string(d.join("parity.svg")).unwrap();
     assert!(
         svg.starts_with("<svg") && svg.contains("<circle"),
@@ -683,4 +704,140 @@ fn help_opens_with_the_program_and_docs_point_inside_the_repository() {
             }
         }
     }
+}
+
+/// A curve file in a scratch folder.
+fn curve_file(d: &Path, name: &str, body: &str) -> String {
+    let p = d.join(name);
+    std::fs::write(&p, body).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+#[test]
+fn plate_bends_a_curve_from_a_file_and_writes_its_plan() {
+    let d = scratch("plate");
+    // A circular arc of radius 40 mm sampled every 0.1 degree, as a user would export it.
+    let mut body = String::from("x_mm,y_mm\n");
+    for i in 0..=1000 {
+        let a = (0.1 * f64::from(i)).to_radians();
+        body += &format!("{:.6},{:.6}\n", 40.0 * a.sin(), 40.0 * (1.0 - a.cos()));
+    }
+    let curve = curve_file(&d, "arc.csv", &body);
+    let (json, plan, svg) = (
+        d.join("plate.json"),
+        d.join("plan.csv"),
+        d.join("plate.svg"),
+    );
+    let (code, out, e) = bench(&[
+        "plate",
+        "--curve",
+        &curve,
+        "--controller",
+        "gardiner-chance",
+        "--eyelets",
+        "6",
+        "--runs",
+        "2",
+        "--json",
+        json.to_str().unwrap(),
+        "--plan",
+        plan.to_str().unwrap(),
+        "--figure",
+        svg.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{e}");
+    assert!(
+        out.contains("| retarget |") && out.contains("| fixed |"),
+        "{out}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let p = &v["plate"];
+    assert_eq!(p["eyelets"], 6);
+    // Every webbing of an arc of radius R turns by 2 atan(h / R) (hinge h = 4 mm), to
+    // within what the chords leave: an eyelet on a chord is off the circle by up to the
+    // sagitta R (1 - cos 0.05 deg) = 1.5e-5 mm, which turns the next webbing by up to that
+    // over the lever h, and the chain carries each such error on (its midway hinges neither
+    // damp nor grow them): at most 5 of them in 5 webbings.
+    let want = 2.0 * (4.0f64 / 40.0).atan().to_degrees();
+    let chord = 5.0 * (40.0 * (1.0 - 0.05f64.to_radians().cos()) / 4.0).to_degrees();
+    for t in p["targets_deg"].as_array().unwrap() {
+        let t = t.as_f64().unwrap();
+        assert!((t - want).abs() < chord, "{t} vs {want} (chords: {chord})");
+    }
+    for s in p["strategies"].as_array().unwrap() {
+        assert_eq!(s["runs"], 2);
+        assert_eq!(s["failed"], 0);
+        assert_eq!(s["overbent"], 0, "{s}");
+        assert!(s["bends_total"].as_u64().unwrap() >= 2 * 5, "{s}");
+    }
+    let plan = std::fs::read_to_string(&plan).unwrap();
+    let rows = plan.lines().count() - 1;
+    let bends: u64 = p["strategies"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["bends_total"].as_u64().unwrap())
+        .sum();
+    assert_eq!(rows as u64, bends, "one plan row per bend");
+    let svg = std::fs::read_to_string(&svg).unwrap();
+    assert!(svg.trim_end().ends_with("</svg>") && svg.contains("<circle"));
+}
+
+#[test]
+fn bad_curves_are_refused_naming_the_line() {
+    let d = scratch("plate-bad");
+    let cases = [
+        ("short.csv", "x_mm,y_mm\n0,0\n", "at least 2 points"),
+        ("nan.csv", "x_mm,y_mm\n0,0\n1,0\n2,NaN\n", "nan.csv:4: y_mm"),
+        (
+            "text.csv",
+            "x_mm,y_mm\n0,0\n1,zero\n",
+            "text.csv:3: y_mm 'zero'",
+        ),
+        (
+            "header.csv",
+            "x,y\n0,0\n1,0\n",
+            "the header must be `x_mm,y_mm`",
+        ),
+        (
+            "cross.csv",
+            "x_mm,y_mm\n0,0\n20,0\n20,10\n10,10\n10,-10\n",
+            "cross.csv:5: the curve crosses itself",
+        ),
+        (
+            "repeat.csv",
+            "x_mm,y_mm\n0,0\n5,0\n5,0\n30,0\n",
+            "repeat.csv:4: repeats",
+        ),
+        // A right-angle corner: the webbing there would have to turn about 45 deg.
+        (
+            "corner.csv",
+            "x_mm,y_mm\n0,0\n20,0\n20,20\n",
+            "corner.csv:3: webbing 2 must turn",
+        ),
+    ];
+    for (name, body, want) in cases {
+        let f = curve_file(&d, name, body);
+        let (code, _, e) = bench(&["plate", "--curve", &f, "--runs", "1"]);
+        assert_eq!(code, 2, "{name}: {e}");
+        assert!(e.contains(want), "{name}: {e}");
+    }
+    // Too short for the plate asked for, and an unknown strategy or controller.
+    let f = curve_file(&d, "line.csv", "x_mm,y_mm\n0,0\n30,0\n");
+    let (code, _, e) = bench(&["plate", "--curve", &f, "--eyelets", "6"]);
+    assert_eq!(code, 2);
+    assert!(
+        e.contains("too short for the plate") && e.contains("the plate has 6"),
+        "{e}"
+    );
+    let (code, _, e) = bench(&["plate", "--curve", "arc", "--strategies", "forward"]);
+    assert_eq!(code, 2);
+    assert!(e.contains("--strategies") && e.contains("forward"), "{e}");
+    let (code, _, e) = bench(&["plate", "--curve", "arc", "--controller", "pid"]);
+    assert_eq!(code, 2);
+    assert!(e.contains("--controller") && e.contains("pid"), "{e}");
+    let (code, _, e) = bench(&["plate", "--curve", "no/such.csv"]);
+    assert_eq!(code, 2);
+    assert!(e.contains("no/such.csv"), "{e}");
 }

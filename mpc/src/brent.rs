@@ -11,7 +11,7 @@
 /// Brent's method would evaluate `b` plus the tolerance only to shrink the bracket; if
 /// `accept(fb)` holds, `b` is returned as converged instead (the returned pair is then
 /// `(b, fb, b, fb)`).
-pub(crate) fn zeroin(
+pub fn zeroin(
     mut f: impl FnMut(f64) -> f64,
     a0: f64,
     fa0: f64,
@@ -85,7 +85,7 @@ pub(crate) fn zeroin(
 
 /// Brent's derivative-free minimiser (Brent 1973, `fmin`) of `f` on `[a, b]`. Returns
 /// `(x, f(x), converged)`.
-pub(crate) fn fmin(
+pub fn fmin(
     mut f: impl FnMut(f64) -> f64,
     mut a: f64,
     mut b: f64,

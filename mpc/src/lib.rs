@@ -44,7 +44,7 @@
 //! # Ok::<(), mpc::MpcError>(())
 //! ```
 
-mod brent;
+pub mod brent;
 pub mod chance;
 pub mod controller;
 pub mod episode;

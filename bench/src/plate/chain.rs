@@ -46,7 +46,8 @@ impl Joint {
 pub struct Chain {
     /// Eyelet centre to centre on the flat plate \[mm\].
     pub pitch: f64,
-    /// Eyelet centre to the webbing's hinge \[mm\], in `(0, pitch)`.
+    /// Eyelet centre to the webbing's hinge \[mm\], in `(0, pitch / 2]` (the stable range, see
+    /// [`place`]).
     pub hinge: f64,
 }
 
@@ -69,9 +70,10 @@ impl Chain {
                 "--pitch-mm: {pitch} must be finite and > 0"
             )));
         }
-        if !(hinge.is_finite() && hinge > 0.0 && hinge < pitch) {
+        if !(hinge.is_finite() && hinge > 0.0 && hinge <= 0.5 * pitch) {
             return Err(BenchError::Input(format!(
-                "--hinge-mm: {hinge} must lie strictly between 0 and the pitch {pitch}"
+                "--hinge-mm: {hinge} must lie in (0, pitch / 2 = {}]: past the middle, an eyelet's heading error grows by hinge / (pitch - hinge) from webbing to webbing when the next eyelets are put on the curve, so no plan is stable; plan such a plate from its other end (reverse the curve)",
+                0.5 * pitch
             )));
         }
         Ok(Self { pitch, hinge })
@@ -118,7 +120,7 @@ impl Chain {
     }
 }
 
-/// The eyelets placed on a curve: eyelet 0 at its first point, along its first segment,
+/// The eyelets placed on a curve: eyelet 0 at its first point, along its tangent there,
 /// and each next eyelet where the curve leaves the circle of radius `p - h` about the
 /// hinge ahead of the one before.
 #[derive(Debug, Clone, PartialEq)]
@@ -135,14 +137,55 @@ pub struct Placement {
     pub arc: Vec<f64>,
 }
 
-/// Places eyelets on `curve`: `eyelets` of them, or as many as it holds when `None`;
-/// eyelet 0 along the curve's first segment.
+/// Places eyelets on `curve`: `eyelets` of them, or as many as it holds when `None`.
+///
+/// Every heading of eyelet 0 puts every eyelet on the curve; they differ in how the bends
+/// alternate. A heading error `e` of eyelet `i` (against the curve's direction) leaves
+/// eyelet `i + 1` with about `-(h / (p - h)) e`: a midway hinge carries it on unchanged, one
+/// before the middle damps it (one past it would amplify it from webbing to webbing, which
+/// is why [`Chain::new`] refuses it: the same growth would swing every re-targeted plan).
+/// So eyelet 0's heading is the
+/// one, within 0.1 rad of the curve's tangent ([`Curve::start_heading`]), that minimises the
+/// roughness `sum_i (theta_{i+1} - theta_i)^2` over the webbings the tangent's placement has
+/// (a scan of 400 headings, then Brent's minimiser in the best one's cell; placements with
+/// fewer eyelets are refused).
 pub fn place(
     curve: &Curve,
     chain: &Chain,
     eyelets: Option<usize>,
 ) -> Result<Placement, BenchError> {
-    place_from(curve, chain, eyelets, curve.start_heading())
+    let tangent = curve.start_heading(0.5 * chain.pitch);
+    let first = place_from(curve, chain, eyelets, tangent)?;
+    let m = first.bends.len();
+    if m < 2 {
+        return Ok(first);
+    }
+    let rough = |b: &[f64]| b.windows(2).map(|w| (w[1] - w[0]).powi(2)).sum::<f64>();
+    let cost = |phi: f64| match place_from(curve, chain, eyelets, phi) {
+        Ok(p) if p.bends.len() >= m => rough(&p.bends[..m]),
+        _ => f64::INFINITY,
+    };
+    // A scan (the valley narrows as the amplification grows), then Brent in the best cell.
+    const SCAN: usize = 400;
+    let width = 0.1;
+    let step = 2.0 * width / SCAN as f64;
+    let best = (0..=SCAN)
+        .map(|k| tangent - width + step * k as f64)
+        .map(|phi| (phi, cost(phi)))
+        .fold((tangent, rough(&first.bends)), |a, b| {
+            if b.1 < a.1 {
+                b
+            } else {
+                a
+            }
+        });
+    let (phi, c, _) = mpc::brent::fmin(cost, best.0 - step, best.0 + step, 1e-15, 200);
+    let (phi, c) = if c < best.1 { (phi, c) } else { best };
+    if c < rough(&first.bends) {
+        place_from(curve, chain, eyelets, phi)
+    } else {
+        Ok(first)
+    }
 }
 
 /// [`place`] with eyelet 0's heading given \[rad\].
@@ -361,6 +404,7 @@ mod tests {
         assert!(close(c[2], [8.0, 8.0], 1e-14), "{c:?}");
         assert!(close(h[0], [4.0, 0.0], 1e-14) && close(h[1], [4.0, 8.0], 1e-14));
         // Off-centre hinge, 30 deg then 0, from (1, 2) heading 90 deg.
+        assert!(Chain::new(6.0, 3.5).is_err());
         let chain = Chain::new(6.0, 1.5).unwrap();
         let t = 30f64.to_radians();
         let (c, _) = chain.planar([1.0, 2.0], half, &[t, 0.0]);
@@ -490,6 +534,71 @@ mod tests {
                     b[k] += dk;
                     assert!(cost(&b) >= c0 - 1e-15, "{j} {k}: {} < {c0}", cost(&b));
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn a_seeded_sweep_of_curves_and_chains_places_and_retargets_exactly() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(18);
+        for case in 0..40 {
+            // A smooth random curve: y = sum_k a_k sin(k pi x / 100 + p_k), x in 0..100 mm,
+            // sampled every 0.05 mm; |a_k| <= 15 / k^3 keeps its curvature below
+            // 15e-3 pi^2 / 100^2 ... sum 1/k < 0.031 / mm, so no webbing turns past 30 deg
+            // (2 atan(h / R) with h <= 8.4 mm, R >= 32 mm): the legal range.
+            let modes: Vec<(f64, f64)> = (1..=4)
+                .map(|k| {
+                    let a = rng.random_range(-1.0..1.0) * 15.0 / (k * k * k) as f64;
+                    (a, rng.random_range(0.0..std::f64::consts::TAU))
+                })
+                .collect();
+            let pts: Vec<[f64; 2]> = (0..=2000)
+                .map(|i| {
+                    let x = 0.05 * i as f64;
+                    let y: f64 = modes
+                        .iter()
+                        .enumerate()
+                        .map(|(k, (a, p))| {
+                            a * ((k + 1) as f64 * std::f64::consts::PI * x / 100.0 + p).sin()
+                        })
+                        .sum();
+                    [x, y]
+                })
+                .collect();
+            let curve = Curve::new("sweep", pts.clone(), (1..=pts.len()).collect()).unwrap();
+            let pitch = rng.random_range(5.0..12.0);
+            let chain = Chain::new(pitch, pitch * rng.random_range(0.3..=0.5)).unwrap();
+            let placed = place(&curve, &chain, None).unwrap();
+            let n = placed.bends.len();
+            assert!(
+                n >= 7,
+                "case {case}: {n} webbings, bends {:?}",
+                placed.bends
+            );
+            check_reach(&curve, &chain, &placed, 30f64.to_radians()).unwrap();
+            let dev = deviations(&curve, &chain, &placed, &placed.bends);
+            assert!(dev.iter().all(|&d| d < 1e-9), "case {case}: placed {dev:?}");
+            // The eyelets advance along the curve.
+            assert!(placed.arc.windows(2).all(|w| w[1] > w[0]), "case {case}");
+            // As the planner goes: each webbing misses its current target by up to 1 deg,
+            // then the ones after it are re-targeted; every eyelet after the one it places
+            // lands back on the curve.
+            let mut bends = placed.bends.clone();
+            for j in 0..n - 1 {
+                bends[j] += rng.random_range(-1.0..1.0f64).to_radians();
+                let free: Vec<usize> = (j + 1..n).collect();
+                let r = retarget(&curve, &chain, &placed, &bends, &free);
+                let dev = deviations(&curve, &chain, &placed, &r.bends);
+                for (i, d) in dev.iter().enumerate().skip(j + 1) {
+                    assert!(
+                        *d < 1e-9,
+                        "case {case} j {j}: eyelet {} off by {d} mm",
+                        i + 1
+                    );
+                }
+                assert_eq!(r.bends[..=j], bends[..=j]);
+                bends = r.bends;
             }
         }
     }

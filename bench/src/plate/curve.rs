@@ -293,11 +293,14 @@ impl Curve {
         [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]
     }
 
-    /// The curve's tangent direction at its first point \[rad\], from the x axis: the first
-    /// segment's direction `a_0` corrected by the turn to the second, `a_0 - (a_1 - a_0)
-    /// l_0 / (l_0 + l_1)` (exact to second order for a sampled circle; a chord of a circle
-    /// is off its tangent by half the chord's turn). Two points: the segment's direction.
-    pub fn start_heading(&self) -> f64 {
+    /// The curve's tangent direction at its first point \[rad\], from the x axis. When the
+    /// first two segments together are shorter than `span` \[mm\], the points are taken for
+    /// samples of a smooth curve and the first segment's direction `a_0` is corrected by the
+    /// turn to the second: `a_0 - (a_1 - a_0) l_0 / (l_0 + l_1)` (the tangent of the circle
+    /// through the first three points, to second order; a chord is off its arc's tangent by
+    /// half the arc's turn). Otherwise, or with two points, the polyline is taken as drawn:
+    /// the first segment's direction.
+    pub fn start_heading(&self, span: f64) -> f64 {
         let dir = |k: usize| {
             let d = sub(self.points[k + 1], self.points[k]);
             (d[1].atan2(d[0]), norm(d))
@@ -307,6 +310,9 @@ impl Curve {
             return a0;
         }
         let (a1, l1) = dir(1);
+        if l0 + l1 > span {
+            return a0;
+        }
         let turn = super::chain::wrap(a1 - a0);
         a0 - turn * l0 / (l0 + l1)
     }
@@ -467,9 +473,15 @@ mod tests {
             .collect();
         let c = curve(&pts).unwrap();
         // 1 - cos(0.1) loses 8 bits to cancellation: the points carry ~2e-14 relative error.
-        assert!(c.start_heading().abs() < 1e-14, "{}", c.start_heading());
+        assert!(
+            c.start_heading(2.5).abs() < 1e-14,
+            "{}",
+            c.start_heading(2.5)
+        );
+        // Segments longer than the span: the polyline as drawn.
+        assert!((c.start_heading(1.5) - 0.05).abs() < 1e-15);
         let two = curve(&pts[..2]).unwrap();
-        assert!((two.start_heading() - 0.05).abs() < 1e-15);
+        assert!((two.start_heading(2.5) - 0.05).abs() < 1e-15);
     }
 
     #[test]

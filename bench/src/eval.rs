@@ -1626,6 +1626,52 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_online_controller_carries_what_it_learned_to_the_next_webbing() {
+        let d = crate::data::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/triplets.csv"),
+        )
+        .unwrap();
+        let gp = crate::control::train_gp(&d.samples(), d.c, 0, 1).unwrap();
+        let n0 = gp.gp.len();
+        let models = Models {
+            gardiner: Gardiner::new(d.c).unwrap(),
+            gp: Some(&gp),
+        };
+        let id: ControllerId = "gp-chance-online".parse().unwrap();
+        let lim = |deg: f64| Limits {
+            target: deg.to_radians(),
+            tolerance: 0.65f64.to_radians(),
+            u_max: MpcProblem::paper().u_max,
+            max_bends: 5,
+        };
+        let mut p = make_policy(id, &models, &lim(15.0)).unwrap();
+        let plant = BendingPlant::new(d.plant).unwrap();
+        let r = run_closed_loop(&mut p, plant.clone(), &lim(15.0), 0.0, 1).unwrap();
+        assert!(r.success && r.bends() >= 1, "{r:?}");
+        let learned = |p: &Policy<'_>| match p {
+            Policy::ChanceOnline { ctl, learned } => (ctl.model().gp.len(), *learned),
+            _ => panic!("not the online controller"),
+        };
+        assert_eq!(learned(&p), (n0 + r.bends(), r.bends()));
+        // The next webbing, at another target: the same GP, the new target.
+        let q = p.next_webbing(id, &models, &lim(22.0)).unwrap();
+        assert_eq!(learned(&q), (n0 + r.bends(), r.bends()));
+        match &q {
+            Policy::ChanceOnline { ctl, .. } => {
+                assert_eq!(ctl.problem().x_ref, 22f64.to_radians());
+            }
+            _ => unreachable!(),
+        }
+        // A controller that does not learn starts afresh.
+        let id: ControllerId = "gp-chance".parse().unwrap();
+        let p = make_policy(id, &models, &lim(15.0)).unwrap();
+        assert!(matches!(
+            p.next_webbing(id, &models, &lim(22.0)).unwrap(),
+            Policy::ChanceGp(_)
+        ));
+    }
+
+    #[test]
     fn batch_names_round_trip() {
         let names = [
             "nominal",

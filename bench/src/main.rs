@@ -846,7 +846,17 @@ fn plate_study(
             curve.name()
         ),
     );
-    plate::run(curve, &data.plant, &models, s)
+    let b = bar(s.runs * s.strategies.len(), quiet, "plates");
+    let tick = || {
+        if let Some(b) = &b {
+            b.inc(1);
+        }
+    };
+    let r = plate::run(curve, &data.plant, &models, s, &tick)?;
+    if let Some(b) = b {
+        b.finish_and_clear();
+    }
+    Ok(r)
 }
 
 fn run_plate(

@@ -577,12 +577,13 @@ fn bend_plate<W: Webbing>(
 }
 
 /// Runs a plate study: every strategy on `runs` plates (in parallel, the same results for
-/// any thread count).
+/// any thread count); `tick` is called once per finished plate.
 pub fn run(
     curve: &Curve,
     nominal: &PlantConfig,
     models: &Models<'_>,
     s: &PlateSettings,
+    tick: &(dyn Fn() + Sync),
 ) -> Result<PlateReport, BenchError> {
     let t0 = Instant::now();
     let placed = plan(curve, s)?;
@@ -605,7 +606,9 @@ pub fn run(
         .par_iter()
         .map(|&(st, r)| {
             let make = |j: usize| Ok(BendingPlant::new(configs[r][j])?);
-            bend_plate(curve, &placed, &make, models, s, st, r)
+            let out = bend_plate(curve, &placed, &make, models, s, st, r);
+            tick();
+            out
         })
         .collect();
     let mut runs = Vec::new();
@@ -823,7 +826,9 @@ mod tests {
                 .num_threads(threads)
                 .build()
                 .unwrap();
-            let mut r = pool.install(|| run(&curve, &plant, &models, &s)).unwrap();
+            let mut r = pool
+                .install(|| run(&curve, &plant, &models, &s, &|| {}))
+                .unwrap();
             r.wall_s = 0.0;
             for x in &mut r.runs {
                 x.time_s = 0.0;

@@ -35,42 +35,7 @@ impl Plant for FePlant {
     }
 }
 
-/// The model an MPC controller predicts with (`gardiner`, `gp` in flags and files).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ModelKind {
-    /// Gardiner's closed form with the dataset's `c`.
-    Gardiner,
-    /// Gardiner + the GP trained on the dataset.
-    Gp,
-}
-
-impl ModelKind {
-    /// The id used in flags, files and controller ids.
-    pub fn id(self) -> &'static str {
-        match self {
-            ModelKind::Gardiner => "gardiner",
-            ModelKind::Gp => "gp",
-        }
-    }
-}
-
-impl std::fmt::Display for ModelKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.id())
-    }
-}
-
-impl std::str::FromStr for ModelKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "gardiner" => Ok(ModelKind::Gardiner),
-            "gp" => Ok(ModelKind::Gp),
-            other => Err(format!("unknown model '{other}' (gardiner|gp)")),
-        }
-    }
-}
+pub use mpc::select::ModelKind;
 
 /// Settings of the closed-loop study.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -29,10 +29,7 @@ use std::str::FromStr;
 use std::time::Instant;
 
 use fe_plant::{BendingPlant, GripperMode, PlantConfig};
-use mpc::{
-    ChanceController, ChanceMode, ChanceSettings, Controller, Gardiner, GpEnhanced, MpcProblem,
-    SolverSettings, Tail,
-};
+use mpc::MpcProblem;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -235,215 +232,8 @@ impl fmt::Display for Start {
     }
 }
 
-pub use crate::control::ModelKind;
-
-/// A controller under evaluation, with a stable id.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum ControllerId {
-    /// The paper's eq.-7 MPC: `gardiner-zero-qr10`, `gp-hold-qr1000`, ...; a suffix `-m2` or
-    /// `-m3` plans that many bends (control horizon M, prediction horizon max(2, M)).
-    Mpc {
-        /// The model.
-        model: ModelKind,
-        /// The control-horizon convention.
-        tail: Tail,
-        /// `Q = Qf`, with `R = 1`.
-        q_over_r: f64,
-        /// Control horizon M (1: the paper's).
-        m: usize,
-    },
-    /// `gardiner`, `gp`: the eq.-7 MPC with the paper's Table 3 as it stands (zero tail,
-    /// Q/R = 10, M = 1), the same as `gardiner-zero-qr10` and `gp-zero-qr10`.
-    Paper {
-        /// The model.
-        model: ModelKind,
-    },
-    /// The chance-constrained, bend-count controller ([`mpc::ChanceController`], default
-    /// settings): `gp-chance`, `gardiner-chance`.
-    Chance {
-        /// The model.
-        model: ModelKind,
-        /// `gp-chance-online`: the GP learns every measured bend (its measured start, input
-        /// and measured result) by a rank-one extension of its factor, hyperparameters fixed,
-        /// and keeps what it learned from webbing to webbing of the same batch (a cell of the
-        /// evaluation); it forgets the oldest past [`ONLINE_MEMORY`] bends, and starts again
-        /// from the nominal model for every new batch.
-        online: bool,
-    },
-    /// The fewest bends that reach the band, by search on a clone of the true plant, without
-    /// noise: a lower bound no controller can beat.
-    Oracle,
-    /// Aims `tolerance / 2` short of the target plus the springback it last measured (none
-    /// before the first bend), corrects after every bend. Needs no model.
-    Secant,
-}
-
-impl ControllerId {
-    /// Every eq.-7 configuration of the paper's study (two models, two tails, Q/R 10 and
-    /// 1000), then `oracle` and `secant`.
-    pub fn all() -> Vec<ControllerId> {
-        let mut v = Vec::new();
-        for model in [ModelKind::Gardiner, ModelKind::Gp] {
-            for tail in [Tail::Zero, Tail::Hold] {
-                for q_over_r in [10.0, 1000.0] {
-                    v.push(ControllerId::Mpc {
-                        model,
-                        tail,
-                        q_over_r,
-                        m: 1,
-                    });
-                }
-            }
-        }
-        v.push(ControllerId::Chance {
-            model: ModelKind::Gp,
-            online: false,
-        });
-        v.push(ControllerId::Chance {
-            model: ModelKind::Gp,
-            online: true,
-        });
-        v.push(ControllerId::Chance {
-            model: ModelKind::Gardiner,
-            online: false,
-        });
-        v.push(ControllerId::Oracle);
-        v.push(ControllerId::Secant);
-        v
-    }
-
-    /// Whether it uses the GP.
-    pub fn needs_gp(&self) -> bool {
-        matches!(
-            self,
-            ControllerId::Mpc {
-                model: ModelKind::Gp,
-                ..
-            } | ControllerId::Paper {
-                model: ModelKind::Gp
-            } | ControllerId::Chance {
-                model: ModelKind::Gp,
-                ..
-            }
-        )
-    }
-
-    /// Whether it learns from run to run (its runs in a cell are sequential).
-    pub fn learns(&self) -> bool {
-        matches!(self, ControllerId::Chance { online: true, .. })
-    }
-
-    /// Deterministic controllers that see no noise (the oracle) run once per condition.
-    fn sees_noise(&self) -> bool {
-        !matches!(self, ControllerId::Oracle)
-    }
-}
-
-impl fmt::Display for ControllerId {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            ControllerId::Chance { model, online } => write!(
-                f,
-                "{}-chance{}",
-                model.id(),
-                if *online { "-online" } else { "" }
-            ),
-            ControllerId::Mpc {
-                model,
-                tail,
-                q_over_r,
-                m,
-            } => {
-                write!(f, "{}-{tail}-qr{q_over_r}", model.id())?;
-                if *m > 1 {
-                    write!(f, "-m{m}")?;
-                }
-                Ok(())
-            }
-            ControllerId::Paper { model } => write!(f, "{}", model.id()),
-            ControllerId::Oracle => write!(f, "oracle"),
-            ControllerId::Secant => write!(f, "secant"),
-        }
-    }
-}
-
-impl FromStr for ControllerId {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "oracle" => return Ok(ControllerId::Oracle),
-            "secant" => return Ok(ControllerId::Secant),
-            "gardiner" => {
-                return Ok(ControllerId::Paper {
-                    model: ModelKind::Gardiner,
-                })
-            }
-            "gp" => {
-                return Ok(ControllerId::Paper {
-                    model: ModelKind::Gp,
-                })
-            }
-            "gp-chance" => {
-                return Ok(ControllerId::Chance {
-                    model: ModelKind::Gp,
-                    online: false,
-                })
-            }
-            "gp-chance-online" => {
-                return Ok(ControllerId::Chance {
-                    model: ModelKind::Gp,
-                    online: true,
-                })
-            }
-            "gardiner-chance" => {
-                return Ok(ControllerId::Chance {
-                    model: ModelKind::Gardiner,
-                    online: false,
-                })
-            }
-            _ => {}
-        }
-        let bad = || {
-            format!(
-                "unknown controller '{s}' (gardiner, gp, oracle, secant, gp-chance, gp-chance-online, gardiner-chance, or MODEL-TAIL-qrN[-mM] with MODEL gardiner|gp, TAIL zero|hold, e.g. gp-zero-qr1000)"
-            )
-        };
-        let mut it = s.splitn(3, '-');
-        let (m, t, q) = match (it.next(), it.next(), it.next()) {
-            (Some(m), Some(t), Some(q)) => (m, t, q),
-            _ => return Err(bad()),
-        };
-        let model = match m {
-            "gardiner" => ModelKind::Gardiner,
-            "gp" => ModelKind::Gp,
-            _ => return Err(bad()),
-        };
-        let tail: Tail = t.parse().map_err(|_| bad())?;
-        let (q, m) = match q.split_once("-m") {
-            Some((q, m)) => (q, m.parse::<usize>().map_err(|_| bad())?),
-            None => (q, 1),
-        };
-        if !(1..=mpc::problem::MAX_CONTROL_HORIZON).contains(&m) {
-            return Err(format!(
-                "controller '{s}': the control horizon must be 1..={}",
-                mpc::problem::MAX_CONTROL_HORIZON
-            ));
-        }
-        let q_over_r: f64 = q
-            .strip_prefix("qr")
-            .and_then(|v| v.parse().ok())
-            .ok_or_else(bad)?;
-        if !(q_over_r.is_finite() && q_over_r > 0.0) {
-            return Err(format!("controller '{s}': Q/R must be finite and > 0"));
-        }
-        Ok(ControllerId::Mpc {
-            model,
-            tail,
-            q_over_r,
-            m,
-        })
-    }
-}
+pub(crate) use mpc::select::{AnyController as Policy, Band as Limits};
+pub use mpc::select::{ControllerId, ModelKind, Models, ONLINE_MEMORY};
 
 /// How the grid's axes are crossed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -617,14 +407,6 @@ impl EvalSettings {
     }
 }
 
-/// The model the controllers were given: trained on the nominal dataset.
-pub struct Models<'a> {
-    /// Gardiner with the nominal dataset's `c`.
-    pub gardiner: Gardiner,
-    /// The GP-enhanced model, when a controller needs it.
-    pub gp: Option<&'a GpEnhanced>,
-}
-
 /// One run of one controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
@@ -694,93 +476,6 @@ fn fnv1a(s: &str) -> u64 {
     h
 }
 
-/// The decision rule of one run (an MPC or the secant rule).
-pub(crate) enum Policy<'a> {
-    Gardiner(Controller<Gardiner>),
-    Gp(Controller<&'a GpEnhanced>),
-    ChanceGardiner(ChanceController<Gardiner>),
-    ChanceGp(ChanceController<&'a GpEnhanced>),
-    /// `gp-chance-online`: its own copy of the GP, which learns every measured bend.
-    ChanceOnline {
-        ctl: Box<ChanceController<GpEnhanced>>,
-        learned: usize,
-    },
-    Secant {
-        last_springback: Option<f64>,
-    },
-}
-
-impl<'a> Policy<'a> {
-    /// The bend to apply at the measured angle `xm` \[rad\] and the angle the rule expects
-    /// after it (NaN when it expects none), 0 when it chooses not to bend.
-    fn decide(&mut self, xm: f64, lim: &Limits) -> Result<(f64, f64), BenchError> {
-        Ok(match self {
-            Policy::Gardiner(c) => decision(c.next_input(xm)?),
-            Policy::Gp(c) => decision(c.next_input(xm)?),
-            Policy::ChanceGardiner(c) => chance(c.next_input(xm)?),
-            Policy::ChanceGp(c) => chance(c.next_input(xm)?),
-            Policy::ChanceOnline { ctl, .. } => chance(ctl.next_input(xm)?),
-            Policy::Secant { last_springback } => {
-                let aim = lim.target - 0.5 * lim.tolerance;
-                let u = (aim + last_springback.unwrap_or(0.0) - xm).clamp(0.0, lim.u_max);
-                (
-                    u,
-                    if last_springback.is_some() {
-                        aim
-                    } else {
-                        f64::NAN
-                    },
-                )
-            }
-        })
-    }
-
-    /// What the rule learns from one bend: from the measured `xm` by `u` to the measured
-    /// `xm_next` (the secant rule its springback, the online controller the whole bend).
-    fn observe(&mut self, xm: f64, u: f64, xm_next: f64) -> Result<(), BenchError> {
-        match self {
-            Policy::Secant { last_springback } => *last_springback = Some(xm + u - xm_next),
-            Policy::ChanceOnline { ctl, learned } => learn(ctl, learned, xm, u, xm_next)?,
-            _ => {}
-        }
-        Ok(())
-    }
-
-    /// The rule of `id` for the next webbing of the same plate, with limits `lim`: a rule
-    /// that learns keeps what it learned; the others start afresh.
-    pub(crate) fn next_webbing(
-        self,
-        id: ControllerId,
-        models: &Models<'a>,
-        lim: &Limits,
-    ) -> Result<Policy<'a>, BenchError> {
-        match self {
-            Policy::ChanceOnline { ctl, learned } => {
-                let p = problem(lim.target, lim.tolerance, lim.max_bends, 1.0, Tail::Zero);
-                let cs = *ctl.settings();
-                Ok(Policy::ChanceOnline {
-                    ctl: Box::new(ChanceController::new(ctl.into_model(), p, cs)?),
-                    learned,
-                })
-            }
-            _ => make_policy(id, models, lim),
-        }
-    }
-}
-
-/// An eq.-7 decision as (input, predicted angle).
-fn decision(d: mpc::Decision) -> (f64, f64) {
-    (d.u, d.predicted)
-}
-
-/// A chance decision as (input, predicted mean), the input 0 when it stops or is done.
-fn chance(d: mpc::ChanceDecision) -> (f64, f64) {
-    match d.mode {
-        ChanceMode::Done | ChanceMode::Stop => (0.0, f64::NAN),
-        ChanceMode::Reach | ChanceMode::Approach => (d.u, d.predicted),
-    }
-}
-
 /// What a closed loop bends: a webbing's plant, or the same seen mirrored ([`Mirrored`]).
 pub(crate) trait Webbing: Clone {
     /// The released angle now \[rad\].
@@ -824,55 +519,9 @@ impl<W: Webbing> Webbing for Mirrored<W> {
     }
 }
 
-/// Most bends `gp-chance-online` keeps learned; past it the oldest learned bend is dropped
-/// (a refit of the remaining data with the same hyperparameters).
-pub const ONLINE_MEMORY: usize = 400;
-
-/// A run's band and bounds \[rad\].
-pub(crate) struct Limits {
-    /// Target angle.
-    pub(crate) target: f64,
-    /// Half-width of the band around it.
-    pub(crate) tolerance: f64,
-    /// Largest input.
-    pub(crate) u_max: f64,
-    /// Most bends.
-    pub(crate) max_bends: usize,
-}
-
 /// `sum_k |x[k+1] - x[k]|` over the true states \[deg\].
 fn plastic_rotation(states_deg: &[f64]) -> f64 {
     states_deg.windows(2).map(|w| (w[1] - w[0]).abs()).sum()
-}
-
-fn problem(target: f64, tolerance: f64, max_bends: usize, q: f64, tail: Tail) -> MpcProblem {
-    mpc_problem(target, tolerance, max_bends, q, tail, 1)
-}
-
-/// The eq.-7 problem of a cell: the paper's Table 3 with this target (also the state bound),
-/// tolerance, bends, `Q = Qf = q`, `R = 1`, control horizon `m` and prediction horizon
-/// `max(2, m)`.
-fn mpc_problem(
-    target: f64,
-    tolerance: f64,
-    max_bends: usize,
-    q: f64,
-    tail: Tail,
-    m: usize,
-) -> MpcProblem {
-    MpcProblem {
-        horizon: m.max(2),
-        control_horizon: m,
-        q,
-        qf: q,
-        r: 1.0,
-        x_ref: target,
-        x_max: target,
-        tolerance,
-        max_bends,
-        tail,
-        ..MpcProblem::paper()
-    }
 }
 
 /// Runs one closed loop of `policy` on `plant` (consumed) with the noise stream `seed`.
@@ -957,26 +606,6 @@ pub(crate) fn run_closed_loop<W: Webbing>(
     rec.plastic_rotation_deg = plastic_rotation(&rec.states_deg);
     rec.plastic_work_mj = 1e3 * (plant.plastic_work() - work0);
     Ok(rec)
-}
-
-/// Adds one measured bend to the online controller's GP, dropping its oldest learned bend
-/// once [`ONLINE_MEMORY`] are held.
-fn learn(
-    ctl: &mut ChanceController<GpEnhanced>,
-    learned: &mut usize,
-    x: f64,
-    u: f64,
-    x_next: f64,
-) -> Result<(), BenchError> {
-    let model = ctl.model_mut();
-    if *learned >= ONLINE_MEMORY {
-        let n0 = model.gp.len() - *learned;
-        model.gp = model.gp.refit(|i| i != n0)?;
-        *learned -= 1;
-    }
-    model.observe(mpc::Sample { x, u, x_next })?;
-    *learned += 1;
-    Ok(())
 }
 
 /// Released angle after bending a clone of `plant` by `u`.
@@ -1290,72 +919,6 @@ struct Job {
     seeds: Vec<u64>,
 }
 
-/// The decision rule of `id` for a condition with limits `lim`.
-pub(crate) fn make_policy<'a>(
-    id: ControllerId,
-    models: &Models<'a>,
-    lim: &Limits,
-) -> Result<Policy<'a>, BenchError> {
-    let gp = || {
-        models
-            .gp
-            .ok_or_else(|| BenchError::Input("no GP model was trained".into()))
-    };
-    let tol = lim.tolerance;
-    Ok(match id {
-        ControllerId::Oracle => {
-            return Err(BenchError::Input(
-                "the oracle searches the plant; it has no decision rule".into(),
-            ))
-        }
-        ControllerId::Secant => Policy::Secant {
-            last_springback: None,
-        },
-        ControllerId::Chance { model, online } => {
-            let p = problem(lim.target, tol, lim.max_bends, 1.0, Tail::Zero);
-            let cs = ChanceSettings::default();
-            match (model, online) {
-                (ModelKind::Gardiner, _) => {
-                    Policy::ChanceGardiner(ChanceController::new(models.gardiner, p, cs)?)
-                }
-                (ModelKind::Gp, false) => Policy::ChanceGp(ChanceController::new(gp()?, p, cs)?),
-                (ModelKind::Gp, true) => Policy::ChanceOnline {
-                    ctl: Box::new(ChanceController::new(gp()?.clone(), p, cs)?),
-                    learned: 0,
-                },
-            }
-        }
-        ControllerId::Paper { model } => {
-            return make_policy(
-                ControllerId::Mpc {
-                    model,
-                    tail: Tail::Zero,
-                    q_over_r: 10.0,
-                    m: 1,
-                },
-                models,
-                lim,
-            )
-        }
-        ControllerId::Mpc {
-            model,
-            tail,
-            q_over_r,
-            m,
-        } => {
-            let p = mpc_problem(lim.target, tol, lim.max_bends, q_over_r, tail, m);
-            match model {
-                ModelKind::Gardiner => Policy::Gardiner(Controller::new(
-                    models.gardiner,
-                    p,
-                    SolverSettings::default(),
-                )?),
-                ModelKind::Gp => Policy::Gp(Controller::new(gp()?, p, SolverSettings::default())?),
-            }
-        }
-    })
-}
-
 /// Number of runs [`run`] will make (for a progress bar).
 pub fn planned_runs(s: &EvalSettings) -> usize {
     let per_condition: usize = s
@@ -1508,7 +1071,7 @@ pub fn run(
                 tick();
                 return Ok(out);
             }
-            let mut policy = make_policy(j.controller, models, &lim)?;
+            let mut policy = Policy::new(j.controller, models, &lim)?;
             for &seed in &j.seeds {
                 out.push(run_closed_loop(
                     &mut policy,
@@ -1634,7 +1197,7 @@ mod tests {
         let gp = crate::control::train_gp(&d.samples(), d.c, 0, 1).unwrap();
         let n0 = gp.gp.len();
         let models = Models {
-            gardiner: Gardiner::new(d.c).unwrap(),
+            gardiner: mpc::Gardiner::new(d.c).unwrap(),
             gp: Some(&gp),
         };
         let id: ControllerId = "gp-chance-online".parse().unwrap();
@@ -1644,7 +1207,7 @@ mod tests {
             u_max: MpcProblem::paper().u_max,
             max_bends: 5,
         };
-        let mut p = make_policy(id, &models, &lim(15.0)).unwrap();
+        let mut p = Policy::new(id, &models, &lim(15.0)).unwrap();
         let plant = BendingPlant::new(d.plant).unwrap();
         let r = run_closed_loop(&mut p, plant.clone(), &lim(15.0), 0.0, 1).unwrap();
         assert!(r.success && r.bends() >= 1, "{r:?}");
@@ -1664,7 +1227,7 @@ mod tests {
         }
         // A controller that does not learn starts afresh.
         let id: ControllerId = "gp-chance".parse().unwrap();
-        let p = make_policy(id, &models, &lim(15.0)).unwrap();
+        let p = Policy::new(id, &models, &lim(15.0)).unwrap();
         assert!(matches!(
             p.next_webbing(id, &models, &lim(22.0)).unwrap(),
             Policy::ChanceGp(_)
@@ -1725,27 +1288,6 @@ mod tests {
         assert!(Start::parse_list("8,flat").is_err());
         assert!(Start::parse_list("pre:x").is_err());
         assert!(Start::parse_list("flat,pre:200").is_err());
-    }
-
-    #[test]
-    fn controller_ids_round_trip() {
-        for c in ControllerId::all() {
-            let s = c.to_string();
-            assert_eq!(s.parse::<ControllerId>().unwrap(), c, "{s}");
-        }
-        assert_eq!(ControllerId::all()[0].to_string(), "gardiner-zero-qr10");
-        assert_eq!("gp".parse::<ControllerId>().unwrap().to_string(), "gp");
-        assert!(!"gardiner".parse::<ControllerId>().unwrap().needs_gp());
-        for bad in [
-            "gp-",
-            "gp-zero",
-            "gp-zero-10",
-            "gp-tail-qr10",
-            "lqr-zero-qr1",
-            "gp-zero-qr-1",
-        ] {
-            assert!(bad.parse::<ControllerId>().is_err(), "{bad}");
-        }
     }
 
     #[test]

@@ -51,6 +51,7 @@ pub mod episode;
 mod error;
 pub mod model;
 pub mod problem;
+pub mod select;
 pub mod solver;
 
 pub use chance::{ChanceController, ChanceDecision, ChanceMode, ChanceSettings};
@@ -59,4 +60,5 @@ pub use episode::{run_episode, Episode, Outcome, Plant, SolveRecord};
 pub use error::MpcError;
 pub use model::{Gardiner, GpEnhanced, Sample, SpringbackModel};
 pub use problem::{MpcProblem, Tail};
+pub use select::{AnyController, Band, ControllerId, ModelKind, Models};
 pub use solver::{SolveStatus, Solver, SolverSettings};

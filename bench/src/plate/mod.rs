@@ -37,8 +37,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::eval::{
-    make_policy, run_closed_loop, run_oracle, Batch, ControllerId, Limits, Mirrored, Models,
-    Policy, RunRecord, Webbing, INTERPOLATION_LIMIT_DEG,
+    run_closed_loop, run_oracle, Batch, ControllerId, Limits, Mirrored, Models, Policy, RunRecord,
+    Webbing, INTERPOLATION_LIMIT_DEG,
 };
 use crate::BenchError;
 use chain::{Chain, Placement};
@@ -497,7 +497,7 @@ fn bend_plate<W: Webbing>(
         } else {
             let mut p = match policy.take() {
                 Some(p) => p.next_webbing(s.controller, models, &lim)?,
-                None => make_policy(s.controller, models, &lim)?,
+                None => Policy::new(s.controller, models, &lim)?,
             };
             let rec = run_closed_loop(&mut p, plant, &lim, s.noise_deg.to_radians(), seed)?;
             policy = Some(p);

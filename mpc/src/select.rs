@@ -1,0 +1,590 @@
+//! Controllers by id: the stable names (`gardiner`, `gp`, `gp-chance`, `gp-chance-online`,
+//! `gardiner-chance`, `secant`, `oracle`, `MODEL-TAIL-qrN[-mM]`) that the evaluation, the plate
+//! planner and the cell service share, and the decision rule each names, built for one
+//! webbing's band.
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::chance::{ChanceController, ChanceDecision, ChanceMode, ChanceSettings};
+use crate::controller::{Controller, Decision};
+use crate::model::{Gardiner, GpEnhanced, Sample};
+use crate::problem::{MpcProblem, Tail};
+use crate::solver::SolverSettings;
+use crate::MpcError;
+
+/// The model an MPC controller predicts with (`gardiner`, `gp` in flags and files).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelKind {
+    /// Gardiner's closed form with the dataset's `c`.
+    Gardiner,
+    /// Gardiner + the GP trained on the dataset.
+    Gp,
+}
+
+impl ModelKind {
+    /// The id used in flags, files and controller ids.
+    pub fn id(self) -> &'static str {
+        match self {
+            ModelKind::Gardiner => "gardiner",
+            ModelKind::Gp => "gp",
+        }
+    }
+}
+
+impl fmt::Display for ModelKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.id())
+    }
+}
+
+impl FromStr for ModelKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "gardiner" => Ok(ModelKind::Gardiner),
+            "gp" => Ok(ModelKind::Gp),
+            other => Err(format!("unknown model '{other}' (gardiner|gp)")),
+        }
+    }
+}
+
+/// A controller, by its stable id (`gp-chance-online`, `gardiner-zero-qr1000`, ...): what the
+/// evaluation, the plate planner and the cell service name it by.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ControllerId {
+    /// The paper's eq.-7 MPC: `gardiner-zero-qr10`, `gp-hold-qr1000`, ...; a suffix `-m2` or
+    /// `-m3` plans that many bends (control horizon M, prediction horizon max(2, M)).
+    Mpc {
+        /// The model.
+        model: ModelKind,
+        /// The control-horizon convention.
+        tail: Tail,
+        /// `Q = Qf`, with `R = 1`.
+        q_over_r: f64,
+        /// Control horizon M (1: the paper's).
+        m: usize,
+    },
+    /// `gardiner`, `gp`: the eq.-7 MPC with the paper's Table 3 as it stands (zero tail,
+    /// Q/R = 10, M = 1), the same as `gardiner-zero-qr10` and `gp-zero-qr10`.
+    Paper {
+        /// The model.
+        model: ModelKind,
+    },
+    /// The chance-constrained, bend-count controller ([`ChanceController`], default
+    /// settings): `gp-chance`, `gardiner-chance`.
+    Chance {
+        /// The model.
+        model: ModelKind,
+        /// `gp-chance-online`: the GP learns every measured bend (its measured start, input
+        /// and measured result) by a rank-one extension of its factor, hyperparameters fixed,
+        /// and keeps what it learned from webbing to webbing of the same batch (a cell of the
+        /// evaluation); it forgets the oldest past [`ONLINE_MEMORY`] bends, and starts again
+        /// from the nominal model for every new batch.
+        online: bool,
+    },
+    /// The fewest bends that reach the band, by search on a clone of the true plant, without
+    /// noise: a lower bound no controller can beat.
+    Oracle,
+    /// Aims `tolerance / 2` short of the target plus the springback it last measured (none
+    /// before the first bend), corrects after every bend. Needs no model.
+    Secant,
+}
+
+impl ControllerId {
+    /// Every eq.-7 configuration of the paper's study (two models, two tails, Q/R 10 and
+    /// 1000), then `oracle` and `secant`.
+    pub fn all() -> Vec<ControllerId> {
+        let mut v = Vec::new();
+        for model in [ModelKind::Gardiner, ModelKind::Gp] {
+            for tail in [Tail::Zero, Tail::Hold] {
+                for q_over_r in [10.0, 1000.0] {
+                    v.push(ControllerId::Mpc {
+                        model,
+                        tail,
+                        q_over_r,
+                        m: 1,
+                    });
+                }
+            }
+        }
+        v.push(ControllerId::Chance {
+            model: ModelKind::Gp,
+            online: false,
+        });
+        v.push(ControllerId::Chance {
+            model: ModelKind::Gp,
+            online: true,
+        });
+        v.push(ControllerId::Chance {
+            model: ModelKind::Gardiner,
+            online: false,
+        });
+        v.push(ControllerId::Oracle);
+        v.push(ControllerId::Secant);
+        v
+    }
+
+    /// Whether it uses the GP.
+    pub fn needs_gp(&self) -> bool {
+        matches!(
+            self,
+            ControllerId::Mpc {
+                model: ModelKind::Gp,
+                ..
+            } | ControllerId::Paper {
+                model: ModelKind::Gp
+            } | ControllerId::Chance {
+                model: ModelKind::Gp,
+                ..
+            }
+        )
+    }
+
+    /// Whether it learns from run to run (its runs in a cell are sequential).
+    pub fn learns(&self) -> bool {
+        matches!(self, ControllerId::Chance { online: true, .. })
+    }
+
+    /// Deterministic controllers that see no noise (the oracle) run once per condition.
+    pub fn sees_noise(&self) -> bool {
+        !matches!(self, ControllerId::Oracle)
+    }
+}
+
+impl fmt::Display for ControllerId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ControllerId::Chance { model, online } => write!(
+                f,
+                "{}-chance{}",
+                model.id(),
+                if *online { "-online" } else { "" }
+            ),
+            ControllerId::Mpc {
+                model,
+                tail,
+                q_over_r,
+                m,
+            } => {
+                write!(f, "{}-{tail}-qr{q_over_r}", model.id())?;
+                if *m > 1 {
+                    write!(f, "-m{m}")?;
+                }
+                Ok(())
+            }
+            ControllerId::Paper { model } => write!(f, "{}", model.id()),
+            ControllerId::Oracle => write!(f, "oracle"),
+            ControllerId::Secant => write!(f, "secant"),
+        }
+    }
+}
+
+impl FromStr for ControllerId {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "oracle" => return Ok(ControllerId::Oracle),
+            "secant" => return Ok(ControllerId::Secant),
+            "gardiner" => {
+                return Ok(ControllerId::Paper {
+                    model: ModelKind::Gardiner,
+                })
+            }
+            "gp" => {
+                return Ok(ControllerId::Paper {
+                    model: ModelKind::Gp,
+                })
+            }
+            "gp-chance" => {
+                return Ok(ControllerId::Chance {
+                    model: ModelKind::Gp,
+                    online: false,
+                })
+            }
+            "gp-chance-online" => {
+                return Ok(ControllerId::Chance {
+                    model: ModelKind::Gp,
+                    online: true,
+                })
+            }
+            "gardiner-chance" => {
+                return Ok(ControllerId::Chance {
+                    model: ModelKind::Gardiner,
+                    online: false,
+                })
+            }
+            _ => {}
+        }
+        let bad = || {
+            format!(
+                "unknown controller '{s}' (gardiner, gp, oracle, secant, gp-chance, gp-chance-online, gardiner-chance, or MODEL-TAIL-qrN[-mM] with MODEL gardiner|gp, TAIL zero|hold, e.g. gp-zero-qr1000)"
+            )
+        };
+        let mut it = s.splitn(3, '-');
+        let (m, t, q) = match (it.next(), it.next(), it.next()) {
+            (Some(m), Some(t), Some(q)) => (m, t, q),
+            _ => return Err(bad()),
+        };
+        let model = match m {
+            "gardiner" => ModelKind::Gardiner,
+            "gp" => ModelKind::Gp,
+            _ => return Err(bad()),
+        };
+        let tail: Tail = t.parse().map_err(|_| bad())?;
+        let (q, m) = match q.split_once("-m") {
+            Some((q, m)) => (q, m.parse::<usize>().map_err(|_| bad())?),
+            None => (q, 1),
+        };
+        if !(1..=crate::problem::MAX_CONTROL_HORIZON).contains(&m) {
+            return Err(format!(
+                "controller '{s}': the control horizon must be 1..={}",
+                crate::problem::MAX_CONTROL_HORIZON
+            ));
+        }
+        let q_over_r: f64 = q
+            .strip_prefix("qr")
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(bad)?;
+        if !(q_over_r.is_finite() && q_over_r > 0.0) {
+            return Err(format!("controller '{s}': Q/R must be finite and > 0"));
+        }
+        Ok(ControllerId::Mpc {
+            model,
+            tail,
+            q_over_r,
+            m,
+        })
+    }
+}
+
+/// The models a controller is built from: Gardiner with the training data's `c`, and the
+/// GP-enhanced model when one was trained.
+pub struct Models<'a> {
+    /// Gardiner with the training data's `c`.
+    pub gardiner: Gardiner,
+    /// The GP-enhanced model, when a controller needs it.
+    pub gp: Option<&'a GpEnhanced>,
+}
+
+/// Most bends `gp-chance-online` keeps learned; past it the oldest learned bend is dropped
+/// (a refit of the remaining data with the same hyperparameters).
+pub const ONLINE_MEMORY: usize = 400;
+
+/// One webbing's band and bounds \[rad\].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Band {
+    /// Target angle.
+    pub target: f64,
+    /// Half-width of the band around it.
+    pub tolerance: f64,
+    /// Largest input.
+    pub u_max: f64,
+    /// Most bends.
+    pub max_bends: usize,
+}
+
+/// The chance controller's problem (and the eq.-7 one at M = 1): [`mpc_problem`].
+pub fn problem(target: f64, tolerance: f64, max_bends: usize, q: f64, tail: Tail) -> MpcProblem {
+    mpc_problem(target, tolerance, max_bends, q, tail, 1)
+}
+
+/// The eq.-7 problem of a webbing: the paper's Table 3 with this target (also the state bound),
+/// tolerance, bends, `Q = Qf = q`, `R = 1`, control horizon `m` and prediction horizon
+/// `max(2, m)`.
+pub fn mpc_problem(
+    target: f64,
+    tolerance: f64,
+    max_bends: usize,
+    q: f64,
+    tail: Tail,
+    m: usize,
+) -> MpcProblem {
+    MpcProblem {
+        horizon: m.max(2),
+        control_horizon: m,
+        q,
+        qf: q,
+        r: 1.0,
+        x_ref: target,
+        x_max: target,
+        tolerance,
+        max_bends,
+        tail,
+        ..MpcProblem::paper()
+    }
+}
+
+/// The decision rule of a controller id, built for one webbing's band ([`AnyController::new`]):
+/// called once per bend with the measured angle ([`AnyController::decide`]), told what the bend
+/// did ([`AnyController::observe`]).
+pub enum AnyController<'a> {
+    /// An eq.-7 MPC on Gardiner's model.
+    Gardiner(Controller<Gardiner>),
+    /// An eq.-7 MPC on the GP-enhanced model.
+    Gp(Controller<&'a GpEnhanced>),
+    /// The chance-constrained controller on Gardiner's model.
+    ChanceGardiner(ChanceController<Gardiner>),
+    /// The chance-constrained controller on the GP-enhanced model.
+    ChanceGp(ChanceController<&'a GpEnhanced>),
+    /// `gp-chance-online`: its own copy of the GP, which learns every measured bend.
+    ChanceOnline {
+        /// The controller, owning its GP.
+        ctl: Box<ChanceController<GpEnhanced>>,
+        /// Bends learned so far (at most [`ONLINE_MEMORY`]).
+        learned: usize,
+    },
+    /// The secant rule.
+    Secant {
+        /// The springback of the last bend, measured (none before the first).
+        last_springback: Option<f64>,
+    },
+}
+
+impl<'a> AnyController<'a> {
+    /// The bend to apply at the measured angle `xm` \[rad\] and the angle the rule expects
+    /// after it (NaN when it expects none), 0 when it chooses not to bend.
+    pub fn decide(&mut self, xm: f64, lim: &Band) -> Result<(f64, f64), MpcError> {
+        Ok(match self {
+            AnyController::Gardiner(c) => decision(c.next_input(xm)?),
+            AnyController::Gp(c) => decision(c.next_input(xm)?),
+            AnyController::ChanceGardiner(c) => chance(c.next_input(xm)?),
+            AnyController::ChanceGp(c) => chance(c.next_input(xm)?),
+            AnyController::ChanceOnline { ctl, .. } => chance(ctl.next_input(xm)?),
+            AnyController::Secant { last_springback } => {
+                let aim = lim.target - 0.5 * lim.tolerance;
+                let u = (aim + last_springback.unwrap_or(0.0) - xm).clamp(0.0, lim.u_max);
+                (
+                    u,
+                    if last_springback.is_some() {
+                        aim
+                    } else {
+                        f64::NAN
+                    },
+                )
+            }
+        })
+    }
+
+    /// What the rule learns from one bend: from the measured `xm` by `u` to the measured
+    /// `xm_next` (the secant rule its springback, the online controller the whole bend).
+    pub fn observe(&mut self, xm: f64, u: f64, xm_next: f64) -> Result<(), MpcError> {
+        match self {
+            AnyController::Secant { last_springback } => *last_springback = Some(xm + u - xm_next),
+            AnyController::ChanceOnline { ctl, learned } => learn(ctl, learned, xm, u, xm_next)?,
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// The rule of `id` for the next webbing of the same plate, with limits `lim`: a rule
+    /// that learns keeps what it learned; the others start afresh.
+    pub fn next_webbing(
+        self,
+        id: ControllerId,
+        models: &Models<'a>,
+        lim: &Band,
+    ) -> Result<AnyController<'a>, MpcError> {
+        match self {
+            AnyController::ChanceOnline { ctl, learned } => {
+                let p = problem(lim.target, lim.tolerance, lim.max_bends, 1.0, Tail::Zero);
+                let cs = *ctl.settings();
+                Ok(AnyController::ChanceOnline {
+                    ctl: Box::new(ChanceController::new(ctl.into_model(), p, cs)?),
+                    learned,
+                })
+            }
+            _ => AnyController::new(id, models, lim),
+        }
+    }
+}
+
+/// An eq.-7 decision as (input, predicted angle).
+fn decision(d: Decision) -> (f64, f64) {
+    (d.u, d.predicted)
+}
+
+/// A chance decision as (input, predicted mean), the input 0 when it stops or is done.
+fn chance(d: ChanceDecision) -> (f64, f64) {
+    match d.mode {
+        ChanceMode::Done | ChanceMode::Stop => (0.0, f64::NAN),
+        ChanceMode::Reach | ChanceMode::Approach => (d.u, d.predicted),
+    }
+}
+
+impl<'a> AnyController<'a> {
+    /// The decision rule of `id` for a webbing with band `lim`: eq.-7 ids get
+    /// [`mpc_problem`], the chance ids [`problem`] with [`ChanceSettings::default`].
+    pub fn new(id: ControllerId, models: &Models<'a>, lim: &Band) -> Result<Self, MpcError> {
+        let gp = || {
+            models.gp.ok_or_else(|| MpcError::Invalid {
+                field: "controller",
+                reason: format!("'{id}' needs a GP model and none was trained"),
+            })
+        };
+        let tol = lim.tolerance;
+        Ok(match id {
+            ControllerId::Oracle => {
+                return Err(MpcError::Invalid {
+                    field: "controller",
+                    reason: "the oracle searches the plant; it has no decision rule".into(),
+                })
+            }
+            ControllerId::Secant => AnyController::Secant {
+                last_springback: None,
+            },
+            ControllerId::Chance { model, online } => {
+                let p = problem(lim.target, tol, lim.max_bends, 1.0, Tail::Zero);
+                let cs = ChanceSettings::default();
+                match (model, online) {
+                    (ModelKind::Gardiner, _) => AnyController::ChanceGardiner(
+                        ChanceController::new(models.gardiner, p, cs)?,
+                    ),
+                    (ModelKind::Gp, false) => {
+                        AnyController::ChanceGp(ChanceController::new(gp()?, p, cs)?)
+                    }
+                    (ModelKind::Gp, true) => AnyController::ChanceOnline {
+                        ctl: Box::new(ChanceController::new(gp()?.clone(), p, cs)?),
+                        learned: 0,
+                    },
+                }
+            }
+            ControllerId::Paper { model } => {
+                return AnyController::new(
+                    ControllerId::Mpc {
+                        model,
+                        tail: Tail::Zero,
+                        q_over_r: 10.0,
+                        m: 1,
+                    },
+                    models,
+                    lim,
+                )
+            }
+            ControllerId::Mpc {
+                model,
+                tail,
+                q_over_r,
+                m,
+            } => {
+                let p = mpc_problem(lim.target, tol, lim.max_bends, q_over_r, tail, m);
+                match model {
+                    ModelKind::Gardiner => AnyController::Gardiner(Controller::new(
+                        models.gardiner,
+                        p,
+                        SolverSettings::default(),
+                    )?),
+                    ModelKind::Gp => {
+                        AnyController::Gp(Controller::new(gp()?, p, SolverSettings::default())?)
+                    }
+                }
+            }
+        })
+    }
+}
+
+/// Adds one measured bend to the online controller's GP, dropping its oldest learned bend
+/// once [`ONLINE_MEMORY`] are held.
+fn learn(
+    ctl: &mut ChanceController<GpEnhanced>,
+    learned: &mut usize,
+    x: f64,
+    u: f64,
+    x_next: f64,
+) -> Result<(), MpcError> {
+    let model = ctl.model_mut();
+    if *learned >= ONLINE_MEMORY {
+        let n0 = model.gp.len() - *learned;
+        model.gp = model.gp.refit(|i| i != n0)?;
+        *learned -= 1;
+    }
+    model.observe(Sample { x, u, x_next })?;
+    *learned += 1;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn controller_ids_round_trip() {
+        for c in ControllerId::all() {
+            let s = c.to_string();
+            assert_eq!(s.parse::<ControllerId>().unwrap(), c, "{s}");
+        }
+        assert_eq!(ControllerId::all()[0].to_string(), "gardiner-zero-qr10");
+        assert_eq!("gp".parse::<ControllerId>().unwrap().to_string(), "gp");
+        assert!(!"gardiner".parse::<ControllerId>().unwrap().needs_gp());
+        for bad in [
+            "gp-",
+            "gp-zero",
+            "gp-zero-10",
+            "gp-tail-qr10",
+            "lqr-zero-qr1",
+            "gp-zero-qr-1",
+        ] {
+            assert!(bad.parse::<ControllerId>().is_err(), "{bad}");
+        }
+    }
+
+    /// An exact plant: Gardiner's law with `c` and the memory of a perfectly plastic strip
+    /// (the released angle follows the largest loaded angle; a re-bend inside it is elastic).
+    fn gardiner_plant(c: f64, x: f64, u: f64, loaded_max: &mut f64) -> f64 {
+        if x + u > *loaded_max {
+            *loaded_max = x + u;
+            crate::model::gardiner(x + u, c)
+        } else {
+            x
+        }
+    }
+
+    #[test]
+    fn every_rule_bends_an_exact_plant_into_its_band() {
+        let c = 0.024;
+        let models = Models {
+            gardiner: Gardiner::new(c).unwrap(),
+            gp: None,
+        };
+        let band = Band {
+            target: 20f64.to_radians(),
+            tolerance: 0.65f64.to_radians(),
+            u_max: MpcProblem::paper().u_max,
+            max_bends: 5,
+        };
+        // (The paper's Q/R = 10 aims short and then declines a re-bend whose R u^2 costs more
+        // than the error it removes: it is not among these.)
+        for id in ["gardiner-zero-qr1000", "gardiner-chance", "secant"] {
+            let id: ControllerId = id.parse().unwrap();
+            let mut ctl = AnyController::new(id, &models, &band).unwrap();
+            let mut x = 0.0;
+            let mut loaded_max = 0.0;
+            let mut bends = 0;
+            while (x - band.target).abs() > band.tolerance && bends < band.max_bends {
+                let (u, predicted) = ctl.decide(x, &band).unwrap();
+                assert!(u > 0.0 && u <= band.u_max, "{id}: {u}");
+                let next = gardiner_plant(c, x, u, &mut loaded_max);
+                if id.to_string() != "secant" || bends > 0 {
+                    // A model-based rule predicts the exact plant; the secant rule aims.
+                    assert!(predicted.is_finite(), "{id}");
+                }
+                ctl.observe(x, u, next).unwrap();
+                x = next;
+                bends += 1;
+            }
+            assert!((x - band.target).abs() <= band.tolerance, "{id}: {x}");
+            assert!(x <= band.target + band.tolerance, "{id} overbent");
+        }
+        // A GP id without a GP, and the oracle, are refused by name.
+        for id in ["gp", "gp-chance-online", "oracle"] {
+            let e = AnyController::new(id.parse().unwrap(), &models, &band)
+                .err()
+                .unwrap()
+                .to_string();
+            assert!(e.contains("controller"), "{id}: {e}");
+        }
+    }
+}

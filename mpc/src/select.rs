@@ -348,6 +348,11 @@ impl<'a> AnyController<'a> {
     /// The bend to apply at the measured angle `xm` \[rad\] and the angle the rule expects
     /// after it (NaN when it expects none), 0 when it chooses not to bend.
     pub fn decide(&mut self, xm: f64, lim: &Band) -> Result<(f64, f64), MpcError> {
+        self.choose(xm, lim).map(|c| (c.u, c.predicted))
+    }
+
+    /// [`AnyController::decide`] with the chance controllers' overbend probability.
+    pub fn choose(&mut self, xm: f64, lim: &Band) -> Result<Choice, MpcError> {
         Ok(match self {
             AnyController::Gardiner(c) => decision(c.next_input(xm)?),
             AnyController::Gp(c) => decision(c.next_input(xm)?),
@@ -357,14 +362,15 @@ impl<'a> AnyController<'a> {
             AnyController::Secant { last_springback } => {
                 let aim = lim.target - 0.5 * lim.tolerance;
                 let u = (aim + last_springback.unwrap_or(0.0) - xm).clamp(0.0, lim.u_max);
-                (
+                Choice {
                     u,
-                    if last_springback.is_some() {
+                    predicted: if last_springback.is_some() {
                         aim
                     } else {
                         f64::NAN
                     },
-                )
+                    p_overbend: None,
+                }
             }
         })
     }
@@ -403,16 +409,39 @@ impl<'a> AnyController<'a> {
 }
 
 /// An eq.-7 decision as (input, predicted angle).
-fn decision(d: Decision) -> (f64, f64) {
-    (d.u, d.predicted)
+fn decision(d: Decision) -> Choice {
+    Choice {
+        u: d.u,
+        predicted: d.predicted,
+        p_overbend: None,
+    }
 }
 
-/// A chance decision as (input, predicted mean), the input 0 when it stops or is done.
-fn chance(d: ChanceDecision) -> (f64, f64) {
+/// A chance decision as a choice, the input 0 when it stops or is done.
+fn chance(d: ChanceDecision) -> Choice {
     match d.mode {
-        ChanceMode::Done | ChanceMode::Stop => (0.0, f64::NAN),
-        ChanceMode::Reach | ChanceMode::Approach => (d.u, d.predicted),
+        ChanceMode::Done | ChanceMode::Stop => Choice {
+            u: 0.0,
+            predicted: f64::NAN,
+            p_overbend: None,
+        },
+        ChanceMode::Reach | ChanceMode::Approach => Choice {
+            u: d.u,
+            predicted: d.predicted,
+            p_overbend: Some(d.p_overbend),
+        },
     }
+}
+
+/// One decision of any rule \[rad\].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Choice {
+    /// The bend to apply (0: the rule chooses not to bend).
+    pub u: f64,
+    /// The angle the rule expects after it (NaN when it states none).
+    pub predicted: f64,
+    /// The chance controllers' predicted probability of passing `target + tolerance`.
+    pub p_overbend: Option<f64>,
 }
 
 impl<'a> AnyController<'a> {

@@ -1,0 +1,250 @@
+//! The journal: every session and every measurement with its reply, in SQLite (WAL,
+//! `synchronous = FULL`: a reply leaves only after its row is on disk).
+//!
+//! Tables: `sessions(seq, id, created_ms, spec)`, and `measurements(session, k, request_id,
+//! request, reply, ts_ms)` with `(session, k)` and `(session, request_id)` unique. `spec`,
+//! `request` and `reply` are the JSON bodies as the service read and wrote them.
+
+use std::path::Path;
+
+use rusqlite::{params, Connection, OptionalExtension};
+use serde::{Deserialize, Serialize};
+
+use crate::session::{Decision, SessionSpec};
+use crate::CellError;
+
+/// One journaled measurement.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Entry {
+    /// 0 for the measurement before the first bend.
+    pub k: usize,
+    /// The client's request id.
+    pub request_id: String,
+    /// The measured angle \[deg\].
+    pub angle_deg: f64,
+    /// The decision returned.
+    pub decision: Decision,
+    /// When it was journaled \[ms since the Unix epoch\].
+    pub ts_ms: i64,
+}
+
+/// A session as the journal holds it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionRecord {
+    /// Its id.
+    pub id: String,
+    /// When it was created \[ms since the Unix epoch\].
+    pub created_ms: i64,
+    /// What was asked for.
+    pub spec: SessionSpec,
+    /// Every measurement and decision, in order.
+    pub history: Vec<Entry>,
+}
+
+impl SessionRecord {
+    /// Whether its last decision finished it.
+    pub fn done(&self) -> bool {
+        self.history.last().is_some_and(|e| e.decision.done)
+    }
+}
+
+/// The journal's connection.
+pub struct Journal {
+    db: Connection,
+}
+
+fn sql(e: rusqlite::Error) -> CellError {
+    CellError::Journal(e.to_string())
+}
+
+/// Milliseconds since the Unix epoch.
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX))
+}
+
+impl Journal {
+    /// Opens (or creates) the journal at `path`.
+    pub fn open(path: &Path) -> Result<Self, CellError> {
+        let db = Connection::open(path)
+            .map_err(|e| CellError::Journal(format!("{}: {e}", path.display())))?;
+        db.pragma_update(None, "journal_mode", "WAL").map_err(sql)?;
+        db.pragma_update(None, "synchronous", "FULL").map_err(sql)?;
+        db.busy_timeout(std::time::Duration::from_secs(5))
+            .map_err(sql)?;
+        db.execute_batch(
+            "CREATE TABLE IF NOT EXISTS sessions (
+                 seq INTEGER PRIMARY KEY AUTOINCREMENT,
+                 id TEXT NOT NULL UNIQUE,
+                 created_ms INTEGER NOT NULL,
+                 spec TEXT NOT NULL);
+             CREATE TABLE IF NOT EXISTS measurements (
+                 session TEXT NOT NULL REFERENCES sessions(id),
+                 k INTEGER NOT NULL,
+                 request_id TEXT NOT NULL,
+                 request TEXT NOT NULL,
+                 reply TEXT NOT NULL,
+                 ts_ms INTEGER NOT NULL,
+                 PRIMARY KEY (session, k),
+                 UNIQUE (session, request_id));",
+        )
+        .map_err(sql)?;
+        Ok(Self { db })
+    }
+
+    /// Creates a session; its id is `s` and its sequence number, zero-padded.
+    pub fn create(&mut self, spec: &SessionSpec) -> Result<SessionRecord, CellError> {
+        let text = serde_json::to_string(spec).map_err(|e| CellError::Internal(e.to_string()))?;
+        let created_ms = now_ms();
+        let tx = self.db.transaction().map_err(sql)?;
+        let seq: i64 = tx
+            .query_row("SELECT COALESCE(MAX(seq), 0) + 1 FROM sessions", [], |r| {
+                r.get(0)
+            })
+            .map_err(sql)?;
+        let id = format!("s{seq:06}");
+        tx.execute(
+            "INSERT INTO sessions (seq, id, created_ms, spec) VALUES (?1, ?2, ?3, ?4)",
+            params![seq, id, created_ms, text],
+        )
+        .map_err(sql)?;
+        tx.commit().map_err(sql)?;
+        Ok(SessionRecord {
+            id,
+            created_ms,
+            spec: spec.clone(),
+            history: Vec::new(),
+        })
+    }
+
+    /// The session `id` with its history, if it exists.
+    pub fn session(&self, id: &str) -> Result<Option<SessionRecord>, CellError> {
+        let row = self
+            .db
+            .query_row(
+                "SELECT created_ms, spec FROM sessions WHERE id = ?1",
+                [id],
+                |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?)),
+            )
+            .optional()
+            .map_err(sql)?;
+        let Some((created_ms, spec)) = row else {
+            return Ok(None);
+        };
+        let spec: SessionSpec = serde_json::from_str(&spec)
+            .map_err(|e| CellError::Journal(format!("session {id}: stored spec: {e}")))?;
+        let mut st = self
+            .db
+            .prepare(
+                "SELECT k, request_id, request, reply, ts_ms FROM measurements
+                 WHERE session = ?1 ORDER BY k",
+            )
+            .map_err(sql)?;
+        let rows = st
+            .query_map([id], |r| {
+                Ok((
+                    r.get::<_, i64>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, String>(2)?,
+                    r.get::<_, String>(3)?,
+                    r.get::<_, i64>(4)?,
+                ))
+            })
+            .map_err(sql)?;
+        let mut history = Vec::new();
+        for row in rows {
+            let (k, request_id, request, reply, ts_ms) = row.map_err(sql)?;
+            let bad = |e: serde_json::Error| {
+                CellError::Journal(format!("session {id} measurement {k}: {e}"))
+            };
+            let req: crate::server::MeasurementRequest =
+                serde_json::from_str(&request).map_err(bad)?;
+            history.push(Entry {
+                k: usize::try_from(k).unwrap_or(0),
+                request_id,
+                angle_deg: req.angle_deg,
+                decision: serde_json::from_str(&reply).map_err(bad)?,
+                ts_ms,
+            });
+        }
+        Ok(Some(SessionRecord {
+            id: id.to_string(),
+            created_ms,
+            spec,
+            history,
+        }))
+    }
+
+    /// The stored request and reply of `request_id` in session `id`, if any.
+    pub fn find_request(
+        &self,
+        id: &str,
+        request_id: &str,
+    ) -> Result<Option<(String, String)>, CellError> {
+        self.db
+            .query_row(
+                "SELECT request, reply FROM measurements WHERE session = ?1 AND request_id = ?2",
+                [id, request_id],
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )
+            .optional()
+            .map_err(sql)
+    }
+
+    /// Journals measurement `k` of session `id` with its reply (in one transaction; fails if
+    /// `k` or the request id is already there).
+    pub fn append(
+        &mut self,
+        id: &str,
+        k: usize,
+        request_id: &str,
+        request: &str,
+        reply: &str,
+    ) -> Result<i64, CellError> {
+        let ts = now_ms();
+        let tx = self.db.transaction().map_err(sql)?;
+        tx.execute(
+            "INSERT INTO measurements (session, k, request_id, request, reply, ts_ms)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            params![
+                id,
+                i64::try_from(k).unwrap_or(i64::MAX),
+                request_id,
+                request,
+                reply,
+                ts
+            ],
+        )
+        .map_err(sql)?;
+        tx.commit().map_err(sql)?;
+        Ok(ts)
+    }
+
+    /// Session ids after `after` (exclusive), in creation order, at most `limit`.
+    pub fn list(&self, after: Option<&str>, limit: usize) -> Result<Vec<String>, CellError> {
+        let after_seq: i64 = match after {
+            Some(a) => self
+                .db
+                .query_row("SELECT seq FROM sessions WHERE id = ?1", [a], |r| r.get(0))
+                .optional()
+                .map_err(sql)?
+                .ok_or_else(|| CellError::Field {
+                    field: "after",
+                    what: format!("no session '{a}'"),
+                })?,
+            None => 0,
+        };
+        let mut st = self
+            .db
+            .prepare("SELECT id FROM sessions WHERE seq > ?1 ORDER BY seq LIMIT ?2")
+            .map_err(sql)?;
+        let rows = st
+            .query_map(
+                params![after_seq, i64::try_from(limit).unwrap_or(i64::MAX)],
+                |r| r.get::<_, String>(0),
+            )
+            .map_err(sql)?;
+        rows.collect::<Result<Vec<_>, _>>().map_err(sql)
+    }
+}

@@ -1,0 +1,205 @@
+//! # cell
+//!
+//! The controller as a service for the robot cell. A robot program asks, once per bend, "the
+//! webbing now measures 14.2 deg, what do I bend next?" over HTTP/JSON ([`server`]); every
+//! measurement and every decision is journaled in SQLite before the reply ([`journal`]), and
+//! a session's decisions are a pure function of its journal ([`session::replay`]), so a
+//! restart, a retried request or a power cut between two bends changes no answer.
+//!
+//! The stack is axum on tokio (well kept, small handlers, body limits and extractors that
+//! the service turns into JSON errors), rusqlite with SQLite bundled (no system library to
+//! install), and ureq for the robot-side client [`drive`] (blocking, no TLS on the cell's
+//! loopback or LAN).
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use mpc::select::Models;
+use mpc::{Gardiner, GpEnhanced};
+use serde::{Deserialize, Serialize};
+
+pub mod drive;
+pub mod journal;
+pub mod server;
+pub mod session;
+
+/// Errors of the cell.
+#[derive(Debug, thiserror::Error)]
+pub enum CellError {
+    /// A request or setting field out of range.
+    #[error("{field}: {what}")]
+    Field {
+        /// The field.
+        field: &'static str,
+        /// What is wrong with it.
+        what: String,
+    },
+    /// A measurement after the session finished (its index).
+    #[error("measurement {0} comes after the session finished")]
+    Finished(usize),
+    /// The controller.
+    #[error(transparent)]
+    Mpc(#[from] mpc::MpcError),
+    /// The journal.
+    #[error("journal: {0}")]
+    Journal(String),
+    /// A file or the network.
+    #[error("{0}")]
+    Io(String),
+    /// The FE plant (`cell drive`).
+    #[error(transparent)]
+    Plant(#[from] fe_plant::FeError),
+    /// The dataset the default model is trained on.
+    #[error(transparent)]
+    Data(#[from] datagen::DatagenError),
+    /// A broken invariant.
+    #[error("internal: {0}")]
+    Internal(String),
+}
+
+/// `cell serve`'s settings (a TOML file with these keys, flags over it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ServeConfig {
+    /// Address to listen on (port 0: any free port, printed on start).
+    pub addr: String,
+    /// The journal.
+    pub db: PathBuf,
+    /// The file holding the bearer token (not readable by others).
+    pub token_file: PathBuf,
+    /// A trained model (`cell train` writes one); none: train from `data`.
+    pub model: Option<PathBuf>,
+    /// The dataset the default model is trained on (`meta.json` beside it gives `c`).
+    pub data: PathBuf,
+}
+
+impl Default for ServeConfig {
+    fn default() -> Self {
+        Self {
+            addr: "127.0.0.1:8750".into(),
+            db: PathBuf::from("cell.sqlite"),
+            token_file: PathBuf::from("TOKEN"),
+            model: None,
+            data: PathBuf::from("data/triplets.csv"),
+        }
+    }
+}
+
+impl ServeConfig {
+    /// Reads a (possibly partial) TOML file.
+    pub fn read(path: &Path) -> Result<Self, CellError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| CellError::Io(format!("{}: {e}", path.display())))?;
+        toml::from_str(&text).map_err(|e| CellError::Io(format!("{}: {e}", path.display())))
+    }
+}
+
+/// GP restarts and seed of the default model: the main job's (`bench`'s control model).
+pub const DEFAULT_RESTARTS: usize = 10;
+/// See [`DEFAULT_RESTARTS`].
+pub const DEFAULT_SEED: u64 = 2024;
+
+/// Trains the default model on the dataset at `csv` (its folder's `meta.json` gives the
+/// plant and so `c`): the GP-enhanced model the main job trains.
+pub fn train_default(csv: &Path) -> Result<GpEnhanced, CellError> {
+    let dir = csv
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let ds = datagen::dataset::load(dir)?;
+    let samples: Vec<mpc::Sample> = ds
+        .rows
+        .iter()
+        .map(|r| mpc::Sample {
+            x: r.x_k,
+            u: r.u_k,
+            x_next: r.x_next,
+        })
+        .collect();
+    let mut opts = GpEnhanced::default_options(DEFAULT_SEED);
+    opts.restarts = DEFAULT_RESTARTS;
+    Ok(GpEnhanced::train(
+        Gardiner::new(ds.meta.plant.gardiner_c())?,
+        &samples,
+        GpEnhanced::default_kernel(),
+        &opts,
+    )?)
+}
+
+/// Reads a model `cell train` wrote.
+pub fn read_model(path: &Path) -> Result<GpEnhanced, CellError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CellError::Io(format!("{}: {e}", path.display())))?;
+    serde_json::from_str(&text)
+        .map_err(|e| CellError::Io(format!("{}: not a trained model: {e}", path.display())))
+}
+
+/// Reads the bearer token: the file's first line, trimmed; refused when empty or when the
+/// file is readable by others than its owner's group (mode `o+r`).
+pub fn read_token(path: &Path) -> Result<Vec<u8>, CellError> {
+    let io = |e: String| CellError::Io(format!("token file {}: {e}", path.display()));
+    let meta = std::fs::metadata(path).map_err(|e| io(e.to_string()))?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = meta.permissions().mode();
+        if mode & 0o004 != 0 {
+            return Err(io(format!(
+                "is readable by everyone (mode {:o}); chmod o-r it",
+                mode & 0o777
+            )));
+        }
+    }
+    let _ = meta;
+    let text = std::fs::read_to_string(path).map_err(|e| io(e.to_string()))?;
+    let token = text.lines().next().unwrap_or("").trim();
+    if token.len() < 16 {
+        return Err(io("the token must have at least 16 characters".into()));
+    }
+    Ok(token.as_bytes().to_vec())
+}
+
+/// Everything `serve` needs, loaded and checked before it listens.
+pub fn state(cfg: &ServeConfig) -> Result<Arc<server::AppState>, CellError> {
+    let token = read_token(&cfg.token_file)?;
+    let gp = match &cfg.model {
+        Some(p) => read_model(p)?,
+        None => train_default(&cfg.data)?,
+    };
+    let journal = journal::Journal::open(&cfg.db)?;
+    // The service lives as long as the process: its model is leaked once, so that every
+    // session's controller can borrow it.
+    let gp: &'static GpEnhanced = Box::leak(Box::new(gp));
+    Ok(Arc::new(server::AppState {
+        journal: Mutex::new(journal),
+        models: Models {
+            gardiner: gp.gardiner,
+            gp: Some(gp),
+        },
+        model_path: cfg.model.as_ref().map(|p| p.display().to_string()),
+        token,
+    }))
+}
+
+/// Serves until Ctrl-C; prints `listening on ADDR` (the bound address) on stderr once ready.
+pub async fn serve(cfg: &ServeConfig) -> Result<(), CellError> {
+    let st = state(cfg)?;
+    let addr: SocketAddr = cfg.addr.parse().map_err(|e| CellError::Field {
+        field: "addr",
+        what: format!("'{}': {e}", cfg.addr),
+    })?;
+    let listener = tokio::net::TcpListener::bind(addr)
+        .await
+        .map_err(|e| CellError::Io(format!("bind {addr}: {e}")))?;
+    let bound = listener
+        .local_addr()
+        .map_err(|e| CellError::Io(e.to_string()))?;
+    eprintln!("cell: listening on {bound}");
+    axum::serve(listener, server::router(st))
+        .with_graceful_shutdown(async {
+            let _ = tokio::signal::ctrl_c().await;
+        })
+        .await
+        .map_err(|e| CellError::Io(format!("serve: {e}")))
+}

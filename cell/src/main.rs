@@ -1,0 +1,213 @@
+//! `cell`: the controller as a service for the robot cell.
+//!
+//! * `cell serve [--config FILE] [--addr 127.0.0.1:8750] [--db cell.sqlite] [--token-file TOKEN]
+//!   [--model FILE | --data data/triplets.csv]`;
+//! * `cell train [--data data/triplets.csv] --out model.json`: the default model, saved;
+//! * `cell drive --url URL --token-file FILE [--webbings N] [--target-deg 20] [--controller ID]
+//!   [--noise-deg 0.08] [--seed 1]`: the robot against the FE plant.
+//!
+//! Errors exit with code 2.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use cell::drive::{self, DriveSettings};
+use cell::session::SessionSpec;
+use cell::{CellError, ServeConfig};
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "cell",
+    version,
+    about = "springback-mpc: the controller as a service for the robot cell (one call per bend)",
+    allow_negative_numbers = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Serve the controller over HTTP/JSON, journaled in SQLite.
+    Serve {
+        /// Settings file (TOML: addr, db, token_file, model, data); flags override it.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Address to listen on [default: 127.0.0.1:8750].
+        #[arg(long)]
+        addr: Option<String>,
+        /// The journal [default: cell.sqlite].
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// The bearer token's file, not readable by others [default: TOKEN].
+        #[arg(long = "token-file")]
+        token_file: Option<PathBuf>,
+        /// A model `cell train` wrote [default: train on --data].
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// The dataset the default model is trained on [default: data/triplets.csv].
+        #[arg(long)]
+        data: Option<PathBuf>,
+    },
+    /// Train the default model (the main job's control GP) and save it.
+    Train {
+        /// The dataset (meta.json beside it) [default: data/triplets.csv].
+        #[arg(long, default_value = "data/triplets.csv")]
+        data: PathBuf,
+        /// Where to write the model (JSON).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Play the robot against the FE plant: measure, ask, bend, repeat.
+    Drive {
+        /// The service.
+        #[arg(long, default_value = "http://127.0.0.1:8750")]
+        url: String,
+        /// The bearer token's file.
+        #[arg(long = "token-file", default_value = "TOKEN")]
+        token_file: PathBuf,
+        /// Webbings to bend (one session each).
+        #[arg(long, default_value_t = 1)]
+        webbings: usize,
+        /// Target angle, in deg.
+        #[arg(long = "target-deg", default_value_t = 20.0)]
+        target_deg: f64,
+        /// Controller id.
+        #[arg(long, default_value = "gp-chance-online")]
+        controller: String,
+        /// Band half-width, in deg.
+        #[arg(long = "tolerance-deg", default_value_t = 0.65)]
+        tolerance_deg: f64,
+        /// Most bends per webbing.
+        #[arg(long = "max-bends", default_value_t = 5)]
+        max_bends: usize,
+        /// Measurement noise sd, in deg.
+        #[arg(long = "noise-deg", default_value_t = 0.08)]
+        noise_deg: f64,
+        /// Seed of webbing 0's noise (webbing w: seed + w).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Keep retrying a request that fails on the network for this long, in s.
+        #[arg(long = "retry-s", default_value_t = 30.0)]
+        retry_s: f64,
+    },
+}
+
+fn run(cli: Cli) -> Result<(), CellError> {
+    match cli.command {
+        Command::Serve {
+            config,
+            addr,
+            db,
+            token_file,
+            model,
+            data,
+        } => {
+            let mut c = match config {
+                Some(p) => ServeConfig::read(&p)?,
+                None => ServeConfig::default(),
+            };
+            if let Some(v) = addr {
+                c.addr = v;
+            }
+            if let Some(v) = db {
+                c.db = v;
+            }
+            if let Some(v) = token_file {
+                c.token_file = v;
+            }
+            if model.is_some() {
+                c.model = model;
+            }
+            if let Some(v) = data {
+                c.data = v;
+            }
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .enable_all()
+                .build()
+                .map_err(|e| CellError::Io(format!("runtime: {e}")))?;
+            rt.block_on(cell::serve(&c))
+        }
+        Command::Train { data, out } => {
+            let gp = cell::train_default(&data)?;
+            let text = serde_json::to_string(&gp).map_err(|e| CellError::Io(e.to_string()))?;
+            datagen::dataset::write_atomic(&out, text.as_bytes())?;
+            eprintln!("cell: wrote {}", out.display());
+            Ok(())
+        }
+        Command::Drive {
+            url,
+            token_file,
+            webbings,
+            target_deg,
+            controller,
+            tolerance_deg,
+            max_bends,
+            noise_deg,
+            seed,
+            retry_s,
+        } => {
+            if !(noise_deg.is_finite() && (0.0..=5.0).contains(&noise_deg)) {
+                return Err(CellError::Field {
+                    field: "--noise-deg",
+                    what: format!("{noise_deg} must lie in [0, 5]"),
+                });
+            }
+            if !(retry_s.is_finite() && retry_s >= 0.0) {
+                return Err(CellError::Field {
+                    field: "--retry-s",
+                    what: format!("{retry_s} must be >= 0"),
+                });
+            }
+            let token = String::from_utf8(cell::read_token(&token_file)?)
+                .map_err(|e| CellError::Io(format!("token: {e}")))?;
+            let s = DriveSettings {
+                url,
+                token,
+                webbings,
+                spec: SessionSpec {
+                    target_deg,
+                    controller,
+                    model: None,
+                    tolerance_deg,
+                    max_bends,
+                },
+                noise_deg,
+                seed,
+                plant: fe_plant::PlantConfig::default(),
+                retry_for: Duration::from_secs_f64(retry_s),
+            };
+            s.spec.validate()?;
+            let runs = drive::drive(&s)?;
+            println!("| webbing | session | bends | final true [deg] | final measured [deg] | end | retries |");
+            println!("|---|---|---|---|---|---|---|");
+            for (w, r) in runs.iter().enumerate() {
+                println!(
+                    "| {w} | {} | {} | {:.3} | {:.3} | {} | {} |",
+                    r.session,
+                    r.inputs_deg.len(),
+                    r.true_deg.last().copied().unwrap_or(f64::NAN),
+                    r.measured_deg.last().copied().unwrap_or(f64::NAN),
+                    r.reason
+                        .map(|x| serde_json::to_value(x).unwrap_or_default().to_string())
+                        .unwrap_or_default(),
+                    r.retries
+                );
+            }
+            Ok(())
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("cell: error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,420 @@
+//! The HTTP/JSON service (axum on tokio).
+//!
+//! Routes: `GET /healthz` and `GET /openapi.json` (no authentication); `POST /v1/sessions`,
+//! `GET /v1/sessions`, `GET /v1/sessions/{id}`, `POST /v1/sessions/{id}/measurements`
+//! (`Authorization: Bearer <token>`, compared in constant time). Bodies are at most
+//! [`BODY_LIMIT`] bytes and JSON with no unknown fields; every error is
+//! `{"error": "...", "field": "..."?}` with 400 (malformed JSON), 401, 404, 409 (a request id
+//! reused with another body, or a finished session), 413, 422 (a field out of range) or 500.
+
+use std::sync::{Arc, Mutex};
+
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
+use axum::http::{header, StatusCode};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use mpc::select::Models;
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use subtle::ConstantTimeEq;
+
+use crate::journal::Journal;
+use crate::session::{self, SessionSpec};
+use crate::CellError;
+
+/// Largest request body \[bytes\].
+pub const BODY_LIMIT: usize = 16 * 1024;
+
+/// Longest request id.
+pub const MAX_REQUEST_ID: usize = 128;
+
+/// Most sessions a page lists.
+pub const MAX_PAGE: usize = 1000;
+
+/// Fault injection for the crash tests: with `CELL_FAULT_ABORT_AFTER_APPEND=N` in the
+/// environment the process aborts right after journaling its `N`-th measurement, before the
+/// reply leaves (the worst moment for a power cut).
+fn fault_after_append() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static APPENDS: AtomicUsize = AtomicUsize::new(0);
+    let Some(n) = std::env::var("CELL_FAULT_ABORT_AFTER_APPEND")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+    else {
+        return;
+    };
+    if APPENDS.fetch_add(1, Ordering::SeqCst) + 1 == n {
+        eprintln!("cell: fault injection: aborting after journaled measurement {n}");
+        std::process::abort();
+    }
+}
+
+/// What the service holds: the journal, the models, the token.
+pub struct AppState {
+    /// The journal (one writer).
+    pub journal: Mutex<Journal>,
+    /// The models every session's controller is built from.
+    pub models: Models<'static>,
+    /// The model file the service loaded (`None`: trained from the default data).
+    pub model_path: Option<String>,
+    /// The bearer token.
+    pub token: Vec<u8>,
+}
+
+/// `POST /v1/sessions/{id}/measurements`'s body.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasurementRequest {
+    /// The measured angle \[deg\].
+    pub angle_deg: f64,
+    /// The client's id of this request: a retry with the same id gets the stored reply.
+    pub request_id: String,
+}
+
+/// An error reply.
+#[derive(Debug)]
+pub struct ApiError {
+    status: StatusCode,
+    error: String,
+    field: Option<String>,
+}
+
+impl ApiError {
+    fn new(status: StatusCode, error: impl Into<String>) -> Self {
+        Self {
+            status,
+            error: error.into(),
+            field: None,
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let mut body = json!({ "error": self.error });
+        if let Some(f) = self.field {
+            body["field"] = json!(f);
+        }
+        (self.status, Json(body)).into_response()
+    }
+}
+
+impl From<CellError> for ApiError {
+    fn from(e: CellError) -> Self {
+        let (status, field) = match &e {
+            CellError::Field { field, .. } => {
+                (StatusCode::UNPROCESSABLE_ENTITY, Some(field.to_string()))
+            }
+            CellError::Finished(_) => (StatusCode::CONFLICT, None),
+            CellError::Mpc(_) => (StatusCode::UNPROCESSABLE_ENTITY, Some("controller".into())),
+            _ => (StatusCode::INTERNAL_SERVER_ERROR, None),
+        };
+        Self {
+            status,
+            error: e.to_string(),
+            field,
+        }
+    }
+}
+
+/// Parses a JSON body: 413 past the limit, 400 when it is not JSON, 422 when a field is
+/// unknown, missing or of the wrong type (serde's message names it).
+fn parse<T: for<'de> Deserialize<'de>>(body: Result<Bytes, BytesRejection>) -> Result<T, ApiError> {
+    let body = body.map_err(|e| {
+        let status = e.status();
+        ApiError::new(status, format!("request body: {}", e.body_text()))
+    })?;
+    serde_json::from_slice(&body).map_err(|e| {
+        use serde_json::error::Category;
+        match e.classify() {
+            Category::Data => {
+                // serde names an unknown or missing field between backticks
+                // ("unknown field `foo`", "missing field `angle_deg`"); a value of the wrong
+                // type is reported with its position.
+                let msg = e.to_string();
+                let named = msg.starts_with("unknown field") || msg.starts_with("missing field");
+                let field = named
+                    .then(|| msg.split('`').nth(1).map(str::to_string))
+                    .flatten();
+                ApiError {
+                    status: StatusCode::UNPROCESSABLE_ENTITY,
+                    error: msg,
+                    field,
+                }
+            }
+            _ => ApiError::new(StatusCode::BAD_REQUEST, format!("malformed JSON: {e}")),
+        }
+    })
+}
+
+/// Runs `f` on the journal in a blocking thread.
+async fn with_journal<T: Send + 'static>(
+    st: &Arc<AppState>,
+    f: impl FnOnce(&AppState, &mut Journal) -> Result<T, ApiError> + Send + 'static,
+) -> Result<T, ApiError> {
+    let st = Arc::clone(st);
+    tokio::task::spawn_blocking(move || {
+        let mut j = st.journal.lock().map_err(|_| {
+            ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "journal lock poisoned")
+        })?;
+        f(&st, &mut j)
+    })
+    .await
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("worker: {e}")))?
+}
+
+async fn create_session(
+    State(st): State<Arc<AppState>>,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    let spec: SessionSpec = parse(body)?;
+    spec.validate()?;
+    if let Some(m) = &spec.model {
+        if st.model_path.as_deref() != Some(m.as_str()) {
+            return Err(ApiError {
+                status: StatusCode::UNPROCESSABLE_ENTITY,
+                error: format!(
+                    "model '{m}' is not the one this service loaded ({})",
+                    st.model_path
+                        .as_deref()
+                        .unwrap_or("trained from the default data")
+                ),
+                field: Some("model".into()),
+            });
+        }
+    }
+    // The controller must be buildable (a GP id needs the GP).
+    session::replay(&spec, &st.models, &[])?;
+    let rec = with_journal(&st, move |_, j| Ok(j.create(&spec)?)).await?;
+    Ok((
+        StatusCode::CREATED,
+        Json(json!({ "id": rec.id, "session": rec })),
+    )
+        .into_response())
+}
+
+async fn measurement(
+    State(st): State<Arc<AppState>>,
+    Path(id): Path<String>,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    let req: MeasurementRequest = parse(body)?;
+    session::check_angle("angle_deg", req.angle_deg)?;
+    if req.request_id.is_empty() || req.request_id.len() > MAX_REQUEST_ID {
+        return Err(ApiError {
+            status: StatusCode::UNPROCESSABLE_ENTITY,
+            error: format!("request_id must have 1..={MAX_REQUEST_ID} characters"),
+            field: Some("request_id".into()),
+        });
+    }
+    let text = serde_json::to_string(&req)
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+    let reply = with_journal(&st, move |st, j| {
+        let rec = j
+            .session(&id)?
+            .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no session '{id}'")))?;
+        if let Some((stored, reply)) = j.find_request(&id, &req.request_id)? {
+            if stored == text {
+                return Ok(reply);
+            }
+            return Err(ApiError {
+                status: StatusCode::CONFLICT,
+                error: format!(
+                    "request_id '{}' was used with another body: {stored}",
+                    req.request_id
+                ),
+                field: Some("request_id".into()),
+            });
+        }
+        if rec.done() {
+            let why = rec.history.last().and_then(|e| e.decision.reason);
+            return Err(ApiError::new(
+                StatusCode::CONFLICT,
+                format!("session '{id}' is finished ({why:?})"),
+            ));
+        }
+        let mut angles: Vec<f64> = rec.history.iter().map(|e| e.angle_deg).collect();
+        angles.push(req.angle_deg);
+        let decisions = session::replay(&rec.spec, &st.models, &angles)?;
+        // The journal's decisions must be what the controller takes again: a changed model
+        // or code between restarts is an error, never a silently different answer.
+        for (e, d) in rec.history.iter().zip(&decisions) {
+            if &e.decision != d {
+                return Err(ApiError::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    format!(
+                        "session '{id}': the controller no longer reproduces journaled decision {} ({:?} vs {:?})",
+                        e.k, e.decision, d
+                    ),
+                ));
+            }
+        }
+        let d = decisions
+            .last()
+            .ok_or_else(|| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "no decision"))?;
+        let reply = serde_json::to_string(d)
+            .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+        j.append(&id, rec.history.len(), &req.request_id, &text, &reply)?;
+        fault_after_append();
+        Ok(reply)
+    })
+    .await?;
+    Ok((
+        StatusCode::OK,
+        [(header::CONTENT_TYPE, "application/json")],
+        reply,
+    )
+        .into_response())
+}
+
+async fn get_session(
+    State(st): State<Arc<AppState>>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let rec = with_journal(&st, move |_, j| {
+        j.session(&id)?
+            .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no session '{id}'")))
+    })
+    .await?;
+    Ok(Json(rec).into_response())
+}
+
+/// `GET /v1/sessions`'s query.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Page {
+    after: Option<String>,
+    limit: Option<usize>,
+}
+
+async fn list_sessions(
+    State(st): State<Arc<AppState>>,
+    page: Result<Query<Page>, axum::extract::rejection::QueryRejection>,
+) -> Result<Response, ApiError> {
+    let Query(page) =
+        page.map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e.body_text()))?;
+    let limit = page.limit.unwrap_or(100);
+    if !(1..=MAX_PAGE).contains(&limit) {
+        return Err(ApiError {
+            status: StatusCode::UNPROCESSABLE_ENTITY,
+            error: format!("limit must be 1..={MAX_PAGE}"),
+            field: Some("limit".into()),
+        });
+    }
+    let v = with_journal(&st, move |_, j| {
+        let ids = j.list(page.after.as_deref(), limit)?;
+        let mut out = Vec::with_capacity(ids.len());
+        for id in &ids {
+            if let Some(r) = j.session(id)? {
+                out.push(json!({
+                    "id": r.id,
+                    "created_ms": r.created_ms,
+                    "target_deg": r.spec.target_deg,
+                    "controller": r.spec.controller,
+                    "measurements": r.history.len(),
+                    "bends": r.history.iter().filter(|e| e.decision.u_deg != 0.0).count(),
+                    "done": r.done(),
+                    "last_angle_deg": r.history.last().map(|e| e.angle_deg),
+                }));
+            }
+        }
+        let next = (ids.len() == limit).then(|| ids.last().cloned()).flatten();
+        Ok(json!({ "sessions": out, "next": next }))
+    })
+    .await?;
+    Ok(Json(v).into_response())
+}
+
+async fn auth(State(st): State<Arc<AppState>>, req: Request, next: Next) -> Response {
+    let given = req
+        .headers()
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "));
+    let ok = given.is_some_and(|t| bool::from(t.as_bytes().ct_eq(&st.token)));
+    if !ok {
+        let mut r = ApiError::new(
+            StatusCode::UNAUTHORIZED,
+            "missing or wrong bearer token (Authorization: Bearer <token>)",
+        )
+        .into_response();
+        r.headers_mut().insert(
+            header::WWW_AUTHENTICATE,
+            header::HeaderValue::from_static("Bearer"),
+        );
+        return r;
+    }
+    next.run(req).await
+}
+
+/// The OpenAPI 3 description of the service.
+pub fn openapi() -> serde_json::Value {
+    let err = json!({"$ref": "#/components/schemas/Error"});
+    let resp =
+        |d: &str| json!({"description": d, "content": {"application/json": {"schema": err}}});
+    json!({
+        "openapi": "3.0.3",
+        "info": {"title": "springback-mpc cell", "version": env!("CARGO_PKG_VERSION"),
+                 "description": "One call per bend: the measured angle in, the next bend out. Journaled in SQLite."},
+        "components": {
+            "securitySchemes": {"bearer": {"type": "http", "scheme": "bearer"}},
+            "schemas": {
+                "Error": {"type": "object", "required": ["error"], "properties": {
+                    "error": {"type": "string"}, "field": {"type": "string"}}},
+                "SessionSpec": {"type": "object", "required": ["target_deg", "controller"], "additionalProperties": false, "properties": {
+                    "target_deg": {"type": "number", "minimum": -90, "maximum": 90},
+                    "controller": {"type": "string", "example": "gp-chance-online"},
+                    "model": {"type": "string"},
+                    "tolerance_deg": {"type": "number", "default": 0.65},
+                    "max_bends": {"type": "integer", "default": 5, "minimum": 1, "maximum": 50}}},
+                "Measurement": {"type": "object", "required": ["angle_deg", "request_id"], "additionalProperties": false, "properties": {
+                    "angle_deg": {"type": "number", "minimum": -90, "maximum": 90},
+                    "request_id": {"type": "string", "maxLength": MAX_REQUEST_ID}}},
+                "Decision": {"type": "object", "properties": {
+                    "u_deg": {"type": "number"}, "predicted_deg": {"type": "number", "nullable": true},
+                    "p_overbend": {"type": "number", "nullable": true}, "done": {"type": "boolean"},
+                    "bend": {"type": "integer"},
+                    "reason": {"type": "string", "nullable": true, "enum": ["in-band", "overbent", "out-of-bends", "controller-stopped"]}}}
+            }
+        },
+        "paths": {
+            "/healthz": {"get": {"security": [], "responses": {"200": {"description": "alive"}}}},
+            "/v1/sessions": {
+                "post": {"security": [{"bearer": []}],
+                         "requestBody": {"content": {"application/json": {"schema": {"$ref": "#/components/schemas/SessionSpec"}}}},
+                         "responses": {"201": {"description": "created: {id, session}"}, "400": resp("malformed JSON"), "401": resp("no or wrong token"), "422": resp("a field out of range")}},
+                "get": {"security": [{"bearer": []}],
+                        "parameters": [{"name": "after", "in": "query", "schema": {"type": "string"}}, {"name": "limit", "in": "query", "schema": {"type": "integer", "default": 100}}],
+                        "responses": {"200": {"description": "{sessions, next}"}, "401": resp("no or wrong token")}}},
+            "/v1/sessions/{id}": {"get": {"security": [{"bearer": []}],
+                "parameters": [{"name": "id", "in": "path", "required": true, "schema": {"type": "string"}}],
+                "responses": {"200": {"description": "the session with every measurement and decision"}, "404": resp("no such session")}}},
+            "/v1/sessions/{id}/measurements": {"post": {"security": [{"bearer": []}],
+                "parameters": [{"name": "id", "in": "path", "required": true, "schema": {"type": "string"}}],
+                "requestBody": {"content": {"application/json": {"schema": {"$ref": "#/components/schemas/Measurement"}}}},
+                "responses": {"200": {"description": "the decision", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Decision"}}}},
+                              "404": resp("no such session"), "409": resp("request_id reused with another body, or the session is finished"),
+                              "413": resp("body too large"), "422": resp("a field out of range")}}}
+        }
+    })
+}
+
+/// The service's routes over `state`.
+pub fn router(state: Arc<AppState>) -> Router {
+    let v1 = Router::new()
+        .route("/v1/sessions", post(create_session).get(list_sessions))
+        .route("/v1/sessions/{id}", get(get_session))
+        .route("/v1/sessions/{id}/measurements", post(measurement))
+        .layer(middleware::from_fn_with_state(Arc::clone(&state), auth));
+    Router::new()
+        .route("/healthz", get(|| async { "ok\n" }))
+        .route("/openapi.json", get(|| async { Json(openapi()) }))
+        .merge(v1)
+        .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such route") })
+        .layer(DefaultBodyLimit::max(BODY_LIMIT))
+        .with_state(state)
+}

@@ -1,0 +1,327 @@
+//! One webbing's session: the controller's decisions as a pure function of the session's
+//! settings and the angles measured so far.
+//!
+//! Nothing of a session lives only in memory: its decisions are recomputed from the journal
+//! by replaying the controller over the measured angles ([`replay`]), the same calls in the
+//! same order as the in-process closed loop (`bench`'s): before the decision at measurement
+//! `k >= 1`, the controller observes the bend from measurement `k - 1` by input `u[k-1]` to
+//! measurement `k`. So a restarted service returns exactly the decisions it returned before,
+//! and a learning controller's state is rebuilt from the journal.
+
+use mpc::select::{AnyController, Band, ControllerId, Models};
+use mpc::MpcProblem;
+use serde::{Deserialize, Serialize};
+
+use crate::CellError;
+
+/// Largest magnitude of a target or measured angle the service accepts \[deg\].
+pub const MAX_ANGLE_DEG: f64 = 90.0;
+
+/// Most bends a session may ask for.
+pub const MAX_BENDS: usize = 50;
+
+/// What `POST /v1/sessions` asks for.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SessionSpec {
+    /// Target angle \[deg\]; a negative target bends the other way.
+    pub target_deg: f64,
+    /// Controller id (`gp-chance-online`, `gp`, `gardiner`, ...; not `oracle`).
+    pub controller: String,
+    /// The trained model's file, when not the service's default (must be the one it loaded).
+    #[serde(default)]
+    pub model: Option<String>,
+    /// Half-width of the band \[deg\].
+    #[serde(default = "default_tolerance")]
+    pub tolerance_deg: f64,
+    /// Most bends.
+    #[serde(default = "default_max_bends")]
+    pub max_bends: usize,
+}
+
+fn default_tolerance() -> f64 {
+    0.65
+}
+
+fn default_max_bends() -> usize {
+    5
+}
+
+/// A request field that failed its check.
+fn field(name: &'static str, what: String) -> CellError {
+    CellError::Field { field: name, what }
+}
+
+/// Checks that `v` is a finite angle within [`MAX_ANGLE_DEG`].
+pub fn check_angle(name: &'static str, v: f64) -> Result<(), CellError> {
+    if !v.is_finite() || v.abs() > MAX_ANGLE_DEG {
+        let shown = if v.abs() < 1e6 {
+            format!("{v}")
+        } else {
+            format!("{v:e}")
+        };
+        return Err(field(
+            name,
+            format!("{shown} must be a finite angle within +-{MAX_ANGLE_DEG} deg"),
+        ));
+    }
+    Ok(())
+}
+
+impl SessionSpec {
+    /// Checks every field and parses the controller id.
+    pub fn validate(&self) -> Result<ControllerId, CellError> {
+        check_angle("target_deg", self.target_deg)?;
+        if !(self.tolerance_deg.is_finite()
+            && self.tolerance_deg > 0.0
+            && self.tolerance_deg <= 10.0)
+        {
+            return Err(field(
+                "tolerance_deg",
+                format!("{} must lie in (0, 10]", self.tolerance_deg),
+            ));
+        }
+        if !(1..=MAX_BENDS).contains(&self.max_bends) {
+            return Err(field(
+                "max_bends",
+                format!("{} must be 1..={MAX_BENDS}", self.max_bends),
+            ));
+        }
+        let id: ControllerId = self
+            .controller
+            .parse()
+            .map_err(|e: String| field("controller", e))?;
+        if id == ControllerId::Oracle {
+            return Err(field(
+                "controller",
+                "the oracle searches a simulated plant; a cell has none".into(),
+            ));
+        }
+        Ok(id)
+    }
+
+    /// The band in the controller's frame (angles mirrored for a negative target) \[rad\].
+    fn band(&self) -> Band {
+        Band {
+            target: self.target_deg.abs().to_radians(),
+            tolerance: self.tolerance_deg.to_radians(),
+            u_max: MpcProblem::paper().u_max,
+            max_bends: self.max_bends,
+        }
+    }
+
+    /// +1, or -1 for a negative target.
+    fn sign(&self) -> f64 {
+        if self.target_deg < 0.0 {
+            -1.0
+        } else {
+            1.0
+        }
+    }
+}
+
+/// Why a session is finished.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DoneReason {
+    /// The measured angle is within tolerance.
+    InBand,
+    /// The measured angle is past the band: bending cannot undo it.
+    Overbent,
+    /// Every bend allowed was used.
+    OutOfBends,
+    /// The controller chose not to bend (no bend it may make has an effect or is safe).
+    ControllerStopped,
+}
+
+/// The reply to one measurement.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Decision {
+    /// The bend to apply now \[deg\], signed as the target (0 when done).
+    pub u_deg: f64,
+    /// The controller's predicted angle after it \[deg\] (null when it states none).
+    pub predicted_deg: Option<f64>,
+    /// The chance controllers' predicted probability of passing the band (null for others).
+    pub p_overbend: Option<f64>,
+    /// Whether the session is finished.
+    pub done: bool,
+    /// The bend this decision asks for (1 for the first); when done, the bends made.
+    pub bend: usize,
+    /// Why it is finished.
+    pub reason: Option<DoneReason>,
+}
+
+fn finished(reason: DoneReason, bends: usize) -> Decision {
+    Decision {
+        u_deg: 0.0,
+        predicted_deg: None,
+        p_overbend: None,
+        done: true,
+        bend: bends,
+        reason: Some(reason),
+    }
+}
+
+/// The decisions for the measured angles `measured_deg` (the first before any bend), one per
+/// measurement, the way the in-process closed loop takes them. A measurement after a decision
+/// that finished the session is an error.
+pub fn replay(
+    spec: &SessionSpec,
+    models: &Models<'_>,
+    measured_deg: &[f64],
+) -> Result<Vec<Decision>, CellError> {
+    let id = spec.validate()?;
+    let band = spec.band();
+    let sign = spec.sign();
+    let mut ctl = AnyController::new(id, models, &band)?;
+    let mut out: Vec<Decision> = Vec::with_capacity(measured_deg.len());
+    let mut bends = 0;
+    for (k, &m) in measured_deg.iter().enumerate() {
+        check_angle("angle_deg", m)?;
+        let xm = sign * m.to_radians();
+        if let Some(prev) = out.last() {
+            if prev.done {
+                return Err(CellError::Finished(k));
+            }
+            let xm_prev = sign * measured_deg[k - 1].to_radians();
+            ctl.observe(xm_prev, sign * prev.u_deg.to_radians(), xm)?;
+        }
+        let d = if (xm - band.target).abs() <= band.tolerance {
+            finished(DoneReason::InBand, bends)
+        } else if xm > band.target + band.tolerance {
+            finished(DoneReason::Overbent, bends)
+        } else if bends >= band.max_bends {
+            finished(DoneReason::OutOfBends, bends)
+        } else {
+            let (u, predicted, p_overbend) = decide(&mut ctl, xm, &band)?;
+            if u == 0.0 {
+                finished(DoneReason::ControllerStopped, bends)
+            } else {
+                bends += 1;
+                Decision {
+                    u_deg: sign * u.to_degrees(),
+                    predicted_deg: predicted.is_finite().then(|| sign * predicted.to_degrees()),
+                    p_overbend,
+                    done: false,
+                    bend: bends,
+                    reason: None,
+                }
+            }
+        };
+        out.push(d);
+    }
+    Ok(out)
+}
+
+/// One decision: input, predicted angle, and the chance controllers' overbend probability.
+fn decide(
+    ctl: &mut AnyController<'_>,
+    xm: f64,
+    band: &Band,
+) -> Result<(f64, f64, Option<f64>), CellError> {
+    let c = ctl.choose(xm, band)?;
+    if !c.u.is_finite() {
+        return Err(CellError::Internal(format!(
+            "the controller returned a non-finite input {}",
+            c.u
+        )));
+    }
+    Ok((c.u, c.predicted, c.p_overbend.filter(|p| p.is_finite())))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(target: f64, controller: &str) -> SessionSpec {
+        SessionSpec {
+            target_deg: target,
+            controller: controller.into(),
+            model: None,
+            tolerance_deg: 0.65,
+            max_bends: 5,
+        }
+    }
+
+    fn models() -> Models<'static> {
+        Models {
+            gardiner: mpc::Gardiner::new(0.024).unwrap(),
+            gp: None,
+        }
+    }
+
+    #[test]
+    fn a_session_ends_in_band_past_it_or_out_of_bends() {
+        let m = models();
+        let s = spec(20.0, "gardiner-chance");
+        let d = replay(&s, &m, &[0.0]).unwrap();
+        assert!(!d[0].done && d[0].u_deg > 20.0 && d[0].bend == 1, "{d:?}");
+        let p = d[0].p_overbend.unwrap();
+        assert!((0.0..=0.01 + 1e-9).contains(&p), "{p}");
+        let d = replay(&s, &m, &[0.0, 19.8]).unwrap();
+        assert_eq!(d[1].reason, Some(DoneReason::InBand));
+        assert_eq!((d[1].u_deg, d[1].done), (0.0, true));
+        let d = replay(&s, &m, &[0.0, 21.0]).unwrap();
+        assert_eq!(d[1].reason, Some(DoneReason::Overbent));
+        assert!(matches!(
+            replay(&s, &m, &[0.0, 19.8, 19.9]),
+            Err(CellError::Finished(2))
+        ));
+        // A negative target: the same decisions, mirrored.
+        let neg = replay(&spec(-20.0, "gardiner-chance"), &m, &[0.0]).unwrap();
+        assert_eq!(neg[0].u_deg, -replay(&s, &m, &[0.0]).unwrap()[0].u_deg);
+    }
+
+    #[test]
+    fn replay_is_deterministic_and_prefix_stable() {
+        let m = models();
+        let s = spec(15.0, "secant");
+        let all = replay(&s, &m, &[0.0, 11.0, 13.9]).unwrap();
+        for k in 1..=3 {
+            let part = replay(&s, &m, &[0.0, 11.0, 13.9][..k]).unwrap();
+            assert_eq!(part[..], all[..k]);
+        }
+        // The secant rule corrects by the springback it measured: aim 15 - 0.325 + (u0 - 11).
+        let u0 = all[0].u_deg;
+        assert!((all[1].u_deg - (15.0 - 0.325 + (u0 - 11.0) - 11.0)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn bad_specs_name_their_field() {
+        let m = models();
+        for (s, f) in [
+            (spec(f64::NAN, "gp"), "target_deg"),
+            (spec(120.0, "gp"), "target_deg"),
+            (spec(20.0, "pid"), "controller"),
+            (spec(20.0, "oracle"), "controller"),
+            (
+                SessionSpec {
+                    max_bends: 0,
+                    ..spec(20.0, "gp")
+                },
+                "max_bends",
+            ),
+            (
+                SessionSpec {
+                    tolerance_deg: -1.0,
+                    ..spec(20.0, "gp")
+                },
+                "tolerance_deg",
+            ),
+        ] {
+            match s.validate() {
+                Err(CellError::Field { field, .. }) => assert_eq!(field, f),
+                other => panic!("{f}: {other:?}"),
+            }
+        }
+        match replay(&spec(20.0, "gardiner"), &m, &[f64::INFINITY]) {
+            Err(CellError::Field { field, .. }) => assert_eq!(field, "angle_deg"),
+            other => panic!("{other:?}"),
+        }
+        // A GP controller on a service without a GP.
+        assert!(matches!(
+            replay(&spec(20.0, "gp"), &m, &[0.0]),
+            Err(CellError::Mpc(_))
+        ));
+    }
+}

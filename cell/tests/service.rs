@@ -1,0 +1,566 @@
+//! The service end to end on loopback: the robot's loop against the in-process controller,
+//! kill -9 and restart, retries, bad input and authentication.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::OnceLock;
+use std::time::Duration;
+
+use cell::drive::{self, Client, DriveSettings, WebbingRun};
+use cell::session::SessionSpec;
+use mpc::select::{AnyController, Band, Models};
+
+const TOKEN: &str = "test-token-0123456789abcdef";
+
+fn scratch(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("cell-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn token_file(dir: &Path) -> PathBuf {
+    let p = dir.join("TOKEN");
+    std::fs::write(&p, format!("{TOKEN}\n")).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
+    p
+}
+
+/// The default model, trained once per test run by `cell train`.
+fn model() -> &'static Path {
+    static M: OnceLock<PathBuf> = OnceLock::new();
+    M.get_or_init(|| {
+        let d = scratch("model");
+        let out = d.join("model.json");
+        let st = Command::new(env!("CARGO_BIN_EXE_cell"))
+            .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+            .args(["train", "--out", out.to_str().unwrap()])
+            .status()
+            .unwrap();
+        assert!(st.success());
+        out
+    })
+}
+
+/// A free loopback port.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+struct Server {
+    child: Child,
+    url: String,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Starts `cell serve` on `port` with the journal `db`; waits until it listens.
+fn serve(dir: &Path, db: &Path, port: u16, fault: Option<usize>) -> Server {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_cell"));
+    cmd.args([
+        "serve",
+        "--addr",
+        &format!("127.0.0.1:{port}"),
+        "--db",
+        db.to_str().unwrap(),
+        "--token-file",
+        token_file(dir).to_str().unwrap(),
+        "--model",
+        model().to_str().unwrap(),
+    ])
+    .stderr(Stdio::piped());
+    if let Some(n) = fault {
+        cmd.env("CELL_FAULT_ABORT_AFTER_APPEND", n.to_string());
+    }
+    let mut child = cmd.spawn().unwrap();
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut line = String::new();
+    loop {
+        line.clear();
+        assert!(
+            err.read_line(&mut line).unwrap() > 0,
+            "cell serve ended early"
+        );
+        if line.contains("listening on") {
+            break;
+        }
+    }
+    // Keep draining its stderr so that it never blocks on a full pipe.
+    std::thread::spawn(move || {
+        let mut sink = String::new();
+        while err.read_line(&mut sink).unwrap_or(0) > 0 {
+            sink.clear();
+        }
+    });
+    Server {
+        child,
+        url: format!("http://127.0.0.1:{port}"),
+    }
+}
+
+fn settings(url: &str, webbings: usize, controller: &str, seed: u64) -> DriveSettings {
+    DriveSettings {
+        url: url.into(),
+        token: TOKEN.into(),
+        webbings,
+        spec: SessionSpec {
+            target_deg: 20.0,
+            controller: controller.into(),
+            model: None,
+            tolerance_deg: 0.65,
+            max_bends: 5,
+        },
+        noise_deg: 0.08,
+        seed,
+        plant: fe_plant::PlantConfig::default(),
+        retry_for: Duration::from_secs(60),
+    }
+}
+
+/// The robot's loop in process, on the controller directly (as bench's closed loop runs it),
+/// with the same noise draws as `cell drive`.
+fn in_process(s: &DriveSettings, w: usize) -> (Vec<f64>, Vec<f64>) {
+    use rand::SeedableRng;
+    use rand_distr::Distribution;
+    let gp = cell::read_model(model()).unwrap();
+    let models = Models {
+        gardiner: gp.gardiner,
+        gp: Some(&gp),
+    };
+    let band = Band {
+        target: s.spec.target_deg.to_radians(),
+        tolerance: s.spec.tolerance_deg.to_radians(),
+        u_max: mpc::MpcProblem::paper().u_max,
+        max_bends: s.spec.max_bends,
+    };
+    let mut ctl = AnyController::new(s.spec.controller.parse().unwrap(), &models, &band).unwrap();
+    let noise = rand_distr::Normal::new(0.0, s.noise_deg).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s.seed + w as u64);
+    let mut plant = fe_plant::BendingPlant::new(s.plant).unwrap();
+    let mut measured = vec![plant.angle().to_degrees() + noise.sample(&mut rng)];
+    let mut inputs = Vec::new();
+    for _ in 0..band.max_bends {
+        let xm = measured.last().unwrap().to_radians();
+        if (xm - band.target).abs() <= band.tolerance || xm > band.target + band.tolerance {
+            break;
+        }
+        let (u, _) = ctl.decide(xm, &band).unwrap();
+        if u == 0.0 {
+            break;
+        }
+        let x = plant.bend(u).unwrap().x_after;
+        inputs.push(u.to_degrees());
+        measured.push(x.to_degrees() + noise.sample(&mut rng));
+        ctl.observe(xm, u, measured.last().unwrap().to_radians())
+            .unwrap();
+    }
+    (inputs, measured)
+}
+
+#[test]
+fn a_driven_session_bends_as_the_in_process_controller() {
+    let d = scratch("e2e");
+    let srv = serve(&d, &d.join("cell.sqlite"), free_port(), None);
+    for controller in ["gp-chance-online", "gp", "secant"] {
+        let s = settings(&srv.url, 2, controller, 7);
+        let runs = drive::drive(&s).unwrap();
+        for (w, r) in runs.iter().enumerate() {
+            let (inputs, measured) = in_process(&s, w);
+            assert_eq!(r.inputs_deg.len(), inputs.len(), "{controller} webbing {w}");
+            for (a, b) in r.inputs_deg.iter().zip(&inputs) {
+                assert!((a - b).abs() < 1e-9, "{controller} webbing {w}: {a} vs {b}");
+            }
+            for (a, b) in r.measured_deg.iter().zip(&measured) {
+                assert!((a - b).abs() < 1e-9, "{controller} webbing {w}: {a} vs {b}");
+            }
+        }
+    }
+    // The journal holds every measurement and decision, in order.
+    let c = Client::new(&srv.url, TOKEN, Duration::ZERO);
+    let (status, v) = c.get("/v1/sessions/s000001").unwrap();
+    assert_eq!(status, 200);
+    let h = v["history"].as_array().unwrap();
+    assert!(
+        h.len() >= 2 && h.last().unwrap()["decision"]["done"] == true,
+        "{v}"
+    );
+    let (status, v) = c.get("/v1/sessions?limit=4").unwrap();
+    assert_eq!(status, 200);
+    assert_eq!(v["sessions"].as_array().unwrap().len(), 4);
+    assert_eq!(v["next"], "s000004");
+    let (_, v) = c.get("/v1/sessions?after=s000004").unwrap();
+    assert_eq!(v["sessions"].as_array().unwrap().len(), 2);
+    assert!(v["next"].is_null());
+}
+
+fn same_runs(a: &[WebbingRun], b: &[WebbingRun]) {
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(x.session, y.session);
+        assert_eq!(x.inputs_deg, y.inputs_deg, "{}", x.session);
+        assert_eq!(x.measured_deg, y.measured_deg, "{}", x.session);
+        assert_eq!(x.reason, y.reason);
+    }
+}
+
+/// Every session's journal: one measurement per bend plus the first, request ids unique.
+fn journal_is_tight(url: &str, runs: &[WebbingRun]) {
+    let c = Client::new(url, TOKEN, Duration::ZERO);
+    for r in runs {
+        let (_, v) = c.get(&format!("/v1/sessions/{}", r.session)).unwrap();
+        let h = v["history"].as_array().unwrap();
+        assert_eq!(h.len(), r.inputs_deg.len() + 1, "{}: {v}", r.session);
+        let bends = h
+            .iter()
+            .filter(|e| e["decision"]["u_deg"].as_f64().unwrap() != 0.0)
+            .count();
+        assert_eq!(
+            bends,
+            r.inputs_deg.len(),
+            "{}: no duplicate bend",
+            r.session
+        );
+    }
+}
+
+#[test]
+fn a_crash_between_journal_and_reply_changes_nothing() {
+    let d = scratch("crash-reply");
+    let port = free_port();
+    let reference = {
+        let srv = serve(&d, &d.join("ref.sqlite"), free_port(), None);
+        drive::drive(&settings(&srv.url, 3, "gp-chance-online", 11)).unwrap()
+    };
+    // The service dies right after journaling its 2nd, then (restarted) its 3rd measurement,
+    // each time before the reply: the robot retries the same request and gets the stored one.
+    let db = d.join("cell.sqlite");
+    let mut srv = serve(&d, &db, port, Some(2));
+    let s = settings(&srv.url, 3, "gp-chance-online", 11);
+    let robot = std::thread::spawn(move || drive::drive(&s));
+    for fault in [Some(3), None] {
+        let st = srv.child.wait().unwrap();
+        assert!(!st.success(), "the fault aborts the service");
+        srv = serve(&d, &db, port, fault);
+    }
+    let runs = robot.join().unwrap().unwrap();
+    assert!(
+        runs.iter().map(|r| r.retries).sum::<usize>() >= 2,
+        "{runs:?}"
+    );
+    same_runs(&runs, &reference);
+    journal_is_tight(&srv.url, &runs);
+}
+
+#[test]
+fn kill_9_at_random_moments_loses_no_session_and_changes_no_decision() {
+    use rand::{Rng, SeedableRng};
+    let d = scratch("crash-random");
+    let port = free_port();
+    let n = 50;
+    let reference = {
+        let srv = serve(&d, &d.join("ref.sqlite"), free_port(), None);
+        drive::drive(&settings(&srv.url, n, "gp-chance-online", 3)).unwrap()
+    };
+    let db = d.join("cell.sqlite");
+    let mut srv = serve(&d, &db, port, None);
+    let s = settings(&srv.url, n, "gp-chance-online", 3);
+    let robot = std::thread::spawn(move || drive::drive(&s));
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(19);
+    let mut kills = 0;
+    while !robot.is_finished() && kills < 10 {
+        std::thread::sleep(Duration::from_millis(rng.random_range(20..120)));
+        srv.child.kill().unwrap(); // SIGKILL
+        srv.child.wait().unwrap();
+        kills += 1;
+        srv = serve(&d, &db, port, None);
+    }
+    let runs = robot.join().unwrap().unwrap();
+    assert!(kills >= 3, "{kills} kills");
+    same_runs(&runs, &reference);
+    journal_is_tight(&srv.url, &runs);
+    let c = Client::new(&srv.url, TOKEN, Duration::ZERO);
+    let (_, v) = c.get("/v1/sessions").unwrap();
+    assert_eq!(
+        v["sessions"].as_array().unwrap().len(),
+        n,
+        "no session lost or doubled"
+    );
+}
+
+/// A raw request: (status, JSON body).
+fn raw(
+    url: &str,
+    method: &str,
+    path: &str,
+    token: Option<&str>,
+    body: Option<&str>,
+) -> (u16, serde_json::Value) {
+    let agent: ureq::Agent = ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .build()
+        .into();
+    let full = format!("{url}{path}");
+    let auth = token.map(|t| format!("Bearer {t}"));
+    let mut resp = match (method, body) {
+        ("GET", _) => {
+            let mut r = agent.get(&full);
+            if let Some(a) = &auth {
+                r = r.header("Authorization", a);
+            }
+            r.call().unwrap()
+        }
+        (_, b) => {
+            let mut r = agent.post(&full).header("Content-Type", "application/json");
+            if let Some(a) = &auth {
+                r = r.header("Authorization", a);
+            }
+            r.send(b.unwrap_or("")).unwrap()
+        }
+    };
+    let status = resp.status().as_u16();
+    let text = resp.body_mut().read_to_string().unwrap_or_default();
+    (
+        status,
+        serde_json::from_str(&text).unwrap_or(serde_json::Value::String(text)),
+    )
+}
+
+#[test]
+fn bad_requests_get_their_status_and_name_the_field() {
+    let d = scratch("bad");
+    let srv = serve(&d, &d.join("cell.sqlite"), free_port(), None);
+    let u = srv.url.as_str();
+    let t = Some(TOKEN);
+    assert_eq!(raw(u, "GET", "/healthz", None, None).0, 200);
+    let (s, v) = raw(u, "GET", "/openapi.json", None, None);
+    assert_eq!(s, 200);
+    assert_eq!(v["openapi"], "3.0.3");
+    assert!(v["paths"]["/v1/sessions/{id}/measurements"]["post"].is_object());
+    // Authentication.
+    assert_eq!(raw(u, "GET", "/v1/sessions", None, None).0, 401);
+    assert_eq!(
+        raw(
+            u,
+            "GET",
+            "/v1/sessions",
+            Some("wrong-token-0123456789"),
+            None
+        )
+        .0,
+        401
+    );
+    let spec = r#"{"target_deg": 20, "controller": "gp-chance-online"}"#;
+    assert_eq!(raw(u, "POST", "/v1/sessions", None, Some(spec)).0, 401);
+    // Sessions.
+    let (s, v) = raw(u, "POST", "/v1/sessions", t, Some(spec));
+    assert_eq!(s, 201, "{v}");
+    let id = v["id"].as_str().unwrap().to_string();
+    for (body, status, field) in [
+        (
+            r#"{"target_deg": 20, "controller": "pid"}"#,
+            422,
+            "controller",
+        ),
+        (
+            r#"{"target_deg": 20, "controller": "oracle"}"#,
+            422,
+            "controller",
+        ),
+        (
+            r#"{"target_deg": 1e308, "controller": "gp"}"#,
+            422,
+            "target_deg",
+        ),
+        (
+            r#"{"target_deg": 20, "controller": "gp", "max_bends": 0}"#,
+            422,
+            "max_bends",
+        ),
+        (
+            r#"{"target_deg": 20, "controller": "gp", "colour": 1}"#,
+            422,
+            "colour",
+        ),
+        (r#"{"target_deg": 20}"#, 422, "controller"),
+        (
+            r#"{"target_deg": 20, "controller": "gp", "model": "/etc/passwd"}"#,
+            422,
+            "model",
+        ),
+    ] {
+        let (s, v) = raw(u, "POST", "/v1/sessions", t, Some(body));
+        assert_eq!(s, status, "{body}: {v}");
+        assert_eq!(v["field"], field, "{body}: {v}");
+    }
+    assert_eq!(
+        raw(u, "POST", "/v1/sessions", t, Some("{\"target_deg\": ")).0,
+        400
+    );
+    assert_eq!(raw(u, "POST", "/v1/sessions", t, Some("NaN")).0, 400);
+    // Measurements.
+    let m = format!("/v1/sessions/{id}/measurements");
+    for (body, status, field) in [
+        (
+            r#"{"angle_deg": 1e308, "request_id": "a"}"#,
+            422,
+            Some("angle_deg"),
+        ),
+        (
+            r#"{"angle_deg": -91, "request_id": "a"}"#,
+            422,
+            Some("angle_deg"),
+        ),
+        (
+            r#"{"angle_deg": 1, "request_id": ""}"#,
+            422,
+            Some("request_id"),
+        ),
+        (r#"{"angle_deg": 1}"#, 422, Some("request_id")),
+        (
+            r#"{"angle_deg": 1, "request_id": "a", "x": 2}"#,
+            422,
+            Some("x"),
+        ),
+        (r#"{"angle_deg": NaN, "request_id": "a"}"#, 400, None),
+        (r#"{"angle_deg": 1,"#, 400, None),
+        (r#"{"angle_deg": "one", "request_id": "a"}"#, 422, None),
+    ] {
+        let (s, v) = raw(u, "POST", &m, t, Some(body));
+        assert_eq!(s, status, "{body}: {v}");
+        if let Some(f) = field {
+            assert_eq!(v["field"], f, "{body}: {v}");
+        }
+        assert!(v["error"].is_string(), "{body}: {v}");
+    }
+    let big = format!(
+        r#"{{"angle_deg": 1, "request_id": "{}"}}"#,
+        "x".repeat(20_000)
+    );
+    assert_eq!(raw(u, "POST", &m, t, Some(&big)).0, 413);
+    assert_eq!(
+        raw(
+            u,
+            "POST",
+            "/v1/sessions/s999999/measurements",
+            t,
+            Some(r#"{"angle_deg": 0, "request_id": "a"}"#)
+        )
+        .0,
+        404
+    );
+    assert_eq!(raw(u, "GET", "/v1/sessions/s999999", t, None).0, 404);
+    assert_eq!(raw(u, "GET", "/v1/sessions?limit=0", t, None).0, 422);
+    assert_eq!(raw(u, "GET", "/nowhere", None, None).0, 404);
+    // Retries: the same id and body get the stored reply; another body is 409.
+    let first = r#"{"angle_deg": 0.01, "request_id": "m0"}"#;
+    let (s1, v1) = raw(u, "POST", &m, t, Some(first));
+    let (s2, v2) = raw(u, "POST", &m, t, Some(first));
+    assert_eq!((s1, s2), (200, 200));
+    assert_eq!(v1, v2);
+    assert!(
+        v1["u_deg"].as_f64().unwrap() > 20.0 && v1["bend"] == 1,
+        "{v1}"
+    );
+    let (s, v) = raw(
+        u,
+        "POST",
+        &m,
+        t,
+        Some(r#"{"angle_deg": 0.02, "request_id": "m0"}"#),
+    );
+    assert_eq!(s, 409, "{v}");
+    // In the band: done; a measurement after that is 409.
+    let (s, v) = raw(
+        u,
+        "POST",
+        &m,
+        t,
+        Some(r#"{"angle_deg": 19.9, "request_id": "m1"}"#),
+    );
+    assert_eq!(s, 200);
+    assert_eq!(
+        (
+            v["done"].as_bool(),
+            v["reason"].as_str(),
+            v["u_deg"].as_f64()
+        ),
+        (Some(true), Some("in-band"), Some(0.0))
+    );
+    assert_eq!(
+        raw(
+            u,
+            "POST",
+            &m,
+            t,
+            Some(r#"{"angle_deg": 19.9, "request_id": "m2"}"#)
+        )
+        .0,
+        409
+    );
+    // The session's history holds the two measurements, nothing of the refused ones.
+    let (_, v) = raw(u, "GET", &format!("/v1/sessions/{id}"), t, None);
+    assert_eq!(v["history"].as_array().unwrap().len(), 2, "{v}");
+}
+
+#[test]
+fn the_service_refuses_to_start_with_a_readable_token_or_a_bad_config() {
+    let d = scratch("start");
+    let tok = token_file(&d);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&tok, std::fs::Permissions::from_mode(0o644)).unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_cell"))
+            .args([
+                "serve",
+                "--addr",
+                "127.0.0.1:0",
+                "--token-file",
+                tok.to_str().unwrap(),
+                "--model",
+                model().to_str().unwrap(),
+                "--db",
+                d.join("x.sqlite").to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(e.contains("readable by everyone"), "{e}");
+    }
+    let short = d.join("SHORT");
+    std::fs::write(&short, "abc\n").unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&short, std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_cell"))
+        .args(["serve", "--token-file", short.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("at least 16"));
+    let cfg = d.join("cell.toml");
+    std::fs::write(&cfg, "adress = \"x\"\n").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_cell"))
+        .args(["serve", "--config", cfg.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("adress"));
+}

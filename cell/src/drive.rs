@@ -146,9 +146,18 @@ pub fn drive(s: &DriveSettings) -> Result<Vec<WebbingRun>, CellError> {
         field: "noise_deg",
         what: e.to_string(),
     })?;
-    let spec = serde_json::to_value(&s.spec).map_err(|e| CellError::Internal(e.to_string()))?;
+    // A creation retried after a network failure must not open a second session: each
+    // carries a request id unique to this drive.
+    let nonce = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
     let mut out = Vec::with_capacity(s.webbings);
     for w in 0..s.webbings {
+        let spec = SessionSpec {
+            request_id: Some(format!("drive-{nonce}-{}-{w}", std::process::id())),
+            ..s.spec.clone()
+        };
+        let spec = serde_json::to_value(&spec).map_err(|e| CellError::Internal(e.to_string()))?;
         let (status, v, _) = client.post("/v1/sessions", &spec)?;
         expect(status, 201, &v, "POST /v1/sessions")?;
         let id = v["id"]

@@ -78,7 +78,8 @@ impl Journal {
                  seq INTEGER PRIMARY KEY AUTOINCREMENT,
                  id TEXT NOT NULL UNIQUE,
                  created_ms INTEGER NOT NULL,
-                 spec TEXT NOT NULL);
+                 spec TEXT NOT NULL,
+                 request_id TEXT UNIQUE);
              CREATE TABLE IF NOT EXISTS measurements (
                  session TEXT NOT NULL REFERENCES sessions(id),
                  k INTEGER NOT NULL,
@@ -93,9 +94,33 @@ impl Journal {
         Ok(Self { db })
     }
 
-    /// Creates a session; its id is `s` and its sequence number, zero-padded.
-    pub fn create(&mut self, spec: &SessionSpec) -> Result<SessionRecord, CellError> {
+    /// Creates a session; its id is `s` and its sequence number, zero-padded. A spec with a
+    /// `request_id` already journaled returns that session (`Ok((record, false))`) when the
+    /// spec is the same, and [`CellError::Field`] `request_id` when it is not.
+    pub fn create(&mut self, spec: &SessionSpec) -> Result<(SessionRecord, bool), CellError> {
         let text = serde_json::to_string(spec).map_err(|e| CellError::Internal(e.to_string()))?;
+        if let Some(r) = &spec.request_id {
+            let found: Option<(String, String)> = self
+                .db
+                .query_row(
+                    "SELECT id, spec FROM sessions WHERE request_id = ?1",
+                    [r],
+                    |row| Ok((row.get(0)?, row.get(1)?)),
+                )
+                .optional()
+                .map_err(sql)?;
+            if let Some((id, stored)) = found {
+                if stored != text {
+                    return Err(CellError::Conflict(format!(
+                        "request_id '{r}' created session {id} with another body: {stored}"
+                    )));
+                }
+                let rec = self
+                    .session(&id)?
+                    .ok_or_else(|| CellError::Journal(format!("session {id} vanished")))?;
+                return Ok((rec, false));
+            }
+        }
         let created_ms = now_ms();
         let tx = self.db.transaction().map_err(sql)?;
         let seq: i64 = tx
@@ -105,17 +130,20 @@ impl Journal {
             .map_err(sql)?;
         let id = format!("s{seq:06}");
         tx.execute(
-            "INSERT INTO sessions (seq, id, created_ms, spec) VALUES (?1, ?2, ?3, ?4)",
-            params![seq, id, created_ms, text],
+            "INSERT INTO sessions (seq, id, created_ms, spec, request_id) VALUES (?1, ?2, ?3, ?4, ?5)",
+            params![seq, id, created_ms, text, spec.request_id],
         )
         .map_err(sql)?;
         tx.commit().map_err(sql)?;
-        Ok(SessionRecord {
-            id,
-            created_ms,
-            spec: spec.clone(),
-            history: Vec::new(),
-        })
+        Ok((
+            SessionRecord {
+                id,
+                created_ms,
+                spec: spec.clone(),
+                history: Vec::new(),
+            },
+            true,
+        ))
     }
 
     /// The session `id` with its history, if it exists.
@@ -176,6 +204,19 @@ impl Journal {
         }))
     }
 
+    /// Measurements journaled for session `id`.
+    pub fn count(&self, id: &str) -> Result<usize, CellError> {
+        let n: i64 = self
+            .db
+            .query_row(
+                "SELECT COUNT(*) FROM measurements WHERE session = ?1",
+                [id],
+                |r| r.get(0),
+            )
+            .map_err(sql)?;
+        Ok(usize::try_from(n).unwrap_or(0))
+    }
+
     /// The stored request and reply of `request_id` in session `id`, if any.
     pub fn find_request(
         &self,
@@ -219,6 +260,30 @@ impl Journal {
         .map_err(sql)?;
         tx.commit().map_err(sql)?;
         Ok(ts)
+    }
+
+    /// The sessions the status page shows: every open one (no finishing decision yet) and
+    /// the `finished` most recent finished ones, in creation order.
+    pub fn status_ids(&self, finished: usize) -> Result<Vec<String>, CellError> {
+        let mut st = self
+            .db
+            .prepare(
+                "SELECT id FROM (
+                     SELECT seq, id FROM sessions WHERE id NOT IN (
+                         SELECT session FROM measurements WHERE reply LIKE '%\"done\":true%')
+                     UNION
+                     SELECT seq, id FROM (SELECT seq, id FROM sessions WHERE id IN (
+                         SELECT session FROM measurements WHERE reply LIKE '%\"done\":true%')
+                         ORDER BY seq DESC LIMIT ?1))
+                 ORDER BY seq",
+            )
+            .map_err(sql)?;
+        let rows = st
+            .query_map([i64::try_from(finished).unwrap_or(i64::MAX)], |r| {
+                r.get::<_, String>(0)
+            })
+            .map_err(sql)?;
+        rows.collect::<Result<Vec<_>, _>>().map_err(sql)
     }
 
     /// Session ids after `after` (exclusive), in creation order, at most `limit`.

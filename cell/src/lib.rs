@@ -21,8 +21,10 @@ use serde::{Deserialize, Serialize};
 
 pub mod drive;
 pub mod journal;
+pub mod load;
 pub mod server;
 pub mod session;
+pub mod status;
 
 /// Errors of the cell.
 #[derive(Debug, thiserror::Error)]
@@ -35,6 +37,9 @@ pub enum CellError {
         /// What is wrong with it.
         what: String,
     },
+    /// A request id reused with another body.
+    #[error("{0}")]
+    Conflict(String),
     /// A measurement after the session finished (its index).
     #[error("measurement {0} comes after the session finished")]
     Finished(usize),
@@ -179,6 +184,7 @@ pub fn state(cfg: &ServeConfig) -> Result<Arc<server::AppState>, CellError> {
         },
         model_path: cfg.model.as_ref().map(|p| p.display().to_string()),
         token,
+        cache: Mutex::new(std::collections::HashMap::new()),
     }))
 }
 

@@ -4,7 +4,9 @@
 //!   [--model FILE | --data data/triplets.csv]`;
 //! * `cell train [--data data/triplets.csv] --out model.json`: the default model, saved;
 //! * `cell drive --url URL --token-file FILE [--webbings N] [--target-deg 20] [--controller ID]
-//!   [--noise-deg 0.08] [--seed 1]`: the robot against the FE plant.
+//!   [--noise-deg 0.08] [--seed 1]`: the robot against the FE plant;
+//! * `cell load --url URL --token-file FILE [--sessions 64] [--seconds 60]`: a bounded load
+//!   test, requests/s and latency quantiles.
 //!
 //! Errors exit with code 2.
 
@@ -60,6 +62,35 @@ enum Command {
         /// Where to write the model (JSON).
         #[arg(long)]
         out: PathBuf,
+    },
+    /// A bounded load test of a running service: N robots for S seconds; prints requests/s
+    /// and the decisions' latency quantiles.
+    Load {
+        /// The service.
+        #[arg(long, default_value = "http://127.0.0.1:8750")]
+        url: String,
+        /// The bearer token's file.
+        #[arg(long = "token-file", default_value = "TOKEN")]
+        token_file: PathBuf,
+        /// Concurrent robots (sessions at a time).
+        #[arg(long, default_value_t = 64)]
+        sessions: usize,
+        /// How long, in s.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// Controller id.
+        #[arg(long, default_value = "gp-chance-online")]
+        controller: String,
+        /// Target angle, in deg.
+        #[arg(long = "target-deg", default_value_t = 20.0)]
+        target_deg: f64,
+        /// Each robot's wait between a decision and its next measurement (its bend), in ms
+        /// (0: back to back).
+        #[arg(long = "think-ms", default_value_t = 100.0)]
+        think_ms: f64,
+        /// Write the report as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
     /// Play the robot against the FE plant: measure, ask, bend, repeat.
     Drive {
@@ -131,6 +162,65 @@ fn run(cli: Cli) -> Result<(), CellError> {
                 .map_err(|e| CellError::Io(format!("runtime: {e}")))?;
             rt.block_on(cell::serve(&c))
         }
+        Command::Load {
+            url,
+            token_file,
+            sessions,
+            seconds,
+            controller,
+            target_deg,
+            think_ms,
+            json,
+        } => {
+            if !(think_ms.is_finite() && (0.0..=10_000.0).contains(&think_ms)) {
+                return Err(CellError::Field {
+                    field: "--think-ms",
+                    what: format!("{think_ms} must lie in [0, 10000]"),
+                });
+            }
+            let token = String::from_utf8(cell::read_token(&token_file)?)
+                .map_err(|e| CellError::Io(format!("token: {e}")))?;
+            let spec = SessionSpec {
+                target_deg,
+                controller,
+                model: None,
+                tolerance_deg: 0.65,
+                max_bends: 5,
+                request_id: None,
+            };
+            let c = fe_plant::PlantConfig::default().gardiner_c();
+            let r = cell::load::run(
+                &url,
+                &token,
+                &spec,
+                c,
+                sessions,
+                seconds,
+                Duration::from_secs_f64(think_ms / 1e3),
+            )?;
+            println!("| robots | think [ms] | s | sessions done | decisions | requests/s | p50 [ms] | p99 [ms] | max [ms] | failed |");
+            println!("|---|---|---|---|---|---|---|---|---|---|");
+            println!(
+                "| {} | {} | {:.1} | {} | {} | {:.0} | {:.2} | {:.2} | {:.2} | {} |",
+                r.sessions,
+                r.think_ms,
+                r.wall_s,
+                r.completed,
+                r.decisions,
+                r.requests_per_s,
+                r.p50_ms,
+                r.p99_ms,
+                r.max_ms,
+                r.failed
+            );
+            if let Some(p) = json {
+                let text = serde_json::to_string_pretty(&r)
+                    .map_err(|e| CellError::Io(e.to_string()))?
+                    + "\n";
+                datagen::dataset::write_atomic(&p, text.as_bytes())?;
+            }
+            Ok(())
+        }
         Command::Train { data, out } => {
             let gp = cell::train_default(&data)?;
             let text = serde_json::to_string(&gp).map_err(|e| CellError::Io(e.to_string()))?;
@@ -174,6 +264,7 @@ fn run(cli: Cli) -> Result<(), CellError> {
                     model: None,
                     tolerance_deg,
                     max_bends,
+                    request_id: None,
                 },
                 noise_deg,
                 seed,

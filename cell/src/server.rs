@@ -1,6 +1,7 @@
 //! The HTTP/JSON service (axum on tokio).
 //!
-//! Routes: `GET /healthz` and `GET /openapi.json` (no authentication); `POST /v1/sessions`,
+//! Routes: `GET /` (the status page, [`crate::status`]), `GET /healthz` and
+//! `GET /openapi.json` (no authentication); `POST /v1/sessions`,
 //! `GET /v1/sessions`, `GET /v1/sessions/{id}`, `POST /v1/sessions/{id}/measurements`
 //! (`Authorization: Bearer <token>`, compared in constant time). Bodies are at most
 //! [`BODY_LIMIT`] bytes and JSON with no unknown fields; every error is
@@ -63,6 +64,8 @@ pub struct AppState {
     pub model_path: Option<String>,
     /// The bearer token.
     pub token: Vec<u8>,
+    /// The controller of each open session after its last journaled measurement.
+    pub cache: Mutex<std::collections::HashMap<String, session::Stepper<'static>>>,
 }
 
 /// `POST /v1/sessions/{id}/measurements`'s body.
@@ -110,6 +113,7 @@ impl From<CellError> for ApiError {
                 (StatusCode::UNPROCESSABLE_ENTITY, Some(field.to_string()))
             }
             CellError::Finished(_) => (StatusCode::CONFLICT, None),
+            CellError::Conflict(_) => (StatusCode::CONFLICT, Some("request_id".into())),
             CellError::Mpc(_) => (StatusCode::UNPROCESSABLE_ENTITY, Some("controller".into())),
             _ => (StatusCode::INTERNAL_SERVER_ERROR, None),
         };
@@ -189,7 +193,7 @@ async fn create_session(
     }
     // The controller must be buildable (a GP id needs the GP).
     session::replay(&spec, &st.models, &[])?;
-    let rec = with_journal(&st, move |_, j| Ok(j.create(&spec)?)).await?;
+    let (rec, _) = with_journal(&st, move |_, j| Ok(j.create(&spec)?)).await?;
     Ok((
         StatusCode::CREATED,
         Json(json!({ "id": rec.id, "session": rec })),
@@ -213,62 +217,106 @@ async fn measurement(
     }
     let text = serde_json::to_string(&req)
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
-    let reply = with_journal(&st, move |st, j| {
-        let rec = j
-            .session(&id)?
-            .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no session '{id}'")))?;
-        if let Some((stored, reply)) = j.find_request(&id, &req.request_id)? {
-            if stored == text {
-                return Ok(reply);
-            }
-            return Err(ApiError {
-                status: StatusCode::CONFLICT,
-                error: format!(
-                    "request_id '{}' was used with another body: {stored}",
-                    req.request_id
-                ),
-                field: Some("request_id".into()),
-            });
-        }
-        if rec.done() {
-            let why = rec.history.last().and_then(|e| e.decision.reason);
-            return Err(ApiError::new(
-                StatusCode::CONFLICT,
-                format!("session '{id}' is finished ({why:?})"),
-            ));
-        }
-        let mut angles: Vec<f64> = rec.history.iter().map(|e| e.angle_deg).collect();
-        angles.push(req.angle_deg);
-        let decisions = session::replay(&rec.spec, &st.models, &angles)?;
-        // The journal's decisions must be what the controller takes again: a changed model
-        // or code between restarts is an error, never a silently different answer.
-        for (e, d) in rec.history.iter().zip(&decisions) {
-            if &e.decision != d {
-                return Err(ApiError::new(
-                    StatusCode::INTERNAL_SERVER_ERROR,
-                    format!(
-                        "session '{id}': the controller no longer reproduces journaled decision {} ({:?} vs {:?})",
-                        e.k, e.decision, d
-                    ),
-                ));
-            }
-        }
-        let d = decisions
-            .last()
-            .ok_or_else(|| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "no decision"))?;
-        let reply = serde_json::to_string(d)
-            .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
-        j.append(&id, rec.history.len(), &req.request_id, &text, &reply)?;
-        fault_after_append();
-        Ok(reply)
-    })
-    .await?;
+    let st2 = Arc::clone(&st);
+    let reply = tokio::task::spawn_blocking(move || decide_measurement(&st2, &id, &req, &text))
+        .await
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("worker: {e}")))??;
     Ok((
         StatusCode::OK,
         [(header::CONTENT_TYPE, "application/json")],
         reply,
     )
         .into_response())
+}
+
+fn lock<T>(m: &Mutex<T>) -> Result<std::sync::MutexGuard<'_, T>, ApiError> {
+    m.lock()
+        .map_err(|_| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "lock poisoned"))
+}
+
+/// The stored reply of a retried request (same body), or 409 (another body).
+fn retried(stored: &str, reply: String, text: &str, request_id: &str) -> Result<String, ApiError> {
+    if stored == text {
+        return Ok(reply);
+    }
+    Err(ApiError {
+        status: StatusCode::CONFLICT,
+        error: format!("request_id '{request_id}' was used with another body: {stored}"),
+        field: Some("request_id".into()),
+    })
+}
+
+/// A measurement: the journal is read, the controller steps outside the journal's lock (from
+/// the open session's cached controller, or by replaying the journal, which must reproduce
+/// every journaled decision), and the decision is journaled before it is returned.
+fn decide_measurement(
+    st: &AppState,
+    id: &str,
+    req: &MeasurementRequest,
+    text: &str,
+) -> Result<String, ApiError> {
+    let rec = {
+        let j = lock(&st.journal)?;
+        let rec = j
+            .session(id)?
+            .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no session '{id}'")))?;
+        if let Some((stored, reply)) = j.find_request(id, &req.request_id)? {
+            return retried(&stored, reply, text, &req.request_id);
+        }
+        rec
+    };
+    if rec.done() {
+        let why = rec.history.last().and_then(|e| e.decision.reason);
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            format!("session '{id}' is finished ({why:?})"),
+        ));
+    }
+    let cached = lock(&st.cache)?
+        .remove(id)
+        .filter(|s| s.taken == rec.history.len());
+    let mut stepper = match cached {
+        Some(s) => s,
+        None => {
+            let mut s = session::Stepper::new(&rec.spec, &st.models)?;
+            for e in &rec.history {
+                let d = s.step(e.angle_deg)?;
+                // The journal's decisions must be what the controller takes again: a changed
+                // model or code between restarts is an error, never a different answer.
+                if d != e.decision {
+                    return Err(ApiError::new(
+                        StatusCode::INTERNAL_SERVER_ERROR,
+                        format!(
+                            "session '{id}': the controller no longer reproduces journaled decision {} ({:?} vs {d:?})",
+                            e.k, e.decision
+                        ),
+                    ));
+                }
+            }
+            s
+        }
+    };
+    let d = stepper.step(req.angle_deg)?;
+    let reply = serde_json::to_string(&d)
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+    {
+        let mut j = lock(&st.journal)?;
+        if let Some((stored, reply)) = j.find_request(id, &req.request_id)? {
+            return retried(&stored, reply, text, &req.request_id);
+        }
+        if j.count(id)? != rec.history.len() {
+            return Err(ApiError::new(
+                StatusCode::CONFLICT,
+                format!("another measurement of session '{id}' was journaled first; measure again"),
+            ));
+        }
+        j.append(id, rec.history.len(), &req.request_id, text, &reply)?;
+    }
+    fault_after_append();
+    if !d.done {
+        lock(&st.cache)?.insert(id.to_string(), stepper);
+    }
+    Ok(reply)
 }
 
 async fn get_session(
@@ -327,6 +375,20 @@ async fn list_sessions(
     })
     .await?;
     Ok(Json(v).into_response())
+}
+
+async fn status_page(State(st): State<Arc<AppState>>) -> Result<Response, ApiError> {
+    let html = with_journal(&st, |_, j| {
+        let mut out = Vec::new();
+        for id in j.status_ids(crate::status::RECENT_FINISHED)? {
+            if let Some(r) = j.session(&id)? {
+                out.push(r);
+            }
+        }
+        Ok(crate::status::page(&out))
+    })
+    .await?;
+    Ok(axum::response::Html(html).into_response())
 }
 
 async fn auth(State(st): State<Arc<AppState>>, req: Request, next: Next) -> Response {
@@ -411,6 +473,7 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/v1/sessions/{id}/measurements", post(measurement))
         .layer(middleware::from_fn_with_state(Arc::clone(&state), auth));
     Router::new()
+        .route("/", get(status_page))
         .route("/healthz", get(|| async { "ok\n" }))
         .route("/openapi.json", get(|| async { Json(openapi()) }))
         .merge(v1)

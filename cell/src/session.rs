@@ -37,6 +37,10 @@ pub struct SessionSpec {
     /// Most bends.
     #[serde(default = "default_max_bends")]
     pub max_bends: usize,
+    /// The client's id of this request: a retried creation with the same id returns the
+    /// session it created (another body: 409).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub request_id: Option<String>,
 }
 
 fn default_tolerance() -> f64 {
@@ -86,6 +90,11 @@ impl SessionSpec {
                 "max_bends",
                 format!("{} must be 1..={MAX_BENDS}", self.max_bends),
             ));
+        }
+        if let Some(r) = &self.request_id {
+            if r.is_empty() || r.len() > 128 {
+                return Err(field("request_id", "must have 1..=128 characters".into()));
+            }
         }
         let id: ControllerId = self
             .controller
@@ -162,6 +171,80 @@ fn finished(reason: DoneReason, bends: usize) -> Decision {
     }
 }
 
+/// A session's controller between two measurements: what [`replay`] steps, and what the
+/// service keeps in memory for an open session so that the next measurement costs one
+/// decision instead of a replay.
+pub struct Stepper<'a> {
+    ctl: AnyController<'a>,
+    band: Band,
+    sign: f64,
+    bends: usize,
+    /// The last measurement \[deg\] and its decision.
+    last: Option<(f64, Decision)>,
+    /// Measurements taken.
+    pub taken: usize,
+}
+
+impl<'a> Stepper<'a> {
+    /// A session's controller before its first measurement.
+    pub fn new(spec: &SessionSpec, models: &Models<'a>) -> Result<Self, CellError> {
+        let id = spec.validate()?;
+        let band = spec.band();
+        Ok(Self {
+            ctl: AnyController::new(id, models, &band)?,
+            band,
+            sign: spec.sign(),
+            bends: 0,
+            last: None,
+            taken: 0,
+        })
+    }
+
+    /// The decision at the next measured angle `m` \[deg\] (the controller first observes the
+    /// bend that led to it).
+    pub fn step(&mut self, m: f64) -> Result<Decision, CellError> {
+        check_angle("angle_deg", m)?;
+        let (band, sign) = (self.band, self.sign);
+        let xm = sign * m.to_radians();
+        if let Some((m_prev, prev)) = &self.last {
+            if prev.done {
+                return Err(CellError::Finished(self.taken));
+            }
+            self.ctl.observe(
+                sign * m_prev.to_radians(),
+                sign * prev.u_deg.to_radians(),
+                xm,
+            )?;
+        }
+        let bends = self.bends;
+        let d = if (xm - band.target).abs() <= band.tolerance {
+            finished(DoneReason::InBand, bends)
+        } else if xm > band.target + band.tolerance {
+            finished(DoneReason::Overbent, bends)
+        } else if bends >= band.max_bends {
+            finished(DoneReason::OutOfBends, bends)
+        } else {
+            let (u, predicted, p_overbend) = decide(&mut self.ctl, xm, &band)?;
+            if u == 0.0 {
+                finished(DoneReason::ControllerStopped, bends)
+            } else {
+                self.bends += 1;
+                Decision {
+                    u_deg: sign * u.to_degrees(),
+                    predicted_deg: predicted.is_finite().then(|| sign * predicted.to_degrees()),
+                    p_overbend,
+                    done: false,
+                    bend: self.bends,
+                    reason: None,
+                }
+            }
+        };
+        self.last = Some((m, d.clone()));
+        self.taken += 1;
+        Ok(d)
+    }
+}
+
 /// The decisions for the measured angles `measured_deg` (the first before any bend), one per
 /// measurement, the way the in-process closed loop takes them. A measurement after a decision
 /// that finished the session is an error.
@@ -170,47 +253,8 @@ pub fn replay(
     models: &Models<'_>,
     measured_deg: &[f64],
 ) -> Result<Vec<Decision>, CellError> {
-    let id = spec.validate()?;
-    let band = spec.band();
-    let sign = spec.sign();
-    let mut ctl = AnyController::new(id, models, &band)?;
-    let mut out: Vec<Decision> = Vec::with_capacity(measured_deg.len());
-    let mut bends = 0;
-    for (k, &m) in measured_deg.iter().enumerate() {
-        check_angle("angle_deg", m)?;
-        let xm = sign * m.to_radians();
-        if let Some(prev) = out.last() {
-            if prev.done {
-                return Err(CellError::Finished(k));
-            }
-            let xm_prev = sign * measured_deg[k - 1].to_radians();
-            ctl.observe(xm_prev, sign * prev.u_deg.to_radians(), xm)?;
-        }
-        let d = if (xm - band.target).abs() <= band.tolerance {
-            finished(DoneReason::InBand, bends)
-        } else if xm > band.target + band.tolerance {
-            finished(DoneReason::Overbent, bends)
-        } else if bends >= band.max_bends {
-            finished(DoneReason::OutOfBends, bends)
-        } else {
-            let (u, predicted, p_overbend) = decide(&mut ctl, xm, &band)?;
-            if u == 0.0 {
-                finished(DoneReason::ControllerStopped, bends)
-            } else {
-                bends += 1;
-                Decision {
-                    u_deg: sign * u.to_degrees(),
-                    predicted_deg: predicted.is_finite().then(|| sign * predicted.to_degrees()),
-                    p_overbend,
-                    done: false,
-                    bend: bends,
-                    reason: None,
-                }
-            }
-        };
-        out.push(d);
-    }
-    Ok(out)
+    let mut st = Stepper::new(spec, models)?;
+    measured_deg.iter().map(|&m| st.step(m)).collect()
 }
 
 /// One decision: input, predicted angle, and the chance controllers' overbend probability.
@@ -240,6 +284,7 @@ mod tests {
             model: None,
             tolerance_deg: 0.65,
             max_bends: 5,
+            request_id: None,
         }
     }
 

@@ -123,6 +123,7 @@ fn settings(url: &str, webbings: usize, controller: &str, seed: u64) -> DriveSet
             model: None,
             tolerance_deg: 0.65,
             max_bends: 5,
+            request_id: None,
         },
         noise_deg: 0.08,
         seed,

@@ -3,11 +3,13 @@
 //!
 //! Tables: `sessions(seq, id, created_ms, spec)`, and `measurements(session, k, request_id,
 //! request, reply, ts_ms)` with `(session, k)` and `(session, request_id)` unique. `spec`,
-//! `request` and `reply` are the JSON bodies as the service read and wrote them.
+//! `request` and `reply` are the JSON bodies as the service read and wrote them. Writes
+//! begin `IMMEDIATE` (they take the write lock first, so a writer waits for another instead
+//! of failing on a snapshot that went stale between its read and its write).
 
 use std::path::Path;
 
-use rusqlite::{params, Connection, OptionalExtension};
+use rusqlite::{params, Connection, OptionalExtension, TransactionBehavior};
 use serde::{Deserialize, Serialize};
 
 use crate::session::{Decision, SessionSpec};
@@ -122,7 +124,10 @@ impl Journal {
             }
         }
         let created_ms = now_ms();
-        let tx = self.db.transaction().map_err(sql)?;
+        let tx = self
+            .db
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(sql)?;
         let seq: i64 = tx
             .query_row("SELECT COALESCE(MAX(seq), 0) + 1 FROM sessions", [], |r| {
                 r.get(0)
@@ -244,7 +249,10 @@ impl Journal {
         reply: &str,
     ) -> Result<i64, CellError> {
         let ts = now_ms();
-        let tx = self.db.transaction().map_err(sql)?;
+        let tx = self
+            .db
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(sql)?;
         tx.execute(
             "INSERT INTO measurements (session, k, request_id, request, reply, ts_ms)
              VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
@@ -286,6 +294,58 @@ impl Journal {
         rows.collect::<Result<Vec<_>, _>>().map_err(sql)
     }
 
+    /// Journals a batch of measurements in one transaction (one `fsync`: group commit). Each
+    /// is first checked as [`Writer`] documents; the outcomes come back in order.
+    pub fn append_batch(&mut self, batch: &[Append]) -> Result<Vec<Appended>, CellError> {
+        let ts = now_ms();
+        let tx = self
+            .db
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(sql)?;
+        let mut out = Vec::with_capacity(batch.len());
+        for a in batch {
+            let stored: Option<(String, String)> = tx
+                .query_row(
+                    "SELECT request, reply FROM measurements WHERE session = ?1 AND request_id = ?2",
+                    [&a.session, &a.request_id],
+                    |r| Ok((r.get(0)?, r.get(1)?)),
+                )
+                .optional()
+                .map_err(sql)?;
+            if let Some((request, reply)) = stored {
+                out.push(Appended::Retried { request, reply });
+                continue;
+            }
+            let n: i64 = tx
+                .query_row(
+                    "SELECT COUNT(*) FROM measurements WHERE session = ?1",
+                    [&a.session],
+                    |r| r.get(0),
+                )
+                .map_err(sql)?;
+            if usize::try_from(n).unwrap_or(usize::MAX) != a.k {
+                out.push(Appended::Raced);
+                continue;
+            }
+            tx.execute(
+                "INSERT INTO measurements (session, k, request_id, request, reply, ts_ms)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+                params![
+                    a.session,
+                    i64::try_from(a.k).unwrap_or(i64::MAX),
+                    a.request_id,
+                    a.request,
+                    a.reply,
+                    ts
+                ],
+            )
+            .map_err(sql)?;
+            out.push(Appended::Done);
+        }
+        tx.commit().map_err(sql)?;
+        Ok(out)
+    }
+
     /// Session ids after `after` (exclusive), in creation order, at most `limit`.
     pub fn list(&self, after: Option<&str>, limit: usize) -> Result<Vec<String>, CellError> {
         let after_seq: i64 = match after {
@@ -311,5 +371,99 @@ impl Journal {
             )
             .map_err(sql)?;
         rows.collect::<Result<Vec<_>, _>>().map_err(sql)
+    }
+}
+
+/// A measurement to journal.
+#[derive(Debug, Clone)]
+pub struct Append {
+    /// Session id.
+    pub session: String,
+    /// Its index: the measurements journaled before it.
+    pub k: usize,
+    /// The client's request id.
+    pub request_id: String,
+    /// The request body as journaled.
+    pub request: String,
+    /// The reply.
+    pub reply: String,
+}
+
+/// What became of an [`Append`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum Appended {
+    /// Journaled (and on disk once the call returns).
+    Done,
+    /// The request id was already journaled (a retry that raced the first): its stored
+    /// request and reply.
+    Retried {
+        /// The stored request body.
+        request: String,
+        /// The stored reply.
+        reply: String,
+    },
+    /// Another measurement of the session was journaled first.
+    Raced,
+}
+
+type Job = (
+    Append,
+    std::sync::mpsc::SyncSender<Result<Appended, String>>,
+);
+
+/// The journal's writer: one thread with its own connection that commits whatever
+/// measurements are waiting in one transaction, so concurrent sessions share an `fsync`
+/// (group commit) and no reply leaves before its row is on disk.
+pub struct Writer {
+    tx: std::sync::mpsc::Sender<Job>,
+}
+
+/// Most measurements one group commit takes.
+pub const MAX_BATCH: usize = 256;
+
+impl Writer {
+    /// Starts the writer on the journal at `path`.
+    pub fn start(path: &Path) -> Result<Self, CellError> {
+        let mut j = Journal::open(path)?;
+        let (tx, rx) = std::sync::mpsc::channel::<Job>();
+        std::thread::Builder::new()
+            .name("cell-journal-writer".into())
+            .spawn(move || {
+                while let Ok(first) = rx.recv() {
+                    let mut jobs = vec![first];
+                    while jobs.len() < MAX_BATCH {
+                        match rx.try_recv() {
+                            Ok(j) => jobs.push(j),
+                            Err(_) => break,
+                        }
+                    }
+                    let batch: Vec<Append> = jobs.iter().map(|(a, _)| a.clone()).collect();
+                    match j.append_batch(&batch) {
+                        Ok(out) => {
+                            for ((_, reply), o) in jobs.into_iter().zip(out) {
+                                let _ = reply.send(Ok(o));
+                            }
+                        }
+                        Err(e) => {
+                            for (_, reply) in jobs {
+                                let _ = reply.send(Err(e.to_string()));
+                            }
+                        }
+                    }
+                }
+            })
+            .map_err(|e| CellError::Io(format!("journal writer: {e}")))?;
+        Ok(Self { tx })
+    }
+
+    /// Journals `a`; returns once it is on disk (or known to be a retry or a race).
+    pub fn append(&self, a: Append) -> Result<Appended, CellError> {
+        let (tx, rx) = std::sync::mpsc::sync_channel(1);
+        self.tx
+            .send((a, tx))
+            .map_err(|_| CellError::Journal("the writer has stopped".into()))?;
+        rx.recv()
+            .map_err(|_| CellError::Journal("the writer has stopped".into()))?
+            .map_err(CellError::Journal)
     }
 }

@@ -173,11 +173,13 @@ pub fn state(cfg: &ServeConfig) -> Result<Arc<server::AppState>, CellError> {
         None => train_default(&cfg.data)?,
     };
     let journal = journal::Journal::open(&cfg.db)?;
+    let writer = journal::Writer::start(&cfg.db)?;
     // The service lives as long as the process: its model is leaked once, so that every
     // session's controller can borrow it.
     let gp: &'static GpEnhanced = Box::leak(Box::new(gp));
     Ok(Arc::new(server::AppState {
         journal: Mutex::new(journal),
+        writer,
         models: Models {
             gardiner: gp.gardiner,
             gp: Some(gp),

@@ -65,9 +65,15 @@ fn robot(
             let r = client.post(&format!("/v1/sessions/{id}/measurements"), &body);
             lat.push(t.elapsed().as_secs_f64());
             requests += 1;
-            let Ok((200, d, _)) = r else {
-                failed += 1;
-                break;
+            let d = match r {
+                Ok((200, d, _)) => d,
+                other => {
+                    if failed < 3 {
+                        eprintln!("cell load: a decision failed: {other:?}");
+                    }
+                    failed += 1;
+                    break;
+                }
             };
             if d["done"] == true {
                 done += 1;

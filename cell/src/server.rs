@@ -56,8 +56,10 @@ fn fault_after_append() {
 
 /// What the service holds: the journal, the models, the token.
 pub struct AppState {
-    /// The journal (one writer).
+    /// The journal: reads and session creation.
     pub journal: Mutex<Journal>,
+    /// The journal's measurement writer (group commit).
+    pub writer: crate::journal::Writer,
     /// The models every session's controller is built from.
     pub models: Models<'static>,
     /// The model file the service loaded (`None`: trained from the default data).
@@ -299,18 +301,24 @@ fn decide_measurement(
     let d = stepper.step(req.angle_deg)?;
     let reply = serde_json::to_string(&d)
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
-    {
-        let mut j = lock(&st.journal)?;
-        if let Some((stored, reply)) = j.find_request(id, &req.request_id)? {
-            return retried(&stored, reply, text, &req.request_id);
+    let appended = st.writer.append(crate::journal::Append {
+        session: id.to_string(),
+        k: rec.history.len(),
+        request_id: req.request_id.clone(),
+        request: text.to_string(),
+        reply: reply.clone(),
+    });
+    match appended? {
+        crate::journal::Appended::Done => {}
+        crate::journal::Appended::Retried { request, reply } => {
+            return retried(&request, reply, text, &req.request_id);
         }
-        if j.count(id)? != rec.history.len() {
+        crate::journal::Appended::Raced => {
             return Err(ApiError::new(
                 StatusCode::CONFLICT,
                 format!("another measurement of session '{id}' was journaled first; measure again"),
             ));
         }
-        j.append(id, rec.history.len(), &req.request_id, text, &reply)?;
     }
     fault_after_append();
     if !d.done {

@@ -1,6 +1,6 @@
 //! The status page at `/`: server-rendered HTML with the sessions' data embedded as JSON and
 //! a small script (no build step) that plots each webbing's measured angle after every bend
-//! against its target band. Read-only and without the token (it shows angles, not control):
+//! against its target band; it reloads itself every 10 s. Read-only and without the token (it shows angles, not control):
 //! serve the cell on loopback or the cell's own network.
 //!
 //! Every plotted point is an SVG `circle` with `class="point"` and `data-session`, `data-k`
@@ -108,7 +108,7 @@ pub fn page(sessions: &[SessionRecord]) -> String {
     }
     format!(
         r#"<!doctype html>
-<html lang="en"><head><meta charset="utf-8"><meta http-equiv="refresh" content="5">
+<html lang="en"><head><meta charset="utf-8"><meta http-equiv="refresh" content="10">
 <title>springback-mpc cell</title>
 <style>body{{font-family:sans-serif;margin:1.5em}}table{{border-collapse:collapse}}
 td,th{{border:1px solid #ccc;padding:2px 8px}}svg{{margin:6px;border:1px solid #eee}}</style>

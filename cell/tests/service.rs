@@ -68,8 +68,19 @@ impl Drop for Server {
     }
 }
 
-/// Starts `cell serve` on `port` with the journal `db`; waits until it listens.
+/// Starts `cell serve` on `port` with the journal `db`; waits until it listens (retrying a
+/// start that fails, e.g. while the port of a killed predecessor is released).
 fn serve(dir: &Path, db: &Path, port: u16, fault: Option<usize>) -> Server {
+    for _ in 0..20 {
+        if let Some(s) = try_serve(dir, db, port, fault) {
+            return s;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    panic!("cell serve did not start on port {port}");
+}
+
+fn try_serve(dir: &Path, db: &Path, port: u16, fault: Option<usize>) -> Option<Server> {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_cell"));
     cmd.args([
         "serve",
@@ -82,6 +93,7 @@ fn serve(dir: &Path, db: &Path, port: u16, fault: Option<usize>) -> Server {
         "--model",
         model().to_str().unwrap(),
     ])
+    .stdout(Stdio::null())
     .stderr(Stdio::piped());
     if let Some(n) = fault {
         cmd.env("CELL_FAULT_ABORT_AFTER_APPEND", n.to_string());
@@ -91,10 +103,10 @@ fn serve(dir: &Path, db: &Path, port: u16, fault: Option<usize>) -> Server {
     let mut line = String::new();
     loop {
         line.clear();
-        assert!(
-            err.read_line(&mut line).unwrap() > 0,
-            "cell serve ended early"
-        );
+        if err.read_line(&mut line).unwrap_or(0) == 0 {
+            let _ = child.wait();
+            return None;
+        }
         if line.contains("listening on") {
             break;
         }
@@ -106,10 +118,10 @@ fn serve(dir: &Path, db: &Path, port: u16, fault: Option<usize>) -> Server {
             sink.clear();
         }
     });
-    Server {
+    Some(Server {
         child,
         url: format!("http://127.0.0.1:{port}"),
-    }
+    })
 }
 
 fn settings(url: &str, webbings: usize, controller: &str, seed: u64) -> DriveSettings {

@@ -36,14 +36,14 @@ fn dom(bin: &str, url: &str) -> String {
             "--headless",
             "--no-sandbox",
             "--disable-gpu",
-            "--virtual-time-budget=5000",
+            "--virtual-time-budget=2000",
             "--dump-dom",
             url,
         ])
         .stderr(Stdio::null())
         .output()
         .unwrap();
-    assert!(out.status.success());
+    assert!(out.status.success(), "{bin} failed");
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
@@ -81,6 +81,13 @@ fn the_status_page_plots_what_the_journal_holds() {
         use std::os::unix::fs::PermissionsExt;
         std::fs::set_permissions(&tok, std::fs::Permissions::from_mode(0o600)).unwrap();
     }
+    struct Kill(std::process::Child);
+    impl Drop for Kill {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
     let mut child = Command::new(env!("CARGO_BIN_EXE_cell"))
         .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
         .args([
@@ -92,10 +99,12 @@ fn the_status_page_plots_what_the_journal_holds() {
             "--token-file",
             tok.to_str().unwrap(),
         ])
+        .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let mut err = BufReader::new(child.stderr.take().unwrap());
+    let child = Kill(child);
     let mut line = String::new();
     let addr = loop {
         line.clear();
@@ -107,6 +116,12 @@ fn the_status_page_plots_what_the_journal_holds() {
             break a.to_string();
         }
     };
+    std::thread::spawn(move || {
+        let mut sink = String::new();
+        while err.read_line(&mut sink).unwrap_or(0) > 0 {
+            sink.clear();
+        }
+    });
     let url = format!("http://{addr}");
     let c = Client::new(&url, TOKEN, Duration::ZERO);
     let spec = serde_json::json!({"target_deg": 18.0, "controller": "gp-chance-online"});
@@ -133,6 +148,5 @@ fn the_status_page_plots_what_the_journal_holds() {
         assert_eq!(points(&html, &id), expect, "after measurement {k}");
         assert!(html.contains("1 open session"), "{html}");
     }
-    let _ = child.kill();
-    let _ = child.wait();
+    drop(child);
 }

@@ -467,7 +467,7 @@ impl RunRecord {
 }
 
 /// A stable 64-bit FNV-1a hash: the noise stream of a run is keyed by its condition's name.
-fn fnv1a(s: &str) -> u64 {
+pub(crate) fn fnv1a(s: &str) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for b in s.bytes() {
         h ^= u64::from(b);

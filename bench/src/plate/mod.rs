@@ -37,8 +37,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::eval::{
-    run_closed_loop, run_oracle, Batch, ControllerId, Limits, Mirrored, Models, Policy, RunRecord,
-    Webbing, INTERPOLATION_LIMIT_DEG,
+    fnv1a, run_closed_loop, run_oracle, Batch, ControllerId, Limits, Mirrored, Models, Policy,
+    RunRecord, Webbing, INTERPOLATION_LIMIT_DEG,
 };
 use crate::BenchError;
 use chain::{Chain, Placement};
@@ -411,16 +411,6 @@ impl PlateReport {
         }
         s
     }
-}
-
-/// A stable 64-bit FNV-1a hash of a stream's name.
-fn fnv1a(s: &str) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in s.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
 }
 
 /// The plants of plate `run`: the batch's webbing, each with its yield scattered.

@@ -100,11 +100,6 @@ impl ServeConfig {
     }
 }
 
-/// GP restarts and seed of the default model: the main job's (`bench`'s control model).
-pub const DEFAULT_RESTARTS: usize = 10;
-/// See [`DEFAULT_RESTARTS`].
-pub const DEFAULT_SEED: u64 = 2024;
-
 /// Trains the default model on the dataset at `csv` (its folder's `meta.json` gives the
 /// plant and so `c`): the GP-enhanced model the main job trains.
 pub fn train_default(csv: &Path) -> Result<GpEnhanced, CellError> {
@@ -122,8 +117,8 @@ pub fn train_default(csv: &Path) -> Result<GpEnhanced, CellError> {
             x_next: r.x_next,
         })
         .collect();
-    let mut opts = GpEnhanced::default_options(DEFAULT_SEED);
-    opts.restarts = DEFAULT_RESTARTS;
+    // The main job's control model: mpc's default restarts and seed.
+    let opts = GpEnhanced::default_options(GpEnhanced::DEFAULT_SEED);
     Ok(GpEnhanced::train(
         Gardiner::new(ds.meta.plant.gardiner_c())?,
         &samples,

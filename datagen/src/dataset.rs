@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-use fe_plant::PlantConfig;
+use fe_plant::{Backend, PlantConfig, SolidMesh};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
@@ -61,6 +61,24 @@ pub struct ShardInfo {
     pub end_seq: usize,
 }
 
+/// How a solid dataset's plant was run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolidMeta {
+    /// Element divisions.
+    pub mesh: SolidMesh,
+    /// Largest-increment count of a loading step.
+    pub loading_increments: usize,
+    /// Increments of a release step.
+    pub release_increments: usize,
+    /// The CalculiX version that ran.
+    pub ccx_version: String,
+}
+
+fn is_beam(b: &Backend) -> bool {
+    *b == Backend::Beam
+}
+
 /// `meta.json`: everything that made the dataset, and its checksum.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -71,6 +89,12 @@ pub struct Meta {
     pub version: String,
     /// The plant: material, geometry, mesh, fibers, gripper kinematics, solver (SI units).
     pub plant: PlantConfig,
+    /// Which model bent it (written only for `solid`: a beam dataset's file is unchanged).
+    #[serde(default, skip_serializing_if = "is_beam")]
+    pub backend: Backend,
+    /// The solid's settings (solid datasets only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solid: Option<SolidMeta>,
     /// The named material grade whose constants the plant has (`fe_plant::Grade` id), or
     /// `null` for custom constants.
     #[serde(default)]

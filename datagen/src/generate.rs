@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use fe_plant::{BendingPlant, PlantConfig};
+use fe_plant::{AnyPlant, Backend, PlantConfig, SolidSettings};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -35,6 +35,10 @@ pub struct GenerateConfig {
     pub plan: SamplingPlan,
     /// The plant.
     pub plant: PlantConfig,
+    /// Which model bends it (`beam`, the default, or `solid`).
+    pub backend: Backend,
+    /// The CalculiX solid's settings (used with `backend = "solid"`).
+    pub solid: SolidSettings,
 }
 
 impl Default for GenerateConfig {
@@ -46,6 +50,8 @@ impl Default for GenerateConfig {
             threads: 0,
             plan: SamplingPlan::default(),
             plant: PlantConfig::default(),
+            backend: Backend::Beam,
+            solid: SolidSettings::default(),
         }
     }
 }
@@ -100,7 +106,8 @@ impl GenerateConfig {
             });
         }
         self.plan.validate()?;
-        validate_plant(&self.plant)
+        validate_plant(&self.plant)?;
+        crate::solid_args::validate_solid(&self.solid)
     }
 
     /// Number of worker threads this config asks for.
@@ -178,10 +185,31 @@ pub fn run_planned_sequence(
     seq: usize,
     bends: usize,
 ) -> SequenceResult {
+    run_planned_sequence_on(
+        plant_cfg,
+        Backend::Beam,
+        &SolidSettings::default(),
+        plan,
+        seed,
+        seq,
+        bends,
+    )
+}
+
+/// [`run_planned_sequence`] on either backend (`solid` is used by the solid only).
+pub fn run_planned_sequence_on(
+    plant_cfg: &PlantConfig,
+    backend: Backend,
+    solid: &SolidSettings,
+    plan: &SamplingPlan,
+    seed: u64,
+    seq: usize,
+    bends: usize,
+) -> SequenceResult {
     let mut rng = SamplingPlan::rng(seed, seq);
     let _ = plan.bends_of(&mut rng);
     let c = plant_cfg.gardiner_c();
-    let mut plant = match BendingPlant::new(*plant_cfg) {
+    let mut plant = match AnyPlant::new(*plant_cfg, backend, solid) {
         Ok(p) => p,
         Err(e) => {
             return SequenceResult {
@@ -278,6 +306,8 @@ pub fn run(
 ) -> Result<RunOutput, DatagenError> {
     cfg.validate()?;
     check_size(cfg, shard)?;
+    // Before any work: a solid run needs a CalculiX that runs.
+    let solid = solid_meta(cfg)?;
     let start = std::time::Instant::now();
     let lengths = cfg.plan.sequence_lengths(cfg.samples, cfg.seed);
     let range = shard.map_or(0..lengths.len(), |s| s.range(lengths.len()));
@@ -310,7 +340,15 @@ pub fn run(
             .clone()
             .into_par_iter()
             .map(|seq| {
-                let r = run_planned_sequence(&cfg.plant, &cfg.plan, cfg.seed, seq, lengths[seq]);
+                let r = run_planned_sequence_on(
+                    &cfg.plant,
+                    cfg.backend,
+                    &cfg.solid,
+                    &cfg.plan,
+                    cfg.seed,
+                    seq,
+                    lengths[seq],
+                );
                 let n = lengths[seq];
                 let before = done.fetch_add(n, Ordering::Relaxed);
                 if let Some(b) = &bar {
@@ -338,6 +376,8 @@ pub fn run(
         generator: "datagen".into(),
         version: env!("CARGO_PKG_VERSION").into(),
         plant: cfg.plant,
+        backend: cfg.backend,
+        solid,
         material: cfg.plant.grade().map(|g| g.id().to_string()),
         gardiner_c_rad: cfg.plant.gardiner_c(),
         plan: cfg.plan,
@@ -379,13 +419,15 @@ pub fn merge(dirs: &[PathBuf]) -> Result<RunOutput, DatagenError> {
     for p in &parts {
         let m = &p.meta;
         let same = m.plant == first.plant
+            && m.backend == first.backend
+            && m.solid == first.solid
             && m.plan == first.plan
             && m.samples == first.samples
             && m.seed == first.seed
             && m.sequences == first.sequences;
         if !same {
             return Err(DatagenError::Merge(format!(
-                "{} comes from a different run than {} (plant, plan, samples or seed differ)",
+                "{} comes from a different run than {} (plant, backend, plan, samples or seed differ)",
                 p.dir.display(),
                 parts[0].dir.display()
             )));
@@ -441,4 +483,22 @@ pub fn merge(dirs: &[PathBuf]) -> Result<RunOutput, DatagenError> {
         ..first
     };
     Ok(RunOutput { rows, meta })
+}
+
+/// The solid's settings as `meta.json` records them (`None` for the beam), with the CalculiX
+/// version that ran.
+fn solid_meta(cfg: &GenerateConfig) -> Result<Option<dataset::SolidMeta>, DatagenError> {
+    if cfg.backend != Backend::Solid {
+        return Ok(None);
+    }
+    let version = fe_plant::solid::ccx_version(&cfg.solid.ccx).map_err(|e| DatagenError::Flag {
+        flag: "ccx",
+        reason: e.to_string(),
+    })?;
+    Ok(Some(dataset::SolidMeta {
+        mesh: cfg.solid.mesh,
+        loading_increments: cfg.solid.loading_increments,
+        release_increments: cfg.solid.release_increments,
+        ccx_version: version,
+    }))
 }

@@ -12,18 +12,20 @@
 
 use std::path::PathBuf;
 
-use fe_plant::{BendOutcome, BendingPlant, FeError, PlantConfig};
+use fe_plant::{AnyPlant, Backend, BendOutcome, FeError, PlantConfig, SolidSettings};
 
 pub mod cli_out;
 pub mod dataset;
 pub mod generate;
 pub mod plan;
 mod plant_args;
+mod solid_args;
 
 pub use dataset::{Dataset, Meta, Triplet};
 pub use generate::{GenerateConfig, Shard};
 pub use plan::SamplingPlan;
 pub use plant_args::PlantArgs;
+pub use solid_args::BackendArgs;
 
 /// Errors of datagen, each naming the flag or item at fault.
 #[derive(Debug, thiserror::Error)]
@@ -125,10 +127,24 @@ pub fn parse_inputs_deg(list: &str) -> Result<Vec<f64>, DatagenError> {
 pub fn run_sequence_with(
     cfg: PlantConfig,
     u_deg: &[f64],
+    each: impl FnMut(usize, &BendOutcome) -> Result<(), DatagenError>,
+) -> Result<Vec<BendOutcome>, DatagenError> {
+    run_sequence_on(cfg, Backend::Beam, &SolidSettings::default(), u_deg, each)
+}
+
+/// [`run_sequence_with`] on either backend (`solid` is used by the solid only).
+pub fn run_sequence_on(
+    cfg: PlantConfig,
+    backend: Backend,
+    solid: &SolidSettings,
+    u_deg: &[f64],
     mut each: impl FnMut(usize, &BendOutcome) -> Result<(), DatagenError>,
 ) -> Result<Vec<BendOutcome>, DatagenError> {
-    let mut plant = BendingPlant::new(cfg).map_err(|e| DatagenError::Flag {
-        flag: "config",
+    let mut plant = AnyPlant::new(cfg, backend, solid).map_err(|e| DatagenError::Flag {
+        flag: match e {
+            FeError::Solid { .. } => "ccx",
+            _ => "config",
+        },
         reason: e.to_string(),
     })?;
     let mut out = Vec::with_capacity(u_deg.len());

@@ -8,6 +8,9 @@
 //! * `datagen bend --u-deg 10,8,5 [plant flags]` bends a virgin webbing through the sequence
 //!   and prints CSV `step,x_k_deg,u_k_deg,x_next_deg`.
 //!
+//! Every subcommand that bends takes `--backend beam|solid` (the solid: CalculiX, with
+//! `--solid-mesh`, `--solid-threads`, `--solid-increments`, `--ccx`, `--solid-keep`).
+//!
 //! Every error exits with code 2 and names the flag, field, file or line at fault.
 
 use std::io::IsTerminal;
@@ -16,7 +19,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 use datagen::generate::{self, GenerateConfig, Progress, Shard};
-use datagen::{dataset, parse_inputs_deg, run_sequence_with, DatagenError, PlantArgs};
+use datagen::{dataset, parse_inputs_deg, run_sequence_on, BackendArgs, DatagenError, PlantArgs};
 
 /// `println!` through [`datagen::cli_out::emit`]: a closed pipe ends quietly, a write error exits 1.
 macro_rules! outln {
@@ -76,6 +79,8 @@ struct GenerateArgs {
     quiet: bool,
     #[command(flatten)]
     plant: PlantArgs,
+    #[command(flatten)]
+    backend: BackendArgs,
 }
 
 #[derive(Subcommand)]
@@ -110,6 +115,8 @@ enum Command {
         u_deg: String,
         #[command(flatten)]
         plant: PlantArgs,
+        #[command(flatten)]
+        backend: BackendArgs,
     },
 }
 
@@ -143,6 +150,7 @@ fn settings(a: &GenerateArgs) -> Result<GenerateConfig, DatagenError> {
         cfg.threads = v;
     }
     cfg.plant = a.plant.apply(cfg.plant)?;
+    (cfg.backend, cfg.solid) = a.backend.apply(cfg.backend, cfg.solid)?;
     cfg.validate()?;
     Ok(cfg)
 }
@@ -192,12 +200,17 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             print_summary(&ds);
             Ok(())
         }
-        Some(Command::Bend { u_deg, plant }) => {
+        Some(Command::Bend {
+            u_deg,
+            plant,
+            backend,
+        }) => {
             let inputs = parse_inputs_deg(&u_deg)?;
             let cfg = plant.to_config()?;
+            let (backend, solid) = backend.apply(Default::default(), Default::default())?;
             // Rows are printed as the bends succeed: a later failure still shows them.
             outln!("step,x_k_deg,u_k_deg,x_next_deg");
-            run_sequence_with(cfg, &inputs, |k, o| {
+            run_sequence_on(cfg, backend, &solid, &inputs, |k, o| {
                 outln!(
                     "{},{},{},{}",
                     k,

@@ -36,7 +36,7 @@ pub enum FeError {
     #[error("physics check `{check}` failed after the {phase} phase: {detail}")]
     Invariant {
         /// Which check (`released-angle-range`, `finite-state`, `released-equilibrium`,
-        /// `loaded-pose`).
+        /// `loaded-pose`; the solid plant adds `rigid-grip`).
         check: &'static str,
         /// Phase the check belongs to.
         phase: Phase,
@@ -100,5 +100,12 @@ pub enum FeError {
         step: f64,
         /// Fraction of the phase that had converged.
         reached: f64,
+    },
+    /// The solid backend (CalculiX) could not be run, failed, or left results that cannot be
+    /// read. The plant keeps its state from before the bend.
+    #[error("solid backend: {detail}")]
+    Solid {
+        /// What happened, with the phase of the bend and the folder of the failed run.
+        detail: String,
     },
 }

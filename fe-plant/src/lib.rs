@@ -21,6 +21,7 @@
 //! Internally everything is SI (m, Pa, rad).
 
 pub mod analytic;
+mod any;
 mod assembly;
 pub mod config;
 pub mod element;
@@ -28,9 +29,12 @@ pub mod error;
 pub mod material;
 pub mod plant;
 pub mod section;
+pub mod solid;
 
+pub use any::{AnyPlant, Backend};
 pub use config::{GripperMode, PlantConfig, SolverSettings, WidthProfile};
 pub use element::ElementKind;
 pub use error::{FeError, Phase};
 pub use material::{Grade, Hardening, Material, SectionKind};
 pub use plant::{BendOutcome, BendingPlant, EndLoad, EndPose, PathPoint};
+pub use solid::{SolidMesh, SolidPlant, SolidSettings};

@@ -208,6 +208,13 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             let inputs = parse_inputs_deg(&u_deg)?;
             let cfg = plant.to_config()?;
             let (backend, solid) = backend.apply(Default::default(), Default::default())?;
+            if backend == fe_plant::Backend::Solid {
+                // Before the header: a missing CalculiX prints nothing on stdout.
+                fe_plant::solid::ccx_version(&solid.ccx).map_err(|e| DatagenError::Flag {
+                    flag: "ccx",
+                    reason: e.to_string(),
+                })?;
+            }
             // Rows are printed as the bends succeed: a later failure still shows them.
             outln!("step,x_k_deg,u_k_deg,x_next_deg");
             run_sequence_on(cfg, backend, &solid, &inputs, |k, o| {

@@ -8,6 +8,7 @@ use fe_plant::{AnyPlant, Backend, PlantConfig, SolidSettings};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::checkpoint::Checkpoint;
 use crate::dataset::{self, LostSequence, Meta, ShardInfo, Triplet};
 use crate::plan::SamplingPlan;
 use crate::plant_args::validate_plant;
@@ -304,6 +305,18 @@ pub fn run(
     shard: Option<Shard>,
     progress: Progress,
 ) -> Result<RunOutput, DatagenError> {
+    run_checkpointed(cfg, shard, progress, None).map(|(out, _)| out)
+}
+
+/// [`run`], taking the sequences an interrupted run finished from `checkpoint` and adding
+/// every newly finished one to it (see [`crate::checkpoint`]); also returns how many
+/// sequences were resumed. The rows are the same as an uninterrupted run's.
+pub fn run_checkpointed(
+    cfg: &GenerateConfig,
+    shard: Option<Shard>,
+    progress: Progress,
+    checkpoint: Option<&Checkpoint>,
+) -> Result<(RunOutput, usize), DatagenError> {
     cfg.validate()?;
     check_size(cfg, shard)?;
     // Before any work: a solid run needs a CalculiX that runs.
@@ -335,20 +348,33 @@ pub fn run(
         _ => None,
     };
     let done = AtomicUsize::new(0);
-    let results: Vec<SequenceResult> = pool.install(|| {
+    let resumed = AtomicUsize::new(0);
+    let results: Vec<Result<SequenceResult, DatagenError>> = pool.install(|| {
         range
             .clone()
             .into_par_iter()
             .map(|seq| {
-                let r = run_planned_sequence_on(
-                    &cfg.plant,
-                    cfg.backend,
-                    &cfg.solid,
-                    &cfg.plan,
-                    cfg.seed,
-                    seq,
-                    lengths[seq],
-                );
+                let r = match checkpoint.and_then(|c| c.done.get(&seq)) {
+                    Some(r) => {
+                        resumed.fetch_add(1, Ordering::Relaxed);
+                        r.clone()
+                    }
+                    None => {
+                        let r = run_planned_sequence_on(
+                            &cfg.plant,
+                            cfg.backend,
+                            &cfg.solid,
+                            &cfg.plan,
+                            cfg.seed,
+                            seq,
+                            lengths[seq],
+                        );
+                        if let Some(c) = checkpoint {
+                            c.record(seq, &r)?;
+                        }
+                        r
+                    }
+                };
                 let n = lengths[seq];
                 let before = done.fetch_add(n, Ordering::Relaxed);
                 if let Some(b) = &bar {
@@ -359,7 +385,7 @@ pub fn run(
                         eprintln!("datagen: {}/{} bends ({}0 %)", before + n, total, d1);
                     }
                 }
-                r
+                Ok(r)
             })
             .collect()
     });
@@ -369,6 +395,7 @@ pub fn run(
     let mut rows = Vec::with_capacity(total);
     let mut lost = Vec::new();
     for r in results {
+        let r = r?;
         rows.extend(r.rows);
         lost.extend(r.lost);
     }
@@ -396,7 +423,7 @@ pub fn run(
         wall_time_s: start.elapsed().as_secs_f64(),
         csv_sha256: String::new(),
     };
-    Ok(RunOutput { rows, meta })
+    Ok((RunOutput { rows, meta }, resumed.into_inner()))
 }
 
 /// Joins shard folders into one dataset: every shard must come from the same run (plant, plan,

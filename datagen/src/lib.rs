@@ -4,6 +4,7 @@
 //!
 //! * [`plan`]: the sampling plan (sequence lengths and input mixture, one seeded stream per
 //!   sequence);
+//! * [`checkpoint`]: per-sequence checkpoints, so an interrupted run resumes;
 //! * [`generate`]: the settings ([`GenerateConfig`], TOML), the parallel run, shards and merge;
 //! * [`dataset`]: the files (`triplets.csv`, `meta.json`): validated reading, atomic writing,
 //!   summary (used by bench and the workspace tests);
@@ -14,6 +15,7 @@ use std::path::PathBuf;
 
 use fe_plant::{AnyPlant, Backend, BendOutcome, FeError, PlantConfig, SolidSettings};
 
+pub mod checkpoint;
 pub mod cli_out;
 pub mod dataset;
 pub mod generate;

@@ -244,7 +244,17 @@ fn generate_cmd(a: &GenerateArgs) -> Result<(), Box<dyn std::error::Error>> {
     } else {
         Progress::Lines
     };
-    let out = generate::run(&cfg, shard, progress)?;
+    let checkpoint = datagen::checkpoint::Checkpoint::open(
+        &cfg.out,
+        &datagen::checkpoint::fingerprint(&cfg, shard),
+    )?;
+    let (out, resumed) = generate::run_checkpointed(&cfg, shard, progress, Some(&checkpoint))?;
+    if resumed > 0 && !a.quiet {
+        eprintln!(
+            "datagen: resumed {resumed} finished sequences from {}",
+            cfg.out.join(datagen::checkpoint::CHECKPOINT_FILE).display()
+        );
+    }
     const SHOWN: usize = 5;
     for l in out.meta.lost.iter().take(SHOWN) {
         eprintln!(
@@ -268,6 +278,8 @@ fn generate_cmd(a: &GenerateArgs) -> Result<(), Box<dyn std::error::Error>> {
         .map_or(out.meta.sequences, |s| s.end_seq - s.first_seq);
     let allowed = a.max_lost.unwrap_or(run_sequences / 4);
     if out.meta.lost.len() > allowed {
+        // A finished run's verdict, not an interruption: nothing to resume, nothing left.
+        checkpoint.finish();
         let l = &out.meta.lost[0];
         return Err(DatagenError::TooManyLost {
             lost: out.meta.lost.len(),
@@ -277,6 +289,7 @@ fn generate_cmd(a: &GenerateArgs) -> Result<(), Box<dyn std::error::Error>> {
         .into());
     }
     let meta = dataset::write(&cfg.out, &out.rows, out.meta)?;
+    checkpoint.finish();
     claim.commit();
     let shard_txt = meta
         .shard

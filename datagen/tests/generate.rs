@@ -305,6 +305,14 @@ fn a_failed_run_leaves_the_previous_dataset_untouched() {
     assert_eq!(code, 2);
     assert!(e.contains("meta.json"), "{e}");
     assert_eq!(std::fs::read(blocked.join(CSV_FILE)).unwrap(), b"previous");
+    // No temporary file is left; the checkpoint of the finished FE work is kept on purpose,
+    // so that the run, once the folder is fixed, writes without redoing it.
+    let checkpoint = datagen::checkpoint::CHECKPOINT_FILE;
+    assert_eq!(leftovers(&blocked), vec![checkpoint.to_string()]);
+    std::fs::remove_dir(blocked.join(META_FILE)).unwrap();
+    let (code, _, e) = datagen(&["--out", s(&blocked), "--samples", "10"]);
+    assert_eq!(code, 0, "{e}");
+    assert!(e.contains("resumed"), "{e}");
     assert!(leftovers(&blocked).is_empty(), "{:?}", leftovers(&blocked));
 }
 

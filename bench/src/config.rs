@@ -115,6 +115,7 @@ impl EvalConfig {
             tolerance_deg: self.tolerance_deg,
             max_bends: self.max_bends,
             design: self.design,
+            ..EvalSettings::default()
         };
         s.validate()?;
         if self.threads > MAX_THREADS {

@@ -28,7 +28,7 @@ use std::fmt;
 use std::str::FromStr;
 use std::time::Instant;
 
-use fe_plant::{BendingPlant, GripperMode, PlantConfig};
+use fe_plant::{AnyPlant, Backend, BendingPlant, GripperMode, PlantConfig, SolidSettings};
 use mpc::MpcProblem;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -281,6 +281,11 @@ pub struct EvalSettings {
     pub max_bends: usize,
     /// How the axes are crossed.
     pub design: Design,
+    /// The plant the controllers bend: the beam (default) or the CalculiX solid (sim-to-real:
+    /// the controllers keep their beam-trained models).
+    pub backend: Backend,
+    /// The solid's settings (with `backend = Solid`).
+    pub solid: SolidSettings,
 }
 
 impl Default for EvalSettings {
@@ -296,6 +301,8 @@ impl Default for EvalSettings {
             tolerance_deg: 0.65,
             max_bends: 5,
             design: Design::Oat,
+            backend: Backend::Beam,
+            solid: SolidSettings::default(),
         }
     }
 }
@@ -316,6 +323,26 @@ impl EvalSettings {
             starts: vec![Start::Flat, Start::Pre(vec![14.0, 8.8])],
             noise_deg: vec![0.08],
             runs: 5,
+            ..Self::default()
+        }
+    }
+
+    /// The small grid of the solid plant (`bench eval --plant solid`): targets 10 and 20 deg,
+    /// batch `nominal`, start `flat`, noise 0.08 deg, 3 runs per cell, the controllers
+    /// `gardiner`, `gp`, `gp-chance`, `gp-chance-online` and `secant` (the oracle's search
+    /// would cost hundreds of solid bends a run).
+    pub fn solid() -> Self {
+        Self {
+            targets_deg: vec![10.0, 20.0],
+            batches: vec![Batch::Nominal],
+            starts: vec![Start::Flat],
+            noise_deg: vec![0.08],
+            controllers: ["gardiner", "gp", "gp-chance", "gp-chance-online", "secant"]
+                .iter()
+                .filter_map(|c| c.parse().ok())
+                .collect(),
+            runs: 3,
+            backend: Backend::Solid,
             ..Self::default()
         }
     }
@@ -374,6 +401,25 @@ impl EvalSettings {
                 return bad(format!("--batches: '{id}' is listed twice"));
             }
             seen.push(id);
+        }
+        if self.backend == Backend::Solid {
+            if self.batches.contains(&Batch::FineMesh) {
+                return bad(
+                    "--batches: fine-mesh refines the beam's elements and fibers; the \
+                            solid plant's mesh is --solid-mesh"
+                        .into(),
+                );
+            }
+            if self.controllers.contains(&ControllerId::Oracle) {
+                return bad(
+                    "--controllers: the oracle searches on clones of the plant, \
+                            hundreds of bends a run: evaluate it on the beam plant"
+                        .into(),
+                );
+            }
+            self.solid
+                .validate()
+                .map_err(|e| BenchError::Input(format!("--solid-mesh: {e}")))?;
         }
         Ok(())
     }
@@ -484,6 +530,18 @@ pub(crate) trait Webbing: Clone {
     fn bend(&mut self, u: f64) -> Result<f64, fe_plant::FeError>;
     /// Plastic work dissipated so far \[J\].
     fn plastic_work(&self) -> f64;
+}
+
+impl Webbing for AnyPlant {
+    fn angle(&self) -> f64 {
+        AnyPlant::angle(self)
+    }
+    fn bend(&mut self, u: f64) -> Result<f64, fe_plant::FeError> {
+        AnyPlant::bend(self, u).map(|o| o.x_after)
+    }
+    fn plastic_work(&self) -> f64 {
+        AnyPlant::plastic_work(self)
+    }
 }
 
 impl Webbing for BendingPlant {
@@ -902,6 +960,12 @@ pub struct EvalReport {
     pub core_noise_deg: f64,
     /// Batches in the order given.
     pub batches: Vec<String>,
+    /// The plant the controllers bent (`beam` or `solid`).
+    #[serde(default)]
+    pub backend: Backend,
+    /// The solid's mesh, `LxWxT` (solid evaluations only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solid_mesh: Option<String>,
     /// Wall time \[s\].
     pub wall_s: f64,
 }
@@ -955,10 +1019,11 @@ pub fn run(
     let mut pairs: Vec<(usize, usize)> = conditions.iter().map(|&(b, st, _)| (b, st)).collect();
     pairs.sort_unstable();
     pairs.dedup();
-    let starts: Vec<Result<BendingPlant, String>> = pairs
+    let starts: Vec<Result<AnyPlant, String>> = pairs
         .par_iter()
-        .map(|&(b, st)| -> Result<BendingPlant, String> {
-            let mut p = BendingPlant::new(configs[b]).map_err(|e| e.to_string())?;
+        .map(|&(b, st)| -> Result<AnyPlant, String> {
+            let mut p =
+                AnyPlant::new(configs[b], s.backend, &s.solid).map_err(|e| e.to_string())?;
             if let Start::Pre(us) = &s.starts[st] {
                 for &u in us {
                     p.bend(u.to_radians())
@@ -1105,6 +1170,8 @@ pub fn run(
         core_start: s.starts[0].to_string(),
         core_noise_deg: s.noise_deg[0],
         batches: s.batches.iter().map(Batch::to_string).collect(),
+        backend: s.backend,
+        solid_mesh: (s.backend == Backend::Solid).then(|| s.solid.mesh.to_string()),
         wall_s: t0.elapsed().as_secs_f64(),
     })
 }

@@ -280,9 +280,65 @@ struct EvalArgs {
     /// Worker threads (0: all cores) [default: 0].
     #[arg(long)]
     threads: Option<usize>,
+    /// The plant the controllers bend: beam, or solid (CalculiX; sim-to-real: the models stay
+    /// beam-trained). `solid` has its own small grid: targets 10,20, batch nominal, start
+    /// flat, noise 0.08, 3 runs, controllers gardiner,gp,gp-chance,gp-chance-online,secant;
+    /// the grid flags override it [default: beam].
+    #[arg(long, value_parser = ["beam", "solid"])]
+    plant: Option<String>,
+    /// Solid mesh, LENGTHxHALF_WIDTHxTHICKNESS divisions [default: 24x2x4].
+    #[arg(long = "solid-mesh")]
+    solid_mesh: Option<String>,
+    /// The CalculiX binary [default: ccx].
+    #[arg(long)]
+    ccx: Option<String>,
 }
 
 impl EvalArgs {
+    /// `s` on the plant of `--plant`: for the solid, its small grid where no grid flag is given.
+    fn on_plant(&self, mut s: EvalSettings) -> Result<EvalSettings, BenchError> {
+        if self.plant.as_deref() != Some("solid") {
+            if self.solid_mesh.is_some() || self.ccx.is_some() {
+                return Err(BenchError::Input(
+                    "--solid-mesh and --ccx apply to --plant solid".into(),
+                ));
+            }
+            return Ok(s);
+        }
+        let small = EvalSettings::solid();
+        if self.targets_deg.is_none() {
+            s.targets_deg = small.targets_deg;
+        }
+        if self.batches.is_none() {
+            s.batches = small.batches;
+        }
+        if self.starts.is_none() {
+            s.starts = small.starts;
+        }
+        if self.noise_deg.is_none() {
+            s.noise_deg = small.noise_deg;
+        }
+        if self.controllers.is_none() {
+            s.controllers = small.controllers;
+        }
+        if self.runs.is_none() {
+            s.runs = small.runs;
+        }
+        s.backend = fe_plant::Backend::Solid;
+        if let Some(m) = &self.solid_mesh {
+            s.solid.mesh = m
+                .parse()
+                .map_err(|e| BenchError::Input(format!("--solid-mesh: {e}")))?;
+        }
+        if let Some(c) = &self.ccx {
+            s.solid.ccx = c.clone();
+        }
+        s.validate()?;
+        fe_plant::solid::ccx_version(&s.solid.ccx)
+            .map_err(|e| BenchError::Input(format!("--ccx: {e}")))?;
+        Ok(s)
+    }
+
     /// The file's (or the default) evaluation settings with the given flags over them.
     fn config(&self, cfg: &BenchConfig) -> Result<EvalConfig, BenchError> {
         let mut e = cfg.eval.clone();
@@ -730,6 +786,7 @@ fn run_mpc_controllers(
         tolerance_deg: s.tolerance_deg,
         max_bends: s.max_bends,
         design: Design::Oat,
+        ..EvalSettings::default()
     };
     es.validate()?;
     let data = load_data(&d.path(cfg), &d.plant)?;
@@ -792,7 +849,7 @@ fn run_eval(
     quiet: bool,
 ) -> Result<(), BenchError> {
     let e = a.config(cfg)?;
-    let s = e.settings()?;
+    let s = a.on_plant(e.settings()?)?;
     report::check_output_paths(json, figures)?;
     let data = data::load(data_path)?;
     let gp = if s.controllers.iter().any(ControllerId::needs_gp) {

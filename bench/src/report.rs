@@ -739,6 +739,12 @@ pub fn eval_markdown(e: &crate::eval::EvalReport) -> String {
     let core_condition =
         |c: &crate::eval::Cell| c.start == e.core_start && c.noise_deg == e.core_noise_deg;
     let runs: usize = e.cells.iter().map(|c| c.runs).sum();
+    if let Some(mesh) = &e.solid_mesh {
+        let _ = writeln!(
+            md,
+            "Plant: the CalculiX solid (C3D20R, mesh {mesh}); the controllers keep their beam-trained models (sim-to-real).\n"
+        );
+    }
     let _ = writeln!(
         md,
         "Design `{}`, {} cells, {} runs ({} per noisy cell, noise-free cells and the oracle run once), tolerance {} deg, seed {}, {:.1} s. Core condition: start `{}`, noise {} deg.\n",

@@ -841,3 +841,58 @@ fn bad_curves_are_refused_naming_the_line() {
     assert_eq!(code, 2);
     assert!(e.contains("no/such.csv"), "{e}");
 }
+
+#[test]
+fn eval_on_the_solid_plant_runs_its_grid_and_says_so() {
+    // Sim-to-real on the CalculiX solid (coarse mesh: the plumbing, not the numbers; the
+    // README's table is the 24x2x4 run). Needs ccx; SPRINGBACK_SKIP_SOLID=1 skips.
+    let refused = |args: &[&str], needle: &str| {
+        let mut all = vec!["eval", "-q"];
+        all.extend(args);
+        let (code, _, e) = bench(&all);
+        assert_eq!(code, 2, "{args:?}");
+        assert!(e.contains(needle), "{e}");
+    };
+    refused(&["--solid-mesh", "12x1x2"], "--plant solid");
+    refused(&["--plant", "solid", "--controllers", "oracle"], "oracle");
+    refused(&["--plant", "solid", "--batches", "fine-mesh"], "fine-mesh");
+    refused(
+        &["--plant", "solid", "--solid-mesh", "0x1x2"],
+        "--solid-mesh",
+    );
+    if std::env::var_os("SPRINGBACK_SKIP_SOLID").is_some() {
+        eprintln!("SPRINGBACK_SKIP_SOLID is set: the solid evaluation is skipped");
+        return;
+    }
+    let d = scratch("eval-solid");
+    let json = d.join("eval.json");
+    let (code, out, e) = bench(&[
+        "eval",
+        "--plant",
+        "solid",
+        "--solid-mesh",
+        "6x1x2",
+        "--targets-deg",
+        "15",
+        "--controllers",
+        "gardiner,secant",
+        "--runs",
+        "1",
+        "-q",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{e}");
+    assert!(
+        out.contains("CalculiX solid") && out.contains("6x1x2"),
+        "{out}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["eval"]["backend"], "solid");
+    let cells = v["eval"]["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 2);
+    assert!(cells
+        .iter()
+        .all(|c| c["batch"] == "nominal" && c["runs"] == 1));
+}

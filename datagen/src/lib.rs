@@ -6,6 +6,7 @@
 //!   sequence);
 //! * [`checkpoint`]: per-sequence checkpoints, so an interrupted run resumes;
 //! * [`generate`]: the settings ([`GenerateConfig`], TOML), the parallel run, shards and merge;
+//! * [`slurm`]: the run as a SLURM job array and its merge;
 //! * [`dataset`]: the files (`triplets.csv`, `meta.json`): validated reading, atomic writing,
 //!   summary (used by bench and the workspace tests);
 //! * [`PlantArgs`]: the plant's command-line flags shared by every subcommand, and
@@ -21,6 +22,7 @@ pub mod dataset;
 pub mod generate;
 pub mod plan;
 mod plant_args;
+pub mod slurm;
 mod solid_args;
 
 pub use dataset::{Dataset, Meta, Triplet};

@@ -4,6 +4,8 @@
 //!   [--shard K/N] [--quiet] [plant flags]` writes the dataset (`triplets.csv`, `meta.json`);
 //! * `datagen print-config` writes the default settings as TOML;
 //! * `datagen merge DIR... --out DIR` joins shards;
+//! * `datagen slurm --shards N --dir DIR [generate flags]` writes a SLURM job array (one
+//!   `--shard K/N` per task), its dependent merge and `submit.sh`;
 //! * `datagen check [DIR]` validates a dataset and prints a summary;
 //! * `datagen bend --u-deg 10,8,5 [plant flags]` bends a virgin webbing through the sequence
 //!   and prints CSV `step,x_k_deg,u_k_deg,x_next_deg`.
@@ -107,6 +109,34 @@ enum Command {
         #[arg(default_value = "data")]
         dir: PathBuf,
     },
+    /// Write a SLURM job array into --dir: one shard per array task, a merge that depends on
+    /// them, and submit.sh; task time limits from a measured per-bend time.
+    #[command(allow_negative_numbers = true)]
+    Slurm {
+        /// Number of array tasks (shards).
+        #[arg(long)]
+        shards: usize,
+        /// Job folder: scripts, logs, shards and the merged dataset (DIR/dataset).
+        #[arg(long)]
+        dir: PathBuf,
+        /// CPUs per task (each task runs that many sequences at a time).
+        #[arg(long, default_value_t = 1)]
+        cpus_per_task: usize,
+        /// Memory per task in MB.
+        #[arg(long, default_value_t = 2000)]
+        mem_mb: usize,
+        /// SLURM partition (default: the cluster's).
+        #[arg(long)]
+        partition: Option<String>,
+        /// Seconds per virgin bend for the time limit (default: measured here on one bend).
+        #[arg(long)]
+        bend_seconds: Option<f64>,
+        /// The datagen binary the tasks run, on a path every node sees (default: this one).
+        #[arg(long)]
+        datagen_bin: Option<PathBuf>,
+        #[command(flatten)]
+        generate: GenerateArgs,
+    },
     /// Run one bend sequence on a virgin webbing; CSV to stdout.
     #[command(allow_negative_numbers = true)]
     Bend {
@@ -192,6 +222,58 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 meta.rows,
                 meta.lost.len(),
                 meta.csv_sha256
+            );
+            Ok(())
+        }
+        Some(Command::Slurm {
+            shards,
+            dir,
+            cpus_per_task,
+            mem_mb,
+            partition,
+            bend_seconds,
+            datagen_bin,
+            generate,
+        }) => {
+            for (given, flag) in [
+                (generate.shard.is_some(), "shard"),
+                (generate.out.is_some(), "out"),
+                (generate.threads.is_some(), "threads"),
+            ] {
+                if given {
+                    return Err(DatagenError::Flag {
+                        flag,
+                        reason: "is set by the job array (--shards, --dir, --cpus-per-task)".into(),
+                    }
+                    .into());
+                }
+            }
+            let cfg = settings(&generate)?;
+            let datagen = match datagen_bin {
+                Some(p) => p,
+                None => std::env::current_exe().map_err(|e| DatagenError::Io {
+                    path: PathBuf::from("datagen"),
+                    reason: e.to_string(),
+                })?,
+            };
+            let job = datagen::slurm::write(
+                &cfg,
+                &datagen::slurm::SlurmSettings {
+                    shards,
+                    dir,
+                    cpus_per_task,
+                    mem_mb,
+                    partition,
+                    bend_seconds,
+                    datagen,
+                },
+            )?;
+            outln!(
+                "wrote a {shards}-task job array: {:.3} s per virgin bend, longest task about {:.0} s, time limit {}; submit with {}",
+                job.bend_seconds,
+                job.longest_task_s,
+                job.time_limit,
+                job.submit.display()
             );
             Ok(())
         }

@@ -292,6 +292,32 @@ pub fn train_gp(
     )?)
 }
 
+/// The multi-fidelity model: `base` (trained on the beam's data) with a GP on the residuals of
+/// `samples` (bends of another plant, the solid) against it, the same kernel and options as
+/// [`train_gp`].
+pub fn train_on(
+    base: GpEnhanced,
+    samples: &[Sample],
+    restarts: usize,
+    seed: u64,
+) -> Result<GpEnhanced, BenchError> {
+    if samples.len() < MIN_TRAINING_ROWS {
+        return Err(BenchError::Input(format!(
+            "--fidelity-data: the residual GP needs at least {MIN_TRAINING_ROWS} triplets, the \
+             data has {}",
+            samples.len()
+        )));
+    }
+    let mut opts = GpEnhanced::default_options(seed);
+    opts.restarts = restarts;
+    Ok(GpEnhanced::train_on(
+        base,
+        samples,
+        GpEnhanced::default_kernel(),
+        &opts,
+    )?)
+}
+
 fn run_config<M: SpringbackModel>(
     model: M,
     plant: &PlantConfig,

@@ -966,6 +966,10 @@ pub struct EvalReport {
     /// The solid's mesh, `LxWxT` (solid evaluations only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub solid_mesh: Option<String>,
+    /// Multi-fidelity: the dataset whose residuals against the beam-trained model the GP
+    /// controllers' model learned, and its rows (`bench eval --fidelity-data`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fidelity_data: Option<(String, usize)>,
     /// Wall time \[s\].
     pub wall_s: f64,
 }
@@ -1172,6 +1176,7 @@ pub fn run(
         batches: s.batches.iter().map(Batch::to_string).collect(),
         backend: s.backend,
         solid_mesh: (s.backend == Backend::Solid).then(|| s.solid.mesh.to_string()),
+        fidelity_data: None,
         wall_s: t0.elapsed().as_secs_f64(),
     })
 }

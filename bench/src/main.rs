@@ -292,6 +292,12 @@ struct EvalArgs {
     /// The CalculiX binary [default: ccx].
     #[arg(long)]
     ccx: Option<String>,
+    /// Multi-fidelity: a dataset (triplets.csv) of the evaluated plant, e.g. a few dozen
+    /// solid bends from `datagen generate --backend solid`; the GP controllers' model becomes
+    /// the beam-trained one plus a GP on these bends' residuals against it
+    /// (`mpc::GpEnhanced::train_on`).
+    #[arg(long = "fidelity-data")]
+    fidelity_data: Option<PathBuf>,
 }
 
 impl EvalArgs {
@@ -852,7 +858,7 @@ fn run_eval(
     let s = a.on_plant(e.settings()?)?;
     report::check_output_paths(json, figures)?;
     let data = data::load(data_path)?;
-    let gp = if s.controllers.iter().any(ControllerId::needs_gp) {
+    let mut gp = if s.controllers.iter().any(ControllerId::needs_gp) {
         log(quiet, "fitting the control GP on all data");
         Some(control::train_gp(
             &data.samples(),
@@ -863,7 +869,32 @@ fn run_eval(
     } else {
         None
     };
-    let r = eval_study(&data, gp.as_ref(), &s, e.threads, quiet)?;
+    let mut fidelity = None;
+    if let Some(path) = &a.fidelity_data {
+        let hi = data::load(path)?;
+        fidelity = Some((path.display().to_string(), hi.samples().len()));
+        let Some(base) = gp.take() else {
+            return Err(BenchError::Input(
+                "--fidelity-data: no GP controller is listed to use it".into(),
+            ));
+        };
+        log(
+            quiet,
+            &format!(
+                "multi-fidelity: a GP on {} bends of {} against the beam-trained model",
+                hi.samples().len(),
+                path.display()
+            ),
+        );
+        gp = Some(control::train_on(
+            base,
+            &hi.samples(),
+            e.gp_restarts,
+            e.gp_seed,
+        )?);
+    }
+    let mut r = eval_study(&data, gp.as_ref(), &s, e.threads, quiet)?;
+    r.fidelity_data = fidelity;
     out!("{}", report::eval_markdown(&r));
     if let Some(dir) = figures {
         report::write_eval_files(dir, &r)?;

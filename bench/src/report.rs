@@ -745,6 +745,12 @@ pub fn eval_markdown(e: &crate::eval::EvalReport) -> String {
             "Plant: the CalculiX solid (C3D20R, mesh {mesh}); the controllers keep their beam-trained models (sim-to-real).\n"
         );
     }
+    if let Some((path, rows)) = &e.fidelity_data {
+        let _ = writeln!(
+            md,
+            "Model of the GP controllers: multi-fidelity, the beam-trained model plus a GP on the residuals of {rows} bends of `{path}`.\n"
+        );
+    }
     let _ = writeln!(
         md,
         "Design `{}`, {} cells, {} runs ({} per noisy cell, noise-free cells and the oracle run once), tolerance {} deg, seed {}, {:.1} s. Core condition: start `{}`, noise {} deg.\n",

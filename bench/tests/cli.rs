@@ -896,3 +896,69 @@ fn eval_on_the_solid_plant_runs_its_grid_and_says_so() {
         .iter()
         .all(|c| c["batch"] == "nominal" && c["runs"] == 1));
 }
+
+#[test]
+fn eval_with_fidelity_data_learns_the_other_plant_on_top_of_the_beam_model() {
+    // Multi-fidelity plumbing on the beam (fast): 24 bends of a 20 %-softer plant, learned on
+    // top of the nominal model, change what the GP controller does on that plant.
+    let d = scratch("fidelity");
+    let mut cfg = datagen::GenerateConfig {
+        samples: 24,
+        seed: 5,
+        threads: 1,
+        ..Default::default()
+    };
+    cfg.plant.material.yield_stress *= 0.8;
+    let out = datagen::generate::run(&cfg, None, datagen::generate::Progress::Quiet).unwrap();
+    let dir = d.join("soft");
+    std::fs::create_dir_all(&dir).unwrap();
+    datagen::dataset::write(&dir, &out.rows, out.meta).unwrap();
+    let csv = dir.join("triplets.csv");
+    let run = |fidelity: bool| {
+        let json = d.join(format!("eval-{fidelity}.json"));
+        let mut args = vec![
+            "eval",
+            "--targets-deg",
+            "20",
+            "--batches",
+            "S-20%",
+            "--noise-deg",
+            "0",
+            "--starts",
+            "flat",
+            "--controllers",
+            "gp-zero-qr1000",
+            "--gp-restarts",
+            "0",
+            "-q",
+            "--json",
+            json.to_str().unwrap(),
+        ];
+        if fidelity {
+            args.extend(["--fidelity-data", csv.to_str().unwrap()]);
+        }
+        let (code, out, e) = bench(&args);
+        assert_eq!(code, 0, "{e}");
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        (out, v["eval"].clone())
+    };
+    let (_, plain) = run(false);
+    let (md, multi) = run(true);
+    assert!(plain.get("fidelity_data").is_none());
+    assert_eq!(multi["fidelity_data"][1], 24);
+    assert!(md.contains("multi-fidelity"), "{md}");
+    let err = |v: &serde_json::Value| v["cells"][0]["true_error_abs_mean_deg"].as_f64().unwrap();
+    assert_ne!(err(&plain), err(&multi), "the model did not change");
+    // Too few rows, or no GP controller to use them: refused.
+    let (code, _, e) = bench(&[
+        "eval",
+        "--controllers",
+        "secant",
+        "--fidelity-data",
+        csv.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(code, 2);
+    assert!(e.contains("--fidelity-data"), "{e}");
+}

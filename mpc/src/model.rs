@@ -130,12 +130,22 @@ pub struct Sample {
 /// The GP-enhanced model: `x[k+1] = x[k] + g(u[k]) + m(x[k], u[k])`, where `m` is the posterior
 /// mean of a GP trained on the Gardiner residuals `x[k+1] - (x[k] + g(u[k]))` with inputs
 /// `[x[k], u[k]]`.
+///
+/// Stacked (multi-fidelity, [`GpEnhanced::train_on`]): the prior mean is another, frozen
+/// GP-enhanced model `F_0` trained on cheaper data (the beam plant), and the GP learns what the
+/// expensive data (the solid plant) adds: `x[k+1] = F_0(x[k], u[k]) + d(x[k], u[k])`, with
+/// variance `var F_0 + var d` (the two GPs independent: Kennedy and O'Hagan's autoregressive
+/// model with the scale fixed at 1).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct GpEnhanced {
-    /// The physics part.
+    /// The physics part (of the base model, for a stacked one).
     pub gardiner: Gardiner,
-    /// The residual GP (inputs `[x, u]` in rad, target in rad).
+    /// The residual GP (inputs `[x, u]` in rad, target in rad): of Gardiner, or of the base.
     pub gp: GaussianProcess,
+    /// The frozen lower-fidelity model whose prediction is this one's prior mean (`None`:
+    /// Gardiner's equation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base: Option<Box<GpEnhanced>>,
 }
 
 impl GpEnhanced {
@@ -188,10 +198,53 @@ impl GpEnhanced {
             y.push(s.x_next - gardiner.predict(s.x, s.u));
         }
         let gp = GaussianProcess::fit(kernel, &x, 2, &y, options)?;
-        Ok(Self { gardiner, gp })
+        Ok(Self {
+            gardiner,
+            gp,
+            base: None,
+        })
     }
 
-    /// Learns one measured bend: its Gardiner residual `x_next - (x + g(u))` joins the GP's
+    /// The stacked model: a GP trained on the residuals `x_next - F_0(x, u)` of `samples`
+    /// against the frozen `base` model `F_0` (multi-fidelity: `base` from many cheap bends,
+    /// `samples` a few dozen expensive ones).
+    pub fn train_on(
+        base: GpEnhanced,
+        samples: &[Sample],
+        kernel: Kernel,
+        options: &GpOptions,
+    ) -> Result<Self, MpcError> {
+        if samples.is_empty() {
+            return Err(MpcError::Data("no samples".into()));
+        }
+        let mut x = Vec::with_capacity(2 * samples.len());
+        let mut y = Vec::with_capacity(samples.len());
+        for (i, s) in samples.iter().enumerate() {
+            if !(s.x.is_finite() && s.u.is_finite() && s.x_next.is_finite()) {
+                return Err(MpcError::Data(format!("sample {i} is not finite: {s:?}")));
+            }
+            x.extend([s.x, s.u]);
+            y.push(s.x_next - base.predict(s.x, s.u));
+        }
+        let gp = GaussianProcess::fit(kernel, &x, 2, &y, options)?;
+        Ok(Self {
+            gardiner: base.gardiner,
+            gp,
+            base: Some(Box::new(base)),
+        })
+    }
+
+    /// The prior mean: the base model's prediction, or Gardiner's.
+    #[inline]
+    fn prior(&self, x: f64, u: f64) -> f64 {
+        match &self.base {
+            Some(b) => b.predict(x, u),
+            None => self.gardiner.predict(x, u),
+        }
+    }
+
+    /// Learns one measured bend: its residual against the prior mean (Gardiner's
+    /// `x_next - (x + g(u))`, or the base model's) joins the GP's
     /// data by [`gp::GaussianProcess::add_observation`] (O(n^2); hyperparameters and
     /// normalisation kept).
     pub fn observe(&mut self, s: Sample) -> Result<(), MpcError> {
@@ -200,7 +253,7 @@ impl GpEnhanced {
                 "observed bend is not finite: {s:?}"
             )));
         }
-        let r = s.x_next - self.gardiner.predict(s.x, s.u);
+        let r = s.x_next - self.prior(s.x, s.u);
         self.gp.add_observation(&[s.x, s.u], r)?;
         Ok(())
     }
@@ -214,11 +267,14 @@ impl GpEnhanced {
 impl SpringbackModel for GpEnhanced {
     #[inline]
     fn predict(&self, x: f64, u: f64) -> f64 {
-        self.gardiner.predict(x, u) + self.residual(x, u)
+        self.prior(x, u) + self.residual(x, u)
     }
     #[inline]
     fn predict_grad(&self, x: f64, u: f64) -> (f64, f64, f64) {
-        let (f, fx, fu) = self.gardiner.predict_grad(x, u);
+        let (f, fx, fu) = match &self.base {
+            Some(b) => b.predict_grad(x, u),
+            None => self.gardiner.predict_grad(x, u),
+        };
         let mut g = [0.0; 2];
         match self.gp.predict_mean_grad(&[x, u], &mut g) {
             Ok(m) => (f + m, fx + g[0], fu + g[1]),
@@ -226,15 +282,27 @@ impl SpringbackModel for GpEnhanced {
         }
     }
     fn variance(&self, x: f64, u: f64) -> Option<f64> {
-        self.gp.predict_mean_var(&[x, u]).ok().map(|p| p.1)
+        let own = self.gp.predict_mean_var(&[x, u]).ok().map(|p| p.1)?;
+        match &self.base {
+            Some(b) => b.variance(x, u).map(|v| v + own),
+            None => Some(own),
+        }
     }
     fn variance_bound(&self) -> Option<f64> {
-        Some(self.gp.prior_variance())
+        let own = self.gp.prior_variance();
+        match &self.base {
+            Some(b) => b.variance_bound().map(|v| v + own),
+            None => Some(own),
+        }
     }
     fn predict_mean_var(&self, x: f64, u: f64) -> (f64, Option<f64>) {
-        match self.gp.predict_mean_var(&[x, u]) {
-            Ok((m, v)) => (self.gardiner.predict(x, u) + m, Some(v)),
-            Err(_) => (f64::NAN, None),
+        let (m0, v0) = match &self.base {
+            Some(b) => b.predict_mean_var(x, u),
+            None => (self.gardiner.predict(x, u), Some(0.0)),
+        };
+        match (self.gp.predict_mean_var(&[x, u]), v0) {
+            (Ok((m, v)), Some(v0)) => (m0 + m, Some(v0 + v)),
+            _ => (f64::NAN, None),
         }
     }
     fn name(&self) -> &str {

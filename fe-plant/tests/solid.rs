@@ -159,16 +159,17 @@ fn the_pivot_gripper_turns_the_face_on_its_circle_and_regrips_at_the_released_po
 }
 
 #[test]
-fn kinematic_hardening_reverse_yields_earlier_as_in_the_beam() {
+fn the_hardening_laws_shift_a_reverse_bend_as_in_the_beam() {
     if skip() {
         return;
     }
     // After +20 deg, a -10 deg reverse bend: the Bauschinger effect (kinematic hardening)
-    // yields the reverse bend earlier, so it ends lower than with isotropic hardening. The
-    // solid and the beam model the same law in different stress states (3-D against
-    // uniaxial): the shift agrees within 20 % (the coarse mesh gives 7 %).
-    let shift = |solid: bool| -> f64 {
-        let ends: Vec<f64> = [Hardening::Isotropic, Hardening::Kinematic]
+    // yields the reverse bend earlier, so it ends lower than with isotropic hardening, and
+    // mixed hardening (half each) in between. The solid and the beam model the same laws in
+    // different stress states (3-D against uniaxial): each shift from isotropic agrees within
+    // 20 % (the coarse mesh gives 7 %).
+    let ends = |solid: bool| -> Vec<f64> {
+        [Hardening::Isotropic, Hardening::Mixed, Hardening::Kinematic]
             .into_iter()
             .map(|h| {
                 let mut cfg = PlantConfig::default().free();
@@ -184,17 +185,24 @@ fn kinematic_hardening_reverse_yields_earlier_as_in_the_beam() {
                     p.bend(deg(-10.0)).unwrap().x_after
                 }
             })
-            .collect();
-        ends[0] - ends[1]
+            .collect()
     };
-    let (s, b) = (shift(true), shift(false));
-    assert!(s > deg(0.3), "Bauschinger shift {} deg", s.to_degrees());
+    let (s, b) = (ends(true), ends(false));
+    assert!(s[0] > s[1] && s[1] > s[2], "solid iso/mixed/kin ends {s:?}");
     assert!(
-        ((s - b) / b).abs() < 0.2,
-        "solid {} deg, beam {} deg",
-        s.to_degrees(),
-        b.to_degrees()
+        s[0] - s[2] > deg(0.3),
+        "Bauschinger shift {} deg",
+        (s[0] - s[2]).to_degrees()
     );
+    for k in [1, 2] {
+        let (ds, db) = (s[0] - s[k], b[0] - b[k]);
+        assert!(
+            ((ds - db) / db).abs() < 0.2,
+            "law {k}: solid {} deg, beam {} deg",
+            ds.to_degrees(),
+            db.to_degrees()
+        );
+    }
 }
 
 #[test]
@@ -280,10 +288,6 @@ fn bad_settings_and_inputs_are_refused_with_their_field() {
         e.contains("calculix-ccx") && e.contains("/nonexistent/ccx"),
         "{e}"
     );
-    let mut cfg = PlantConfig::default();
-    cfg.material.hardening_modulus = 1e9;
-    cfg.material.hardening = Hardening::Mixed;
-    assert!(err(SolidPlant::new(cfg, coarse())).contains("hardening"));
     let cfg = PlantConfig {
         thickness: -1.0,
         ..PlantConfig::default()

@@ -220,16 +220,35 @@ pub(crate) fn model(config: &PlantConfig, mesh: &SolidMesh) -> (String, Probes) 
         m.poisson
     );
     // Linear hardening sigma_y = S + H eps_p as a two-point table reaching far beyond any
-    // bend's plastic strain (the table is held constant past its last point).
+    // bend's plastic strain (the table is held constant past its last point). Mixed: the
+    // kinematic table (`*PLASTIC, HARDENING=COMBINED`) and the isotropic one (`*CYCLIC
+    // HARDENING`) carry H / 2 each, the beam's beta = 1/2.
     let far = 10.0;
-    if h > 0.0 && m.hardening == Hardening::Kinematic {
-        out.push_str("*PLASTIC,HARDENING=KINEMATIC\n");
-    } else {
-        out.push_str("*PLASTIC\n");
-    }
-    let _ = writeln!(out, "{s:.12e},0.0");
-    if h > 0.0 {
-        let _ = writeln!(out, "{:.12e},{far:.1}", s + h * far);
+    let table = |out: &mut String, h: f64| {
+        let _ = writeln!(out, "{s:.12e},0.0");
+        if h > 0.0 {
+            let _ = writeln!(out, "{:.12e},{far:.1}", s + h * far);
+        }
+    };
+    match m.hardening {
+        _ if h == 0.0 => {
+            out.push_str("*PLASTIC\n");
+            table(&mut out, 0.0);
+        }
+        Hardening::Isotropic => {
+            out.push_str("*PLASTIC\n");
+            table(&mut out, h);
+        }
+        Hardening::Kinematic => {
+            out.push_str("*PLASTIC,HARDENING=KINEMATIC\n");
+            table(&mut out, h);
+        }
+        Hardening::Mixed => {
+            out.push_str("*PLASTIC,HARDENING=COMBINED\n");
+            table(&mut out, 0.5 * h);
+            out.push_str("*CYCLIC HARDENING\n");
+            table(&mut out, 0.5 * h);
+        }
     }
     out.push_str("*SOLID SECTION,ELSET=STRIP,MATERIAL=WEBBING\n");
     let _ = writeln!(

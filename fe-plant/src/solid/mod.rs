@@ -3,7 +3,7 @@
 //!
 //! The model (DESIGN.md, "solid backend"): the strip `L x b x t`, half its width by symmetry,
 //! C3D20R elements, `NLGEOM`, von Mises plasticity with the plant's yield stress and optional
-//! linear hardening (`sigma_y = S + H eps_p`, isotropic or kinematic). The clamped face
+//! linear hardening (`sigma_y = S + H eps_p`, isotropic, kinematic or mixed). The clamped face
 //! `x = 0` is fixed; the gripped face `x = L` is a `*RIGID BODY` whose rotation node is
 //! turned about the width axis:
 //!
@@ -37,7 +37,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{GripperMode, PlantConfig};
 use crate::error::{FeError, Phase};
-use crate::material::Hardening;
 use crate::plant::{
     BendOutcome, EndLoad, EndPose, PathPoint, ANGLE_TOL_REL_FREE, ANGLE_TOL_REL_PIVOT,
 };
@@ -228,13 +227,6 @@ impl SolidPlant {
     pub fn new(config: PlantConfig, settings: SolidSettings) -> Result<Self, FeError> {
         config.validate()?;
         settings.validate()?;
-        let m = &config.material;
-        if m.hardening_modulus > 0.0 && m.hardening == Hardening::Mixed {
-            return Err(FeError::InvalidConfig {
-                field: "hardening",
-                reason: "the solid backend has isotropic and kinematic hardening, not mixed".into(),
-            });
-        }
         ccx_version(&settings.ccx)?;
         let (model, probes) = deck::model(&config, &settings.mesh);
         Ok(Self {

@@ -286,7 +286,7 @@ struct EvalArgs {
     /// the grid flags override it [default: beam].
     #[arg(long, value_parser = ["beam", "solid"])]
     plant: Option<String>,
-    /// Solid mesh, LENGTHxHALF_WIDTHxTHICKNESS divisions [default: 24x2x4].
+    /// Solid mesh, LENGTHxHALF_WIDTHxTHICKNESS divisions [default: 24x2x8].
     #[arg(long = "solid-mesh")]
     solid_mesh: Option<String>,
     /// The CalculiX binary [default: ccx].

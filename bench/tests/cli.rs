@@ -845,7 +845,7 @@ fn bad_curves_are_refused_naming_the_line() {
 #[test]
 fn eval_on_the_solid_plant_runs_its_grid_and_says_so() {
     // Sim-to-real on the CalculiX solid (coarse mesh: the plumbing, not the numbers; the
-    // README's table is the 24x2x4 run). Needs ccx; SPRINGBACK_SKIP_SOLID=1 skips.
+    // README table is a finer run). Needs ccx; SPRINGBACK_SKIP_SOLID=1 skips.
     let refused = |args: &[&str], needle: &str| {
         let mut all = vec!["eval", "-q"];
         all.extend(args);

@@ -16,7 +16,7 @@ pub struct BackendArgs {
     #[arg(long, value_parser = ["beam", "solid"])]
     pub backend: Option<String>,
     /// Solid mesh: element divisions along the length, across the half width and through the
-    /// thickness (default 24x2x4).
+    /// thickness (default 24x2x8).
     #[arg(long)]
     pub solid_mesh: Option<String>,
     /// Threads of each `ccx` run (default 1: a dataset runs one plant per worker thread).

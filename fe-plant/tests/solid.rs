@@ -73,10 +73,19 @@ fn pure_moment_springback_is_gardiners_within_one_percent() {
     if skip() {
         return;
     }
-    // The default mesh, 24 x 2 x 4: a narrow strip under a pure moment is Gardiner's
-    // uniaxial bending (its assumptions hold but for the 3-D stress state at the clamp).
+    // A narrow strip under a pure moment is Gardiner's uniaxial bending (its assumptions
+    // hold but for the 3-D stress state at the clamp). 24 x 2 x 4: under a pure moment the
+    // thickness divisions beyond 4 change the springback by 0.2 % (the README's table).
     let cfg = PlantConfig::default().free();
-    let mut p = SolidPlant::new(cfg, SolidSettings::default()).unwrap();
+    let settings = SolidSettings {
+        mesh: SolidMesh {
+            length: 24,
+            half_width: 2,
+            thickness: 4,
+        },
+        ..SolidSettings::default()
+    };
+    let mut p = SolidPlant::new(cfg, settings).unwrap();
     let u = deg(20.0);
     let o = p.bend(u).unwrap();
     let g = u - gardiner(u, cfg.gardiner_c());

@@ -58,13 +58,16 @@ pub struct SolidMesh {
 }
 
 impl Default for SolidMesh {
-    /// `24 x 2 x 4`: the coarsest mesh whose pure-moment springback stays within about 0.3 %
-    /// of finer meshes (the README's solid mesh study).
+    /// `24 x 2 x 8`. Along the length and across the width 24 and 2 divisions are converged
+    /// (doubling either moves a 20-deg pivot bend's springback by 0.04 %); through the
+    /// thickness the pivot mode converges slowly and not monotonically (2, 4, 6, 8, 12
+    /// divisions: 3.283, 3.426, 3.548, 3.520, 3.504 deg), and 8 is within 0.5 % of 12. Under
+    /// a pure moment every mesh from 12 x 1 x 2 up is within 0.4 % (the README's table).
     fn default() -> Self {
         Self {
             length: 24,
             half_width: 2,
-            thickness: 4,
+            thickness: 8,
         }
     }
 }

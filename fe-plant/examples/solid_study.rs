@@ -2,8 +2,8 @@
 //! CalculiX solid side by side against Gardiner, the 10, 8, 5-deg sequence, and the solid's
 //! mesh convergence. Markdown on stdout; cases run two at a time, one `ccx` thread each.
 //!
-//! `cargo run --release -p fe-plant --example solid_study -- [angles] [sequence] [mesh]`
-//! (all three without arguments). About 40 minutes on two cores.
+//! `cargo run --release -p fe-plant --example solid_study -- [angles] [pivot] [sequence] [mesh]`
+//! (all four without arguments). About 90 minutes on two cores.
 
 use std::time::Instant;
 
@@ -51,9 +51,16 @@ fn mode(free: bool) -> PlantConfig {
     }
 }
 
+/// The mesh of the first tables: the coarsest whose pure-moment springback is converged.
+const MESH_4: SolidMesh = SolidMesh {
+    length: 24,
+    half_width: 2,
+    thickness: 4,
+};
+
 fn angles() {
     let us = [3.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0];
-    let mesh = SolidMesh::default();
+    let mesh = MESH_4;
     let cases: Vec<(bool, f64)> = [true, false]
         .into_iter()
         .flat_map(|f| us.iter().map(move |&u| (f, u)))
@@ -94,9 +101,35 @@ fn angles() {
     println!();
 }
 
+/// Pivot bends on the default mesh (converged through the thickness).
+fn pivot() {
+    let us = [3.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0];
+    let mesh = SolidMesh::default();
+    let rows: Vec<_> = us
+        .par_iter()
+        .map(|&u| {
+            let cfg = mode(false);
+            (u, run(cfg, None, &[u]), run(cfg, Some(mesh), &[u]))
+        })
+        .collect();
+    println!("### Pivot bends on the default solid mesh ({mesh})\n");
+    println!("| u [deg] | beam x [deg] | solid x [deg] | beam springback vs solid | solid [s] |");
+    println!("|---|---|---|---|---|");
+    for (u, (b, _), (s, ts)) in rows {
+        let (sb_b, sb_s) = (u - b[0].to_degrees(), u - s[0].to_degrees());
+        println!(
+            "| {u} | {:.3} | {:.3} | {:+.2} % | {ts:.1} |",
+            b[0].to_degrees(),
+            s[0].to_degrees(),
+            100.0 * (sb_b - sb_s) / sb_s
+        );
+    }
+    println!();
+}
+
 fn sequence() {
     let inputs = [10.0, 8.0, 5.0];
-    let mesh = SolidMesh::default();
+    let mesh = MESH_4;
     let rows: Vec<_> = [true, false]
         .par_iter()
         .map(|&free| {
@@ -131,6 +164,7 @@ fn mesh() {
         (24, 2, 2),
         (24, 2, 6),
         (24, 2, 8),
+        (24, 2, 12),
     ];
     let cases: Vec<(bool, SolidMesh)> = [true, false]
         .into_iter()
@@ -177,6 +211,9 @@ fn main() {
         .expect("one pool");
     if want("angles") {
         angles();
+    }
+    if want("pivot") {
+        pivot();
     }
     if want("sequence") {
         sequence();

@@ -526,32 +526,7 @@ impl BendingPlant {
                 detail: format!("scaled residual {residual:.3e} above tolerance {tol:.3e}"),
             });
         }
-        let rel = match self.config.gripper {
-            GripperMode::Free => ANGLE_TOL_REL_FREE,
-            GripperMode::Pivot { .. } => ANGLE_TOL_REL_PIVOT,
-        };
-        let tol = ANGLE_TOL_ABS + rel * out.u.abs();
-        let (lo, hi) = if out.u >= 0.0 {
-            (out.x_before, out.loaded_angle)
-        } else {
-            (out.loaded_angle, out.x_before)
-        };
-        let inside = out.x_after >= lo - tol && out.x_after <= hi + tol;
-        if !inside {
-            return Err(FeError::Invariant {
-                check: "released-angle-range",
-                phase: Phase::Release,
-                detail: format!(
-                    "released angle {} deg outside [{}, {}] deg (start {} deg, input {} deg)",
-                    out.x_after.to_degrees(),
-                    lo.to_degrees(),
-                    hi.to_degrees(),
-                    out.x_before.to_degrees(),
-                    out.u.to_degrees()
-                ),
-            });
-        }
-        Ok(())
+        released_in_range(out, self.config.gripper, ANGLE_TOL_ABS)
     }
 
     /// Runs a phase `lambda: 0 -> 1` in `n` nominal increments, halving a failed step (and
@@ -619,6 +594,41 @@ impl BendingPlant {
         }
         Ok(())
     }
+}
+
+/// The released-angle range check of every bend, shared by the beam and the solid plants:
+/// `x_k - tol <= x_{k+1} <= x_k + u + tol` for `u > 0` (mirrored for `u < 0`), with
+/// `tol = abs + rel |u|`, `rel` [`ANGLE_TOL_REL_FREE`] or [`ANGLE_TOL_REL_PIVOT`].
+pub(crate) fn released_in_range(
+    out: &BendOutcome,
+    gripper: GripperMode,
+    abs: f64,
+) -> Result<(), FeError> {
+    let rel = match gripper {
+        GripperMode::Free => ANGLE_TOL_REL_FREE,
+        GripperMode::Pivot { .. } => ANGLE_TOL_REL_PIVOT,
+    };
+    let tol = abs + rel * out.u.abs();
+    let (lo, hi) = if out.u >= 0.0 {
+        (out.x_before, out.loaded_angle)
+    } else {
+        (out.loaded_angle, out.x_before)
+    };
+    if out.x_after >= lo - tol && out.x_after <= hi + tol {
+        return Ok(());
+    }
+    Err(FeError::Invariant {
+        check: "released-angle-range",
+        phase: Phase::Release,
+        detail: format!(
+            "released angle {} deg outside [{}, {}] deg (start {} deg, input {} deg)",
+            out.x_after.to_degrees(),
+            lo.to_degrees(),
+            hi.to_degrees(),
+            out.x_before.to_degrees(),
+            out.u.to_degrees()
+        ),
+    })
 }
 
 /// Absolute part of the released-angle range check's tolerance \[rad\].

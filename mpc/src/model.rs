@@ -185,19 +185,7 @@ impl GpEnhanced {
         kernel: Kernel,
         options: &GpOptions,
     ) -> Result<Self, MpcError> {
-        if samples.is_empty() {
-            return Err(MpcError::Data("no samples".into()));
-        }
-        let mut x = Vec::with_capacity(2 * samples.len());
-        let mut y = Vec::with_capacity(samples.len());
-        for (i, s) in samples.iter().enumerate() {
-            if !(s.x.is_finite() && s.u.is_finite() && s.x_next.is_finite()) {
-                return Err(MpcError::Data(format!("sample {i} is not finite: {s:?}")));
-            }
-            x.extend([s.x, s.u]);
-            y.push(s.x_next - gardiner.predict(s.x, s.u));
-        }
-        let gp = GaussianProcess::fit(kernel, &x, 2, &y, options)?;
+        let gp = fit_residuals(samples, |x, u| gardiner.predict(x, u), kernel, options)?;
         Ok(Self {
             gardiner,
             gp,
@@ -214,19 +202,7 @@ impl GpEnhanced {
         kernel: Kernel,
         options: &GpOptions,
     ) -> Result<Self, MpcError> {
-        if samples.is_empty() {
-            return Err(MpcError::Data("no samples".into()));
-        }
-        let mut x = Vec::with_capacity(2 * samples.len());
-        let mut y = Vec::with_capacity(samples.len());
-        for (i, s) in samples.iter().enumerate() {
-            if !(s.x.is_finite() && s.u.is_finite() && s.x_next.is_finite()) {
-                return Err(MpcError::Data(format!("sample {i} is not finite: {s:?}")));
-            }
-            x.extend([s.x, s.u]);
-            y.push(s.x_next - base.predict(s.x, s.u));
-        }
-        let gp = GaussianProcess::fit(kernel, &x, 2, &y, options)?;
+        let gp = fit_residuals(samples, |x, u| base.predict(x, u), kernel, options)?;
         Ok(Self {
             gardiner: base.gardiner,
             gp,
@@ -262,6 +238,28 @@ impl GpEnhanced {
     pub fn residual(&self, x: f64, u: f64) -> f64 {
         self.gp.predict_mean(&[x, u]).unwrap_or(f64::NAN)
     }
+}
+
+/// A GP on the residuals `x_next - prior(x, u)` of `samples`, inputs `[x, u]`.
+fn fit_residuals(
+    samples: &[Sample],
+    prior: impl Fn(f64, f64) -> f64,
+    kernel: Kernel,
+    options: &GpOptions,
+) -> Result<GaussianProcess, MpcError> {
+    if samples.is_empty() {
+        return Err(MpcError::Data("no samples".into()));
+    }
+    let mut x = Vec::with_capacity(2 * samples.len());
+    let mut y = Vec::with_capacity(samples.len());
+    for (i, s) in samples.iter().enumerate() {
+        if !(s.x.is_finite() && s.u.is_finite() && s.x_next.is_finite()) {
+            return Err(MpcError::Data(format!("sample {i} is not finite: {s:?}")));
+        }
+        x.extend([s.x, s.u]);
+        y.push(s.x_next - prior(s.x, s.u));
+    }
+    Ok(GaussianProcess::fit(kernel, &x, 2, &y, options)?)
 }
 
 impl SpringbackModel for GpEnhanced {

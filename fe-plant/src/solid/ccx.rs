@@ -64,6 +64,14 @@ pub(crate) fn solid_err(detail: String) -> FeError {
     FeError::Solid { detail }
 }
 
+/// The error of a CalculiX binary that cannot be started, with how to get one.
+pub(crate) fn not_runnable(program: &str, e: &std::io::Error) -> FeError {
+    solid_err(format!(
+        "could not run `{program}` ({e}): install CalculiX (Debian: apt-get install \
+         calculix-ccx) or name its binary in solid.ccx"
+    ))
+}
+
 /// Runs `program -i job` in `dir` on `deck` with `threads` threads and reads the results.
 pub(crate) fn run(
     program: &str,
@@ -87,12 +95,7 @@ pub(crate) fn run(
         .env("CCX_NPROC_RESULTS", &n)
         .env("CCX_NPROC_STIFFNESS", &n)
         .output()
-        .map_err(|e| {
-            solid_err(format!(
-                "could not run `{program}` ({e}): install CalculiX (Debian: apt-get install \
-                 calculix-ccx) or name its binary in solid.ccx"
-            ))
-        })?;
+        .map_err(|e| not_runnable(program, &e))?;
     let text = format!(
         "{}\n{}",
         String::from_utf8_lossy(&output.stdout),

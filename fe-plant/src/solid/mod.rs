@@ -37,9 +37,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{GripperMode, PlantConfig};
 use crate::error::{FeError, Phase};
-use crate::plant::{
-    BendOutcome, EndLoad, EndPose, PathPoint, ANGLE_TOL_REL_FREE, ANGLE_TOL_REL_PIVOT,
-};
+use crate::plant::{released_in_range, BendOutcome, EndLoad, EndPose, PathPoint};
 
 use ccx::{solid_err, Frame, RunOutput};
 use deck::{DeckBend, GripLoads, Probes, MM};
@@ -173,12 +171,7 @@ pub fn ccx_version(program: &str) -> Result<String, FeError> {
     let out = std::process::Command::new(program)
         .arg("-v")
         .output()
-        .map_err(|e| {
-            solid_err(format!(
-                "could not run `{program}` ({e}): install CalculiX (Debian: apt-get install \
-                 calculix-ccx) or name its binary in solid.ccx"
-            ))
-        })?;
+        .map_err(|e| ccx::not_runnable(program, &e))?;
     let text = String::from_utf8_lossy(&out.stdout);
     text.split_whitespace()
         .skip_while(|w| *w != "Version")
@@ -653,30 +646,6 @@ impl SolidPlant {
                 ),
             });
         }
-        let rel = match self.config.gripper {
-            GripperMode::Free => ANGLE_TOL_REL_FREE,
-            GripperMode::Pivot { .. } => ANGLE_TOL_REL_PIVOT,
-        };
-        let tol = print_angle + rel * out.u.abs();
-        let (lo, hi) = if out.u >= 0.0 {
-            (out.x_before, out.loaded_angle)
-        } else {
-            (out.loaded_angle, out.x_before)
-        };
-        if out.x_after < lo - tol || out.x_after > hi + tol {
-            return Err(FeError::Invariant {
-                check: "released-angle-range",
-                phase: Phase::Release,
-                detail: format!(
-                    "released angle {} deg outside [{}, {}] deg (start {} deg, input {} deg)",
-                    out.x_after.to_degrees(),
-                    lo.to_degrees(),
-                    hi.to_degrees(),
-                    out.x_before.to_degrees(),
-                    out.u.to_degrees()
-                ),
-            });
-        }
-        Ok(())
+        released_in_range(out, self.config.gripper, print_angle)
     }
 }

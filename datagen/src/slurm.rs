@@ -40,7 +40,7 @@ pub struct SlurmSettings {
     pub datagen: PathBuf,
 }
 
-/// What [`write`] produced.
+/// What [`write()`] produced.
 #[derive(Debug, Clone)]
 pub struct SlurmJob {
     /// Seconds per virgin bend used for the estimate.

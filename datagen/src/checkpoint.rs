@@ -50,6 +50,7 @@ pub fn fingerprint(cfg: &GenerateConfig, shard: Option<Shard>) -> String {
     c.solid.work_dir = None;
     c.solid.keep_files = false;
     c.solid.ccx = String::new();
+    c.solid.timeout_s = 0.0;
     let text = format!(
         "{}\nshard {:?}",
         serde_json::to_string(&c).unwrap_or_default(),

@@ -31,6 +31,9 @@ pub struct BackendArgs {
     /// Keep every solid run's folder (deck and results) under this folder.
     #[arg(long)]
     pub solid_keep: Option<std::path::PathBuf>,
+    /// Longest one `ccx` run may take, in seconds, before the bend fails (default 3600).
+    #[arg(long)]
+    pub solid_timeout_s: Option<f64>,
 }
 
 impl BackendArgs {
@@ -65,6 +68,9 @@ impl BackendArgs {
         if let Some(c) = &self.ccx {
             solid.ccx = c.clone();
         }
+        if let Some(t) = self.solid_timeout_s {
+            solid.timeout_s = t;
+        }
         if let Some(dir) = &self.solid_keep {
             solid.work_dir = Some(dir.clone());
             solid.keep_files = true;
@@ -85,6 +91,7 @@ pub(crate) fn validate_solid(solid: &SolidSettings) -> Result<(), DatagenError> 
                 "solid.threads" => "solid-threads",
                 "solid.loading_increments" => "solid-increments",
                 "solid.ccx" => "ccx",
+                "solid.timeout_s" => "solid-timeout-s",
                 _ => "config",
             },
             reason: format!("{reason} (config field `{field}`)"),

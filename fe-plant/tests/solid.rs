@@ -364,3 +364,44 @@ fn a_failing_solver_is_an_error_naming_the_phase_and_the_plant_keeps_its_state()
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[cfg(unix)]
+#[test]
+fn a_solver_past_its_time_limit_is_stopped_and_the_bend_fails() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = std::env::temp_dir().join(format!("springback-slow-ccx-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fake = dir.join("ccx");
+    std::fs::write(
+        &fake,
+        "#!/bin/sh\nif [ \"$1\" = -v ]; then echo 'This is Version 2.20'; exit 201; fi\nexec sleep 30\n",
+    )
+    .unwrap();
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let settings = SolidSettings {
+        ccx: fake.to_string_lossy().into_owned(),
+        work_dir: Some(dir.clone()),
+        timeout_s: 0.5,
+        ..coarse()
+    };
+    let mut p = SolidPlant::new(PlantConfig::default(), settings).unwrap();
+    let t = std::time::Instant::now();
+    let e = p.bend(deg(10.0)).unwrap_err().to_string();
+    assert!(
+        t.elapsed().as_secs_f64() < 10.0,
+        "not stopped: {:?}",
+        t.elapsed()
+    );
+    assert!(
+        e.contains("time limit") && e.contains("solid.timeout_s"),
+        "{e}"
+    );
+    assert_eq!(p.bends(), 0);
+    let mut s = coarse();
+    s.timeout_s = f64::NAN;
+    assert!(SolidPlant::new(PlantConfig::default(), s)
+        .unwrap_err()
+        .to_string()
+        .contains("solid.timeout_s"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -72,21 +72,31 @@ pub(crate) fn not_runnable(program: &str, e: &std::io::Error) -> FeError {
     ))
 }
 
-/// Runs `program -i job` in `dir` on `deck` with `threads` threads and reads the results.
+/// Runs `program -i job` in `dir` on `deck` with `threads` threads, for at most `timeout`,
+/// and reads the results.
 pub(crate) fn run(
     program: &str,
     threads: usize,
+    timeout: std::time::Duration,
     dir: &Path,
     deck: &str,
 ) -> Result<RunOutput, FeError> {
     let inp = dir.join("job.inp");
     std::fs::write(&inp, deck).map_err(|e| solid_err(format!("{}: {e}", inp.display())))?;
     // A stale result of an earlier run in the same folder must not be read as this one's.
-    for ext in ["dat", "sta", "cvg", "frd"] {
+    for ext in ["dat", "sta", "cvg", "frd", "log"] {
         let _ = std::fs::remove_file(dir.join(format!("job.{ext}")));
     }
     let n = threads.to_string();
-    let output = Command::new(program)
+    // The solver's output goes to a file in the folder (kept with a failed run), so waiting
+    // for it cannot block on a full pipe, and a run past `timeout` is killed.
+    let log_path = dir.join("job.log");
+    let log = std::fs::File::create(&log_path)
+        .map_err(|e| solid_err(format!("{}: {e}", log_path.display())))?;
+    let err_log = log
+        .try_clone()
+        .map_err(|e| solid_err(format!("{}: {e}", log_path.display())))?;
+    let mut child = Command::new(program)
         .arg("-i")
         .arg("job")
         .current_dir(dir)
@@ -94,13 +104,30 @@ pub(crate) fn run(
         .env("CCX_NPROC_EQUATION_SOLVER", &n)
         .env("CCX_NPROC_RESULTS", &n)
         .env("CCX_NPROC_STIFFNESS", &n)
-        .output()
+        .stdin(std::process::Stdio::null())
+        .stdout(log)
+        .stderr(err_log)
+        .spawn()
         .map_err(|e| not_runnable(program, &e))?;
-    let text = format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
+    let started = std::time::Instant::now();
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(status)) => break status,
+            Ok(None) if started.elapsed() > timeout => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(solid_err(format!(
+                    "`{program}` ran past the time limit of {} s (solid.timeout_s) and was \
+                     stopped; deck and results kept in {}",
+                    timeout.as_secs(),
+                    dir.display()
+                )));
+            }
+            Ok(None) => std::thread::sleep(std::time::Duration::from_millis(20)),
+            Err(e) => return Err(solid_err(format!("waiting for `{program}`: {e}"))),
+        }
+    };
+    let text = std::fs::read_to_string(&log_path).unwrap_or_default();
     let errors: Vec<String> = text
         .lines()
         .filter(|l| l.contains("*ERROR"))
@@ -110,10 +137,9 @@ pub(crate) fn run(
     let sta = std::fs::read_to_string(dir.join("job.sta")).unwrap_or_default();
     let frames = parse_dat(&dat)?;
     let (steps, last_step, last_time) = parse_sta(&sta);
-    if errors.is_empty() && !output.status.success() {
+    if errors.is_empty() && !status.success() {
         return Err(solid_err(format!(
-            "`{program}` exited with {} in {}",
-            output.status,
+            "`{program}` exited with {status} in {}",
             dir.display()
         )));
     }

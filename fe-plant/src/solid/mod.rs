@@ -121,6 +121,8 @@ pub struct SolidSettings {
     pub work_dir: Option<PathBuf>,
     /// Keep every run's folder (deck, `.dat`, `.sta`); by default only a failed run's is kept.
     pub keep_files: bool,
+    /// Longest one `ccx` run may take \[s\] before it is stopped and the bend fails.
+    pub timeout_s: f64,
 }
 
 impl Default for SolidSettings {
@@ -133,6 +135,7 @@ impl Default for SolidSettings {
             ccx: "ccx".into(),
             work_dir: None,
             keep_files: false,
+            timeout_s: 3600.0,
         }
     }
 }
@@ -156,6 +159,15 @@ impl SolidSettings {
         range("solid.loading_increments", self.loading_increments, 1000)?;
         range("solid.release_increments", self.release_increments, 1000)?;
         range("solid.threads", self.threads, 256)?;
+        if !(self.timeout_s.is_finite() && self.timeout_s > 0.0) {
+            return Err(FeError::InvalidConfig {
+                field: "solid.timeout_s",
+                reason: format!(
+                    "must be a positive number of seconds, got {}",
+                    self.timeout_s
+                ),
+            });
+        }
         if self.ccx.trim().is_empty() {
             return Err(FeError::InvalidConfig {
                 field: "solid.ccx",
@@ -345,6 +357,7 @@ impl SolidPlant {
         let out = ccx::run(
             &self.settings.ccx,
             self.settings.threads,
+            std::time::Duration::from_secs_f64(self.settings.timeout_s),
             dir,
             &self.deck_of(bends),
         )?;

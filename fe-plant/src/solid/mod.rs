@@ -371,7 +371,7 @@ impl SolidPlant {
         let k = self.history.len() + 1;
         // The .sta file lists the converged increments: the step after the last one that
         // finished, or the one in progress, is the one that failed.
-        let (phase, reached) = if out.last_step == 0 {
+        let (step, reached) = if out.last_step == 0 {
             (1, 0.0)
         } else {
             let r = out.last_time - (out.last_step - 1) as f64;
@@ -381,9 +381,9 @@ impl SolidPlant {
                 (out.last_step, r)
             }
         };
-        let what = if phase + 1 < 2 * k {
-            format!("the replay of bend {} (step {phase})", phase.div_ceil(2))
-        } else if phase % 2 == 1 {
+        let what = if step + 1 < 2 * k {
+            format!("the replay of bend {} (step {step})", step.div_ceil(2))
+        } else if step % 2 == 1 {
             format!("the {} phase of bend {k}", Phase::Loading)
         } else {
             format!("the {} phase of bend {k}", Phase::Release)

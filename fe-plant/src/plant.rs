@@ -41,6 +41,14 @@ pub struct EndPose {
     pub theta: f64,
 }
 
+impl EndPose {
+    /// The point a distance `d` \[m\] behind the end on its tangent,
+    /// `(x - d cos theta, y - d sin theta)`: the pivot gripper's pivot for a bend from here.
+    pub fn behind(&self, d: f64) -> (f64, f64) {
+        (self.x - d * self.theta.cos(), self.y - d * self.theta.sin())
+    }
+}
+
 /// Loads the gripper applies to the end node (global axes, moment about the end node).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct EndLoad {
@@ -263,10 +271,7 @@ impl BendingPlant {
         let gripper = self.config.gripper;
         let pivot = match gripper {
             GripperMode::Free => None,
-            GripperMode::Pivot { distance } => Some((
-                start.x - distance * start.theta.cos(),
-                start.y - distance * start.theta.sin(),
-            )),
+            GripperMode::Pivot { distance } => Some(start.behind(distance)),
         };
         // The commanded end pose after a rotation phi.
         let commanded = |phi: f64| -> EndPose {

@@ -140,10 +140,7 @@ fn the_pivot_gripper_turns_the_face_on_its_circle_and_regrips_at_the_released_po
     let mut p = SolidPlant::new(cfg, coarse()).unwrap();
     for u in [10.0, 8.0, -5.0] {
         let start = p.end_pose();
-        let pivot = (
-            start.x - distance * start.theta.cos(),
-            start.y - distance * start.theta.sin(),
-        );
+        let pivot = start.behind(distance);
         let o = p.bend(deg(u)).unwrap();
         for q in o.path.iter().filter(|q| q.loading) {
             let r = (q.end.x - pivot.0).hypot(q.end.y - pivot.1);
@@ -223,6 +220,7 @@ fn a_seeded_sweep_of_plants_and_inputs_gives_checked_bends_or_errors() {
     // the legal range: every result passed the plant's checks (a bend that breaks one is an
     // error, never a number), so here the outcomes are checked once more from outside.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(16);
+    let mut bent = 0;
     for case in 0..5 {
         let mut cfg = PlantConfig::default();
         let grades = fe_plant::Grade::ALL;
@@ -253,6 +251,7 @@ fn a_seeded_sweep_of_plants_and_inputs_gives_checked_bends_or_errors() {
                         o.x_after.to_degrees()
                     );
                     assert_eq!(p.angle(), o.x_after);
+                    bent += 1;
                 }
                 Err(e) => {
                     // An error leaves the plant as it was.
@@ -261,6 +260,8 @@ fn a_seeded_sweep_of_plants_and_inputs_gives_checked_bends_or_errors() {
             }
         }
     }
+    // The sweep checks bends, not only refusals.
+    assert!(bent >= 5, "only {bent} of 10 bends succeeded");
 }
 
 #[test]

@@ -525,8 +525,8 @@ impl SolidPlant {
             GripperMode::Free => 0.0,
             GripperMode::Pivot { distance } => distance,
         };
-        let p = self.pose;
-        [p.x - d * p.theta.cos(), p.y - d * p.theta.sin()]
+        let (x, y) = self.pose.behind(d);
+        [x, y]
     }
 
     /// One printed increment in the beam plant's axes and SI units for the full width. With

@@ -1,13 +1,15 @@
-//! The isotropic kernel's hot loops with the CPU's widest vectors, chosen at run time: AVX-512
-//! (8 lanes) or AVX2 + FMA (4 lanes) on x86-64, the portable 4-lane code of [`crate::fastexp`]
-//! elsewhere. A default x86-64 build may only assume SSE2 (2 lanes), so without run-time
-//! dispatch the exp-bound sums below would run at a quarter of the speed of an AVX-512 core.
+//! The isotropic kernel's hot loops, written once over [`pulp::Simd`] and run with the CPU's
+//! widest vectors, chosen at run time: AVX-512 (8 lanes) or AVX2 + FMA (4 lanes) on x86-64,
+//! pulp's native set elsewhere, one lane ([`pulp::Scalar`]) on request. A default x86-64 build
+//! may only assume SSE2 (2 lanes), so without run-time dispatch the exp-bound sums below would
+//! run at a quarter of the speed of an AVX-512 core. `pulp` compiles each variant with its
+//! target features enabled, so the module holds no `unsafe`.
 //!
-//! Every routine computes the same quantities in all variants, with the same `exp` (Cody–Waite
-//! reduction, the degree-11 polynomial `fastexp::EXP_POLY`, `2^k` in the exponent bits). The
-//! vector variants fuse multiply-adds and sum in a different order, so they agree with the
-//! portable code to a few ulp of each term, not bit for bit; on one machine the chosen
-//! variant, and so every result, is fixed.
+//! Every variant computes the same quantities with the same `exp` (Cody–Waite reduction, the
+//! degree-11 polynomial `fastexp::EXP_POLY`, `2^k` in the exponent bits). The vector variants
+//! fuse multiply-adds and sum over their own lane count, so they agree with each other to a
+//! few ulp of each term, not bit for bit; on one machine the chosen variant, and so every
+//! result, is fixed.
 //!
 //! Kernels (`e_i = exp(c |x - x_i|^2)`, `c < 0`, inputs in column layout `cols[d * n_pad + i]`,
 //! `n_pad` a multiple of [`PAD`], padded points with weight 0):
@@ -19,67 +21,79 @@
 //! * [`trace_sums`]: the four sums of a Gram column in the likelihood gradient's traces;
 //! * [`forward_packed`], [`backward_packed`]: the triangular solves with a packed Cholesky
 //!   factor (the predictive variance).
-#![allow(unsafe_code)]
-// SAFETY (the module's invariants): a `#[target_feature]` function is only called with an
-// `Isa` that `supported` confirmed on this CPU; every vector load and store goes through a
-// bounds-checked slice of exactly `N` elements (`load`, `store`).
 
-use crate::fastexp::{exp4, exp4_flush};
+use crate::fastexp::{exp4_flush, EXP_POLY, FLUSH_ARG, LN2_HI, LN2_LO, MIN_ARG, ROUND};
+use pulp::{Simd, WithSimd};
 
 /// Padding of the column layout: a multiple of every vector width used here.
 pub(crate) const PAD: usize = 8;
 
-/// Largest input dimension with a vector path; higher dimensions use the portable code.
-const MAX_VEC_DIM: usize = 4;
+/// Largest input dimension with a vector path; higher dimensions take one lane at a time.
+const MAX_VEC_DIM: usize = 8;
 
-/// The instruction sets with a vector path.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// The instruction sets with a vector path, each holding pulp's proof that this CPU has it.
+#[derive(Debug, Clone, Copy)]
 pub(crate) enum Isa {
-    /// The portable 4-lane code (vectorised to whatever the build targets).
+    /// One lane at a time ([`pulp::Scalar`], unfused multiply-adds).
     Portable,
     /// AVX2 with FMA, 4 lanes.
     #[cfg(target_arch = "x86_64")]
-    Avx2,
+    Avx2(pulp::x86::V3),
     /// AVX-512F, 8 lanes.
     #[cfg(target_arch = "x86_64")]
-    Avx512,
+    Avx512(pulp::x86::V4),
+    /// pulp's widest set for this target.
+    #[cfg(not(target_arch = "x86_64"))]
+    Native(pulp::Arch),
 }
 
 impl Isa {
-    /// The vector variants, widest first.
-    #[cfg(target_arch = "x86_64")]
-    const VECTOR: [Isa; 2] = [Isa::Avx512, Isa::Avx2];
-    #[cfg(not(target_arch = "x86_64"))]
-    const VECTOR: [Isa; 0] = [];
+    /// The vector variants this CPU can run, widest first.
+    fn vector() -> Vec<Isa> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let v4 = pulp::x86::V4::try_new().map(Isa::Avx512);
+            let v3 = pulp::x86::V3::try_new().map(Isa::Avx2);
+            v4.into_iter().chain(v3).collect()
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            vec![Isa::Native(pulp::Arch::new())]
+        }
+    }
 
-    /// This CPU can run the variant (`std` caches the detection).
-    fn supported(self) -> bool {
+    /// Runs `op` with this variant's lanes.
+    #[inline(always)]
+    fn run<Op: WithSimd>(self, op: Op) -> Op::Output {
         match self {
-            Isa::Portable => true,
+            Isa::Portable => Simd::vectorize(pulp::Scalar::new(), op),
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => {
-                std::arch::is_x86_feature_detected!("avx2")
-                    && std::arch::is_x86_feature_detected!("fma")
-            }
+            Isa::Avx2(s) => Simd::vectorize(s, op),
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            Isa::Avx512(s) => Simd::vectorize(s, op),
+            #[cfg(not(target_arch = "x86_64"))]
+            Isa::Native(a) => a.dispatch(op),
         }
     }
 }
 
-/// The widest instruction set this CPU has, or the portable path when the environment variable
-/// [`FORCE_ENV`] is `portable`; chosen once per process.
+/// The widest instruction set this CPU has; the environment variable [`FORCE_ENV`] set to
+/// `portable` chooses the one-lane path, `avx2` the 4-lane one where the CPU has it (for
+/// comparisons); chosen once per process.
 #[inline]
 pub(crate) fn isa() -> Isa {
     static CHOSEN: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
     *CHOSEN.get_or_init(|| {
-        if std::env::var(FORCE_ENV).is_ok_and(|v| v == "portable") {
-            return Isa::Portable;
+        let vector = Isa::vector();
+        match std::env::var(FORCE_ENV).as_deref() {
+            Ok("portable") => Isa::Portable,
+            #[cfg(target_arch = "x86_64")]
+            Ok("avx2") => vector
+                .into_iter()
+                .find(|v| matches!(v, Isa::Avx2(_)))
+                .unwrap_or(Isa::Portable),
+            _ => vector.into_iter().next().unwrap_or(Isa::Portable),
         }
-        Isa::VECTOR
-            .into_iter()
-            .find(|v| v.supported())
-            .unwrap_or(Isa::Portable)
     })
 }
 
@@ -92,7 +106,7 @@ pub(crate) const FORCE_ENV: &str = "SPRINGBACK_SIMD";
 #[cfg(test)]
 pub(crate) fn available() -> Vec<Isa> {
     std::iter::once(Isa::Portable)
-        .chain(Isa::VECTOR.into_iter().filter(|v| v.supported()))
+        .chain(Isa::vector())
         .collect()
 }
 
@@ -119,6 +133,12 @@ impl Columns<'_> {
             "argument too short"
         );
     }
+
+    /// Column `d` as whole vectors of `S` (`n_pad` is a multiple of every lane count).
+    #[inline(always)]
+    fn column<S: Simd>(&self, d: usize) -> &[S::f64s] {
+        S::as_simd_f64s(&self.cols[d * self.n_pad..][..self.n_pad]).0
+    }
 }
 
 /// `(sum_i a_i e_i, [sum_i a_i e_i (x_d - x_{i,d})]_d)` with `e_i = exp(c |x - x_i|^2)`; the
@@ -133,39 +153,29 @@ pub(crate) fn rbf_sums(
     g: &mut [f64; 8],
 ) -> f64 {
     t.check(x, a);
-    assert!(t.dim <= 8, "dim <= 8");
-    match (isa, t.dim) {
-        #[cfg(target_arch = "x86_64")]
-        (Isa::Avx512, 1..=MAX_VEC_DIM) => unsafe { avx512::rbf_sums(t, x, c, a, grad, g) },
-        #[cfg(target_arch = "x86_64")]
-        (Isa::Avx2, 1..=MAX_VEC_DIM) => unsafe { avx2::rbf_sums(t, x, c, a, grad, g) },
-        _ => portable_rbf_sums(t, x, c, a, grad, g),
-    }
+    assert!(t.dim <= MAX_VEC_DIM, "dim <= 8");
+    isa.run(RbfSums {
+        t,
+        x,
+        c,
+        a,
+        grad,
+        g,
+    })
 }
 
 /// `out_i = s exp(c |x - x_i|^2)` for `i < n_pad` (`out.len() >= n_pad`).
 pub(crate) fn rbf_vector(isa: Isa, t: Columns<'_>, x: &[f64], c: f64, s: f64, out: &mut [f64]) {
     t.check(x, out);
-    match (isa, t.dim) {
-        #[cfg(target_arch = "x86_64")]
-        (Isa::Avx512, 1..=MAX_VEC_DIM) => unsafe { avx512::rbf_vector(t, x, c, s, out) },
-        #[cfg(target_arch = "x86_64")]
-        (Isa::Avx2, 1..=MAX_VEC_DIM) => unsafe { avx2::rbf_vector(t, x, c, s, out) },
-        _ => portable_rbf_vector(t, x, c, s, out),
-    }
+    assert!(t.dim <= MAX_VEC_DIM, "dim <= 8");
+    isa.run(RbfVector { t, x, c, s, out })
 }
 
 /// `out_i = s exp(c r_i)`, exactly `0` where `c r_i <` [`FLUSH_ARG`](crate::fastexp::FLUSH_ARG)
 /// (`out.len() == r.len()`).
 pub(crate) fn scaled_exp_flush(isa: Isa, c: f64, s: f64, r: &[f64], out: &mut [f64]) {
     assert_eq!(r.len(), out.len(), "slice lengths");
-    match isa {
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { avx512::scaled_exp_flush(c, s, r, out) },
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { avx2::scaled_exp_flush(c, s, r, out) },
-        Isa::Portable => portable_scaled_exp_flush(c, s, r, out),
-    }
+    isa.run(ScaledExpFlush { c, s, r, out })
 }
 
 /// `[sum a_i e_i, sum p_i e_i, sum a_i e_i r_i, sum p_i e_i r_i]` (all four slices of one
@@ -176,26 +186,16 @@ pub(crate) fn trace_sums(isa: Isa, a: &[f64], p: &[f64], e: &[f64], r: &[f64]) -
         p.len() == n && e.len() == n && r.len() == n,
         "slice lengths"
     );
-    match isa {
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { avx512::trace_sums(a, p, e, r) },
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { avx2::trace_sums(a, p, e, r) },
-        Isa::Portable => portable_trace_sums(a, p, e, r),
-    }
+    isa.run(TraceSums { a, p, e, r })
 }
 
 /// `sum_i a_i b_i` over the common length.
 pub(crate) fn dot(isa: Isa, a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    match isa {
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { avx512::dot(a, b) },
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { avx2::dot(a, b) },
-        Isa::Portable => portable_dot(a, b),
-    }
+    isa.run(Dot {
+        a: &a[..n],
+        b: &b[..n],
+    })
 }
 
 /// Solves `L v = b` in place (`x` holds `b`, then `v`), `L` lower triangular with its rows
@@ -203,40 +203,24 @@ pub(crate) fn dot(isa: Isa, a: &[f64], b: &[f64]) -> f64 {
 /// `v_i = (b_i - sum_{j<i} L_ij v_j) / L_ii`, a dot product per row.
 pub(crate) fn forward_packed(isa: Isa, rows: &[f64], inv_diag: &[f64], x: &mut [f64]) {
     check_packed(rows, inv_diag, x);
-    match isa {
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { avx512::forward_packed(rows, inv_diag, x) },
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { avx2::forward_packed(rows, inv_diag, x) },
-        Isa::Portable => {
-            for i in 0..x.len() {
-                let row = &rows[i * (i + 1) / 2..][..i];
-                x[i] = (x[i] - portable_dot(row, &x[..i])) * inv_diag[i];
-            }
-        }
-    }
+    isa.run(Packed {
+        rows,
+        inv_diag,
+        x,
+        forward: true,
+    })
 }
 
 /// Solves `L' w = v` in place with the packed rows of [`forward_packed`], by rows: once `w_i`
 /// is known, `w_i L_ij` leaves equation `j < i` (a scaled subtraction per row).
 pub(crate) fn backward_packed(isa: Isa, rows: &[f64], inv_diag: &[f64], x: &mut [f64]) {
     check_packed(rows, inv_diag, x);
-    match isa {
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { avx512::backward_packed(rows, inv_diag, x) },
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { avx2::backward_packed(rows, inv_diag, x) },
-        Isa::Portable => {
-            for i in (0..x.len()).rev() {
-                x[i] *= inv_diag[i];
-                let (head, tail) = x.split_at_mut(i);
-                let wi = tail[0];
-                for (b, a) in head.iter_mut().zip(&rows[i * (i + 1) / 2..][..i]) {
-                    *b -= wi * a;
-                }
-            }
-        }
-    }
+    isa.run(Packed {
+        rows,
+        inv_diag,
+        x,
+        forward: false,
+    })
 }
 
 fn check_packed(rows: &[f64], inv_diag: &[f64], x: &[f64]) {
@@ -247,90 +231,184 @@ fn check_packed(rows: &[f64], inv_diag: &[f64], x: &[f64]) {
     );
 }
 
+/// `exp(x)` for `x <= 0`: the reduction and polynomial of `fastexp::exp4`, lane-wise.
 #[inline(always)]
-fn lane4(s: &[f64], j: usize) -> [f64; 4] {
-    [s[j], s[j + 1], s[j + 2], s[j + 3]]
+fn exp<S: Simd>(s: S, x: S::f64s) -> S::f64s {
+    let v = s.max_f64s(x, s.splat_f64s(MIN_ARG));
+    let t = s.mul_add_e_f64s(
+        v,
+        s.splat_f64s(std::f64::consts::LOG2_E),
+        s.splat_f64s(ROUND),
+    );
+    let k = s.sub_f64s(t, s.splat_f64s(ROUND));
+    let r = s.negate_mul_add_e_f64s(k, s.splat_f64s(LN2_HI), v);
+    let r = s.negate_mul_add_e_f64s(k, s.splat_f64s(LN2_LO), r);
+    let mut p = s.splat_f64s(EXP_POLY[0]);
+    for ci in &EXP_POLY[1..] {
+        p = s.mul_add_e_f64s(p, r, s.splat_f64s(*ci));
+    }
+    s.mul_f64s(p, pow2_from_round(s, t))
 }
 
-/// `exp(c |x - x_i|^2)` for the four points `j..j + 4`, the differences `x_d - x_{i,d}` left
-/// in `diff`.
+/// `2^k` from `t = k + ROUND` (the low bits of `t` hold `k`): the biased exponent `k + 1023`
+/// moved to bit 52 (a multiplication by `2^52`, as pulp has no 64-bit lane shift).
 #[inline(always)]
-fn portable_block(
-    t: Columns<'_>,
-    x: &[f64],
-    c: f64,
-    j: usize,
-    diff: &mut [[f64; 4]; 8],
-) -> [f64; 4] {
-    let mut d2 = [0.0; 4];
-    for d in 0..t.dim {
-        let col = lane4(&t.cols[d * t.n_pad..], j);
-        for l in 0..4 {
-            let v = x[d] - col[l];
-            d2[l] += v * v;
-            diff[d][l] = v;
+fn pow2_from_round<S: Simd>(s: S, t: S::f64s) -> S::f64s {
+    let biased = s.sub_u64s(
+        s.transmute_u64s_f64s(t),
+        s.splat_u64s(ROUND.to_bits().wrapping_sub(1023)),
+    );
+    s.transmute_f64s_u64s(s.mul_u64s(biased, s.splat_u64s(1 << 52)))
+}
+
+/// The lanes summed pairwise in a fixed order (`((a0 + a1) + (a2 + a3)) + ...`).
+#[inline(always)]
+fn hsum<S: Simd>(v: S::f64s) -> f64 {
+    fn pairwise(a: &[f64]) -> f64 {
+        match a.len() {
+            1 => a[0],
+            2 => a[0] + a[1],
+            4 => (a[0] + a[1]) + (a[2] + a[3]),
+            n => pairwise(&a[..n / 2]) + pairwise(&a[n / 2..]),
         }
     }
-    exp4(d2.map(|v| v * c))
+    pairwise(bytemuck::cast_slice::<S::f64s, f64>(std::slice::from_ref(
+        &v,
+    )))
 }
 
-fn portable_rbf_sums(
-    t: Columns<'_>,
-    x: &[f64],
-    c: f64,
-    a: &[f64],
-    grad: bool,
-    g: &mut [f64; 8],
-) -> f64 {
-    let dim = t.dim;
-    let mut acc = [0.0; 4];
-    let mut gacc = [[0.0; 4]; 8];
-    let mut diff = [[0.0; 4]; 8];
-    for j in (0..t.n_pad).step_by(4) {
-        let e = portable_block(t, x, c, j, &mut diff);
-        let al = lane4(a, j);
-        let mut w = [0.0; 4];
-        for l in 0..4 {
-            w[l] = al[l] * e[l];
-            acc[l] += w[l];
+/// `exp(c |x - x_i|^2)` for the lanes of vector `j`, the differences `x_d - x_{i,d}` left in
+/// `diff`.
+#[inline(always)]
+fn block<S: Simd, const D: usize>(
+    s: S,
+    cols: &[&[S::f64s]; D],
+    xs: &[S::f64s; D],
+    cv: S::f64s,
+    j: usize,
+    diff: &mut [S::f64s; D],
+) -> S::f64s {
+    let mut d2 = s.splat_f64s(0.0);
+    for d in 0..D {
+        diff[d] = s.sub_f64s(xs[d], cols[d][j]);
+        d2 = s.mul_add_e_f64s(diff[d], diff[d], d2);
+    }
+    exp(s, s.mul_f64s(d2, cv))
+}
+
+/// Calls `$body::<D>` with the input dimension as a constant (1 to 8).
+macro_rules! by_dim {
+    ($dim:expr, $f:ident, $($arg:expr),*) => {
+        match $dim {
+            1 => $f::<S, 1>($($arg),*),
+            2 => $f::<S, 2>($($arg),*),
+            3 => $f::<S, 3>($($arg),*),
+            4 => $f::<S, 4>($($arg),*),
+            5 => $f::<S, 5>($($arg),*),
+            6 => $f::<S, 6>($($arg),*),
+            7 => $f::<S, 7>($($arg),*),
+            _ => $f::<S, 8>($($arg),*),
         }
-        if grad {
-            for d in 0..dim {
-                for l in 0..4 {
-                    gacc[d][l] += w[l] * diff[d][l];
-                }
+    };
+}
+
+struct RbfSums<'a> {
+    t: Columns<'a>,
+    x: &'a [f64],
+    c: f64,
+    a: &'a [f64],
+    grad: bool,
+    g: &'a mut [f64; 8],
+}
+
+impl WithSimd for RbfSums<'_> {
+    type Output = f64;
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, s: S) -> f64 {
+        by_dim!(self.t.dim, rbf_sums_d, s, self)
+    }
+}
+
+#[inline(always)]
+fn rbf_sums_d<S: Simd, const D: usize>(s: S, k: RbfSums<'_>) -> f64 {
+    let cols: [&[S::f64s]; D] = std::array::from_fn(|d| k.t.column::<S>(d));
+    let xs: [S::f64s; D] = std::array::from_fn(|d| s.splat_f64s(k.x[d]));
+    let av = S::as_simd_f64s(&k.a[..k.t.n_pad]).0;
+    let cv = s.splat_f64s(k.c);
+    let mut acc = s.splat_f64s(0.0);
+    let mut gacc = [s.splat_f64s(0.0); D];
+    let mut diff = [s.splat_f64s(0.0); D];
+    for (j, aj) in av.iter().enumerate() {
+        let w = s.mul_f64s(*aj, block(s, &cols, &xs, cv, j, &mut diff));
+        acc = s.add_f64s(acc, w);
+        if k.grad {
+            for d in 0..D {
+                gacc[d] = s.mul_add_e_f64s(w, diff[d], gacc[d]);
             }
         }
     }
-    let hsum = |v: [f64; 4]| (v[0] + v[1]) + (v[2] + v[3]);
-    if grad {
-        for d in 0..dim {
-            g[d] = hsum(gacc[d]);
+    if k.grad {
+        for d in 0..D {
+            k.g[d] = hsum::<S>(gacc[d]);
         }
     }
-    hsum(acc)
+    hsum::<S>(acc)
 }
 
-fn portable_rbf_vector(t: Columns<'_>, x: &[f64], c: f64, s: f64, out: &mut [f64]) {
-    let mut diff = [[0.0; 4]; 8];
-    for j in (0..t.n_pad).step_by(4) {
-        let e = portable_block(t, x, c, j, &mut diff);
-        for l in 0..4 {
-            out[j + l] = s * e[l];
-        }
+struct RbfVector<'a> {
+    t: Columns<'a>,
+    x: &'a [f64],
+    c: f64,
+    s: f64,
+    out: &'a mut [f64],
+}
+
+impl WithSimd for RbfVector<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, s: S) {
+        by_dim!(self.t.dim, rbf_vector_d, s, self)
     }
 }
 
-fn portable_scaled_exp_flush(c: f64, s: f64, r: &[f64], out: &mut [f64]) {
-    let mut oc = out.chunks_exact_mut(4);
-    let mut rc = r.chunks_exact(4);
-    for (o, q) in (&mut oc).zip(&mut rc) {
-        let e = exp4_flush([c * q[0], c * q[1], c * q[2], c * q[3]]);
-        for l in 0..4 {
-            o[l] = s * e[l];
-        }
+#[inline(always)]
+fn rbf_vector_d<S: Simd, const D: usize>(s: S, k: RbfVector<'_>) {
+    let cols: [&[S::f64s]; D] = std::array::from_fn(|d| k.t.column::<S>(d));
+    let xs: [S::f64s; D] = std::array::from_fn(|d| s.splat_f64s(k.x[d]));
+    let (cv, sv) = (s.splat_f64s(k.c), s.splat_f64s(k.s));
+    let mut diff = [s.splat_f64s(0.0); D];
+    let out = S::as_mut_simd_f64s(&mut k.out[..k.t.n_pad]).0;
+    for (j, o) in out.iter_mut().enumerate() {
+        *o = s.mul_f64s(sv, block(s, &cols, &xs, cv, j, &mut diff));
     }
-    scalar_tail(c, s, rc.remainder(), oc.into_remainder());
+}
+
+struct ScaledExpFlush<'a> {
+    c: f64,
+    s: f64,
+    r: &'a [f64],
+    out: &'a mut [f64],
+}
+
+impl WithSimd for ScaledExpFlush<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, s: S) {
+        let (cv, sv, lim) = (
+            s.splat_f64s(self.c),
+            s.splat_f64s(self.s),
+            s.splat_f64s(FLUSH_ARG),
+        );
+        let zero = s.splat_f64s(0.0);
+        let (rv, rt) = S::as_simd_f64s(self.r);
+        let (ov, ot) = S::as_mut_simd_f64s(self.out);
+        for (o, q) in ov.iter_mut().zip(rv) {
+            let v = s.mul_f64s(cv, *q);
+            let e = s.select_f64s(s.greater_than_or_equal_f64s(v, lim), exp(s, v), zero);
+            *o = s.mul_f64s(sv, e);
+        }
+        scalar_tail(self.c, self.s, rt, ot);
+    }
 }
 
 /// The entries of [`scaled_exp_flush`] after the last full vector (any number, four at a time).
@@ -348,22 +426,35 @@ fn scalar_tail(c: f64, s: f64, r: &[f64], out: &mut [f64]) {
     }
 }
 
-fn portable_trace_sums(a: &[f64], p: &[f64], e: &[f64], r: &[f64]) -> [f64; 4] {
-    let mut acc = [[0.0; 4]; 4];
-    let body = a.len() / 4 * 4;
-    for j in (0..body).step_by(4) {
-        for l in 0..4 {
-            let i = j + l;
-            let (ae, pe) = (a[i] * e[i], p[i] * e[i]);
-            acc[0][l] += ae;
-            acc[1][l] += pe;
-            acc[2][l] += ae * r[i];
-            acc[3][l] += pe * r[i];
+struct TraceSums<'a> {
+    a: &'a [f64],
+    p: &'a [f64],
+    e: &'a [f64],
+    r: &'a [f64],
+}
+
+impl WithSimd for TraceSums<'_> {
+    type Output = [f64; 4];
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, s: S) -> [f64; 4] {
+        let (av, at) = S::as_simd_f64s(self.a);
+        let (pv, pt) = S::as_simd_f64s(self.p);
+        let (ev, et) = S::as_simd_f64s(self.e);
+        let (rv, rt) = S::as_simd_f64s(self.r);
+        let z = s.splat_f64s(0.0);
+        let (mut s0, mut s1, mut s2, mut s3) = (z, z, z, z);
+        for (((a, p), e), r) in av.iter().zip(pv).zip(ev).zip(rv) {
+            let ae = s.mul_f64s(*a, *e);
+            let pe = s.mul_f64s(*p, *e);
+            s0 = s.add_f64s(s0, ae);
+            s1 = s.add_f64s(s1, pe);
+            s2 = s.mul_add_e_f64s(ae, *r, s2);
+            s3 = s.mul_add_e_f64s(pe, *r, s3);
         }
+        let mut out = [hsum::<S>(s0), hsum::<S>(s1), hsum::<S>(s2), hsum::<S>(s3)];
+        trace_tail(&mut out, at, pt, et, rt);
+        out
     }
-    let mut out = acc.map(|v| (v[0] + v[1]) + (v[2] + v[3]));
-    trace_tail(&mut out, &a[body..], &p[body..], &e[body..], &r[body..]);
-    out
 }
 
 /// The terms of [`trace_sums`] after the last full vector, added to `out`.
@@ -378,358 +469,82 @@ fn trace_tail(out: &mut [f64; 4], a: &[f64], p: &[f64], e: &[f64], r: &[f64]) {
     }
 }
 
-fn portable_dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for l in 0..4 {
-            acc[l] += x[l] * y[l];
-        }
-    }
-    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
-    }
-    s
+struct Dot<'a> {
+    a: &'a [f64],
+    b: &'a [f64],
 }
 
-/// The vector kernels, written once over the lane operations each instruction-set module
-/// defines ([`lane_ops`] plus `flush` and `hsum`). Every entry point is compiled with `$feat`
-/// enabled, and everything it calls is inlined into it.
-#[cfg(target_arch = "x86_64")]
-macro_rules! vector_kernels {
-    ($feat:literal, $n:expr) => {
-        use super::{scalar_tail, trace_tail, Columns};
-        use crate::fastexp::{EXP_POLY, FLUSH_ARG, LN2_HI, LN2_LO, MIN_ARG, ROUND};
+impl WithSimd for Dot<'_> {
+    type Output = f64;
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, s: S) -> f64 {
+        dot_in(s, self.a, self.b)
+    }
+}
 
-        const N: usize = $n;
+/// `sum_i a_i b_i` (equal lengths) with two accumulators over pairs of vectors, then one
+/// vector, then the scalar tail.
+#[inline(always)]
+fn dot_in<S: Simd>(s: S, a: &[f64], b: &[f64]) -> f64 {
+    let (av, at) = S::as_simd_f64s(a);
+    let (bv, bt) = S::as_simd_f64s(b);
+    let z = s.splat_f64s(0.0);
+    let (mut s0, mut s1) = (z, z);
+    let (ap, bp) = (av.chunks_exact(2), bv.chunks_exact(2));
+    let (ar, br) = (ap.remainder(), bp.remainder());
+    for (x, y) in ap.zip(bp) {
+        s0 = s.mul_add_e_f64s(x[0], y[0], s0);
+        s1 = s.mul_add_e_f64s(x[1], y[1], s1);
+    }
+    if let (Some(x), Some(y)) = (ar.first(), br.first()) {
+        s0 = s.mul_add_e_f64s(*x, *y, s0);
+    }
+    let mut sum = hsum::<S>(s.add_f64s(s0, s1));
+    for (x, y) in at.iter().zip(bt) {
+        sum += x * y;
+    }
+    sum
+}
 
-        /// `exp(x)` for `x <= 0`: the same reduction and polynomial as `fastexp::exp4`.
-        #[inline(always)]
-        fn exp(x: V) -> V {
-            let v = max(x, splat(MIN_ARG));
-            let t = fma(v, splat(std::f64::consts::LOG2_E), splat(ROUND));
-            let k = sub(t, splat(ROUND));
-            let r = fnma(k, splat(LN2_HI), v);
-            let r = fnma(k, splat(LN2_LO), r);
-            let mut p = splat(EXP_POLY[0]);
-            for ci in &EXP_POLY[1..] {
-                p = fma(p, r, splat(*ci));
-            }
-            mul(p, pow2_from_round(t, ROUND))
-        }
+struct Packed<'a> {
+    rows: &'a [f64],
+    inv_diag: &'a [f64],
+    x: &'a mut [f64],
+    forward: bool,
+}
 
-        /// `exp(c |x - x_i|^2)` for the `N` points from `j`, the differences `x_d - x_{i,d}`
-        /// left in `diff`.
-        #[inline(always)]
-        fn block<const D: usize>(
-            t: Columns<'_>,
-            xs: &[V; D],
-            cv: V,
-            j: usize,
-            diff: &mut [V; D],
-        ) -> V {
-            let mut d2 = splat(0.0);
-            for d in 0..D {
-                diff[d] = sub(xs[d], load(&t.cols[d * t.n_pad + j..]));
-                d2 = fma(diff[d], diff[d], d2);
-            }
-            exp(mul(d2, cv))
-        }
-
-        #[inline(always)]
-        fn rbf_sums_d<const D: usize>(
-            t: Columns<'_>,
-            x: &[f64],
-            c: f64,
-            a: &[f64],
-            grad: bool,
-            g: &mut [f64; 8],
-        ) -> f64 {
-            let xs: [V; D] = std::array::from_fn(|d| splat(x[d]));
-            let cv = splat(c);
-            let mut acc = splat(0.0);
-            let mut gacc = [splat(0.0); D];
-            let mut diff = [splat(0.0); D];
-            for j in (0..t.n_pad).step_by(N) {
-                let w = mul(load(&a[j..]), block(t, &xs, cv, j, &mut diff));
-                acc = add(acc, w);
-                if grad {
-                    for d in 0..D {
-                        gacc[d] = fma(w, diff[d], gacc[d]);
-                    }
-                }
-            }
-            if grad {
-                for d in 0..D {
-                    g[d] = hsum(gacc[d]);
-                }
-            }
-            hsum(acc)
-        }
-
-        #[target_feature(enable = $feat)]
-        pub(super) fn rbf_sums(
-            t: Columns<'_>,
-            x: &[f64],
-            c: f64,
-            a: &[f64],
-            grad: bool,
-            g: &mut [f64; 8],
-        ) -> f64 {
-            match t.dim {
-                1 => rbf_sums_d::<1>(t, x, c, a, grad, g),
-                2 => rbf_sums_d::<2>(t, x, c, a, grad, g),
-                3 => rbf_sums_d::<3>(t, x, c, a, grad, g),
-                _ => rbf_sums_d::<4>(t, x, c, a, grad, g),
-            }
-        }
-
-        #[inline(always)]
-        fn rbf_vector_d<const D: usize>(
-            t: Columns<'_>,
-            x: &[f64],
-            c: f64,
-            s: f64,
-            out: &mut [f64],
-        ) {
-            let xs: [V; D] = std::array::from_fn(|d| splat(x[d]));
-            let (cv, sv) = (splat(c), splat(s));
-            let mut diff = [splat(0.0); D];
-            for j in (0..t.n_pad).step_by(N) {
-                store(&mut out[j..], mul(sv, block(t, &xs, cv, j, &mut diff)));
-            }
-        }
-
-        #[target_feature(enable = $feat)]
-        pub(super) fn rbf_vector(t: Columns<'_>, x: &[f64], c: f64, s: f64, out: &mut [f64]) {
-            match t.dim {
-                1 => rbf_vector_d::<1>(t, x, c, s, out),
-                2 => rbf_vector_d::<2>(t, x, c, s, out),
-                3 => rbf_vector_d::<3>(t, x, c, s, out),
-                _ => rbf_vector_d::<4>(t, x, c, s, out),
-            }
-        }
-
-        #[target_feature(enable = $feat)]
-        pub(super) fn scaled_exp_flush(c: f64, s: f64, r: &[f64], out: &mut [f64]) {
-            let (cv, sv, lim) = (splat(c), splat(s), splat(FLUSH_ARG));
-            let body = r.len() / N * N;
-            for j in (0..body).step_by(N) {
-                let v = mul(cv, load(&r[j..]));
-                store(&mut out[j..], mul(sv, flush(v, lim, exp(v))));
-            }
-            scalar_tail(c, s, &r[body..], &mut out[body..]);
-        }
-
-        #[target_feature(enable = $feat)]
-        pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
-            dot_in(a, b)
-        }
-
-        #[target_feature(enable = $feat)]
-        pub(super) fn trace_sums(a: &[f64], p: &[f64], e: &[f64], r: &[f64]) -> [f64; 4] {
-            let body = a.len() / N * N;
-            let (mut s0, mut s1, mut s2, mut s3) = (splat(0.0), splat(0.0), splat(0.0), splat(0.0));
-            for j in (0..body).step_by(N) {
-                let ev = load(&e[j..]);
-                let ae = mul(load(&a[j..]), ev);
-                let pe = mul(load(&p[j..]), ev);
-                let rv = load(&r[j..]);
-                s0 = add(s0, ae);
-                s1 = add(s1, pe);
-                s2 = fma(ae, rv, s2);
-                s3 = fma(pe, rv, s3);
-            }
-            let mut out = [hsum(s0), hsum(s1), hsum(s2), hsum(s3)];
-            trace_tail(&mut out, &a[body..], &p[body..], &e[body..], &r[body..]);
-            out
-        }
-
-        #[target_feature(enable = $feat)]
-        pub(super) fn forward_packed(rows: &[f64], inv_diag: &[f64], x: &mut [f64]) {
+impl WithSimd for Packed<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, s: S) {
+        let (rows, inv_diag, x) = (self.rows, self.inv_diag, self.x);
+        if self.forward {
             for i in 0..x.len() {
                 let row = &rows[i * (i + 1) / 2..][..i];
-                x[i] = (x[i] - dot_in(row, &x[..i])) * inv_diag[i];
+                x[i] = (x[i] - dot_in(s, row, &x[..i])) * inv_diag[i];
             }
-        }
-
-        #[target_feature(enable = $feat)]
-        pub(super) fn backward_packed(rows: &[f64], inv_diag: &[f64], x: &mut [f64]) {
+        } else {
             for i in (0..x.len()).rev() {
                 x[i] *= inv_diag[i];
                 let (head, tail) = x.split_at_mut(i);
-                sub_scaled_in(tail[0], &rows[i * (i + 1) / 2..][..i], head);
+                sub_scaled_in(s, tail[0], &rows[i * (i + 1) / 2..][..i], head);
             }
         }
-
-        #[inline(always)]
-        fn dot_in(a: &[f64], b: &[f64]) -> f64 {
-            let body = a.len() / (2 * N) * (2 * N);
-            let (mut s0, mut s1) = (splat(0.0), splat(0.0));
-            for j in (0..body).step_by(2 * N) {
-                s0 = fma(load(&a[j..]), load(&b[j..]), s0);
-                s1 = fma(load(&a[j + N..]), load(&b[j + N..]), s1);
-            }
-            let mut body = body;
-            if a.len() - body >= N {
-                s0 = fma(load(&a[body..]), load(&b[body..]), s0);
-                body += N;
-            }
-            let mut s = hsum(add(s0, s1));
-            for (x, y) in a[body..].iter().zip(&b[body..]) {
-                s += x * y;
-            }
-            s
-        }
-
-        #[inline(always)]
-        fn sub_scaled_in(s: f64, x: &[f64], y: &mut [f64]) {
-            let body = x.len() / N * N;
-            let sv = splat(s);
-            for j in (0..body).step_by(N) {
-                let v = fnma(sv, load(&x[j..]), load(&y[j..]));
-                store(&mut y[j..], v);
-            }
-            for (b, a) in y[body..].iter_mut().zip(&x[body..]) {
-                *b -= s * a;
-            }
-        }
-    };
+    }
 }
 
-/// The arithmetic lane operations of one instruction set, from its intrinsics: `splat`,
-/// `load` and `store` of the first `N` values of a slice (bounds-checked), `add`, `sub`, `mul`,
-/// `fma(a, b, c) = a b + c`, `fnma(a, b, c) = c - a b`, `max`, and `pow2_from_round`.
-#[cfg(target_arch = "x86_64")]
-macro_rules! lane_ops {
-    ($set1:ident, $loadu:ident, $storeu:ident, $add:ident, $sub:ident, $mul:ident,
-     $fmadd:ident, $fnmadd:ident, $max:ident, $as_int:ident, $sub_i:ident, $set1_i:ident,
-     $add_i:ident, $shl_i:ident, $as_float:ident) => {
-        /// `2^k` from `t = k + ROUND` (the low bits of `t` hold `k`).
-        #[inline(always)]
-        fn pow2_from_round(t: V, round: f64) -> V {
-            unsafe {
-                let k = $sub_i($as_int(t), $set1_i(round.to_bits() as i64));
-                $as_float($shl_i::<52>($add_i(k, $set1_i(1023))))
-            }
-        }
-        #[inline(always)]
-        fn splat(v: f64) -> V {
-            unsafe { $set1(v) }
-        }
-        #[inline(always)]
-        fn load(s: &[f64]) -> V {
-            let s = &s[..N];
-            unsafe { $loadu(s.as_ptr()) }
-        }
-        #[inline(always)]
-        fn store(s: &mut [f64], v: V) {
-            let s = &mut s[..N];
-            unsafe { $storeu(s.as_mut_ptr(), v) }
-        }
-        #[inline(always)]
-        fn add(a: V, b: V) -> V {
-            unsafe { $add(a, b) }
-        }
-        #[inline(always)]
-        fn sub(a: V, b: V) -> V {
-            unsafe { $sub(a, b) }
-        }
-        #[inline(always)]
-        fn mul(a: V, b: V) -> V {
-            unsafe { $mul(a, b) }
-        }
-        #[inline(always)]
-        fn fma(a: V, b: V, c: V) -> V {
-            unsafe { $fmadd(a, b, c) }
-        }
-        #[inline(always)]
-        fn fnma(a: V, b: V, c: V) -> V {
-            unsafe { $fnmadd(a, b, c) }
-        }
-        #[inline(always)]
-        fn max(a: V, b: V) -> V {
-            unsafe { $max(a, b) }
-        }
-    };
-}
-
-#[cfg(target_arch = "x86_64")]
-mod avx512 {
-    use std::arch::x86_64::*;
-    type V = __m512d;
-
-    lane_ops!(
-        _mm512_set1_pd,
-        _mm512_loadu_pd,
-        _mm512_storeu_pd,
-        _mm512_add_pd,
-        _mm512_sub_pd,
-        _mm512_mul_pd,
-        _mm512_fmadd_pd,
-        _mm512_fnmadd_pd,
-        _mm512_max_pd,
-        _mm512_castpd_si512,
-        _mm512_sub_epi64,
-        _mm512_set1_epi64,
-        _mm512_add_epi64,
-        _mm512_slli_epi64,
-        _mm512_castsi512_pd
-    );
-    /// `e` where `v >= lim`, `0` where `v < lim`.
-    #[inline(always)]
-    fn flush(v: V, lim: V, e: V) -> V {
-        unsafe { _mm512_maskz_mov_pd(_mm512_cmp_pd_mask::<_CMP_GE_OQ>(v, lim), e) }
+/// `y -= w x` (equal lengths).
+#[inline(always)]
+fn sub_scaled_in<S: Simd>(s: S, w: f64, x: &[f64], y: &mut [f64]) {
+    let wv = s.splat_f64s(w);
+    let (xv, xt) = S::as_simd_f64s(x);
+    let (yv, yt) = S::as_mut_simd_f64s(y);
+    for (b, a) in yv.iter_mut().zip(xv) {
+        *b = s.negate_mul_add_e_f64s(wv, *a, *b);
     }
-    /// The lanes summed pairwise in a fixed order.
-    #[inline(always)]
-    fn hsum(v: V) -> f64 {
-        let mut a = [0.0; 8];
-        unsafe { _mm512_storeu_pd(a.as_mut_ptr(), v) };
-        ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]))
+    for (b, a) in yt.iter_mut().zip(xt) {
+        *b -= w * a;
     }
-
-    vector_kernels!("avx512f", 8);
-}
-
-#[cfg(target_arch = "x86_64")]
-mod avx2 {
-    use std::arch::x86_64::*;
-    type V = __m256d;
-
-    lane_ops!(
-        _mm256_set1_pd,
-        _mm256_loadu_pd,
-        _mm256_storeu_pd,
-        _mm256_add_pd,
-        _mm256_sub_pd,
-        _mm256_mul_pd,
-        _mm256_fmadd_pd,
-        _mm256_fnmadd_pd,
-        _mm256_max_pd,
-        _mm256_castpd_si256,
-        _mm256_sub_epi64,
-        _mm256_set1_epi64x,
-        _mm256_add_epi64,
-        _mm256_slli_epi64,
-        _mm256_castsi256_pd
-    );
-    /// `e` where `v >= lim`, `0` where `v < lim`.
-    #[inline(always)]
-    fn flush(v: V, lim: V, e: V) -> V {
-        unsafe { _mm256_and_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(v, lim), e) }
-    }
-    /// The lanes summed pairwise in a fixed order.
-    #[inline(always)]
-    fn hsum(v: V) -> f64 {
-        let mut a = [0.0; 4];
-        unsafe { _mm256_storeu_pd(a.as_mut_ptr(), v) };
-        (a[0] + a[1]) + (a[2] + a[3])
-    }
-
-    vector_kernels!("avx2,fma", 4);
 }
 
 #[cfg(test)]

@@ -644,7 +644,13 @@ fn the_fit_reports_every_start_and_the_bounds_it_ends_on() {
         "first among equals"
     );
     assert!((top - gp.log_marginal_likelihood()).abs() <= 1e-9 * top.abs());
-    assert_eq!(r.starts[best].theta, gp.kernel().theta());
+    // The kernel keeps exp(theta) and gives back its log: equal up to that round trip.
+    for (a, b) in r.starts[best].theta.iter().zip(gp.kernel().theta()) {
+        assert!(
+            (a - b).abs() <= 2.0 * f64::EPSILON * b.abs().max(1.0),
+            "{a} vs {b}"
+        );
+    }
     for s in &r.starts {
         assert_eq!(s.at_bound.len(), 3);
         assert!(s.termination.is_some(), "{s:?}");

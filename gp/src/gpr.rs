@@ -13,6 +13,9 @@
 //! `K^-1` is formed from the factor only for the gradient's trace term. Inputs and targets can
 //! be normalised to zero mean and unit variance; predictions are returned in original units.
 //!
+//! The kernel's own work (the Gram matrix, the gradient's contraction, cross-covariances) goes
+//! through its [`Covariance`](crate::covariance) implementation.
+//!
 //! For the paper's kernel `s2 rbf(l) + n2 delta` (isotropic, or ARD with one length scale per
 //! input) with free `s2` and `n2`, the maximum-likelihood search profiles the signal variance
 //! out: at fixed `(l, lam = (n2 + jitter) / s2)` the best `s2` is `y^T (E + lam I)^-1 y / n`
@@ -30,8 +33,9 @@
 use faer::Mat;
 use serde::{Deserialize, Serialize};
 
+use crate::covariance::{sq_diffs, sq_dists, Compiled, Covariance, Inputs, ScaledRbf};
 use crate::error::GpError;
-use crate::kernel::{sq_dist, Hyper, Kernel};
+use crate::kernel::Kernel;
 use crate::optim::{cauchy_step, minimize_box, Termination};
 use crate::simd;
 
@@ -129,10 +133,11 @@ pub struct GaussianProcess {
     alpha: Vec<f64>,
     jitter_used: f64,
     lml: f64,
-    /// `(variance, length^2)` when the kernel is `constant * rbf [+ white]` (fast path).
-    iso: Option<(f64, f64)>,
-    /// Fast path layout: normalised inputs column by column (`dim x n_pad`) and `alpha`,
-    /// both padded with zeros to a multiple of 4 (padded terms have `alpha = 0`).
+    /// The kernel as the covariance interface evaluates it (recognised or as a tree).
+    cov: Compiled,
+    /// Column layout for the vectorised kernels: normalised inputs column by column
+    /// (`dim x n_pad`) and `alpha`, both zero-padded to a multiple of `simd::PAD` (padded
+    /// terms have `alpha = 0`).
     xt_pad: Vec<f64>,
     alpha_pad: Vec<f64>,
     /// The Cholesky factor `L` (`K + jitter I = L L^T`), its rows packed (row `i` holds
@@ -206,10 +211,7 @@ impl GaussianProcess {
     fn assemble(c: Conditioned, lml: f64) -> Self {
         let n = c.alpha.len();
         let dim = c.dim;
-        let iso = c
-            .kernel
-            .as_iso_rbf()
-            .map(|k| (k.variance.value, k.length.value * k.length.value));
+        let cov = Compiled::of(&c.kernel);
         let n_pad = n.div_ceil(simd::PAD) * simd::PAD;
         let mut xt_pad = vec![0.0; dim * n_pad];
         for i in 0..n {
@@ -229,7 +231,7 @@ impl GaussianProcess {
         let mut whitened: Vec<f64> = c.y_raw.iter().map(|v| (v - c.y_mean) / c.y_std).collect();
         simd::forward_packed(simd::isa(), &chol_rows, &chol_inv_diag, &mut whitened);
         Self {
-            iso,
+            cov,
             whitened,
             fit_report: None,
             xt_pad,
@@ -261,12 +263,12 @@ impl GaussianProcess {
         -0.5 * fit - log_det - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln()
     }
 
-    /// `k(X, x)` at a normalised point, through the kernel tree (the generic path).
+    /// `k(X, x)` at a normalised point (length `n`).
     fn kernel_vector(&self, xn: &[f64]) -> Vec<f64> {
-        self.x
-            .chunks(self.dim)
-            .map(|xi| self.kernel.eval(xn, xi, false))
-            .collect()
+        let mut k = vec![0.0; self.alpha_pad.len()];
+        self.cov.cross(&self.inputs(), xn, &mut k);
+        k.truncate(self.len());
+        k
     }
 
     fn normalised_targets(&self, y: &[f64]) -> Vec<f64> {
@@ -332,12 +334,16 @@ impl GaussianProcess {
         Ok(())
     }
 
-    /// The padded column layout of the normalised inputs.
-    fn columns(&self) -> simd::Columns<'_> {
-        simd::Columns {
-            cols: &self.xt_pad,
-            n_pad: self.alpha_pad.len(),
+    /// The normalised training inputs in both layouts.
+    fn inputs(&self) -> Inputs<'_> {
+        Inputs {
+            rows: &self.x,
             dim: self.dim,
+            cols: simd::Columns {
+                cols: &self.xt_pad,
+                n_pad: self.alpha_pad.len(),
+                dim: self.dim,
+            },
         }
     }
 }

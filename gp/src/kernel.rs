@@ -173,58 +173,6 @@ impl Kernel {
         }
     }
 
-    /// `Product(Constant, inner)` or `Sum(Product(Constant, inner), White)` split into the
-    /// variance, what `inner` matches, and the noise if there is one.
-    fn constant_times<'a, T>(
-        &'a self,
-        inner: impl Fn(&'a Kernel) -> Option<T>,
-    ) -> Option<(Hyper, T, Option<Hyper>)> {
-        let prod = |k: &'a Kernel| match k {
-            Kernel::Product(a, b) => match a.as_ref() {
-                Kernel::Constant { variance } => inner(b).map(|t| (*variance, t)),
-                _ => None,
-            },
-            _ => None,
-        };
-        match self {
-            Kernel::Sum(a, b) => match (prod(a), b.as_ref()) {
-                (Some((v, t)), Kernel::White { noise }) => Some((v, t, Some(*noise))),
-                _ => None,
-            },
-            other => prod(other).map(|(v, t)| (v, t, None)),
-        }
-    }
-
-    /// `s2 ARD(l_1..l_d) (+ White(n2))` as plain numbers, if this kernel is exactly
-    /// `Product(Constant, Ard)` or `Sum(Product(Constant, Ard), White)`: the likelihood then
-    /// takes the fast path of the isotropic kernel, with one weighted distance per pair.
-    pub fn as_ard_rbf(&self) -> Option<ArdRbf> {
-        self.constant_times(|k| match k {
-            Kernel::Ard { length_scales } => Some(length_scales.clone()),
-            _ => None,
-        })
-        .map(|(variance, lengths, noise)| ArdRbf {
-            variance,
-            lengths,
-            noise,
-        })
-    }
-
-    /// The paper's isotropic kernel `s2 RBF(l) (+ White(n2))` as plain numbers, if this kernel
-    /// is exactly `Product(Constant, Rbf)` or `Sum(Product(Constant, Rbf), White)`: the GP
-    /// then takes a fast path (one exp per pair, no recursion).
-    pub fn as_iso_rbf(&self) -> Option<IsoRbf> {
-        self.constant_times(|k| match k {
-            Kernel::Rbf { length_scale } => Some(*length_scale),
-            _ => None,
-        })
-        .map(|(variance, length, noise)| IsoRbf {
-            variance,
-            length,
-            noise,
-        })
-    }
-
     /// Input dimension the kernel requires, if it fixes one (ARD).
     pub fn input_dim(&self) -> Option<usize> {
         match self {
@@ -366,29 +314,6 @@ impl Kernel {
         }
         Ok(())
     }
-}
-
-/// The ARD kernel `variance * exp(-1/2 sum_d (x_d - x'_d)^2 / length_d^2) + noise [same
-/// point]`.
-#[derive(Debug, Clone)]
-pub struct ArdRbf {
-    /// Signal variance.
-    pub variance: Hyper,
-    /// One length scale per input dimension.
-    pub lengths: Vec<Hyper>,
-    /// White-noise variance, if the kernel has that term.
-    pub noise: Option<Hyper>,
-}
-
-/// The isotropic kernel `variance * exp(-r^2 / (2 length^2)) + noise [same point]`.
-#[derive(Debug, Clone, Copy)]
-pub struct IsoRbf {
-    /// Signal variance.
-    pub variance: Hyper,
-    /// Length scale.
-    pub length: Hyper,
-    /// White-noise variance, if the kernel has that term.
-    pub noise: Option<Hyper>,
 }
 
 /// Squared Euclidean distance.

@@ -16,6 +16,7 @@
 //! assert!((gp.predict_mean(&[0.5]).unwrap() - 3f64.sin()).abs() < 1e-2);
 //! ```
 
+pub mod covariance;
 pub mod error;
 mod fastexp;
 pub mod gpr;
@@ -23,6 +24,7 @@ pub mod kernel;
 pub mod optim;
 mod simd;
 
+pub use covariance::{Compiled, ScaledRbf, Slot};
 pub use error::GpError;
 pub use gpr::{FitReport, GaussianProcess, GpOptions, Prediction, StartReport};
 pub use kernel::{Hyper, Kernel};

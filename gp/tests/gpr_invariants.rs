@@ -2,7 +2,7 @@
 //! improvement, analytic gradient vs finite differences, std^2 = diag(cov), restarts never
 //! lower the optimum, normalised vs raw fits, a hand-derived likelihood, prediction gradients,
 //! and bad input.
-use gp::{GaussianProcess, GpError, GpOptions, Hyper, Kernel};
+use gp::{GaussianProcess, GpError, GpOptions, Hyper, Kernel, ScaledRbf};
 
 /// `f(x) = x sin(x)` on 1-D points, as in scikit-learn's tests.
 fn data_1d() -> (Vec<f64>, Vec<f64>) {
@@ -62,12 +62,20 @@ fn noisy_kernel() -> Kernel {
 /// `variance * ARD(lengths) + White(noise)` with the product's factors swapped, so that no fast
 /// path recognises it: the generic kernel-tree evaluation. Its log-hyperparameters come in the
 /// order lengths, variance, noise.
+/// `s2 ARD(l) + n2 delta` with the factors in the other order and a fixed unit constant among
+/// them: the same covariance, which the scaled-RBF recognition refuses (two constants), so it
+/// goes through the kernel tree, an independent implementation of every quantity.
 fn generic_ard(variance: Hyper, lengths: Vec<Hyper>, noise: Hyper) -> Kernel {
     Kernel::Sum(
         Box::new(Kernel::Product(
-            Box::new(Kernel::Ard {
-                length_scales: lengths,
-            }),
+            Box::new(Kernel::Product(
+                Box::new(Kernel::Ard {
+                    length_scales: lengths,
+                }),
+                Box::new(Kernel::Constant {
+                    variance: Hyper::fixed(1.0),
+                }),
+            )),
             Box::new(Kernel::Constant { variance }),
         )),
         Box::new(Kernel::White { noise }),
@@ -491,9 +499,9 @@ fn parallel_restarts_give_the_same_fit_on_any_thread_count() {
 
 #[test]
 fn isotropic_fast_paths_agree_with_the_generic_kernel_evaluation() {
-    // The same covariance written as ARD with equal length scales, factors in the other order
-    // (no fast path recognises it), goes through the generic kernel-tree evaluation: an
-    // independent implementation of every prediction.
+    // The same covariance written as ARD with equal length scales and a unit constant (no fast
+    // path recognises it) goes through the generic kernel-tree evaluation: an independent
+    // implementation of every prediction.
     let (x, y) = data_2d_noisy();
     let (v, l, n) = (1.7, 0.8, 0.02);
     let iso = Kernel::constant_rbf_white(Hyper::fixed(v), Hyper::fixed(l), Hyper::fixed(n));
@@ -502,7 +510,7 @@ fn isotropic_fast_paths_agree_with_the_generic_kernel_evaluation() {
         vec![Hyper::fixed(l), Hyper::fixed(l)],
         Hyper::fixed(n),
     );
-    assert!(ard.as_ard_rbf().is_none() && ard.as_iso_rbf().is_none());
+    assert!(ScaledRbf::of(&ard).is_none());
     let o = GpOptions {
         optimize: false,
         normalize_x: true,
@@ -587,7 +595,7 @@ fn ard_fast_path_agrees_with_the_generic_kernel_evaluation() {
     let fast = ard_kernel();
     let h = |v: f64| Hyper::new(v, 1e-3, 1e3);
     let slow = generic_ard(h(1.0), vec![h(1.0), h(1.0)], h(1e-3));
-    assert!(fast.as_ard_rbf().is_some() && slow.as_ard_rbf().is_none());
+    assert!(ScaledRbf::of(&fast).is_some_and(|r| r.ard) && ScaledRbf::of(&slow).is_none());
     let o = GpOptions {
         optimize: false,
         normalize_x: true,
@@ -670,4 +678,50 @@ fn the_fit_reports_every_start_and_the_bounds_it_ends_on() {
         .fit_report()
         .is_none());
     assert!(gp.refit(|_| true).unwrap().fit_report().is_none());
+}
+
+#[test]
+fn a_reordered_kernel_takes_the_fast_path_with_its_own_gradient_order() {
+    // White first and Rbf before Constant: the same covariance as the paper's kernel, which
+    // the recognition must find (a kernel tree's order used to decide the fast path silently).
+    // Same arithmetic, so the same likelihood and predictions bit for bit; the gradient comes
+    // in the tree's own order (noise, length, variance).
+    let (x, y) = data_2d_noisy();
+    let (v, l, n) = (
+        Hyper::new(1.7, 1e-3, 1e3),
+        Hyper::new(0.8, 1e-3, 1e3),
+        Hyper::new(0.02, 1e-8, 1.0),
+    );
+    let standard = Kernel::constant_rbf_white(v, l, n);
+    let reordered = Kernel::Sum(
+        Box::new(Kernel::White { noise: n }),
+        Box::new(Kernel::Product(
+            Box::new(Kernel::Rbf { length_scale: l }),
+            Box::new(Kernel::Constant { variance: v }),
+        )),
+    );
+    assert!(ScaledRbf::of(&reordered).is_some_and(|r| !r.is_standard_order()));
+    let o = GpOptions {
+        optimize: false,
+        normalize_x: true,
+        ..opts(0)
+    };
+    let a = GaussianProcess::fit(standard, &x, 2, &y, &o).unwrap();
+    let b = GaussianProcess::fit(reordered, &x, 2, &y, &o).unwrap();
+    assert_eq!(a.log_marginal_likelihood(), b.log_marginal_likelihood());
+    for p in [[0.3, 0.2], [1.7, 2.2], [10.0, 10.0]] {
+        assert_eq!(a.predict(&p).unwrap(), b.predict(&p).unwrap());
+    }
+    let (la, ga) = a.lml_at(&a.kernel().theta()).unwrap();
+    let (lb, gb) = b.lml_at(&b.kernel().theta()).unwrap();
+    assert_eq!(la, lb);
+    assert_eq!([gb[2], gb[1], gb[0]], [ga[0], ga[1], ga[2]]);
+    // And the fit searches both to the same optimum.
+    let fit = |k: Kernel| GaussianProcess::fit(k, &x, 2, &y, &opts(2)).unwrap();
+    let (fa, fb) = (fit(a.kernel().clone()), fit(b.kernel().clone()));
+    let (ta, tb) = (fa.kernel().theta(), fb.kernel().theta());
+    assert!((fa.log_marginal_likelihood() - fb.log_marginal_likelihood()).abs() < 1e-6);
+    for (p, q) in ta.iter().zip([tb[2], tb[1], tb[0]]) {
+        assert!((p - q).abs() < 1e-3, "{ta:?} vs {tb:?}");
+    }
 }

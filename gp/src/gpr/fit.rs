@@ -73,15 +73,15 @@ impl GaussianProcess {
             .collect();
         let yn: Vec<f64> = y.iter().map(|v| (v - y_mean) / y_std).collect();
 
-        let r2 = if kernel.as_iso_rbf().is_some() {
-            sq_dists(&xn, dim)
-        } else {
-            Vec::new()
+        // The pairwise distances the scaled-RBF kernel reads, made once for every restart.
+        let rbf = ScaledRbf::of(&kernel);
+        let r2 = match &rbf {
+            Some(r) if !r.ard => sq_dists(&xn, dim),
+            _ => Vec::new(),
         };
-        let d2 = if kernel.as_ard_rbf().is_some() {
-            sq_diffs(&xn, dim)
-        } else {
-            Vec::new()
+        let d2 = match &rbf {
+            Some(r) if r.ard => sq_diffs(&xn, dim),
+            _ => Vec::new(),
         };
         let data = Data {
             x: &xn,
@@ -99,8 +99,8 @@ impl GaussianProcess {
         }
         // Final factorisation with the jitter ladder.
         let mut jitter = opts.jitter;
-        let mut ev = data.evaluator(jitter, 0);
-        ev.fill(&kernel, false);
+        let mut ev = data.evaluator(jitter);
+        ev.fill(&kernel);
         let scale = (0..n).map(|i| ev.k[(i, i)]).sum::<f64>() / n as f64;
         let mut attempt = 0;
         let lml = loop {
@@ -113,7 +113,7 @@ impl GaussianProcess {
             }
             jitter = (jitter * 10.0).max(1e-10 * scale.max(f64::MIN_POSITIVE));
             ev.jitter = jitter;
-            ev.fill(&kernel, false);
+            ev.fill(&kernel);
         };
         let Factor { l: chol, alpha, .. } = ev.fac;
         let mut gp = Self::assemble(
@@ -158,22 +158,9 @@ impl GaussianProcess {
         let mut xn = vec![0.0; dim];
         self.normalise(x, &mut xn);
         // l = L^-1 k*, through the packed rows.
-        let mut l = match self.iso.filter(|_| dim <= 8) {
-            Some((s2, l2)) => {
-                let mut k = vec![0.0; self.alpha_pad.len()];
-                simd::rbf_vector(isa, self.columns(), &xn, -0.5 / l2, s2, &mut k);
-                k.truncate(n);
-                k
-            }
-            None => (0..n)
-                .map(|i| {
-                    self.kernel
-                        .eval(&xn, &self.x[i * dim..(i + 1) * dim], false)
-                })
-                .collect(),
-        };
+        let mut l = self.kernel_vector(&xn);
         simd::forward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut l);
-        let d2 = self.kernel.eval(&xn, &xn, true) + self.jitter_used - simd::dot(isa, &l, &l);
+        let d2 = self.cov.k_same(&xn) + self.jitter_used - simd::dot(isa, &l, &l);
         if !(d2 > 0.0 && d2.is_finite()) {
             return Err(GpError::NotPositiveDefinite {
                 jitter: self.jitter_used,
@@ -283,7 +270,7 @@ impl GaussianProcess {
             .iter()
             .map(|v| (v - self.y_mean) / self.y_std)
             .collect();
-        let mut ev = Evaluator::new(&self.x, &yn, self.dim, self.options.jitter, k.n_free());
+        let mut ev = Evaluator::new(&self.x, &yn, self.dim, self.options.jitter);
         let mut g = vec![0.0; k.n_free()];
         match ev.neg_lml(&k, Some(&mut g)) {
             Some(v) => Ok((-v, g.iter().map(|x| -x).collect())),
@@ -339,7 +326,7 @@ pub(super) fn search(
     opts: &GpOptions,
 ) -> Searched {
     let bounds = kernel.log_bounds();
-    let mut ev = data.evaluator(opts.jitter, bounds.len());
+    let mut ev = data.evaluator(opts.jitter);
     let mut work = kernel.clone();
     let mut f = |theta: &[f64], g: Option<&mut [f64]>| {
         // The optimiser's vectors have the kernel's length by construction.
@@ -435,7 +422,7 @@ pub(super) fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> (Ke
     // Ranked by the likelihood the fit ends with (the Gram matrix with the jitter on its
     // diagonal), not by each search's own objective: the profiled search keeps the jitter
     // inside its variance, and two optima within ~1e-6 of each other could swap order.
-    let mut ev = data.evaluator(opts.jitter, 0);
+    let mut ev = data.evaluator(opts.jitter);
     let mut report = FitReport::default();
     let mut best: Option<(f64, Vec<f64>)> = None;
     for (i, (r, start)) in results.into_iter().zip(starts).enumerate() {

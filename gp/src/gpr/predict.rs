@@ -1,33 +1,11 @@
-//! Prediction: posterior mean, variance and their input gradients, one point or a batch, on
-//! the isotropic fast path or through the kernel tree.
+//! Prediction: posterior mean, variance and their input gradients, one point or a batch,
+//! through the kernel's [`Covariance`](crate::covariance) implementation.
 
 use faer::Mat;
 
 use super::*;
 
 impl GaussianProcess {
-    /// The isotropic fast path: `sum_i alpha_i s2 exp(-|x - x_i|^2 / (2 l^2))` over normalised
-    /// inputs ([`simd::rbf_sums`]), and, with `grad`, its gradient
-    /// `-sum_i alpha_i k_i (x - x_i) / l^2` written into `grad` (length `dim <= 8`).
-    fn iso_sum(&self, s2: f64, l2: f64, xn: &[f64], grad: Option<&mut [f64]>) -> f64 {
-        let mut g = [0.0; 8];
-        let m = simd::rbf_sums(
-            simd::isa(),
-            self.columns(),
-            xn,
-            -0.5 / l2,
-            &self.alpha_pad,
-            grad.is_some(),
-            &mut g,
-        );
-        if let Some(out) = grad {
-            for (o, gd) in out.iter_mut().zip(g) {
-                *o = -s2 * gd / l2;
-            }
-        }
-        s2 * m
-    }
-
     /// The round-off scale of the posterior mean at `x`: `y_std * sum_i |alpha_i k(x, x_i)|`.
     /// The mean is a sum of terms of this size that cancel near the data (a near-interpolating
     /// GP has large `alpha`), so any two evaluation orders agree to a few `1e-16` of it, not of
@@ -40,7 +18,7 @@ impl GaussianProcess {
             .alpha
             .iter()
             .zip(self.x.chunks_exact(self.dim))
-            .map(|(a, xi)| (a * self.kernel.eval(&xn, xi, false)).abs())
+            .map(|(a, xi)| (a * self.cov.k(&xn, xi)).abs())
             .sum();
         Ok(self.y_std * s)
     }
@@ -58,14 +36,9 @@ impl GaussianProcess {
             &mut buf
         };
         self.normalise(x, xn);
-        let mut m = 0.0;
-        if let Some((s2, l2)) = self.iso.filter(|_| self.dim <= 8) {
-            m = self.iso_sum(s2, l2, xn, None);
-        } else {
-            for (a, xi) in self.alpha.iter().zip(self.x.chunks_exact(self.dim)) {
-                m += a * self.kernel.eval(xn, xi, false);
-            }
-        }
+        let m = self
+            .cov
+            .weighted_sum(&self.inputs(), xn, &self.alpha_pad, None);
         Ok(self.y_mean + self.y_std * m)
     }
 
@@ -92,15 +65,9 @@ impl GaussianProcess {
             (&mut b1, &mut b2)
         };
         self.normalise(x, xn);
-        let mut m = 0.0;
-        if let Some((s2, l2)) = self.iso.filter(|_| self.dim <= 8) {
-            m = self.iso_sum(s2, l2, xn, Some(g));
-        } else {
-            for (a, xi) in self.alpha.iter().zip(self.x.chunks_exact(self.dim)) {
-                m += a * self.kernel.eval(xn, xi, false);
-                self.kernel.add_grad_input(xn, xi, *a, g);
-            }
-        }
+        let m = self
+            .cov
+            .weighted_sum(&self.inputs(), xn, &self.alpha_pad, Some(g));
         for ((o, gi), s) in grad.iter_mut().zip(g.iter()).zip(&self.x_std) {
             *o = self.y_std * gi / s;
         }
@@ -108,44 +75,31 @@ impl GaussianProcess {
     }
 
     /// Posterior mean and variance at `x`, with their gradients with respect to `x`:
-    /// `var(x) = k(x, x) - k*' K^-1 k*` through `v = L^-1 k*`, and
-    /// `dvar/dx = -2 (K^-1 k*)' dk*/dx`.
+    /// `var(x) = k(x, x) - k*' K^-1 k*` through `v = L^-1 k*` and `w = L^-T v = K^-1 k*` (both
+    /// by rows of the packed factor: dot products forward, scaled subtractions backward), and
+    /// `dvar/dx = -2 w' dk*/dx`.
     pub fn predict(&self, x: &[f64]) -> Result<Prediction, GpError> {
         self.check_point(x)?;
-        if let Some((s2, l2)) = self.iso.filter(|_| self.dim <= 8) {
-            return Ok(self.predict_iso(s2, l2, x));
-        }
-        let n = self.len();
-        let mut xn = vec![0.0; self.dim];
+        let dim = self.dim;
+        let mut xn = vec![0.0; dim];
         self.normalise(x, &mut xn);
-        let mut ks = self.kernel_vector(&xn);
-        let mean_n: f64 = (0..n).map(|i| self.alpha[i] * ks[i]).sum();
-        // Gradient of the mean.
-        let mut gm = vec![0.0; self.dim];
-        for i in 0..n {
-            self.kernel.add_grad_input(
-                &xn,
-                &self.x[i * self.dim..(i + 1) * self.dim],
-                self.alpha[i],
-                &mut gm,
-            );
-        }
-        // v = L^-1 k*, w = L^-T v = K^-1 k*.
+        let k = self.kernel_vector(&xn);
         let isa = simd::isa();
-        simd::forward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut ks);
-        let vv: f64 = ks.iter().map(|v| v * v).sum();
-        let prior = self.kernel.eval(&xn, &xn, false);
-        let var_n = (prior - vv).max(0.0);
-        simd::backward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut ks);
-        let mut gv = vec![0.0; self.dim];
-        for i in 0..n {
-            self.kernel.add_grad_input(
-                &xn,
-                &self.x[i * self.dim..(i + 1) * self.dim],
-                -2.0 * ks[i],
-                &mut gv,
-            );
+        let mean_n = simd::dot(isa, &k, &self.alpha);
+        let mut v = k.clone();
+        simd::forward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut v);
+        let vv = simd::dot(isa, &v, &v);
+        let var_n = (self.cov.prior(&xn) - vv).max(0.0);
+        let mut w = v;
+        simd::backward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut w);
+        // The variance's weights -2 w (a sign and a power of two: exact).
+        for wi in &mut w {
+            *wi *= -2.0;
         }
+        let mut gm = vec![0.0; dim];
+        let mut gv = vec![0.0; dim];
+        self.cov
+            .input_gradients(&self.inputs(), &xn, &k, &self.alpha, &w, &mut gm, &mut gv);
         Ok(self.to_raw(mean_n, var_n, &gm, &gv))
     }
 
@@ -154,7 +108,7 @@ impl GaussianProcess {
     /// stationary, so it is the same at every `x`.
     pub fn prior_variance(&self) -> f64 {
         let z = vec![0.0; self.dim];
-        self.y_std * self.y_std * self.kernel.eval(&z, &z, false)
+        self.y_std * self.y_std * self.cov.prior(&z)
     }
 
     /// Posterior mean and variance at `x` without gradients, `(mean, var)` in raw units: one
@@ -164,21 +118,11 @@ impl GaussianProcess {
         self.check_point(x)?;
         let mut xn = vec![0.0; self.dim];
         self.normalise(x, &mut xn);
-        let (mean_n, var_n) = if let Some((s2, l2)) = self.iso.filter(|_| self.dim <= 8) {
-            let isa = simd::isa();
-            let mut k = vec![0.0; self.alpha_pad.len()];
-            simd::rbf_vector(isa, self.columns(), &xn, -0.5 / l2, s2, &mut k);
-            k.truncate(self.len());
-            let mean_n = simd::dot(isa, &k, &self.alpha);
-            simd::forward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut k);
-            (mean_n, (s2 - simd::dot(isa, &k, &k)).max(0.0))
-        } else {
-            let mut ks = self.kernel_vector(&xn);
-            let mean_n: f64 = self.alpha.iter().zip(&ks).map(|(a, k)| a * k).sum();
-            simd::forward_packed(simd::isa(), &self.chol_rows, &self.chol_inv_diag, &mut ks);
-            let vv: f64 = ks.iter().map(|v| v * v).sum();
-            (mean_n, (self.kernel.eval(&xn, &xn, false) - vv).max(0.0))
-        };
+        let isa = simd::isa();
+        let mut k = self.kernel_vector(&xn);
+        let mean_n = simd::dot(isa, &k, &self.alpha);
+        simd::forward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut k);
+        let var_n = (self.cov.prior(&xn) - simd::dot(isa, &k, &k)).max(0.0);
         Ok((
             self.y_mean + self.y_std * mean_n,
             self.y_std * self.y_std * var_n,
@@ -202,42 +146,6 @@ impl GaussianProcess {
                 .map(|(g, s)| s2 * g / s)
                 .collect(),
         }
-    }
-
-    /// [`GaussianProcess::predict`] for the isotropic kernel: the kernel vector with the
-    /// vectorised exp, and the two triangular solves over the rows of the packed factor (dot
-    /// products forward, scaled subtractions backward).
-    fn predict_iso(&self, s2: f64, l2: f64, x: &[f64]) -> Prediction {
-        let n = self.len();
-        let dim = self.dim;
-        let mut xn = vec![0.0; dim];
-        self.normalise(x, &mut xn);
-        // k*_i = s2 exp(-|x - x_i|^2 / (2 l^2)).
-        let isa = simd::isa();
-        let mut k = vec![0.0; self.alpha_pad.len()];
-        simd::rbf_vector(isa, self.columns(), &xn, -0.5 / l2, s2, &mut k);
-        k.truncate(n);
-        let mean_n = simd::dot(isa, &k, &self.alpha);
-        // v = L^-1 k*, then w = L^-T v = K^-1 k*, both by rows of the packed factor.
-        let mut v = k.clone();
-        simd::forward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut v);
-        let vv = simd::dot(isa, &v, &v);
-        let var_n = (s2 - vv).max(0.0);
-        let mut w = v;
-        simd::backward_packed(isa, &self.chol_rows, &self.chol_inv_diag, &mut w);
-        // Gradients: dk*_i/dx = -k*_i (x - x_i) / l^2.
-        let mut gm = vec![0.0; dim];
-        let mut gv = vec![0.0; dim];
-        for i in 0..n {
-            let xi = &self.x[i * dim..(i + 1) * dim];
-            let a = k[i] / l2;
-            for d in 0..dim {
-                let diff = xn[d] - xi[d];
-                gm[d] -= self.alpha[i] * a * diff;
-                gv[d] += 2.0 * w[i] * a * diff;
-            }
-        }
-        self.to_raw(mean_n, var_n, &gm, &gv)
     }
 
     /// Posterior means at many points (row-major `m x dim`).
@@ -272,8 +180,8 @@ impl GaussianProcess {
             })
             .collect();
         let mut v = Mat::from_fn(n, m, |i, j| {
-            self.kernel
-                .eval(&pts[j], &self.x[i * self.dim..(i + 1) * self.dim], false)
+            self.cov
+                .k(&pts[j], &self.x[i * self.dim..(i + 1) * self.dim])
         });
         let mean: Vec<f64> = (0..m)
             .map(|j| {
@@ -291,7 +199,7 @@ impl GaussianProcess {
         }
         let s2 = self.y_std * self.y_std;
         let cov = Mat::from_fn(m, m, |a, b| {
-            let prior = self.kernel.eval(&pts[a], &pts[b], false);
+            let prior = self.cov.k(&pts[a], &pts[b]);
             let vv: f64 = (0..n).map(|i| v[(i, a)] * v[(i, b)]).sum();
             s2 * (prior - vv)
         });

@@ -30,7 +30,8 @@
 //!
 //! with `alpha = (E + lam I)^-1 y` and `P = (E + lam I)^-1`.
 
-use super::{Evaluator, Rbf};
+use super::Evaluator;
+use crate::covariance::ScaledRbf;
 use crate::kernel::{Hyper, Kernel};
 
 /// The profiled problem of one `s2 rbf(l) + n2 delta` kernel.
@@ -81,12 +82,13 @@ impl Profile {
     /// The profiled problem, if the kernel is `s2 rbf(l) + n2 delta` (isotropic or ARD) with
     /// `s2` and `n2` free.
     pub(super) fn new(kernel: &Kernel, jitter: f64) -> Option<Self> {
-        let Rbf {
+        let ScaledRbf {
             variance,
             lengths,
             noise,
             ard,
-        } = Rbf::of(kernel)?;
+            ..
+        } = ScaledRbf::of(kernel).filter(ScaledRbf::is_standard_order)?;
         let noise = noise?;
         if variance.fixed || noise.fixed {
             return None;
@@ -272,8 +274,14 @@ impl Profile {
         let f = neg_unit + 0.5 * q * (1.0 / s2 - 1.0) + 0.5 * n * v.a;
         if let Some(grad) = grad {
             let lam = ln_lam.exp();
-            let rbf = Rbf::of(&unit)?;
-            let traces = ev.rbf_gradient_traces(&rbf, lam)?;
+            let rbf = ScaledRbf::of(&unit)?;
+            let traces = rbf.traces(
+                &ev.pairs,
+                lam,
+                &ev.k,
+                ev.fac.alpha.col_as_slice(0),
+                &ev.inv.kinv,
+            )?;
             let (dn, tn) = traces.noise;
             let mut it = grad.iter_mut();
             let free = rbf.lengths.iter().filter(|h| !h.fixed);
@@ -394,8 +402,8 @@ mod tests {
         let (x, y) = data();
         for k in kernels() {
             let p = Profile::new(&k, JITTER).expect("profilable");
-            let mut ev = Evaluator::new(&x, &y, 2, 0.0, 2);
-            let mut ev3 = Evaluator::new(&x, &y, 2, JITTER, k.n_free());
+            let mut ev = Evaluator::new(&x, &y, 2, 0.0);
+            let mut ev3 = Evaluator::new(&x, &y, 2, JITTER);
             for z in points(&p, &mut ev) {
                 let (f, theta) = p.neg_lml(&mut ev, &z, None).expect("positive definite");
                 let mut k3 = k.clone();
@@ -415,8 +423,8 @@ mod tests {
         let (x, y) = data();
         for k in [kernel(false), ard_kernel(false)] {
             let p = Profile::new(&k, JITTER).expect("profilable");
-            let mut ev = Evaluator::new(&x, &y, 2, 0.0, 2);
-            let mut ev3 = Evaluator::new(&x, &y, 2, JITTER, k.n_free());
+            let mut ev = Evaluator::new(&x, &y, 2, 0.0);
+            let mut ev3 = Evaluator::new(&x, &y, 2, JITTER);
             for z in points(&p, &mut ev) {
                 let (f, theta) = p.neg_lml(&mut ev, &z, None).expect("positive definite");
                 let ln_lam = z[z.len() - 1];
@@ -446,7 +454,7 @@ mod tests {
         let (x, y) = data();
         for k in kernels() {
             let p = Profile::new(&k, JITTER).expect("profilable");
-            let mut ev = Evaluator::new(&x, &y, 2, 0.0, 2);
+            let mut ev = Evaluator::new(&x, &y, 2, 0.0);
             for z in points(&p, &mut ev) {
                 let mut g = vec![0.0; p.dim()];
                 p.neg_lml(&mut ev, &z, Some(&mut g))
@@ -535,7 +543,7 @@ mod tests {
                 .min_by(|a, b| a.0.total_cmp(&b.0))
                 .expect("starts")
         };
-        let r2 = super::super::sq_dists(&x, 2);
+        let r2 = crate::covariance::sq_dists(&x, 2);
         let data = super::super::Data {
             x: &x,
             y: &y,

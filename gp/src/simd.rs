@@ -261,20 +261,18 @@ fn pow2_from_round<S: Simd>(s: S, t: S::f64s) -> S::f64s {
     s.transmute_f64s_u64s(s.mul_u64s(biased, s.splat_u64s(1 << 52)))
 }
 
-/// The lanes summed pairwise in a fixed order (`((a0 + a1) + (a2 + a3)) + ...`).
+/// The lanes summed pairwise in a fixed order (`((a0 + a1) + (a2 + a3)) + ...`); written out
+/// per lane count so that it inlines (f64 vectors have 1, 2, 4 or 8 lanes).
 #[inline(always)]
 fn hsum<S: Simd>(v: S::f64s) -> f64 {
-    fn pairwise(a: &[f64]) -> f64 {
-        match a.len() {
-            1 => a[0],
-            2 => a[0] + a[1],
-            4 => (a[0] + a[1]) + (a[2] + a[3]),
-            n => pairwise(&a[..n / 2]) + pairwise(&a[n / 2..]),
-        }
+    let a = bytemuck::cast_slice::<S::f64s, f64>(std::slice::from_ref(&v));
+    match *a {
+        [a0] => a0,
+        [a0, a1] => a0 + a1,
+        [a0, a1, a2, a3] => (a0 + a1) + (a2 + a3),
+        [a0, a1, a2, a3, a4, a5, a6, a7] => ((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7)),
+        _ => a.iter().sum(),
     }
-    pairwise(bytemuck::cast_slice::<S::f64s, f64>(std::slice::from_ref(
-        &v,
-    )))
 }
 
 /// `exp(c |x - x_i|^2)` for the lanes of vector `j`, the differences `x_d - x_{i,d}` left in

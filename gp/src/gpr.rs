@@ -48,7 +48,7 @@ mod profile;
 #[cfg(test)]
 use fit::search;
 use likelihood::*;
-use persist::SavedGp;
+use persist::{Normalisation, SavedGp};
 pub use predict::Prediction;
 
 /// Fitting options.

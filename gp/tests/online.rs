@@ -139,3 +139,49 @@ fn hundreds_of_additions_keep_the_variance_of_a_fresh_factorisation() {
         );
     }
 }
+
+#[test]
+fn a_grown_model_saves_and_loads_as_itself() {
+    // add_observation keeps the fit's normalisation; a save and load must keep it too (it used
+    // to be recomputed from the grown data, which moved predictions by ~1e-6).
+    let x: Vec<f64> = (0..30).map(|i| i as f64 / 29.0).collect();
+    let y: Vec<f64> = x.iter().map(|v| (5.0 * v).sin()).collect();
+    let k = Kernel::constant_rbf_white(
+        Hyper::new(1.0, 1e-3, 1e3),
+        Hyper::new(0.3, 1e-2, 1e2),
+        Hyper::new(1e-4, 1e-10, 1e-1),
+    );
+    let opts = GpOptions {
+        normalize_x: true,
+        ..GpOptions::default()
+    };
+    let mut gp = GaussianProcess::fit(k, &x, 1, &y, &opts).unwrap();
+    // Observations far from the data's mean shift what a recomputed normalisation would be.
+    for i in 0..10 {
+        let xi = 1.0 + 0.05 * i as f64;
+        gp.add_observation(&[xi], 2.0 + (5.0 * xi).sin()).unwrap();
+    }
+    let back = GaussianProcess::from_json(&gp.to_json().unwrap()).unwrap();
+    let fresh = gp.refit(|_| true).unwrap();
+    for p in [0.1, 0.5, 0.97, 1.2, 1.6] {
+        let (a, b, c) = (
+            gp.predict(&[p]).unwrap(),
+            back.predict(&[p]).unwrap(),
+            fresh.predict(&[p]).unwrap(),
+        );
+        assert_eq!(b, c, "the load conditions as a refit does");
+        let scale = gp.mean_roundoff_scale(&[p]).unwrap().max(1.0);
+        assert!((a.mean - b.mean).abs() < 1e-10 * scale, "{a:?} vs {b:?}");
+        assert!((a.variance - b.variance).abs() < 1e-10, "{a:?} vs {b:?}");
+    }
+    assert_eq!(back.len(), 40);
+    // A file from before the normalisation was stored still loads (recomputed, as then).
+    let mut v: serde_json::Value = serde_json::from_str(&gp.to_json().unwrap()).unwrap();
+    v.as_object_mut().unwrap().remove("normalisation");
+    let old = GaussianProcess::from_json(&v.to_string()).unwrap();
+    assert_eq!(old.len(), 40);
+    // A broken one is refused.
+    v["normalisation"] =
+        serde_json::json!({"x_mean": [0.0], "x_std": [0.0], "y_mean": 0.0, "y_std": 1.0});
+    assert!(GaussianProcess::from_json(&v.to_string()).is_err());
+}

@@ -6,6 +6,7 @@ use faer::Mat;
 use rand::{Rng, SeedableRng};
 
 use super::*;
+use crate::covariance::Pairs;
 
 impl GaussianProcess {
     /// Fits a GP to inputs `x` (row-major, `n x dim`) and targets `y`.
@@ -216,45 +217,69 @@ impl GaussianProcess {
             .flat_map(|&i| self.x_raw[i * dim..(i + 1) * dim].iter().copied())
             .collect();
         let y_raw: Vec<f64> = rows.iter().map(|&i| self.y_raw[i]).collect();
-        let x: Vec<f64> = rows
-            .iter()
-            .flat_map(|&i| self.x[i * dim..(i + 1) * dim].iter().copied())
-            .collect();
-        let n = rows.len();
-        let mut k = Mat::zeros(n, n);
-        for j in 0..n {
-            for i in j..n {
-                let v = self.kernel.eval(
-                    &x[i * dim..(i + 1) * dim],
-                    &x[j * dim..(j + 1) * dim],
-                    i == j,
-                );
-                k[(i, j)] = v;
-                k[(j, i)] = v;
-            }
-            k[(j, j)] += self.jitter_used;
-        }
-        let yn = self.normalised_targets(&y_raw);
-        let mut fac = Factor::new(n);
-        let lml = fac.factor(&k, &yn).ok_or(GpError::NotPositiveDefinite {
-            jitter: self.jitter_used,
-        })?;
-        let Factor { l: chol, alpha, .. } = fac;
-        Ok(Self::assemble(
-            Conditioned {
-                kernel: self.kernel.clone(),
-                options: self.options.clone(),
-                dim,
-                x_raw,
-                y_raw,
+        Self::condition(
+            self.kernel.clone(),
+            self.options.clone(),
+            dim,
+            x_raw,
+            y_raw,
+            Normalisation {
                 x_mean: self.x_mean.clone(),
                 x_std: self.x_std.clone(),
                 y_mean: self.y_mean,
                 y_std: self.y_std,
+            },
+            self.jitter_used,
+        )
+    }
+
+    /// The model on raw data `(x_raw, y_raw)` with the given kernel, normalisation and jitter,
+    /// conditioned from scratch (O(n^3)): the Gram matrix by the kernel's covariance, as a fit
+    /// builds it, so the same data, normalisation and jitter give the fit's model bit for bit.
+    pub(super) fn condition(
+        kernel: Kernel,
+        options: GpOptions,
+        dim: usize,
+        x_raw: Vec<f64>,
+        y_raw: Vec<f64>,
+        norm: Normalisation,
+        jitter: f64,
+    ) -> Result<Self, GpError> {
+        let n = y_raw.len();
+        if n == 0 {
+            return Err(GpError::EmptyData);
+        }
+        let x: Vec<f64> = x_raw
+            .iter()
+            .enumerate()
+            .map(|(i, v)| (v - norm.x_mean[i % dim]) / norm.x_std[i % dim])
+            .collect();
+        let yn: Vec<f64> = y_raw
+            .iter()
+            .map(|v| (v - norm.y_mean) / norm.y_std)
+            .collect();
+        let mut k = Mat::zeros(n, n);
+        Compiled::of(&kernel).gram(&mut Pairs::new(&x, dim, &[], &[]), jitter, &mut k);
+        let mut fac = Factor::new(n);
+        let lml = fac
+            .factor(&k, &yn)
+            .ok_or(GpError::NotPositiveDefinite { jitter })?;
+        let Factor { l: chol, alpha, .. } = fac;
+        Ok(Self::assemble(
+            Conditioned {
+                kernel,
+                options,
+                dim,
+                x_raw,
+                y_raw,
+                x_mean: norm.x_mean,
+                x_std: norm.x_std,
+                y_mean: norm.y_mean,
+                y_std: norm.y_std,
                 x,
                 alpha: alpha.col_as_slice(0).to_vec(),
                 chol,
-                jitter_used: self.jitter_used,
+                jitter_used: jitter,
             },
             lml,
         ))

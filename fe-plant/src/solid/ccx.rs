@@ -64,6 +64,23 @@ pub(crate) fn solid_err(detail: String) -> FeError {
     FeError::Solid { detail }
 }
 
+/// Runs `start` again (up to 20 times, 10 ms apart) while it fails with "text file busy"
+/// (`ETXTBSY`): a binary or wrapper script that was just written is briefly held open for
+/// writing by any process forked meanwhile, in this program or another, until that process
+/// calls `exec`. Any other error is returned at once.
+pub(crate) fn retry_busy<T>(mut start: impl FnMut() -> std::io::Result<T>) -> std::io::Result<T> {
+    let mut tries = 0;
+    loop {
+        match start() {
+            Err(e) if e.kind() == std::io::ErrorKind::ExecutableFileBusy && tries < 20 => {
+                tries += 1;
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+            other => return other,
+        }
+    }
+}
+
 /// The error of a CalculiX binary that cannot be started, with how to get one.
 pub(crate) fn not_runnable(program: &str, e: &std::io::Error) -> FeError {
     solid_err(format!(
@@ -96,8 +113,8 @@ pub(crate) fn run(
     let err_log = log
         .try_clone()
         .map_err(|e| solid_err(format!("{}: {e}", log_path.display())))?;
-    let mut child = Command::new(program)
-        .arg("-i")
+    let mut cmd = Command::new(program);
+    cmd.arg("-i")
         .arg("job")
         .current_dir(dir)
         .env("OMP_NUM_THREADS", &n)
@@ -106,9 +123,8 @@ pub(crate) fn run(
         .env("CCX_NPROC_STIFFNESS", &n)
         .stdin(std::process::Stdio::null())
         .stdout(log)
-        .stderr(err_log)
-        .spawn()
-        .map_err(|e| not_runnable(program, &e))?;
+        .stderr(err_log);
+    let mut child = retry_busy(|| cmd.spawn()).map_err(|e| not_runnable(program, &e))?;
     let started = std::time::Instant::now();
     let status = loop {
         match child.try_wait() {
@@ -295,5 +311,35 @@ mod tests {
         );
         assert_eq!(steps[&2].increments, 1);
         assert_eq!((last, time), (2, 1.25));
+    }
+
+    #[test]
+    fn a_busy_executable_is_retried_and_other_errors_are_not() {
+        use std::io::{Error, ErrorKind};
+        let mut calls = 0;
+        let r = retry_busy(|| {
+            calls += 1;
+            if calls < 4 {
+                Err(Error::from(ErrorKind::ExecutableFileBusy))
+            } else {
+                Ok(calls)
+            }
+        });
+        assert_eq!(r.unwrap(), 4);
+        let mut calls = 0;
+        let r: std::io::Result<()> = retry_busy(|| {
+            calls += 1;
+            Err(Error::from(ErrorKind::NotFound))
+        });
+        assert_eq!((r.unwrap_err().kind(), calls), (ErrorKind::NotFound, 1));
+        let mut calls = 0;
+        let r: std::io::Result<()> = retry_busy(|| {
+            calls += 1;
+            Err(Error::from(ErrorKind::ExecutableFileBusy))
+        });
+        assert_eq!(
+            (r.unwrap_err().kind(), calls),
+            (ErrorKind::ExecutableFileBusy, 21)
+        );
     }
 }

@@ -180,10 +180,9 @@ impl SolidSettings {
 
 /// The CalculiX version `program -v` reports (e.g. `2.20`).
 pub fn ccx_version(program: &str) -> Result<String, FeError> {
-    let out = std::process::Command::new(program)
-        .arg("-v")
-        .output()
-        .map_err(|e| ccx::not_runnable(program, &e))?;
+    let mut cmd = std::process::Command::new(program);
+    cmd.arg("-v");
+    let out = ccx::retry_busy(|| cmd.output()).map_err(|e| ccx::not_runnable(program, &e))?;
     let text = String::from_utf8_lossy(&out.stdout);
     text.split_whitespace()
         .skip_while(|w| *w != "Version")

@@ -7,7 +7,7 @@ use std::path::Path;
 use bench::control::{train_gp, FePlant};
 use criterion::{criterion_group, criterion_main, Criterion};
 use fe_plant::BendingPlant;
-use mpc::{run_episode, Controller, MpcProblem, Solver, SolverSettings, SpringbackModel};
+use mpc::{run_episode, Controller, MpcProblem, Solver, SolverSettings, SpringbackModel, Stopping};
 
 fn pipeline(c: &mut Criterion) {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/triplets.csv");
@@ -54,7 +54,7 @@ fn pipeline(c: &mut Criterion) {
     c.bench_function("episode_gp_mpc_fe_plant", |b| {
         b.iter(|| {
             let mut plant = FePlant::new(data.plant).unwrap();
-            run_episode(&mut ctl, &mut plant, 0.0, 0.0, 0).unwrap()
+            run_episode(&mut ctl, &mut plant, 0.0, &Stopping::paper(), 0.0, 0).unwrap()
         })
     });
 }

@@ -6,7 +6,7 @@ use std::time::Instant;
 use fe_plant::{BendingPlant, PlantConfig};
 use mpc::{
     run_episode, Controller, Episode, Gardiner, GpEnhanced, MpcProblem, Outcome, Plant, Sample,
-    SolverSettings, SpringbackModel, Tail,
+    SolverSettings, SpringbackModel, Stopping, Tail,
 };
 use serde::{Deserialize, Serialize};
 
@@ -75,10 +75,11 @@ impl Default for ControlSettings {
     /// 0.08 deg, and the control model's default fit.
     fn default() -> Self {
         let p = MpcProblem::paper();
+        let stop = Stopping::paper();
         Self {
             target_deg: p.x_ref.to_degrees(),
-            tolerance_deg: p.tolerance.to_degrees(),
-            max_bends: p.max_bends,
+            tolerance_deg: stop.tolerance.to_degrees(),
+            max_bends: stop.max_bends,
             noise_deg: 0.08,
             runs: 10,
             seed: 1,
@@ -95,8 +96,8 @@ impl Default for ControlSettings {
 
 impl ControlSettings {
     /// The MPC problem of one configuration: the paper's Table 3 with this target (also the
-    /// upper state bound, as in the paper), tolerance, bends, horizons, `Q = Qf = q_over_r`,
-    /// `R = 1` and the tail convention.
+    /// upper state bound, as in the paper), horizons, `Q = Qf = q_over_r`, `R = 1` and the tail
+    /// convention.
     pub fn problem(&self, q_over_r: f64, tail: Tail) -> MpcProblem {
         MpcProblem {
             horizon: self.horizon,
@@ -106,10 +107,16 @@ impl ControlSettings {
             r: 1.0,
             x_ref: self.target_deg.to_radians(),
             x_max: self.target_deg.to_radians(),
-            tolerance: self.tolerance_deg.to_radians(),
-            max_bends: self.max_bends,
             tail,
             ..MpcProblem::paper()
+        }
+    }
+
+    /// When each episode stops: this tolerance and bend budget.
+    pub fn stopping(&self) -> Stopping {
+        Stopping {
+            tolerance: self.tolerance_deg.to_radians(),
+            max_bends: self.max_bends,
         }
     }
 
@@ -329,7 +336,8 @@ fn run_config<M: SpringbackModel>(
     let name = model.name().to_string();
     let mut ctl = Controller::new(model, s.problem(q_over_r, tail), SolverSettings::default())?;
     let t = Instant::now();
-    let ep = run_episode(&mut ctl, &mut FePlant::new(*plant)?, 0.0, 0.0, 0)?;
+    let stop = s.stopping();
+    let ep = run_episode(&mut ctl, &mut FePlant::new(*plant)?, 0.0, &stop, 0.0, 0)?;
     let episode_s = t.elapsed().as_secs_f64();
     tick();
     let mut steps_noisy = Vec::with_capacity(s.runs);
@@ -340,6 +348,7 @@ fn run_config<M: SpringbackModel>(
             &mut ctl,
             &mut FePlant::new(*plant)?,
             0.0,
+            &stop,
             s.noise_deg.to_radians(),
             s.seed.wrapping_add(run as u64),
         )?;

@@ -587,10 +587,6 @@ impl Covariance for ScaledRbf {
             let xi = t.row(i);
             let e = self.unit(x, xi);
             self.add_input_grad(x, xi, e, wm[i] * self.variance.value, gm);
-        }
-        for i in 0..t.n() {
-            let xi = t.row(i);
-            let e = self.unit(x, xi);
             self.add_input_grad(x, xi, e, wv[i] * self.variance.value, gv);
         }
     }

@@ -5,7 +5,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use mpc::model::gardiner;
 use mpc::{
     ChanceController, ChanceSettings, Gardiner, GpEnhanced, MpcProblem, Sample, Solver,
-    SolverSettings,
+    SolverSettings, Stopping,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -64,7 +64,13 @@ fn solve(c: &mut Criterion) {
 /// and one online update of a GP holding 300 points.
 fn chance(c: &mut Criterion) {
     let gp = gp_model();
-    let ctl = ChanceController::new(&gp, MpcProblem::paper(), ChanceSettings::default()).unwrap();
+    let ctl = ChanceController::new(
+        &gp,
+        MpcProblem::paper(),
+        Stopping::paper().tolerance,
+        ChanceSettings::default(),
+    )
+    .unwrap();
     for (name, x0) in [("virgin", 0.0), ("near_target", 18.5f64.to_radians())] {
         c.bench_function(&format!("gp_chance_decision_{name}"), |b| {
             b.iter(|| ctl.next_input(black_box(x0)).unwrap())

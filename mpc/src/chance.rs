@@ -224,23 +224,34 @@ struct Point {
 }
 
 /// The chance-constrained, bend-count controller over any [`SpringbackModel`]; the problem's
-/// `x_ref`, `tolerance` and input bounds are used (its weights and horizons are not).
+/// `x_ref` and input bounds are used (its weights and horizons are not), with the band
+/// `x_ref +- tolerance` that the chance constraint keeps out of (above) and the objective aims
+/// into.
 #[derive(Debug, Clone)]
 pub struct ChanceController<M> {
     model: M,
     problem: MpcProblem,
+    tolerance: f64,
     settings: ChanceSettings,
     z: f64,
 }
 
 impl<M: SpringbackModel> ChanceController<M> {
-    /// A controller; problem and settings are validated here.
-    pub fn new(model: M, problem: MpcProblem, settings: ChanceSettings) -> Result<Self, MpcError> {
+    /// A controller for the band `problem.x_ref +- tolerance` \[rad\]; problem, tolerance and
+    /// settings are validated here.
+    pub fn new(
+        model: M,
+        problem: MpcProblem,
+        tolerance: f64,
+        settings: ChanceSettings,
+    ) -> Result<Self, MpcError> {
         problem.validate()?;
+        crate::problem::validate_tolerance(tolerance)?;
         settings.validate()?;
         Ok(Self {
             model,
             problem,
+            tolerance,
             settings,
             z: normal_quantile(1.0 - settings.epsilon),
         })
@@ -266,6 +277,11 @@ impl<M: SpringbackModel> ChanceController<M> {
         &self.problem
     }
 
+    /// The band's half-width \[rad\].
+    pub fn tolerance(&self) -> f64 {
+        self.tolerance
+    }
+
     /// The settings.
     pub fn settings(&self) -> &ChanceSettings {
         &self.settings
@@ -277,8 +293,8 @@ impl<M: SpringbackModel> ChanceController<M> {
         let s = (x + u - mu).abs();
         let b = self.settings.batch_rel_sd * s;
         let sd = (var_m + self.settings.noise_sd.powi(2) + b * b).sqrt();
-        let hi = self.problem.x_ref + self.problem.tolerance;
-        let lo = self.problem.x_ref - self.problem.tolerance;
+        let hi = self.problem.x_ref + self.tolerance;
+        let lo = self.problem.x_ref - self.tolerance;
         let p_band = if sd > 0.0 {
             normal_cdf((hi - mu) / sd) - normal_cdf((lo - mu) / sd)
         } else if (lo..=hi).contains(&mu) {
@@ -305,8 +321,8 @@ impl<M: SpringbackModel> ChanceController<M> {
         let b = self.settings.batch_rel_sd * (x + u - mu).abs();
         let base = self.settings.noise_sd.powi(2) + b * b;
         let (sd_lo, sd_hi) = (base.sqrt(), (base + v_max.max(0.0)).sqrt());
-        let hi = self.problem.x_ref + self.problem.tolerance;
-        let lo = self.problem.x_ref - self.problem.tolerance;
+        let hi = self.problem.x_ref + self.tolerance;
+        let lo = self.problem.x_ref - self.tolerance;
         let g_lo = mu + self.z * sd_lo - hi;
         if g_lo > 0.0 {
             return Some(Point {
@@ -355,16 +371,16 @@ impl<M: SpringbackModel> ChanceController<M> {
                 predicted: pt.mu,
                 sd: pt.sd,
                 p_overbend: if pt.sd > 0.0 {
-                    1.0 - normal_cdf((p.x_ref + p.tolerance - pt.mu) / pt.sd)
+                    1.0 - normal_cdf((p.x_ref + self.tolerance - pt.mu) / pt.sd)
                 } else {
-                    f64::from(u8::from(pt.mu > p.x_ref + p.tolerance))
+                    f64::from(u8::from(pt.mu > p.x_ref + self.tolerance))
                 },
                 p_in_band: pt.p_band,
                 mode,
                 evaluations: evals,
             }
         };
-        if (x - p.x_ref).abs() <= p.tolerance {
+        if (x - p.x_ref).abs() <= self.tolerance {
             let pt = at(0.0);
             return Ok(decide(pt, ChanceMode::Done, evals));
         }
@@ -489,6 +505,7 @@ fn golden(at: &mut impl FnMut(f64) -> Point, lo: Point, hi: Point, start: Point)
 mod tests {
     use super::*;
     use crate::model::Gardiner;
+    use crate::problem::Stopping;
 
     #[test]
     fn quantiles_match_tables() {
@@ -514,7 +531,13 @@ mod tests {
             x_max: target_deg.to_radians(),
             ..MpcProblem::paper()
         };
-        ChanceController::new(model, p, ChanceSettings::default()).unwrap()
+        ChanceController::new(
+            model,
+            p,
+            Stopping::paper().tolerance,
+            ChanceSettings::default(),
+        )
+        .unwrap()
     }
 
     #[test]
@@ -606,6 +629,7 @@ mod tests {
                 x_max: 20f64.to_radians(),
                 ..MpcProblem::paper()
             },
+            Stopping::paper().tolerance,
             ChanceSettings {
                 epsilon: 0.05,
                 p_reach: 0.999_999,
@@ -621,7 +645,7 @@ mod tests {
         let n = 400_000;
         let dist = Normal::new(d.predicted, d.sd).unwrap();
         let over = (0..n)
-            .filter(|_| dist.sample(&mut rng) > c.problem.x_ref + c.problem.tolerance)
+            .filter(|_| dist.sample(&mut rng) > c.problem.x_ref + c.tolerance)
             .count();
         let f = over as f64 / n as f64;
         // Binomial sd at p = 0.05, n = 4e5: 3.4e-4; 4 sd.
@@ -645,6 +669,7 @@ mod tests {
         let wide = ChanceController::new(
             g,
             p,
+            Stopping::paper().tolerance,
             ChanceSettings {
                 noise_sd: 2f64.to_radians(),
                 ..Default::default()

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::controller::{Controller, Decision};
 use crate::model::SpringbackModel;
+use crate::problem::Stopping;
 use crate::MpcError;
 
 /// The plant as the controller sees it: apply a bend, get the measured angle back. The FE
@@ -89,17 +90,20 @@ pub struct Episode {
     pub final_error: f64,
 }
 
-/// Runs the closed loop: measure, solve, bend, until the measured angle is within tolerance,
-/// the target is passed, the controller stops, the plant fails, or `max_bends` bends are used.
-/// The plant starts at the true angle `x0`; measurements add zero-mean Gaussian noise of
-/// standard deviation `noise_sd` \[rad\] drawn from ChaCha8 seeded with `seed`.
+/// Runs the closed loop: measure, solve, bend, until the measured angle is within
+/// `stop.tolerance` of the controller's target, the target is passed beyond it, the controller
+/// stops, the plant fails, or `stop.max_bends` bends are used. The plant starts at the true
+/// angle `x0`; measurements add zero-mean Gaussian noise of standard deviation `noise_sd`
+/// \[rad\] drawn from ChaCha8 seeded with `seed`.
 pub fn run_episode<M: SpringbackModel, P: Plant + ?Sized>(
     controller: &mut Controller<M>,
     plant: &mut P,
     x0: f64,
+    stop: &Stopping,
     noise_sd: f64,
     seed: u64,
 ) -> Result<Episode, MpcError> {
+    stop.validate()?;
     if !(noise_sd.is_finite() && noise_sd >= 0.0) {
         return Err(MpcError::Invalid {
             field: "noise_sd",
@@ -129,9 +133,9 @@ pub fn run_episode<M: SpringbackModel, P: Plant + ?Sized>(
         final_error: x0 - p.x_ref,
     };
     let judge = |xm: f64, steps: usize| -> Option<Outcome> {
-        if (xm - p.x_ref).abs() <= p.tolerance {
+        if (xm - p.x_ref).abs() <= stop.tolerance {
             Some(Outcome::Converged { steps })
-        } else if xm > p.x_ref + p.tolerance {
+        } else if xm > p.x_ref + stop.tolerance {
             Some(Outcome::TargetPassed { steps })
         } else {
             None
@@ -141,7 +145,7 @@ pub fn run_episode<M: SpringbackModel, P: Plant + ?Sized>(
         ep.outcome = o;
         return Ok(ep);
     }
-    for k in 0..p.max_bends {
+    for k in 0..stop.max_bends {
         let xm = *ep.measured.last().unwrap_or(&x0);
         let t = Instant::now();
         let decision = controller.next_input(xm)?;
@@ -172,6 +176,8 @@ pub fn run_episode<M: SpringbackModel, P: Plant + ?Sized>(
             return Ok(ep);
         }
     }
-    ep.outcome = Outcome::MaxBends { steps: p.max_bends };
+    ep.outcome = Outcome::MaxBends {
+        steps: stop.max_bends,
+    };
     Ok(ep)
 }

@@ -5,8 +5,8 @@
 //!
 //! * [`model`]: the [`SpringbackModel`] trait (`x[k+1] = F(x[k], u[k])` with derivatives),
 //!   [`Gardiner`] (`F = x + g(u)`) and [`GpEnhanced`] (`F = x + g(u) + m(x, u)`);
-//! * [`problem`]: [`MpcProblem`] (horizons, weights, bounds, reference, tolerance, tail
-//!   convention), validated once;
+//! * [`problem`]: [`MpcProblem`] (horizons, weights, bounds, reference, tail convention),
+//!   validated once, and the closed loop's [`Stopping`] rules (tolerance, bend budget);
 //! * [`solver`]: the global scan + bracketed refinement solver, allocation-free, always
 //!   feasible where a feasible input exists;
 //! * [`chance`]: [`ChanceController`] (`gp-chance`), which bounds the probability of an
@@ -39,7 +39,8 @@
 //!     }
 //! }
 //! let mut ctl = Controller::new(model, MpcProblem::paper_aggressive(), SolverSettings::default())?;
-//! let ep = mpc::run_episode(&mut ctl, &mut Exact(0.0, model), 0.0, 0.0, 1)?;
+//! let stop = mpc::Stopping::paper();
+//! let ep = mpc::run_episode(&mut ctl, &mut Exact(0.0, model), 0.0, &stop, 0.0, 1)?;
 //! assert_eq!(ep.outcome, mpc::Outcome::Converged { steps: 1 });
 //! # Ok::<(), mpc::MpcError>(())
 //! ```
@@ -59,6 +60,6 @@ pub use controller::{Controller, Decision};
 pub use episode::{run_episode, Episode, Outcome, Plant, SolveRecord};
 pub use error::MpcError;
 pub use model::{Gardiner, GpEnhanced, Sample, SpringbackModel};
-pub use problem::{MpcProblem, Tail};
+pub use problem::{MpcProblem, Stopping, Tail};
 pub use select::{AnyController, Band, ControllerId, ModelKind, Models};
 pub use solver::{SolveStatus, Solver, SolverSettings};

@@ -1,4 +1,5 @@
-//! The MPC problem (paper eq. 7), validated once when built.
+//! The MPC problem (paper eq. 7), validated once when built, and the closed loop's stopping
+//! rules ([`Stopping`]), which are not part of the optimisation.
 
 use serde::{Deserialize, Serialize};
 
@@ -43,9 +44,8 @@ impl std::fmt::Display for Tail {
 ///
 /// subject to `x[k+j+1] = F(x[k+j], u[k+j])`, `u_min <= u[k+j] <= u_max` for the `M` free
 /// inputs, `x_min <= x[k+j] <= x_max` for `j = 1..P`, and the inputs after the `M`-th given by
-/// [`Tail`]. Only `u[k]` is applied. `tolerance` and `max_bends` define the closed loop: it
-/// converges at the first bend after which the measured angle is within `tolerance` of `x_ref`,
-/// and stops after `max_bends`.
+/// [`Tail`]. Only `u[k]` is applied. When the closed loop stops is not part of the problem: see
+/// [`Stopping`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MpcProblem {
     /// Prediction horizon P.
@@ -68,17 +68,13 @@ pub struct MpcProblem {
     pub x_max: f64,
     /// Target angle \[rad\].
     pub x_ref: f64,
-    /// Convergence tolerance on `|x - x_ref|` \[rad\].
-    pub tolerance: f64,
-    /// Most bends per webbing.
-    pub max_bends: usize,
     /// Inputs after the control horizon.
     pub tail: Tail,
 }
 
 impl MpcProblem {
     /// The paper's Table 3: Q = 10, R = 1, Qf = 10, u in [0, 30] deg, x in [0, 20] deg,
-    /// x_ref = 20 deg, tolerance 0.65 deg, P = 2, M = 1, at most 5 bends, `zero` tail.
+    /// x_ref = 20 deg, P = 2, M = 1, `zero` tail (its stopping rules: [`Stopping::paper`]).
     pub fn paper() -> Self {
         Self {
             horizon: 2,
@@ -91,8 +87,6 @@ impl MpcProblem {
             x_min: 0.0,
             x_max: 20f64.to_radians(),
             x_ref: 20f64.to_radians(),
-            tolerance: 0.65f64.to_radians(),
-            max_bends: 5,
             tail: Tail::Zero,
         }
     }
@@ -117,7 +111,6 @@ impl MpcProblem {
             ("x_min", self.x_min),
             ("x_max", self.x_max),
             ("x_ref", self.x_ref),
-            ("tolerance", self.tolerance),
         ] {
             if !value.is_finite() {
                 return Err(MpcError::NotFinite { field, value });
@@ -163,12 +156,33 @@ impl MpcProblem {
                 max: self.x_max,
             });
         }
-        if self.tolerance <= 0.0 {
-            return Err(MpcError::Invalid {
-                field: "tolerance",
-                reason: format!("must be positive, got {}", self.tolerance),
-            });
+        Ok(())
+    }
+}
+
+/// When a closed loop on one webbing stops: it converges at the first bend after which the
+/// measured angle is within `tolerance` of the target, is overbent when it is beyond
+/// `target + tolerance`, and stops after `max_bends` bends.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Stopping {
+    /// Convergence tolerance on `|x - x_ref|` \[rad\].
+    pub tolerance: f64,
+    /// Most bends per webbing.
+    pub max_bends: usize,
+}
+
+impl Stopping {
+    /// The paper's: within 0.65 deg, at most 5 bends.
+    pub fn paper() -> Self {
+        Self {
+            tolerance: 0.65f64.to_radians(),
+            max_bends: 5,
         }
+    }
+
+    /// Checks the rules: a positive, finite tolerance and at least one bend.
+    pub fn validate(&self) -> Result<(), MpcError> {
+        validate_tolerance(self.tolerance)?;
         if self.max_bends == 0 {
             return Err(MpcError::Invalid {
                 field: "max_bends",
@@ -177,6 +191,23 @@ impl MpcProblem {
         }
         Ok(())
     }
+}
+
+/// A band half-width: positive and finite.
+pub(crate) fn validate_tolerance(tolerance: f64) -> Result<(), MpcError> {
+    if !tolerance.is_finite() {
+        return Err(MpcError::NotFinite {
+            field: "tolerance",
+            value: tolerance,
+        });
+    }
+    if tolerance <= 0.0 {
+        return Err(MpcError::Invalid {
+            field: "tolerance",
+            reason: format!("must be positive, got {tolerance}"),
+        });
+    }
+    Ok(())
 }
 
 /// Largest control horizon the global solver accepts (its scan grows as `grid^M`).

@@ -288,21 +288,13 @@ pub struct Band {
 }
 
 /// The chance controller's problem (and the eq.-7 one at M = 1): [`mpc_problem`].
-pub fn problem(target: f64, tolerance: f64, max_bends: usize, q: f64, tail: Tail) -> MpcProblem {
-    mpc_problem(target, tolerance, max_bends, q, tail, 1)
+pub fn problem(target: f64, q: f64, tail: Tail) -> MpcProblem {
+    mpc_problem(target, q, tail, 1)
 }
 
 /// The eq.-7 problem of a webbing: the paper's Table 3 with this target (also the state bound),
-/// tolerance, bends, `Q = Qf = q`, `R = 1`, control horizon `m` and prediction horizon
-/// `max(2, m)`.
-pub fn mpc_problem(
-    target: f64,
-    tolerance: f64,
-    max_bends: usize,
-    q: f64,
-    tail: Tail,
-    m: usize,
-) -> MpcProblem {
+/// `Q = Qf = q`, `R = 1`, control horizon `m` and prediction horizon `max(2, m)`.
+pub fn mpc_problem(target: f64, q: f64, tail: Tail, m: usize) -> MpcProblem {
     MpcProblem {
         horizon: m.max(2),
         control_horizon: m,
@@ -311,8 +303,6 @@ pub fn mpc_problem(
         r: 1.0,
         x_ref: target,
         x_max: target,
-        tolerance,
-        max_bends,
         tail,
         ..MpcProblem::paper()
     }
@@ -396,10 +386,15 @@ impl<'a> AnyController<'a> {
     ) -> Result<AnyController<'a>, MpcError> {
         match self {
             AnyController::ChanceOnline { ctl, learned } => {
-                let p = problem(lim.target, lim.tolerance, lim.max_bends, 1.0, Tail::Zero);
+                let p = problem(lim.target, 1.0, Tail::Zero);
                 let cs = *ctl.settings();
                 Ok(AnyController::ChanceOnline {
-                    ctl: Box::new(ChanceController::new(ctl.into_model(), p, cs)?),
+                    ctl: Box::new(ChanceController::new(
+                        ctl.into_model(),
+                        p,
+                        lim.tolerance,
+                        cs,
+                    )?),
                     learned,
                 })
             }
@@ -466,17 +461,17 @@ impl<'a> AnyController<'a> {
                 last_springback: None,
             },
             ControllerId::Chance { model, online } => {
-                let p = problem(lim.target, tol, lim.max_bends, 1.0, Tail::Zero);
+                let p = problem(lim.target, 1.0, Tail::Zero);
                 let cs = ChanceSettings::default();
                 match (model, online) {
                     (ModelKind::Gardiner, _) => AnyController::ChanceGardiner(
-                        ChanceController::new(models.gardiner, p, cs)?,
+                        ChanceController::new(models.gardiner, p, tol, cs)?,
                     ),
                     (ModelKind::Gp, false) => {
-                        AnyController::ChanceGp(ChanceController::new(gp()?, p, cs)?)
+                        AnyController::ChanceGp(ChanceController::new(gp()?, p, tol, cs)?)
                     }
                     (ModelKind::Gp, true) => AnyController::ChanceOnline {
-                        ctl: Box::new(ChanceController::new(gp()?.clone(), p, cs)?),
+                        ctl: Box::new(ChanceController::new(gp()?.clone(), p, tol, cs)?),
                         learned: 0,
                     },
                 }
@@ -499,7 +494,7 @@ impl<'a> AnyController<'a> {
                 q_over_r,
                 m,
             } => {
-                let p = mpc_problem(lim.target, tol, lim.max_bends, q_over_r, tail, m);
+                let p = mpc_problem(lim.target, q_over_r, tail, m);
                 match model {
                     ModelKind::Gardiner => AnyController::Gardiner(Controller::new(
                         models.gardiner,

@@ -3,7 +3,9 @@ mod common;
 
 use common::{brute_force, c};
 use mpc::model::gardiner;
-use mpc::{run_episode, Controller, Gardiner, MpcProblem, Outcome, Plant, SolverSettings};
+use mpc::{
+    run_episode, Controller, Gardiner, MpcProblem, Outcome, Plant, SolverSettings, Stopping,
+};
 
 /// A plant that obeys the Gardiner model of an incremental bend exactly, with a springback
 /// `scale` times Gardiner's (`scale = 1`: the model is exact).
@@ -20,6 +22,12 @@ impl Plant for ToyPlant {
     }
 }
 
+/// The paper's stopping rules: within 0.65 deg, at most 5 bends.
+const STOP: Stopping = Stopping {
+    tolerance: 0.65 * std::f64::consts::PI / 180.0,
+    max_bends: 5,
+};
+
 struct Broken;
 impl Plant for Broken {
     fn bend(&mut self, _u: f64) -> Result<f64, Box<dyn std::error::Error + Send + Sync>> {
@@ -35,7 +43,7 @@ fn controller(p: MpcProblem) -> Controller<Gardiner> {
 fn exact_model_and_aggressive_weights_converge_in_one_bend() {
     let mut c = controller(MpcProblem::paper_aggressive());
     let mut plant = ToyPlant { x: 0.0, scale: 1.0 };
-    let ep = run_episode(&mut c, &mut plant, 0.0, 0.0, 1).unwrap();
+    let ep = run_episode(&mut c, &mut plant, 0.0, &STOP, 0.0, 1).unwrap();
     assert_eq!(ep.outcome, Outcome::Converged { steps: 1 }, "{ep:?}");
     // The landing point is the model's prediction, just short of the target (R > 0).
     let d = ep.solves[0].decision;
@@ -52,14 +60,14 @@ fn oracle_episode(p: &MpcProblem, scale: f64) -> (Vec<f64>, Option<usize>) {
     let mut plant = ToyPlant { x: 0.0, scale };
     let mut inputs = Vec::new();
     let mut x = 0.0;
-    for k in 0..p.max_bends {
+    for k in 0..STOP.max_bends {
         let (u, _) = brute_force(&model, p, x, 3001).unwrap();
         if u[0] == 0.0 {
             return (inputs, None);
         }
         x = plant.bend(u[0]).unwrap();
         inputs.push(u[0]);
-        if (x - p.x_ref).abs() <= p.tolerance {
+        if (x - p.x_ref).abs() <= STOP.tolerance {
             return (inputs, Some(k + 1));
         }
     }
@@ -83,7 +91,7 @@ fn closed_loops_match_a_brute_force_oracle() {
     ] {
         let mut c = controller(p);
         let mut plant = ToyPlant { x: 0.0, scale };
-        let ep = run_episode(&mut c, &mut plant, 0.0, 0.0, 1).unwrap();
+        let ep = run_episode(&mut c, &mut plant, 0.0, &STOP, 0.0, 1).unwrap();
         let (inputs, steps) = oracle_episode(&p, scale);
         assert_eq!(
             ep.outcome.steps_to_converge(),
@@ -108,12 +116,12 @@ fn less_springback_than_modelled_lands_past_the_prediction() {
         x: 0.0,
         scale: 0.85,
     };
-    let ep = run_episode(&mut ctl, &mut plant, 0.0, 0.0, 1).unwrap();
+    let ep = run_episode(&mut ctl, &mut plant, 0.0, &STOP, 0.0, 1).unwrap();
     let d = ep.solves[0].decision;
     let expect_x1 = d.u - 0.85 * (d.u - gardiner(d.u, c()));
     assert!((ep.states[1] - expect_x1).abs() < 1e-15);
     assert!(ep.states[1] > d.predicted);
-    let want = if (expect_x1 - p.x_ref).abs() <= p.tolerance {
+    let want = if (expect_x1 - p.x_ref).abs() <= STOP.tolerance {
         Outcome::Converged { steps: 1 }
     } else {
         Outcome::TargetPassed { steps: 1 }
@@ -125,11 +133,11 @@ fn less_springback_than_modelled_lands_past_the_prediction() {
 fn a_passed_target_ends_the_episode_with_its_own_status() {
     let mut c = controller(MpcProblem::paper());
     let mut plant = ToyPlant { x: 0.4, scale: 1.0 };
-    let ep = run_episode(&mut c, &mut plant, 0.4, 0.0, 1).unwrap();
+    let ep = run_episode(&mut c, &mut plant, 0.4, &STOP, 0.0, 1).unwrap();
     assert_eq!(ep.outcome, Outcome::TargetPassed { steps: 0 });
     assert!(ep.inputs.is_empty(), "no bend on an overbent webbing");
     let mut plant = Broken;
-    let ep = run_episode(&mut c, &mut plant, 0.0, 0.0, 1).unwrap();
+    let ep = run_episode(&mut c, &mut plant, 0.0, &STOP, 0.0, 1).unwrap();
     assert!(
         matches!(ep.outcome, Outcome::PlantFailed { steps: 0, ref reason } if reason.contains("slipped"))
     );
@@ -142,7 +150,7 @@ fn noisy_episodes_are_reproducible_by_seed() {
     let run = |seed| {
         let mut c = controller(p);
         let mut plant = ToyPlant { x: 0.0, scale: 1.0 };
-        run_episode(&mut c, &mut plant, 0.0, sd, seed).unwrap()
+        run_episode(&mut c, &mut plant, 0.0, &STOP, sd, seed).unwrap()
     };
     let (mut a, mut b, other) = (run(5), run(5), run(6));
     for s in a.solves.iter_mut().chain(b.solves.iter_mut()) {
@@ -154,5 +162,5 @@ fn noisy_episodes_are_reproducible_by_seed() {
     let mut c = controller(p);
     assert!(c.next_input(f64::NAN).is_err());
     let mut plant = ToyPlant { x: 0.0, scale: 1.0 };
-    assert!(run_episode(&mut c, &mut plant, 0.0, -1.0, 1).is_err());
+    assert!(run_episode(&mut c, &mut plant, 0.0, &STOP, -1.0, 1).is_err());
 }

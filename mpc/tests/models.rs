@@ -177,14 +177,6 @@ fn problem_validation_names_each_mistake() {
             },
             "NotFinite",
         ),
-        (
-            MpcProblem {
-                tolerance: 0.0,
-                ..p
-            },
-            "Invalid",
-        ),
-        (MpcProblem { max_bends: 0, ..p }, "Invalid"),
     ];
     for (bad, kind) in cases {
         let e = bad.validate().unwrap_err();
@@ -204,6 +196,35 @@ fn problem_validation_names_each_mistake() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("R") && e.contains("-2"), "{e}");
+    // The closed loop's stopping rules, checked on their own.
+    let stop = mpc::Stopping::paper();
+    assert!(stop.validate().is_ok());
+    for (bad, field) in [
+        (
+            mpc::Stopping {
+                tolerance: 0.0,
+                ..stop
+            },
+            "tolerance",
+        ),
+        (
+            mpc::Stopping {
+                tolerance: f64::NAN,
+                ..stop
+            },
+            "tolerance",
+        ),
+        (
+            mpc::Stopping {
+                max_bends: 0,
+                ..stop
+            },
+            "max_bends",
+        ),
+    ] {
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains(field), "{bad:?}: {e}");
+    }
 }
 
 #[test]

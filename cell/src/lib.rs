@@ -77,6 +77,9 @@ pub struct ServeConfig {
     pub model: Option<PathBuf>,
     /// The dataset the default model is trained on (`meta.json` beside it gives `c`).
     pub data: PathBuf,
+    /// A folder of trained models (`cell train` writes them) that a session may name with
+    /// `model: NAME.json`; none: a session may only use the served model.
+    pub models_dir: Option<PathBuf>,
 }
 
 impl Default for ServeConfig {
@@ -87,6 +90,7 @@ impl Default for ServeConfig {
             token_file: PathBuf::from("TOKEN"),
             model: None,
             data: PathBuf::from("data/triplets.csv"),
+            models_dir: None,
         }
     }
 }
@@ -167,6 +171,18 @@ pub fn state(cfg: &ServeConfig) -> Result<Arc<server::AppState>, CellError> {
         Some(p) => read_model(p)?,
         None => train_default(&cfg.data)?,
     };
+    let models_dir = match &cfg.models_dir {
+        Some(d) => Some(
+            d.canonicalize()
+                .ok()
+                .filter(|c| c.is_dir())
+                .ok_or_else(|| CellError::Field {
+                    field: "models_dir",
+                    what: format!("'{}' is not a folder", d.display()),
+                })?,
+        ),
+        None => None,
+    };
     let journal = journal::Journal::open(&cfg.db)?;
     let writer = journal::Writer::start(&cfg.db)?;
     // The service lives as long as the process: its model is leaked once, so that every
@@ -180,6 +196,8 @@ pub fn state(cfg: &ServeConfig) -> Result<Arc<server::AppState>, CellError> {
             gp: Some(gp),
         },
         model_path: cfg.model.as_ref().map(|p| p.display().to_string()),
+        models_dir,
+        named: Mutex::new(std::collections::HashMap::new()),
         token,
         cache: Mutex::new(std::collections::HashMap::new()),
     }))

@@ -3,22 +3,65 @@
 //! stand-in plant (Gardiner's law with the model's `c` and memory, so the service, not an FE
 //! solve, is what is measured) until the service says done. Reports requests per second and
 //! the latency quantiles of the decisions (`POST .../measurements`).
+//!
+//! A robot's bend between a decision and its next measurement (the think time) is either the
+//! same every time (`fixed`) or drawn from an exponential distribution with that mean
+//! (`exponential`, the default), each robot starting after a uniform delay in `[0, mean)`:
+//! robots of a real cell are not synchronised, while fixed think times from a common start
+//! keep all of them asking within the same millisecond, a burst the service must queue.
 
 use std::time::{Duration, Instant};
 
+use rand::{Rng, SeedableRng};
+use rand_distr::Distribution;
 use serde::Serialize;
 
 use crate::drive::Client;
 use crate::session::SessionSpec;
 use crate::CellError;
 
+/// How a robot's think time is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ThinkDist {
+    /// The mean every time, all robots starting together.
+    Fixed,
+    /// Exponential with that mean, each robot starting after a uniform delay below it.
+    #[default]
+    Exponential,
+}
+
+impl std::str::FromStr for ThinkDist {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "fixed" => Ok(ThinkDist::Fixed),
+            "exponential" => Ok(ThinkDist::Exponential),
+            o => Err(format!(
+                "unknown think-time distribution '{o}' (fixed|exponential)"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for ThinkDist {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ThinkDist::Fixed => "fixed",
+            ThinkDist::Exponential => "exponential",
+        })
+    }
+}
+
 /// What a load run measured.
 #[derive(Debug, Clone, Serialize)]
 pub struct LoadReport {
     /// Concurrent robots.
     pub sessions: usize,
-    /// Each robot's wait between a decision and its next measurement \[ms\].
+    /// Each robot's (mean) wait between a decision and its next measurement \[ms\].
     pub think_ms: f64,
+    /// How the wait is drawn.
+    pub think_dist: ThinkDist,
     /// Sessions completed.
     pub completed: usize,
     /// Decision requests made.
@@ -45,9 +88,24 @@ fn robot(
     deadline: Instant,
     tag: usize,
     think: Duration,
+    dist: ThinkDist,
 ) -> (Vec<f64>, usize, usize, usize) {
     let mut lat = Vec::new();
     let (mut done, mut requests, mut failed) = (0, 0, 0);
+    // Seeded per robot: a run's schedule is reproducible.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x10ad ^ tag as u64);
+    let mean = think.as_secs_f64();
+    let exp = rand_distr::Exp::<f64>::new(1.0).ok();
+    let wait = |rng: &mut rand_chacha::ChaCha8Rng| match (dist, exp) {
+        (ThinkDist::Exponential, Some(e)) if mean > 0.0 => {
+            // Capped at 10 means (a probability of e^-10) so a run stays bounded.
+            Duration::from_secs_f64(mean * e.sample(rng).min(10.0))
+        }
+        _ => think,
+    };
+    if dist == ThinkDist::Exponential && mean > 0.0 {
+        std::thread::sleep(Duration::from_secs_f64(mean * rng.random::<f64>()));
+    }
     while Instant::now() < deadline {
         requests += 1;
         let Ok((201, v, _)) = client.post("/v1/sessions", spec) else {
@@ -79,7 +137,7 @@ fn robot(
                 done += 1;
                 break;
             }
-            std::thread::sleep(think);
+            std::thread::sleep(wait(&mut rng));
             let u = d["u_deg"].as_f64().unwrap_or(0.0).to_radians();
             if x + u > loaded_max {
                 loaded_max = x + u;
@@ -99,6 +157,7 @@ pub fn run(
     sessions: usize,
     seconds: f64,
     think: Duration,
+    dist: ThinkDist,
 ) -> Result<LoadReport, CellError> {
     if !(1..=256).contains(&sessions) {
         return Err(CellError::Field {
@@ -122,7 +181,7 @@ pub fn run(
                 let body = &body;
                 s.spawn(move || {
                     let client = Client::new(url, token, Duration::ZERO);
-                    robot(&client, body, c, deadline, i, think)
+                    robot(&client, body, c, deadline, i, think, dist)
                 })
             })
             .collect();
@@ -143,6 +202,7 @@ pub fn run(
     Ok(LoadReport {
         sessions,
         think_ms: 1e3 * think.as_secs_f64(),
+        think_dist: dist,
         completed: results.iter().map(|r| r.1).sum(),
         decisions: lat.len(),
         wall_s: wall,

@@ -1,12 +1,12 @@
 //! `cell`: the controller as a service for the robot cell.
 //!
 //! * `cell serve [--config FILE] [--addr 127.0.0.1:8750] [--db cell.sqlite] [--token-file TOKEN]
-//!   [--model FILE | --data data/triplets.csv]`;
+//!   [--model FILE | --data data/triplets.csv] [--models-dir DIR]`;
 //! * `cell train [--data data/triplets.csv] --out model.json`: the default model, saved;
 //! * `cell drive --url URL --token-file FILE [--webbings N] [--target-deg 20] [--controller ID]
 //!   [--noise-deg 0.08] [--seed 1]`: the robot against the FE plant;
-//! * `cell load --url URL --token-file FILE [--sessions 64] [--seconds 60]`: a bounded load
-//!   test, requests/s and latency quantiles.
+//! * `cell load --url URL --token-file FILE [--sessions 64] [--seconds 60] [--think-ms 100]
+//!   [--think-dist exponential|fixed]`: a bounded load test, requests/s and latency quantiles.
 //!
 //! Errors exit with code 2.
 
@@ -35,7 +35,7 @@ struct Cli {
 enum Command {
     /// Serve the controller over HTTP/JSON, journaled in SQLite.
     Serve {
-        /// Settings file (TOML: addr, db, token_file, model, data); flags override it.
+        /// Settings file (TOML: addr, db, token_file, model, data, models_dir); flags override it.
         #[arg(long)]
         config: Option<PathBuf>,
         /// Address to listen on [default: 127.0.0.1:8750].
@@ -53,6 +53,9 @@ enum Command {
         /// The dataset the default model is trained on [default: data/triplets.csv].
         #[arg(long)]
         data: Option<PathBuf>,
+        /// A folder of trained models a session may name (`"model": "NAME.json"`).
+        #[arg(long = "models-dir")]
+        models_dir: Option<PathBuf>,
     },
     /// Train the default model (the main job's control GP) and save it.
     Train {
@@ -88,6 +91,10 @@ enum Command {
         /// (0: back to back).
         #[arg(long = "think-ms", default_value_t = 100.0)]
         think_ms: f64,
+        /// How each wait is drawn: `exponential` with that mean, robots starting at random
+        /// within one mean (unsynchronised, as in a cell), or `fixed` (all together).
+        #[arg(long = "think-dist", default_value = "exponential")]
+        think_dist: cell::load::ThinkDist,
         /// Write the report as JSON here.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -136,6 +143,7 @@ fn run(cli: Cli) -> Result<(), CellError> {
             token_file,
             model,
             data,
+            models_dir,
         } => {
             let mut c = match config {
                 Some(p) => ServeConfig::read(&p)?,
@@ -156,6 +164,9 @@ fn run(cli: Cli) -> Result<(), CellError> {
             if let Some(v) = data {
                 c.data = v;
             }
+            if models_dir.is_some() {
+                c.models_dir = models_dir;
+            }
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .enable_all()
                 .build()
@@ -170,6 +181,7 @@ fn run(cli: Cli) -> Result<(), CellError> {
             controller,
             target_deg,
             think_ms,
+            think_dist,
             json,
         } => {
             if !(think_ms.is_finite() && (0.0..=10_000.0).contains(&think_ms)) {
@@ -197,13 +209,15 @@ fn run(cli: Cli) -> Result<(), CellError> {
                 sessions,
                 seconds,
                 Duration::from_secs_f64(think_ms / 1e3),
+                think_dist,
             )?;
-            println!("| robots | think [ms] | s | sessions done | decisions | requests/s | p50 [ms] | p99 [ms] | max [ms] | failed |");
-            println!("|---|---|---|---|---|---|---|---|---|---|");
+            println!("| robots | think [ms] | think | s | sessions done | decisions | requests/s | p50 [ms] | p99 [ms] | max [ms] | failed |");
+            println!("|---|---|---|---|---|---|---|---|---|---|---|");
             println!(
-                "| {} | {} | {:.1} | {} | {} | {:.0} | {:.2} | {:.2} | {:.2} | {} |",
+                "| {} | {} | {} | {:.1} | {} | {} | {:.0} | {:.2} | {:.2} | {:.2} | {} |",
                 r.sessions,
                 r.think_ms,
+                r.think_dist,
                 r.wall_s,
                 r.completed,
                 r.decisions,

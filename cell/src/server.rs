@@ -64,6 +64,10 @@ pub struct AppState {
     pub models: Models<'static>,
     /// The model file the service loaded (`None`: trained from the default data).
     pub model_path: Option<String>,
+    /// The folder of models a session may name (canonical), if the service has one.
+    pub models_dir: Option<std::path::PathBuf>,
+    /// The named models loaded so far (each read once and kept for the process's life).
+    pub named: Mutex<std::collections::HashMap<String, Models<'static>>>,
     /// The bearer token.
     pub token: Vec<u8>,
     /// The controller of each open session after its last journaled measurement.
@@ -157,6 +161,79 @@ fn parse<T: for<'de> Deserialize<'de>>(body: Result<Bytes, BytesRejection>) -> R
     })
 }
 
+/// Longest model name a session may give.
+const MAX_MODEL_NAME: usize = 128;
+
+/// The models a session's controller is built from: the served model without `model` (or
+/// with its own path), else the file `model` names in the models folder, read once and kept.
+/// A name is a file name (letters, digits, `.`, `_`, `-`; not starting with `.`; ending in
+/// `.json`) that resolves, links followed, inside the folder; anything else is 422 naming
+/// `model`. Blocking (it may read a file).
+fn session_models(st: &AppState, spec: &SessionSpec) -> Result<Models<'static>, ApiError> {
+    let served = || Models {
+        gardiner: st.models.gardiner,
+        gp: st.models.gp,
+    };
+    let Some(name) = spec.model.as_deref() else {
+        return Ok(served());
+    };
+    if st.model_path.as_deref() == Some(name) {
+        return Ok(served());
+    }
+    let refuse = |why: String| ApiError {
+        status: StatusCode::UNPROCESSABLE_ENTITY,
+        error: format!("model '{name}': {why}"),
+        field: Some("model".into()),
+    };
+    let Some(dir) = &st.models_dir else {
+        return Err(refuse(format!(
+            "this service has no models folder (serve --models-dir) and loaded {}",
+            st.model_path
+                .as_deref()
+                .unwrap_or("the model trained from the default data")
+        )));
+    };
+    let name_ok = (1..=MAX_MODEL_NAME).contains(&name.len())
+        && !name.starts_with('.')
+        && name.ends_with(".json")
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'));
+    if !name_ok {
+        return Err(refuse(format!(
+            "a model is named by its file name in the models folder (letters, digits, '.', \
+             '_', '-', ending in .json, at most {MAX_MODEL_NAME} characters)"
+        )));
+    }
+    if let Some(m) = lock(&st.named)?.get(name) {
+        return Ok(Models {
+            gardiner: m.gardiner,
+            gp: m.gp,
+        });
+    }
+    let path = dir
+        .join(name)
+        .canonicalize()
+        .map_err(|_| refuse("no such model in the models folder".into()))?;
+    if !path.starts_with(dir) {
+        return Err(refuse("resolves outside the models folder".into()));
+    }
+    let gp = crate::read_model(&path).map_err(|e| refuse(e.to_string()))?;
+    let mut named = lock(&st.named)?;
+    let m = named.entry(name.to_string()).or_insert_with(|| {
+        // Kept for the process's life, as the served model is: sessions borrow it.
+        let gp: &'static mpc::GpEnhanced = Box::leak(Box::new(gp));
+        Models {
+            gardiner: gp.gardiner,
+            gp: Some(gp),
+        }
+    });
+    Ok(Models {
+        gardiner: m.gardiner,
+        gp: m.gp,
+    })
+}
+
 /// Runs `f` on the journal in a blocking thread.
 async fn with_journal<T: Send + 'static>(
     st: &Arc<AppState>,
@@ -179,22 +256,13 @@ async fn create_session(
 ) -> Result<Response, ApiError> {
     let spec: SessionSpec = parse(body)?;
     spec.validate()?;
-    if let Some(m) = &spec.model {
-        if st.model_path.as_deref() != Some(m.as_str()) {
-            return Err(ApiError {
-                status: StatusCode::UNPROCESSABLE_ENTITY,
-                error: format!(
-                    "model '{m}' is not the one this service loaded ({})",
-                    st.model_path
-                        .as_deref()
-                        .unwrap_or("trained from the default data")
-                ),
-                field: Some("model".into()),
-            });
-        }
-    }
+    let st2 = Arc::clone(&st);
+    let spec2 = spec.clone();
+    let models = tokio::task::spawn_blocking(move || session_models(&st2, &spec2))
+        .await
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("worker: {e}")))??;
     // The controller must be buildable (a GP id needs the GP).
-    session::replay(&spec, &st.models, &[])?;
+    session::replay(&spec, &models, &[])?;
     let (rec, _) = with_journal(&st, move |_, j| Ok(j.create(&spec)?)).await?;
     Ok((
         StatusCode::CREATED,
@@ -280,7 +348,8 @@ fn decide_measurement(
     let mut stepper = match cached {
         Some(s) => s,
         None => {
-            let mut s = session::Stepper::new(&rec.spec, &st.models)?;
+            let models = session_models(st, &rec.spec)?;
+            let mut s = session::Stepper::new(&rec.spec, &models)?;
             for e in &rec.history {
                 let d = s.step(e.angle_deg)?;
                 // The journal's decisions must be what the controller takes again: a changed
@@ -438,7 +507,7 @@ pub fn openapi() -> serde_json::Value {
                 "SessionSpec": {"type": "object", "required": ["target_deg", "controller"], "additionalProperties": false, "properties": {
                     "target_deg": {"type": "number", "minimum": -90, "maximum": 90},
                     "controller": {"type": "string", "example": "gp-chance-online"},
-                    "model": {"type": "string"},
+                    "model": {"type": "string", "description": "a model file name in the service's models folder (serve --models-dir); default: the served model"},
                     "tolerance_deg": {"type": "number", "default": 0.65},
                     "max_bends": {"type": "integer", "default": 5, "minimum": 1, "maximum": 50}}},
                 "Measurement": {"type": "object", "required": ["angle_deg", "request_id"], "additionalProperties": false, "properties": {

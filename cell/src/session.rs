@@ -28,7 +28,8 @@ pub struct SessionSpec {
     pub target_deg: f64,
     /// Controller id (`gp-chance-online`, `gp`, `gardiner`, ...; not `oracle`).
     pub controller: String,
-    /// The trained model's file, when not the service's default (must be the one it loaded).
+    /// The trained model: a file name in the service's models folder (`serve --models-dir`),
+    /// or the path of the model it serves; none: the served model.
     #[serde(default)]
     pub model: Option<String>,
     /// Half-width of the band \[deg\].

@@ -71,8 +71,13 @@ impl Drop for Server {
 /// Starts `cell serve` on `port` with the journal `db`; waits until it listens (retrying a
 /// start that fails, e.g. while the port of a killed predecessor is released).
 fn serve(dir: &Path, db: &Path, port: u16, fault: Option<usize>) -> Server {
+    serve_with(dir, db, port, fault, &[])
+}
+
+/// [`serve`] with more `cell serve` arguments.
+fn serve_with(dir: &Path, db: &Path, port: u16, fault: Option<usize>, extra: &[&str]) -> Server {
     for _ in 0..20 {
-        if let Some(s) = try_serve(dir, db, port, fault) {
+        if let Some(s) = try_serve(dir, db, port, fault, extra) {
             return s;
         }
         std::thread::sleep(Duration::from_millis(100));
@@ -80,7 +85,13 @@ fn serve(dir: &Path, db: &Path, port: u16, fault: Option<usize>) -> Server {
     panic!("cell serve did not start on port {port}");
 }
 
-fn try_serve(dir: &Path, db: &Path, port: u16, fault: Option<usize>) -> Option<Server> {
+fn try_serve(
+    dir: &Path,
+    db: &Path,
+    port: u16,
+    fault: Option<usize>,
+    extra: &[&str],
+) -> Option<Server> {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_cell"));
     cmd.args([
         "serve",
@@ -93,6 +104,7 @@ fn try_serve(dir: &Path, db: &Path, port: u16, fault: Option<usize>) -> Option<S
         "--model",
         model().to_str().unwrap(),
     ])
+    .args(extra)
     .stdout(Stdio::null())
     .stderr(Stdio::piped());
     if let Some(n) = fault {
@@ -147,9 +159,14 @@ fn settings(url: &str, webbings: usize, controller: &str, seed: u64) -> DriveSet
 /// The robot's loop in process, on the controller directly (as bench's closed loop runs it),
 /// with the same noise draws as `cell drive`.
 fn in_process(s: &DriveSettings, w: usize) -> (Vec<f64>, Vec<f64>) {
+    in_process_with(s, w, model())
+}
+
+/// [`in_process`] with the model in `file`.
+fn in_process_with(s: &DriveSettings, w: usize, file: &Path) -> (Vec<f64>, Vec<f64>) {
     use rand::SeedableRng;
     use rand_distr::Distribution;
-    let gp = cell::read_model(model()).unwrap();
+    let gp = cell::read_model(file).unwrap();
     let models = Models {
         gardiner: gp.gardiner,
         gp: Some(&gp),
@@ -312,6 +329,121 @@ fn kill_9_at_random_moments_loses_no_session_and_changes_no_decision() {
         n,
         "no session lost or doubled"
     );
+}
+
+#[cfg(unix)]
+#[test]
+fn a_session_names_a_model_of_the_models_folder() {
+    let d = scratch("models-dir");
+    let dir = d.join("models");
+    std::fs::create_dir_all(&dir).unwrap();
+    // A second model: the served one with a 10 % larger Gardiner constant, which bends
+    // otherwise; and a model outside the folder, reached by a link inside it.
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model()).unwrap()).unwrap();
+    let c = v["gardiner"]["c"].as_f64().unwrap();
+    v["gardiner"]["c"] = serde_json::json!(1.1 * c);
+    let soft = dir.join("soft-batch_7.json");
+    std::fs::write(&soft, v.to_string()).unwrap();
+    std::fs::copy(model(), d.join("outside.json")).unwrap();
+    let _ = std::fs::remove_file(dir.join("link.json"));
+    std::os::unix::fs::symlink(d.join("outside.json"), dir.join("link.json")).unwrap();
+    std::fs::write(dir.join("broken.json"), "{}").unwrap();
+    let db = d.join("cell.sqlite");
+    let port = free_port();
+    let args = ["--models-dir", dir.to_str().unwrap()];
+    let mut srv = serve_with(&d, &db, port, None, &args);
+    // Refused before any session exists, each naming the field.
+    let (u, t) = (srv.url.clone(), Some(TOKEN));
+    for name in [
+        "../outside.json",
+        "link.json",
+        "nope.json",
+        ".hidden.json",
+        "soft-batch_7",
+        "broken.json",
+        "/etc/passwd",
+    ] {
+        let body = format!(r#"{{"target_deg": 20, "controller": "gp", "model": "{name}"}}"#);
+        let (st, v) = raw(&u, "POST", "/v1/sessions", t, Some(&body));
+        assert_eq!(
+            (st, v["field"].as_str()),
+            (422, Some("model")),
+            "{name}: {v}"
+        );
+    }
+    // Sessions on the named model bend as the in-process controller with that model, through
+    // SIGKILLs of the service (each restart rebuilds them from the journal and that model).
+    let mut s = settings(&srv.url, 20, "gp-chance-online", 5);
+    s.spec.model = Some("soft-batch_7.json".into());
+    let s2 = s.clone();
+    let robot = std::thread::spawn(move || drive::drive(&s2));
+    let mut live_kills = 0;
+    for _ in 0..2 {
+        std::thread::sleep(Duration::from_millis(60));
+        live_kills += usize::from(!robot.is_finished());
+        srv.child.kill().unwrap();
+        srv.child.wait().unwrap();
+        srv = serve_with(&d, &db, port, None, &args);
+    }
+    let runs = robot.join().unwrap().unwrap();
+    assert!(
+        live_kills >= 1,
+        "the service must be killed under the robot"
+    );
+    let mut differs = false;
+    for (w, r) in runs.iter().enumerate() {
+        let (inputs, _) = in_process_with(&s, w, &soft);
+        assert_eq!(r.inputs_deg.len(), inputs.len(), "webbing {w}");
+        for (a, b) in r.inputs_deg.iter().zip(&inputs) {
+            assert!((a - b).abs() < 1e-9, "webbing {w}: {a} vs {b}");
+        }
+        let (served, _) = in_process(&s, w);
+        differs |= (served[0] - inputs[0]).abs() > 1e-3;
+    }
+    assert!(differs, "the named model must be the one bending");
+    journal_is_tight(&srv.url, &runs);
+}
+
+#[test]
+fn a_short_load_run_reports_what_it_measured() {
+    let d = scratch("load");
+    let srv = serve(&d, &d.join("cell.sqlite"), free_port(), None);
+    let json = d.join("load.json");
+    let run = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_cell"))
+            .args(["load", "--url", &srv.url, "--token-file"])
+            .arg(token_file(&d))
+            .args(["--sessions", "3", "--seconds", "1.5", "--think-ms", "5"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    for dist in ["exponential", "fixed"] {
+        let out = run(&["--think-dist", dist, "--json", json.to_str().unwrap()]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert_eq!(
+            (r["think_dist"].as_str(), r["failed"].as_u64()),
+            (Some(dist), Some(0))
+        );
+        let (p50, p99, max) = (
+            r["p50_ms"].as_f64().unwrap(),
+            r["p99_ms"].as_f64().unwrap(),
+            r["max_ms"].as_f64().unwrap(),
+        );
+        assert!(r["decisions"].as_u64().unwrap() > 10, "{r}");
+        assert!(0.0 < p50 && p50 <= p99 && p99 <= max, "{r}");
+        assert!(r["completed"].as_u64().unwrap() >= 1, "{r}");
+    }
+    let out = run(&["--think-dist", "gaussian"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--think-dist"));
 }
 
 /// A raw request: (status, JSON body).

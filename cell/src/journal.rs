@@ -155,11 +155,9 @@ impl Journal {
     pub fn session(&self, id: &str) -> Result<Option<SessionRecord>, CellError> {
         let row = self
             .db
-            .query_row(
-                "SELECT created_ms, spec FROM sessions WHERE id = ?1",
-                [id],
-                |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?)),
-            )
+            .prepare_cached("SELECT created_ms, spec FROM sessions WHERE id = ?1")
+            .map_err(sql)?
+            .query_row([id], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?)))
             .optional()
             .map_err(sql)?;
         let Some((created_ms, spec)) = row else {
@@ -169,7 +167,7 @@ impl Journal {
             .map_err(|e| CellError::Journal(format!("session {id}: stored spec: {e}")))?;
         let mut st = self
             .db
-            .prepare(
+            .prepare_cached(
                 "SELECT k, request_id, request, reply, ts_ms FROM measurements
                  WHERE session = ?1 ORDER BY k",
             )
@@ -213,11 +211,9 @@ impl Journal {
     pub fn count(&self, id: &str) -> Result<usize, CellError> {
         let n: i64 = self
             .db
-            .query_row(
-                "SELECT COUNT(*) FROM measurements WHERE session = ?1",
-                [id],
-                |r| r.get(0),
-            )
+            .prepare_cached("SELECT COUNT(*) FROM measurements WHERE session = ?1")
+            .map_err(sql)?
+            .query_row([id], |r| r.get(0))
             .map_err(sql)?;
         Ok(usize::try_from(n).unwrap_or(0))
     }
@@ -229,11 +225,11 @@ impl Journal {
         request_id: &str,
     ) -> Result<Option<(String, String)>, CellError> {
         self.db
-            .query_row(
+            .prepare_cached(
                 "SELECT request, reply FROM measurements WHERE session = ?1 AND request_id = ?2",
-                [id, request_id],
-                |r| Ok((r.get(0)?, r.get(1)?)),
             )
+            .map_err(sql)?
+            .query_row([id, request_id], |r| Ok((r.get(0)?, r.get(1)?)))
             .optional()
             .map_err(sql)
     }
@@ -305,11 +301,11 @@ impl Journal {
         let mut out = Vec::with_capacity(batch.len());
         for a in batch {
             let stored: Option<(String, String)> = tx
-                .query_row(
+                .prepare_cached(
                     "SELECT request, reply FROM measurements WHERE session = ?1 AND request_id = ?2",
-                    [&a.session, &a.request_id],
-                    |r| Ok((r.get(0)?, r.get(1)?)),
                 )
+                .map_err(sql)?
+                .query_row([&a.session, &a.request_id], |r| Ok((r.get(0)?, r.get(1)?)))
                 .optional()
                 .map_err(sql)?;
             if let Some((request, reply)) = stored {
@@ -317,28 +313,27 @@ impl Journal {
                 continue;
             }
             let n: i64 = tx
-                .query_row(
-                    "SELECT COUNT(*) FROM measurements WHERE session = ?1",
-                    [&a.session],
-                    |r| r.get(0),
-                )
+                .prepare_cached("SELECT COUNT(*) FROM measurements WHERE session = ?1")
+                .map_err(sql)?
+                .query_row([&a.session], |r| r.get(0))
                 .map_err(sql)?;
             if usize::try_from(n).unwrap_or(usize::MAX) != a.k {
                 out.push(Appended::Raced);
                 continue;
             }
-            tx.execute(
+            tx.prepare_cached(
                 "INSERT INTO measurements (session, k, request_id, request, reply, ts_ms)
                  VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
-                params![
-                    a.session,
-                    i64::try_from(a.k).unwrap_or(i64::MAX),
-                    a.request_id,
-                    a.request,
-                    a.reply,
-                    ts
-                ],
             )
+            .map_err(sql)?
+            .execute(params![
+                a.session,
+                i64::try_from(a.k).unwrap_or(i64::MAX),
+                a.request_id,
+                a.request,
+                a.reply,
+                ts
+            ])
             .map_err(sql)?;
             out.push(Appended::Done);
         }

@@ -16,7 +16,7 @@
 //! optional white noise is recognised however its sums and products are ordered or nested,
 //! and its gradient is reported in the tree's own order of hyperparameters.
 //!
-//! This is also the seam where sparse or online GPs plug in: they need the same four
+//! This is also the seam where sparse or online GPs plug in: they need the same
 //! quantities of the same kernels.
 
 use std::borrow::Cow;

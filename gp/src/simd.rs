@@ -517,10 +517,7 @@ impl WithSimd for Packed<'_> {
     fn with_simd<S: Simd>(self, s: S) {
         let (rows, inv_diag, x) = (self.rows, self.inv_diag, self.x);
         if self.forward {
-            for i in 0..x.len() {
-                let row = &rows[i * (i + 1) / 2..][..i];
-                x[i] = (x[i] - dot_in(s, row, &x[..i])) * inv_diag[i];
-            }
+            forward_blocked(s, rows, inv_diag, x);
         } else {
             for i in (0..x.len()).rev() {
                 x[i] *= inv_diag[i];
@@ -528,6 +525,57 @@ impl WithSimd for Packed<'_> {
                 sub_scaled_in(s, tail[0], &rows[i * (i + 1) / 2..][..i], head);
             }
         }
+    }
+}
+
+/// Rows per block of [`forward_blocked`].
+const FORWARD_BLOCK: usize = 8;
+
+/// Forward substitution by blocks of [`FORWARD_BLOCK`] rows: each block's products with the
+/// solution already known, `sum_{j < i0} L_ij v_j`, are accumulated for all its rows at once
+/// (independent sums, so the vector units overlap them instead of waiting on one row's
+/// reduction after another), then the block's own triangle is solved row by row. The rows
+/// after the last full block take one dot product each.
+#[inline(always)]
+fn forward_blocked<S: Simd>(s: S, rows: &[f64], inv_diag: &[f64], x: &mut [f64]) {
+    const B: usize = FORWARD_BLOCK;
+    let n = x.len();
+    let row = |i: usize| &rows[i * (i + 1) / 2..][..i];
+    let full = n / B * B;
+    for i0 in (0..full).step_by(B) {
+        let (known, block) = x.split_at_mut(i0);
+        // sum_{j < i0} L_ij v_j for the block's rows i = i0 + r.
+        let mut partial = [0.0; B];
+        if i0 > 0 {
+            let (kv, kt) = S::as_simd_f64s(known);
+            let split: [(&[S::f64s], &[f64]); B] =
+                std::array::from_fn(|r| S::as_simd_f64s(&row(i0 + r)[..i0]));
+            let mut acc = [s.splat_f64s(0.0); B];
+            for (j, xj) in kv.iter().enumerate() {
+                for r in 0..B {
+                    acc[r] = s.mul_add_e_f64s(split[r].0[j], *xj, acc[r]);
+                }
+            }
+            for r in 0..B {
+                let mut t = hsum::<S>(acc[r]);
+                for (a, b) in split[r].1.iter().zip(kt) {
+                    t += a * b;
+                }
+                partial[r] = t;
+            }
+        }
+        for r in 0..B {
+            let i = i0 + r;
+            let own = &row(i)[i0..];
+            let mut t = partial[r];
+            for (a, b) in own.iter().zip(&block[..r]) {
+                t += a * b;
+            }
+            block[r] = (block[r] - t) * inv_diag[i];
+        }
+    }
+    for i in full..n {
+        x[i] = (x[i] - dot_in(s, row(i), &x[..i])) * inv_diag[i];
     }
 }
 

@@ -190,7 +190,8 @@ impl GaussianProcess {
             }
         }
         // alpha = L^-T z, with z = L^-1 y_n grown by its last entry: the forward solve's row
-        // n, (y_n - l . z) / d, the same arithmetic as a solve from scratch.
+        // n, (y_n - l . z) / d (a solve from scratch sums the same products in blocks, so the
+        // two agree to rounding).
         let yn = self.normalised_targets(&self.y_raw);
         let z_new = (yn[n] - simd::dot(isa, &l, &self.whitened)) * self.chol_inv_diag[n];
         self.whitened.push(z_new);

@@ -67,12 +67,19 @@ impl GaussianProcess {
         } else {
             (0.0, 1.0)
         };
-        let xn: Vec<f64> = x
-            .iter()
-            .enumerate()
-            .map(|(i, v)| (v - x_mean[i % dim]) / x_std[i % dim])
-            .collect();
-        let yn: Vec<f64> = y.iter().map(|v| (v - y_mean) / y_std).collect();
+        let norm = Normalisation {
+            x_mean,
+            x_std,
+            y_mean,
+            y_std,
+        };
+        let (xn, yn) = (norm.inputs(x), norm.targets(y));
+        let Normalisation {
+            x_mean,
+            x_std,
+            y_mean,
+            y_std,
+        } = norm;
 
         // The pairwise distances the scaled-RBF kernel reads, made once for every restart.
         let rbf = ScaledRbf::of(&kernel);
@@ -224,12 +231,7 @@ impl GaussianProcess {
             dim,
             x_raw,
             y_raw,
-            Normalisation {
-                x_mean: self.x_mean.clone(),
-                x_std: self.x_std.clone(),
-                y_mean: self.y_mean,
-                y_std: self.y_std,
-            },
+            self.normalisation(),
             self.jitter_used,
         )
     }
@@ -250,15 +252,7 @@ impl GaussianProcess {
         if n == 0 {
             return Err(GpError::EmptyData);
         }
-        let x: Vec<f64> = x_raw
-            .iter()
-            .enumerate()
-            .map(|(i, v)| (v - norm.x_mean[i % dim]) / norm.x_std[i % dim])
-            .collect();
-        let yn: Vec<f64> = y_raw
-            .iter()
-            .map(|v| (v - norm.y_mean) / norm.y_std)
-            .collect();
+        let (x, yn) = (norm.inputs(&x_raw), norm.targets(&y_raw));
         let mut k = Mat::zeros(n, n);
         Compiled::of(&kernel).gram(&mut Pairs::new(&x, dim, &[], &[]), jitter, &mut k);
         let mut fac = Factor::new(n);
@@ -291,11 +285,7 @@ impl GaussianProcess {
     pub fn lml_at(&self, theta: &[f64]) -> Result<(f64, Vec<f64>), GpError> {
         let mut k = self.kernel.clone();
         k.set_theta(theta)?;
-        let yn: Vec<f64> = self
-            .y_raw
-            .iter()
-            .map(|v| (v - self.y_mean) / self.y_std)
-            .collect();
+        let yn = self.normalised_targets(&self.y_raw);
         let mut ev = Evaluator::new(&self.x, &yn, self.dim, self.options.jitter);
         let mut g = vec![0.0; k.n_free()];
         match ev.neg_lml(&k, Some(&mut g)) {

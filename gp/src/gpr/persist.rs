@@ -34,6 +34,20 @@ pub(super) struct Normalisation {
 }
 
 impl Normalisation {
+    /// Raw inputs (`n x dim`, row-major) in normalised units.
+    pub(super) fn inputs(&self, x: &[f64]) -> Vec<f64> {
+        let dim = self.x_mean.len();
+        x.iter()
+            .enumerate()
+            .map(|(i, v)| (v - self.x_mean[i % dim]) / self.x_std[i % dim])
+            .collect()
+    }
+
+    /// Raw targets in normalised units.
+    pub(super) fn targets(&self, y: &[f64]) -> Vec<f64> {
+        y.iter().map(|v| (v - self.y_mean) / self.y_std).collect()
+    }
+
     /// Every entry finite, the scales positive, one per input.
     fn check(&self, dim: usize) -> Result<(), GpError> {
         let ok = self.x_mean.len() == dim
@@ -102,7 +116,8 @@ impl TryFrom<SavedGp> for GaussianProcess {
 }
 
 impl GaussianProcess {
-    fn normalisation(&self) -> Normalisation {
+    /// The normalisation of the fit.
+    pub(super) fn normalisation(&self) -> Normalisation {
         Normalisation {
             x_mean: self.x_mean.clone(),
             x_std: self.x_std.clone(),

@@ -170,15 +170,11 @@ const MAX_MODEL_NAME: usize = 128;
 /// `.json`) that resolves, links followed, inside the folder; anything else is 422 naming
 /// `model`. Blocking (it may read a file).
 fn session_models(st: &AppState, spec: &SessionSpec) -> Result<Models<'static>, ApiError> {
-    let served = || Models {
-        gardiner: st.models.gardiner,
-        gp: st.models.gp,
-    };
     let Some(name) = spec.model.as_deref() else {
-        return Ok(served());
+        return Ok(st.models);
     };
     if st.model_path.as_deref() == Some(name) {
-        return Ok(served());
+        return Ok(st.models);
     }
     let refuse = |why: String| ApiError {
         status: StatusCode::UNPROCESSABLE_ENTITY,
@@ -206,10 +202,7 @@ fn session_models(st: &AppState, spec: &SessionSpec) -> Result<Models<'static>, 
         )));
     }
     if let Some(m) = lock(&st.named)?.get(name) {
-        return Ok(Models {
-            gardiner: m.gardiner,
-            gp: m.gp,
-        });
+        return Ok(*m);
     }
     let path = dir
         .join(name)
@@ -228,10 +221,7 @@ fn session_models(st: &AppState, spec: &SessionSpec) -> Result<Models<'static>, 
             gp: Some(gp),
         }
     });
-    Ok(Models {
-        gardiner: m.gardiner,
-        gp: m.gp,
-    })
+    Ok(*m)
 }
 
 /// Runs `f` on the journal in a blocking thread.

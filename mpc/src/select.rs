@@ -262,7 +262,8 @@ impl FromStr for ControllerId {
 }
 
 /// The models a controller is built from: Gardiner with the training data's `c`, and the
-/// GP-enhanced model when one was trained.
+/// GP-enhanced model when one was trained (a copy borrows the same model).
+#[derive(Debug, Clone, Copy)]
 pub struct Models<'a> {
     /// Gardiner with the training data's `c`.
     pub gardiner: Gardiner,

@@ -51,6 +51,8 @@ pub fn fingerprint(cfg: &GenerateConfig, shard: Option<Shard>) -> String {
     c.solid.keep_files = false;
     c.solid.ccx = String::new();
     c.solid.timeout_s = 0.0;
+    // The history column is computed from the rows when they are written.
+    c.history_column = false;
     let text = format!(
         "{}\nshard {:?}",
         serde_json::to_string(&c).unwrap_or_default(),
@@ -119,6 +121,7 @@ impl Checkpoint {
                             x_k: v[0],
                             u_k: v[1],
                             x_next: v[2],
+                            loaded_max: None,
                         })
                         .collect();
                     done.insert(r.seq, SequenceResult { rows, lost: r.lost });

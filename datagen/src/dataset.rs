@@ -1,6 +1,7 @@
 //! The dataset on disk: `triplets.csv` (header `seq,step,x_k_rad,u_k_rad,x_next_rad`, one row
-//! per bend, ordered by `(seq, step)`) and `meta.json` (how it was made, and the SHA-256 of the
-//! CSV). Reading validates everything; writing is atomic.
+//! per bend, ordered by `(seq, step)`; optionally a sixth column `loaded_max_k_rad`, the
+//! webbing's plastic history) and `meta.json` (how it was made, and the SHA-256 of the CSV).
+//! Reading validates everything; writing is atomic.
 
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -15,6 +16,8 @@ use crate::DatagenError;
 
 /// The CSV header, exactly.
 pub const CSV_HEADER: &str = "seq,step,x_k_rad,u_k_rad,x_next_rad";
+/// The header of a dataset with the history column ([`Triplet::loaded_max`]), exactly.
+pub const CSV_HEADER_HISTORY: &str = "seq,step,x_k_rad,u_k_rad,x_next_rad,loaded_max_k_rad";
 /// File name of the triplets inside a dataset folder.
 pub const CSV_FILE: &str = "triplets.csv";
 /// File name of the metadata inside a dataset folder.
@@ -33,6 +36,24 @@ pub struct Triplet {
     pub u_k: f64,
     /// Post-springback angle `x[k+1]` \[rad\].
     pub x_next: f64,
+    /// The webbing's plastic history before this bend, when the file records it (column
+    /// `loaded_max_k_rad`): its largest loaded angle so far, `h[k] = max(0, max_{j<k} (x[j] +
+    /// u[j]))` \[rad\], 0 for a virgin webbing (signed in the bending direction).
+    pub loaded_max: Option<f64>,
+}
+
+/// Fills [`Triplet::loaded_max`] of every row by replaying its sequence from the flat, virgin
+/// webbing, `h[0] = 0`, `h[k+1] = max(h[k], x[k] + u[k])`: what datagen's sequences (which
+/// start flat at step 0) write as the history column.
+pub fn add_history(rows: &mut [Triplet]) {
+    let mut h = 0.0f64;
+    for r in rows.iter_mut() {
+        if r.step == 0 {
+            h = 0.0;
+        }
+        r.loaded_max = Some(h);
+        h = h.max(r.x_k + r.u_k);
+    }
 }
 
 /// A sequence that ended early because the FE plant failed on one of its bends.
@@ -125,6 +146,9 @@ pub struct Meta {
     pub wall_time_s: f64,
     /// SHA-256 of `triplets.csv`, lower-case hex.
     pub csv_sha256: String,
+    /// Whether the CSV has the history column `loaded_max_k_rad` (written only when it has).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub history_column: bool,
 }
 
 /// Lower-case hex SHA-256 of `bytes`.
@@ -138,19 +162,29 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 }
 
 /// The CSV text of `rows` (Rust's shortest round-trip float format: reading it back gives the
-/// same bits).
+/// same bits), with the history column `loaded_max_k_rad` when every row carries one.
 pub fn csv_bytes(rows: &[Triplet]) -> Vec<u8> {
-    let mut w = csv::Writer::from_writer(Vec::with_capacity(64 * (rows.len() + 1)));
+    let history = !rows.is_empty() && rows.iter().all(|r| r.loaded_max.is_some());
+    let mut w = csv::Writer::from_writer(Vec::with_capacity(80 * (rows.len() + 1)));
+    let header = if history {
+        CSV_HEADER_HISTORY
+    } else {
+        CSV_HEADER
+    };
     // Writing to a Vec cannot fail.
-    let _ = w.write_record(CSV_HEADER.split(','));
+    let _ = w.write_record(header.split(','));
     for r in rows {
-        let _ = w.write_record([
+        let mut rec = vec![
             r.seq.to_string(),
             r.step.to_string(),
             r.x_k.to_string(),
             r.u_k.to_string(),
             r.x_next.to_string(),
-        ]);
+        ];
+        if let (true, Some(h)) = (history, r.loaded_max) {
+            rec.push(h.to_string());
+        }
+        let _ = w.write_record(rec);
     }
     w.into_inner().unwrap_or_default()
 }
@@ -173,13 +207,14 @@ fn bad_data(path: &Path, line: usize, reason: String) -> DatagenError {
 /// How much of a dataset's structure to check.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Checks {
-    /// The file format: the header, five fields per row, integers and finite floats, rows
-    /// strictly ordered by `(seq, step)`. What any triplet dataset (measured, from another
-    /// code) satisfies.
+    /// The file format: the header (five columns, or six with `loaded_max_k_rad`), as many
+    /// fields per row, integers and finite floats, rows strictly ordered by `(seq, step)`.
+    /// What any triplet dataset (measured, from another code) satisfies.
     Format,
     /// The format, and what datagen's sequences satisfy: steps count up from 0 in each
-    /// sequence, each sequence starts at the flat webbing (`x_k = 0`), and every `x_k` equals
-    /// the previous row's `x_next`.
+    /// sequence, each sequence starts at the flat webbing (`x_k = 0`), every `x_k` equals
+    /// the previous row's `x_next`, and a history column equals the sequence's replay
+    /// ([`add_history`]).
     Generated,
 }
 
@@ -259,6 +294,9 @@ pub fn parse_csv_with(
         .from_reader(bytes);
     let mut rows: Vec<Triplet> = Vec::new();
     let mut header_seen = false;
+    let mut fields = 5;
+    // The history a generated sequence's replay gives the next row.
+    let mut replay = 0.0f64;
     for rec in rdr.records() {
         let rec = rec.map_err(|e| {
             let line = e.position().map_or(0, |p| p.line() as usize);
@@ -267,21 +305,28 @@ pub fn parse_csv_with(
         let line = rec.position().map_or(0, |p| p.line() as usize);
         if !header_seen {
             let got: Vec<&str> = rec.iter().collect();
-            if got.join(",") != CSV_HEADER {
-                return Err(bad_data(
-                    path,
-                    line,
-                    format!("header must be `{CSV_HEADER}`, got `{}`", got.join(",")),
-                ));
-            }
+            let got = got.join(",");
+            fields = match got.as_str() {
+                CSV_HEADER => 5,
+                CSV_HEADER_HISTORY => 6,
+                _ => {
+                    return Err(bad_data(
+                        path,
+                        line,
+                        format!(
+                            "header must be `{CSV_HEADER}` (or `{CSV_HEADER_HISTORY}`), got `{got}`"
+                        ),
+                    ))
+                }
+            };
             header_seen = true;
             continue;
         }
-        if rec.len() != 5 {
+        if rec.len() != fields {
             return Err(bad_data(
                 path,
                 line,
-                format!("expected 5 fields, got {}", rec.len()),
+                format!("expected {fields} fields, got {}", rec.len()),
             ));
         }
         let int = |i: usize, name: &str| -> Result<usize, DatagenError> {
@@ -308,12 +353,18 @@ pub fn parse_csv_with(
             x_k: float(2, "x_k_rad")?,
             u_k: float(3, "u_k_rad")?,
             x_next: float(4, "x_next_rad")?,
+            loaded_max: if fields == 6 {
+                Some(float(5, "loaded_max_k_rad")?)
+            } else {
+                None
+            },
         };
         // A bend angle beyond half a turn is no webbing's: most likely degrees in a rad column.
         for (name, v) in [
             ("x_k_rad", t.x_k),
             ("u_k_rad", t.u_k),
             ("x_next_rad", t.x_next),
+            ("loaded_max_k_rad", t.loaded_max.unwrap_or(0.0)),
         ] {
             if v.abs() > std::f64::consts::PI {
                 return Err(bad_data(
@@ -380,6 +431,21 @@ pub fn parse_csv_with(
         }
         if generated {
             check_released_range(path, line, &t)?;
+            if t.step == 0 {
+                replay = 0.0;
+            }
+            if let Some(h) = t.loaded_max {
+                if h != replay {
+                    return Err(bad_data(
+                        path,
+                        line,
+                        format!(
+                            "loaded_max_k_rad = {h} differs from the sequence's largest loaded angle so far, {replay} (the maximum of 0 and every earlier x_k_rad + u_k_rad)"
+                        ),
+                    ));
+                }
+            }
+            replay = replay.max(t.x_k + t.u_k);
         }
         rows.push(t);
     }
@@ -446,6 +512,18 @@ pub fn load(dir: &Path) -> Result<Dataset, DatagenError> {
         });
     }
     check_loaded_cap(&path, &rows, &meta.plan)?;
+    let has_history = rows.first().is_some_and(|r| r.loaded_max.is_some());
+    if !rows.is_empty() && has_history != meta.history_column {
+        return Err(DatagenError::Data {
+            path: path.clone(),
+            line: 1,
+            reason: format!(
+                "the header {} the history column loaded_max_k_rad but {META_FILE} says history_column = {}",
+                if has_history { "has" } else { "lacks" },
+                meta.history_column
+            ),
+        });
+    }
     let c = meta.plant.gardiner_c();
     let agrees = (meta.gardiner_c_rad - c).abs() <= 1e-9 * c.abs();
     if !agrees {

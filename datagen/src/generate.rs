@@ -40,6 +40,9 @@ pub struct GenerateConfig {
     pub backend: Backend,
     /// The CalculiX solid's settings (used with `backend = "solid"`).
     pub solid: SolidSettings,
+    /// Also write the history column `loaded_max_k_rad` (each webbing's largest loaded angle
+    /// before the bend; [`crate::dataset::add_history`]).
+    pub history_column: bool,
 }
 
 impl Default for GenerateConfig {
@@ -53,6 +56,7 @@ impl Default for GenerateConfig {
             plant: PlantConfig::default(),
             backend: Backend::Beam,
             solid: SolidSettings::default(),
+            history_column: false,
         }
     }
 }
@@ -235,6 +239,7 @@ pub fn run_planned_sequence_on(
                 x_k: o.x_before,
                 u_k: o.u,
                 x_next: o.x_after,
+                loaded_max: None,
             }),
             Err(e) => {
                 return SequenceResult {
@@ -399,6 +404,9 @@ pub fn run_checkpointed(
         rows.extend(r.rows);
         lost.extend(r.lost);
     }
+    if cfg.history_column {
+        dataset::add_history(&mut rows);
+    }
     let meta = Meta {
         generator: "datagen".into(),
         version: env!("CARGO_PKG_VERSION").into(),
@@ -422,6 +430,7 @@ pub fn run_checkpointed(
         threads,
         wall_time_s: start.elapsed().as_secs_f64(),
         csv_sha256: String::new(),
+        history_column: cfg.history_column,
     };
     Ok((RunOutput { rows, meta }, resumed.into_inner()))
 }
@@ -451,10 +460,11 @@ pub fn merge(dirs: &[PathBuf]) -> Result<RunOutput, DatagenError> {
             && m.plan == first.plan
             && m.samples == first.samples
             && m.seed == first.seed
-            && m.sequences == first.sequences;
+            && m.sequences == first.sequences
+            && m.history_column == first.history_column;
         if !same {
             return Err(DatagenError::Merge(format!(
-                "{} comes from a different run than {} (plant, backend, plan, samples or seed differ)",
+                "{} comes from a different run than {} (plant, backend, plan, samples, seed or history column differ)",
                 p.dir.display(),
                 parts[0].dir.display()
             )));

@@ -76,6 +76,10 @@ struct GenerateArgs {
     /// (default: a quarter of the run's sequences).
     #[arg(long)]
     max_lost: Option<usize>,
+    /// Also write the history column `loaded_max_k_rad`: each webbing's largest loaded angle
+    /// before the bend (the 5-column file stays the default).
+    #[arg(long)]
+    history_column: bool,
     /// No progress output.
     #[arg(long, short)]
     quiet: bool,
@@ -178,6 +182,9 @@ fn settings(a: &GenerateArgs) -> Result<GenerateConfig, DatagenError> {
     }
     if let Some(v) = a.threads {
         cfg.threads = v;
+    }
+    if a.history_column {
+        cfg.history_column = true;
     }
     cfg.plant = a.plant.apply(cfg.plant)?;
     (cfg.backend, cfg.solid) = a.backend.apply(cfg.backend, cfg.solid)?;

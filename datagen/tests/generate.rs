@@ -466,3 +466,92 @@ fn a_row_beyond_the_plans_loaded_angle_cap_is_refused_with_its_line() {
     let (code, e) = check_at(cap);
     assert_eq!(code, 0, "{e}");
 }
+
+#[test]
+fn the_history_column_is_optional_replays_each_sequence_and_is_checked() {
+    let d = scratch("history");
+    let (plain, hist) = (d.join("plain"), d.join("hist"));
+    let args = ["--samples", "40", "--threads", "2", "-q"];
+    let (code, _, stderr) = datagen(&[&["--out", s(&plain)][..], &args].concat());
+    assert_eq!(code, 0, "{stderr}");
+    let (code, _, stderr) =
+        datagen(&[&["--out", s(&hist), "--history-column"][..], &args].concat());
+    assert_eq!(code, 0, "{stderr}");
+    let text = std::fs::read_to_string(hist.join(CSV_FILE)).unwrap();
+    assert!(text.starts_with(&format!("{}\n", dataset::CSV_HEADER_HISTORY)));
+    let meta = std::fs::read_to_string(hist.join(META_FILE)).unwrap();
+    assert!(meta.contains("\"history_column\": true"), "{meta}");
+    // The default file and its metadata do not mention it.
+    let plain_meta = std::fs::read_to_string(plain.join(META_FILE)).unwrap();
+    assert!(!plain_meta.contains("history_column"), "{plain_meta}");
+    let a = dataset::load(&plain).unwrap().rows;
+    let b = dataset::load(&hist).unwrap().rows;
+    assert_eq!(a.len(), b.len());
+    // The same bends, and the history an independent replay gives: 0 at every sequence's
+    // start, then the largest loaded angle so far.
+    let mut h = 0.0f64;
+    let mut grew = 0;
+    for (p, q) in a.iter().zip(&b) {
+        assert_eq!(
+            (p.seq, p.step, p.x_k, p.u_k, p.x_next),
+            (q.seq, q.step, q.x_k, q.u_k, q.x_next)
+        );
+        assert_eq!(p.loaded_max, None);
+        if q.step == 0 {
+            h = 0.0;
+        }
+        assert_eq!(q.loaded_max, Some(h), "seq {} step {}", q.seq, q.step);
+        if q.step > 0 && q.loaded_max > Some(q.x_k + 1e-9) {
+            grew += 1;
+        }
+        h = h.max(q.x_k + q.u_k);
+    }
+    assert!(
+        grew > 5,
+        "the history differs from the released angle on re-bends: {grew}"
+    );
+    let (code, stdout, stderr) = datagen(&["check", s(&hist)]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains("40 rows") || stdout.contains("40"),
+        "{stdout}"
+    );
+
+    // A history that disagrees with its sequence is refused with its line.
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let mut f: Vec<String> = lines[3].split(',').map(str::to_string).collect();
+    f[5] = "0.5".into();
+    lines[3] = f.join(",");
+    let bad = lines.join("\n") + "\n";
+    let e = dataset::parse_csv(Path::new("t.csv"), bad.as_bytes())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("t.csv:4:") && e.contains("loaded_max_k_rad"),
+        "{e}"
+    );
+    // Read as data from elsewhere, only the format is held.
+    let rows = dataset::parse_csv_with(Path::new("t.csv"), bad.as_bytes(), dataset::Checks::Format)
+        .unwrap();
+    assert_eq!(rows[2].loaded_max, Some(0.5));
+    // A row short of the header's six fields, and a non-finite history, are named.
+    let short = format!("{}\n0,0,0,0.1,0.05\n", dataset::CSV_HEADER_HISTORY);
+    let e = dataset::parse_csv(Path::new("t.csv"), short.as_bytes())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("expected 6 fields"), "{e}");
+    let nan = format!("{}\n0,0,0,0.1,0.05,NaN\n", dataset::CSV_HEADER_HISTORY);
+    let e = dataset::parse_csv_with(Path::new("t.csv"), nan.as_bytes(), dataset::Checks::Format)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("loaded_max_k_rad is not finite"), "{e}");
+    // The two files round-trip through the writer byte for byte.
+    assert_eq!(
+        dataset::csv_bytes(&b),
+        std::fs::read(hist.join(CSV_FILE)).unwrap()
+    );
+    assert_eq!(
+        dataset::csv_bytes(&a),
+        std::fs::read(plain.join(CSV_FILE)).unwrap()
+    );
+}

@@ -127,6 +127,13 @@ impl ControlSettings {
                 "--model, --tail and --qr each need at least one value".into(),
             ));
         }
+        if self.models.contains(&ModelKind::GpHistory) {
+            return Err(BenchError::Input(
+                "--model gph: the model grid runs the paper's episodes without a webbing history; \
+                 run the history-aware model as --controllers gph,gph-zero-qr1000,gph-chance"
+                    .into(),
+            ));
+        }
         // In the units the user typed, before any conversion.
         let range = |flag: &str, v: f64, lo: f64, hi: f64, open_lo: bool| {
             let ok = v.is_finite() && (if open_lo { v > lo } else { v >= lo }) && v <= hi;
@@ -299,6 +306,32 @@ pub fn train_gp(
     )?)
 }
 
+/// Trains the history-aware control GP ([`GpEnhanced::train_history`], inputs `[x, u, h]`,
+/// [`GpEnhanced::history_kernel`]) on every sample with its history.
+pub fn train_history_gp(
+    samples: &[Sample],
+    histories: &[f64],
+    c: f64,
+    restarts: usize,
+    seed: u64,
+) -> Result<GpEnhanced, BenchError> {
+    if samples.len() < MIN_TRAINING_ROWS {
+        return Err(BenchError::Input(format!(
+            "the control GP needs at least {MIN_TRAINING_ROWS} triplets, the data has {}",
+            samples.len()
+        )));
+    }
+    let mut opts = GpEnhanced::default_options(seed);
+    opts.restarts = restarts;
+    Ok(GpEnhanced::train_history(
+        Gardiner::new(c)?,
+        samples,
+        histories,
+        GpEnhanced::history_kernel(),
+        &opts,
+    )?)
+}
+
 /// The multi-fidelity model: `base` (trained on the beam's data) with a GP on the residuals of
 /// `samples` (bends of another plant, the solid) against it, the same kernel and options as
 /// [`train_gp`].
@@ -398,6 +431,11 @@ pub fn run(
                         run_config(gp, plant, s, qr, tail, tick)?
                     }
                     ModelKind::Gardiner => run_config(g, plant, s, qr, tail, tick)?,
+                    ModelKind::GpHistory => {
+                        return Err(BenchError::Input(
+                            "--model gph: refused by the settings' validation".into(),
+                        ))
+                    }
                 };
                 results.push(r);
             }

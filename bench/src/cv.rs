@@ -1,4 +1,5 @@
-//! Prediction accuracy: Gardiner vs Gardiner + GP over random splits and k-fold.
+//! Prediction accuracy: Gardiner vs Gardiner + GP (and the history-aware GP, where the data
+//! give each row's history) over random splits and k-fold.
 
 use crate::split::{kfold, shuffle_split};
 use mpc::{Gardiner, GpEnhanced, Sample, SpringbackModel};
@@ -55,6 +56,10 @@ pub struct SplitResult {
     pub improvement_pct: f64,
     /// Log marginal likelihood of the fitted GP.
     pub lml: f64,
+    /// The history-aware GP's RMSE on the test set \[rad\] (inputs `[x, u, h]`, the same
+    /// split and seed), when the data give the histories.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gp_history_rad: Option<f64>,
 }
 
 /// Mean and sample standard deviation.
@@ -97,6 +102,9 @@ pub struct CvReport {
     pub gp_rad: MeanSd,
     /// Mean ± sd over the trials of the improvement [%].
     pub improvement_pct: MeanSd,
+    /// Mean ± sd over the trials of the history-aware GP's RMSE \[rad\], when evaluated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gp_history_rad: Option<MeanSd>,
     /// Out-of-fold predictions of every sample (k-fold): `(x_next, gardiner, gp)` \[rad\].
     pub out_of_fold: Vec<[f64; 3]>,
 }
@@ -112,6 +120,7 @@ fn rmse(e: impl Iterator<Item = f64>) -> f64 {
 /// Trains on `train`, tests on `test`; returns the result and the test predictions.
 fn one_split(
     samples: &[Sample],
+    histories: Option<&[f64]>,
     g: Gardiner,
     train: &[usize],
     test: &[usize],
@@ -131,6 +140,17 @@ fn one_split(
         .collect();
     let gr = rmse(preds.iter().map(|&(i, p, _)| p - samples[i].x_next));
     let gpr = rmse(preds.iter().map(|&(i, _, p)| p - samples[i].x_next));
+    let gp_history_rad = match histories {
+        Some(h) => {
+            let th: Vec<f64> = train.iter().map(|&i| h[i]).collect();
+            let m = GpEnhanced::train_history(g, &tr, &th, GpEnhanced::history_kernel(), &opts)?;
+            Some(rmse(test.iter().map(|&i| {
+                let s = samples[i];
+                m.predict_at(s.x, s.u, h[i]) - s.x_next
+            })))
+        }
+        None => None,
+    };
     Ok((
         SplitResult {
             n_train: train.len(),
@@ -139,14 +159,22 @@ fn one_split(
             gp_rad: gpr,
             improvement_pct: 100.0 * (1.0 - gpr / gr),
             lml: model.gp.log_marginal_likelihood(),
+            gp_history_rad,
         },
         preds,
     ))
 }
 
 /// Runs the random splits and the k-fold, the fits in parallel (each with its own seed, so the
-/// result does not depend on the thread count).
-pub fn run(samples: &[Sample], c: f64, s: &CvSettings) -> Result<CvReport, BenchError> {
+/// result does not depend on the thread count). With `histories` (each sample's plastic
+/// history, [`crate::data::Data::histories`]) the history-aware GP is fitted and tested on
+/// every split too.
+pub fn run(
+    samples: &[Sample],
+    histories: Option<&[f64]>,
+    c: f64,
+    s: &CvSettings,
+) -> Result<CvReport, BenchError> {
     if samples.len() < 5 {
         return Err(BenchError::Input(format!(
             "cross-validation needs at least 5 samples, got {}",
@@ -172,6 +200,11 @@ pub fn run(samples: &[Sample], c: f64, s: &CvSettings) -> Result<CvReport, Bench
             s.test_fraction
         )));
     }
+    if histories.is_some_and(|h| h.len() != samples.len()) {
+        return Err(BenchError::Input(
+            "cross-validation: one history per sample is needed".into(),
+        ));
+    }
     let g = Gardiner::new(c)?;
     let n = samples.len();
     let mut jobs: Vec<(bool, Vec<usize>, Vec<usize>)> =
@@ -192,6 +225,7 @@ pub fn run(samples: &[Sample], c: f64, s: &CvSettings) -> Result<CvReport, Bench
         .map(|(j, (_, tr, te))| {
             one_split(
                 samples,
+                histories,
                 g,
                 tr,
                 te,
@@ -223,6 +257,12 @@ pub fn run(samples: &[Sample], c: f64, s: &CvSettings) -> Result<CvReport, Bench
         gardiner_rad: MeanSd::of(&col(|r| r.gardiner_rad)),
         gp_rad: MeanSd::of(&col(|r| r.gp_rad)),
         improvement_pct: MeanSd::of(&col(|r| r.improvement_pct)),
+        gp_history_rad: summary
+            .iter()
+            .map(|r| r.gp_history_rad)
+            .collect::<Option<Vec<f64>>>()
+            .filter(|v| !v.is_empty())
+            .map(|v| MeanSd::of(&v)),
         trials,
         folds,
         out_of_fold: if s.folds >= 2 { oof } else { Vec::new() },

@@ -38,6 +38,46 @@ impl Data {
             })
             .collect()
     }
+
+    /// Each row's plastic history `h[k]` (the webbing's largest loaded angle before the bend,
+    /// \[rad\]), what the history-aware model trains on: the file's `loaded_max_k_rad`
+    /// column, or, without it, each sequence replayed from the flat virgin webbing
+    /// ([`datagen::dataset::add_history`]). Data from elsewhere without the column whose
+    /// sequences do not start flat at step 0, or skip a step, has no known history: an error
+    /// naming the row.
+    pub fn histories(&self) -> Result<Vec<f64>, BenchError> {
+        if let Some(h) = self
+            .rows
+            .iter()
+            .map(|r| r.loaded_max)
+            .collect::<Option<Vec<_>>>()
+        {
+            return Ok(h);
+        }
+        for (i, r) in self.rows.iter().enumerate() {
+            let first = i == 0 || self.rows[i - 1].seq != r.seq;
+            let known = if first {
+                r.step == 0 && r.x_k == 0.0
+            } else {
+                let p = &self.rows[i - 1];
+                r.step == p.step + 1 && r.x_k == p.x_next
+            };
+            if !known {
+                return Err(BenchError::Input(format!(
+                    "{}: row {} (seq {}, step {}): the history-aware model needs the column \
+                     loaded_max_k_rad, or sequences that start flat (x_k_rad = 0 at step 0) and \
+                     continue bend by bend, to know each webbing's history",
+                    self.path.display(),
+                    i + 2,
+                    r.seq,
+                    r.step
+                )));
+            }
+        }
+        let mut rows = self.rows.clone();
+        dataset::add_history(&mut rows);
+        Ok(rows.iter().map(|r| r.loaded_max.unwrap_or(0.0)).collect())
+    }
 }
 
 /// Reads `file` (a `triplets.csv`). With a `meta.json` beside it the dataset is checked against
@@ -97,5 +137,56 @@ impl Data {
             c_source,
             ..self
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(name: &str, text: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("bench-data-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join("outside.csv");
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    #[test]
+    fn histories_come_from_the_column_or_the_replay_or_are_refused_by_row() {
+        let committed =
+            load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/triplets.csv")).unwrap();
+        let h = committed.histories().unwrap();
+        // The replay: 0 at each sequence's start, then the largest loaded angle so far.
+        let mut want = 0.0f64;
+        for (r, &h) in committed.rows.iter().zip(&h) {
+            if r.step == 0 {
+                want = 0.0;
+            }
+            assert_eq!(h, want);
+            want = want.max(r.x_k + r.u_k);
+        }
+        // A file's own column is taken as it is (data from elsewhere need not start flat).
+        let with = write(
+            "col",
+            &format!(
+                "{}\n0,3,0.1,0.05,0.13,0.2\n0,4,0.13,0.02,0.13,0.2\n",
+                datagen::dataset::CSV_HEADER_HISTORY
+            ),
+        );
+        assert_eq!(load(&with).unwrap().histories().unwrap(), vec![0.2, 0.2]);
+        // Without it, a sequence that starts bent has no known history: named by its row.
+        let bent = write(
+            "bent",
+            &format!(
+                "{}\n0,0,0,0.2,0.15\n1,2,0.1,0.05,0.13\n",
+                datagen::dataset::CSV_HEADER
+            ),
+        );
+        let e = load(&bent).unwrap().histories().unwrap_err().to_string();
+        assert!(
+            e.contains("row 3 (seq 1, step 2)") && e.contains("loaded_max_k_rad"),
+            "{e}"
+        );
     }
 }

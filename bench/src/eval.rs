@@ -582,10 +582,12 @@ fn plastic_rotation(states_deg: &[f64]) -> f64 {
     states_deg.windows(2).map(|w| (w[1] - w[0]).abs()).sum()
 }
 
-/// Runs one closed loop of `policy` on `plant` (consumed) with the noise stream `seed`.
+/// Runs one closed loop of `policy` on `plant` (consumed, its largest loaded angle so far
+/// `loaded_max` \[rad\]) with the noise stream `seed`.
 pub(crate) fn run_closed_loop<W: Webbing>(
     policy: &mut Policy<'_>,
     mut plant: W,
+    loaded_max: f64,
     lim: &Limits,
     noise_sd: f64,
     seed: u64,
@@ -606,6 +608,8 @@ pub(crate) fn run_closed_loop<W: Webbing>(
     if let Policy::Secant { last_springback } = policy {
         *last_springback = None;
     }
+    // The webbing's own history; a learning rule's runs share only what it learned.
+    policy.start_history(loaded_max)?;
     let mut x = x0;
     let mut xm = measure(x0);
     rec.measured_deg[0] = xm.to_degrees();
@@ -1013,6 +1017,11 @@ pub fn run(
             "a GP controller is listed but no GP model was trained".into(),
         ));
     }
+    if s.controllers.iter().any(ControllerId::needs_history_gp) && models.gp_history.is_none() {
+        return Err(BenchError::Input(
+            "a history-aware controller (gph) is listed but no history-aware GP was trained".into(),
+        ));
+    }
     let configs: Vec<PlantConfig> = s
         .batches
         .iter()
@@ -1023,18 +1032,22 @@ pub fn run(
     let mut pairs: Vec<(usize, usize)> = conditions.iter().map(|&(b, st, _)| (b, st)).collect();
     pairs.sort_unstable();
     pairs.dedup();
-    let starts: Vec<Result<AnyPlant, String>> = pairs
+    // Each start plant with its plastic history (the largest loaded angle of its pre-bends),
+    // which the controllers are told as the cell's robot would know it.
+    let starts: Vec<Result<(AnyPlant, f64), String>> = pairs
         .par_iter()
-        .map(|&(b, st)| -> Result<AnyPlant, String> {
+        .map(|&(b, st)| -> Result<(AnyPlant, f64), String> {
             let mut p =
                 AnyPlant::new(configs[b], s.backend, &s.solid).map_err(|e| e.to_string())?;
+            let mut loaded_max = 0.0f64;
             if let Start::Pre(us) = &s.starts[st] {
                 for &u in us {
+                    loaded_max = loaded_max.max(p.angle() + u.to_radians());
                     p.bend(u.to_radians())
                         .map_err(|e| format!("pre-bend {u} deg of '{}': {e}", s.starts[st]))?;
                 }
             }
-            Ok(p)
+            Ok((p, loaded_max))
         })
         .collect();
     let plant_of = |b: usize, st: usize| pairs.binary_search(&(b, st)).unwrap_or(0);
@@ -1047,7 +1060,7 @@ pub fn run(
             let pi = plant_of(b, st);
             let (batch, start) = (s.batches[b].to_string(), s.starts[st].to_string());
             let x0 = match &starts[pi] {
-                Ok(p) => p.angle(),
+                Ok((p, _)) => p.angle(),
                 Err(e) => {
                     skipped.push(Skipped {
                         batch,
@@ -1124,8 +1137,8 @@ pub fn run(
     let results: Vec<Result<Vec<RunRecord>, BenchError>> = jobs
         .par_iter()
         .map(|j| {
-            let start = match &starts[j.plant] {
-                Ok(p) => p,
+            let (start, loaded_max) = match &starts[j.plant] {
+                Ok((p, h)) => (p, *h),
                 Err(e) => return Err(BenchError::Input(e.clone())),
             };
             let lim = Limits {
@@ -1145,6 +1158,7 @@ pub fn run(
                 out.push(run_closed_loop(
                     &mut policy,
                     start.clone(),
+                    loaded_max,
                     &lim,
                     j.noise_sd,
                     seed,
@@ -1271,6 +1285,7 @@ mod tests {
         let models = Models {
             gardiner: mpc::Gardiner::new(d.c).unwrap(),
             gp: Some(&gp),
+            gp_history: None,
         };
         let id: ControllerId = "gp-chance-online".parse().unwrap();
         let lim = |deg: f64| Limits {
@@ -1281,10 +1296,10 @@ mod tests {
         };
         let mut p = Policy::new(id, &models, &lim(15.0)).unwrap();
         let plant = BendingPlant::new(d.plant).unwrap();
-        let r = run_closed_loop(&mut p, plant.clone(), &lim(15.0), 0.0, 1).unwrap();
+        let r = run_closed_loop(&mut p, plant.clone(), 0.0, &lim(15.0), 0.0, 1).unwrap();
         assert!(r.success && r.bends() >= 1, "{r:?}");
         let learned = |p: &Policy<'_>| match p {
-            Policy::ChanceOnline { ctl, learned } => (ctl.model().gp.len(), *learned),
+            Policy::ChanceOnline { ctl, learned } => (ctl.model().model.gp.len(), *learned),
             _ => panic!("not the online controller"),
         };
         assert_eq!(learned(&p), (n0 + r.bends(), r.bends()));

@@ -198,7 +198,8 @@ struct MpcArgs {
     #[arg(long)]
     gp_seed: Option<u64>,
     /// Controller ids, comma separated, as `bench eval` names them (gp-chance,
-    /// gp-chance-online, gardiner-chance, oracle, secant, gardiner, gp, MODEL-TAIL-qrN[-mM]):
+    /// gp-chance-online, gph-chance, gph-chance-online, gardiner-chance, oracle, secant,
+    /// gardiner, gp, gph, MODEL-TAIL-qrN[-mM]):
     /// run these on the matched plant instead of the model x tail x Q/R study, one noise-free
     /// and `--runs` noisy episodes each, with paired noise draws.
     #[arg(long)]
@@ -250,9 +251,10 @@ struct EvalArgs {
     /// 0.08,0,0.2].
     #[arg(long = "noise-deg")]
     noise_deg: Option<String>,
-    /// Controllers, comma separated: gardiner, gp, MODEL-TAIL-qrN[-mM] (gardiner|gp,
-    /// zero|hold), gp-chance, gp-chance-online, gardiner-chance, oracle, secant [default: the
-    /// eight eq.-7 configurations, the three chance controllers, oracle, secant].
+    /// Controllers, comma separated: gardiner, gp, gph, MODEL-TAIL-qrN[-mM] (gardiner|gp|gph,
+    /// zero|hold), gp-chance, gp-chance-online, gph-chance, gph-chance-online,
+    /// gardiner-chance, oracle, secant (gph: the history-aware GP) [default: the eight eq.-7
+    /// configurations, the five chance controllers, oracle, secant].
     #[arg(long)]
     controllers: Option<String>,
     /// Runs per noisy cell (a noise-free cell is deterministic and runs once) [default: 100].
@@ -678,6 +680,21 @@ fn log(quiet: bool, msg: &str) {
     }
 }
 
+/// The histories the cross-validation's history-aware GP needs, or none (said on stderr) for
+/// data that do not give them.
+fn cv_histories(data: &data::Data, quiet: bool) -> Option<Vec<f64>> {
+    match data.histories() {
+        Ok(h) => Some(h),
+        Err(e) => {
+            log(
+                quiet,
+                &format!("cross-validation without the history-aware GP: {e}"),
+            );
+            None
+        }
+    }
+}
+
 fn print_cv(r: &cv::CvReport) {
     outln!("Prediction of x[k+1] (c = {:.5} rad)", r.c_rad);
     out!("{}", report::cv_table(r));
@@ -692,7 +709,8 @@ fn run_cv(
     let s = a.settings(cfg);
     report::check_output_paths(json, None)?;
     let data = load_data(&d.path(cfg), &d.plant)?;
-    let r = cv::run(&data.samples(), data.c, &s)?;
+    let h = cv_histories(&data, false);
+    let r = cv::run(&data.samples(), h.as_deref(), data.c, &s)?;
     print_cv(&r);
     if let Some(p) = json {
         let v = serde_json::json!({ "rmse": report::rmse_json(&r) });
@@ -806,7 +824,8 @@ fn run_mpc_controllers(
     } else {
         None
     };
-    let r = eval_study(&data, gp.as_ref(), &es, 0, false)?;
+    let gph = history_gp(&data, &es.controllers, s.restarts, s.gp_seed, true)?;
+    let r = eval_study(&data, gp.as_ref(), gph.as_ref(), &es, 0, false)?;
     out!("{}", report::controllers_table(&r));
     if let Some(p) = json {
         let v = serde_json::json!({ "controllers": r.to_json() });
@@ -815,10 +834,28 @@ fn run_mpc_controllers(
     Ok(())
 }
 
+/// The history-aware control GP trained on all of `data` (its histories from the
+/// `loaded_max_k_rad` column or the sequences replayed), when one of `controllers` uses it.
+fn history_gp(
+    data: &data::Data,
+    controllers: &[ControllerId],
+    restarts: usize,
+    seed: u64,
+    quiet: bool,
+) -> Result<Option<mpc::GpEnhanced>, BenchError> {
+    if !controllers.iter().any(ControllerId::needs_history_gp) {
+        return Ok(None);
+    }
+    let h = data.histories()?;
+    log(quiet, "fitting the history-aware control GP on all data");
+    control::train_history_gp(&data.samples(), &h, data.c, restarts, seed).map(Some)
+}
+
 /// Runs the evaluation in a pool of `threads` workers (0: all cores) with a progress bar.
 fn eval_study(
     data: &data::Data,
     gp: Option<&mpc::GpEnhanced>,
+    gp_history: Option<&mpc::GpEnhanced>,
     s: &EvalSettings,
     threads: usize,
     quiet: bool,
@@ -826,6 +863,7 @@ fn eval_study(
     let models = eval::Models {
         gardiner: mpc::Gardiner::new(data.c)?,
         gp,
+        gp_history,
     };
     let n = eval::planned_runs(s);
     log(quiet, &format!("evaluation: {n} closed-loop runs"));
@@ -869,8 +907,14 @@ fn run_eval(
     } else {
         None
     };
+    let gph = history_gp(&data, &s.controllers, e.gp_restarts, e.gp_seed, quiet)?;
     let mut fidelity = None;
     if let Some(path) = &a.fidelity_data {
+        if gph.is_some() {
+            return Err(BenchError::Input(
+                "--fidelity-data: the history-aware controllers (gph ids) have no multi-fidelity model; list gp ids only".into(),
+            ));
+        }
         let hi = data::load(path)?;
         fidelity = Some((path.display().to_string(), hi.samples().len()));
         let Some(base) = gp.take() else {
@@ -893,7 +937,7 @@ fn run_eval(
             e.gp_seed,
         )?);
     }
-    let mut r = eval_study(&data, gp.as_ref(), &s, e.threads, quiet)?;
+    let mut r = eval_study(&data, gp.as_ref(), gph.as_ref(), &s, e.threads, quiet)?;
     r.fidelity_data = fidelity;
     out!("{}", report::eval_markdown(&r));
     if let Some(dir) = figures {
@@ -917,6 +961,7 @@ struct PlateOutputs<'a> {
 fn plate_study(
     data: &data::Data,
     gp: Option<&mpc::GpEnhanced>,
+    gp_history: Option<&mpc::GpEnhanced>,
     curve: &Curve,
     s: &PlateSettings,
     quiet: bool,
@@ -924,6 +969,7 @@ fn plate_study(
     let models = eval::Models {
         gardiner: mpc::Gardiner::new(data.c)?,
         gp,
+        gp_history,
     };
     log(
         quiet,
@@ -973,7 +1019,10 @@ fn run_plate(
     } else {
         None
     };
-    let r = plate_study(&data, gp.as_ref(), &curve, &s, quiet)?;
+    let restarts = a.gp_restarts.unwrap_or(cfg.eval.gp_restarts);
+    let seed = a.gp_seed.unwrap_or(cfg.eval.gp_seed);
+    let gph = history_gp(&data, &[s.controller], restarts, seed, quiet)?;
+    let r = plate_study(&data, gp.as_ref(), gph.as_ref(), &curve, &s, quiet)?;
     out!("{}", report::plate_table(&r));
     if let Some(p) = out.plan {
         report::write_atomic(p, r.plan_csv().as_bytes())?;
@@ -1010,7 +1059,8 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
         ),
     );
     let spin = bar(1, a.quiet, "cv");
-    let cvr = cv::run(&data.samples(), data.c, &cs)?;
+    let h = cv_histories(&data, a.quiet);
+    let cvr = cv::run(&data.samples(), h.as_deref(), data.c, &cs)?;
     if let Some(b) = spin {
         b.finish_and_clear();
     }
@@ -1023,14 +1073,15 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
         runs: eval_runs,
         ..EvalSettings::reduced()
     };
-    let ev = eval_study(&data, Some(&gp), &es, 0, a.quiet)?;
+    let gph = history_gp(&data, &es.controllers, ms.restarts, ms.gp_seed, a.quiet)?;
+    let ev = eval_study(&data, Some(&gp), gph.as_ref(), &es, 0, a.quiet)?;
     let ps = PlateSettings {
         runs: cfg.main_plate_runs,
         ..cfg.plate.settings()?
     };
     ps.validate()?;
     let curve = Curve::resolve(&cfg.plate.curve)?;
-    let plate_r = plate_study(&data, Some(&gp), &curve, &ps, a.quiet)?;
+    let plate_r = plate_study(&data, Some(&gp), gph.as_ref(), &curve, &ps, a.quiet)?;
     log(a.quiet, "timings");
     let episode_s = timing::median(
         ctl.results

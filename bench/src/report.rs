@@ -63,7 +63,7 @@ pub fn rmse_json(cv: &CvReport) -> serde_json::Value {
     let kf = |f: fn(&SplitResult) -> f64| {
         crate::cv::MeanSd::of(&cv.folds.iter().map(f).collect::<Vec<_>>())
     };
-    json!({
+    let mut v = json!({
         "gardiner_rad": cv.gardiner_rad.mean,
         "gp_rad": cv.gp_rad.mean,
         "improvement_pct": cv.improvement_pct.mean,
@@ -79,7 +79,20 @@ pub fn rmse_json(cv: &CvReport) -> serde_json::Value {
         },
         "settings": cv.settings,
         "c_rad": cv.c_rad,
-    })
+    });
+    if let Some(h) = cv.gp_history_rad {
+        v["gp_history_rad"] = json!(h.mean);
+        v["gp_history_sd_rad"] = json!(h.sd);
+        if let Some(f) = cv
+            .folds
+            .iter()
+            .map(|r| r.gp_history_rad)
+            .collect::<Option<Vec<f64>>>()
+        {
+            v["kfold"]["gp_history_rad"] = json!(crate::cv::MeanSd::of(&f));
+        }
+    }
+    v
 }
 
 /// The headline comparison of the default experiment (first Q/R, `zero` tail, noise-free).
@@ -208,29 +221,38 @@ fn outcome_txt(o: &mpc::Outcome) -> String {
 /// Markdown table of the CV.
 pub fn cv_table(cv: &CvReport) -> String {
     let mut s = String::new();
+    let hist = cv.gp_history_rad.is_some();
     let _ = writeln!(
         s,
-        "| split | n train / test | Gardiner RMSE [rad] | GP RMSE [rad] | improvement [%] |"
+        "| split | n train / test | Gardiner RMSE [rad] | GP RMSE [rad] | improvement [%] |{}",
+        if hist {
+            " history-aware GP RMSE [rad] |"
+        } else {
+            ""
+        }
     );
-    let _ = writeln!(s, "|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|{}", if hist { "---|" } else { "" });
     let row = |s: &mut String, label: &str, i: usize, r: &SplitResult| {
         let _ = writeln!(
             s,
-            "| {label} {} | {} / {} | {:.5} | {:.5} | {:.1} |",
+            "| {label} {} | {} / {} | {:.5} | {:.5} | {:.1} |{}",
             i + 1,
             r.n_train,
             r.n_test,
             r.gardiner_rad,
             r.gp_rad,
-            r.improvement_pct
+            r.improvement_pct,
+            r.gp_history_rad
+                .map_or(String::new(), |h| format!(" {h:.5} |"))
         );
     };
     for (i, r) in cv.trials.iter().enumerate() {
         row(&mut s, "trial", i, r);
     }
-    let _ = writeln!(
+    let _ =
+        writeln!(
         s,
-        "| **mean ± sd ({})** | | **{:.5} ± {:.5}** | **{:.5} ± {:.5}** | **{:.1} ± {:.1}** |",
+        "| **mean ± sd ({})** | | **{:.5} ± {:.5}** | **{:.5} ± {:.5}** | **{:.1} ± {:.1}** |{}",
         if cv.trials.is_empty() {
             "folds"
         } else {
@@ -241,7 +263,9 @@ pub fn cv_table(cv: &CvReport) -> String {
         cv.gp_rad.mean,
         cv.gp_rad.sd,
         cv.improvement_pct.mean,
-        cv.improvement_pct.sd
+        cv.improvement_pct.sd,
+        cv.gp_history_rad
+            .map_or(String::new(), |h| format!(" **{:.5} ± {:.5}** |", h.mean, h.sd))
     );
     for (i, r) in cv.folds.iter().enumerate() {
         row(&mut s, "fold", i, r);
@@ -311,20 +335,22 @@ pub fn write(out: &Path, r: &Inputs<'_>) -> Result<Vec<PathBuf>, BenchError> {
         Ok(())
     };
     // CSVs.
-    let mut s =
-        String::from("split,index,n_train,n_test,gardiner_rad,gp_rad,improvement_pct,lml\n");
+    let mut s = String::from(
+        "split,index,n_train,n_test,gardiner_rad,gp_rad,improvement_pct,lml,gp_history_rad\n",
+    );
     for (kind, v) in [("trial", &r.cv.trials), ("fold", &r.cv.folds)] {
         for (i, t) in v.iter().enumerate() {
             let _ = writeln!(
                 s,
-                "{kind},{},{},{},{},{},{},{}",
+                "{kind},{},{},{},{},{},{},{},{}",
                 i + 1,
                 t.n_train,
                 t.n_test,
                 t.gardiner_rad,
                 t.gp_rad,
                 t.improvement_pct,
-                t.lml
+                t.lml,
+                t.gp_history_rad.map_or(String::new(), |h| h.to_string())
             );
         }
     }
@@ -559,6 +585,13 @@ pub fn write(out: &Path, r: &Inputs<'_>) -> Result<Vec<PathBuf>, BenchError> {
         "| RMSE improvement | 63.6 % | {:.1} ± {:.1} % |",
         r.cv.improvement_pct.mean, r.cv.improvement_pct.sd
     );
+    if let Some(h) = r.cv.gp_history_rad {
+        let _ = writeln!(
+            md,
+            "| springback RMSE, Gardiner + history-aware GP (`gph`) | (not in the paper) | {:.4} ± {:.4} rad |",
+            h.mean, h.sd
+        );
+    }
     if let Some(h) = &head {
         let _ = writeln!(
             md,
@@ -978,15 +1011,21 @@ pub fn write_eval_files(
     write_atomic(&p, s.as_bytes())?;
     files.push(p);
     let mut s = String::from(
-        "controller,batch,target_deg,start,noise_deg,run,bend,x_true_deg,x_measured_deg,u_deg\n",
+        "controller,batch,target_deg,start,noise_deg,run,bend,x_true_deg,x_measured_deg,u_deg,predicted_deg\n",
     );
     for (c, runs) in e.cells.iter().zip(&e.runs) {
         for (i, r) in runs.iter().enumerate() {
             for k in 0..r.states_deg.len() {
                 let u = r.inputs_deg.get(k).map_or(String::new(), |u| u.to_string());
+                // The angle the controller expected after this bend (none stated: empty).
+                let p = r
+                    .predicted_deg
+                    .get(k)
+                    .filter(|p| p.is_finite())
+                    .map_or(String::new(), |p| p.to_string());
                 let _ = writeln!(
                     s,
-                    "{},{},{},\"{}\",{},{i},{k},{},{},{u}",
+                    "{},{},{},\"{}\",{},{i},{k},{},{},{u},{p}",
                     c.controller,
                     c.batch,
                     c.target_deg,

@@ -328,10 +328,10 @@ fn main_job_writes_the_report() {
             );
         }
     }
-    // The reduced evaluation: 4 targets x (4 batches + 1 pre-bent start) x 13 controllers,
+    // The reduced evaluation: 4 targets x (4 batches + 1 pre-bent start) x 15 controllers,
     // less the pre-bent start's 10-deg target, which it has passed.
     let cells = v["eval"]["cells"].as_array().unwrap();
-    assert_eq!(cells.len(), 19 * 13, "{}", v["eval"]["skipped"]);
+    assert_eq!(cells.len(), 19 * 15, "{}", v["eval"]["skipped"]);
     assert_eq!(v["eval"]["skipped"].as_array().unwrap().len(), 1);
     let md = std::fs::read_to_string(d.join("report.md")).unwrap();
     assert!(md.contains("Which controller wins where") && md.contains("| free-gripper |"));
@@ -368,6 +368,7 @@ fn bad_input_exits_2_with_a_named_flag() {
     for (args, needle) in [
         (vec!["mpc", "--tail", "sideways"], "--tail"),
         (vec!["mpc", "--model", "neural"], "--model"),
+        (vec!["mpc", "--model", "gph"], "--controllers gph"),
         (vec!["mpc", "--qr", "ten"], "--qr"),
         (vec!["mpc", "--noise-deg", "-1"], "--noise-deg"),
         (

@@ -38,6 +38,7 @@ fn run_with(threads: usize, s: &EvalSettings, gp: &GpEnhanced, c: f64) -> EvalRe
     let models = Models {
         gardiner: Gardiner::new(c).unwrap(),
         gp: Some(gp),
+        gp_history: None,
     };
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -194,6 +195,7 @@ fn a_plant_that_fails_counts_as_a_failure() {
     let models = Models {
         gardiner: Gardiner::new(c).unwrap(),
         gp: Some(&gp),
+        gp_history: None,
     };
     let r = eval::run(&nominal, &models, &s, &|| {}).expect("eval");
     assert_eq!(r.cells.len(), 2);

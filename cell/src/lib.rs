@@ -107,11 +107,22 @@ impl ServeConfig {
 /// Trains the default model on the dataset at `csv` (its folder's `meta.json` gives the
 /// plant and so `c`): the GP-enhanced model the main job trains.
 pub fn train_default(csv: &Path) -> Result<GpEnhanced, CellError> {
+    train_from(csv, false)
+}
+
+/// The history-aware model (`gph` controller ids): the main job's, inputs `[x, u, h]`, each
+/// row's history `h` from the file's `loaded_max_k_rad` column or its sequence replayed from
+/// flat (datagen's sequences start flat).
+pub fn train_default_history(csv: &Path) -> Result<GpEnhanced, CellError> {
+    train_from(csv, true)
+}
+
+fn train_from(csv: &Path, history: bool) -> Result<GpEnhanced, CellError> {
     let dir = csv
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let ds = datagen::dataset::load(dir)?;
+    let mut ds = datagen::dataset::load(dir)?;
     let samples: Vec<mpc::Sample> = ds
         .rows
         .iter()
@@ -123,12 +134,40 @@ pub fn train_default(csv: &Path) -> Result<GpEnhanced, CellError> {
         .collect();
     // The main job's control model: mpc's default restarts and seed.
     let opts = GpEnhanced::default_options(GpEnhanced::DEFAULT_SEED);
-    Ok(GpEnhanced::train(
-        Gardiner::new(ds.meta.plant.gardiner_c())?,
+    let g = Gardiner::new(ds.meta.plant.gardiner_c())?;
+    if !history {
+        return Ok(GpEnhanced::train(
+            g,
+            &samples,
+            GpEnhanced::default_kernel(),
+            &opts,
+        )?);
+    }
+    if !ds.meta.history_column {
+        datagen::dataset::add_history(&mut ds.rows);
+    }
+    let h: Vec<f64> = ds
+        .rows
+        .iter()
+        .map(|r| r.loaded_max.unwrap_or(0.0))
+        .collect();
+    Ok(GpEnhanced::train_history(
+        g,
         &samples,
-        GpEnhanced::default_kernel(),
+        &h,
+        GpEnhanced::history_kernel(),
         &opts,
     )?)
+}
+
+/// The models of a service that serves `gp` (kept for the process's life): a history-aware
+/// model serves the `gph` ids, another the `gp` ids; Gardiner's `c` is the model's.
+pub fn models_of(gp: &'static GpEnhanced) -> Models<'static> {
+    Models {
+        gardiner: gp.gardiner,
+        gp: (!gp.history).then_some(gp),
+        gp_history: gp.history.then_some(gp),
+    }
 }
 
 /// Reads a model `cell train` wrote.
@@ -167,9 +206,16 @@ pub fn read_token(path: &Path) -> Result<Vec<u8>, CellError> {
 /// Everything `serve` needs, loaded and checked before it listens.
 pub fn state(cfg: &ServeConfig) -> Result<Arc<server::AppState>, CellError> {
     let token = read_token(&cfg.token_file)?;
-    let gp = match &cfg.model {
-        Some(p) => read_model(p)?,
-        None => train_default(&cfg.data)?,
+    // The service lives as long as the process: its models are leaked once, so that every
+    // session's controller can borrow them.
+    let leak = |gp: GpEnhanced| -> &'static GpEnhanced { Box::leak(Box::new(gp)) };
+    let models = match &cfg.model {
+        Some(p) => models_of(leak(read_model(p)?)),
+        None => {
+            let mut m = models_of(leak(train_default(&cfg.data)?));
+            m.gp_history = Some(leak(train_default_history(&cfg.data)?));
+            m
+        }
     };
     let models_dir = match &cfg.models_dir {
         Some(d) => Some(
@@ -185,16 +231,10 @@ pub fn state(cfg: &ServeConfig) -> Result<Arc<server::AppState>, CellError> {
     };
     let journal = journal::Journal::open(&cfg.db)?;
     let writer = journal::Writer::start(&cfg.db)?;
-    // The service lives as long as the process: its model is leaked once, so that every
-    // session's controller can borrow it.
-    let gp: &'static GpEnhanced = Box::leak(Box::new(gp));
     Ok(Arc::new(server::AppState {
         journal: Mutex::new(journal),
         writer,
-        models: Models {
-            gardiner: gp.gardiner,
-            gp: Some(gp),
-        },
+        models,
         model_path: cfg.model.as_ref().map(|p| p.display().to_string()),
         models_dir,
         named: Mutex::new(std::collections::HashMap::new()),

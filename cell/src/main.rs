@@ -2,7 +2,8 @@
 //!
 //! * `cell serve [--config FILE] [--addr 127.0.0.1:8750] [--db cell.sqlite] [--token-file TOKEN]
 //!   [--model FILE | --data data/triplets.csv] [--models-dir DIR]`;
-//! * `cell train [--data data/triplets.csv] --out model.json`: the default model, saved;
+//! * `cell train [--data data/triplets.csv] --out model.json [--history]`: the default model
+//!   (or the history-aware one), saved;
 //! * `cell drive --url URL --token-file FILE [--webbings N] [--target-deg 20] [--controller ID]
 //!   [--noise-deg 0.08] [--seed 1]`: the robot against the FE plant;
 //! * `cell load --url URL --token-file FILE [--sessions 64] [--seconds 60] [--think-ms 100]
@@ -65,6 +66,9 @@ enum Command {
         /// Where to write the model (JSON).
         #[arg(long)]
         out: PathBuf,
+        /// The history-aware model instead (inputs `[x, u, h]`, for the `gph` controller ids).
+        #[arg(long)]
+        history: bool,
     },
     /// A bounded load test of a running service: N robots for S seconds; prints requests/s
     /// and the decisions' latency quantiles.
@@ -198,6 +202,7 @@ fn run(cli: Cli) -> Result<(), CellError> {
                 model: None,
                 tolerance_deg: 0.65,
                 max_bends: 5,
+                loaded_max_deg: None,
                 request_id: None,
             };
             let c = fe_plant::PlantConfig::default().gardiner_c();
@@ -235,8 +240,12 @@ fn run(cli: Cli) -> Result<(), CellError> {
             }
             Ok(())
         }
-        Command::Train { data, out } => {
-            let gp = cell::train_default(&data)?;
+        Command::Train { data, out, history } => {
+            let gp = if history {
+                cell::train_default_history(&data)?
+            } else {
+                cell::train_default(&data)?
+            };
             let text = serde_json::to_string(&gp).map_err(|e| CellError::Io(e.to_string()))?;
             datagen::dataset::write_atomic(&out, text.as_bytes())?;
             eprintln!("cell: wrote {}", out.display());
@@ -278,6 +287,7 @@ fn run(cli: Cli) -> Result<(), CellError> {
                     model: None,
                     tolerance_deg,
                     max_bends,
+                    loaded_max_deg: None,
                     request_id: None,
                 },
                 noise_deg,

@@ -215,11 +215,7 @@ fn session_models(st: &AppState, spec: &SessionSpec) -> Result<Models<'static>, 
     let mut named = lock(&st.named)?;
     let m = named.entry(name.to_string()).or_insert_with(|| {
         // Kept for the process's life, as the served model is: sessions borrow it.
-        let gp: &'static mpc::GpEnhanced = Box::leak(Box::new(gp));
-        Models {
-            gardiner: gp.gardiner,
-            gp: Some(gp),
-        }
+        crate::models_of(Box::leak(Box::new(gp)))
     });
     Ok(*m)
 }
@@ -499,7 +495,8 @@ pub fn openapi() -> serde_json::Value {
                     "controller": {"type": "string", "example": "gp-chance-online"},
                     "model": {"type": "string", "description": "a model file name in the service's models folder (serve --models-dir); default: the served model"},
                     "tolerance_deg": {"type": "number", "default": 0.65},
-                    "max_bends": {"type": "integer", "default": 5, "minimum": 1, "maximum": 50}}},
+                    "max_bends": {"type": "integer", "default": 5, "minimum": 1, "maximum": 50},
+                    "loaded_max_deg": {"type": "number", "minimum": 0, "maximum": 90, "description": "a pre-bent webbing's largest loaded angle so far, in the target's bending direction; default: flat and virgin (the gph controllers predict with it)"}}},
                 "Measurement": {"type": "object", "required": ["angle_deg", "request_id"], "additionalProperties": false, "properties": {
                     "angle_deg": {"type": "number", "minimum": -90, "maximum": 90},
                     "request_id": {"type": "string", "maxLength": MAX_REQUEST_ID}}},

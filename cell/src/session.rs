@@ -38,6 +38,11 @@ pub struct SessionSpec {
     /// Most bends.
     #[serde(default = "default_max_bends")]
     pub max_bends: usize,
+    /// A pre-bent webbing's plastic history: its largest loaded angle before this session
+    /// \[deg\], in the target's bending direction (so never negative); none: flat and virgin.
+    /// The history-aware controllers (`gph` ids) predict with it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loaded_max_deg: Option<f64>,
     /// The client's id of this request: a retried creation with the same id returns the
     /// session it created (another body: 409).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -91,6 +96,15 @@ impl SessionSpec {
                 "max_bends",
                 format!("{} must be 1..={MAX_BENDS}", self.max_bends),
             ));
+        }
+        if let Some(h) = self.loaded_max_deg {
+            check_angle("loaded_max_deg", h)?;
+            if h < 0.0 {
+                return Err(field(
+                    "loaded_max_deg",
+                    format!("{h} must be >= 0 (the largest loaded angle in the target's bending direction)"),
+                ));
+            }
         }
         if let Some(r) = &self.request_id {
             if r.is_empty() || r.len() > 128 {
@@ -191,8 +205,10 @@ impl<'a> Stepper<'a> {
     pub fn new(spec: &SessionSpec, models: &Models<'a>) -> Result<Self, CellError> {
         let id = spec.validate()?;
         let band = spec.band();
+        let mut ctl = AnyController::new(id, models, &band)?;
+        ctl.start_history(spec.loaded_max_deg.unwrap_or(0.0).to_radians())?;
         Ok(Self {
-            ctl: AnyController::new(id, models, &band)?,
+            ctl,
             band,
             sign: spec.sign(),
             bends: 0,
@@ -285,6 +301,7 @@ mod tests {
             model: None,
             tolerance_deg: 0.65,
             max_bends: 5,
+            loaded_max_deg: None,
             request_id: None,
         }
     }
@@ -293,6 +310,7 @@ mod tests {
         Models {
             gardiner: mpc::Gardiner::new(0.024).unwrap(),
             gp: None,
+            gp_history: None,
         }
     }
 
@@ -346,6 +364,20 @@ mod tests {
                     ..spec(20.0, "gp")
                 },
                 "max_bends",
+            ),
+            (
+                SessionSpec {
+                    loaded_max_deg: Some(-1.0),
+                    ..spec(20.0, "gph-chance")
+                },
+                "loaded_max_deg",
+            ),
+            (
+                SessionSpec {
+                    loaded_max_deg: Some(f64::NAN),
+                    ..spec(20.0, "gph-chance")
+                },
+                "loaded_max_deg",
             ),
             (
                 SessionSpec {

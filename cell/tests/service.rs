@@ -147,6 +147,7 @@ fn settings(url: &str, webbings: usize, controller: &str, seed: u64) -> DriveSet
             model: None,
             tolerance_deg: 0.65,
             max_bends: 5,
+            loaded_max_deg: None,
             request_id: None,
         },
         noise_deg: 0.08,
@@ -170,6 +171,7 @@ fn in_process_with(s: &DriveSettings, w: usize, file: &Path) -> (Vec<f64>, Vec<f
     let models = Models {
         gardiner: gp.gardiner,
         gp: Some(&gp),
+        gp_history: None,
     };
     let band = Band {
         target: s.spec.target_deg.to_radians(),
@@ -403,6 +405,80 @@ fn a_session_names_a_model_of_the_models_folder() {
     }
     assert!(differs, "the named model must be the one bending");
     journal_is_tight(&srv.url, &runs);
+}
+
+#[test]
+fn a_pre_bent_webbing_states_its_history_to_the_history_aware_model() {
+    let d = scratch("history");
+    let dir = d.join("models");
+    std::fs::create_dir_all(&dir).unwrap();
+    let hist = dir.join("history.json");
+    let st = Command::new(env!("CARGO_BIN_EXE_cell"))
+        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+        .args(["train", "--history", "--out", hist.to_str().unwrap()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let gph = cell::read_model(&hist).unwrap();
+    assert!(gph.history && gph.gp.dim() == 3);
+    let args = ["--models-dir", dir.to_str().unwrap()];
+    let srv = serve_with(&d, &d.join("cell.sqlite"), free_port(), None, &args);
+    let (u, t) = (srv.url.clone(), Some(TOKEN));
+    // A webbing pre-bent by 14 deg, measured.
+    let mut plant = fe_plant::BendingPlant::new(fe_plant::PlantConfig::default()).unwrap();
+    let x0 = plant.bend(14f64.to_radians()).unwrap().x_after.to_degrees();
+    let decide = |body: &str| {
+        let (st, v) = raw(&u, "POST", "/v1/sessions", t, Some(body));
+        assert_eq!(st, 201, "{v}");
+        let path = format!("/v1/sessions/{}/measurements", v["id"].as_str().unwrap());
+        let m = format!(r#"{{"angle_deg": {x0}, "request_id": "m0"}}"#);
+        let (st, v) = raw(&u, "POST", &path, t, Some(&m));
+        assert_eq!(st, 200, "{v}");
+        v["u_deg"].as_f64().unwrap()
+    };
+    let told = decide(
+        r#"{"target_deg": 20, "controller": "gph-chance", "model": "history.json", "loaded_max_deg": 14}"#,
+    );
+    let untold =
+        decide(r#"{"target_deg": 20, "controller": "gph-chance", "model": "history.json"}"#);
+    // The in-process controller with the same history decides the same bend.
+    let models = Models {
+        gardiner: gph.gardiner,
+        gp: None,
+        gp_history: Some(&gph),
+    };
+    let band = Band {
+        target: 20f64.to_radians(),
+        tolerance: 0.65f64.to_radians(),
+        u_max: mpc::MpcProblem::paper().u_max,
+        max_bends: 5,
+    };
+    let mut ctl = AnyController::new("gph-chance".parse().unwrap(), &models, &band).unwrap();
+    ctl.start_history(14f64.to_radians()).unwrap();
+    let (u_in, _) = ctl.decide(x0.to_radians(), &band).unwrap();
+    assert!(
+        (told - u_in.to_degrees()).abs() < 1e-9,
+        "{told} vs {}",
+        u_in.to_degrees()
+    );
+    assert!(
+        (told - untold).abs() > 1e-3,
+        "the history must matter: {told} vs {untold}"
+    );
+    // A history model serves only the gph ids; a bad history is named.
+    for (body, field) in [
+        (
+            r#"{"target_deg": 20, "controller": "gp-chance", "model": "history.json"}"#,
+            "controller",
+        ),
+        (
+            r#"{"target_deg": 20, "controller": "gph-chance", "model": "history.json", "loaded_max_deg": -3}"#,
+            "loaded_max_deg",
+        ),
+    ] {
+        let (st, v) = raw(&u, "POST", "/v1/sessions", t, Some(body));
+        assert_eq!((st, v["field"].as_str()), (422, Some(field)), "{body}: {v}");
+    }
 }
 
 #[test]

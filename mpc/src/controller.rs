@@ -48,6 +48,11 @@ impl<M: SpringbackModel> Controller<M> {
         &self.model
     }
 
+    /// The model, to update it between bends (a webbing's history, online learning).
+    pub fn model_mut(&mut self) -> &mut M {
+        &mut self.model
+    }
+
     /// The problem.
     pub fn problem(&self) -> &MpcProblem {
         &self.problem

@@ -4,7 +4,8 @@
 //! (DESIGN.md; the paper's eq. 7 and Table 3).
 //!
 //! * [`model`]: the [`SpringbackModel`] trait (`x[k+1] = F(x[k], u[k])` with derivatives),
-//!   [`Gardiner`] (`F = x + g(u)`) and [`GpEnhanced`] (`F = x + g(u) + m(x, u)`);
+//!   [`Gardiner`] (`F = x + g(u)`) and [`GpEnhanced`] (`F = x + g(u) + m(x, u)`, or
+//!   `m(x, u, h)` with the plastic history `h` that [`WithHistory`] carries);
 //! * [`problem`]: [`MpcProblem`] (horizons, weights, bounds, reference, tail convention),
 //!   validated once, and the closed loop's [`Stopping`] rules (tolerance, bend budget);
 //! * [`solver`]: the global scan + bracketed refinement solver, allocation-free, always
@@ -59,7 +60,7 @@ pub use chance::{ChanceController, ChanceDecision, ChanceMode, ChanceSettings};
 pub use controller::{Controller, Decision};
 pub use episode::{run_episode, Episode, Outcome, Plant, SolveRecord};
 pub use error::MpcError;
-pub use model::{Gardiner, GpEnhanced, Sample, SpringbackModel};
+pub use model::{Gardiner, GpEnhanced, Sample, SpringbackModel, WithHistory};
 pub use problem::{MpcProblem, Stopping, Tail};
 pub use select::{AnyController, Band, ControllerId, ModelKind, Models};
 pub use solver::{SolveStatus, Solver, SolverSettings};

@@ -1,5 +1,7 @@
 //! Springback models: one-step predictions `x[k+1] = F(x[k], u[k])` with their derivatives.
 
+use std::borrow::Borrow;
+
 use gp::{GaussianProcess, GpOptions, Hyper, Kernel};
 use serde::{Deserialize, Serialize};
 
@@ -131,6 +133,14 @@ pub struct Sample {
 /// mean of a GP trained on the Gardiner residuals `x[k+1] - (x[k] + g(u[k]))` with inputs
 /// `[x[k], u[k]]`.
 ///
+/// History-aware ([`GpEnhanced::train_history`], `history = true`): the GP has a third input,
+/// the webbing's plastic history `h[k]`, its largest loaded angle so far (`max(0, max_{j<k}
+/// (x[j] + u[j]))`): `x[k+1] = x[k] + g(u[k]) + m(x[k], u[k], h[k])`. The state `x` alone does
+/// not say how far the strip was loaded before (a strip re-bent inside its last load is
+/// elastic; one released from a reverse bend is not virgin); `h` does, for monotone and
+/// reverse histories alike. [`WithHistory`] carries a webbing's `h` beside the model; the
+/// model used bare takes the smallest history consistent with its state, `h = max(0, x)`.
+///
 /// Stacked (multi-fidelity, [`GpEnhanced::train_on`]): the prior mean is another, frozen
 /// GP-enhanced model `F_0` trained on cheaper data (the beam plant), and the GP learns what the
 /// expensive data (the solid plant) adds: `x[k+1] = F_0(x[k], u[k]) + d(x[k], u[k])`, with
@@ -146,6 +156,10 @@ pub struct GpEnhanced {
     /// Gardiner's equation).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub base: Option<Box<GpEnhanced>>,
+    /// Whether the GP's inputs are `[x, u, h]` with the plastic history `h` (a model file
+    /// without the field has inputs `[x, u]`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub history: bool,
 }
 
 impl GpEnhanced {
@@ -157,6 +171,29 @@ impl GpEnhanced {
             Hyper::new(1.0, 1e-5, 1e5),
             Hyper::new(1.0, 1e-5, 1e5),
             Hyper::new(1e-2, 1e-10, 1.0),
+        )
+    }
+
+    /// The history-aware model's kernel: constant x RBF with one length scale per input
+    /// (`x`, `u`, `h`: automatic relevance determination, since `h` and `x` move together on
+    /// monotone histories and apart after re-bends) + white noise, with the bounds of
+    /// [`Self::default_kernel`] except the noise's floor, `1e-4` of the normalised target
+    /// variance (a noise sd of 1 % of the residuals' spread). With three length scales the
+    /// likelihood has interpolating optima (a short length scale in `x`, noise near 0) that
+    /// generalise worse than the smooth ones; the floor keeps the fit off them.
+    pub fn history_kernel() -> Kernel {
+        Kernel::Sum(
+            Box::new(Kernel::Product(
+                Box::new(Kernel::Constant {
+                    variance: Hyper::new(1.0, 1e-5, 1e5),
+                }),
+                Box::new(Kernel::Ard {
+                    length_scales: vec![Hyper::new(1.0, 1e-5, 1e5); 3],
+                }),
+            )),
+            Box::new(Kernel::White {
+                noise: Hyper::new(1e-2, 1e-4, 1.0),
+            }),
         )
     }
 
@@ -185,11 +222,50 @@ impl GpEnhanced {
         kernel: Kernel,
         options: &GpOptions,
     ) -> Result<Self, MpcError> {
-        let gp = fit_residuals(samples, |x, u| gardiner.predict(x, u), kernel, options)?;
+        let gp = fit_residuals(
+            samples,
+            None,
+            |x, u| gardiner.predict(x, u),
+            kernel,
+            options,
+        )?;
         Ok(Self {
             gardiner,
             gp,
             base: None,
+            history: false,
+        })
+    }
+
+    /// The history-aware model: a GP on the Gardiner residuals of `samples` with inputs
+    /// `[x, u, h]`, `loaded_max[i]` the history `h` of sample `i` \[rad\] (a dataset's
+    /// `loaded_max_k_rad` column, or its sequences replayed from flat).
+    pub fn train_history(
+        gardiner: Gardiner,
+        samples: &[Sample],
+        loaded_max: &[f64],
+        kernel: Kernel,
+        options: &GpOptions,
+    ) -> Result<Self, MpcError> {
+        if loaded_max.len() != samples.len() {
+            return Err(MpcError::Data(format!(
+                "{} histories for {} samples",
+                loaded_max.len(),
+                samples.len()
+            )));
+        }
+        let gp = fit_residuals(
+            samples,
+            Some(loaded_max),
+            |x, u| gardiner.predict(x, u),
+            kernel,
+            options,
+        )?;
+        Ok(Self {
+            gardiner,
+            gp,
+            base: None,
+            history: true,
         })
     }
 
@@ -202,12 +278,79 @@ impl GpEnhanced {
         kernel: Kernel,
         options: &GpOptions,
     ) -> Result<Self, MpcError> {
-        let gp = fit_residuals(samples, |x, u| base.predict(x, u), kernel, options)?;
+        let gp = fit_residuals(samples, None, |x, u| base.predict(x, u), kernel, options)?;
         Ok(Self {
             gardiner: base.gardiner,
             gp,
             base: Some(Box::new(base)),
+            history: false,
         })
+    }
+
+    /// The GP's input at `(x, u)` with history `h` (ignored without the history input), and
+    /// its length.
+    #[inline]
+    fn input(&self, x: f64, u: f64, h: f64) -> ([f64; 3], usize) {
+        if self.history {
+            ([x, u, h], 3)
+        } else {
+            ([x, u, 0.0], 2)
+        }
+    }
+
+    /// The history a bare model assumes at `x`: the smallest consistent one, `max(0, x)`.
+    #[inline]
+    pub fn default_history(x: f64) -> f64 {
+        x.max(0.0)
+    }
+
+    /// `F(x, u; h)` \[rad\]: the prediction for a webbing with history `h` (the largest loaded
+    /// angle so far; taken as at least `x`, since a released angle never exceeds the load that
+    /// made it). NaN when the GP cannot predict.
+    pub fn predict_at(&self, x: f64, u: f64, h: f64) -> f64 {
+        let (z, d) = self.input(x, u, h.max(x));
+        self.prior(x, u) + self.gp.predict_mean(&z[..d]).unwrap_or(f64::NAN)
+    }
+
+    /// `(F, dF/dx, dF/du)` at `(x, u; h)`; where `x > h`, the history is `x` and moves with it.
+    pub fn predict_grad_at(&self, x: f64, u: f64, h: f64) -> (f64, f64, f64) {
+        let (f, fx, fu) = match &self.base {
+            Some(b) => b.predict_grad(x, u),
+            None => self.gardiner.predict_grad(x, u),
+        };
+        let (z, d) = self.input(x, u, h.max(x));
+        let mut g = [0.0; 3];
+        match self.gp.predict_mean_grad(&z[..d], &mut g[..d]) {
+            Ok(m) => {
+                let gx = if d == 3 && x > h { g[0] + g[2] } else { g[0] };
+                (f + m, fx + gx, fu + g[1])
+            }
+            Err(_) => (f64::NAN, f64::NAN, f64::NAN),
+        }
+    }
+
+    /// `(F(x, u; h), variance)`: the mean and the predictive variance \[rad^2\] in one
+    /// evaluation.
+    pub fn predict_mean_var_at(&self, x: f64, u: f64, h: f64) -> (f64, Option<f64>) {
+        let (m0, v0) = match &self.base {
+            Some(b) => b.predict_mean_var(x, u),
+            None => (self.gardiner.predict(x, u), Some(0.0)),
+        };
+        let (z, d) = self.input(x, u, h.max(x));
+        match (self.gp.predict_mean_var(&z[..d]), v0) {
+            (Ok((m, v)), Some(v0)) => (m0 + m, Some(v0 + v)),
+            _ => (f64::NAN, None),
+        }
+    }
+
+    /// The predictive variance of `F(x, u; h)` \[rad^2\].
+    pub fn variance_at(&self, x: f64, u: f64, h: f64) -> Option<f64> {
+        let (z, d) = self.input(x, u, h.max(x));
+        let own = self.gp.predict_mean_var(&z[..d]).ok().map(|p| p.1)?;
+        match &self.base {
+            Some(b) => b.variance(x, u).map(|v| v + own),
+            None => Some(own),
+        }
     }
 
     /// The prior mean: the base model's prediction, or Gardiner's.
@@ -222,27 +365,38 @@ impl GpEnhanced {
     /// Learns one measured bend: its residual against the prior mean (Gardiner's
     /// `x_next - (x + g(u))`, or the base model's) joins the GP's
     /// data by [`gp::GaussianProcess::add_observation`] (O(n^2); hyperparameters and
-    /// normalisation kept).
+    /// normalisation kept). A history-aware model takes the bend's history as
+    /// [`Self::default_history`]; [`Self::observe_at`] states it.
     pub fn observe(&mut self, s: Sample) -> Result<(), MpcError> {
-        if !(s.x.is_finite() && s.u.is_finite() && s.x_next.is_finite()) {
+        self.observe_at(s, Self::default_history(s.x))
+    }
+
+    /// [`Self::observe`] for a webbing whose history before the bend was `h` \[rad\].
+    pub fn observe_at(&mut self, s: Sample, h: f64) -> Result<(), MpcError> {
+        if !(s.x.is_finite() && s.u.is_finite() && s.x_next.is_finite() && h.is_finite()) {
             return Err(MpcError::Data(format!(
-                "observed bend is not finite: {s:?}"
+                "observed bend is not finite: {s:?}, history {h}"
             )));
         }
         let r = s.x_next - self.prior(s.x, s.u);
-        self.gp.add_observation(&[s.x, s.u], r)?;
+        let (z, d) = self.input(s.x, s.u, h.max(s.x));
+        self.gp.add_observation(&z[..d], r)?;
         Ok(())
     }
 
-    /// The GP residual `m(x, u)` alone \[rad\].
+    /// The GP residual `m(x, u)` alone \[rad\] (a history-aware model's at
+    /// [`Self::default_history`]).
     pub fn residual(&self, x: f64, u: f64) -> f64 {
-        self.gp.predict_mean(&[x, u]).unwrap_or(f64::NAN)
+        let (z, d) = self.input(x, u, Self::default_history(x));
+        self.gp.predict_mean(&z[..d]).unwrap_or(f64::NAN)
     }
 }
 
-/// A GP on the residuals `x_next - prior(x, u)` of `samples`, inputs `[x, u]`.
+/// A GP on the residuals `x_next - prior(x, u)` of `samples`, inputs `[x, u]`, or `[x, u, h]`
+/// with the histories `loaded_max` (each at least its sample's `x`).
 fn fit_residuals(
     samples: &[Sample],
+    loaded_max: Option<&[f64]>,
     prior: impl Fn(f64, f64) -> f64,
     kernel: Kernel,
     options: &GpOptions,
@@ -250,41 +404,39 @@ fn fit_residuals(
     if samples.is_empty() {
         return Err(MpcError::Data("no samples".into()));
     }
-    let mut x = Vec::with_capacity(2 * samples.len());
+    let dim = if loaded_max.is_some() { 3 } else { 2 };
+    let mut x = Vec::with_capacity(dim * samples.len());
     let mut y = Vec::with_capacity(samples.len());
     for (i, s) in samples.iter().enumerate() {
         if !(s.x.is_finite() && s.u.is_finite() && s.x_next.is_finite()) {
             return Err(MpcError::Data(format!("sample {i} is not finite: {s:?}")));
         }
         x.extend([s.x, s.u]);
+        if let Some(h) = loaded_max {
+            if !h[i].is_finite() {
+                return Err(MpcError::Data(format!(
+                    "history of sample {i} is not finite: {}",
+                    h[i]
+                )));
+            }
+            x.push(h[i].max(s.x));
+        }
         y.push(s.x_next - prior(s.x, s.u));
     }
-    Ok(GaussianProcess::fit(kernel, &x, 2, &y, options)?)
+    Ok(GaussianProcess::fit(kernel, &x, dim, &y, options)?)
 }
 
 impl SpringbackModel for GpEnhanced {
     #[inline]
     fn predict(&self, x: f64, u: f64) -> f64 {
-        self.prior(x, u) + self.residual(x, u)
+        self.predict_at(x, u, Self::default_history(x))
     }
     #[inline]
     fn predict_grad(&self, x: f64, u: f64) -> (f64, f64, f64) {
-        let (f, fx, fu) = match &self.base {
-            Some(b) => b.predict_grad(x, u),
-            None => self.gardiner.predict_grad(x, u),
-        };
-        let mut g = [0.0; 2];
-        match self.gp.predict_mean_grad(&[x, u], &mut g) {
-            Ok(m) => (f + m, fx + g[0], fu + g[1]),
-            Err(_) => (f64::NAN, f64::NAN, f64::NAN),
-        }
+        self.predict_grad_at(x, u, Self::default_history(x))
     }
     fn variance(&self, x: f64, u: f64) -> Option<f64> {
-        let own = self.gp.predict_mean_var(&[x, u]).ok().map(|p| p.1)?;
-        match &self.base {
-            Some(b) => b.variance(x, u).map(|v| v + own),
-            None => Some(own),
-        }
+        self.variance_at(x, u, Self::default_history(x))
     }
     fn variance_bound(&self) -> Option<f64> {
         let own = self.gp.prior_variance();
@@ -294,16 +446,66 @@ impl SpringbackModel for GpEnhanced {
         }
     }
     fn predict_mean_var(&self, x: f64, u: f64) -> (f64, Option<f64>) {
-        let (m0, v0) = match &self.base {
-            Some(b) => b.predict_mean_var(x, u),
-            None => (self.gardiner.predict(x, u), Some(0.0)),
-        };
-        match (self.gp.predict_mean_var(&[x, u]), v0) {
-            (Ok((m, v)), Some(v0)) => (m0 + m, Some(v0 + v)),
-            _ => (f64::NAN, None),
-        }
+        self.predict_mean_var_at(x, u, Self::default_history(x))
     }
     fn name(&self) -> &str {
-        "gp"
+        if self.history {
+            "gph"
+        } else {
+            "gp"
+        }
+    }
+}
+
+/// A GP-enhanced model beside one webbing's plastic history `h` (its largest loaded angle so
+/// far \[rad\], 0 for a flat virgin webbing): predicts `F(x, u; h)` for a history-aware model
+/// and is the model itself for one without the history input. `bend` keeps `h` up to date.
+#[derive(Debug, Clone)]
+pub struct WithHistory<M> {
+    /// The model (owned, or borrowed: anything that borrows as a [`GpEnhanced`]).
+    pub model: M,
+    /// The webbing's largest loaded angle so far \[rad\].
+    pub loaded_max: f64,
+}
+
+impl<M: Borrow<GpEnhanced>> WithHistory<M> {
+    /// The model for a flat, virgin webbing (`h = 0`).
+    pub fn new(model: M) -> Self {
+        Self {
+            model,
+            loaded_max: 0.0,
+        }
+    }
+
+    /// Records a bend by `u` from the released angle `x`: `h <- max(h, x + u)`.
+    pub fn bend(&mut self, x: f64, u: f64) {
+        if (x + u).is_finite() {
+            self.loaded_max = self.loaded_max.max(x + u);
+        }
+    }
+}
+
+impl<M: Borrow<GpEnhanced> + Send + Sync> SpringbackModel for WithHistory<M> {
+    #[inline]
+    fn predict(&self, x: f64, u: f64) -> f64 {
+        self.model.borrow().predict_at(x, u, self.loaded_max)
+    }
+    #[inline]
+    fn predict_grad(&self, x: f64, u: f64) -> (f64, f64, f64) {
+        self.model.borrow().predict_grad_at(x, u, self.loaded_max)
+    }
+    fn variance(&self, x: f64, u: f64) -> Option<f64> {
+        self.model.borrow().variance_at(x, u, self.loaded_max)
+    }
+    fn variance_bound(&self) -> Option<f64> {
+        self.model.borrow().variance_bound()
+    }
+    fn predict_mean_var(&self, x: f64, u: f64) -> (f64, Option<f64>) {
+        self.model
+            .borrow()
+            .predict_mean_var_at(x, u, self.loaded_max)
+    }
+    fn name(&self) -> &str {
+        self.model.borrow().name()
     }
 }

@@ -1,7 +1,7 @@
-//! Controllers by id: the stable names (`gardiner`, `gp`, `gp-chance`, `gp-chance-online`,
-//! `gardiner-chance`, `secant`, `oracle`, `MODEL-TAIL-qrN[-mM]`) that the evaluation, the plate
-//! planner and the cell service share, and the decision rule each names, built for one
-//! webbing's band.
+//! Controllers by id: the stable names (`gardiner`, `gp`, `gph`, `gp-chance`,
+//! `gp-chance-online`, `gph-chance`, `gph-chance-online`, `gardiner-chance`, `secant`,
+//! `oracle`, `MODEL-TAIL-qrN[-mM]`) that the evaluation, the plate planner and the cell service
+//! share, and the decision rule each names, built for one webbing's band.
 
 use std::fmt;
 use std::str::FromStr;
@@ -10,12 +10,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::chance::{ChanceController, ChanceDecision, ChanceMode, ChanceSettings};
 use crate::controller::{Controller, Decision};
-use crate::model::{Gardiner, GpEnhanced, Sample};
+use crate::model::{Gardiner, GpEnhanced, Sample, WithHistory};
 use crate::problem::{MpcProblem, Tail};
 use crate::solver::SolverSettings;
 use crate::MpcError;
 
-/// The model an MPC controller predicts with (`gardiner`, `gp` in flags and files).
+/// The model an MPC controller predicts with (`gardiner`, `gp`, `gph` in flags and files).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ModelKind {
@@ -23,6 +23,10 @@ pub enum ModelKind {
     Gardiner,
     /// Gardiner + the GP trained on the dataset.
     Gp,
+    /// Gardiner + the history-aware GP trained on the dataset (inputs `[x, u, h]`, `h` the
+    /// webbing's largest loaded angle so far; [`GpEnhanced::train_history`]).
+    #[serde(rename = "gph")]
+    GpHistory,
 }
 
 impl ModelKind {
@@ -31,7 +35,13 @@ impl ModelKind {
         match self {
             ModelKind::Gardiner => "gardiner",
             ModelKind::Gp => "gp",
+            ModelKind::GpHistory => "gph",
         }
+    }
+
+    /// Whether the model has a GP (`gp`, `gph`).
+    pub fn is_gp(self) -> bool {
+        !matches!(self, ModelKind::Gardiner)
     }
 }
 
@@ -47,7 +57,8 @@ impl FromStr for ModelKind {
         match s {
             "gardiner" => Ok(ModelKind::Gardiner),
             "gp" => Ok(ModelKind::Gp),
-            other => Err(format!("unknown model '{other}' (gardiner|gp)")),
+            "gph" => Ok(ModelKind::GpHistory),
+            other => Err(format!("unknown model '{other}' (gardiner|gp|gph)")),
         }
     }
 }
@@ -75,7 +86,7 @@ pub enum ControllerId {
         model: ModelKind,
     },
     /// The chance-constrained, bend-count controller ([`ChanceController`], default
-    /// settings): `gp-chance`, `gardiner-chance`.
+    /// settings): `gp-chance`, `gph-chance`, `gardiner-chance`.
     Chance {
         /// The model.
         model: ModelKind,
@@ -96,7 +107,8 @@ pub enum ControllerId {
 
 impl ControllerId {
     /// Every eq.-7 configuration of the paper's study (two models, two tails, Q/R 10 and
-    /// 1000), then `oracle` and `secant`.
+    /// 1000), the chance controllers (`gp-chance`, `gp-chance-online`, `gardiner-chance`,
+    /// `gph-chance`, `gph-chance-online`), then `oracle` and `secant`.
     pub fn all() -> Vec<ControllerId> {
         let mut v = Vec::new();
         for model in [ModelKind::Gardiner, ModelKind::Gp] {
@@ -123,25 +135,35 @@ impl ControllerId {
             model: ModelKind::Gardiner,
             online: false,
         });
+        for online in [false, true] {
+            v.push(ControllerId::Chance {
+                model: ModelKind::GpHistory,
+                online,
+            });
+        }
         v.push(ControllerId::Oracle);
         v.push(ControllerId::Secant);
         v
     }
 
-    /// Whether it uses the GP.
+    /// The model it predicts with (none for the oracle and the secant rule).
+    pub fn model(&self) -> Option<ModelKind> {
+        match self {
+            ControllerId::Mpc { model, .. }
+            | ControllerId::Paper { model }
+            | ControllerId::Chance { model, .. } => Some(*model),
+            ControllerId::Oracle | ControllerId::Secant => None,
+        }
+    }
+
+    /// Whether it uses the GP trained on the dataset (`gp`, `gp-chance`, ...).
     pub fn needs_gp(&self) -> bool {
-        matches!(
-            self,
-            ControllerId::Mpc {
-                model: ModelKind::Gp,
-                ..
-            } | ControllerId::Paper {
-                model: ModelKind::Gp
-            } | ControllerId::Chance {
-                model: ModelKind::Gp,
-                ..
-            }
-        )
+        self.model() == Some(ModelKind::Gp)
+    }
+
+    /// Whether it uses the history-aware GP (`gph`, `gph-chance`, ...).
+    pub fn needs_history_gp(&self) -> bool {
+        self.model() == Some(ModelKind::GpHistory)
     }
 
     /// Whether it learns from run to run (its runs in a cell are sequential).
@@ -194,20 +216,16 @@ impl FromStr for ControllerId {
                     model: ModelKind::Gardiner,
                 })
             }
-            "gp" => {
-                return Ok(ControllerId::Paper {
-                    model: ModelKind::Gp,
-                })
-            }
-            "gp-chance" => {
+            "gp" | "gph" => return Ok(ControllerId::Paper { model: s.parse()? }),
+            "gp-chance" | "gph-chance" => {
                 return Ok(ControllerId::Chance {
-                    model: ModelKind::Gp,
+                    model: s[..s.len() - "-chance".len()].parse()?,
                     online: false,
                 })
             }
-            "gp-chance-online" => {
+            "gp-chance-online" | "gph-chance-online" => {
                 return Ok(ControllerId::Chance {
-                    model: ModelKind::Gp,
+                    model: s[..s.len() - "-chance-online".len()].parse()?,
                     online: true,
                 })
             }
@@ -221,7 +239,7 @@ impl FromStr for ControllerId {
         }
         let bad = || {
             format!(
-                "unknown controller '{s}' (gardiner, gp, oracle, secant, gp-chance, gp-chance-online, gardiner-chance, or MODEL-TAIL-qrN[-mM] with MODEL gardiner|gp, TAIL zero|hold, e.g. gp-zero-qr1000)"
+                "unknown controller '{s}' (gardiner, gp, gph, oracle, secant, gp-chance, gp-chance-online, gph-chance, gph-chance-online, gardiner-chance, or MODEL-TAIL-qrN[-mM] with MODEL gardiner|gp|gph, TAIL zero|hold, e.g. gp-zero-qr1000)"
             )
         };
         let mut it = s.splitn(3, '-');
@@ -229,11 +247,7 @@ impl FromStr for ControllerId {
             (Some(m), Some(t), Some(q)) => (m, t, q),
             _ => return Err(bad()),
         };
-        let model = match m {
-            "gardiner" => ModelKind::Gardiner,
-            "gp" => ModelKind::Gp,
-            _ => return Err(bad()),
-        };
+        let model: ModelKind = m.parse().map_err(|_| bad())?;
         let tail: Tail = t.parse().map_err(|_| bad())?;
         let (q, m) = match q.split_once("-m") {
             Some((q, m)) => (q, m.parse::<usize>().map_err(|_| bad())?),
@@ -262,13 +276,38 @@ impl FromStr for ControllerId {
 }
 
 /// The models a controller is built from: Gardiner with the training data's `c`, and the
-/// GP-enhanced model when one was trained (a copy borrows the same model).
+/// GP-enhanced models when they were trained (a copy borrows the same models).
 #[derive(Debug, Clone, Copy)]
 pub struct Models<'a> {
     /// Gardiner with the training data's `c`.
     pub gardiner: Gardiner,
     /// The GP-enhanced model, when a controller needs it.
     pub gp: Option<&'a GpEnhanced>,
+    /// The history-aware GP-enhanced model (`gph` ids), when a controller needs it.
+    pub gp_history: Option<&'a GpEnhanced>,
+}
+
+impl<'a> Models<'a> {
+    /// Gardiner with constant `gardiner` alone.
+    pub fn gardiner(gardiner: Gardiner) -> Self {
+        Self {
+            gardiner,
+            gp: None,
+            gp_history: None,
+        }
+    }
+
+    /// The GP model of `kind` (`None` for Gardiner), or an error naming the missing one.
+    fn gp_of(&self, kind: ModelKind, id: ControllerId) -> Result<&'a GpEnhanced, MpcError> {
+        let (m, what) = match kind {
+            ModelKind::GpHistory => (self.gp_history, "a history-aware GP model"),
+            _ => (self.gp, "a GP model"),
+        };
+        m.ok_or_else(|| MpcError::Invalid {
+            field: "controller",
+            reason: format!("'{id}' needs {what} and none was trained"),
+        })
+    }
 }
 
 /// Most bends `gp-chance-online` keeps learned; past it the oldest learned bend is dropped
@@ -311,20 +350,24 @@ pub fn mpc_problem(target: f64, q: f64, tail: Tail, m: usize) -> MpcProblem {
 
 /// The decision rule of a controller id, built for one webbing's band ([`AnyController::new`]):
 /// called once per bend with the measured angle ([`AnyController::decide`]), told what the bend
-/// did ([`AnyController::observe`]).
+/// did ([`AnyController::observe`]). The GP rules carry the webbing's plastic history (its
+/// largest loaded angle, from the measured angles and the inputs; [`WithHistory`]), which the
+/// history-aware model (`gph` ids) predicts with; a pre-bent webbing states it with
+/// [`AnyController::start_history`].
 pub enum AnyController<'a> {
     /// An eq.-7 MPC on Gardiner's model.
     Gardiner(Controller<Gardiner>),
-    /// An eq.-7 MPC on the GP-enhanced model.
-    Gp(Controller<&'a GpEnhanced>),
+    /// An eq.-7 MPC on a GP-enhanced model.
+    Gp(Controller<WithHistory<&'a GpEnhanced>>),
     /// The chance-constrained controller on Gardiner's model.
     ChanceGardiner(ChanceController<Gardiner>),
-    /// The chance-constrained controller on the GP-enhanced model.
-    ChanceGp(ChanceController<&'a GpEnhanced>),
-    /// `gp-chance-online`: its own copy of the GP, which learns every measured bend.
+    /// The chance-constrained controller on a GP-enhanced model.
+    ChanceGp(ChanceController<WithHistory<&'a GpEnhanced>>),
+    /// `gp-chance-online`, `gph-chance-online`: its own copy of the GP, which learns every
+    /// measured bend.
     ChanceOnline {
         /// The controller, owning its GP.
-        ctl: Box<ChanceController<GpEnhanced>>,
+        ctl: Box<ChanceController<WithHistory<GpEnhanced>>>,
         /// Bends learned so far (at most [`ONLINE_MEMORY`]).
         learned: usize,
     },
@@ -367,14 +410,50 @@ impl<'a> AnyController<'a> {
     }
 
     /// What the rule learns from one bend: from the measured `xm` by `u` to the measured
-    /// `xm_next` (the secant rule its springback, the online controller the whole bend).
+    /// `xm_next` (the secant rule its springback, the online controller the whole bend, every
+    /// GP rule the webbing's history `h <- max(h, xm + u)`).
     pub fn observe(&mut self, xm: f64, u: f64, xm_next: f64) -> Result<(), MpcError> {
         match self {
             AnyController::Secant { last_springback } => *last_springback = Some(xm + u - xm_next),
-            AnyController::ChanceOnline { ctl, learned } => learn(ctl, learned, xm, u, xm_next)?,
+            AnyController::ChanceOnline { ctl, learned } => {
+                learn(ctl, learned, xm, u, xm_next)?;
+                ctl.model_mut().bend(xm, u);
+            }
+            AnyController::Gp(c) => c.model_mut().bend(xm, u),
+            AnyController::ChanceGp(c) => c.model_mut().bend(xm, u),
+            AnyController::Gardiner(_) | AnyController::ChanceGardiner(_) => {}
+        }
+        Ok(())
+    }
+
+    /// States the plastic history of a webbing bent before this rule took over: its largest
+    /// loaded angle so far `loaded_max` \[rad\] (0 for a flat, virgin webbing, the default).
+    /// The history-aware model predicts with it; the other rules ignore it.
+    pub fn start_history(&mut self, loaded_max: f64) -> Result<(), MpcError> {
+        if !loaded_max.is_finite() {
+            return Err(MpcError::NotFinite {
+                field: "loaded_max",
+                value: loaded_max,
+            });
+        }
+        match self {
+            AnyController::ChanceOnline { ctl, .. } => ctl.model_mut().loaded_max = loaded_max,
+            AnyController::Gp(c) => c.model_mut().loaded_max = loaded_max,
+            AnyController::ChanceGp(c) => c.model_mut().loaded_max = loaded_max,
             _ => {}
         }
         Ok(())
+    }
+
+    /// The webbing's plastic history as the rule holds it \[rad\] (`None` for the rules
+    /// without a GP).
+    pub fn loaded_max(&self) -> Option<f64> {
+        match self {
+            AnyController::ChanceOnline { ctl, .. } => Some(ctl.model().loaded_max),
+            AnyController::Gp(c) => Some(c.model().loaded_max),
+            AnyController::ChanceGp(c) => Some(c.model().loaded_max),
+            _ => None,
+        }
     }
 
     /// The rule of `id` for the next webbing of the same plate, with limits `lim`: a rule
@@ -389,13 +468,10 @@ impl<'a> AnyController<'a> {
             AnyController::ChanceOnline { ctl, learned } => {
                 let p = problem(lim.target, 1.0, Tail::Zero);
                 let cs = *ctl.settings();
+                // The next webbing is flat and virgin: what was learned stays, the history not.
+                let model = WithHistory::new(ctl.into_model().model);
                 Ok(AnyController::ChanceOnline {
-                    ctl: Box::new(ChanceController::new(
-                        ctl.into_model(),
-                        p,
-                        lim.tolerance,
-                        cs,
-                    )?),
+                    ctl: Box::new(ChanceController::new(model, p, lim.tolerance, cs)?),
                     learned,
                 })
             }
@@ -444,12 +520,7 @@ impl<'a> AnyController<'a> {
     /// The decision rule of `id` for a webbing with band `lim`: eq.-7 ids get
     /// [`mpc_problem`], the chance ids [`problem`] with [`ChanceSettings::default`].
     pub fn new(id: ControllerId, models: &Models<'a>, lim: &Band) -> Result<Self, MpcError> {
-        let gp = || {
-            models.gp.ok_or_else(|| MpcError::Invalid {
-                field: "controller",
-                reason: format!("'{id}' needs a GP model and none was trained"),
-            })
-        };
+        let gp = |kind| models.gp_of(kind, id).map(WithHistory::new);
         let tol = lim.tolerance;
         Ok(match id {
             ControllerId::Oracle => {
@@ -468,13 +539,16 @@ impl<'a> AnyController<'a> {
                     (ModelKind::Gardiner, _) => AnyController::ChanceGardiner(
                         ChanceController::new(models.gardiner, p, tol, cs)?,
                     ),
-                    (ModelKind::Gp, false) => {
-                        AnyController::ChanceGp(ChanceController::new(gp()?, p, tol, cs)?)
+                    (kind, false) => {
+                        AnyController::ChanceGp(ChanceController::new(gp(kind)?, p, tol, cs)?)
                     }
-                    (ModelKind::Gp, true) => AnyController::ChanceOnline {
-                        ctl: Box::new(ChanceController::new(gp()?.clone(), p, tol, cs)?),
-                        learned: 0,
-                    },
+                    (kind, true) => {
+                        let own = WithHistory::new(models.gp_of(kind, id)?.clone());
+                        AnyController::ChanceOnline {
+                            ctl: Box::new(ChanceController::new(own, p, tol, cs)?),
+                            learned: 0,
+                        }
+                    }
                 }
             }
             ControllerId::Paper { model } => {
@@ -502,8 +576,8 @@ impl<'a> AnyController<'a> {
                         p,
                         SolverSettings::default(),
                     )?),
-                    ModelKind::Gp => {
-                        AnyController::Gp(Controller::new(gp()?, p, SolverSettings::default())?)
+                    kind => {
+                        AnyController::Gp(Controller::new(gp(kind)?, p, SolverSettings::default())?)
                     }
                 }
             }
@@ -514,19 +588,19 @@ impl<'a> AnyController<'a> {
 /// Adds one measured bend to the online controller's GP, dropping its oldest learned bend
 /// once [`ONLINE_MEMORY`] are held.
 fn learn(
-    ctl: &mut ChanceController<GpEnhanced>,
+    ctl: &mut ChanceController<WithHistory<GpEnhanced>>,
     learned: &mut usize,
     x: f64,
     u: f64,
     x_next: f64,
 ) -> Result<(), MpcError> {
-    let model = ctl.model_mut();
+    let WithHistory { model, loaded_max } = ctl.model_mut();
     if *learned >= ONLINE_MEMORY {
         let n0 = model.gp.len() - *learned;
         model.gp = model.gp.refit(|i| i != n0)?;
         *learned -= 1;
     }
-    model.observe(Sample { x, u, x_next })?;
+    model.observe_at(Sample { x, u, x_next }, *loaded_max)?;
     *learned += 1;
     Ok(())
 }
@@ -570,10 +644,7 @@ mod tests {
     #[test]
     fn every_rule_bends_an_exact_plant_into_its_band() {
         let c = 0.024;
-        let models = Models {
-            gardiner: Gardiner::new(c).unwrap(),
-            gp: None,
-        };
+        let models = Models::gardiner(Gardiner::new(c).unwrap());
         let band = Band {
             target: 20f64.to_radians(),
             tolerance: 0.65f64.to_radians(),
@@ -604,7 +675,7 @@ mod tests {
             assert!(x <= band.target + band.tolerance, "{id} overbent");
         }
         // A GP id without a GP, and the oracle, are refused by name.
-        for id in ["gp", "gp-chance-online", "oracle"] {
+        for id in ["gp", "gp-chance-online", "gph-chance", "oracle"] {
             let e = AnyController::new(id.parse().unwrap(), &models, &band)
                 .err()
                 .unwrap()

@@ -112,7 +112,8 @@ fn golden_values_belong_to_the_committed_dataset() {
 fn prediction_rmse_matches_golden_and_the_gp_beats_gardiner() {
     let g = golden();
     let data = bench::data::load(&root().join("data/triplets.csv")).unwrap();
-    let r = cv::run(&data.samples(), data.c, &CvSettings::default()).unwrap();
+    let h = data.histories().unwrap();
+    let r = cv::run(&data.samples(), Some(&h), data.c, &CvSettings::default()).unwrap();
     let gr = &g["rmse"];
     let rel = gr["rel_tol"].as_f64().unwrap();
     let abs_imp = gr["improvement_abs_tol_pct"].as_f64().unwrap();
@@ -138,6 +139,25 @@ fn prediction_rmse_matches_golden_and_the_gp_beats_gardiner() {
         "improvement {} vs golden {want_imp}",
         r.improvement_pct.mean
     );
+    // The history-aware GP (inputs x, u and the largest loaded angle so far) on the same
+    // splits: its golden value, and better than the paper's GP on the mean and on every fold.
+    let hist = r
+        .gp_history_rad
+        .expect("the committed data give every row's history");
+    let want_h = gr["gp_history_rad"].as_f64().unwrap();
+    assert!(
+        (hist.mean - want_h).abs() <= rel * want_h,
+        "history-aware GP RMSE {} vs golden {want_h}",
+        hist.mean
+    );
+    assert!(
+        hist.mean < 0.75 * r.gp_rad.mean,
+        "{hist:?} vs {:?}",
+        r.gp_rad
+    );
+    for f in &r.folds {
+        assert!(f.gp_history_rad.unwrap() < f.gp_rad, "every fold: {f:?}");
+    }
     // Every split's fit reaches at least the likelihood scikit-learn's reaches (an outside
     // reference: a search that lands in a weaker optimum fails here even if the RMSE holds).
     // The floor is the committed output of tests/scripts/sklearn_lml_floor.py, for exactly

@@ -489,7 +489,7 @@ fn bend_plate<W: Webbing>(
                 Some(p) => p.next_webbing(s.controller, models, &lim)?,
                 None => Policy::new(s.controller, models, &lim)?,
             };
-            let rec = run_closed_loop(&mut p, plant, &lim, s.noise_deg.to_radians(), seed)?;
+            let rec = run_closed_loop(&mut p, plant, 0.0, &lim, s.noise_deg.to_radians(), seed)?;
             policy = Some(p);
             rec
         };
@@ -729,6 +729,7 @@ mod tests {
         let models = Models {
             gardiner: mpc::Gardiner::new(c).unwrap(),
             gp: None,
+            gp_history: None,
         };
         let s = settings(AIM_EXACT);
         let placed = plan(&curve, &s).unwrap();
@@ -767,6 +768,7 @@ mod tests {
         let models = Models {
             gardiner: mpc::Gardiner::new(c).unwrap(),
             gp: None,
+            gp_history: None,
         };
         let s = PlateSettings {
             eyelets: Some(8),
@@ -802,6 +804,7 @@ mod tests {
         let models = Models {
             gardiner: mpc::Gardiner::new(plant.gardiner_c()).unwrap(),
             gp: None,
+            gp_history: None,
         };
         let s = PlateSettings {
             eyelets: Some(4),

@@ -376,12 +376,29 @@ impl ScaledRbf {
         }
     }
 
-    /// The vectorised path: isotropic, at most 8 inputs.
-    fn fast(&self, dim: usize) -> Option<(f64, f64)> {
-        (!self.ard && dim <= 8).then(|| {
+    /// The vectorised path (at most 8 inputs): the signal variance, the exponent's
+    /// [`simd::Scale`] (`-1 / (2 l^2)`, or `-1 / (2 l_d^2)` per input for ARD) and each input's
+    /// `1 / l_d^2`.
+    fn fast(&self, dim: usize) -> Option<(f64, simd::Scale, [f64; 8])> {
+        if dim > 8 || (self.ard && self.lengths.len() != dim) {
+            return None;
+        }
+        let mut inv = [0.0; 8];
+        for (d, v) in inv.iter_mut().enumerate().take(dim) {
+            let l = self.lengths[if self.ard { d } else { 0 }].value;
+            *v = 1.0 / (l * l);
+        }
+        let scale = if self.ard {
+            let mut c = [0.0; 8];
+            for d in 0..dim {
+                c[d] = -0.5 * inv[d];
+            }
+            simd::Scale::PerDim(c)
+        } else {
             let l = self.lengths[0].value;
-            (self.variance.value, l * l)
-        })
+            simd::Scale::Iso(-0.5 / (l * l))
+        };
+        Some((self.variance.value, scale, inv))
     }
 
     /// The [`RbfTraces`] of the Gram matrix `k` this kernel filled (its diagonal's addition
@@ -521,7 +538,7 @@ impl Covariance for ScaledRbf {
 
     fn cross(&self, t: &Inputs<'_>, x: &[f64], out: &mut [f64]) {
         match self.fast(t.dim) {
-            Some((s2, l2)) => simd::rbf_vector(simd::isa(), t.cols, x, -0.5 / l2, s2, out),
+            Some((s2, c, _)) => simd::rbf_vector(simd::isa(), t.cols, x, c, s2, out),
             None => {
                 for i in 0..t.n() {
                     out[i] = self.k(x, t.row(i));
@@ -530,10 +547,10 @@ impl Covariance for ScaledRbf {
         }
     }
 
-    /// Isotropic: `s2 sum_i w_i e_i` and `-s2 sum_i w_i e_i (x - x_i) / l^2` by
+    /// `s2 sum_i w_i e_i` and `-s2 sum_i w_i e_i (x_d - x_{i,d}) / l_d^2` by
     /// [`simd::rbf_sums`].
     fn weighted_sum(&self, t: &Inputs<'_>, x: &[f64], w: &[f64], grad: Option<&mut [f64]>) -> f64 {
-        let Some((s2, l2)) = self.fast(t.dim) else {
+        let Some((s2, c, inv_l2)) = self.fast(t.dim) else {
             let mut m = 0.0;
             let mut g = grad;
             if let Some(g) = g.as_deref_mut() {
@@ -550,10 +567,15 @@ impl Covariance for ScaledRbf {
             return m;
         };
         let mut g = [0.0; 8];
-        let m = simd::rbf_sums(simd::isa(), t.cols, x, -0.5 / l2, w, grad.is_some(), &mut g);
+        let m = simd::rbf_sums(simd::isa(), t.cols, x, c, w, grad.is_some(), &mut g);
         if let Some(out) = grad {
-            for (o, gd) in out.iter_mut().zip(g) {
-                *o = -s2 * gd / l2;
+            for ((o, gd), il2) in out.iter_mut().zip(g).zip(inv_l2) {
+                *o = if self.ard {
+                    -s2 * gd * il2
+                } else {
+                    // (The isotropic kernel's own arithmetic, kept bit for bit.)
+                    -s2 * gd / (self.lengths[0].value * self.lengths[0].value)
+                };
             }
         }
         s2 * m
@@ -571,14 +593,24 @@ impl Covariance for ScaledRbf {
         gm: &mut [f64],
         gv: &mut [f64],
     ) {
-        if let Some((_, l2)) = self.fast(t.dim) {
+        if let Some((_, _, inv_l2)) = self.fast(t.dim) {
+            let l = self.lengths[0].value;
+            let l2 = l * l;
             for i in 0..t.n() {
                 let xi = t.row(i);
-                let a = kx[i] / l2;
-                for d in 0..t.dim {
-                    let diff = x[d] - xi[d];
-                    gm[d] -= wm[i] * a * diff;
-                    gv[d] -= wv[i] * a * diff;
+                if self.ard {
+                    for d in 0..t.dim {
+                        let a = kx[i] * inv_l2[d] * (x[d] - xi[d]);
+                        gm[d] -= wm[i] * a;
+                        gv[d] -= wv[i] * a;
+                    }
+                } else {
+                    let a = kx[i] / l2;
+                    for d in 0..t.dim {
+                        let diff = x[d] - xi[d];
+                        gm[d] -= wm[i] * a * diff;
+                        gv[d] -= wv[i] * a * diff;
+                    }
                 }
             }
             return;

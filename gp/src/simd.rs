@@ -141,13 +141,24 @@ impl Columns<'_> {
     }
 }
 
-/// `(sum_i a_i e_i, [sum_i a_i e_i (x_d - x_{i,d})]_d)` with `e_i = exp(c |x - x_i|^2)`; the
-/// gradient sums are written into `g[..dim]` when `grad` (`dim <= 8`).
+/// The exponent's scale: one `c` for every input (`c |x - x_i|^2`, isotropic), or one per
+/// input (`sum_d c_d (x_d - x_{i,d})^2`, ARD with `c_d = -1 / (2 l_d^2)`).
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Scale {
+    /// Isotropic.
+    Iso(f64),
+    /// Per input dimension (the first `dim` entries are used).
+    PerDim([f64; MAX_VEC_DIM]),
+}
+
+/// `(sum_i a_i e_i, [sum_i a_i e_i (x_d - x_{i,d})]_d)` with `e_i = exp(c |x - x_i|^2)` (or
+/// the per-dimension [`Scale`]); the gradient sums are written into `g[..dim]` when `grad`
+/// (`dim <= 8`).
 pub(crate) fn rbf_sums(
     isa: Isa,
     t: Columns<'_>,
     x: &[f64],
-    c: f64,
+    c: Scale,
     a: &[f64],
     grad: bool,
     g: &mut [f64; 8],
@@ -164,8 +175,9 @@ pub(crate) fn rbf_sums(
     })
 }
 
-/// `out_i = s exp(c |x - x_i|^2)` for `i < n_pad` (`out.len() >= n_pad`).
-pub(crate) fn rbf_vector(isa: Isa, t: Columns<'_>, x: &[f64], c: f64, s: f64, out: &mut [f64]) {
+/// `out_i = s exp(c |x - x_i|^2)` (or the per-dimension [`Scale`]) for `i < n_pad`
+/// (`out.len() >= n_pad`).
+pub(crate) fn rbf_vector(isa: Isa, t: Columns<'_>, x: &[f64], c: Scale, s: f64, out: &mut [f64]) {
     t.check(x, out);
     assert!(t.dim <= MAX_VEC_DIM, "dim <= 8");
     isa.run(RbfVector { t, x, c, s, out })
@@ -294,6 +306,58 @@ fn block<S: Simd, const D: usize>(
     exp(s, s.mul_f64s(d2, cv))
 }
 
+/// `exp(sum_d c_d (x_d - x_{i,d})^2)` for the lanes of vector `j` (the ARD form of
+/// [`block`]), the differences left in `diff`.
+#[inline(always)]
+fn block_ard<S: Simd, const D: usize>(
+    s: S,
+    cols: &[&[S::f64s]; D],
+    xs: &[S::f64s; D],
+    cw: &[S::f64s; D],
+    j: usize,
+    diff: &mut [S::f64s; D],
+) -> S::f64s {
+    let mut arg = s.splat_f64s(0.0);
+    for d in 0..D {
+        diff[d] = s.sub_f64s(xs[d], cols[d][j]);
+        arg = s.mul_add_e_f64s(s.mul_f64s(cw[d], diff[d]), diff[d], arg);
+    }
+    exp(s, arg)
+}
+
+/// The exponent of vector `j` by either [`Scale`]: the isotropic kernel keeps its own
+/// arithmetic (bit for bit what it computed before the per-dimension form existed).
+#[inline(always)]
+fn block_scaled<S: Simd, const D: usize>(
+    s: S,
+    cols: &[&[S::f64s]; D],
+    xs: &[S::f64s; D],
+    c: &Splat<S, D>,
+    j: usize,
+    diff: &mut [S::f64s; D],
+) -> S::f64s {
+    match c {
+        Splat::Iso(cv) => block(s, cols, xs, *cv, j, diff),
+        Splat::PerDim(cw) => block_ard(s, cols, xs, cw, j, diff),
+    }
+}
+
+/// A [`Scale`] in vector registers.
+enum Splat<S: Simd, const D: usize> {
+    Iso(S::f64s),
+    PerDim([S::f64s; D]),
+}
+
+impl<S: Simd, const D: usize> Splat<S, D> {
+    #[inline(always)]
+    fn of(s: S, c: Scale) -> Self {
+        match c {
+            Scale::Iso(c) => Splat::Iso(s.splat_f64s(c)),
+            Scale::PerDim(c) => Splat::PerDim(std::array::from_fn(|d| s.splat_f64s(c[d]))),
+        }
+    }
+}
+
 /// Calls `$body::<D>` with the input dimension as a constant (1 to 8).
 macro_rules! by_dim {
     ($dim:expr, $f:ident, $($arg:expr),*) => {
@@ -313,7 +377,7 @@ macro_rules! by_dim {
 struct RbfSums<'a> {
     t: Columns<'a>,
     x: &'a [f64],
-    c: f64,
+    c: Scale,
     a: &'a [f64],
     grad: bool,
     g: &'a mut [f64; 8],
@@ -332,12 +396,12 @@ fn rbf_sums_d<S: Simd, const D: usize>(s: S, k: RbfSums<'_>) -> f64 {
     let cols: [&[S::f64s]; D] = std::array::from_fn(|d| k.t.column::<S>(d));
     let xs: [S::f64s; D] = std::array::from_fn(|d| s.splat_f64s(k.x[d]));
     let av = S::as_simd_f64s(&k.a[..k.t.n_pad]).0;
-    let cv = s.splat_f64s(k.c);
+    let cv = Splat::<S, D>::of(s, k.c);
     let mut acc = s.splat_f64s(0.0);
     let mut gacc = [s.splat_f64s(0.0); D];
     let mut diff = [s.splat_f64s(0.0); D];
     for (j, aj) in av.iter().enumerate() {
-        let w = s.mul_f64s(*aj, block(s, &cols, &xs, cv, j, &mut diff));
+        let w = s.mul_f64s(*aj, block_scaled(s, &cols, &xs, &cv, j, &mut diff));
         acc = s.add_f64s(acc, w);
         if k.grad {
             for d in 0..D {
@@ -356,7 +420,7 @@ fn rbf_sums_d<S: Simd, const D: usize>(s: S, k: RbfSums<'_>) -> f64 {
 struct RbfVector<'a> {
     t: Columns<'a>,
     x: &'a [f64],
-    c: f64,
+    c: Scale,
     s: f64,
     out: &'a mut [f64],
 }
@@ -373,11 +437,11 @@ impl WithSimd for RbfVector<'_> {
 fn rbf_vector_d<S: Simd, const D: usize>(s: S, k: RbfVector<'_>) {
     let cols: [&[S::f64s]; D] = std::array::from_fn(|d| k.t.column::<S>(d));
     let xs: [S::f64s; D] = std::array::from_fn(|d| s.splat_f64s(k.x[d]));
-    let (cv, sv) = (s.splat_f64s(k.c), s.splat_f64s(k.s));
+    let (cv, sv) = (Splat::<S, D>::of(s, k.c), s.splat_f64s(k.s));
     let mut diff = [s.splat_f64s(0.0); D];
     let out = S::as_mut_simd_f64s(&mut k.out[..k.t.n_pad]).0;
     for (j, o) in out.iter_mut().enumerate() {
-        *o = s.mul_f64s(sv, block(s, &cols, &xs, cv, j, &mut diff));
+        *o = s.mul_f64s(sv, block_scaled(s, &cols, &xs, &cv, j, &mut diff));
     }
 }
 
@@ -623,12 +687,22 @@ mod tests {
                     n_pad,
                     dim,
                 };
-                for (q, c) in [(0.3, -0.5), (-1.1, -6.2), (0.0, -1e-4), (1.7, -400.0)] {
+                // Isotropic, and per dimension (ARD: each input its own scale).
+                let cases = [(0.3, -0.5), (-1.1, -6.2), (0.0, -1e-4), (1.7, -400.0)]
+                    .into_iter()
+                    .flat_map(|(q, c)| [(q, c, false), (q, c, true)]);
+                for (q, c, ard) in cases {
+                    let cd = |d: usize| if ard { c * (1.0 + 0.7 * d as f64) } else { c };
+                    let scale = if ard {
+                        Scale::PerDim(std::array::from_fn(cd))
+                    } else {
+                        Scale::Iso(c)
+                    };
                     let x: Vec<f64> = (0..dim).map(|d| q + 0.1 * d as f64).collect();
                     let mut g = [0.0; 8];
-                    let m = rbf_sums(isa, t, &x, c, &a, true, &mut g);
+                    let m = rbf_sums(isa, t, &x, scale, &a, true, &mut g);
                     let mut k = vec![0.0; n_pad];
-                    rbf_vector(isa, t, &x, c, 2.5, &mut k);
+                    rbf_vector(isa, t, &x, scale, 2.5, &mut k);
                     // Per term: a few ulp of exp, plus the argument's rounding (about one ulp
                     // of |c r^2|) magnified by |c r^2|; sums add n ulp of their scale.
                     let eps = f64::EPSILON;
@@ -636,9 +710,11 @@ mod tests {
                     let mut gr = [0.0; 8];
                     let mut gtol = [0.0; 8];
                     for i in 0..n_pad {
-                        let r2: f64 = (0..dim).map(|d| (x[d] - cols[d * n_pad + i]).powi(2)).sum();
+                        let arg: f64 = (0..dim)
+                            .map(|d| cd(d) * (x[d] - cols[d * n_pad + i]).powi(2))
+                            .sum();
                         // exp clamps its argument at -708 (fastexp's convention).
-                        let v = (c * r2).max(-708.0);
+                        let v = arg.max(-708.0);
                         let e = v.exp();
                         let rel = (8.0 + 4.0 * v.abs()) * eps;
                         assert!(

@@ -628,6 +628,77 @@ fn ard_fast_path_agrees_with_the_generic_kernel_evaluation() {
 }
 
 #[test]
+fn ard_fast_predictions_agree_with_the_generic_kernel_evaluation() {
+    // Three inputs with unequal length scales: the vectorised ARD cross-covariance, weighted
+    // sums and input gradients against the kernel tree, at points inside and outside the data.
+    let mut s = 7u64;
+    let mut rnd = move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let n = 37;
+    let x: Vec<f64> = (0..3 * n).map(|_| 2.0 * rnd() - 1.0).collect();
+    let y: Vec<f64> = (0..n)
+        .map(|i| (2.0 * x[3 * i]).sin() + 0.3 * x[3 * i + 1] - x[3 * i + 2].powi(2))
+        .collect();
+    let fixed = |v: f64| Hyper::new(v, 1e-3, 1e3);
+    let lengths = vec![fixed(0.4), fixed(1.3), fixed(0.8)];
+    let fast = Kernel::Sum(
+        Box::new(Kernel::Product(
+            Box::new(Kernel::Constant {
+                variance: fixed(1.7),
+            }),
+            Box::new(Kernel::Ard {
+                length_scales: lengths.clone(),
+            }),
+        )),
+        Box::new(Kernel::White { noise: fixed(1e-4) }),
+    );
+    let slow = generic_ard(fixed(1.7), lengths, fixed(1e-4));
+    assert!(ScaledRbf::of(&fast).is_some_and(|r| r.ard) && ScaledRbf::of(&slow).is_none());
+    let o = GpOptions {
+        optimize: false,
+        normalize_x: true,
+        ..opts(0)
+    };
+    let a = GaussianProcess::fit(fast, &x, 3, &y, &o).unwrap();
+    let b = GaussianProcess::fit(slow, &x, 3, &y, &o).unwrap();
+    for q in [[0.1, -0.2, 0.3], [0.9, 0.9, -0.9], [2.5, -1.5, 0.0]] {
+        let (pa, pb) = (a.predict(&q).unwrap(), b.predict(&q).unwrap());
+        let close = |u: f64, v: f64, what: &str| {
+            assert!(
+                (u - v).abs() <= 1e-10 * (1.0 + v.abs()),
+                "{q:?} {what}: {u} vs {v}"
+            );
+        };
+        close(pa.mean, pb.mean, "mean");
+        close(pa.variance, pb.variance, "variance");
+        for d in 0..3 {
+            close(pa.mean_grad[d], pb.mean_grad[d], "mean gradient");
+            close(
+                pa.variance_grad[d],
+                pb.variance_grad[d],
+                "variance gradient",
+            );
+        }
+        let mut g = [0.0; 3];
+        close(
+            a.predict_mean_grad(&q, &mut g).unwrap(),
+            pb.mean,
+            "mean with gradient",
+        );
+        for d in 0..3 {
+            close(g[d], pb.mean_grad[d], "weighted-sum gradient");
+        }
+        let (m, v) = a.predict_mean_var(&q).unwrap();
+        close(m, pb.mean, "mean of mean_var");
+        close(v, pb.variance, "variance of mean_var");
+    }
+}
+
+#[test]
 fn the_fit_reports_every_start_and_the_bounds_it_ends_on() {
     // Every start is reported in start order with its end point and termination; the kept
     // start is the highest likelihood and is the model's own.

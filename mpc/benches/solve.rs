@@ -1,6 +1,7 @@
 //! Criterion benchmark: one MPC solve with P = 2, M = 1 (the paper's problem) for the Gardiner
 //! and the GP-enhanced model (GP on 238 synthetic samples of a springback law, the dataset's
-//! size), cold and warm-started, from a virgin webbing and from just short of the target.
+//! size), cold and warm-started, from a virgin webbing and from just short of the target; the
+//! chance controller's decision with the two-input and the history-aware (`gph`) model.
 use criterion::{criterion_group, criterion_main, Criterion};
 use mpc::model::gardiner;
 use mpc::{
@@ -43,6 +44,33 @@ fn gp_model_n(n: usize) -> GpEnhanced {
     .unwrap()
 }
 
+/// The history-aware model on the same law with histories `h` drawn up to 3 deg above `x`
+/// (the law does not depend on them: the cost of the third input is what is measured).
+fn gph_model() -> GpEnhanced {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let (samples, h): (Vec<Sample>, Vec<f64>) = (0..238)
+        .map(|_| {
+            let x: f64 = rng.random_range(0.0..0.36);
+            let u: f64 = rng.random_range(-0.05..0.53);
+            let g = gardiner(u, gardiner_c());
+            let s = Sample {
+                x,
+                u,
+                x_next: x + 1.1 * g + 0.004 * (3.0 * x).sin() * u,
+            };
+            (s, x + rng.random_range(0.0..0.05))
+        })
+        .unzip();
+    GpEnhanced::train_history(
+        Gardiner::new(gardiner_c()).unwrap(),
+        &samples,
+        &h,
+        GpEnhanced::history_kernel(),
+        &GpEnhanced::default_options(1),
+    )
+    .unwrap()
+}
+
 fn solve(c: &mut Criterion) {
     let p = MpcProblem::paper();
     let g = Gardiner::new(gardiner_c()).unwrap();
@@ -77,6 +105,20 @@ fn chance(c: &mut Criterion) {
         });
         eprintln!("gp-chance {name}: {:?}", ctl.next_input(x0).unwrap());
     }
+    let gph = gph_model();
+    let ctl = ChanceController::new(
+        mpc::WithHistory {
+            model: &gph,
+            loaded_max: 0.0,
+        },
+        MpcProblem::paper(),
+        Stopping::paper().tolerance,
+        ChanceSettings::default(),
+    )
+    .unwrap();
+    c.bench_function("gph_chance_decision_virgin", |b| {
+        b.iter(|| ctl.next_input(black_box(0.0)).unwrap())
+    });
     let base = gp_model_n(300);
     let s = Sample {
         x: 0.2,

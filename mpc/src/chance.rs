@@ -30,8 +30,17 @@
 //!
 //! The solve is global on the input interval: a scan of `scan` points, then Brent's minimiser
 //! refines the band probability between the best feasible scan point's neighbours, with the
-//! feasibility boundary located by Brent's zero finder and taken from the feasible side. The result is tested
-//! against brute force on a dense grid, and the constraint against Monte Carlo sampling.
+//! feasibility boundary located by Brent's zero finder and taken from the feasible side.
+//! With a model whose variance is bounded (a GP's prior variance), the scan is a branch and
+//! bound: every point is first bounded by its mean alone (the sd lies between the one without
+//! model variance and the one with the bound, and the band probability is bounded over
+//! that interval), and the variance is evaluated best bound first until no remaining bound can
+//! beat the best feasible point found, which is the point a scan of every variance finds. The
+//! refinement then settles a maximum at the feasibility boundary with one point inside it,
+//! and an interior maximum by searching on the exact mean with the variance interpolated
+//! through the bracket's three exact points, evaluating only the maximiser exactly. The result
+//! is tested against brute force on a dense grid of exact evaluations, against the scan of
+//! every variance, and the constraint against Monte Carlo sampling.
 
 use serde::{Deserialize, Serialize};
 
@@ -221,6 +230,52 @@ struct Point {
     /// `mu + z sd - x_hi`: feasible when <= 0.
     g: f64,
     p_band: f64,
+    /// The model variance in `sd` (NaN for a point bounded by its mean alone).
+    var: f64,
+}
+
+/// A scan point bounded by its mean alone ([`ChanceController::screen`]).
+#[derive(Debug, Clone, Copy)]
+struct Screened {
+    /// The point with the conservative sd.
+    point: Point,
+    /// Infeasible whatever the model variance.
+    settled: bool,
+    /// The largest band probability any sd the variance bound allows gives.
+    ub: f64,
+}
+
+/// `P(lo <= X <= hi)` for `X ~ N(mu, sd^2)` (a point mass at `sd = 0`).
+fn band_probability(mu: f64, sd: f64, lo: f64, hi: f64) -> f64 {
+    if sd > 0.0 {
+        normal_cdf((hi - mu) / sd) - normal_cdf((lo - mu) / sd)
+    } else if (lo..=hi).contains(&mu) {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+/// The largest band probability over `sd` in `[s1, s2]`: inside the band it falls with `sd`
+/// (at `s1`); outside, at distances `a < b` from the band's edges, `Phi(b/s) - Phi(a/s)` rises
+/// then falls, with its maximum at `s* = sqrt((b^2 - a^2) / (2 ln(b/a)))`, clamped to the
+/// interval.
+fn band_max(mu: f64, s1: f64, s2: f64, lo: f64, hi: f64) -> f64 {
+    let (a, b) = if mu < lo {
+        (lo - mu, hi - mu)
+    } else if mu > hi {
+        (mu - hi, mu - lo)
+    } else {
+        return band_probability(mu, s1, lo, hi);
+    };
+    let s_star = ((b * b - a * a) / (2.0 * (b / a).ln())).sqrt();
+    let s = if s_star.is_finite() {
+        s_star.clamp(s1, s2)
+    } else {
+        s2
+    };
+    // A hair above the value, so that rounding never prunes the best point.
+    band_probability(mu, s, lo, hi) * (1.0 + 1e-12) + 1e-15
 }
 
 /// The chance-constrained, bend-count controller over any [`SpringbackModel`]; the problem's
@@ -289,34 +344,33 @@ impl<M: SpringbackModel> ChanceController<M> {
 
     fn point(&self, x: f64, u: f64) -> Point {
         let (mu, var) = self.model.predict_mean_var(x, u);
-        let var_m = var.unwrap_or(0.0).max(0.0);
+        self.point_from(x, u, mu, var.unwrap_or(0.0).max(0.0))
+    }
+
+    /// The point at `u` with mean `mu` and model variance `var_m`.
+    fn point_from(&self, x: f64, u: f64, mu: f64, var_m: f64) -> Point {
         let s = (x + u - mu).abs();
         let b = self.settings.batch_rel_sd * s;
         let sd = (var_m + self.settings.noise_sd.powi(2) + b * b).sqrt();
         let hi = self.problem.x_ref + self.tolerance;
         let lo = self.problem.x_ref - self.tolerance;
-        let p_band = if sd > 0.0 {
-            normal_cdf((hi - mu) / sd) - normal_cdf((lo - mu) / sd)
-        } else if (lo..=hi).contains(&mu) {
-            1.0
-        } else {
-            0.0
-        };
         Point {
             u,
             mu,
             sd,
             g: mu + self.z * sd - hi,
-            p_band,
+            p_band: band_probability(mu, sd, lo, hi),
+            var: var_m,
         }
     }
 
-    /// A scan point settled by the mean alone, given the model's variance bound `v_max`:
-    /// with `sigma_lo` (no model variance) and `sigma_hi` (the bound) around the true sd, a
-    /// point with `mu + z sigma_lo > x_hi` is infeasible, and one with
-    /// `mu + 8 sigma_hi < x_lo` is feasible with a band probability below `Phi(-8)`; it is
-    /// returned with the conservative `sigma_hi`. `None`: the variance is needed.
-    fn screen(&self, x: f64, u: f64, v_max: f64) -> Option<Point> {
+    /// A scan point bounded by the mean alone, given the model's variance bound `v_max`: the
+    /// true sd lies in `[sd_lo, sd_hi]` (no model variance, the bound). The point is returned
+    /// with the conservative `sd_hi` (its `g` an upper bound of the true one, its band
+    /// probability a value the true sd could give), with `settled` when `mu + z sd_lo > x_hi`
+    /// makes it infeasible whatever the variance, and with `ub`, the largest band probability
+    /// any sd in the interval gives ([`band_max`]).
+    fn screen(&self, x: f64, u: f64, v_max: f64) -> Screened {
         let mu = self.model.predict(x, u);
         let b = self.settings.batch_rel_sd * (x + u - mu).abs();
         let base = self.settings.noise_sd.powi(2) + b * b;
@@ -324,25 +378,35 @@ impl<M: SpringbackModel> ChanceController<M> {
         let hi = self.problem.x_ref + self.tolerance;
         let lo = self.problem.x_ref - self.tolerance;
         let g_lo = mu + self.z * sd_lo - hi;
-        if g_lo > 0.0 {
-            return Some(Point {
+        let settled = g_lo > 0.0;
+        let point = if settled {
+            Point {
                 u,
                 mu,
                 sd: sd_lo,
                 g: g_lo,
                 p_band: 0.0,
-            });
-        }
-        if mu + 8.0 * sd_hi < lo && sd_hi > 0.0 {
-            return Some(Point {
+                var: f64::NAN,
+            }
+        } else {
+            Point {
                 u,
                 mu,
                 sd: sd_hi,
                 g: mu + self.z * sd_hi - hi,
-                p_band: normal_cdf((hi - mu) / sd_hi) - normal_cdf((lo - mu) / sd_hi),
-            });
+                p_band: band_probability(mu, sd_hi, lo, hi),
+                var: f64::NAN,
+            }
+        };
+        Screened {
+            point,
+            settled,
+            ub: if settled {
+                0.0
+            } else {
+                band_max(mu, sd_lo, sd_hi, lo, hi)
+            },
         }
-        None
     }
 
     /// The decision from the measured angle `x_measured` \[rad\].
@@ -385,40 +449,98 @@ impl<M: SpringbackModel> ChanceController<M> {
             return Ok(decide(pt, ChanceMode::Done, evals));
         }
         let n = self.settings.scan;
-        let bound = self.model.variance_bound();
-        let grid: Vec<Point> = (0..n)
-            .map(|i| {
-                let u = p.u_min + (p.u_max - p.u_min) * i as f64 / (n - 1) as f64;
-                match bound {
-                    Some(v) => self.screen(x, u, v).unwrap_or_else(|| at(u)),
-                    None => at(u),
+        let grid_u = |i: usize| p.u_min + (p.u_max - p.u_min) * i as f64 / (n - 1) as f64;
+        // The scan. With a variance bound, every point is first bounded by its mean alone and
+        // the variance is evaluated best bound first (branch and bound): a point whose largest
+        // possible band probability is below the best feasible one evaluated cannot be the
+        // best. The best point is the one a scan of every variance finds; the others keep
+        // their conservative bounds (`exact[i]` false) until the refinement needs them.
+        let bound_known = self.model.variance_bound().is_some();
+        let (mut grid, mut exact, settled): (Vec<Point>, Vec<bool>, Vec<bool>) =
+            match self.model.variance_bound() {
+                None => (
+                    (0..n).map(|i| at(grid_u(i))).collect(),
+                    vec![true; n],
+                    vec![false; n],
+                ),
+                Some(v) => {
+                    let sc: Vec<Screened> = (0..n).map(|i| self.screen(x, grid_u(i), v)).collect();
+                    let mut grid: Vec<Point> = sc.iter().map(|c| c.point).collect();
+                    let settled: Vec<bool> = sc.iter().map(|c| c.settled).collect();
+                    let mut exact = vec![false; n];
+                    let mut order: Vec<usize> = (0..n).filter(|&i| !settled[i]).collect();
+                    order.sort_by(|&a, &b| sc[b].ub.total_cmp(&sc[a].ub).then(a.cmp(&b)));
+                    let mut best_p = f64::NEG_INFINITY;
+                    for i in order {
+                        if sc[i].ub < best_p {
+                            break;
+                        }
+                        grid[i] = at(grid[i].u);
+                        exact[i] = true;
+                        if grid[i].g <= 0.0 {
+                            best_p = best_p.max(grid[i].p_band);
+                        }
+                    }
+                    (grid, exact, settled)
                 }
-            })
-            .collect();
+            };
+        // Every point not settled was evaluated until a feasible one was: the best is exact,
+        // and a neighbour left bounded cannot beat it.
         let best_i = (0..n)
             .filter(|&i| grid[i].g <= 0.0)
             .max_by(|&a, &b| grid[a].p_band.total_cmp(&grid[b].p_band));
+        // A point whose feasibility or band probability the refinement needs, made exact
+        // (a settled point is infeasible whatever its variance).
+        let mut resolve = |at: &mut dyn FnMut(f64) -> Point, i: usize| {
+            if !exact[i] && !settled[i] {
+                grid[i] = at(grid[i].u);
+                exact[i] = true;
+            }
+            grid[i]
+        };
         let Some(bi) = best_i else {
             // Even the smallest bend breaks the constraint.
-            return Ok(decide(grid[0], ChanceMode::Stop, evals));
+            let first = resolve(&mut at, 0);
+            return Ok(decide(first, ChanceMode::Stop, evals));
         };
+        let mid = resolve(&mut at, bi);
+        let below = resolve(&mut at, bi.saturating_sub(1));
+        let above = resolve(&mut at, (bi + 1).min(n - 1));
         // Refine between the neighbours, clipped to the feasible side.
-        let mut lo = grid[bi.saturating_sub(1)];
-        let mut hi = grid[(bi + 1).min(n - 1)];
+        let (mut lo, mut hi) = (below, above);
         if lo.g > 0.0 {
-            lo = boundary(&mut at, grid[bi], lo);
+            lo = boundary(&mut at, mid, lo);
         }
-        if hi.g > 0.0 {
-            hi = boundary(&mut at, grid[bi], hi);
+        let clipped = hi.g > 0.0;
+        if clipped {
+            hi = boundary(&mut at, mid, hi);
         }
-        let mut best = golden(&mut at, lo, hi, grid[bi]);
+        // With a variance model, the interior search runs on the exact mean and the variance
+        // interpolated through the bracket's three exact points; its maximiser is then
+        // evaluated exactly.
+        let surrogate = bound_known
+            .then(|| Quadratic::through(lo, mid, hi))
+            .flatten();
+        let cheap = |u: f64| {
+            surrogate.map(|q| self.point_from(x, u, self.model.predict(x, u), q.at(u).max(0.0)))
+        };
+        let mut best = golden(&mut at, &cheap, lo, hi, mid, clipped);
         if best.p_band < self.settings.p_reach {
-            // Approach: the largest feasible input.
-            let last = (0..n).rev().find(|&i| grid[i].g <= 0.0).unwrap_or(bi);
+            // Approach: the largest feasible input (from the top, each point's feasibility
+            // made exact until a feasible one).
+            let mut last = bi;
+            for i in (0..n).rev() {
+                if resolve(&mut at, i).g <= 0.0 {
+                    last = i;
+                    break;
+                }
+            }
+            let feasible = resolve(&mut at, last);
             best = if last + 1 < n {
-                boundary(&mut at, grid[last], grid[last + 1])
+                let above = resolve(&mut at, last + 1);
+                boundary(&mut at, feasible, above)
             } else {
-                grid[last]
+                feasible
             };
             let best = at(best.u);
             let mode = if best.mu - x < self.settings.min_effect {
@@ -434,6 +556,48 @@ impl<M: SpringbackModel> ChanceController<M> {
             ChanceMode::Reach
         };
         Ok(decide(best, mode, evals))
+    }
+}
+
+/// The quadratic through three points `(u, var)` of exact evaluations (a line or a constant
+/// where they coincide).
+#[derive(Debug, Clone, Copy)]
+struct Quadratic {
+    u: [f64; 3],
+    v: [f64; 3],
+    n: usize,
+}
+
+impl Quadratic {
+    /// Through the distinct inputs of `a`, `b`, `c`; `None` if a variance is not exact.
+    fn through(a: Point, b: Point, c: Point) -> Option<Self> {
+        let mut q = Quadratic {
+            u: [0.0; 3],
+            v: [0.0; 3],
+            n: 0,
+        };
+        for p in [a, b, c] {
+            if !p.var.is_finite() {
+                return None;
+            }
+            if q.u[..q.n].iter().all(|&u| (u - p.u).abs() > 1e-12) {
+                q.u[q.n] = p.u;
+                q.v[q.n] = p.var;
+                q.n += 1;
+            }
+        }
+        Some(q)
+    }
+
+    /// Lagrange's form at `u`.
+    fn at(&self, u: f64) -> f64 {
+        (0..self.n)
+            .map(|i| {
+                (0..self.n).filter(|&j| j != i).fold(self.v[i], |acc, j| {
+                    acc * (u - self.u[j]) / (self.u[i] - self.u[j])
+                })
+            })
+            .sum()
     }
 }
 
@@ -475,14 +639,52 @@ fn boundary(at: &mut impl FnMut(f64) -> Point, feasible: Point, infeasible: Poin
 
 /// Maximises the band probability on `[lo, hi]` (both feasible) by Brent's minimiser of its
 /// negative to [`U_TOL`], infeasible interior points counting as worst; returns the best point
-/// it evaluated, never worse than `lo`, `hi` or `start`.
-fn golden(at: &mut impl FnMut(f64) -> Point, lo: Point, hi: Point, start: Point) -> Point {
+/// it evaluated, never worse than `lo`, `hi` or `start`. With `hi` on the feasibility
+/// boundary (`at_boundary`), where the band probability usually still grows, one point
+/// `U_TOL` inside settles it: under the unimodality the minimiser assumes too, a probability
+/// that grows into the boundary and is there at least `start`'s peaks at the boundary.
+///
+/// Inside the bracket, with a `cheap` surrogate of the points (exact mean, interpolated
+/// variance), the minimiser runs on it and only its maximiser is evaluated exactly: the band
+/// probability is flat at an interior maximum, so the surrogate's small shift of the
+/// maximiser costs a second-order amount.
+fn golden(
+    at: &mut impl FnMut(f64) -> Point,
+    cheap: &impl Fn(f64) -> Option<Point>,
+    lo: Point,
+    hi: Point,
+    start: Point,
+    at_boundary: bool,
+) -> Point {
     let score = |p: &Point| if p.g <= 0.0 { p.p_band } else { -1.0 };
     let mut best = [lo, hi, start]
         .into_iter()
         .max_by(|x, y| score(x).total_cmp(&score(y)))
         .unwrap_or(start);
     if hi.u - lo.u <= 1e-12 {
+        return best;
+    }
+    if at_boundary && score(&hi) >= score(&start) && hi.u - U_TOL > lo.u {
+        let inside = at(hi.u - U_TOL);
+        if score(&inside) <= score(&hi) {
+            return hi;
+        }
+        if score(&inside) > score(&best) {
+            best = inside;
+        }
+    }
+    if cheap(lo.u).is_some() {
+        let (u, _, _) = fmin(
+            |u| cheap(u).map_or(1.0, |p| -score(&p)),
+            lo.u,
+            hi.u,
+            U_TOL,
+            60,
+        );
+        let p = at(u);
+        if score(&p) > score(&best) {
+            best = p;
+        }
         return best;
     }
     fmin(

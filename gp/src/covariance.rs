@@ -134,6 +134,21 @@ pub(crate) trait Covariance {
     /// (`w` zero-padded to the padded length).
     fn weighted_sum(&self, t: &Inputs<'_>, x: &[f64], w: &[f64], grad: Option<&mut [f64]>) -> f64;
 
+    /// `out_k = sum_i w_i k(x_k, x_i)` at the points `x_k` = `x` with input `dim` set to
+    /// `x[dim] + k dt`, `k < out.len()`, where the kernel has a cheaper form than one
+    /// [`Covariance::weighted_sum`] per point; `false` (nothing written) where it has none.
+    fn line_sums(
+        &self,
+        _t: &Inputs<'_>,
+        _x: &[f64],
+        _dim: usize,
+        _dt: f64,
+        _w: &[f64],
+        _out: &mut [f64],
+    ) -> bool {
+        false
+    }
+
     /// `gm += sum_i wm_i dk(x, x_i)/dx` and `gv += sum_i wv_i dk(x, x_i)/dx`, with `kx` the
     /// cross-covariance of [`Covariance::cross`].
     #[allow(clippy::too_many_arguments)]
@@ -581,6 +596,79 @@ impl Covariance for ScaledRbf {
         s2 * m
     }
 
+    /// Along a line the exponential factorises: with `c` the line's input's `-1 / (2 l^2)`,
+    /// `t_k = t_0 + k dt` and `e_{k,i} = exp(c (t_k - t_i)^2)`, the recurrences
+    /// `e_{k+1,i} = e_{k,i} r_{k,i}` and `r_{k+1,i} = r_{k,i} q` with
+    /// `r_{0,i} = exp(c (2 (t_0 - t_i) dt + dt^2))` and `q = exp(2 c dt^2)` give every point with
+    /// two multiplications per training point instead of an exponential (the other inputs' part
+    /// is one exponential per training point for the whole line). Each step adds a few
+    /// rounding errors: after `m` points about `m^2` ulp of each term, `3e-13` of the round-off
+    /// scale at 48 points. Declined (`false`) for a line so long or a length scale so short that
+    /// a starting factor could leave the floating-point range.
+    fn line_sums(
+        &self,
+        t: &Inputs<'_>,
+        x: &[f64],
+        dim: usize,
+        dt: f64,
+        w: &[f64],
+        out: &mut [f64],
+    ) -> bool {
+        let n = t.n();
+        if dim >= t.dim || out.is_empty() || !dt.is_finite() {
+            return false;
+        }
+        let Some((s2, scale, _)) = self.fast(t.dim) else {
+            return false;
+        };
+        let c = |d: usize| match scale {
+            simd::Scale::Iso(c) => c,
+            simd::Scale::PerDim(c) => c[d],
+        };
+        let cl = c(dim);
+        let q = (2.0 * cl * dt * dt).exp();
+        let n_pad = t.cols.n_pad;
+        // The line's start: e_{0,i} = s2 exp(sum_d c_d (x_d - x_{i,d})^2), vectorised; the
+        // ratios' arguments, checked before any exponential.
+        let mut e = vec![0.0; n_pad];
+        simd::rbf_vector(simd::isa(), t.cols, x, scale, s2, &mut e);
+        let mut ar = vec![0.0; n_pad];
+        for i in 0..n {
+            let dl = x[dim] - t.row(i)[dim];
+            // The recurrence's factors must stay representable: a start below e^-600 could
+            // underflow where the line later passes the point, a ratio beyond e^600 overflow.
+            // (A term that underflows through the other inputs' part is below e^-745 all
+            // along the line: its flush is exact to the sum's rounding.)
+            ar[i] = cl * (2.0 * dl * dt + dt * dt);
+            if cl * dl * dl < -600.0 || ar[i].abs() > 600.0 {
+                return false;
+            }
+            e[i] *= w[i];
+        }
+        e[n..].fill(0.0);
+        let mut r = vec![0.0; n_pad];
+        simd::exp_slice(simd::isa(), &ar, &mut r);
+        // By blocks of eight training points kept in registers over the whole line, each
+        // point's eight partial sums reduced at the end.
+        let m = out.len();
+        let mut acc = vec![[0.0f64; 8]; m];
+        for (eb, rb) in e.chunks_exact(8).zip(r.chunks_exact(8)) {
+            let mut ev: [f64; 8] = std::array::from_fn(|j| eb[j]);
+            let mut rv: [f64; 8] = std::array::from_fn(|j| rb[j]);
+            for a in acc.iter_mut() {
+                for j in 0..8 {
+                    a[j] += ev[j];
+                    ev[j] *= rv[j];
+                    rv[j] *= q;
+                }
+            }
+        }
+        for (o, a) in out.iter_mut().zip(&acc) {
+            *o = ((a[0] + a[4]) + (a[2] + a[6])) + ((a[1] + a[5]) + (a[3] + a[7]));
+        }
+        true
+    }
+
     /// `dk_i/dx = -k_i (x - x_i) / l^2` (per dimension `l_d^2` for ARD), from the
     /// cross-covariance.
     fn input_gradients(
@@ -775,6 +863,17 @@ impl Covariance for Compiled {
     }
     fn weighted_sum(&self, t: &Inputs<'_>, x: &[f64], w: &[f64], grad: Option<&mut [f64]>) -> f64 {
         self.inner().weighted_sum(t, x, w, grad)
+    }
+    fn line_sums(
+        &self,
+        t: &Inputs<'_>,
+        x: &[f64],
+        dim: usize,
+        dt: f64,
+        w: &[f64],
+        out: &mut [f64],
+    ) -> bool {
+        self.inner().line_sums(t, x, dim, dt, w, out)
     }
     fn input_gradients(
         &self,

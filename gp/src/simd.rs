@@ -183,6 +183,12 @@ pub(crate) fn rbf_vector(isa: Isa, t: Columns<'_>, x: &[f64], c: Scale, s: f64, 
     isa.run(RbfVector { t, x, c, s, out })
 }
 
+/// `out_i = exp(x_i)` (no flush; `out.len() == x.len()`).
+pub(crate) fn exp_slice(isa: Isa, x: &[f64], out: &mut [f64]) {
+    assert_eq!(x.len(), out.len(), "slice lengths");
+    isa.run(ExpSlice { x, out })
+}
+
 /// `out_i = s exp(c r_i)`, exactly `0` where `c r_i <` [`FLUSH_ARG`](crate::fastexp::FLUSH_ARG)
 /// (`out.len() == r.len()`).
 pub(crate) fn scaled_exp_flush(isa: Isa, c: f64, s: f64, r: &[f64], out: &mut [f64]) {
@@ -473,6 +479,29 @@ impl WithSimd for ScaledExpFlush<'_> {
     }
 }
 
+struct ExpSlice<'a> {
+    x: &'a [f64],
+    out: &'a mut [f64],
+}
+
+impl WithSimd for ExpSlice<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, s: S) {
+        let (xv, xt) = S::as_simd_f64s(self.x);
+        let (ov, ot) = S::as_mut_simd_f64s(self.out);
+        for (o, x) in ov.iter_mut().zip(xv) {
+            *o = exp(s, *x);
+        }
+        for (o, x) in ot.chunks_mut(4).zip(xt.chunks(4)) {
+            let mut t = [0.0; 4];
+            t[..x.len()].copy_from_slice(x);
+            let e = crate::fastexp::exp4(t);
+            o.copy_from_slice(&e[..o.len()]);
+        }
+    }
+}
+
 /// The entries of [`scaled_exp_flush`] after the last full vector (any number, four at a time).
 #[inline]
 fn scalar_tail(c: f64, s: f64, r: &[f64], out: &mut [f64]) {
@@ -759,6 +788,21 @@ mod tests {
                     };
                     assert!(
                         (o - want).abs() <= 8.0 * f64::EPSILON * want,
+                        "{isa:?}: exp({v}) = {o} vs {want}"
+                    );
+                }
+                // And without the flush, both signs (a line's ratios grow or shrink).
+                let x: Vec<f64> = r
+                    .iter()
+                    .map(|ri| c * ri * if len % 2 == 0 { 1.0 } else { -0.3 })
+                    .collect();
+                let mut out = vec![f64::NAN; x.len()];
+                exp_slice(isa, &x, &mut out);
+                for (o, v) in out.iter().zip(&x) {
+                    let want = v.exp();
+                    let rel = (8.0 + 4.0 * v.abs()) * f64::EPSILON;
+                    assert!(
+                        (o - want).abs() <= rel * want,
                         "{isa:?}: exp({v}) = {o} vs {want}"
                     );
                 }

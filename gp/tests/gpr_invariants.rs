@@ -796,3 +796,82 @@ fn a_reordered_kernel_takes_the_fast_path_with_its_own_gradient_order() {
         assert!((p - q).abs() < 1e-3, "{ta:?} vs {tb:?}");
     }
 }
+
+#[test]
+fn means_along_a_line_match_the_means_point_by_point() {
+    // The recurrence of the exponential along a line against one prediction per point, for
+    // the isotropic and the ARD kernel and along every input; a kernel tree and a length
+    // scale short enough to leave the recurrence's range take the point-by-point path.
+    let mut s = 11u64;
+    let mut rnd = move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let n = 61;
+    let x: Vec<f64> = (0..3 * n).map(|_| 0.5 * rnd()).collect();
+    let y: Vec<f64> = (0..n)
+        .map(|i| (9.0 * x[3 * i]).sin() + 4.0 * x[3 * i + 1] * x[3 * i + 2])
+        .collect();
+    let fixed = |v: f64| Hyper::new(v, 1e-4, 1e3);
+    let scaled = |inner: Kernel| {
+        Kernel::Sum(
+            Box::new(Kernel::Product(
+                Box::new(Kernel::Constant {
+                    variance: fixed(2.0),
+                }),
+                Box::new(inner),
+            )),
+            Box::new(Kernel::White { noise: fixed(1e-6) }),
+        )
+    };
+    let iso = scaled(Kernel::Rbf {
+        length_scale: fixed(0.3),
+    });
+    let ard = scaled(Kernel::Ard {
+        length_scales: vec![fixed(0.2), fixed(0.9), fixed(0.45)],
+    });
+    let short = scaled(Kernel::Rbf {
+        length_scale: fixed(0.004),
+    });
+    let tree = generic_ard(
+        fixed(2.0),
+        vec![fixed(0.2), fixed(0.9), fixed(0.45)],
+        fixed(1e-6),
+    );
+    let o = GpOptions {
+        optimize: false,
+        normalize_x: true,
+        ..opts(0)
+    };
+    for (name, kernel) in [("iso", iso), ("ard", ard), ("short", short), ("tree", tree)] {
+        let gp = GaussianProcess::fit(kernel, &x, 3, &y, &o).unwrap();
+        for dim in 0..3 {
+            let start = [0.05, -0.1, 0.3];
+            let dt = 0.6 / 47.0;
+            let mut line = vec![0.0; 48];
+            gp.predict_mean_line(&start, dim, dt, &mut line).unwrap();
+            let mut p = start;
+            for (k, &m) in line.iter().enumerate() {
+                p[dim] = start[dim] + k as f64 * dt;
+                let want = gp.predict_mean(&p).unwrap();
+                let scale = gp.mean_roundoff_scale(&p).unwrap();
+                if matches!(name, "short" | "tree") {
+                    assert_eq!(m, want, "{name} dim {dim} point {k}: the per-point path");
+                } else {
+                    assert!(
+                        (m - want).abs() <= 1e-12 * scale + 1e-15 * want.abs(),
+                        "{name} dim {dim} point {k}: {m} vs {want} (scale {scale})"
+                    );
+                }
+            }
+        }
+        let mut out = [0.0; 3];
+        assert!(gp.predict_mean_line(&[0.0; 3], 3, 0.1, &mut out).is_err());
+        assert!(gp
+            .predict_mean_line(&[0.0; 3], 0, f64::NAN, &mut out)
+            .is_err());
+        assert!(gp.predict_mean_line(&[0.0; 2], 0, 0.1, &mut out).is_err());
+    }
+}

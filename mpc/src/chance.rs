@@ -370,8 +370,7 @@ impl<M: SpringbackModel> ChanceController<M> {
     /// probability a value the true sd could give), with `settled` when `mu + z sd_lo > x_hi`
     /// makes it infeasible whatever the variance, and with `ub`, the largest band probability
     /// any sd in the interval gives ([`band_max`]).
-    fn screen(&self, x: f64, u: f64, v_max: f64) -> Screened {
-        let mu = self.model.predict(x, u);
+    fn screen(&self, x: f64, u: f64, mu: f64, v_max: f64) -> Screened {
         let b = self.settings.batch_rel_sd * (x + u - mu).abs();
         let base = self.settings.noise_sd.powi(2) + b * b;
         let (sd_lo, sd_hi) = (base.sqrt(), (base + v_max.max(0.0)).sqrt());
@@ -464,7 +463,13 @@ impl<M: SpringbackModel> ChanceController<M> {
                     vec![false; n],
                 ),
                 Some(v) => {
-                    let sc: Vec<Screened> = (0..n).map(|i| self.screen(x, grid_u(i), v)).collect();
+                    // The scan's means in one pass along the line of inputs.
+                    let mut mus = vec![0.0; n];
+                    let du = (p.u_max - p.u_min) / (n - 1) as f64;
+                    self.model.predict_line(x, p.u_min, du, &mut mus);
+                    let sc: Vec<Screened> = (0..n)
+                        .map(|i| self.screen(x, grid_u(i), mus[i], v))
+                        .collect();
                     let mut grid: Vec<Point> = sc.iter().map(|c| c.point).collect();
                     let settled: Vec<bool> = sc.iter().map(|c| c.settled).collect();
                     let mut exact = vec![false; n];

@@ -28,6 +28,13 @@ pub trait SpringbackModel: Send + Sync {
     fn predict_mean_var(&self, x: f64, u: f64) -> (f64, Option<f64>) {
         (self.predict(x, u), self.variance(x, u))
     }
+    /// `out[k] = F(x, u0 + k du)`: the predictions along a line of inputs (a controller's
+    /// scan), where the model can share the work between the points.
+    fn predict_line(&self, x: f64, u0: f64, du: f64, out: &mut [f64]) {
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = self.predict(x, u0 + k as f64 * du);
+        }
+    }
     /// A short name for tables (`gardiner`, `gp`).
     fn name(&self) -> &str;
 }
@@ -47,6 +54,9 @@ impl<M: SpringbackModel + ?Sized> SpringbackModel for &M {
     }
     fn variance_bound(&self) -> Option<f64> {
         (**self).variance_bound()
+    }
+    fn predict_line(&self, x: f64, u0: f64, du: f64, out: &mut [f64]) {
+        (**self).predict_line(x, u0, du, out)
     }
     fn name(&self) -> &str {
         (**self).name()
@@ -222,19 +232,7 @@ impl GpEnhanced {
         kernel: Kernel,
         options: &GpOptions,
     ) -> Result<Self, MpcError> {
-        let gp = fit_residuals(
-            samples,
-            None,
-            |x, u| gardiner.predict(x, u),
-            kernel,
-            options,
-        )?;
-        Ok(Self {
-            gardiner,
-            gp,
-            base: None,
-            history: false,
-        })
+        Self::train_with(gardiner, samples, None, kernel, options)
     }
 
     /// The history-aware model: a GP on the Gardiner residuals of `samples` with inputs
@@ -254,18 +252,25 @@ impl GpEnhanced {
                 samples.len()
             )));
         }
-        let gp = fit_residuals(
-            samples,
-            Some(loaded_max),
-            |x, u| gardiner.predict(x, u),
-            kernel,
-            options,
-        )?;
+        Self::train_with(gardiner, samples, Some(loaded_max), kernel, options)
+    }
+
+    /// A GP on the Gardiner residuals of `samples`, with the histories `loaded_max` as a third
+    /// input when given.
+    fn train_with(
+        gardiner: Gardiner,
+        samples: &[Sample],
+        loaded_max: Option<&[f64]>,
+        kernel: Kernel,
+        options: &GpOptions,
+    ) -> Result<Self, MpcError> {
+        let prior = |x, u| gardiner.predict(x, u);
+        let gp = fit_residuals(samples, loaded_max, prior, kernel, options)?;
         Ok(Self {
             gardiner,
             gp,
             base: None,
-            history: true,
+            history: loaded_max.is_some(),
         })
     }
 
@@ -340,6 +345,31 @@ impl GpEnhanced {
         match (self.gp.predict_mean_var(&z[..d]), v0) {
             (Ok((m, v)), Some(v0)) => (m0 + m, Some(v0 + v)),
             _ => (f64::NAN, None),
+        }
+    }
+
+    /// `out[k] = F(x, u0 + k du; h)`: the GP's means along the line in one pass
+    /// ([`gp::GaussianProcess::predict_mean_line`]), the prior point by point. NaN where the
+    /// GP cannot predict.
+    pub fn predict_line_at(&self, x: f64, u0: f64, du: f64, h: f64, out: &mut [f64]) {
+        let (z, d) = self.input(x, u0, h.max(x));
+        if self.gp.predict_mean_line(&z[..d], 1, du, out).is_err() {
+            out.fill(f64::NAN);
+            return;
+        }
+        match &self.base {
+            Some(b) => {
+                let mut p = vec![0.0; out.len()];
+                b.predict_line(x, u0, du, &mut p);
+                for (o, pk) in out.iter_mut().zip(p) {
+                    *o += pk;
+                }
+            }
+            None => {
+                for (k, o) in out.iter_mut().enumerate() {
+                    *o += self.gardiner.predict(x, u0 + k as f64 * du);
+                }
+            }
         }
     }
 
@@ -447,6 +477,9 @@ impl SpringbackModel for GpEnhanced {
     }
     fn predict_mean_var(&self, x: f64, u: f64) -> (f64, Option<f64>) {
         self.predict_mean_var_at(x, u, Self::default_history(x))
+    }
+    fn predict_line(&self, x: f64, u0: f64, du: f64, out: &mut [f64]) {
+        self.predict_line_at(x, u0, du, Self::default_history(x), out)
     }
     fn name(&self) -> &str {
         if self.history {

@@ -122,6 +122,33 @@ fn history_predictions_agree_with_finite_differences_and_with_each_other() {
 }
 
 #[test]
+fn predictions_along_a_line_are_the_predictions_point_by_point() {
+    let (with, _) = trained(60);
+    let plain = gp_model();
+    let (u0, du) = (0.0, 0.52 / 47.0);
+    for (x, h) in [(0.0, 0.0), (0.1, 0.15), (0.3, 0.31)] {
+        let hist = WithHistory {
+            model: &with,
+            loaded_max: h,
+        };
+        let models: [&dyn SpringbackModel; 3] = [&hist, &with, &plain];
+        for m in models {
+            let mut line = vec![0.0; 48];
+            m.predict_line(x, u0, du, &mut line);
+            for (k, &v) in line.iter().enumerate() {
+                let want = m.predict(x, u0 + k as f64 * du);
+                // The GP's line recurrence: 1e-12 of the mean's round-off scale, far inside.
+                assert!(
+                    (v - want).abs() <= 1e-11,
+                    "{} at ({x}, {k}): {v} vs {want}",
+                    m.name()
+                );
+            }
+        }
+    }
+}
+
+#[test]
 fn a_model_without_the_history_input_ignores_it() {
     let gp = gp_model();
     for h in [0.0, 0.1, 0.5] {

@@ -148,6 +148,45 @@ impl GaussianProcess {
         }
     }
 
+    /// Posterior means along a line: `out[k] = m(x_k)`, `x_k` = `x` with input `dim` set to
+    /// `x[dim] + k dt` (raw units), `k < out.len()`. The scaled RBF kernels evaluate the whole
+    /// line by the recurrence of their exponential (about `m^2` ulp of the mean's round-off
+    /// scale after `m` points; [`Self::mean_roundoff_scale`]); other kernels, or lines that
+    /// recurrence declines, one [`Self::predict_mean`] per point.
+    pub fn predict_mean_line(
+        &self,
+        x: &[f64],
+        dim: usize,
+        dt: f64,
+        out: &mut [f64],
+    ) -> Result<(), GpError> {
+        self.check_point(x)?;
+        if dim >= self.dim || !dt.is_finite() {
+            return Err(GpError::Options(format!(
+                "a line along input {dim} of {} with step {dt}",
+                self.dim
+            )));
+        }
+        let mut xn = vec![0.0; self.dim];
+        self.normalise(x, &mut xn);
+        let dtn = dt / self.x_std[dim];
+        if self
+            .cov
+            .line_sums(&self.inputs(), &xn, dim, dtn, &self.alpha_pad, out)
+        {
+            for o in out.iter_mut() {
+                *o = self.y_mean + self.y_std * *o;
+            }
+            return Ok(());
+        }
+        let mut p = x.to_vec();
+        for (k, o) in out.iter_mut().enumerate() {
+            p[dim] = x[dim] + k as f64 * dt;
+            *o = self.predict_mean(&p)?;
+        }
+        Ok(())
+    }
+
     /// Posterior means at many points (row-major `m x dim`).
     pub fn predict_mean_batch(&self, x: &[f64]) -> Result<Vec<f64>, GpError> {
         if !x.len().is_multiple_of(self.dim) {

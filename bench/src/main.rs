@@ -1114,6 +1114,13 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
         "  springback RMSE: Gardiner {:.4} ± {:.4} rad, Gardiner + GP {:.4} ± {:.4} rad, improvement {:.1} ± {:.1} % (paper: 0.020, 0.007, 63.6 %)",
         cvr.gardiner_rad.mean, cvr.gardiner_rad.sd, cvr.gp_rad.mean, cvr.gp_rad.sd, cvr.improvement_pct.mean, cvr.improvement_pct.sd
     );
+    if let Some(h) = cvr.gp_history_rad {
+        outln!(
+            "  with the plastic history as a third input (gph): {:.4} ± {:.4} rad",
+            h.mean,
+            h.sd
+        );
+    }
     if let Some(h) = report::headline(&ctl) {
         outln!("  {} (paper: 3 vs 5)", h.text);
     }

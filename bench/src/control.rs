@@ -290,14 +290,7 @@ pub fn train_gp(
     restarts: usize,
     seed: u64,
 ) -> Result<GpEnhanced, BenchError> {
-    if samples.len() < MIN_TRAINING_ROWS {
-        return Err(BenchError::Input(format!(
-            "the control GP needs at least {MIN_TRAINING_ROWS} triplets, the data has {}",
-            samples.len()
-        )));
-    }
-    let mut opts = GpEnhanced::default_options(seed);
-    opts.restarts = restarts;
+    let opts = control_options(samples, restarts, seed)?;
     Ok(GpEnhanced::train(
         Gardiner::new(c)?,
         samples,
@@ -315,6 +308,23 @@ pub fn train_history_gp(
     restarts: usize,
     seed: u64,
 ) -> Result<GpEnhanced, BenchError> {
+    let opts = control_options(samples, restarts, seed)?;
+    Ok(GpEnhanced::train_history(
+        Gardiner::new(c)?,
+        samples,
+        histories,
+        GpEnhanced::history_kernel(),
+        &opts,
+    )?)
+}
+
+/// The control GP's fit options (mpc's defaults with `restarts` and `seed`), once the data
+/// are enough to fit it.
+fn control_options(
+    samples: &[Sample],
+    restarts: usize,
+    seed: u64,
+) -> Result<gp::GpOptions, BenchError> {
     if samples.len() < MIN_TRAINING_ROWS {
         return Err(BenchError::Input(format!(
             "the control GP needs at least {MIN_TRAINING_ROWS} triplets, the data has {}",
@@ -323,13 +333,7 @@ pub fn train_history_gp(
     }
     let mut opts = GpEnhanced::default_options(seed);
     opts.restarts = restarts;
-    Ok(GpEnhanced::train_history(
-        Gardiner::new(c)?,
-        samples,
-        histories,
-        GpEnhanced::history_kernel(),
-        &opts,
-    )?)
+    Ok(opts)
 }
 
 /// The multi-fidelity model: `base` (trained on the beam's data) with a GP on the residuals of

@@ -88,7 +88,8 @@ impl GenerateConfig {
         format!(
             "# datagen settings (DESIGN.md). Edit a copy and pass it with --config FILE;\n\
              # flags given on the command line override it. Unknown keys are an error.\n\
-             # out: output folder; threads = 0: all cores.\n\
+             # out: output folder; threads = 0: all cores; history_column: also write\n\
+             # loaded_max_k_rad (each webbing's largest loaded angle before the bend).\n\
              # [plan]: angles in degrees. [plant]: SI units (m, Pa, rad).\n\n{body}"
         )
     }

@@ -454,41 +454,41 @@ impl<M: SpringbackModel> ChanceController<M> {
         // possible band probability is below the best feasible one evaluated cannot be the
         // best. The best point is the one a scan of every variance finds; the others keep
         // their conservative bounds (`exact[i]` false) until the refinement needs them.
-        let bound_known = self.model.variance_bound().is_some();
-        let (mut grid, mut exact, settled): (Vec<Point>, Vec<bool>, Vec<bool>) =
-            match self.model.variance_bound() {
-                None => (
-                    (0..n).map(|i| at(grid_u(i))).collect(),
-                    vec![true; n],
-                    vec![false; n],
-                ),
-                Some(v) => {
-                    // The scan's means in one pass along the line of inputs.
-                    let mut mus = vec![0.0; n];
-                    let du = (p.u_max - p.u_min) / (n - 1) as f64;
-                    self.model.predict_line(x, p.u_min, du, &mut mus);
-                    let sc: Vec<Screened> = (0..n)
-                        .map(|i| self.screen(x, grid_u(i), mus[i], v))
-                        .collect();
-                    let mut grid: Vec<Point> = sc.iter().map(|c| c.point).collect();
-                    let settled: Vec<bool> = sc.iter().map(|c| c.settled).collect();
-                    let mut exact = vec![false; n];
-                    let mut order: Vec<usize> = (0..n).filter(|&i| !settled[i]).collect();
-                    order.sort_by(|&a, &b| sc[b].ub.total_cmp(&sc[a].ub).then(a.cmp(&b)));
-                    let mut best_p = f64::NEG_INFINITY;
-                    for i in order {
-                        if sc[i].ub < best_p {
-                            break;
-                        }
-                        grid[i] = at(grid[i].u);
-                        exact[i] = true;
-                        if grid[i].g <= 0.0 {
-                            best_p = best_p.max(grid[i].p_band);
-                        }
+        let bound = self.model.variance_bound();
+        let bound_known = bound.is_some();
+        let (mut grid, mut exact, settled): (Vec<Point>, Vec<bool>, Vec<bool>) = match bound {
+            None => (
+                (0..n).map(|i| at(grid_u(i))).collect(),
+                vec![true; n],
+                vec![false; n],
+            ),
+            Some(v) => {
+                // The scan's means in one pass along the line of inputs.
+                let mut mus = vec![0.0; n];
+                let du = (p.u_max - p.u_min) / (n - 1) as f64;
+                self.model.predict_line(x, p.u_min, du, &mut mus);
+                let sc: Vec<Screened> = (0..n)
+                    .map(|i| self.screen(x, grid_u(i), mus[i], v))
+                    .collect();
+                let mut grid: Vec<Point> = sc.iter().map(|c| c.point).collect();
+                let settled: Vec<bool> = sc.iter().map(|c| c.settled).collect();
+                let mut exact = vec![false; n];
+                let mut order: Vec<usize> = (0..n).filter(|&i| !settled[i]).collect();
+                order.sort_by(|&a, &b| sc[b].ub.total_cmp(&sc[a].ub).then(a.cmp(&b)));
+                let mut best_p = f64::NEG_INFINITY;
+                for i in order {
+                    if sc[i].ub < best_p {
+                        break;
                     }
-                    (grid, exact, settled)
+                    grid[i] = at(grid[i].u);
+                    exact[i] = true;
+                    if grid[i].g <= 0.0 {
+                        best_p = best_p.max(grid[i].p_band);
+                    }
                 }
-            };
+                (grid, exact, settled)
+            }
+        };
         // Every point not settled was evaluated until a feasible one was: the best is exact,
         // and a neighbour left bounded cannot beat it.
         let best_i = (0..n)

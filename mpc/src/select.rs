@@ -38,11 +38,6 @@ impl ModelKind {
             ModelKind::GpHistory => "gph",
         }
     }
-
-    /// Whether the model has a GP (`gp`, `gph`).
-    pub fn is_gp(self) -> bool {
-        !matches!(self, ModelKind::Gardiner)
-    }
 }
 
 impl fmt::Display for ModelKind {

@@ -46,37 +46,18 @@ impl Data {
     /// sequences do not start flat at step 0, or skip a step, has no known history: an error
     /// naming the row.
     pub fn histories(&self) -> Result<Vec<f64>, BenchError> {
-        if let Some(h) = self
-            .rows
-            .iter()
-            .map(|r| r.loaded_max)
-            .collect::<Option<Vec<_>>>()
-        {
-            return Ok(h);
-        }
-        for (i, r) in self.rows.iter().enumerate() {
-            let first = i == 0 || self.rows[i - 1].seq != r.seq;
-            let known = if first {
-                r.step == 0 && r.x_k == 0.0
-            } else {
-                let p = &self.rows[i - 1];
-                r.step == p.step + 1 && r.x_k == p.x_next
-            };
-            if !known {
-                return Err(BenchError::Input(format!(
-                    "{}: row {} (seq {}, step {}): the history-aware model needs the column \
-                     loaded_max_k_rad, or sequences that start flat (x_k_rad = 0 at step 0) and \
-                     continue bend by bend, to know each webbing's history",
-                    self.path.display(),
-                    i + 2,
-                    r.seq,
-                    r.step
-                )));
-            }
-        }
-        let mut rows = self.rows.clone();
-        dataset::add_history(&mut rows);
-        Ok(rows.iter().map(|r| r.loaded_max.unwrap_or(0.0)).collect())
+        dataset::histories(&self.rows).map_err(|i| {
+            let r = &self.rows[i];
+            BenchError::Input(format!(
+                "{}: row {} (seq {}, step {}): the history-aware model needs the column \
+                 loaded_max_k_rad, or sequences that start flat (x_k_rad = 0 at step 0) and \
+                 continue bend by bend, to know each webbing's history",
+                self.path.display(),
+                i + 2,
+                r.seq,
+                r.step
+            ))
+        })
     }
 }
 

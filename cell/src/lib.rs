@@ -122,7 +122,7 @@ fn train_from(csv: &Path, history: bool) -> Result<GpEnhanced, CellError> {
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let mut ds = datagen::dataset::load(dir)?;
+    let ds = datagen::dataset::load(dir)?;
     let samples: Vec<mpc::Sample> = ds
         .rows
         .iter()
@@ -143,14 +143,11 @@ fn train_from(csv: &Path, history: bool) -> Result<GpEnhanced, CellError> {
             &opts,
         )?);
     }
-    if !ds.meta.history_column {
-        datagen::dataset::add_history(&mut ds.rows);
-    }
-    let h: Vec<f64> = ds
-        .rows
-        .iter()
-        .map(|r| r.loaded_max.unwrap_or(0.0))
-        .collect();
+    // A generated dataset's sequences start flat, so its histories are always known.
+    let h = datagen::dataset::histories(&ds.rows).map_err(|i| CellError::Field {
+        field: "data",
+        what: format!("row {} has no known plastic history", i + 2),
+    })?;
     Ok(GpEnhanced::train_history(
         g,
         &samples,

@@ -46,14 +46,25 @@ pub struct Triplet {
 /// webbing, `h[0] = 0`, `h[k+1] = max(h[k], x[k] + u[k])`: what datagen's sequences (which
 /// start flat at step 0) write as the history column.
 pub fn add_history(rows: &mut [Triplet]) {
-    let mut h = 0.0f64;
-    for r in rows.iter_mut() {
-        if r.step == 0 {
-            h = 0.0;
-        }
+    let h = replayed(rows);
+    for (r, h) in rows.iter_mut().zip(h) {
         r.loaded_max = Some(h);
-        h = h.max(r.x_k + r.u_k);
     }
+}
+
+/// The largest loaded angle before each row, each sequence replayed from 0 at its step 0.
+fn replayed(rows: &[Triplet]) -> Vec<f64> {
+    let mut h = 0.0f64;
+    rows.iter()
+        .map(|r| {
+            if r.step == 0 {
+                h = 0.0;
+            }
+            let before = h;
+            h = h.max(r.x_k + r.u_k);
+            before
+        })
+        .collect()
 }
 
 /// A sequence that ended early because the FE plant failed on one of its bends.
@@ -159,6 +170,30 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
         let _ = write!(s, "{b:02x}");
     }
     s
+}
+
+/// Each row's plastic history [`Triplet::loaded_max`] \[rad\]: the file's column, or, without
+/// it, each sequence replayed from the flat virgin webbing ([`add_history`]). `Err(i)`: row `i`
+/// (0-based) has no known history, the column absent and its sequence not starting flat at
+/// step 0 or not continuing bend by bend (data from elsewhere).
+pub fn histories(rows: &[Triplet]) -> Result<Vec<f64>, usize> {
+    if let Some(h) = rows
+        .iter()
+        .map(|r| r.loaded_max)
+        .collect::<Option<Vec<_>>>()
+    {
+        return Ok(h);
+    }
+    for (i, r) in rows.iter().enumerate() {
+        let known = match i.checked_sub(1).map(|j| &rows[j]) {
+            Some(p) if p.seq == r.seq => r.step == p.step + 1 && r.x_k == p.x_next,
+            _ => r.step == 0 && r.x_k == 0.0,
+        };
+        if !known {
+            return Err(i);
+        }
+    }
+    Ok(replayed(rows))
 }
 
 /// The CSV text of `rows` (Rust's shortest round-trip float format: reading it back gives the

@@ -455,7 +455,6 @@ impl<M: SpringbackModel> ChanceController<M> {
         // best. The best point is the one a scan of every variance finds; the others keep
         // their conservative bounds (`exact[i]` false) until the refinement needs them.
         let bound = self.model.variance_bound();
-        let bound_known = bound.is_some();
         let (mut grid, mut exact, settled): (Vec<Point>, Vec<bool>, Vec<bool>) = match bound {
             None => (
                 (0..n).map(|i| at(grid_u(i))).collect(),
@@ -523,9 +522,7 @@ impl<M: SpringbackModel> ChanceController<M> {
         // With a variance model, the interior search runs on the exact mean and the variance
         // interpolated through the bracket's three exact points; its maximiser is then
         // evaluated exactly.
-        let surrogate = bound_known
-            .then(|| Quadratic::through(lo, mid, hi))
-            .flatten();
+        let surrogate = bound.and_then(|_| Quadratic::through(lo, mid, hi));
         let cheap = |u: f64| {
             surrogate.map(|q| self.point_from(x, u, self.model.predict(x, u), q.at(u).max(0.0)))
         };

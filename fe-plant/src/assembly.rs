@@ -18,7 +18,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::config::PlantConfig;
 use crate::element::{basic_element, force_element, Corotational, ElementKind, ForceState, Vec6};
-use crate::material::FiberState;
+use crate::fibers::FiberStates;
 use crate::section::Section;
 
 /// Degrees of freedom per node.
@@ -89,8 +89,8 @@ pub(crate) struct Beam {
     force_committed: Vec<ForceState>,
     /// Trial force-based element states.
     force_trial: Vec<ForceState>,
-    committed: Vec<FiberState>,
-    trial: Vec<FiberState>,
+    committed: FiberStates,
+    trial: FiberStates,
     /// Committed nodal displacements.
     pub disp: Vec<f64>,
     /// Internal force at the committed state.
@@ -144,8 +144,8 @@ impl Beam {
             fibers_per_element: fpe,
             force_committed: vec![ForceState::default(); n_force],
             force_trial: vec![ForceState::default(); n_force],
-            committed: vec![FiberState::default(); ne * fpe],
-            trial: vec![FiberState::default(); ne * fpe],
+            committed: FiberStates::new(ne * fpe),
+            trial: FiberStates::new(ne * fpe),
             disp: vec![0.0; ndof],
             f_int: vec![0.0; ndof],
             f_abs: vec![0.0; ndof],
@@ -180,13 +180,19 @@ impl Beam {
         let mut base = 0;
         for (k, sec) in self.sections.iter().enumerate() {
             let vol = w[k % self.points] * le * sec.width * sec.thickness / sec.fibers as f64;
-            for i in base..base + sec.fibers {
+            let range = base..base + sec.fibers;
+            let (a, b) = (self.committed.view(range.clone()), self.trial.view(range));
+            for i in 0..sec.fibers {
+                // Most fibers do not flow in an increment: their dissipation is 0.
+                if a.eps_p_x[i] == b.eps_p_x[i] && a.eps_p_y[i] == b.eps_p_y[i] {
+                    continue;
+                }
                 sum += vol
                     * crate::material::fiber_dissipation(
                         &sec.material,
                         sec.kind,
-                        self.committed[i],
-                        self.trial[i],
+                        a.get(i),
+                        b.get(i),
                     );
             }
             base += sec.fibers;
@@ -195,7 +201,7 @@ impl Beam {
     }
 
     /// Committed fiber states, `[element][integration point][fiber]`.
-    pub fn fiber_states(&self) -> &[FiberState] {
+    pub fn fiber_states(&self) -> &FiberStates {
         &self.committed
     }
 
@@ -224,8 +230,8 @@ impl Beam {
             let cr = Corotational::new(self.nodes[e], self.nodes[e + 1], &de);
             let l0 = self.nodes[e + 1][0] - self.nodes[e][0];
             let secs = &self.sections[e * self.points..(e + 1) * self.points];
-            let st = &self.committed[e * fpe..(e + 1) * fpe];
-            let tr = &mut self.trial[e * fpe..(e + 1) * fpe];
+            let st = self.committed.view(e * fpe..(e + 1) * fpe);
+            let mut tr = self.trial.view_mut(e * fpe..(e + 1) * fpe);
             let b = match self.kind {
                 ElementKind::Displacement => basic_element(secs, rule, l0, cr.v, st, Some(tr)),
                 ElementKind::Force => {
@@ -238,7 +244,7 @@ impl Beam {
                         l0,
                         cr.v,
                         st,
-                        tr,
+                        &mut tr,
                         trial_state,
                         committed_state,
                         m_ref,
@@ -337,7 +343,9 @@ impl Beam {
             for (g, (xi, eps0, kappa)) in self.section_strains(e).into_iter().enumerate() {
                 let sec = &self.sections[e * self.points + g];
                 let nf = sec.fibers;
-                let st = &self.committed[e * fpe + g * nf..e * fpe + (g + 1) * nf];
+                let st = self
+                    .committed
+                    .view(e * fpe + g * nf..e * fpe + (g + 1) * nf);
                 if sec.elastic_fibers(st, eps0, kappa) == 0 {
                     return Some((self.nodes[e][0] + xi * l0, kappa));
                 }
@@ -355,7 +363,7 @@ impl Beam {
         let cr = Corotational::new(self.nodes[e], self.nodes[e + 1], &de);
         let l0 = self.nodes[e + 1][0] - self.nodes[e][0];
         let fpe = self.fibers_per_element;
-        let st = &self.committed[e * fpe..(e + 1) * fpe];
+        let st = self.committed.view(e * fpe..(e + 1) * fpe);
         let secs = &self.sections[e * self.points..(e + 1) * self.points];
         basic_element(secs, self.kind.rule(), l0, cr.v, st, None).q
     }
@@ -453,7 +461,7 @@ impl Beam {
                 || (stalled && residual <= kink_tolerance)
             {
                 self.plastic_work += self.increment_plastic_work();
-                self.committed.copy_from_slice(&self.trial);
+                self.committed.copy_from(&self.trial);
                 self.force_committed.copy_from_slice(&self.force_trial);
                 // The sections' remembered response was computed from the old committed fibers.
                 for st in self

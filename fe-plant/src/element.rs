@@ -28,7 +28,7 @@
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, SMatrix, SVector, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::material::FiberState;
+use crate::fibers::{Fibers, FibersMut};
 use crate::section::Section;
 
 /// 6x6 element matrix in global coordinates.
@@ -134,8 +134,8 @@ pub fn basic_element(
     (xi, w): (&[f64], &[f64]),
     l0: f64,
     v: Vector3<f64>,
-    committed: &[FiberState],
-    mut trial: Option<&mut [FiberState]>,
+    committed: Fibers<'_>,
+    mut trial: Option<FibersMut<'_>>,
 ) -> BasicResponse {
     let mut q = Vector3::zeros();
     let mut k = Matrix3::zeros();
@@ -147,10 +147,10 @@ pub fn basic_element(
         let b2 = (6.0 * xi[g] - 2.0) / l0;
         let kappa = b1 * v[1] + b2 * v[2];
         let nf = sec.fibers;
-        let st = &committed[offset..offset + nf];
-        let r = match trial.as_deref_mut() {
-            Some(t) => sec.evaluate(st, eps0, kappa, Some(&mut t[offset..offset + nf])),
-            None => sec.evaluate(st, eps0, kappa, None),
+        let st = committed.sub(offset..offset + nf);
+        let r = match trial.as_mut() {
+            Some(t) => sec.evaluate_fibers(st, eps0, kappa, Some(t.sub(offset..offset + nf))),
+            None => sec.evaluate_fibers(st, eps0, kappa, None),
         };
         offset += nf;
         // b_g = [[1/L0, 0, 0], [0, b1, b2]]
@@ -241,8 +241,8 @@ pub fn force_element(
     rule: (&[f64], &[f64]),
     l0: f64,
     v: Vector3<f64>,
-    committed: &[FiberState],
-    trial: &mut [FiberState],
+    committed: Fibers<'_>,
+    trial: &mut FibersMut<'_>,
     state: &mut ForceState,
     committed_state: &ForceState,
     m_ref: f64,
@@ -292,8 +292,8 @@ fn force_iterations(
     (xi, w): (&[f64], &[f64]),
     l0: f64,
     v: Vector3<f64>,
-    committed: &[FiberState],
-    trial: &mut [FiberState],
+    committed: Fibers<'_>,
+    trial: &mut FibersMut<'_>,
     state: &mut ForceState,
     m_ref: f64,
 ) -> Option<BasicResponse> {
@@ -323,11 +323,11 @@ fn force_iterations(
             let ev = match &known {
                 Some(k) => k[g],
                 None => {
-                    let r = sec.evaluate(
-                        &committed[offset..offset + nf],
+                    let r = sec.evaluate_fibers(
+                        committed.sub(offset..offset + nf),
                         e[g][0],
                         e[g][1],
-                        Some(&mut trial[offset..offset + nf]),
+                        Some(trial.sub(offset..offset + nf)),
                     );
                     let ks = Matrix2::new(
                         r.tangent[0][0],
@@ -468,6 +468,7 @@ impl Corotational {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fibers::FiberStates;
     use crate::material::{Material, SectionKind};
 
     fn sections() -> [Section; GAUSS_POINTS] {
@@ -480,7 +481,7 @@ mod tests {
         }; GAUSS_POINTS]
     }
 
-    fn element_force(d: &Vec6, st: &[FiberState]) -> (Vec6, Mat6) {
+    fn element_force(d: &Vec6, st: &FiberStates) -> (Vec6, Mat6) {
         let x1 = [0.0, 0.0];
         let x2 = [0.6e-3, 0.0];
         let cr = Corotational::new(x1, x2, d);
@@ -489,7 +490,7 @@ mod tests {
             ElementKind::Displacement.rule(),
             0.6e-3,
             cr.v,
-            st,
+            st.all(),
             None,
         );
         (cr.force(&b.q), cr.tangent(&b.q, &b.k))
@@ -497,7 +498,7 @@ mod tests {
 
     #[test]
     fn rigid_body_motion_is_stress_free() {
-        let st = vec![FiberState::default(); 36];
+        let st = FiberStates::new(36);
         let th: f64 = 1.1;
         let l = 0.6e-3;
         // Rigid rotation by th about node 1 plus a translation.
@@ -516,7 +517,7 @@ mod tests {
     #[test]
     fn corotational_tangent_matches_finite_differences() {
         // A committed plastic state and a large-rotation, plastically loaded configuration.
-        let zero = vec![FiberState::default(); 36];
+        let zero = FiberStates::new(36);
         let mut st = zero.clone();
         let secs = sections();
         let cr0 = Corotational::new(
@@ -529,8 +530,8 @@ mod tests {
             ElementKind::Displacement.rule(),
             0.6e-3,
             cr0.v,
-            &zero,
-            Some(&mut st),
+            zero.all(),
+            Some(st.all_mut()),
         );
         let d = Vec6::from_column_slice(&[1e-5, 2e-5, 0.31, -4e-5, 2.1e-4, 0.36]);
         let (_, k) = element_force(&d, &st);
@@ -574,16 +575,16 @@ mod tests {
         }; LOBATTO_POINTS]
     }
 
-    fn force_q(v: Vector3<f64>, committed: &[FiberState], start: &ForceState) -> BasicResponse {
-        let mut trial = committed.to_vec();
+    fn force_q(v: Vector3<f64>, committed: &FiberStates, start: &ForceState) -> BasicResponse {
+        let mut trial = committed.clone();
         let mut state = *start;
         force_element(
             &force_sections(),
             ElementKind::Force.rule(),
             0.75e-3,
             v,
-            committed,
-            &mut trial,
+            committed.all(),
+            &mut trial.all_mut(),
             &mut state,
             start,
             0.115,
@@ -595,7 +596,7 @@ mod tests {
     fn force_element_elastic_flexibility_is_exact() {
         // Elastic sections: F = L/(EA) on the axial dof, L/(EI) [[1/3, -1/6], [-1/6, 1/3]] in
         // bending (Lobatto's 5 points integrate the quadratic exactly).
-        let zero = vec![FiberState::default(); LOBATTO_POINTS * 24];
+        let zero = FiberStates::new(LOBATTO_POINTS * 24);
         let l = 0.75e-3;
         let sec = force_sections()[0];
         let ea = sec.elastic_tangent()[(0, 0)];
@@ -630,7 +631,7 @@ mod tests {
 
     #[test]
     fn force_element_tangent_matches_finite_differences() {
-        let zero = vec![FiberState::default(); LOBATTO_POINTS * 24];
+        let zero = FiberStates::new(LOBATTO_POINTS * 24);
         // A committed plastic state: bend the element well past yield and keep its fibers.
         let mut committed = zero.clone();
         let mut st = ForceState::default();
@@ -639,8 +640,8 @@ mod tests {
             ElementKind::Force.rule(),
             0.75e-3,
             Vector3::new(-2e-6, -0.02, 0.03),
-            &zero,
-            &mut committed,
+            zero.all(),
+            &mut committed.all_mut(),
             &mut st,
             &ForceState::default(),
             0.115,
@@ -679,16 +680,16 @@ mod tests {
         // A converged determination remembers its sections; the next call from that state
         // must give, bit for bit, what it gives when the sections are evaluated afresh (the
         // same q, tangent, element state and fiber trial states).
-        let zero = vec![FiberState::default(); LOBATTO_POINTS * 24];
+        let zero = FiberStates::new(LOBATTO_POINTS * 24);
         let secs = force_sections();
-        let run = |v: Vector3<f64>, state: &mut ForceState, trial: &mut Vec<FiberState>| {
+        let run = |v: Vector3<f64>, state: &mut ForceState, trial: &mut FiberStates| {
             force_element(
                 &secs,
                 ElementKind::Force.rule(),
                 0.75e-3,
                 v,
-                &zero,
-                trial,
+                zero.all(),
+                &mut trial.all_mut(),
                 state,
                 &ForceState::default(),
                 0.115,
@@ -720,7 +721,7 @@ mod tests {
     fn force_element_answer_does_not_depend_on_its_start() {
         // The fibers are evaluated from their committed states, so any start that converges
         // gives the same element state.
-        let zero = vec![FiberState::default(); LOBATTO_POINTS * 24];
+        let zero = FiberStates::new(LOBATTO_POINTS * 24);
         let v = Vector3::new(-2e-6, -0.02, 0.03);
         let a = force_q(v, &zero, &ForceState::default());
         let near = ForceState {

@@ -26,6 +26,7 @@ mod assembly;
 pub mod config;
 pub mod element;
 pub mod error;
+pub mod fibers;
 pub mod material;
 pub mod plant;
 pub mod section;

@@ -186,9 +186,10 @@ impl BendingPlant {
         self.beam.plastic_work
     }
 
-    /// Committed fiber states, laid out `[element][gauss point][fiber]`.
-    pub fn fiber_states(&self) -> &[FiberState] {
-        self.beam.fiber_states()
+    /// Committed fiber states, laid out `[element][integration point][fiber]` (a copy: the
+    /// mesh holds them field by field, [`crate::fibers::FiberStates`]).
+    pub fn fiber_states(&self) -> Vec<FiberState> {
+        self.beam.fiber_states().to_vec()
     }
 
     /// Basic forces `(N, M1, M2)` of every element at the committed state.
@@ -505,11 +506,7 @@ impl BendingPlant {
     fn check_released(&mut self, out: &BendOutcome) -> Result<(), FeError> {
         let finite_state = self.beam.disp.iter().all(|v| v.is_finite())
             && self.beam.f_int.iter().all(|v| v.is_finite())
-            && self
-                .beam
-                .fiber_states()
-                .iter()
-                .all(|f| f.eps_p_x.is_finite() && f.eps_p_y.is_finite())
+            && self.beam.fiber_states().plastic_strains_finite()
             && [out.reaction.fx, out.reaction.fy, out.reaction.moment]
                 .iter()
                 .all(|v| v.is_finite());

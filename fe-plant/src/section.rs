@@ -13,9 +13,10 @@
 //! `I_n = b t^3 / 12 (1 - 1/n^2)`. One routine ([`Section::evaluate`]) serves trial, tangent and
 //! output, so they cannot drift apart.
 
+use crate::fibers::{Fibers, FibersMut};
 use crate::material::{
     epp_trial, on_yield_surface, plane_strain_trial, uniaxial_trial, FiberState, Material,
-    SectionKind,
+    SectionKind, YIELD_TOL,
 };
 
 /// Stress resultants and tangent of a section.
@@ -79,15 +80,13 @@ impl Section {
     /// Number of fibers strictly inside their yield surface at the committed fiber states and
     /// section strains `(eps0, kappa)`: zero means the section yields through its whole
     /// thickness and, without hardening, has no tangent left.
-    pub fn elastic_fibers(&self, committed: &[FiberState], eps0: f64, kappa: f64) -> usize {
-        committed
-            .iter()
-            .enumerate()
-            .filter(|&(i, &st)| {
+    pub fn elastic_fibers(&self, committed: Fibers<'_>, eps0: f64, kappa: f64) -> usize {
+        (0..committed.len())
+            .filter(|&i| {
                 !on_yield_surface(
                     &self.material,
                     self.kind,
-                    st,
+                    committed.get(i),
                     eps0 - self.fiber_height(i) * kappa,
                 )
             })
@@ -95,7 +94,8 @@ impl Section {
     }
 
     /// Trial evaluation at section strains `(eps0, kappa)` from the committed fiber states.
-    /// If `trial` is given, the fibers' trial states are written into it.
+    /// If `trial` is given, the fibers' trial states are written into it. The same answer as
+    /// [`Section::evaluate_fibers`] on the same states, for states held one struct per fiber.
     pub fn evaluate(
         &self,
         committed: &[FiberState],
@@ -105,34 +105,76 @@ impl Section {
     ) -> SectionResponse {
         debug_assert_eq!(committed.len(), self.fibers);
         let m = &self.material;
+        let get = |i: usize| committed[i];
         match (self.kind, trial) {
             // Perfectly plastic (the default): the same law without the hardening terms.
             (SectionKind::Uniaxial, Some(t)) if m.hardening_modulus == 0.0 => {
-                self.integrate(committed, eps0, kappa, |st, eps| epp_trial(m, st, eps), t)
+                self.integrate(get, eps0, kappa, |st, eps| epp_trial(m, st, eps), t)
             }
-            (SectionKind::Uniaxial, Some(t)) => self.integrate(
-                committed,
-                eps0,
-                kappa,
-                |st, eps| uniaxial_trial(m, st, eps),
-                t,
-            ),
+            (SectionKind::Uniaxial, Some(t)) => {
+                self.integrate(get, eps0, kappa, |st, eps| uniaxial_trial(m, st, eps), t)
+            }
             (SectionKind::Uniaxial, None) => self.integrate(
-                committed,
+                get,
                 eps0,
                 kappa,
                 |st, eps| uniaxial_trial(m, st, eps),
                 Discard,
             ),
             (SectionKind::PlaneStrain, Some(t)) => self.integrate(
-                committed,
+                get,
                 eps0,
                 kappa,
                 |st, eps| plane_strain_trial(m, st, eps),
                 t,
             ),
             (SectionKind::PlaneStrain, None) => self.integrate(
-                committed,
+                get,
+                eps0,
+                kappa,
+                |st, eps| plane_strain_trial(m, st, eps),
+                Discard,
+            ),
+        }
+    }
+
+    /// [`Section::evaluate`] on fiber states held field by field ([`Fibers`]), the layout of
+    /// the plant's mesh: the perfectly plastic uniaxial law (the default) runs on the CPU's
+    /// widest vectors, chosen at run time, with the same answer bit for bit; every other law
+    /// runs fiber by fiber.
+    pub fn evaluate_fibers(
+        &self,
+        committed: Fibers<'_>,
+        eps0: f64,
+        kappa: f64,
+        trial: Option<FibersMut<'_>>,
+    ) -> SectionResponse {
+        debug_assert_eq!(committed.len(), self.fibers);
+        let m = &self.material;
+        let get = |i: usize| committed.get(i);
+        match (self.kind, trial) {
+            (SectionKind::Uniaxial, t) if m.hardening_modulus == 0.0 => {
+                self.integrate_epp_on(simd_arch(), committed, eps0, kappa, t)
+            }
+            (SectionKind::Uniaxial, Some(t)) => {
+                self.integrate(get, eps0, kappa, |st, eps| uniaxial_trial(m, st, eps), t)
+            }
+            (SectionKind::Uniaxial, None) => self.integrate(
+                get,
+                eps0,
+                kappa,
+                |st, eps| uniaxial_trial(m, st, eps),
+                Discard,
+            ),
+            (SectionKind::PlaneStrain, Some(t)) => self.integrate(
+                get,
+                eps0,
+                kappa,
+                |st, eps| plane_strain_trial(m, st, eps),
+                t,
+            ),
+            (SectionKind::PlaneStrain, None) => self.integrate(
+                get,
                 eps0,
                 kappa,
                 |st, eps| plane_strain_trial(m, st, eps),
@@ -147,7 +189,7 @@ impl Section {
     #[inline(always)]
     fn integrate(
         &self,
-        committed: &[FiberState],
+        committed: impl Fn(usize) -> FiberState,
         eps0: f64,
         kappa: f64,
         law: impl Fn(FiberState, f64) -> crate::material::FiberResponse,
@@ -157,7 +199,8 @@ impl Section {
         // The layer thickness once per section (the same arithmetic as `fiber_height`).
         let h = self.layer_thickness();
         let mut out = SectionResponse::default();
-        for (i, &st) in committed.iter().enumerate() {
+        for i in 0..self.fibers {
+            let st = committed(i);
             let y = self.height_in_layers(i, h);
             let r = law(st, eps0 - y * kappa);
             let fa = r.stress * area;
@@ -168,6 +211,182 @@ impl Section {
             out.tangent[0][1] -= ka * y;
             out.tangent[1][1] += ka * y * y;
             sink.put(i, r.state);
+        }
+        out.tangent[1][0] = out.tangent[0][1];
+        out
+    }
+}
+
+impl Section {
+    /// [`Section::integrate`] for the perfectly plastic uniaxial law ([`epp_trial`]) on
+    /// fibers held field by field, the plant's inner loop, on the instruction set `isa`
+    /// ([`EppSection`]).
+    fn integrate_epp_on(
+        &self,
+        isa: impl Isa,
+        committed: Fibers<'_>,
+        eps0: f64,
+        kappa: f64,
+        trial: Option<FibersMut<'_>>,
+    ) -> SectionResponse {
+        isa.run(EppSection {
+            section: self,
+            committed,
+            eps0,
+            kappa,
+            trial,
+        })
+    }
+}
+
+/// The CPU's widest instruction set, detected once.
+fn simd_arch() -> pulp::Arch {
+    static ARCH: std::sync::OnceLock<pulp::Arch> = std::sync::OnceLock::new();
+    *ARCH.get_or_init(pulp::Arch::new)
+}
+
+/// An instruction set to run [`EppSection`] on: pulp's run-time choice, or one lane at a time.
+trait Isa: Copy {
+    fn run(self, op: EppSection<'_, '_>) -> SectionResponse;
+}
+
+impl Isa for pulp::Arch {
+    #[inline(always)]
+    fn run(self, op: EppSection<'_, '_>) -> SectionResponse {
+        self.dispatch(op)
+    }
+}
+
+impl Isa for pulp::Scalar {
+    #[inline(always)]
+    fn run(self, op: EppSection<'_, '_>) -> SectionResponse {
+        pulp::Simd::vectorize(self, op)
+    }
+}
+
+/// Lane indices `0, 1, ...` (the widest vector has 8 `f64` lanes).
+const IOTA: [f64; 8] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+
+/// One section of [`Section::integrate_epp_on`]: every fiber's return map on whole vectors
+/// (the elastic and the plastic answer are both computed and one selected, so no yield kink
+/// costs a branch), the law of [`epp_trial`] lane by lane:
+/// `sigma_tr = E (eps0 - y kappa - ep)`, `xi = sigma_tr - back`; elastic if
+/// `|xi| <= S (1 + YIELD_TOL)`, else `dg = (|xi| - S) / E`, `sigma = back + S sign(xi)`,
+/// `ep += dg sign(xi)`, `py = 0`, `bar += dg`. The fibers after the last whole vector take
+/// [`epp_trial`] itself. The resultants are summed fiber by fiber in the order of
+/// [`Section::integrate`], and every lane does the scalar law's operations in its order
+/// without fused multiply-adds, so the answer is the scalar routine's bit for bit on every
+/// instruction set (tests).
+struct EppSection<'s, 'f> {
+    section: &'s Section,
+    committed: Fibers<'f>,
+    eps0: f64,
+    kappa: f64,
+    trial: Option<FibersMut<'f>>,
+}
+
+impl pulp::WithSimd for EppSection<'_, '_> {
+    type Output = SectionResponse;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) -> SectionResponse {
+        let sec = self.section;
+        let m = &sec.material;
+        let lanes = S::F64_LANES;
+        let h = sec.layer_thickness();
+        let area_s = sec.width * sec.thickness / sec.fibers as f64;
+        let splat = |v: f64| simd.splat_f64s(v);
+        let (e, s, radius, area) = (
+            splat(m.youngs_modulus),
+            splat(m.yield_stress),
+            splat(m.yield_stress * (1.0 + YIELD_TOL)),
+            splat(area_s),
+        );
+        let (eps0, kappa) = (splat(self.eps0), splat(self.kappa));
+        let (zero, one, nan, sign_bit) = (splat(0.0), splat(1.0), splat(f64::NAN), splat(-0.0));
+        let (half, lh, bottom, step) = (
+            splat(0.5),
+            splat(h),
+            splat(-0.5 * sec.thickness),
+            splat(lanes as f64),
+        );
+        let c = self.committed;
+        let (ep_v, _) = S::as_simd_f64s(c.eps_p_x);
+        let (py_v, _) = S::as_simd_f64s(c.eps_p_y);
+        let (back_v, _) = S::as_simd_f64s(c.back_stress);
+        let (bar_v, _) = S::as_simd_f64s(c.eps_bar);
+        let mut trial = self.trial;
+        let mut out = SectionResponse::default();
+        // One vector's terms, lane by lane, for the ordered sums.
+        let mut terms = [[0.0f64; 8]; 5];
+        let mut idx = simd.partial_load_f64s(&IOTA[..lanes]);
+        for j in 0..ep_v.len() {
+            // y_i = -t/2 + (i + 1/2) h, as `Section::height_in_layers`.
+            let y = simd.add_f64s(bottom, simd.mul_f64s(simd.add_f64s(idx, half), lh));
+            idx = simd.add_f64s(idx, step);
+            let sigma = simd.mul_f64s(
+                e,
+                simd.sub_f64s(simd.sub_f64s(eps0, simd.mul_f64s(y, kappa)), ep_v[j]),
+            );
+            let xi = simd.sub_f64s(sigma, back_v[j]);
+            let abs = simd.abs_f64s(xi);
+            let elastic = simd.less_than_or_equal_f64s(abs, radius);
+            // sign(xi) as `f64::signum`: +-1 by the sign bit, NaN for NaN.
+            let sign = simd.select_f64s(
+                simd.equal_f64s(xi, xi),
+                simd.or_f64s(simd.and_f64s(xi, sign_bit), one),
+                nan,
+            );
+            let d_gamma = simd.div_f64s(simd.sub_f64s(abs, s), e);
+            let stress = simd.select_f64s(
+                elastic,
+                sigma,
+                simd.add_f64s(back_v[j], simd.mul_f64s(s, sign)),
+            );
+            let fa = simd.mul_f64s(stress, area);
+            let ka = simd.mul_f64s(simd.select_f64s(elastic, e, zero), area);
+            let ky = simd.mul_f64s(ka, y);
+            for (buf, v) in
+                terms
+                    .iter_mut()
+                    .zip([fa, simd.mul_f64s(fa, y), ka, ky, simd.mul_f64s(ky, y)])
+            {
+                S::as_mut_simd_f64s(&mut buf[..]).0[0] = v;
+            }
+            for l in 0..lanes {
+                out.axial += terms[0][l];
+                out.moment -= terms[1][l];
+                out.tangent[0][0] += terms[2][l];
+                out.tangent[0][1] -= terms[3][l];
+                out.tangent[1][1] += terms[4][l];
+            }
+            if let Some(t) = trial.as_mut() {
+                S::as_mut_simd_f64s(t.eps_p_x).0[j] = simd.select_f64s(
+                    elastic,
+                    ep_v[j],
+                    simd.add_f64s(ep_v[j], simd.mul_f64s(d_gamma, sign)),
+                );
+                S::as_mut_simd_f64s(t.eps_p_y).0[j] = simd.select_f64s(elastic, py_v[j], zero);
+                S::as_mut_simd_f64s(t.eps_bar).0[j] =
+                    simd.select_f64s(elastic, bar_v[j], simd.add_f64s(bar_v[j], d_gamma));
+            }
+        }
+        // The fibers after the last whole vector, one at a time (as `Section::integrate`).
+        for i in ep_v.len() * lanes..sec.fibers {
+            let y = sec.height_in_layers(i, h);
+            let r = epp_trial(m, c.get(i), self.eps0 - y * self.kappa);
+            let fa = r.stress * area_s;
+            let ka = r.tangent * area_s;
+            out.axial += fa;
+            out.moment -= fa * y;
+            out.tangent[0][0] += ka;
+            out.tangent[0][1] -= ka * y;
+            out.tangent[1][1] += ka * y * y;
+            if let Some(t) = trial.as_mut() {
+                t.set(i, r.state);
+            }
+        }
+        if let Some(t) = trial.as_mut() {
+            t.back_stress.copy_from_slice(c.back_stress);
         }
         out.tangent[1][0] = out.tangent[0][1];
         out
@@ -186,6 +405,13 @@ impl TrialSink for &mut [FiberState] {
     }
 }
 
+impl TrialSink for FibersMut<'_> {
+    #[inline(always)]
+    fn put(&mut self, i: usize, state: FiberState) {
+        self.set(i, state);
+    }
+}
+
 /// Discards the trial states (an output-only evaluation).
 struct Discard;
 
@@ -197,6 +423,7 @@ impl TrialSink for Discard {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fibers::FiberStates;
 
     fn section(kind: SectionKind, fibers: usize) -> Section {
         Section {
@@ -218,6 +445,83 @@ mod tests {
         assert!(r.axial.abs() < 1e-12);
         let ea = Material::AL6061.youngs_modulus * 2.5e-6;
         assert!((r.tangent[0][0] - ea).abs() < 1e-9 * ea);
+    }
+
+    #[test]
+    fn vector_sections_are_the_fiber_by_fiber_sum() {
+        // The plant's section (fibers field by field, the perfectly plastic law on whole
+        // vectors of this CPU's widest instruction set, and one lane at a time) against the
+        // fiber-by-fiber routine, bit for bit: committed states from random plastic histories
+        // (a share of fibers left on the yield surface, where the tolerance decides), section
+        // strains from elastic to far past yield, fiber counts below, at and above the chunk.
+        let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+        let mut uniform = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let m = Material::AL6061;
+        let e_y = m.yield_stress / m.youngs_modulus;
+        for fibers in [2, 7, 24, 32, 33, 97] {
+            let s = section(SectionKind::Uniaxial, fibers);
+            let k_y = 2.0 * e_y / s.thickness;
+            for _ in 0..300 {
+                let committed: Vec<FiberState> = (0..fibers)
+                    .map(|_| {
+                        let eps_p_x = 3.0 * e_y * uniform();
+                        let st = FiberState {
+                            eps_p_x,
+                            eps_bar: eps_p_x.abs() * (1.0 + uniform().abs()),
+                            ..FiberState::default()
+                        };
+                        if uniform() > 0.6 {
+                            st
+                        } else {
+                            let to_surface = m.yield_stress * uniform().signum() / m.youngs_modulus;
+                            epp_trial(&m, st, eps_p_x + to_surface).state
+                        }
+                    })
+                    .collect();
+                let soa = FiberStates::from_states(&committed);
+                let eps0 = 2.0 * e_y * uniform();
+                let kappa = 6.0 * k_y * uniform();
+                let mut want = committed.clone();
+                let r_want = s.evaluate(&committed, eps0, kappa, Some(&mut want));
+                let mut simd = FiberStates::new(fibers);
+                let mut lane = FiberStates::new(fibers);
+                let r_simd = s.evaluate_fibers(soa.all(), eps0, kappa, Some(simd.all_mut()));
+                let r_lane = s.integrate_epp_on(
+                    pulp::Scalar::new(),
+                    soa.all(),
+                    eps0,
+                    kappa,
+                    Some(lane.all_mut()),
+                );
+                let r_none = s.evaluate_fibers(soa.all(), eps0, kappa, None);
+                let bits = |r: &SectionResponse| {
+                    [
+                        r.axial,
+                        r.moment,
+                        r.tangent[0][0],
+                        r.tangent[0][1],
+                        r.tangent[1][0],
+                        r.tangent[1][1],
+                    ]
+                    .map(f64::to_bits)
+                };
+                for r in [&r_simd, &r_lane, &r_none] {
+                    assert_eq!(
+                        bits(r),
+                        bits(&r_want),
+                        "{fibers} fibers at ({eps0}, {kappa})"
+                    );
+                }
+                let want = FiberStates::from_states(&want);
+                assert_eq!(simd, want);
+                assert_eq!(lane, want);
+            }
+        }
     }
 
     #[test]

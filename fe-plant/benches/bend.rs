@@ -1,5 +1,6 @@
 //! One 20-degree bend + release of the default webbing (pivot gripper), from a virgin plant,
-//! and the same in `free` mode. `cargo bench -p fe-plant`
+//! the same in `free` mode, and on the evaluation's `fine-mesh` plant (4x the elements and
+//! the fibers). `cargo bench -p fe-plant`
 use criterion::{criterion_group, criterion_main, Criterion};
 use fe_plant::{BendingPlant, PlantConfig};
 use std::hint::black_box;
@@ -8,6 +9,12 @@ fn bend(c: &mut Criterion) {
     for (name, cfg) in [
         ("bend_20deg_pivot_default", PlantConfig::default()),
         ("bend_20deg_free_default", PlantConfig::default().free()),
+        ("bend_20deg_pivot_fine_mesh", {
+            let mut c = PlantConfig::default();
+            c.elements *= 4;
+            c.fibers *= 4;
+            c
+        }),
     ] {
         let virgin = BendingPlant::new(cfg).unwrap();
         c.bench_function(name, |b| {

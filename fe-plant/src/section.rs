@@ -94,8 +94,9 @@ impl Section {
     }
 
     /// Trial evaluation at section strains `(eps0, kappa)` from the committed fiber states.
-    /// If `trial` is given, the fibers' trial states are written into it. The same answer as
-    /// [`Section::evaluate_fibers`] on the same states, for states held one struct per fiber.
+    /// If `trial` is given, the fibers' trial states are written into it. Fiber by fiber, for
+    /// states held one struct per fiber: the reference [`Section::evaluate_fibers`] is tested
+    /// against (the same trial states, the resultants to rounding).
     pub fn evaluate(
         &self,
         committed: &[FiberState],
@@ -140,8 +141,8 @@ impl Section {
 
     /// [`Section::evaluate`] on fiber states held field by field ([`Fibers`]), the layout of
     /// the plant's mesh: the perfectly plastic uniaxial law (the default) runs on the CPU's
-    /// widest vectors, chosen at run time, with the same answer bit for bit; every other law
-    /// runs fiber by fiber.
+    /// widest vectors, chosen at run time, with the same answer on every instruction set;
+    /// every other law runs fiber by fiber.
     pub fn evaluate_fibers(
         &self,
         committed: Fibers<'_>,
@@ -264,19 +265,34 @@ impl Isa for pulp::Scalar {
     }
 }
 
+/// AVX2 + FMA, 4 lanes (the tests run it beside the widest set, which may be AVX-512).
+#[cfg(all(test, target_arch = "x86_64"))]
+impl Isa for pulp::x86::V3 {
+    #[inline(always)]
+    fn run(self, op: EppSection<'_, '_>) -> SectionResponse {
+        pulp::Simd::vectorize(self, op)
+    }
+}
+
 /// Lane indices `0, 1, ...` (the widest vector has 8 `f64` lanes).
 const IOTA: [f64; 8] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+
+/// Partial sums of [`EppSection`]'s resultants: a multiple of every lane count, so that the
+/// sums, and the section's answer, are the same on every instruction set.
+const SUM_LANES: usize = 8;
 
 /// One section of [`Section::integrate_epp_on`]: every fiber's return map on whole vectors
 /// (the elastic and the plastic answer are both computed and one selected, so no yield kink
 /// costs a branch), the law of [`epp_trial`] lane by lane:
 /// `sigma_tr = E (eps0 - y kappa - ep)`, `xi = sigma_tr - back`; elastic if
 /// `|xi| <= S (1 + YIELD_TOL)`, else `dg = (|xi| - S) / E`, `sigma = back + S sign(xi)`,
-/// `ep += dg sign(xi)`, `py = 0`, `bar += dg`. The fibers after the last whole vector take
-/// [`epp_trial`] itself. The resultants are summed fiber by fiber in the order of
-/// [`Section::integrate`], and every lane does the scalar law's operations in its order
-/// without fused multiply-adds, so the answer is the scalar routine's bit for bit on every
-/// instruction set (tests).
+/// `ep += dg sign(xi)`, `py = 0`, `bar += dg`, each lane the scalar law's operations in its
+/// order without fused multiply-adds (the trial states are [`epp_trial`]'s bit for bit). The
+/// resultants `sum_i (sigma_i A_i, sigma_i A_i y_i, Et_i A_i, Et_i A_i y_i, Et_i A_i y_i^2)`
+/// are summed over the first `8 floor(n / 8)` fibers in [`SUM_LANES`] partial sums (fiber `i`
+/// into sum `i mod 8`, combined pairwise in one fixed order), then over the last `n mod 8`
+/// fibers one at a time with [`epp_trial`] itself: the same answer on every instruction set
+/// and lane count (tests), equal to the fiber-by-fiber sum to rounding.
 struct EppSection<'s, 'f> {
     section: &'s Section,
     committed: Fibers<'f>,
@@ -316,10 +332,13 @@ impl pulp::WithSimd for EppSection<'_, '_> {
         let (bar_v, _) = S::as_simd_f64s(c.eps_bar);
         let mut trial = self.trial;
         let mut out = SectionResponse::default();
-        // One vector's terms, lane by lane, for the ordered sums.
-        let mut terms = [[0.0f64; 8]; 5];
+        // The resultants' five sums in SUM_LANES partial sums: fiber i joins partial sum
+        // i mod SUM_LANES, held as `per` vectors of `lanes` lanes each.
+        let per = SUM_LANES / lanes;
+        let mut acc = [[zero; SUM_LANES]; 5];
+        let blocks = sec.fibers / SUM_LANES;
         let mut idx = simd.partial_load_f64s(&IOTA[..lanes]);
-        for j in 0..ep_v.len() {
+        for j in 0..blocks * per {
             // y_i = -t/2 + (i + 1/2) h, as `Section::height_in_layers`.
             let y = simd.add_f64s(bottom, simd.mul_f64s(simd.add_f64s(idx, half), lh));
             idx = simd.add_f64s(idx, step);
@@ -345,19 +364,12 @@ impl pulp::WithSimd for EppSection<'_, '_> {
             let fa = simd.mul_f64s(stress, area);
             let ka = simd.mul_f64s(simd.select_f64s(elastic, e, zero), area);
             let ky = simd.mul_f64s(ka, y);
-            for (buf, v) in
-                terms
-                    .iter_mut()
+            let k = j % per;
+            for (a, v) in
+                acc.iter_mut()
                     .zip([fa, simd.mul_f64s(fa, y), ka, ky, simd.mul_f64s(ky, y)])
             {
-                S::as_mut_simd_f64s(&mut buf[..]).0[0] = v;
-            }
-            for l in 0..lanes {
-                out.axial += terms[0][l];
-                out.moment -= terms[1][l];
-                out.tangent[0][0] += terms[2][l];
-                out.tangent[0][1] -= terms[3][l];
-                out.tangent[1][1] += terms[4][l];
+                a[k] = simd.add_f64s(a[k], v);
             }
             if let Some(t) = trial.as_mut() {
                 S::as_mut_simd_f64s(t.eps_p_x).0[j] = simd.select_f64s(
@@ -370,8 +382,22 @@ impl pulp::WithSimd for EppSection<'_, '_> {
                     simd.select_f64s(elastic, bar_v[j], simd.add_f64s(bar_v[j], d_gamma));
             }
         }
-        // The fibers after the last whole vector, one at a time (as `Section::integrate`).
-        for i in ep_v.len() * lanes..sec.fibers {
+        // The partial sums in one fixed order, whatever the lane count.
+        let mut totals = [0.0f64; 5];
+        for (t, a) in totals.iter_mut().zip(&acc) {
+            let mut p = [0.0f64; SUM_LANES];
+            for (k, v) in a[..per].iter().enumerate() {
+                S::as_mut_simd_f64s(&mut p[k * lanes..(k + 1) * lanes]).0[0] = *v;
+            }
+            *t = ((p[0] + p[1]) + (p[2] + p[3])) + ((p[4] + p[5]) + (p[6] + p[7]));
+        }
+        out.axial = totals[0];
+        out.moment = -totals[1];
+        out.tangent[0][0] = totals[2];
+        out.tangent[0][1] = -totals[3];
+        out.tangent[1][1] = totals[4];
+        // The fibers after the last whole block, one at a time (as `Section::integrate`).
+        for i in blocks * SUM_LANES..sec.fibers {
             let y = sec.height_in_layers(i, h);
             let r = epp_trial(m, c.get(i), self.eps0 - y * self.kappa);
             let fa = r.stress * area_s;
@@ -450,8 +476,9 @@ mod tests {
     #[test]
     fn vector_sections_are_the_fiber_by_fiber_sum() {
         // The plant's section (fibers field by field, the perfectly plastic law on whole
-        // vectors of this CPU's widest instruction set, and one lane at a time) against the
-        // fiber-by-fiber routine, bit for bit: committed states from random plastic histories
+        // vectors of this CPU's widest instruction set, and one lane at a time): the same bits
+        // on both, the fiber-by-fiber routine's trial states bit for bit and its resultants to
+        // rounding. Committed states from random plastic histories
         // (a share of fibers left on the yield surface, where the tolerance decides), section
         // strains from elastic to far past yield, fiber counts below, at and above the chunk.
         let mut x: u64 = 0x2545_f491_4f6c_dd1d;
@@ -510,13 +537,50 @@ mod tests {
                     ]
                     .map(f64::to_bits)
                 };
-                for r in [&r_simd, &r_lane, &r_none] {
-                    assert_eq!(
-                        bits(r),
-                        bits(&r_want),
-                        "{fibers} fibers at ({eps0}, {kappa})"
+                // Every instruction set, and the output-only call, give the same bits.
+                assert_eq!(bits(&r_simd), bits(&r_lane), "{fibers} fibers");
+                #[cfg(target_arch = "x86_64")]
+                if let Some(v3) = pulp::x86::V3::try_new() {
+                    let mut avx2 = FiberStates::new(fibers);
+                    let r = s.integrate_epp_on(v3, soa.all(), eps0, kappa, Some(avx2.all_mut()));
+                    assert_eq!(bits(&r), bits(&r_simd), "{fibers} fibers, AVX2");
+                    assert_eq!(avx2, simd);
+                }
+                assert_eq!(bits(&r_simd), bits(&r_none), "{fibers} fibers");
+                // The fiber-by-fiber sum, to the rounding of two orders of summation:
+                // (n - 1) eps times the sum of the terms' magnitudes, each.
+                let area = s.width * s.thickness / fibers as f64;
+                let mut mag = [0.0f64; 4];
+                for (i, &st) in committed.iter().enumerate() {
+                    let y = s.fiber_height(i);
+                    let f = epp_trial(&m, st, eps0 - y * kappa);
+                    let (fa, ka) = (f.stress * area, f.tangent * area);
+                    for (g, v) in mag.iter_mut().zip([fa, fa * y, ka * y, ka * y * y]) {
+                        *g += v.abs();
+                    }
+                }
+                let tol = |g: f64| 2.0 * fibers as f64 * f64::EPSILON * g;
+                let pairs = [
+                    (r_simd.axial, r_want.axial, mag[0]),
+                    (r_simd.moment, r_want.moment, mag[1]),
+                    (
+                        r_simd.tangent[0][0],
+                        r_want.tangent[0][0],
+                        s.elastic_tangent()[(0, 0)],
+                    ),
+                    (r_simd.tangent[0][1], r_want.tangent[0][1], mag[2]),
+                    (r_simd.tangent[1][1], r_want.tangent[1][1], mag[3]),
+                ];
+                for (k, (got, want, g)) in pairs.into_iter().enumerate() {
+                    assert!(
+                        (got - want).abs() <= tol(g),
+                        "{fibers} fibers, resultant {k}: {got:e} vs {want:e}"
                     );
                 }
+                assert_eq!(
+                    r_simd.tangent[1][0].to_bits(),
+                    r_simd.tangent[0][1].to_bits()
+                );
                 let want = FiberStates::from_states(&want);
                 assert_eq!(simd, want);
                 assert_eq!(lane, want);

@@ -312,6 +312,11 @@ fn force_iterations(
     // The first iteration reuses the sections' response at `e` if the last determination
     // left it (same committed fibers, same `e`: the same numbers an evaluation would give).
     let mut known = state.sections.take();
+    // The flexibility's regularisation, once per call.
+    let mut reg = [Matrix2::zeros(); LOBATTO_POINTS];
+    for (r, sec) in reg.iter_mut().zip(sections) {
+        *r = sec.elastic_tangent() * FLEXIBILITY_REGULARISATION;
+    }
     for _ in 0..FORCE_ITERATIONS {
         let mut f_el = Matrix3::zeros();
         let mut v_e = Vector3::zeros();
@@ -337,15 +342,17 @@ fn force_iterations(
                     );
                     SectionEval {
                         s: Vector2::new(r.axial, r.moment),
-                        fs: (ks + sec.elastic_tangent() * FLEXIBILITY_REGULARISATION)
-                            .try_inverse()?,
+                        fs: (ks + reg[g]).try_inverse()?,
                     }
                 }
             };
             offset += nf;
             evals[g] = ev;
-            let bg = force_interpolation(xi[g]);
-            let res = bg * q - ev.s;
+            // With b_g = [[1, 0, 0], [0, a, b]] (a = xi - 1, b = xi), the products below are
+            // b_g q, b_g^T f_s b_g and b_g^T e written out: every entry is one product (or a
+            // sum of two), so they are nalgebra's products of the full matrices exactly.
+            let (a, b) = (xi[g] - 1.0, xi[g]);
+            let res = Vector2::new(q[0] - ev.s[0], (a * q[1] + b * q[2]) - ev.s[1]);
             unbalance = unbalance
                 .max((res[0] / n_y).abs())
                 .max((res[1] / m_y).abs());
@@ -353,8 +360,21 @@ fn force_iterations(
             let d = fs * res;
             de[g] = [d[0], d[1]];
             let wl = w[g] * l0;
-            f_el += bg.transpose() * fs * bg * wl;
-            v_e += bg.transpose() * Vector2::new(e[g][0] + d[0], e[g][1] + d[1]) * wl;
+            let (f00, f01, f10, f11) = (fs[(0, 0)], fs[(0, 1)], fs[(1, 0)], fs[(1, 1)]);
+            let (af10, af11, bf10, bf11) = (a * f10, a * f11, b * f10, b * f11);
+            f_el[(0, 0)] += f00 * wl;
+            f_el[(0, 1)] += (f01 * a) * wl;
+            f_el[(0, 2)] += (f01 * b) * wl;
+            f_el[(1, 0)] += af10 * wl;
+            f_el[(1, 1)] += (af11 * a) * wl;
+            f_el[(1, 2)] += (af11 * b) * wl;
+            f_el[(2, 0)] += bf10 * wl;
+            f_el[(2, 1)] += (bf11 * a) * wl;
+            f_el[(2, 2)] += (bf11 * b) * wl;
+            let (v0, v1) = (e[g][0] + d[0], e[g][1] + d[1]);
+            v_e[0] += v0 * wl;
+            v_e[1] += (a * v1) * wl;
+            v_e[2] += (b * v1) * wl;
         }
         if !unbalance.is_finite() {
             return None;

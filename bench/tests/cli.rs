@@ -328,10 +328,10 @@ fn main_job_writes_the_report() {
             );
         }
     }
-    // The reduced evaluation: 4 targets x (4 batches + 1 pre-bent start) x 15 controllers,
+    // The reduced evaluation: 4 targets x (4 batches + 1 pre-bent start) x 17 controllers,
     // less the pre-bent start's 10-deg target, which it has passed.
     let cells = v["eval"]["cells"].as_array().unwrap();
-    assert_eq!(cells.len(), 19 * 15, "{}", v["eval"]["skipped"]);
+    assert_eq!(cells.len(), 19 * 17, "{}", v["eval"]["skipped"]);
     assert_eq!(v["eval"]["skipped"].as_array().unwrap().len(), 1);
     let md = std::fs::read_to_string(d.join("report.md")).unwrap();
     assert!(md.contains("Which controller wins where") && md.contains("| free-gripper |"));

@@ -278,6 +278,122 @@ fn band_max(mu: f64, s1: f64, s2: f64, lo: f64, hi: f64) -> f64 {
     band_probability(mu, s, lo, hi) * (1.0 + 1e-12) + 1e-15
 }
 
+/// What the controller believes of its batch's springback scale `lambda`: the plate's
+/// springback is `lambda` times the model's, `x[k+1] = x + u - lambda s(u)` with
+/// `s(u) = x + u - mu(u)`, and `lambda ~ N(mean, sd^2)`. The prior is `N(1, beta^2)` with `beta`
+/// the settings' `batch_rel_sd`, so the predictive distribution
+///
+/// ```text
+/// mu'(u) = mu(u) + (1 - mean) s(u),   var'(u) = mean^2 var_model(u) + (sd s(u))^2
+/// ```
+///
+/// is, before any bend, the one of the module's equation (the batch term `(beta s)^2`), bit for
+/// bit. Measured bends make it the conjugate posterior ([`BatchScale::update`]): the scale a
+/// batch shows on one webbing carries to the next and to other angles (a scale on the
+/// springback is, to first order, a scale on Gardiner's `c = S L / (E t)`).
+///
+/// One scale is a model, and it can be wrong: a GP extrapolating past its data misses the
+/// springback of a second bend by a different factor than that of the first. Bends that
+/// disagree with any single scale more than their noise allows would still sharpen the
+/// posterior of the mean scale, while the next bend's own scale is as uncertain as that
+/// disagreement. So each bend's scale is taken as the batch's plus a scatter `tau`
+/// (a random effect), estimated from the bends as in DerSimonian and Laird's meta-analysis,
+/// `tau^2 = max(0, (chi^2 - (n - 1)) / sum (s^2 / v))` with `chi^2` the bends' about the
+/// posterior mean, and the scale's spread for a prediction is `sd = sqrt(sd_post^2 + tau^2)`.
+/// Bends that agree with one scale give `tau = 0` and the exact posterior.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BatchScale {
+    /// Posterior mean of `lambda`.
+    pub mean: f64,
+    /// Standard deviation of the next bend's scale: the posterior's, with the bends' scatter.
+    pub sd: f64,
+    /// Bends learned.
+    pub bends: usize,
+    /// The prior's mean and standard deviation.
+    prior: (f64, f64),
+    /// `sum s^2 / v`, `sum s s_obs / v`, `sum s_obs^2 / v` over the bends learned.
+    sums: [f64; 3],
+}
+
+impl BatchScale {
+    /// `N(1, rel_sd^2)`: what is known of a batch before its first bend.
+    pub fn prior(rel_sd: f64) -> Self {
+        Self {
+            mean: 1.0,
+            sd: rel_sd,
+            bends: 0,
+            prior: (1.0, rel_sd),
+            sums: [0.0; 3],
+        }
+    }
+
+    /// The posterior after one more bend whose model springback is `s` and measured
+    /// springback `s_obs = lambda s + e`, `e ~ N(0, noise_var)` (Bayes with a Gaussian prior
+    /// on a linear coefficient, over every bend learned), and the bends' scatter:
+    ///
+    /// ```text
+    /// P = 1 / sd0^2 + sum s^2 / v,   mean = (mean0 / sd0^2 + sum s s_obs / v) / P,
+    /// chi^2 = sum (s_obs - mean s)^2 / v,   tau^2 = max(0, (chi^2 - (n - 1)) / sum s^2 / v),
+    /// sd = sqrt(1 / P + tau^2)
+    /// ```
+    ///
+    /// A prior without spread (`sd0 = 0`), a bend without springback (`s = 0`) or an input that
+    /// is not finite and positive (`noise_var`) leaves the belief as it is (the bend is not
+    /// counted).
+    pub fn update(self, s: f64, s_obs: f64, noise_var: f64) -> Self {
+        let (m0, sd0) = self.prior;
+        let informative = sd0 > 0.0
+            && s != 0.0
+            && s.is_finite()
+            && s_obs.is_finite()
+            && noise_var > 0.0
+            && noise_var.is_finite();
+        if !informative {
+            return self;
+        }
+        let sums = [
+            self.sums[0] + s * s / noise_var,
+            self.sums[1] + s * s_obs / noise_var,
+            self.sums[2] + s_obs * s_obs / noise_var,
+        ];
+        let prior_prec = 1.0 / (sd0 * sd0);
+        let prec = prior_prec + sums[0];
+        let mean = (m0 * prior_prec + sums[1]) / prec;
+        let bends = self.bends + 1;
+        let chi2 = (sums[2] - 2.0 * mean * sums[1] + mean * mean * sums[0]).max(0.0);
+        let tau2 = ((chi2 - (bends - 1) as f64) / sums[0]).max(0.0);
+        Self {
+            mean,
+            sd: (1.0 / prec + tau2).sqrt(),
+            bends,
+            prior: self.prior,
+            sums,
+        }
+    }
+
+    /// The posterior's standard deviation of the batch's scale, without the bends' scatter.
+    pub fn posterior_sd(&self) -> f64 {
+        let (_, sd0) = self.prior;
+        if self.bends == 0 {
+            return sd0;
+        }
+        (1.0 / (1.0 / (sd0 * sd0) + self.sums[0])).sqrt()
+    }
+
+    /// `(mu', var', sd s)` for the loaded angle `loaded = x + u`, the model's mean `mu` and
+    /// variance `var`: the predictive mean and model variance under the scale, and the batch
+    /// term's standard deviation.
+    fn apply(&self, loaded: f64, mu: f64, var: f64) -> (f64, f64, f64) {
+        let s = loaded - mu;
+        let b = self.sd * s.abs();
+        if self.mean == 1.0 {
+            (mu, var, b)
+        } else {
+            (mu + (1.0 - self.mean) * s, self.mean * self.mean * var, b)
+        }
+    }
+}
+
 /// The chance-constrained, bend-count controller over any [`SpringbackModel`]; the problem's
 /// `x_ref` and input bounds are used (its weights and horizons are not), with the band
 /// `x_ref +- tolerance` that the chance constraint keeps out of (above) and the objective aims
@@ -289,6 +405,8 @@ pub struct ChanceController<M> {
     tolerance: f64,
     settings: ChanceSettings,
     z: f64,
+    batch: BatchScale,
+    learns_batch: bool,
 }
 
 impl<M: SpringbackModel> ChanceController<M> {
@@ -309,7 +427,54 @@ impl<M: SpringbackModel> ChanceController<M> {
             tolerance,
             settings,
             z: normal_quantile(1.0 - settings.epsilon),
+            batch: BatchScale::prior(settings.batch_rel_sd),
+            learns_batch: false,
         })
+    }
+
+    /// The same controller learning its batch's springback scale from every bend it is told
+    /// of ([`ChanceController::observe`], [`BatchScale::update`]): `gp-chance-batch`.
+    pub fn learning_batch(mut self) -> Self {
+        self.learns_batch = true;
+        self
+    }
+
+    /// Whether it learns the batch's scale.
+    pub fn learns_batch(&self) -> bool {
+        self.learns_batch
+    }
+
+    /// What it believes of the batch's springback scale.
+    pub fn batch(&self) -> BatchScale {
+        self.batch
+    }
+
+    /// Starts from a belief about the batch (what a controller of the batch's earlier webbings
+    /// learned).
+    pub fn with_batch(mut self, batch: BatchScale) -> Self {
+        self.batch = batch;
+        self
+    }
+
+    /// Learns from one measured bend, from the measured `xm` by `u` to the measured `xm_next`
+    /// \[rad\], if it learns the batch's scale (else nothing): the model's springback there,
+    /// `s = xm + u - mu(xm, u)`, against the measured `xm + u - xm_next`, with the model's
+    /// variance (scaled by the present scale squared) and the noise of both measurements.
+    pub fn observe(&mut self, xm: f64, u: f64, xm_next: f64) -> Result<(), MpcError> {
+        if !self.learns_batch {
+            return Ok(());
+        }
+        for (field, value) in [("xm", xm), ("u", u), ("xm_next", xm_next)] {
+            if !value.is_finite() {
+                return Err(MpcError::NotFinite { field, value });
+            }
+        }
+        let (mu, var) = self.model.predict_mean_var(xm, u);
+        let lambda = self.batch.mean;
+        let noise = lambda * lambda * var.unwrap_or(0.0).max(0.0)
+            + 2.0 * self.settings.noise_sd * self.settings.noise_sd;
+        self.batch = self.batch.update(xm + u - mu, xm + u - xm_next, noise);
+        Ok(())
     }
 
     /// The model.
@@ -348,10 +513,11 @@ impl<M: SpringbackModel> ChanceController<M> {
     }
 
     /// The point at `u` with mean `mu` and model variance `var_m`.
+    /// The model's `mu` and `var_m` pass through the batch's scale ([`BatchScale`]); the
+    /// point keeps the model's own variance (`var`, what the refinement interpolates).
     fn point_from(&self, x: f64, u: f64, mu: f64, var_m: f64) -> Point {
-        let s = (x + u - mu).abs();
-        let b = self.settings.batch_rel_sd * s;
-        let sd = (var_m + self.settings.noise_sd.powi(2) + b * b).sqrt();
+        let (mu, var_scaled, b) = self.batch.apply(x + u, mu, var_m);
+        let sd = (var_scaled + self.settings.noise_sd.powi(2) + b * b).sqrt();
         let hi = self.problem.x_ref + self.tolerance;
         let lo = self.problem.x_ref - self.tolerance;
         Point {
@@ -371,7 +537,7 @@ impl<M: SpringbackModel> ChanceController<M> {
     /// makes it infeasible whatever the variance, and with `ub`, the largest band probability
     /// any sd in the interval gives ([`band_max`]).
     fn screen(&self, x: f64, u: f64, mu: f64, v_max: f64) -> Screened {
-        let b = self.settings.batch_rel_sd * (x + u - mu).abs();
+        let (mu, v_max, b) = self.batch.apply(x + u, mu, v_max);
         let base = self.settings.noise_sd.powi(2) + b * b;
         let (sd_lo, sd_hi) = (base.sqrt(), (base + v_max.max(0.0)).sqrt());
         let hi = self.problem.x_ref + self.tolerance;
@@ -708,6 +874,125 @@ fn golden(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_batch_posterior_is_bayes_rule_on_a_grid() {
+        // Three bends against the posterior of lambda computed by quadrature of prior times
+        // likelihood on a fine grid: mean and sd to 1e-9.
+        let prior = BatchScale::prior(0.1);
+        let obs = [
+            (0.061, 0.050, 2.0e-6),
+            (0.058, 0.049, 4.0e-6),
+            (0.0012, 0.0011, 3.0e-6),
+        ];
+        let mut b = prior;
+        for &(s, s_obs, var) in &obs {
+            b = b.update(s, s_obs, var);
+        }
+        let log_post = |l: f64| {
+            let mut lp = -0.5 * ((l - 1.0) / 0.1).powi(2);
+            for &(s, s_obs, var) in &obs {
+                lp -= 0.5 * (s_obs - l * s).powi(2) / var;
+            }
+            lp
+        };
+        let (lo, hi, n) = (0.5, 1.2, 400_000);
+        let h = (hi - lo) / n as f64;
+        let peak = log_post(b.mean);
+        let (mut w, mut m1, mut m2) = (0.0, 0.0, 0.0);
+        for i in 0..=n {
+            let l = lo + i as f64 * h;
+            let f = (log_post(l) - peak).exp() * if i == 0 || i == n { 0.5 } else { 1.0 };
+            w += f;
+            m1 += f * l;
+            m2 += f * l * l;
+        }
+        let mean = m1 / w;
+        let sd = (m2 / w - mean * mean).sqrt();
+        assert!((b.mean - mean).abs() < 1e-9, "{} vs {mean}", b.mean);
+        assert!(
+            (b.posterior_sd() - sd).abs() < 1e-9,
+            "{} vs {sd}",
+            b.posterior_sd()
+        );
+        assert!(b.sd >= b.posterior_sd());
+        assert_eq!(b.bends, 3);
+        // What cannot inform the scale leaves the belief as it was.
+        assert_eq!(b.update(0.0, 0.01, 1e-6), b);
+        assert_eq!(b.update(0.05, f64::NAN, 1e-6), b);
+        assert_eq!(b.update(0.05, 0.04, 0.0), b);
+        assert_eq!(
+            BatchScale::prior(0.0).update(0.05, 0.04, 1e-6),
+            BatchScale::prior(0.0)
+        );
+    }
+
+    #[test]
+    fn bends_that_disagree_with_one_scale_widen_it() {
+        // First bends at scale 1.0, second bends at 0.63 (what an extrapolating GP shows at
+        // 40 deg), repeated: the posterior of the mean alone shrinks to +-0.02 about 0.8; the
+        // scatter keeps the next bend's spread at the disagreement's size (+-0.18). Agreeing
+        // bends give no scatter.
+        let (noise, s1, s2) = (2.8e-5, 0.058, 0.066);
+        let mut mixed = BatchScale::prior(0.1);
+        let mut agreeing = BatchScale::prior(0.1);
+        for _ in 0..10 {
+            mixed = mixed
+                .update(s1, 1.0 * s1, noise)
+                .update(s2, 0.63 * s2, noise);
+            agreeing = agreeing
+                .update(s1, 0.8 * s1, noise)
+                .update(s2, 0.8 * s2, noise);
+        }
+        assert!(mixed.posterior_sd() < 0.02, "{mixed:?}");
+        assert!(mixed.sd > 0.15, "{mixed:?}");
+        // (The prior still pulls a hair towards 1: 0.8 + 0.2 P0 / P.)
+        let (p0, p) = (100.0, 100.0 + 20.0 * 0.5 * (s1 * s1 + s2 * s2) / noise);
+        assert!(
+            (agreeing.mean - (0.8 + 0.2 * p0 / p)).abs() < 1e-12,
+            "{agreeing:?}"
+        );
+        assert_eq!(agreeing.sd, agreeing.posterior_sd());
+    }
+
+    #[test]
+    fn the_batch_posterior_covers_the_true_scale() {
+        // Calibration, by Monte Carlo: batches with scales drawn from the prior, each seen
+        // through 4 noisy bends; the true scale falls within 2 posterior sd in about 95 % of
+        // them (the posterior is exact for this model), and within 2 widened sd at least as
+        // often (the scatter only widens).
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut uniform = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let mut normal = move || {
+            let (a, b) = (uniform(), uniform());
+            (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+        };
+        let (trials, noise_sd) = (4000, 0.002);
+        let (mut inside, mut widened) = (0, 0);
+        for _ in 0..trials {
+            let lambda = 1.0 + 0.1 * normal();
+            let mut b = BatchScale::prior(0.1);
+            for k in 0..4 {
+                let s = 0.02 + 0.01 * k as f64;
+                b = b.update(s, lambda * s + noise_sd * normal(), noise_sd * noise_sd);
+            }
+            inside += usize::from((b.mean - lambda).abs() <= 2.0 * b.posterior_sd());
+            widened += usize::from((b.mean - lambda).abs() <= 2.0 * b.sd);
+            assert!(b.sd >= b.posterior_sd());
+        }
+        let rate = inside as f64 / trials as f64;
+        // 95.45 % expected; 4000 trials give a standard error of 0.33 %.
+        assert!((rate - 0.9545).abs() < 0.015, "coverage {rate}");
+        assert!(
+            widened >= inside && (widened as f64) < 0.999 * trials as f64,
+            "{widened}"
+        );
+    }
     use crate::model::Gardiner;
     use crate::problem::Stopping;
 

@@ -56,11 +56,11 @@ pub mod problem;
 pub mod select;
 pub mod solver;
 
-pub use chance::{ChanceController, ChanceDecision, ChanceMode, ChanceSettings};
+pub use chance::{BatchScale, ChanceController, ChanceDecision, ChanceMode, ChanceSettings};
 pub use controller::{Controller, Decision};
 pub use episode::{run_episode, Episode, Outcome, Plant, SolveRecord};
 pub use error::MpcError;
 pub use model::{Gardiner, GpEnhanced, Sample, SpringbackModel, WithHistory};
 pub use problem::{MpcProblem, Stopping, Tail};
-pub use select::{AnyController, Band, ControllerId, ModelKind, Models};
+pub use select::{AnyController, Band, ControllerId, Learning, ModelKind, Models};
 pub use solver::{SolveStatus, Solver, SolverSettings};

@@ -85,12 +85,8 @@ pub enum ControllerId {
     Chance {
         /// The model.
         model: ModelKind,
-        /// `gp-chance-online`: the GP learns every measured bend (its measured start, input
-        /// and measured result) by a rank-one extension of its factor, hyperparameters fixed,
-        /// and keeps what it learned from webbing to webbing of the same batch (a cell of the
-        /// evaluation); it forgets the oldest past [`ONLINE_MEMORY`] bends, and starts again
-        /// from the nominal model for every new batch.
-        online: bool,
+        /// What it learns while it bends ([`Learning`]).
+        learning: Learning,
     },
     /// The fewest bends that reach the band, by search on a clone of the true plant, without
     /// noise: a lower bound no controller can beat.
@@ -98,6 +94,35 @@ pub enum ControllerId {
     /// Aims `tolerance / 2` short of the target plus the springback it last measured (none
     /// before the first bend), corrects after every bend. Needs no model.
     Secant,
+}
+
+/// What a chance controller learns while it bends, from webbing to webbing of one batch (a
+/// cell of the evaluation: its runs), starting again from the nominal model for every new
+/// batch. The two ways exclude each other: both would take the same residuals as evidence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Learning {
+    /// Nothing (`gp-chance`).
+    Fixed,
+    /// `gp-chance-online`: the GP learns every measured bend (its measured start, input and
+    /// measured result) by a rank-one extension of its factor, hyperparameters fixed; it
+    /// forgets the oldest past [`ONLINE_MEMORY`] bends. What it learns is local: the residual
+    /// near the bends it saw.
+    Online,
+    /// `gp-chance-batch`, `gardiner-chance-batch`: the batch's springback scale, one number
+    /// with its uncertainty ([`crate::BatchScale`]), from every measured bend; the model stays
+    /// the nominal one. What it learns is global: a scale seen at one angle applies at all.
+    Batch,
+}
+
+impl Learning {
+    /// The id's suffix: `""`, `"-online"`, `"-batch"`.
+    pub fn suffix(self) -> &'static str {
+        match self {
+            Learning::Fixed => "",
+            Learning::Online => "-online",
+            Learning::Batch => "-batch",
+        }
+    }
 }
 
 impl ControllerId {
@@ -118,23 +143,16 @@ impl ControllerId {
                 }
             }
         }
-        v.push(ControllerId::Chance {
-            model: ModelKind::Gp,
-            online: false,
-        });
-        v.push(ControllerId::Chance {
-            model: ModelKind::Gp,
-            online: true,
-        });
-        v.push(ControllerId::Chance {
-            model: ModelKind::Gardiner,
-            online: false,
-        });
-        for online in [false, true] {
-            v.push(ControllerId::Chance {
-                model: ModelKind::GpHistory,
-                online,
-            });
+        for (model, learning) in [
+            (ModelKind::Gp, Learning::Fixed),
+            (ModelKind::Gp, Learning::Online),
+            (ModelKind::Gardiner, Learning::Fixed),
+            (ModelKind::GpHistory, Learning::Fixed),
+            (ModelKind::GpHistory, Learning::Online),
+            (ModelKind::Gp, Learning::Batch),
+            (ModelKind::Gardiner, Learning::Batch),
+        ] {
+            v.push(ControllerId::Chance { model, learning });
         }
         v.push(ControllerId::Oracle);
         v.push(ControllerId::Secant);
@@ -163,7 +181,13 @@ impl ControllerId {
 
     /// Whether it learns from run to run (its runs in a cell are sequential).
     pub fn learns(&self) -> bool {
-        matches!(self, ControllerId::Chance { online: true, .. })
+        matches!(
+            self,
+            ControllerId::Chance {
+                learning: Learning::Online | Learning::Batch,
+                ..
+            }
+        )
     }
 
     /// Deterministic controllers that see no noise (the oracle) run once per condition.
@@ -175,12 +199,9 @@ impl ControllerId {
 impl fmt::Display for ControllerId {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            ControllerId::Chance { model, online } => write!(
-                f,
-                "{}-chance{}",
-                model.id(),
-                if *online { "-online" } else { "" }
-            ),
+            ControllerId::Chance { model, learning } => {
+                write!(f, "{}-chance{}", model.id(), learning.suffix())
+            }
             ControllerId::Mpc {
                 model,
                 tail,
@@ -212,29 +233,29 @@ impl FromStr for ControllerId {
                 })
             }
             "gp" | "gph" => return Ok(ControllerId::Paper { model: s.parse()? }),
-            "gp-chance" | "gph-chance" => {
+            "gp-chance"
+            | "gph-chance"
+            | "gardiner-chance"
+            | "gp-chance-online"
+            | "gph-chance-online"
+            | "gp-chance-batch"
+            | "gph-chance-batch"
+            | "gardiner-chance-batch" => {
+                let (model, rest) = s.split_once("-chance").unwrap_or((s, ""));
                 return Ok(ControllerId::Chance {
-                    model: s[..s.len() - "-chance".len()].parse()?,
-                    online: false,
-                })
-            }
-            "gp-chance-online" | "gph-chance-online" => {
-                return Ok(ControllerId::Chance {
-                    model: s[..s.len() - "-chance-online".len()].parse()?,
-                    online: true,
-                })
-            }
-            "gardiner-chance" => {
-                return Ok(ControllerId::Chance {
-                    model: ModelKind::Gardiner,
-                    online: false,
-                })
+                    model: model.parse()?,
+                    learning: match rest {
+                        "-online" => Learning::Online,
+                        "-batch" => Learning::Batch,
+                        _ => Learning::Fixed,
+                    },
+                });
             }
             _ => {}
         }
         let bad = || {
             format!(
-                "unknown controller '{s}' (gardiner, gp, gph, oracle, secant, gp-chance, gp-chance-online, gph-chance, gph-chance-online, gardiner-chance, or MODEL-TAIL-qrN[-mM] with MODEL gardiner|gp|gph, TAIL zero|hold, e.g. gp-zero-qr1000)"
+                "unknown controller '{s}' (gardiner, gp, gph, oracle, secant, gp-chance, gp-chance-online, gp-chance-batch, gph-chance, gph-chance-online, gph-chance-batch, gardiner-chance, gardiner-chance-batch, or MODEL-TAIL-qrN[-mM] with MODEL gardiner|gp|gph, TAIL zero|hold, e.g. gp-zero-qr1000)"
             )
         };
         let mut it = s.splitn(3, '-');
@@ -405,8 +426,9 @@ impl<'a> AnyController<'a> {
     }
 
     /// What the rule learns from one bend: from the measured `xm` by `u` to the measured
-    /// `xm_next` (the secant rule its springback, the online controller the whole bend, every
-    /// GP rule the webbing's history `h <- max(h, xm + u)`).
+    /// `xm_next` (the secant rule its springback, the online controller the whole bend, the
+    /// batch learners their batch's springback scale, every GP rule the webbing's history
+    /// `h <- max(h, xm + u)`).
     pub fn observe(&mut self, xm: f64, u: f64, xm_next: f64) -> Result<(), MpcError> {
         match self {
             AnyController::Secant { last_springback } => *last_springback = Some(xm + u - xm_next),
@@ -415,8 +437,14 @@ impl<'a> AnyController<'a> {
                 ctl.model_mut().bend(xm, u);
             }
             AnyController::Gp(c) => c.model_mut().bend(xm, u),
-            AnyController::ChanceGp(c) => c.model_mut().bend(xm, u),
-            AnyController::Gardiner(_) | AnyController::ChanceGardiner(_) => {}
+            AnyController::ChanceGp(c) => {
+                // The batch's scale is learned from the prediction before the bend moved
+                // the history.
+                c.observe(xm, u, xm_next)?;
+                c.model_mut().bend(xm, u);
+            }
+            AnyController::ChanceGardiner(c) => c.observe(xm, u, xm_next)?,
+            AnyController::Gardiner(_) => {}
         }
         Ok(())
     }
@@ -452,7 +480,8 @@ impl<'a> AnyController<'a> {
     }
 
     /// The rule of `id` for the next webbing of the same plate, with limits `lim`: a rule
-    /// that learns keeps what it learned; the others start afresh.
+    /// that learns keeps what it learned (the online GP, or the batch's scale); the others
+    /// start afresh.
     pub fn next_webbing(
         self,
         id: ControllerId,
@@ -469,6 +498,23 @@ impl<'a> AnyController<'a> {
                     ctl: Box::new(ChanceController::new(model, p, lim.tolerance, cs)?),
                     learned,
                 })
+            }
+            // A rule that learns its batch's scale hands it on.
+            AnyController::ChanceGp(c) if c.learns_batch() => {
+                match AnyController::new(id, models, lim)? {
+                    AnyController::ChanceGp(n) => {
+                        Ok(AnyController::ChanceGp(n.with_batch(c.batch())))
+                    }
+                    other => Ok(other),
+                }
+            }
+            AnyController::ChanceGardiner(c) if c.learns_batch() => {
+                match AnyController::new(id, models, lim)? {
+                    AnyController::ChanceGardiner(n) => {
+                        Ok(AnyController::ChanceGardiner(n.with_batch(c.batch())))
+                    }
+                    other => Ok(other),
+                }
             }
             _ => AnyController::new(id, models, lim),
         }
@@ -527,17 +573,24 @@ impl<'a> AnyController<'a> {
             ControllerId::Secant => AnyController::Secant {
                 last_springback: None,
             },
-            ControllerId::Chance { model, online } => {
+            ControllerId::Chance { model, learning } => {
                 let p = problem(lim.target, 1.0, Tail::Zero);
                 let cs = ChanceSettings::default();
-                match (model, online) {
-                    (ModelKind::Gardiner, _) => AnyController::ChanceGardiner(
-                        ChanceController::new(models.gardiner, p, tol, cs)?,
-                    ),
-                    (kind, false) => {
-                        AnyController::ChanceGp(ChanceController::new(gp(kind)?, p, tol, cs)?)
+                match (model, learning) {
+                    (ModelKind::Gardiner, Learning::Online) => {
+                        return Err(MpcError::Invalid {
+                            field: "controller",
+                            reason: format!("'{id}': Gardiner's model has no GP to learn with"),
+                        })
                     }
-                    (kind, true) => {
+                    (ModelKind::Gardiner, _) => AnyController::ChanceGardiner(with_learning(
+                        ChanceController::new(models.gardiner, p, tol, cs)?,
+                        learning,
+                    )),
+                    (kind, Learning::Fixed | Learning::Batch) => AnyController::ChanceGp(
+                        with_learning(ChanceController::new(gp(kind)?, p, tol, cs)?, learning),
+                    ),
+                    (kind, Learning::Online) => {
                         let own = WithHistory::new(models.gp_of(kind, id)?.clone());
                         AnyController::ChanceOnline {
                             ctl: Box::new(ChanceController::new(own, p, tol, cs)?),
@@ -577,6 +630,18 @@ impl<'a> AnyController<'a> {
                 }
             }
         })
+    }
+}
+
+/// `c`, learning its batch's scale if `learning` is [`Learning::Batch`].
+fn with_learning<M: crate::SpringbackModel>(
+    c: ChanceController<M>,
+    learning: Learning,
+) -> ChanceController<M> {
+    if learning == Learning::Batch {
+        c.learning_batch()
+    } else {
+        c
     }
 }
 
@@ -633,6 +698,117 @@ mod tests {
             crate::model::gardiner(x + u, c)
         } else {
             x
+        }
+    }
+
+    #[test]
+    fn the_batch_learner_is_the_fixed_rule_until_it_learns() {
+        // Before its first bend `gardiner-chance-batch` decides as `gardiner-chance`, bit for
+        // bit, at every angle.
+        let models = Models::gardiner(Gardiner::new(0.024).unwrap());
+        let band = Band {
+            target: 20f64.to_radians(),
+            tolerance: 0.65f64.to_radians(),
+            u_max: MpcProblem::paper().u_max,
+            max_bends: 5,
+        };
+        let mut fixed =
+            AnyController::new("gardiner-chance".parse().unwrap(), &models, &band).unwrap();
+        let mut batch =
+            AnyController::new("gardiner-chance-batch".parse().unwrap(), &models, &band).unwrap();
+        let bits = |c: Choice| {
+            (
+                c.u.to_bits(),
+                c.predicted.to_bits(),
+                c.p_overbend.map(f64::to_bits),
+            )
+        };
+        for deg in [0.0, 3.0, 10.0, 17.5, 19.0, 19.6] {
+            let x = f64::to_radians(deg);
+            let (a, b) = (
+                fixed.choose(x, &band).unwrap(),
+                batch.choose(x, &band).unwrap(),
+            );
+            assert_eq!(bits(a), bits(b), "{deg} deg");
+        }
+    }
+
+    #[test]
+    fn the_batch_learner_finds_a_softer_batch_and_keeps_it() {
+        // A batch that springs back 0.8 times Gardiner's (an exact plant with plastic memory):
+        // webbing after webbing, `gardiner-chance-batch` learns the scale from its bends,
+        // carries it on, never overbends, needs no more bends than on its first webbing, and
+        // lands near the target; the fixed rule keeps its prior and its margin. (A batch
+        // beyond the prior's 10 % spread, such as 0.65, overbends both on the first webbing.)
+        let (c, lambda) = (0.024, 0.8);
+        let plant = |x: f64, u: f64, loaded_max: &mut f64| {
+            let a = x + u;
+            if a > *loaded_max {
+                *loaded_max = a;
+                a - lambda * (a - crate::model::gardiner(a, c))
+            } else {
+                x
+            }
+        };
+        let models = Models::gardiner(Gardiner::new(c).unwrap());
+        let band = Band {
+            target: 20f64.to_radians(),
+            tolerance: 0.65f64.to_radians(),
+            u_max: MpcProblem::paper().u_max,
+            max_bends: 5,
+        };
+        for name in ["gardiner-chance-batch", "gardiner-chance"] {
+            let id: ControllerId = name.parse().unwrap();
+            let mut ctl = AnyController::new(id, &models, &band).unwrap();
+            let (mut bends_per_webbing, mut errors) = (Vec::new(), Vec::new());
+            for webbing in 0..5 {
+                if webbing > 0 {
+                    ctl = ctl.next_webbing(id, &models, &band).unwrap();
+                }
+                let (mut x, mut loaded_max, mut bends) = (0.0, 0.0, 0);
+                while (x - band.target).abs() > band.tolerance && bends < band.max_bends {
+                    let (u, _) = ctl.decide(x, &band).unwrap();
+                    if u == 0.0 {
+                        break;
+                    }
+                    let next = plant(x, u, &mut loaded_max);
+                    ctl.observe(x, u, next).unwrap();
+                    x = next;
+                    bends += 1;
+                }
+                assert!(x <= band.target + band.tolerance, "{name} overbent: {x}");
+                assert!((x - band.target).abs() <= band.tolerance, "{name}: {x}");
+                bends_per_webbing.push(bends);
+                errors.push((x - band.target).abs());
+            }
+            let AnyController::ChanceGardiner(c) = &ctl else {
+                panic!("{name}: not the chance rule");
+            };
+            let b = c.batch();
+            if name == "gardiner-chance-batch" {
+                assert!(b.bends >= 5, "{b:?}");
+                assert!((b.mean - lambda).abs() < 0.01, "{b:?}");
+                assert!(b.sd < 0.02, "{b:?}");
+                assert!(
+                    bends_per_webbing[1..]
+                        .iter()
+                        .all(|&n| n <= bends_per_webbing[0]),
+                    "{bends_per_webbing:?}"
+                );
+                // Aimed with the learned scale, the later webbings land near the target (the
+                // first, aimed with the prior's margin, 0.5 deg above it).
+                assert!(
+                    errors[1..].iter().all(|&e| e < 0.1f64.to_radians()),
+                    "{errors:?}"
+                );
+            } else {
+                assert_eq!(b, crate::BatchScale::prior(0.10));
+                // The fixed rule lands where its prior margin puts it, every time.
+                assert!(
+                    errors.iter().all(|&e| e > 0.4f64.to_radians()),
+                    "{errors:?}"
+                );
+            }
         }
     }
 

@@ -153,7 +153,7 @@ impl Default for PlateSettings {
             seed: 1,
             controller: ControllerId::Chance {
                 model: crate::control::ModelKind::Gp,
-                online: true,
+                learning: mpc::select::Learning::Online,
             },
             strategies: Strategy::all(),
             batch: Batch::Nominal,

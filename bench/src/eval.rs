@@ -1299,7 +1299,7 @@ mod tests {
         let r = run_closed_loop(&mut p, plant.clone(), 0.0, &lim(15.0), 0.0, 1).unwrap();
         assert!(r.success && r.bends() >= 1, "{r:?}");
         let learned = |p: &Policy<'_>| match p {
-            Policy::ChanceOnline { ctl, learned } => (ctl.model().model.gp.len(), *learned),
+            Policy::ChanceOnline { ctl, learned, .. } => (ctl.model().model.gp.len(), *learned),
             _ => panic!("not the online controller"),
         };
         assert_eq!(learned(&p), (n0 + r.bends(), r.bends()));

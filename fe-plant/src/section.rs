@@ -105,38 +105,7 @@ impl Section {
         trial: Option<&mut [FiberState]>,
     ) -> SectionResponse {
         debug_assert_eq!(committed.len(), self.fibers);
-        let m = &self.material;
-        let get = |i: usize| committed[i];
-        match (self.kind, trial) {
-            // Perfectly plastic (the default): the same law without the hardening terms.
-            (SectionKind::Uniaxial, Some(t)) if m.hardening_modulus == 0.0 => {
-                self.integrate(get, eps0, kappa, |st, eps| epp_trial(m, st, eps), t)
-            }
-            (SectionKind::Uniaxial, Some(t)) => {
-                self.integrate(get, eps0, kappa, |st, eps| uniaxial_trial(m, st, eps), t)
-            }
-            (SectionKind::Uniaxial, None) => self.integrate(
-                get,
-                eps0,
-                kappa,
-                |st, eps| uniaxial_trial(m, st, eps),
-                Discard,
-            ),
-            (SectionKind::PlaneStrain, Some(t)) => self.integrate(
-                get,
-                eps0,
-                kappa,
-                |st, eps| plane_strain_trial(m, st, eps),
-                t,
-            ),
-            (SectionKind::PlaneStrain, None) => self.integrate(
-                get,
-                eps0,
-                kappa,
-                |st, eps| plane_strain_trial(m, st, eps),
-                Discard,
-            ),
-        }
+        self.by_fiber(|i| committed[i], eps0, kappa, trial)
     }
 
     /// [`Section::evaluate`] on fiber states held field by field ([`Fibers`]), the layout of
@@ -151,11 +120,28 @@ impl Section {
         trial: Option<FibersMut<'_>>,
     ) -> SectionResponse {
         debug_assert_eq!(committed.len(), self.fibers);
+        if self.kind == SectionKind::Uniaxial && self.material.hardening_modulus == 0.0 {
+            return self.integrate_epp_on(simd_arch(), committed, eps0, kappa, trial);
+        }
+        self.by_fiber(|i| committed.get(i), eps0, kappa, trial)
+    }
+
+    /// The section's fiber law, fiber by fiber, on the committed states `committed(i)`, the
+    /// trial states into `trial` if given.
+    #[inline(always)]
+    fn by_fiber(
+        &self,
+        committed: impl Fn(usize) -> FiberState,
+        eps0: f64,
+        kappa: f64,
+        trial: Option<impl TrialSink>,
+    ) -> SectionResponse {
         let m = &self.material;
-        let get = |i: usize| committed.get(i);
+        let get = committed;
         match (self.kind, trial) {
-            (SectionKind::Uniaxial, t) if m.hardening_modulus == 0.0 => {
-                self.integrate_epp_on(simd_arch(), committed, eps0, kappa, t)
+            // Perfectly plastic (the default): the same law without the hardening terms.
+            (SectionKind::Uniaxial, Some(t)) if m.hardening_modulus == 0.0 => {
+                self.integrate(get, eps0, kappa, |st, eps| epp_trial(m, st, eps), t)
             }
             (SectionKind::Uniaxial, Some(t)) => {
                 self.integrate(get, eps0, kappa, |st, eps| uniaxial_trial(m, st, eps), t)

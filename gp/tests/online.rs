@@ -185,3 +185,58 @@ fn a_grown_model_saves_and_loads_as_itself() {
         serde_json::json!({"x_mean": [0.0], "x_std": [0.0], "y_mean": 0.0, "y_std": 1.0});
     assert!(GaussianProcess::from_json(&v.to_string()).is_err());
 }
+
+#[test]
+fn a_hyperparameter_refit_of_a_grown_model_is_a_fit_of_its_data() {
+    // A model fitted on 60 points and grown by 40 observations whose law differs (a larger
+    // amplitude, as a batch off the training data): the refit from its own hyperparameters
+    // is the maximum-likelihood fit of all 100 points from that start (the same kernel,
+    // bit for bit), its likelihood at least the grown model's, and its noise estimate moved.
+    let (x, mut y) = data(100, 7);
+    for v in &mut y[60..] {
+        *v *= 3.0;
+    }
+    let opts = GpOptions {
+        restarts: 2,
+        seed: 5,
+        normalize_x: true,
+        normalize_y: true,
+        ..GpOptions::default()
+    };
+    let kernel = Kernel::constant_rbf_white(
+        Hyper::new(1.0, 1e-5, 1e5),
+        Hyper::new(1.0, 1e-5, 1e5),
+        Hyper::new(1e-2, 1e-10, 1.0),
+    );
+    let mut grown = GaussianProcess::fit(kernel, &x[..120], 2, &y[..60], &opts).unwrap();
+    for i in 60..100 {
+        grown.add_observation(&x[2 * i..2 * i + 2], y[i]).unwrap();
+    }
+    let refit = grown.refit_hyperparameters().unwrap();
+    let direct = GaussianProcess::fit(
+        grown.kernel().clone(),
+        &x,
+        2,
+        &y,
+        &GpOptions {
+            restarts: 0,
+            ..opts.clone()
+        },
+    )
+    .unwrap();
+    assert_eq!(refit.kernel().theta(), direct.kernel().theta());
+    assert_eq!(
+        refit.log_marginal_likelihood().to_bits(),
+        direct.log_marginal_likelihood().to_bits()
+    );
+    // The grown model's likelihood is that of its data with its hyperparameters after a
+    // renormalisation; compare on one footing, the refit's normalisation.
+    let at_start = refit.lml_at(&grown.kernel().theta()).unwrap().0;
+    assert!(
+        refit.log_marginal_likelihood() >= at_start - 1e-9,
+        "{} < {at_start}",
+        refit.log_marginal_likelihood()
+    );
+    assert_ne!(refit.kernel().theta(), grown.kernel().theta());
+    assert_eq!(refit.len(), 100);
+}

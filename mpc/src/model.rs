@@ -414,6 +414,14 @@ impl GpEnhanced {
         Ok(())
     }
 
+    /// Refits the GP's hyperparameters by maximum likelihood on every bend it holds (the
+    /// trained data and the observed bends), from the present ones, without restarts
+    /// ([`gp::GaussianProcess::refit_hyperparameters`]).
+    pub fn refit_hyperparameters(&mut self) -> Result<(), MpcError> {
+        self.gp = self.gp.refit_hyperparameters()?;
+        Ok(())
+    }
+
     /// The GP residual `m(x, u)` alone \[rad\] (a history-aware model's at
     /// [`Self::default_history`]).
     pub fn residual(&self, x: f64, u: f64) -> f64 {

@@ -106,8 +106,13 @@ pub enum Learning {
     /// `gp-chance-online`: the GP learns every measured bend (its measured start, input and
     /// measured result) by a rank-one extension of its factor, hyperparameters fixed; it
     /// forgets the oldest past [`ONLINE_MEMORY`] bends. What it learns is local: the residual
-    /// near the bends it saw.
-    Online,
+    /// near the bends it saw. `gp-chance-online-refitN`: its hyperparameters are also refitted
+    /// by maximum likelihood on everything it holds after every `N` measured bends
+    /// ([`crate::GpEnhanced::refit_hyperparameters`]).
+    Online {
+        /// Bends between refits of the hyperparameters (`None`: never).
+        refit_every: Option<usize>,
+    },
     /// `gp-chance-batch`, `gardiner-chance-batch`: the batch's springback scale, one number
     /// with its uncertainty ([`crate::BatchScale`]), from every measured bend; the model stays
     /// the nominal one. What it learns is global: a scale seen at one angle applies at all.
@@ -115,12 +120,34 @@ pub enum Learning {
 }
 
 impl Learning {
-    /// The id's suffix: `""`, `"-online"`, `"-batch"`.
-    pub fn suffix(self) -> &'static str {
+    /// `gp-chance-online`'s learning, without refits.
+    pub const ONLINE: Learning = Learning::Online { refit_every: None };
+
+    /// The id's suffix: `""`, `"-online"`, `"-online-refitN"`, `"-batch"`.
+    pub fn suffix(self) -> String {
         match self {
-            Learning::Fixed => "",
-            Learning::Online => "-online",
-            Learning::Batch => "-batch",
+            Learning::Fixed => String::new(),
+            Learning::Online { refit_every: None } => "-online".into(),
+            Learning::Online {
+                refit_every: Some(n),
+            } => format!("-online-refit{n}"),
+            Learning::Batch => "-batch".into(),
+        }
+    }
+
+    /// The learning of an id's suffix after `-chance` ([`Learning::suffix`]).
+    fn parse(rest: &str) -> Option<Learning> {
+        match rest {
+            "" => Some(Learning::Fixed),
+            "-online" => Some(Learning::ONLINE),
+            "-batch" => Some(Learning::Batch),
+            r => r
+                .strip_prefix("-online-refit")
+                .and_then(|n| n.parse::<usize>().ok())
+                .filter(|&n| n > 0)
+                .map(|n| Learning::Online {
+                    refit_every: Some(n),
+                }),
         }
     }
 }
@@ -145,10 +172,10 @@ impl ControllerId {
         }
         for (model, learning) in [
             (ModelKind::Gp, Learning::Fixed),
-            (ModelKind::Gp, Learning::Online),
+            (ModelKind::Gp, Learning::ONLINE),
             (ModelKind::Gardiner, Learning::Fixed),
             (ModelKind::GpHistory, Learning::Fixed),
-            (ModelKind::GpHistory, Learning::Online),
+            (ModelKind::GpHistory, Learning::ONLINE),
             (ModelKind::Gp, Learning::Batch),
             (ModelKind::Gardiner, Learning::Batch),
         ] {
@@ -184,7 +211,7 @@ impl ControllerId {
         matches!(
             self,
             ControllerId::Chance {
-                learning: Learning::Online | Learning::Batch,
+                learning: Learning::Online { .. } | Learning::Batch,
                 ..
             }
         )
@@ -233,31 +260,21 @@ impl FromStr for ControllerId {
                 })
             }
             "gp" | "gph" => return Ok(ControllerId::Paper { model: s.parse()? }),
-            "gp-chance"
-            | "gph-chance"
-            | "gardiner-chance"
-            | "gp-chance-online"
-            | "gph-chance-online"
-            | "gp-chance-batch"
-            | "gph-chance-batch"
-            | "gardiner-chance-batch" => {
-                let (model, rest) = s.split_once("-chance").unwrap_or((s, ""));
-                return Ok(ControllerId::Chance {
-                    model: model.parse()?,
-                    learning: match rest {
-                        "-online" => Learning::Online,
-                        "-batch" => Learning::Batch,
-                        _ => Learning::Fixed,
-                    },
-                });
-            }
             _ => {}
         }
         let bad = || {
             format!(
-                "unknown controller '{s}' (gardiner, gp, gph, oracle, secant, gp-chance, gp-chance-online, gp-chance-batch, gph-chance, gph-chance-online, gph-chance-batch, gardiner-chance, gardiner-chance-batch, or MODEL-TAIL-qrN[-mM] with MODEL gardiner|gp|gph, TAIL zero|hold, e.g. gp-zero-qr1000)"
+                "unknown controller '{s}' (gardiner, gp, gph, oracle, secant, MODEL-chance[-online[-refitN]|-batch] with MODEL gp|gph (gardiner: -chance, -chance-batch), e.g. gp-chance-online, or MODEL-TAIL-qrN[-mM] with MODEL gardiner|gp|gph, TAIL zero|hold, e.g. gp-zero-qr1000)"
             )
         };
+        if let Some((model, rest)) = s.split_once("-chance") {
+            let model: ModelKind = model.parse().map_err(|_| bad())?;
+            let learning = Learning::parse(rest).ok_or_else(bad)?;
+            if model == ModelKind::Gardiner && matches!(learning, Learning::Online { .. }) {
+                return Err(bad());
+            }
+            return Ok(ControllerId::Chance { model, learning });
+        }
         let mut it = s.splitn(3, '-');
         let (m, t, q) = match (it.next(), it.next(), it.next()) {
             (Some(m), Some(t), Some(q)) => (m, t, q),
@@ -386,6 +403,10 @@ pub enum AnyController<'a> {
         ctl: Box<ChanceController<WithHistory<GpEnhanced>>>,
         /// Bends learned so far (at most [`ONLINE_MEMORY`]).
         learned: usize,
+        /// Bends between refits of the hyperparameters (`None`: never).
+        refit_every: Option<usize>,
+        /// Bends measured since the batch began (the refits' clock).
+        seen: usize,
     },
     /// The secant rule.
     Secant {
@@ -432,8 +453,17 @@ impl<'a> AnyController<'a> {
     pub fn observe(&mut self, xm: f64, u: f64, xm_next: f64) -> Result<(), MpcError> {
         match self {
             AnyController::Secant { last_springback } => *last_springback = Some(xm + u - xm_next),
-            AnyController::ChanceOnline { ctl, learned } => {
+            AnyController::ChanceOnline {
+                ctl,
+                learned,
+                refit_every,
+                seen,
+            } => {
                 learn(ctl, learned, xm, u, xm_next)?;
+                *seen += 1;
+                if refit_every.is_some_and(|n| *seen % n == 0) {
+                    ctl.model_mut().model.refit_hyperparameters()?;
+                }
                 ctl.model_mut().bend(xm, u);
             }
             AnyController::Gp(c) => c.model_mut().bend(xm, u),
@@ -489,7 +519,12 @@ impl<'a> AnyController<'a> {
         lim: &Band,
     ) -> Result<AnyController<'a>, MpcError> {
         match self {
-            AnyController::ChanceOnline { ctl, learned } => {
+            AnyController::ChanceOnline {
+                ctl,
+                learned,
+                refit_every,
+                seen,
+            } => {
                 let p = problem(lim.target, 1.0, Tail::Zero);
                 let cs = *ctl.settings();
                 // The next webbing is flat and virgin: what was learned stays, the history not.
@@ -497,6 +532,8 @@ impl<'a> AnyController<'a> {
                 Ok(AnyController::ChanceOnline {
                     ctl: Box::new(ChanceController::new(model, p, lim.tolerance, cs)?),
                     learned,
+                    refit_every,
+                    seen,
                 })
             }
             // A rule that learns its batch's scale hands it on.
@@ -577,7 +614,7 @@ impl<'a> AnyController<'a> {
                 let p = problem(lim.target, 1.0, Tail::Zero);
                 let cs = ChanceSettings::default();
                 match (model, learning) {
-                    (ModelKind::Gardiner, Learning::Online) => {
+                    (ModelKind::Gardiner, Learning::Online { .. }) => {
                         return Err(MpcError::Invalid {
                             field: "controller",
                             reason: format!("'{id}': Gardiner's model has no GP to learn with"),
@@ -590,11 +627,13 @@ impl<'a> AnyController<'a> {
                     (kind, Learning::Fixed | Learning::Batch) => AnyController::ChanceGp(
                         with_learning(ChanceController::new(gp(kind)?, p, tol, cs)?, learning),
                     ),
-                    (kind, Learning::Online) => {
+                    (kind, Learning::Online { refit_every }) => {
                         let own = WithHistory::new(models.gp_of(kind, id)?.clone());
                         AnyController::ChanceOnline {
                             ctl: Box::new(ChanceController::new(own, p, tol, cs)?),
                             learned: 0,
+                            refit_every,
+                            seen: 0,
                         }
                     }
                 }
@@ -690,12 +729,29 @@ mod tests {
         }
     }
 
-    /// An exact plant: Gardiner's law with `c` and the memory of a perfectly plastic strip
-    /// (the released angle follows the largest loaded angle; a re-bend inside it is elastic).
-    fn gardiner_plant(c: f64, x: f64, u: f64, loaded_max: &mut f64) -> f64 {
-        if x + u > *loaded_max {
-            *loaded_max = x + u;
-            crate::model::gardiner(x + u, c)
+    /// A 20-deg target with the paper's band, input bound and bend budget.
+    fn band_20() -> Band {
+        Band {
+            target: 20f64.to_radians(),
+            tolerance: 0.65f64.to_radians(),
+            u_max: MpcProblem::paper().u_max,
+            max_bends: 5,
+        }
+    }
+
+    /// An exact plant: Gardiner's law with `c`, its springback times `scale` (a batch), and
+    /// the memory of a perfectly plastic strip (the released angle follows the largest loaded
+    /// angle; a re-bend inside it is elastic).
+    fn gardiner_plant(c: f64, scale: f64, x: f64, u: f64, loaded_max: &mut f64) -> f64 {
+        let a = x + u;
+        if a > *loaded_max {
+            *loaded_max = a;
+            let g = crate::model::gardiner(a, c);
+            if scale == 1.0 {
+                g
+            } else {
+                a - scale * (a - g)
+            }
         } else {
             x
         }
@@ -706,12 +762,7 @@ mod tests {
         // Before its first bend `gardiner-chance-batch` decides as `gardiner-chance`, bit for
         // bit, at every angle.
         let models = Models::gardiner(Gardiner::new(0.024).unwrap());
-        let band = Band {
-            target: 20f64.to_radians(),
-            tolerance: 0.65f64.to_radians(),
-            u_max: MpcProblem::paper().u_max,
-            max_bends: 5,
-        };
+        let band = band_20();
         let mut fixed =
             AnyController::new("gardiner-chance".parse().unwrap(), &models, &band).unwrap();
         let mut batch =
@@ -741,22 +792,8 @@ mod tests {
         // lands near the target; the fixed rule keeps its prior and its margin. (A batch
         // beyond the prior's 10 % spread, such as 0.65, overbends both on the first webbing.)
         let (c, lambda) = (0.024, 0.8);
-        let plant = |x: f64, u: f64, loaded_max: &mut f64| {
-            let a = x + u;
-            if a > *loaded_max {
-                *loaded_max = a;
-                a - lambda * (a - crate::model::gardiner(a, c))
-            } else {
-                x
-            }
-        };
         let models = Models::gardiner(Gardiner::new(c).unwrap());
-        let band = Band {
-            target: 20f64.to_radians(),
-            tolerance: 0.65f64.to_radians(),
-            u_max: MpcProblem::paper().u_max,
-            max_bends: 5,
-        };
+        let band = band_20();
         for name in ["gardiner-chance-batch", "gardiner-chance"] {
             let id: ControllerId = name.parse().unwrap();
             let mut ctl = AnyController::new(id, &models, &band).unwrap();
@@ -771,7 +808,7 @@ mod tests {
                     if u == 0.0 {
                         break;
                     }
-                    let next = plant(x, u, &mut loaded_max);
+                    let next = gardiner_plant(c, lambda, x, u, &mut loaded_max);
                     ctl.observe(x, u, next).unwrap();
                     x = next;
                     bends += 1;
@@ -816,12 +853,7 @@ mod tests {
     fn every_rule_bends_an_exact_plant_into_its_band() {
         let c = 0.024;
         let models = Models::gardiner(Gardiner::new(c).unwrap());
-        let band = Band {
-            target: 20f64.to_radians(),
-            tolerance: 0.65f64.to_radians(),
-            u_max: MpcProblem::paper().u_max,
-            max_bends: 5,
-        };
+        let band = band_20();
         // (The paper's Q/R = 10 aims short and then declines a re-bend whose R u^2 costs more
         // than the error it removes: it is not among these.)
         for id in ["gardiner-zero-qr1000", "gardiner-chance", "secant"] {
@@ -833,7 +865,7 @@ mod tests {
             while (x - band.target).abs() > band.tolerance && bends < band.max_bends {
                 let (u, predicted) = ctl.decide(x, &band).unwrap();
                 assert!(u > 0.0 && u <= band.u_max, "{id}: {u}");
-                let next = gardiner_plant(c, x, u, &mut loaded_max);
+                let next = gardiner_plant(c, 1.0, x, u, &mut loaded_max);
                 if id.to_string() != "secant" || bends > 0 {
                     // A model-based rule predicts the exact plant; the secant rule aims.
                     assert!(predicted.is_finite(), "{id}");

@@ -153,7 +153,7 @@ impl Default for PlateSettings {
             seed: 1,
             controller: ControllerId::Chance {
                 model: crate::control::ModelKind::Gp,
-                learning: mpc::select::Learning::Online,
+                learning: mpc::select::Learning::ONLINE,
             },
             strategies: Strategy::all(),
             batch: Batch::Nominal,

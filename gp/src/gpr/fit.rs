@@ -211,6 +211,26 @@ impl GaussianProcess {
         Ok(())
     }
 
+    /// The same data fitted again by maximum likelihood, starting from this model's
+    /// hyperparameters with no random restart (the fit's other options kept): the periodic
+    /// refit of a model that grew by [`GaussianProcess::add_observation`]. The normalisation
+    /// is recomputed from the data, as a fit does; the likelihood at the result is at least
+    /// the one at the start (a local search from it).
+    pub fn refit_hyperparameters(&self) -> Result<Self, GpError> {
+        let opts = GpOptions {
+            optimize: true,
+            restarts: 0,
+            ..self.options.clone()
+        };
+        Self::fit(
+            self.kernel.clone(),
+            &self.x_raw,
+            self.dim,
+            &self.y_raw,
+            &opts,
+        )
+    }
+
     /// The same model conditioned from scratch, O(n^3), on its data with its hyperparameters,
     /// normalisation and jitter: the reference [`GaussianProcess::add_observation`] is tested
     /// against, and a way to drop observations (`keep` selects the rows kept).

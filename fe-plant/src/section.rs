@@ -30,6 +30,19 @@ pub struct SectionResponse {
     pub tangent: [[f64; 2]; 2],
 }
 
+impl SectionResponse {
+    /// Adds one fiber's force `fa = sigma_i A_i` and stiffness `ka = Et_i A_i` at height `y`:
+    /// `N += fa`, `M -= fa y`, `k_s += ka [[1, -y], [-y, y^2]]` (upper triangle).
+    #[inline(always)]
+    fn add_fiber(&mut self, fa: f64, ka: f64, y: f64) {
+        self.axial += fa;
+        self.moment -= fa * y;
+        self.tangent[0][0] += ka;
+        self.tangent[0][1] -= ka * y;
+        self.tangent[1][1] += ka * y * y;
+    }
+}
+
 /// A rectangular layered section at one integration point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Section {
@@ -190,13 +203,7 @@ impl Section {
             let st = committed(i);
             let y = self.height_in_layers(i, h);
             let r = law(st, eps0 - y * kappa);
-            let fa = r.stress * area;
-            let ka = r.tangent * area;
-            out.axial += fa;
-            out.moment -= fa * y;
-            out.tangent[0][0] += ka;
-            out.tangent[0][1] -= ka * y;
-            out.tangent[1][1] += ka * y * y;
+            out.add_fiber(r.stress * area, r.tangent * area, y);
             sink.put(i, r.state);
         }
         out.tangent[1][0] = out.tangent[0][1];
@@ -386,13 +393,7 @@ impl pulp::WithSimd for EppSection<'_, '_> {
         for i in blocks * SUM_LANES..sec.fibers {
             let y = sec.height_in_layers(i, h);
             let r = epp_trial(m, c.get(i), self.eps0 - y * self.kappa);
-            let fa = r.stress * area_s;
-            let ka = r.tangent * area_s;
-            out.axial += fa;
-            out.moment -= fa * y;
-            out.tangent[0][0] += ka;
-            out.tangent[0][1] -= ka * y;
-            out.tangent[1][1] += ka * y * y;
+            out.add_fiber(r.stress * area_s, r.tangent * area_s, y);
             if let Some(t) = trial.as_mut() {
                 t.set(i, r.state);
             }

@@ -3,6 +3,26 @@
 use gp::{GaussianProcess, GpOptions, Hyper, Kernel};
 use rand::{Rng, SeedableRng};
 
+/// The paper's kernel with wide bounds.
+fn paper_kernel() -> Kernel {
+    Kernel::constant_rbf_white(
+        Hyper::new(1.0, 1e-5, 1e5),
+        Hyper::new(1.0, 1e-5, 1e5),
+        Hyper::new(1e-2, 1e-10, 1.0),
+    )
+}
+
+/// Normalised inputs and targets, `restarts` random restarts seeded by `seed`.
+fn options(restarts: usize, seed: u64) -> GpOptions {
+    GpOptions {
+        restarts,
+        seed,
+        normalize_x: true,
+        normalize_y: true,
+        ..GpOptions::default()
+    }
+}
+
 fn data(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut x = Vec::new();
@@ -37,13 +57,7 @@ fn online_additions_equal_a_refit_from_scratch() {
 
 fn check(kernel: Kernel) {
     let (x, y) = data(120, 3);
-    let opts = GpOptions {
-        restarts: 2,
-        seed: 5,
-        normalize_x: true,
-        normalize_y: true,
-        ..GpOptions::default()
-    };
+    let opts = options(2, 5);
     let mut online = GaussianProcess::fit(kernel, &x[..2 * 100], 2, &y[..100], &opts).unwrap();
     let theta = online.kernel().theta();
     for i in 100..120 {
@@ -105,19 +119,8 @@ fn hundreds_of_additions_keep_the_variance_of_a_fresh_factorisation() {
     // on a model fitted on 20 points, the mean and the variance must still be those of a
     // factorisation from scratch of all 320 (no drift accumulates).
     let (x, y) = data(320, 11);
-    let opts = GpOptions {
-        restarts: 1,
-        seed: 3,
-        normalize_x: true,
-        normalize_y: true,
-        ..GpOptions::default()
-    };
-    let k = Kernel::constant_rbf_white(
-        Hyper::new(1.0, 1e-5, 1e5),
-        Hyper::new(1.0, 1e-5, 1e5),
-        Hyper::new(1e-2, 1e-10, 1.0),
-    );
-    let mut online = GaussianProcess::fit(k, &x[..40], 2, &y[..20], &opts).unwrap();
+    let opts = options(1, 3);
+    let mut online = GaussianProcess::fit(paper_kernel(), &x[..40], 2, &y[..20], &opts).unwrap();
     for i in 20..320 {
         online.add_observation(&x[2 * i..2 * i + 2], y[i]).unwrap();
     }
@@ -196,19 +199,8 @@ fn a_hyperparameter_refit_of_a_grown_model_is_a_fit_of_its_data() {
     for v in &mut y[60..] {
         *v *= 3.0;
     }
-    let opts = GpOptions {
-        restarts: 2,
-        seed: 5,
-        normalize_x: true,
-        normalize_y: true,
-        ..GpOptions::default()
-    };
-    let kernel = Kernel::constant_rbf_white(
-        Hyper::new(1.0, 1e-5, 1e5),
-        Hyper::new(1.0, 1e-5, 1e5),
-        Hyper::new(1e-2, 1e-10, 1.0),
-    );
-    let mut grown = GaussianProcess::fit(kernel, &x[..120], 2, &y[..60], &opts).unwrap();
+    let opts = options(2, 5);
+    let mut grown = GaussianProcess::fit(paper_kernel(), &x[..120], 2, &y[..60], &opts).unwrap();
     for i in 60..100 {
         grown.add_observation(&x[2 * i..2 * i + 2], y[i]).unwrap();
     }

@@ -978,7 +978,6 @@ pub struct EvalReport {
     pub wall_s: f64,
 }
 
-/// A unit of work: one run of one controller on one condition.
 /// A unit of work: runs of one controller on one condition, in order. A learning controller
 /// carries what it learned from run to run (the webbings of one batch), so its runs form one
 /// job; every other run is a job of its own.

@@ -193,10 +193,4 @@ impl FibersMut<'_> {
             eps_bar: &mut self.eps_bar[range],
         }
     }
-
-    /// The whole run again, for a shorter borrow.
-    pub fn reborrow(&mut self) -> FibersMut<'_> {
-        let n = self.len();
-        self.sub(0..n)
-    }
 }

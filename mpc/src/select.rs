@@ -98,7 +98,8 @@ pub enum ControllerId {
 
 /// What a chance controller learns while it bends, from webbing to webbing of one batch (a
 /// cell of the evaluation: its runs), starting again from the nominal model for every new
-/// batch. The two ways exclude each other: both would take the same residuals as evidence.
+/// batch. `Online` and `Batch` exclude each other: both would take the same residuals as
+/// evidence.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Learning {
     /// Nothing (`gp-chance`).

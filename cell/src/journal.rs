@@ -100,111 +100,18 @@ impl Journal {
     /// `request_id` already journaled returns that session (`Ok((record, false))`) when the
     /// spec is the same, and [`CellError::Field`] `request_id` when it is not.
     pub fn create(&mut self, spec: &SessionSpec) -> Result<(SessionRecord, bool), CellError> {
-        let text = serde_json::to_string(spec).map_err(|e| CellError::Internal(e.to_string()))?;
-        if let Some(r) = &spec.request_id {
-            let found: Option<(String, String)> = self
-                .db
-                .query_row(
-                    "SELECT id, spec FROM sessions WHERE request_id = ?1",
-                    [r],
-                    |row| Ok((row.get(0)?, row.get(1)?)),
-                )
-                .optional()
-                .map_err(sql)?;
-            if let Some((id, stored)) = found {
-                if stored != text {
-                    return Err(CellError::Conflict(format!(
-                        "request_id '{r}' created session {id} with another body: {stored}"
-                    )));
-                }
-                let rec = self
-                    .session(&id)?
-                    .ok_or_else(|| CellError::Journal(format!("session {id} vanished")))?;
-                return Ok((rec, false));
-            }
-        }
-        let created_ms = now_ms();
         let tx = self
             .db
             .transaction_with_behavior(TransactionBehavior::Immediate)
             .map_err(sql)?;
-        let seq: i64 = tx
-            .query_row("SELECT COALESCE(MAX(seq), 0) + 1 FROM sessions", [], |r| {
-                r.get(0)
-            })
-            .map_err(sql)?;
-        let id = format!("s{seq:06}");
-        tx.execute(
-            "INSERT INTO sessions (seq, id, created_ms, spec, request_id) VALUES (?1, ?2, ?3, ?4, ?5)",
-            params![seq, id, created_ms, text, spec.request_id],
-        )
-        .map_err(sql)?;
+        let out = create_in(&tx, spec)?;
         tx.commit().map_err(sql)?;
-        Ok((
-            SessionRecord {
-                id,
-                created_ms,
-                spec: spec.clone(),
-                history: Vec::new(),
-            },
-            true,
-        ))
+        Ok(out)
     }
 
     /// The session `id` with its history, if it exists.
     pub fn session(&self, id: &str) -> Result<Option<SessionRecord>, CellError> {
-        let row = self
-            .db
-            .prepare_cached("SELECT created_ms, spec FROM sessions WHERE id = ?1")
-            .map_err(sql)?
-            .query_row([id], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?)))
-            .optional()
-            .map_err(sql)?;
-        let Some((created_ms, spec)) = row else {
-            return Ok(None);
-        };
-        let spec: SessionSpec = serde_json::from_str(&spec)
-            .map_err(|e| CellError::Journal(format!("session {id}: stored spec: {e}")))?;
-        let mut st = self
-            .db
-            .prepare_cached(
-                "SELECT k, request_id, request, reply, ts_ms FROM measurements
-                 WHERE session = ?1 ORDER BY k",
-            )
-            .map_err(sql)?;
-        let rows = st
-            .query_map([id], |r| {
-                Ok((
-                    r.get::<_, i64>(0)?,
-                    r.get::<_, String>(1)?,
-                    r.get::<_, String>(2)?,
-                    r.get::<_, String>(3)?,
-                    r.get::<_, i64>(4)?,
-                ))
-            })
-            .map_err(sql)?;
-        let mut history = Vec::new();
-        for row in rows {
-            let (k, request_id, request, reply, ts_ms) = row.map_err(sql)?;
-            let bad = |e: serde_json::Error| {
-                CellError::Journal(format!("session {id} measurement {k}: {e}"))
-            };
-            let req: crate::server::MeasurementRequest =
-                serde_json::from_str(&request).map_err(bad)?;
-            history.push(Entry {
-                k: usize::try_from(k).unwrap_or(0),
-                request_id,
-                angle_deg: req.angle_deg,
-                decision: serde_json::from_str(&reply).map_err(bad)?,
-                ts_ms,
-            });
-        }
-        Ok(Some(SessionRecord {
-            id: id.to_string(),
-            created_ms,
-            spec,
-            history,
-        }))
+        session_on(&self.db, id)
     }
 
     /// Measurements journaled for session `id`.
@@ -290,52 +197,25 @@ impl Journal {
         rows.collect::<Result<Vec<_>, _>>().map_err(sql)
     }
 
-    /// Journals a batch of measurements in one transaction (one `fsync`: group commit). Each
-    /// is first checked as [`Writer`] documents; the outcomes come back in order.
-    pub fn append_batch(&mut self, batch: &[Append]) -> Result<Vec<Appended>, CellError> {
+    /// Journals a batch of measurements and session creations in one transaction (one
+    /// `fsync`: group commit), in order. Each measurement is first checked as [`Writer`]
+    /// documents; a creation is [`Journal::create`]'s, whose refusal (a request id with
+    /// another body) is that item's outcome alone. The outcomes come back in order.
+    pub fn write_batch(&mut self, batch: &[Work]) -> Result<Vec<Written>, CellError> {
         let ts = now_ms();
         let tx = self
             .db
             .transaction_with_behavior(TransactionBehavior::Immediate)
             .map_err(sql)?;
         let mut out = Vec::with_capacity(batch.len());
-        for a in batch {
-            let stored: Option<(String, String)> = tx
-                .prepare_cached(
-                    "SELECT request, reply FROM measurements WHERE session = ?1 AND request_id = ?2",
-                )
-                .map_err(sql)?
-                .query_row([&a.session, &a.request_id], |r| Ok((r.get(0)?, r.get(1)?)))
-                .optional()
-                .map_err(sql)?;
-            if let Some((request, reply)) = stored {
-                out.push(Appended::Retried { request, reply });
-                continue;
-            }
-            let n: i64 = tx
-                .prepare_cached("SELECT COUNT(*) FROM measurements WHERE session = ?1")
-                .map_err(sql)?
-                .query_row([&a.session], |r| r.get(0))
-                .map_err(sql)?;
-            if usize::try_from(n).unwrap_or(usize::MAX) != a.k {
-                out.push(Appended::Raced);
-                continue;
-            }
-            tx.prepare_cached(
-                "INSERT INTO measurements (session, k, request_id, request, reply, ts_ms)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
-            )
-            .map_err(sql)?
-            .execute(params![
-                a.session,
-                i64::try_from(a.k).unwrap_or(i64::MAX),
-                a.request_id,
-                a.request,
-                a.reply,
-                ts
-            ])
-            .map_err(sql)?;
-            out.push(Appended::Done);
+        for w in batch {
+            out.push(match w {
+                Work::Append(a) => Written::Appended(append_in(&tx, a, ts)?),
+                Work::Create(spec) => Written::Created(match create_in(&tx, spec) {
+                    Err(e @ CellError::Conflict(_)) => Err(e),
+                    other => Ok(other?),
+                }),
+            });
         }
         tx.commit().map_err(sql)?;
         Ok(out)
@@ -367,6 +247,163 @@ impl Journal {
             .map_err(sql)?;
         rows.collect::<Result<Vec<_>, _>>().map_err(sql)
     }
+}
+
+/// The session `id` with its history, if it exists, read on `db` (a connection or an open
+/// transaction).
+fn session_on(db: &Connection, id: &str) -> Result<Option<SessionRecord>, CellError> {
+    let row = db
+        .prepare_cached("SELECT created_ms, spec FROM sessions WHERE id = ?1")
+        .map_err(sql)?
+        .query_row([id], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?)))
+        .optional()
+        .map_err(sql)?;
+    let Some((created_ms, spec)) = row else {
+        return Ok(None);
+    };
+    let spec: SessionSpec = serde_json::from_str(&spec)
+        .map_err(|e| CellError::Journal(format!("session {id}: stored spec: {e}")))?;
+    let mut st = db
+        .prepare_cached(
+            "SELECT k, request_id, request, reply, ts_ms FROM measurements
+             WHERE session = ?1 ORDER BY k",
+        )
+        .map_err(sql)?;
+    let rows = st
+        .query_map([id], |r| {
+            Ok((
+                r.get::<_, i64>(0)?,
+                r.get::<_, String>(1)?,
+                r.get::<_, String>(2)?,
+                r.get::<_, String>(3)?,
+                r.get::<_, i64>(4)?,
+            ))
+        })
+        .map_err(sql)?;
+    let mut history = Vec::new();
+    for row in rows {
+        let (k, request_id, request, reply, ts_ms) = row.map_err(sql)?;
+        let bad =
+            |e: serde_json::Error| CellError::Journal(format!("session {id} measurement {k}: {e}"));
+        let req: crate::server::MeasurementRequest = serde_json::from_str(&request).map_err(bad)?;
+        history.push(Entry {
+            k: usize::try_from(k).unwrap_or(0),
+            request_id,
+            angle_deg: req.angle_deg,
+            decision: serde_json::from_str(&reply).map_err(bad)?,
+            ts_ms,
+        });
+    }
+    Ok(Some(SessionRecord {
+        id: id.to_string(),
+        created_ms,
+        spec,
+        history,
+    }))
+}
+
+/// Creates a session inside the open transaction `db` (see [`Journal::create`]).
+fn create_in(db: &Connection, spec: &SessionSpec) -> Result<(SessionRecord, bool), CellError> {
+    let text = serde_json::to_string(spec).map_err(|e| CellError::Internal(e.to_string()))?;
+    if let Some(r) = &spec.request_id {
+        let found: Option<(String, String)> = db
+            .query_row(
+                "SELECT id, spec FROM sessions WHERE request_id = ?1",
+                [r],
+                |row| Ok((row.get(0)?, row.get(1)?)),
+            )
+            .optional()
+            .map_err(sql)?;
+        if let Some((id, stored)) = found {
+            if stored != text {
+                return Err(CellError::Conflict(format!(
+                    "request_id '{r}' created session {id} with another body: {stored}"
+                )));
+            }
+            let rec = session_on(db, &id)?
+                .ok_or_else(|| CellError::Journal(format!("session {id} vanished")))?;
+            return Ok((rec, false));
+        }
+    }
+    let created_ms = now_ms();
+    let seq: i64 = db
+        .query_row("SELECT COALESCE(MAX(seq), 0) + 1 FROM sessions", [], |r| {
+            r.get(0)
+        })
+        .map_err(sql)?;
+    let id = format!("s{seq:06}");
+    db.execute(
+        "INSERT INTO sessions (seq, id, created_ms, spec, request_id) VALUES (?1, ?2, ?3, ?4, ?5)",
+        params![seq, id, created_ms, text, spec.request_id],
+    )
+    .map_err(sql)?;
+    Ok((
+        SessionRecord {
+            id,
+            created_ms,
+            spec: spec.clone(),
+            history: Vec::new(),
+        },
+        true,
+    ))
+}
+
+/// Journals `a` inside the open transaction `db` at time `ts_ms`, unless its request id or its
+/// measurement number is already there.
+fn append_in(db: &Connection, a: &Append, ts_ms: i64) -> Result<Appended, CellError> {
+    let stored: Option<(String, String)> = db
+        .prepare_cached(
+            "SELECT request, reply FROM measurements WHERE session = ?1 AND request_id = ?2",
+        )
+        .map_err(sql)?
+        .query_row([&a.session, &a.request_id], |r| Ok((r.get(0)?, r.get(1)?)))
+        .optional()
+        .map_err(sql)?;
+    if let Some((request, reply)) = stored {
+        return Ok(Appended::Retried { request, reply });
+    }
+    let n: i64 = db
+        .prepare_cached("SELECT COUNT(*) FROM measurements WHERE session = ?1")
+        .map_err(sql)?
+        .query_row([&a.session], |r| r.get(0))
+        .map_err(sql)?;
+    if usize::try_from(n).unwrap_or(usize::MAX) != a.k {
+        return Ok(Appended::Raced);
+    }
+    db.prepare_cached(
+        "INSERT INTO measurements (session, k, request_id, request, reply, ts_ms)
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+    )
+    .map_err(sql)?
+    .execute(params![
+        a.session,
+        i64::try_from(a.k).unwrap_or(i64::MAX),
+        a.request_id,
+        a.request,
+        a.reply,
+        ts_ms
+    ])
+    .map_err(sql)?;
+    Ok(Appended::Done)
+}
+
+/// What the [`Writer`] journals.
+#[derive(Debug, Clone)]
+pub enum Work {
+    /// A measurement with its reply.
+    Append(Append),
+    /// A new session.
+    Create(SessionSpec),
+}
+
+/// What became of a [`Work`].
+#[derive(Debug)]
+pub enum Written {
+    /// The measurement's outcome.
+    Appended(Appended),
+    /// The session created (`true`) or found under its request id (`false`), or the refusal
+    /// of a request id journaled with another spec.
+    Created(Result<(SessionRecord, bool), CellError>),
 }
 
 /// A measurement to journal.
@@ -401,19 +438,16 @@ pub enum Appended {
     Raced,
 }
 
-type Job = (
-    Append,
-    std::sync::mpsc::SyncSender<Result<Appended, String>>,
-);
+type Job = (Work, std::sync::mpsc::SyncSender<Result<Written, String>>);
 
 /// The journal's writer: one thread with its own connection that commits whatever
-/// measurements are waiting in one transaction, so concurrent sessions share an `fsync`
-/// (group commit) and no reply leaves before its row is on disk.
+/// measurements and session creations are waiting in one transaction, so concurrent sessions
+/// share an `fsync` (group commit) and no reply leaves before its row is on disk.
 pub struct Writer {
     tx: std::sync::mpsc::Sender<Job>,
 }
 
-/// Most measurements one group commit takes.
+/// Most items one group commit takes.
 pub const MAX_BATCH: usize = 256;
 
 impl Writer {
@@ -432,15 +466,15 @@ impl Writer {
                             Err(_) => break,
                         }
                     }
-                    let batch: Vec<Append> = jobs.iter().map(|(a, _)| a.clone()).collect();
-                    match j.append_batch(&batch) {
+                    let (work, replies): (Vec<Work>, Vec<_>) = jobs.into_iter().unzip();
+                    match j.write_batch(&work) {
                         Ok(out) => {
-                            for ((_, reply), o) in jobs.into_iter().zip(out) {
+                            for (reply, o) in replies.into_iter().zip(out) {
                                 let _ = reply.send(Ok(o));
                             }
                         }
                         Err(e) => {
-                            for (_, reply) in jobs {
+                            for reply in replies {
                                 let _ = reply.send(Err(e.to_string()));
                             }
                         }
@@ -451,14 +485,33 @@ impl Writer {
         Ok(Self { tx })
     }
 
-    /// Journals `a`; returns once it is on disk (or known to be a retry or a race).
-    pub fn append(&self, a: Append) -> Result<Appended, CellError> {
+    fn write(&self, w: Work) -> Result<Written, CellError> {
         let (tx, rx) = std::sync::mpsc::sync_channel(1);
         self.tx
-            .send((a, tx))
+            .send((w, tx))
             .map_err(|_| CellError::Journal("the writer has stopped".into()))?;
         rx.recv()
             .map_err(|_| CellError::Journal("the writer has stopped".into()))?
             .map_err(CellError::Journal)
+    }
+
+    /// Journals `a`; returns once it is on disk (or known to be a retry or a race).
+    pub fn append(&self, a: Append) -> Result<Appended, CellError> {
+        match self.write(Work::Append(a))? {
+            Written::Appended(o) => Ok(o),
+            Written::Created(_) => {
+                Err(CellError::Internal("the writer answered a creation".into()))
+            }
+        }
+    }
+
+    /// Creates a session as [`Journal::create`] does; returns once it is on disk.
+    pub fn create(&self, spec: SessionSpec) -> Result<(SessionRecord, bool), CellError> {
+        match self.write(Work::Create(spec))? {
+            Written::Created(o) => o,
+            Written::Appended(_) => Err(CellError::Internal(
+                "the writer answered a measurement".into(),
+            )),
+        }
     }
 }

@@ -71,7 +71,7 @@ pub struct AppState {
     /// The bearer token.
     pub token: Vec<u8>,
     /// The controller of each open session after its last journaled measurement.
-    pub cache: Mutex<std::collections::HashMap<String, session::Stepper<'static>>>,
+    pub cache: Mutex<std::collections::HashMap<String, OpenSession>>,
 }
 
 /// `POST /v1/sessions/{id}/measurements`'s body.
@@ -243,13 +243,26 @@ async fn create_session(
     let spec: SessionSpec = parse(body)?;
     spec.validate()?;
     let st2 = Arc::clone(&st);
-    let spec2 = spec.clone();
-    let models = tokio::task::spawn_blocking(move || session_models(&st2, &spec2))
-        .await
-        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("worker: {e}")))??;
-    // The controller must be buildable (a GP id needs the GP).
-    session::replay(&spec, &models, &[])?;
-    let (rec, _) = with_journal(&st, move |_, j| Ok(j.create(&spec)?)).await?;
+    // The controller must be buildable (a GP id needs the GP); a new session's is cached, so
+    // its first measurement needs no journal read. The creation shares the writer's group
+    // commit with the measurements.
+    let rec = tokio::task::spawn_blocking(move || -> Result<_, ApiError> {
+        let models = session_models(&st2, &spec)?;
+        let stepper = session::Stepper::new(&spec, &models)?;
+        let (rec, created) = st2.writer.create(spec)?;
+        if created {
+            lock(&st2.cache)?.insert(
+                rec.id.clone(),
+                OpenSession {
+                    stepper,
+                    request_ids: Default::default(),
+                },
+            );
+        }
+        Ok(rec)
+    })
+    .await
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("worker: {e}")))??;
     Ok((
         StatusCode::CREATED,
         Json(json!({ "id": rec.id, "session": rec })),
@@ -302,63 +315,66 @@ fn retried(stored: &str, reply: String, text: &str, request_id: &str) -> Result<
     })
 }
 
-/// A measurement: the journal is read, the controller steps outside the journal's lock (from
-/// the open session's cached controller, or by replaying the journal, which must reproduce
-/// every journaled decision), and the decision is journaled before it is returned.
+/// An open session as the service keeps it between two measurements: its controller after
+/// the last journaled measurement and the request ids journaled so far (a retry is answered
+/// from the journal).
+pub struct OpenSession {
+    stepper: session::Stepper<'static>,
+    request_ids: std::collections::HashSet<String>,
+}
+
+/// A measurement. An open session's next measurement is decided from its cached controller
+/// without reading the journal; a retried request id, a session not in the cache (after a
+/// restart, or while another request of it is in flight) or a finished one are read from the
+/// journal, and the controller is rebuilt by replaying it, which must reproduce every
+/// journaled decision. The controller steps outside every lock, and the decision is journaled
+/// (the writer refuses a measurement number or request id already there) before it is
+/// returned.
 fn decide_measurement(
     st: &AppState,
     id: &str,
     req: &MeasurementRequest,
     text: &str,
 ) -> Result<String, ApiError> {
-    let rec = {
-        let j = lock(&st.journal)?;
-        let rec = j
-            .session(id)?
-            .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no session '{id}'")))?;
-        if let Some((stored, reply)) = j.find_request(id, &req.request_id)? {
-            return retried(&stored, reply, text, &req.request_id);
-        }
-        rec
-    };
-    if rec.done() {
-        let why = rec.history.last().and_then(|e| e.decision.reason);
-        return Err(ApiError::new(
-            StatusCode::CONFLICT,
-            format!("session '{id}' is finished ({why:?})"),
-        ));
-    }
-    let cached = lock(&st.cache)?
-        .remove(id)
-        .filter(|s| s.taken == rec.history.len());
-    let mut stepper = match cached {
-        Some(s) => s,
-        None => {
-            let models = session_models(st, &rec.spec)?;
-            let mut s = session::Stepper::new(&rec.spec, &models)?;
-            for e in &rec.history {
-                let d = s.step(e.angle_deg)?;
-                // The journal's decisions must be what the controller takes again: a changed
-                // model or code between restarts is an error, never a different answer.
-                if d != e.decision {
-                    return Err(ApiError::new(
-                        StatusCode::INTERNAL_SERVER_ERROR,
-                        format!(
-                            "session '{id}': the controller no longer reproduces journaled decision {} ({:?} vs {d:?})",
-                            e.k, e.decision
-                        ),
-                    ));
+    let cached = lock(&st.cache)?.remove(id);
+    let mut open = match cached {
+        Some(o) if !o.request_ids.contains(&req.request_id) => o,
+        cached => {
+            let (rec, stored) = {
+                let j = lock(&st.journal)?;
+                let rec = j.session(id)?.ok_or_else(|| {
+                    ApiError::new(StatusCode::NOT_FOUND, format!("no session '{id}'"))
+                })?;
+                let stored = j.find_request(id, &req.request_id)?;
+                (rec, stored)
+            };
+            if let Some((stored, reply)) = stored {
+                // A retry changes nothing: the cached controller goes back as it was.
+                if let Some(o) = cached {
+                    lock(&st.cache)?.insert(id.to_string(), o);
                 }
+                return retried(&stored, reply, text, &req.request_id);
             }
-            s
+            if rec.done() {
+                let why = rec.history.last().and_then(|e| e.decision.reason);
+                return Err(ApiError::new(
+                    StatusCode::CONFLICT,
+                    format!("session '{id}' is finished ({why:?})"),
+                ));
+            }
+            match cached.filter(|o| o.stepper.taken == rec.history.len()) {
+                Some(o) => o,
+                None => replayed(st, id, &rec)?,
+            }
         }
     };
-    let d = stepper.step(req.angle_deg)?;
+    let k = open.stepper.taken;
+    let d = open.stepper.step(req.angle_deg)?;
     let reply = serde_json::to_string(&d)
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
     let appended = st.writer.append(crate::journal::Append {
         session: id.to_string(),
-        k: rec.history.len(),
+        k,
         request_id: req.request_id.clone(),
         request: text.to_string(),
         reply: reply.clone(),
@@ -377,9 +393,38 @@ fn decide_measurement(
     }
     fault_after_append();
     if !d.done {
-        lock(&st.cache)?.insert(id.to_string(), stepper);
+        open.request_ids.insert(req.request_id.clone());
+        lock(&st.cache)?.insert(id.to_string(), open);
     }
     Ok(reply)
+}
+
+/// A session's controller rebuilt from its journal: every journaled measurement is stepped
+/// again, and each decision must be the journaled one.
+fn replayed(
+    st: &AppState,
+    id: &str,
+    rec: &crate::journal::SessionRecord,
+) -> Result<OpenSession, ApiError> {
+    let models = session_models(st, &rec.spec)?;
+    let mut s = session::Stepper::new(&rec.spec, &models)?;
+    for e in &rec.history {
+        let d = s.step(e.angle_deg)?;
+        // A changed model or code between restarts is an error, never a different answer.
+        if d != e.decision {
+            return Err(ApiError::new(
+                StatusCode::INTERNAL_SERVER_ERROR,
+                format!(
+                    "session '{id}': the controller no longer reproduces journaled decision {} ({:?} vs {d:?})",
+                    e.k, e.decision
+                ),
+            ));
+        }
+    }
+    Ok(OpenSession {
+        stepper: s,
+        request_ids: rec.history.iter().map(|e| e.request_id.clone()).collect(),
+    })
 }
 
 async fn get_session(

@@ -590,6 +590,19 @@ fn bad_requests_get_their_status_and_name_the_field() {
     let (s, v) = raw(u, "POST", "/v1/sessions", t, Some(spec));
     assert_eq!(s, 201, "{v}");
     let id = v["id"].as_str().unwrap().to_string();
+    // A creation retried with its request id gets the same session; another spec under it
+    // is 409 naming the field, and creates nothing.
+    let keyed = r#"{"target_deg": 15, "controller": "gp-chance-online", "request_id": "c1"}"#;
+    let (s1, v1) = raw(u, "POST", "/v1/sessions", t, Some(keyed));
+    let (s2, v2) = raw(u, "POST", "/v1/sessions", t, Some(keyed));
+    assert_eq!((s1, s2), (201, 201), "{v1} {v2}");
+    assert_eq!(v1["id"], v2["id"]);
+    assert_ne!(v1["id"].as_str(), Some(id.as_str()));
+    let other = r#"{"target_deg": 16, "controller": "gp-chance-online", "request_id": "c1"}"#;
+    let (s, v) = raw(u, "POST", "/v1/sessions", t, Some(other));
+    assert_eq!((s, v["field"].as_str()), (409, Some("request_id")), "{v}");
+    let (_, page) = raw(u, "GET", "/v1/sessions", t, None);
+    assert_eq!(page["sessions"].as_array().map(Vec::len), Some(2), "{page}");
     for (body, status, field) in [
         (
             r#"{"target_deg": 20, "controller": "pid"}"#,

@@ -39,6 +39,12 @@ const LINE_SEARCH_STEPS: usize = 8;
 /// closer minimum).
 const LINE_SEARCH_SLOPE: f64 = 0.5;
 
+/// The line search's regula falsi stays this fraction of the bracket away from its ends.
+const LINE_SEARCH_GUARD: f64 = 0.1;
+
+/// The line search stops at a kink: a bracket narrower than this fraction of its upper end.
+const LINE_SEARCH_BRACKET: f64 = 0.1;
+
 /// Largest change of any nodal rotation in one Newton iteration \[rad\]. A longer step is scaled
 /// down as a whole (a trust region): on a nearly singular tangent (a section close to fully
 /// plastic) an unlimited Newton step can land on a spurious far-away equilibrium where every
@@ -497,8 +503,13 @@ impl Beam {
             // `s(alpha) = delta . (f_int - f_ext)(d + alpha delta)` (the incremental problem of
             // a backward-Euler J2 update is variational), negative at 0. Take the full step if
             // the slope there is small or still negative, else find where it changes sign by
-            // Illinois regula falsi. A residual-norm line search lets Newton cycle between two
-            // sides of a fiber's yield kink on fine meshes; the energy cannot cycle.
+            // Illinois regula falsi, each trial kept a tenth of the bracket from its ends. A
+            // residual-norm line search lets Newton cycle between two sides of a fiber's yield
+            // kink on fine meshes; the energy cannot cycle. At a kink the slope jumps across
+            // zero and never becomes small: once the bracket is a tenth of its upper end wide,
+            // the search stops at its lower end (the energy still falling). Unguarded, a full
+            // step whose slope is thousands of times the start's made each trial double a
+            // tiny one, and all eight were spent short of the kink.
             let slope =
                 |f: &[f64]| -> f64 { free.iter().map(|&i| delta[i] * (f[i] - f_ext[i])).sum() };
             let s0 = slope(&f);
@@ -523,10 +534,16 @@ impl Beam {
             if s0 < 0.0 && s1.is_finite() && s1 > LINE_SEARCH_SLOPE * s0.abs() {
                 let (mut a_lo, mut s_lo, mut a_hi, mut s_hi) = (0.0, s0, a1, s1);
                 let mut side = 0;
+                let mut met = false;
                 for _ in 0..LINE_SEARCH_STEPS {
-                    let alpha = (a_lo * s_hi - a_hi * s_lo) / (s_hi - s_lo);
+                    // Regula falsi, kept off the bracket's ends (a slope that jumps at a
+                    // fiber's kink would otherwise creep towards it from one side).
+                    let guard = LINE_SEARCH_GUARD * (a_hi - a_lo);
+                    let alpha = ((a_lo * s_hi - a_hi * s_lo) / (s_hi - s_lo))
+                        .clamp(a_lo + guard, a_hi - guard);
                     let sa = eval(alpha, &mut d_try, &mut f, &mut k);
                     if !sa.is_finite() || sa.abs() <= LINE_SEARCH_SLOPE * s0.abs() {
+                        met = true;
                         break;
                     }
                     if sa < 0.0 {
@@ -542,6 +559,14 @@ impl Beam {
                         }
                         side = 1;
                     }
+                    if a_hi - a_lo <= LINE_SEARCH_BRACKET * a_hi {
+                        break;
+                    }
+                }
+                // The minimum is at a kink the slope jumps across (or was not reached): take
+                // the bracket's lower end, where the energy is still falling.
+                if !met && side == 1 && a_lo > 0.0 {
+                    eval(a_lo, &mut d_try, &mut f, &mut k);
                 }
             }
             std::mem::swap(&mut d, &mut d_try);

@@ -301,6 +301,12 @@ impl GaussianProcess {
         self.dim
     }
 
+    /// The raw training inputs (as given, with every added observation), row-major
+    /// `len() x dim()`.
+    pub fn training_inputs(&self) -> &[f64] {
+        &self.x_raw
+    }
+
     /// Number of training points.
     pub fn len(&self) -> usize {
         self.alpha.len()

@@ -28,6 +28,16 @@
 //!    below the re-yield threshold changes nothing), return `u = 0` with the reason, rather
 //!    than spend bends that do nothing.
 //!
+//! 5. **Reach**: the input interval ends where the bend would load the webbing more than
+//!    `extrapolation` (3 deg) past the largest loaded angle among the bends the model was
+//!    trained on or has observed ([`SpringbackModel::loaded_range`]: a GP has one, Gardiner's
+//!    law does not). Beyond its data a GP's mean returns to Gardiner's equation, which
+//!    overestimates the pivot gripper's springback at large angles, while its variance stays
+//!    at most its prior one: a confident, biased prediction. Within the reach the controller
+//!    may stop short of a far target (it stops once the reach ends below the webbing's own
+//!    largest loaded angle, where no bend leaves a permanent set); an online model's reach
+//!    grows with each bend it observes.
+//!
 //! The solve is global on the input interval: a scan of `scan` points, then Brent's minimiser
 //! refines the band probability between the best feasible scan point's neighbours, with the
 //! feasibility boundary located by Brent's zero finder and taken from the feasible side.
@@ -133,11 +143,23 @@ pub struct ChanceSettings {
     pub min_effect: f64,
     /// Scan points over the input interval.
     pub scan: usize,
+    /// How far past the largest loaded angle its model has seen ([`SpringbackModel::loaded_range`])
+    /// a bend may load the webbing \[rad\] (infinite: no limit). A GP's mean falls back to
+    /// Gardiner's equation away from its data while its variance stays at most its prior one,
+    /// so far past the data its predictive distribution is confident and biased: the limit
+    /// keeps each bend within a known reach of what was measured, and an online model's reach
+    /// grows with every bend it observes.
+    #[serde(default = "default_extrapolation")]
+    pub extrapolation: f64,
+}
+
+fn default_extrapolation() -> f64 {
+    3f64.to_radians()
 }
 
 impl Default for ChanceSettings {
     /// `eps = 1 %`, the paper's sensor (0.08 deg), a 10 % batch spread of the springback,
-    /// `p_reach = 0.5`, `min_effect = 0.05 deg`, 48 scan points.
+    /// `p_reach = 0.5`, `min_effect = 0.05 deg`, 48 scan points, 3 deg of extrapolation.
     fn default() -> Self {
         Self {
             epsilon: 0.01,
@@ -146,6 +168,7 @@ impl Default for ChanceSettings {
             p_reach: 0.5,
             min_effect: 0.05f64.to_radians(),
             scan: 48,
+            extrapolation: default_extrapolation(),
         }
     }
 }
@@ -176,6 +199,15 @@ impl ChanceSettings {
                     reason: format!("must be finite and >= 0, got {v}"),
                 });
             }
+        }
+        if self.extrapolation.is_nan() || self.extrapolation <= 0.0 {
+            return Err(MpcError::Invalid {
+                field: "extrapolation",
+                reason: format!(
+                    "must be > 0 (infinite: no limit), got {}",
+                    self.extrapolation
+                ),
+            });
         }
         if !(4..=100_000).contains(&self.scan) {
             return Err(MpcError::Invalid {
@@ -613,8 +645,23 @@ impl<M: SpringbackModel> ChanceController<M> {
             let pt = at(0.0);
             return Ok(decide(pt, ChanceMode::Done, evals));
         }
+        // The reach: no bend loads the webbing farther than `extrapolation` past the largest
+        // loaded angle of the model's bends.
+        let e = self.settings.extrapolation;
+        let u_max = match self.model.loaded_range() {
+            Some(seen) if e.is_finite() => p.u_max.min(seen + e - x),
+            _ => p.u_max,
+        };
+        // Stop short when even the smallest bend would load it past the reach, or when the
+        // reach ends below the webbing's own largest loaded angle (every bend within it would
+        // reload the webbing elastically and leave no permanent set).
+        let spent = u_max < p.u_max && self.model.history().is_some_and(|h| x + u_max <= h);
+        if u_max.is_nan() || u_max <= p.u_min || spent {
+            let pt = at(p.u_min);
+            return Ok(decide(pt, ChanceMode::Stop, evals));
+        }
         let n = self.settings.scan;
-        let grid_u = |i: usize| p.u_min + (p.u_max - p.u_min) * i as f64 / (n - 1) as f64;
+        let grid_u = |i: usize| p.u_min + (u_max - p.u_min) * i as f64 / (n - 1) as f64;
         // The scan. With a variance bound, every point is first bounded by its mean alone and
         // the variance is evaluated best bound first (branch and bound): a point whose largest
         // possible band probability is below the best feasible one evaluated cannot be the
@@ -630,7 +677,7 @@ impl<M: SpringbackModel> ChanceController<M> {
             Some(v) => {
                 // The scan's means in one pass along the line of inputs.
                 let mut mus = vec![0.0; n];
-                let du = (p.u_max - p.u_min) / (n - 1) as f64;
+                let du = (u_max - p.u_min) / (n - 1) as f64;
                 self.model.predict_line(x, p.u_min, du, &mut mus);
                 let sc: Vec<Screened> = (0..n)
                     .map(|i| self.screen(x, grid_u(i), mus[i], v))

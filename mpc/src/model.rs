@@ -35,6 +35,18 @@ pub trait SpringbackModel: Send + Sync {
             *o = self.predict(x, u0 + k as f64 * du);
         }
     }
+    /// Where the model's predictions come from data (a GP): the largest loaded angle
+    /// `x_i + u_i` \[rad\] among the bends it was trained on or has observed. Past it the
+    /// model extrapolates. `None` for a law that holds everywhere it is defined (Gardiner's
+    /// equation).
+    fn loaded_range(&self) -> Option<f64> {
+        None
+    }
+    /// The webbing's own largest loaded angle so far \[rad\], where the model carries it
+    /// ([`WithHistory`]): a bend that loads it no farther leaves no permanent set.
+    fn history(&self) -> Option<f64> {
+        None
+    }
     /// A short name for tables (`gardiner`, `gp`).
     fn name(&self) -> &str;
 }
@@ -57,6 +69,12 @@ impl<M: SpringbackModel + ?Sized> SpringbackModel for &M {
     }
     fn predict_line(&self, x: f64, u0: f64, du: f64, out: &mut [f64]) {
         (**self).predict_line(x, u0, du, out)
+    }
+    fn loaded_range(&self) -> Option<f64> {
+        (**self).loaded_range()
+    }
+    fn history(&self) -> Option<f64> {
+        (**self).history()
     }
     fn name(&self) -> &str {
         (**self).name()
@@ -422,6 +440,21 @@ impl GpEnhanced {
         Ok(())
     }
 
+    /// The largest loaded angle `x_i + u_i` \[rad\] of every bend the model holds: its GP's
+    /// training data and observed bends, and its base model's.
+    pub fn loaded_max_seen(&self) -> f64 {
+        let own = self
+            .gp
+            .training_inputs()
+            .chunks_exact(self.gp.dim())
+            .map(|z| z[0] + z[1])
+            .fold(f64::NEG_INFINITY, f64::max);
+        match &self.base {
+            Some(b) => own.max(b.loaded_max_seen()),
+            None => own,
+        }
+    }
+
     /// The GP residual `m(x, u)` alone \[rad\] (a history-aware model's at
     /// [`Self::default_history`]).
     pub fn residual(&self, x: f64, u: f64) -> f64 {
@@ -489,6 +522,9 @@ impl SpringbackModel for GpEnhanced {
     fn predict_line(&self, x: f64, u0: f64, du: f64, out: &mut [f64]) {
         self.predict_line_at(x, u0, du, Self::default_history(x), out)
     }
+    fn loaded_range(&self) -> Option<f64> {
+        Some(self.loaded_max_seen())
+    }
     fn name(&self) -> &str {
         if self.history {
             "gph"
@@ -545,6 +581,12 @@ impl<M: Borrow<GpEnhanced> + Send + Sync> SpringbackModel for WithHistory<M> {
         self.model
             .borrow()
             .predict_mean_var_at(x, u, self.loaded_max)
+    }
+    fn loaded_range(&self) -> Option<f64> {
+        self.model.borrow().loaded_range()
+    }
+    fn history(&self) -> Option<f64> {
+        Some(self.loaded_max)
     }
     fn name(&self) -> &str {
         self.model.borrow().name()

@@ -23,6 +23,9 @@ impl<M: SpringbackModel> SpringbackModel for NoBound<M> {
     fn predict_mean_var(&self, x: f64, u: f64) -> (f64, Option<f64>) {
         self.0.predict_mean_var(x, u)
     }
+    fn loaded_range(&self) -> Option<f64> {
+        self.0.loaded_range()
+    }
     fn name(&self) -> &str {
         "no-bound"
     }
@@ -113,8 +116,11 @@ fn the_decision_is_the_optimum_of_a_dense_grid_of_exact_evaluations() {
             let z = mpc::chance::normal_quantile(1.0 - s.epsilon);
             let (mut best_p, mut last_feasible) = (-1.0f64, f64::NAN);
             let n = 2000;
+            // Over the inputs within the model's reach.
+            let seen = gp.loaded_range().unwrap();
+            let u_hi = c.problem().u_max.min(seen + s.extrapolation - x);
             for i in 0..=n {
-                let u = c.problem().u_max * i as f64 / n as f64;
+                let u = u_hi * i as f64 / n as f64;
                 let (mu, var) = gp.predict_mean_var(x, u);
                 let b = s.batch_rel_sd * (x + u - mu).abs();
                 let sd = (var.unwrap() + s.noise_sd.powi(2) + b * b).sqrt();
@@ -131,7 +137,7 @@ fn the_decision_is_the_optimum_of_a_dense_grid_of_exact_evaluations() {
                 ChanceMode::Reach => assert!(d.p_in_band >= best_p - 1e-9, "{case}: {best_p}"),
                 ChanceMode::Approach => {
                     assert!(best_p < s.p_reach, "{case}: {best_p}");
-                    let step = c.problem().u_max / n as f64;
+                    let step = u_hi / n as f64;
                     assert!(
                         (d.u - last_feasible).abs() <= step,
                         "{case}: {last_feasible}"
@@ -140,5 +146,121 @@ fn the_decision_is_the_optimum_of_a_dense_grid_of_exact_evaluations() {
                 m => panic!("{case}: {m:?}"),
             }
         }
+    }
+}
+
+#[test]
+fn no_bend_loads_the_webbing_past_the_models_reach() {
+    let gp = gp_model();
+    let tol = Stopping::paper().tolerance;
+    let d = ChanceSettings::default();
+    let e = d.extrapolation;
+    // The reach is measured from the largest loaded angle x_i + u_i of the training bends.
+    let seen = gp.loaded_range().unwrap();
+    let brute = gp
+        .gp
+        .training_inputs()
+        .chunks_exact(2)
+        .fold(f64::NEG_INFINITY, |m, z| m.max(z[0] + z[1]));
+    assert_eq!(seen, brute);
+    let x = seen - 8f64.to_radians();
+    let reach = seen + e;
+    // A target whose band needs a load past the reach: the bend stops at the reach, and is
+    // the best one within it (a dense grid of exact evaluations over the shortened interval).
+    let target = reach.to_degrees();
+    let c = ChanceController::new(&gp, problem(target), tol, d).unwrap();
+    let dec = c.next_input(x).unwrap();
+    assert!(x + dec.u <= reach + 1e-12, "{dec:?}");
+    assert!(x + dec.u >= reach - 1e-3, "the reach binds: {dec:?}");
+    let (hi, lo) = (c.problem().x_ref + tol, c.problem().x_ref - tol);
+    let z = mpc::chance::normal_quantile(1.0 - d.epsilon);
+    let (mut best_p, mut last_feasible) = (-1.0f64, f64::NAN);
+    let n = 2000;
+    for i in 0..=n {
+        let u = (reach - x) * i as f64 / n as f64;
+        let (mu, var) = gp.predict_mean_var(x, u);
+        let b = d.batch_rel_sd * (x + u - mu).abs();
+        let sd = (var.unwrap() + d.noise_sd.powi(2) + b * b).sqrt();
+        if mu + z * sd <= hi {
+            best_p = best_p.max(
+                mpc::chance::normal_cdf((hi - mu) / sd) - mpc::chance::normal_cdf((lo - mu) / sd),
+            );
+            last_feasible = u;
+        }
+    }
+    match dec.mode {
+        ChanceMode::Reach => assert!(dec.p_in_band >= best_p - 1e-9, "{dec:?}: {best_p}"),
+        ChanceMode::Approach => {
+            assert!(best_p < d.p_reach, "{dec:?}: {best_p}");
+            assert!(
+                (dec.u - last_feasible).abs() <= (reach - x) / n as f64,
+                "{dec:?}"
+            );
+        }
+        m => panic!("{dec:?}: {m:?}"),
+    }
+    let unlimited = ChanceController::new(
+        &gp,
+        problem(target),
+        tol,
+        ChanceSettings {
+            extrapolation: f64::INFINITY,
+            ..d
+        },
+    )
+    .unwrap();
+    let far = unlimited.next_input(x).unwrap();
+    assert!(
+        x + far.u > reach + 1e-3,
+        "without a limit it loads past: {far:?}"
+    );
+    // Past the reach: no bend; and none once the reach ends below the webbing's own largest
+    // loaded angle (every bend within it would leave no permanent set).
+    let x = reach + 0.5f64.to_radians();
+    let c = ChanceController::new(&gp, problem(x.to_degrees() + 10.0), tol, d).unwrap();
+    let stop = c.next_input(x).unwrap();
+    assert_eq!((stop.u, stop.mode), (0.0, ChanceMode::Stop), "{stop:?}");
+    let x = reach - 2f64.to_radians();
+    let target = x.to_degrees() + 6.0;
+    let fresh = ChanceController::new(&gp, problem(target), tol, d).unwrap();
+    assert!(fresh.next_input(x).unwrap().u > 0.0);
+    let spent = ChanceController::new(
+        mpc::WithHistory {
+            model: &gp,
+            loaded_max: reach + 1f64.to_radians(),
+        },
+        problem(target),
+        tol,
+        d,
+    )
+    .unwrap();
+    let stop = spent.next_input(x).unwrap();
+    assert_eq!((stop.u, stop.mode), (0.0, ChanceMode::Stop), "{stop:?}");
+    // An observed bend past the data extends the reach to its loaded angle.
+    let mut online = gp.clone();
+    let (x, u) = (seen - 1f64.to_radians(), 4f64.to_radians());
+    online
+        .observe(mpc::Sample {
+            x,
+            u,
+            x_next: common::true_law(x, u),
+        })
+        .unwrap();
+    assert_eq!(online.loaded_range(), Some(x + u));
+}
+
+#[test]
+fn a_non_positive_reach_is_refused_by_name() {
+    let gp = gp_model();
+    for bad in [0.0, -1.0, f64::NAN] {
+        let s = ChanceSettings {
+            extrapolation: bad,
+            ..ChanceSettings::default()
+        };
+        let Err(e) = ChanceController::new(&gp, problem(20.0), Stopping::paper().tolerance, s)
+        else {
+            panic!("extrapolation {bad} accepted");
+        };
+        assert!(e.to_string().contains("extrapolation"), "{e}");
     }
 }

@@ -990,14 +990,26 @@ struct Job {
     seeds: Vec<u64>,
 }
 
-/// Number of runs [`run`] will make (for a progress bar).
+/// Number of runs [`run`] will make (for a progress bar): `runs` per noisy cell of a controller
+/// that sees the noise, one per other cell. An upper bound: a target that a pre-bent start
+/// already reaches (known only once the start is bent) is skipped.
 pub fn planned_runs(s: &EvalSettings) -> usize {
-    let per_condition: usize = s
-        .controllers
+    s.conditions()
         .iter()
-        .map(|c| if c.sees_noise() { s.runs } else { 1 })
-        .sum();
-    s.conditions().len() * s.targets_deg.len() * per_condition
+        .map(|&(_, _, n)| {
+            s.controllers
+                .iter()
+                .map(|c| {
+                    if c.sees_noise() && s.noise_deg[n] > 0.0 {
+                        s.runs
+                    } else {
+                        1
+                    }
+                })
+                .sum::<usize>()
+        })
+        .sum::<usize>()
+        * s.targets_deg.len()
 }
 
 /// Runs the evaluation: pre-bends every (batch, start) once, then every run of every cell in

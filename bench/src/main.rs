@@ -866,7 +866,7 @@ fn eval_study(
         gp_history,
     };
     let n = eval::planned_runs(s);
-    log(quiet, &format!("evaluation: {n} closed-loop runs"));
+    log(quiet, &format!("evaluation: at most {n} closed-loop runs"));
     let b = bar(n, quiet, "evaluation");
     let tick = || {
         if let Some(b) = &b {

@@ -65,6 +65,12 @@ fn small_grid_keeps_its_invariants() {
     // OAT: (nominal, flat, 0.08), (S-20%, flat, 0.08), (nominal, pre:6, 0.08),
     // (nominal, flat, 0) at two targets, six controllers each.
     assert_eq!(one.cells.len(), 4 * 2 * 6, "{:?}", one.skipped);
+    // Nothing skipped: the progress bar's total is the runs made.
+    assert!(one.skipped.is_empty(), "{:?}", one.skipped);
+    assert_eq!(
+        eval::planned_runs(&s),
+        one.runs.iter().map(Vec::len).sum::<usize>()
+    );
     let tol = s.tolerance_deg;
     let mut noisy_first = std::collections::BTreeMap::new();
     for (cell, runs) in one.cells.iter().zip(&one.runs) {

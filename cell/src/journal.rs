@@ -96,19 +96,6 @@ impl Journal {
         Ok(Self { db })
     }
 
-    /// Creates a session; its id is `s` and its sequence number, zero-padded. A spec with a
-    /// `request_id` already journaled returns that session (`Ok((record, false))`) when the
-    /// spec is the same, and [`CellError::Field`] `request_id` when it is not.
-    pub fn create(&mut self, spec: &SessionSpec) -> Result<(SessionRecord, bool), CellError> {
-        let tx = self
-            .db
-            .transaction_with_behavior(TransactionBehavior::Immediate)
-            .map_err(sql)?;
-        let out = create_in(&tx, spec)?;
-        tx.commit().map_err(sql)?;
-        Ok(out)
-    }
-
     /// The session `id` with its history, if it exists.
     pub fn session(&self, id: &str) -> Result<Option<SessionRecord>, CellError> {
         session_on(&self.db, id)
@@ -199,7 +186,7 @@ impl Journal {
 
     /// Journals a batch of measurements and session creations in one transaction (one
     /// `fsync`: group commit), in order. Each measurement is first checked as [`Writer`]
-    /// documents; a creation is [`Journal::create`]'s, whose refusal (a request id with
+    /// documents; a creation is [`Writer::create`]'s, whose refusal (a request id with
     /// another body) is that item's outcome alone. The outcomes come back in order.
     pub fn write_batch(&mut self, batch: &[Work]) -> Result<Vec<Written>, CellError> {
         let ts = now_ms();
@@ -302,7 +289,9 @@ fn session_on(db: &Connection, id: &str) -> Result<Option<SessionRecord>, CellEr
     }))
 }
 
-/// Creates a session inside the open transaction `db` (see [`Journal::create`]).
+/// Creates a session inside the open transaction `db`: its id is `s` and its sequence
+/// number, zero-padded. A spec with a `request_id` already journaled returns that session
+/// (`(record, false)`) when the spec is the same, and [`CellError::Conflict`] when it is not.
 fn create_in(db: &Connection, spec: &SessionSpec) -> Result<(SessionRecord, bool), CellError> {
     let text = serde_json::to_string(spec).map_err(|e| CellError::Internal(e.to_string()))?;
     if let Some(r) = &spec.request_id {
@@ -505,7 +494,10 @@ impl Writer {
         }
     }
 
-    /// Creates a session as [`Journal::create`] does; returns once it is on disk.
+    /// Creates a session (id `s` and its zero-padded sequence number); a spec whose
+    /// `request_id` is already journaled returns that session (`(record, false)`) when the
+    /// spec is the same, and [`CellError::Conflict`] when it is not. Returns once it is on
+    /// disk.
     pub fn create(&self, spec: SessionSpec) -> Result<(SessionRecord, bool), CellError> {
         match self.write(Work::Create(spec))? {
             Written::Created(o) => o,

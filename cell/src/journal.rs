@@ -101,17 +101,6 @@ impl Journal {
         session_on(&self.db, id)
     }
 
-    /// Measurements journaled for session `id`.
-    pub fn count(&self, id: &str) -> Result<usize, CellError> {
-        let n: i64 = self
-            .db
-            .prepare_cached("SELECT COUNT(*) FROM measurements WHERE session = ?1")
-            .map_err(sql)?
-            .query_row([id], |r| r.get(0))
-            .map_err(sql)?;
-        Ok(usize::try_from(n).unwrap_or(0))
-    }
-
     /// The stored request and reply of `request_id` in session `id`, if any.
     pub fn find_request(
         &self,
@@ -126,38 +115,6 @@ impl Journal {
             .query_row([id, request_id], |r| Ok((r.get(0)?, r.get(1)?)))
             .optional()
             .map_err(sql)
-    }
-
-    /// Journals measurement `k` of session `id` with its reply (in one transaction; fails if
-    /// `k` or the request id is already there).
-    pub fn append(
-        &mut self,
-        id: &str,
-        k: usize,
-        request_id: &str,
-        request: &str,
-        reply: &str,
-    ) -> Result<i64, CellError> {
-        let ts = now_ms();
-        let tx = self
-            .db
-            .transaction_with_behavior(TransactionBehavior::Immediate)
-            .map_err(sql)?;
-        tx.execute(
-            "INSERT INTO measurements (session, k, request_id, request, reply, ts_ms)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
-            params![
-                id,
-                i64::try_from(k).unwrap_or(i64::MAX),
-                request_id,
-                request,
-                reply,
-                ts
-            ],
-        )
-        .map_err(sql)?;
-        tx.commit().map_err(sql)?;
-        Ok(ts)
     }
 
     /// The sessions the status page shows: every open one (no finishing decision yet) and

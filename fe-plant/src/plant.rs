@@ -547,8 +547,9 @@ impl BendingPlant {
         let mut lam = 0.0;
         let mut step = nominal;
         let mut increment = 0;
-        // Previous converged point (lambda, displacements) for the secant extrapolation.
-        let mut previous: Option<(f64, Vec<f64>)> = None;
+        // The two converged points before the current one, `(lambda, displacements)`, newest
+        // first, for the start's extrapolation.
+        let mut history: [Option<(f64, Vec<f64>)>; 2] = [None, None];
         let mut guess = vec![0.0; self.beam.ndof()];
         while lam < 1.0 {
             let target = if lam + step >= 1.0 - 1e-12 {
@@ -557,13 +558,20 @@ impl BendingPlant {
                 lam + step
             };
             let conditions = bc(target);
-            let start = previous.as_ref().map(|(lp, dp)| {
-                let ratio = (target - lam) / (lam - lp);
-                for ((g, &dn), &dp) in guess.iter_mut().zip(&self.beam.disp).zip(dp) {
-                    *g = dn + ratio * (dn - dp);
+            let start = match &history {
+                [Some(p), Some(q)] => {
+                    extrapolate_quadratic(&mut guess, (lam, &self.beam.disp), p, q, target);
+                    Some(guess.as_slice())
                 }
-                guess.as_slice()
-            });
+                [Some((lp, dp)), None] => {
+                    let ratio = (target - lam) / (lam - lp);
+                    for ((g, &dn), &dp) in guess.iter_mut().zip(&self.beam.disp).zip(dp) {
+                        *g = dn + ratio * (dn - dp);
+                    }
+                    Some(guess.as_slice())
+                }
+                _ => None,
+            };
             let before = self.beam.disp.clone();
             match self
                 .beam
@@ -573,7 +581,8 @@ impl BendingPlant {
                     increment += 1;
                     stats.increments += 1;
                     stats.iterations += it;
-                    previous = Some((lam, before));
+                    history.rotate_right(1);
+                    history[0] = Some((lam, before));
                     lam = target;
                     step = (step * 2.0).min(nominal);
                     on_step(self, lam);
@@ -595,6 +604,29 @@ impl BendingPlant {
             }
         }
         Ok(())
+    }
+}
+
+/// The start of an increment to `target` from the converged points `(lambda, d)` of the
+/// current one and the two before it, `p` and `q`: the quadratic through the three,
+/// `d(target) = sum_j d_j prod_{m != j} (target - lambda_m) / (lambda_j - lambda_m)`
+/// (Lagrange). A secant through the last two misses the curvature of the prescribed path (the
+/// pivot moves the end on a circle): its error, second order in the step, loads the stiff
+/// axial dofs next to the end with residuals of the order of the reference moment, one Newton
+/// iteration per increment; the quadratic's error is third order.
+fn extrapolate_quadratic(
+    out: &mut [f64],
+    (l0, d0): (f64, &[f64]),
+    (l1, d1): &(f64, Vec<f64>),
+    (l2, d2): &(f64, Vec<f64>),
+    target: f64,
+) {
+    let (l1, l2) = (*l1, *l2);
+    let w0 = (target - l1) * (target - l2) / ((l0 - l1) * (l0 - l2));
+    let w1 = (target - l0) * (target - l2) / ((l1 - l0) * (l1 - l2));
+    let w2 = (target - l0) * (target - l1) / ((l2 - l0) * (l2 - l1));
+    for (i, g) in out.iter_mut().enumerate() {
+        *g = w0 * d0[i] + w1 * d1[i] + w2 * d2[i];
     }
 }
 

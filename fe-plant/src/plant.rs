@@ -680,3 +680,37 @@ pub const ANGLE_TOL_REL_FREE: f64 = 1e-6;
 /// (`cargo run --release -p fe-plant --example drift`). The bound keeps that physics, with
 /// room for other webbings, and rejects anything larger.
 pub const ANGLE_TOL_REL_PIVOT: f64 = 5e-3;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_start_reproduces_a_quadratic_path_with_unequal_steps() {
+        // d_i(lambda) = a_i + b_i lambda + c_i lambda^2 through three converged points spaced
+        // as after a cutback (0.5, then 0.25), evaluated a step of 0.125 on.
+        let path = |l: f64| -> Vec<f64> {
+            (0..5)
+                .map(|i| {
+                    let i = i as f64;
+                    1.0 - 0.3 * i + (2.0 + i) * l - (0.7 * i - 1.5) * l * l
+                })
+                .collect()
+        };
+        let (l2, l1, l0, target) = (0.0, 0.5, 0.75, 0.875);
+        let mut out = vec![0.0; 5];
+        extrapolate_quadratic(
+            &mut out,
+            (l0, &path(l0)),
+            &(l1, path(l1)),
+            &(l2, path(l2)),
+            target,
+        );
+        for (got, want) in out.iter().zip(path(target)) {
+            assert!(
+                (got - want).abs() <= 1e-14 * want.abs().max(1.0),
+                "{got} vs {want}"
+            );
+        }
+    }
+}

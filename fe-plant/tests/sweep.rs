@@ -20,7 +20,8 @@
 //!
 //! CI runs [`CASES_CI`] cases per test (four tests, run in parallel by the harness);
 //! `cargo test --release -p fe-plant --test sweep -- --ignored --nocapture` runs [`CASES_FULL`]
-//! and prints the tally.
+//! on every core (the same tally on any thread count: the cases are drawn first, then merged
+//! in order) and prints it.
 mod common;
 use common::*;
 use fe_plant::{FeError, GripperMode, Material, PlantConfig, SectionKind, WidthProfile};
@@ -102,6 +103,18 @@ struct Tally {
 }
 
 impl Tally {
+    /// Adds `other`'s counts (cases are merged in their drawing order, so the tally does not
+    /// depend on how many threads ran them).
+    fn merge(&mut self, other: Tally) {
+        self.bends += other.bends;
+        self.compared += other.compared;
+        self.beyond_resolution += other.beyond_resolution;
+        self.no_convergence += other.no_convergence;
+        self.unverified += other.unverified;
+        self.free_worst = self.free_worst.max(other.free_worst);
+        self.pivot.extend(other.pivot);
+    }
+
     fn pivot_quantile(&self, q: f64) -> f64 {
         let mut v = self.pivot.clone();
         v.sort_by(f64::total_cmp);
@@ -169,12 +182,42 @@ fn run_case(id: usize, case: &Case, tally: &mut Tally) {
     }
 }
 
-fn sweep(seed: u64, cases: usize) -> Tally {
+/// The first `cases` cases of `seed`, drawn in order (a case's draw does not depend on how
+/// the ones before it ran).
+fn cases(seed: u64, cases: usize) -> Vec<Case> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..cases).map(|_| draw(&mut rng)).collect()
+}
+
+fn sweep(seed: u64, n: usize) -> Tally {
     let mut tally = Tally::default();
-    for id in 0..cases {
-        let case = draw(&mut rng);
-        run_case(id, &case, &mut tally);
+    for (id, case) in cases(seed, n).iter().enumerate() {
+        run_case(id, case, &mut tally);
+    }
+    tally
+}
+
+/// [`sweep`] with the cases spread over rayon's threads, with progress on stderr.
+fn sweep_parallel(seed: u64, n: usize) -> Tally {
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let done = AtomicUsize::new(0);
+    let tallies: Vec<Tally> = cases(seed, n)
+        .par_iter()
+        .enumerate()
+        .map(|(id, case)| {
+            let mut t = Tally::default();
+            run_case(id, case, &mut t);
+            let k = done.fetch_add(1, Ordering::Relaxed) + 1;
+            if k.is_multiple_of(50) {
+                eprintln!("sweep: {k}/{n} cases");
+            }
+            t
+        })
+        .collect();
+    let mut tally = Tally::default();
+    for t in tallies {
+        tally.merge(t);
     }
     tally
 }
@@ -226,6 +269,12 @@ fn sweep_seed_4() {
 #[test]
 #[ignore = "a thousand cases; run with --ignored --nocapture for the README tally"]
 fn sweep_full() {
-    let t = sweep(2026, CASES_FULL);
+    let start = std::time::Instant::now();
+    let t = sweep_parallel(2026, CASES_FULL);
     report(&format!("{CASES_FULL} cases"), &t);
+    println!(
+        "{:.0} s on {} threads",
+        start.elapsed().as_secs_f64(),
+        rayon::current_num_threads()
+    );
 }

@@ -1,0 +1,49 @@
+//! The increments' start: each loading increment starts from the quadratic through the last
+//! three converged states. On an elastic webbing (a yield stress no bend reaches) the path is
+//! smooth, so the start's third-order error is below what one Newton iteration removes: every
+//! nearly every increment after the first two, which have fewer points to extrapolate from,
+//! converges in one iteration. The secant start it replaced needed two per increment in pivot mode (its
+//! second-order error loads the stiff axial dofs beside the moving end).
+mod common;
+use common::*;
+use fe_plant::{Material, PlantConfig};
+
+fn elastic(cfg: PlantConfig) -> PlantConfig {
+    PlantConfig {
+        material: Material {
+            yield_stress: 50e9,
+            ..cfg.material
+        },
+        ..cfg
+    }
+}
+
+#[test]
+fn an_elastic_bend_needs_about_one_newton_iteration_per_increment() {
+    for (name, cfg) in [
+        ("pivot", elastic(PlantConfig::default())),
+        ("free", elastic(PlantConfig::default().free())),
+    ] {
+        for u_deg in [5.0, 20.0, 40.0] {
+            let out = plant(cfg)
+                .bend(f64::to_radians(u_deg))
+                .expect("elastic bend");
+            assert_eq!(out.cutbacks, 0, "{name} {u_deg} deg");
+            // Loading and release increments, each at least one iteration; the first two
+            // of each phase, and a few where the large rotation bends the path most, take
+            // two. Measured: 1.1-1.4 per increment in pivot mode (the secant start: 2.0-2.1),
+            // 1.1-1.2 in free mode (the same as before: its prescribed path is linear).
+            assert!(
+                4 * out.iterations <= 6 * out.increments,
+                "{name} {u_deg} deg: {} iterations for {} increments",
+                out.iterations,
+                out.increments
+            );
+            assert!(
+                out.springback().abs() >= 0.999 * u_deg.to_radians(),
+                "{name} {u_deg} deg: an elastic webbing springs back fully, got {}",
+                out.springback().to_degrees()
+            );
+        }
+    }
+}

@@ -612,8 +612,8 @@ impl BendingPlant {
 /// `d(target) = sum_j d_j prod_{m != j} (target - lambda_m) / (lambda_j - lambda_m)`
 /// (Lagrange). A secant through the last two misses the curvature of the prescribed path (the
 /// pivot moves the end on a circle): its error, second order in the step, loads the stiff
-/// axial dofs next to the end with residuals of the order of the reference moment, one Newton
-/// iteration per increment; the quadratic's error is third order.
+/// axial dofs next to the end with residuals of the order of the reference moment, which cost
+/// an extra Newton iteration per increment; the quadratic's error is third order.
 fn extrapolate_quadratic(
     out: &mut [f64],
     (l0, d0): (f64, &[f64]),

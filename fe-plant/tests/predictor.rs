@@ -1,8 +1,8 @@
 //! The increments' start: each loading increment starts from the quadratic through the last
 //! three converged states. On an elastic webbing (a yield stress no bend reaches) the path is
-//! smooth, so the start's third-order error is below what one Newton iteration removes: every
-//! nearly every increment after the first two, which have fewer points to extrapolate from,
-//! converges in one iteration. The secant start it replaced needed two per increment in pivot mode (its
+//! smooth, so the start's third-order error is below what one Newton iteration removes: nearly
+//! every increment after the first two, which have fewer points to extrapolate from, converges
+//! in one iteration. The secant start it replaced needed two per increment in pivot mode (its
 //! second-order error loads the stiff axial dofs beside the moving end).
 mod common;
 use common::*;

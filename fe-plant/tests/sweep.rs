@@ -18,10 +18,10 @@
 //!   this sweep could state honestly (the README quotes the full sweep's distribution); the
 //!   default webbing's own convergence is asserted in `plant_truth.rs`.
 //!
-//! CI runs [`CASES_CI`] cases per test (four tests, run in parallel by the harness);
+//! Cases run on every core, with the same tally on any thread count (they are drawn first and
+//! their tallies merged in order). CI runs [`CASES_CI`] cases per test (four tests);
 //! `cargo test --release -p fe-plant --test sweep -- --ignored --nocapture` runs [`CASES_FULL`]
-//! on every core (the same tally on any thread count: the cases are drawn first, then merged
-//! in order) and prints it.
+//! and prints the tally.
 mod common;
 use common::*;
 use fe_plant::{FeError, GripperMode, Material, PlantConfig, SectionKind, WidthProfile};
@@ -189,16 +189,9 @@ fn cases(seed: u64, cases: usize) -> Vec<Case> {
     (0..cases).map(|_| draw(&mut rng)).collect()
 }
 
+/// Runs the first `n` cases of `seed` on rayon's threads (progress on stderr every 50) and
+/// merges their tallies in drawing order.
 fn sweep(seed: u64, n: usize) -> Tally {
-    let mut tally = Tally::default();
-    for (id, case) in cases(seed, n).iter().enumerate() {
-        run_case(id, case, &mut tally);
-    }
-    tally
-}
-
-/// [`sweep`] with the cases spread over rayon's threads, with progress on stderr.
-fn sweep_parallel(seed: u64, n: usize) -> Tally {
     use rayon::prelude::*;
     use std::sync::atomic::{AtomicUsize, Ordering};
     let done = AtomicUsize::new(0);
@@ -270,7 +263,7 @@ fn sweep_seed_4() {
 #[ignore = "a thousand cases; run with --ignored --nocapture for the README tally"]
 fn sweep_full() {
     let start = std::time::Instant::now();
-    let t = sweep_parallel(2026, CASES_FULL);
+    let t = sweep(2026, CASES_FULL);
     report(&format!("{CASES_FULL} cases"), &t);
     println!(
         "{:.0} s on {} threads",

@@ -12,7 +12,10 @@
 //! the model's posterior variance (zero for Gardiner), the measurement noise of the angle the
 //! prediction starts from, and a batch-to-batch term: a plate of another batch springs back by
 //! a different fraction of the predicted springback `s(u)` (springback scales with
-//! `c = S L / (E t)`, so a 10 % softer or thinner plate moves it by about 10 %).
+//! `c = S L / (E t)`, so a 10 % softer or thinner plate moves it by about 10 %). A controller
+//! that calibrates itself (the online ones, [`Calibration`]) multiplies the model's two terms
+//! by `kappa^2 >= 1`, learned from how far its predictions of the bends it measured missed:
+//! `sigma(u)^2 = kappa^2 (var_model + (beta s)^2) + sigma_meas^2`.
 //!
 //! The decision, with `x_hi = x_ref + tol`, `x_lo = x_ref - tol` and `z = Phi^-1(1 - eps)`:
 //!
@@ -426,6 +429,145 @@ impl BatchScale {
     }
 }
 
+/// Points of [`Calibration`]'s grid over `ln kappa^2`.
+const CALIBRATION_GRID: usize = 91;
+/// The grid's range of `ln kappa^2`: `kappa^2` from `e^-3` (0.05) to `e^6` (403).
+const CALIBRATION_RANGE: (f64, f64) = (-3.0, 6.0);
+
+/// What the controller has learned of its own predictive spread: how far the model's
+/// stated uncertainty is to be trusted. The controller's prediction of each measured bend has
+/// an innovation `e = x_meas[k+1] - mu(x_meas[k], u)` which, if the model is right, is
+/// `N(0, V + 2 sigma_meas^2)` with `V` the model's part of the predictive variance (its
+/// posterior variance and the batch term) and one measurement noise on each side. A model
+/// that is confident and wrong (a GP beyond its data, a plate unlike the training plate in a
+/// way one springback scale cannot express) shows innovations larger than that.
+///
+/// Only the upper side is an overbend: the constraint bounds `P(x[k+1] > x_hi)`, and a bend
+/// that lands short of its prediction (a re-bend that stays elastic where the model expected a
+/// permanent set) costs a bend, never the plate. So the calibration learns the spread above
+/// the prediction alone: the innovation is taken as split normal (two half normals joined at
+/// 0, Johnson, Kotz & Balakrishnan), `s_lo = sqrt(V + N)` below and
+/// `s_hi = sqrt(kappa^2 V + N)` above, `N = 2 sigma_meas^2`, density
+/// `2 / (sqrt(2 pi) (s_lo + s_hi)) exp(-e^2 / (2 s^2))`, with a log-normal prior on the upper
+/// scale, `ln kappa^2 ~ N(0, prior_sd^2)` (median 1: the model's stated spread). A bend that
+/// lands short counts only as a draw below the prediction (through the normalisation), however
+/// far short. The posterior of `ln kappa^2` is kept exactly on a grid (`CALIBRATION_GRID`
+/// points over `[-3, 6]`; Bayes' rule over every innovation seen):
+///
+/// ```text
+/// log p(ln k2 | e_1..n) = -ln k2^2 / (2 prior_sd^2)
+///                         - sum_i [ ln(s_lo,i + s_hi,i(k2)) + [e_i > 0] e_i^2 / (2 s_hi,i(k2)^2) ] + const,
+/// scale = max(1, exp(E[ln k2 | e_1..n]))
+/// ```
+///
+/// The controller multiplies the model's part of the variance by `scale` (the posterior's
+/// geometric mean of `kappa^2`, so exactly 1 before any bend), and never by less than 1: the
+/// calibration only widens what the model states, it never makes the controller bolder than
+/// its model. It is learned from every bend of a batch and carried from webbing to webbing
+/// with the online model, and it resets with it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Calibration {
+    /// Unnormalised log posterior of `ln kappa^2` at the grid's points.
+    log_post: Vec<f64>,
+    /// Innovations learned.
+    pub bends: usize,
+    /// The present variance scale (at least 1).
+    scale: f64,
+}
+
+/// The prior width of [`Calibration`], `sd(ln kappa^2)`: a variance off by a factor `e` is
+/// a one-sigma surprise.
+pub const CALIBRATION_PRIOR_SD: f64 = 1.0;
+
+impl Default for Calibration {
+    /// [`Calibration::prior`] with [`CALIBRATION_PRIOR_SD`].
+    fn default() -> Self {
+        Self::from_prior(CALIBRATION_PRIOR_SD)
+    }
+}
+
+impl Calibration {
+    /// The prior `ln kappa^2 ~ N(0, prior_sd^2)`: no evidence yet, scale 1. `prior_sd` must be
+    /// finite and positive.
+    pub fn prior(prior_sd: f64) -> Result<Self, MpcError> {
+        if !(prior_sd.is_finite() && prior_sd > 0.0) {
+            return Err(MpcError::Invalid {
+                field: "calibration prior_sd",
+                reason: format!("must be finite and > 0, got {prior_sd}"),
+            });
+        }
+        Ok(Self::from_prior(prior_sd))
+    }
+
+    fn from_prior(prior_sd: f64) -> Self {
+        let log_post = (0..CALIBRATION_GRID)
+            .map(|j| {
+                let l = Self::grid(j);
+                -0.5 * (l / prior_sd).powi(2)
+            })
+            .collect();
+        Self {
+            log_post,
+            bends: 0,
+            scale: 1.0,
+        }
+    }
+
+    /// `ln kappa^2` at grid point `j`.
+    fn grid(j: usize) -> f64 {
+        let (lo, hi) = CALIBRATION_RANGE;
+        lo + (hi - lo) * j as f64 / (CALIBRATION_GRID - 1) as f64
+    }
+
+    /// Learns one innovation `e` \[rad\] whose model variance was `model_var` and whose
+    /// measurement variance (both measurements) is `noise_var` \[rad^2\]. An input that is not
+    /// finite, or a prediction without any stated variance, leaves the belief as it is.
+    pub fn update(&mut self, e: f64, model_var: f64, noise_var: f64) {
+        let usable = e.is_finite()
+            && model_var.is_finite()
+            && noise_var.is_finite()
+            && model_var >= 0.0
+            && noise_var >= 0.0
+            && model_var + noise_var > 0.0;
+        if !usable {
+            return;
+        }
+        let s_lo = (model_var + noise_var).sqrt();
+        for (j, lp) in self.log_post.iter_mut().enumerate() {
+            let v_hi = Self::grid(j).exp() * model_var + noise_var;
+            *lp -= (s_lo + v_hi.sqrt()).ln();
+            if e > 0.0 {
+                *lp -= 0.5 * e * e / v_hi;
+            }
+        }
+        self.bends += 1;
+        self.scale = self.log_scale_moments().0.exp().max(1.0);
+    }
+
+    /// The factor on the model's part of the predictive variance: `max(1, exp(E[ln k2]))`.
+    pub fn scale(&self) -> f64 {
+        self.scale
+    }
+
+    /// The posterior mean and standard deviation of `ln kappa^2`.
+    pub fn log_scale_moments(&self) -> (f64, f64) {
+        let peak = self
+            .log_post
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        let (mut w, mut m1, mut m2) = (0.0, 0.0, 0.0);
+        for (j, lp) in self.log_post.iter().enumerate() {
+            let (f, l) = ((lp - peak).exp(), Self::grid(j));
+            w += f;
+            m1 += f * l;
+            m2 += f * l * l;
+        }
+        let m = m1 / w;
+        (m, (m2 / w - m * m).max(0.0).sqrt())
+    }
+}
+
 /// The chance-constrained, bend-count controller over any [`SpringbackModel`]; the problem's
 /// `x_ref` and input bounds are used (its weights and horizons are not), with the band
 /// `x_ref +- tolerance` that the chance constraint keeps out of (above) and the objective aims
@@ -439,6 +581,7 @@ pub struct ChanceController<M> {
     z: f64,
     batch: BatchScale,
     learns_batch: bool,
+    calibration: Option<Calibration>,
 }
 
 impl<M: SpringbackModel> ChanceController<M> {
@@ -461,6 +604,7 @@ impl<M: SpringbackModel> ChanceController<M> {
             z: normal_quantile(1.0 - settings.epsilon),
             batch: BatchScale::prior(settings.batch_rel_sd),
             learns_batch: false,
+            calibration: None,
         })
     }
 
@@ -469,6 +613,24 @@ impl<M: SpringbackModel> ChanceController<M> {
     pub fn learning_batch(mut self) -> Self {
         self.learns_batch = true;
         self
+    }
+
+    /// The same controller calibrating its predictive spread from its innovations
+    /// ([`Calibration`]), starting from `c` (the prior, or what a controller of the batch's
+    /// earlier webbings learned): the online controllers.
+    pub fn calibrating(mut self, c: Calibration) -> Self {
+        self.calibration = Some(c);
+        self
+    }
+
+    /// Its calibration, if it calibrates.
+    pub fn calibration(&self) -> Option<&Calibration> {
+        self.calibration.as_ref()
+    }
+
+    /// The factor on the model's part of the predictive variance (1 without calibration).
+    fn variance_scale(&self) -> f64 {
+        self.calibration.as_ref().map_or(1.0, Calibration::scale)
     }
 
     /// Whether it learns the batch's scale.
@@ -489,11 +651,14 @@ impl<M: SpringbackModel> ChanceController<M> {
     }
 
     /// Learns from one measured bend, from the measured `xm` by `u` to the measured `xm_next`
-    /// \[rad\], if it learns the batch's scale (else nothing): the model's springback there,
+    /// \[rad\], with the model as it predicted the bend (call it before the model learns the
+    /// bend): if it learns the batch's scale, the model's springback there,
     /// `s = xm + u - mu(xm, u)`, against the measured `xm + u - xm_next`, with the model's
-    /// variance (scaled by the present scale squared) and the noise of both measurements.
+    /// variance (scaled by the present scale squared) and the noise of both measurements; if
+    /// it calibrates, the innovation `xm_next - mu'(xm, u)` of its own predictive
+    /// distribution ([`Calibration`]). Otherwise nothing.
     pub fn observe(&mut self, xm: f64, u: f64, xm_next: f64) -> Result<(), MpcError> {
-        if !self.learns_batch {
+        if !self.learns_batch && self.calibration.is_none() {
             return Ok(());
         }
         for (field, value) in [("xm", xm), ("u", u), ("xm_next", xm_next)] {
@@ -502,10 +667,17 @@ impl<M: SpringbackModel> ChanceController<M> {
             }
         }
         let (mu, var) = self.model.predict_mean_var(xm, u);
-        let lambda = self.batch.mean;
-        let noise = lambda * lambda * var.unwrap_or(0.0).max(0.0)
-            + 2.0 * self.settings.noise_sd * self.settings.noise_sd;
-        self.batch = self.batch.update(xm + u - mu, xm + u - xm_next, noise);
+        let var = var.unwrap_or(0.0).max(0.0);
+        let noise2 = 2.0 * self.settings.noise_sd * self.settings.noise_sd;
+        if let Some(c) = self.calibration.as_mut() {
+            let (mu_b, var_b, b) = self.batch.apply(xm + u, mu, var);
+            c.update(xm_next - mu_b, var_b + b * b, noise2);
+        }
+        if self.learns_batch {
+            let lambda = self.batch.mean;
+            let noise = lambda * lambda * var + noise2;
+            self.batch = self.batch.update(xm + u - mu, xm + u - xm_next, noise);
+        }
         Ok(())
     }
 
@@ -549,7 +721,8 @@ impl<M: SpringbackModel> ChanceController<M> {
     /// point keeps the model's own variance (`var`, what the refinement interpolates).
     fn point_from(&self, x: f64, u: f64, mu: f64, var_m: f64) -> Point {
         let (mu, var_scaled, b) = self.batch.apply(x + u, mu, var_m);
-        let sd = (var_scaled + self.settings.noise_sd.powi(2) + b * b).sqrt();
+        let k = self.variance_scale();
+        let sd = (k * var_scaled + self.settings.noise_sd.powi(2) + k * b * b).sqrt();
         let hi = self.problem.x_ref + self.tolerance;
         let lo = self.problem.x_ref - self.tolerance;
         Point {
@@ -570,8 +743,9 @@ impl<M: SpringbackModel> ChanceController<M> {
     /// any sd in the interval gives ([`band_max`]).
     fn screen(&self, x: f64, u: f64, mu: f64, v_max: f64) -> Screened {
         let (mu, v_max, b) = self.batch.apply(x + u, mu, v_max);
-        let base = self.settings.noise_sd.powi(2) + b * b;
-        let (sd_lo, sd_hi) = (base.sqrt(), (base + v_max.max(0.0)).sqrt());
+        let k = self.variance_scale();
+        let base = self.settings.noise_sd.powi(2) + k * b * b;
+        let (sd_lo, sd_hi) = (base.sqrt(), (base + k * v_max.max(0.0)).sqrt());
         let hi = self.problem.x_ref + self.tolerance;
         let lo = self.problem.x_ref - self.tolerance;
         let g_lo = mu + self.z * sd_lo - hi;
@@ -1040,8 +1214,182 @@ mod tests {
             "{widened}"
         );
     }
+
+    /// A seeded xorshift stream of standard normal draws (Box-Muller).
+    fn normals(seed: u64) -> impl FnMut() -> f64 {
+        let mut x = seed;
+        let mut uniform = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        move || {
+            let (a, b) = (uniform(), uniform());
+            (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+        }
+    }
+
+    #[test]
+    fn the_calibration_is_bayes_rule() {
+        // Innovations of unequal model and noise variances against the posterior of
+        // ln kappa^2 by quadrature of prior times likelihood on a fine grid over the same
+        // range: its mean and sd, to 1e-6 (the 91-point grid's sum of a smooth density).
+        let obs = [(0.9, 0.25, 0.02), (-0.3, 0.16, 0.02), (1.4, 0.36, 0.05)];
+        let mut c = Calibration::prior(0.7).unwrap();
+        assert_eq!(c.scale(), 1.0);
+        for &(e, v, n) in &obs {
+            c.update(e, v, n);
+        }
+        assert_eq!(c.bends, 3);
+        // The split normal's density, written out (not the implementation's terms).
+        let density = |e: f64, v: f64, n: f64, l: f64| {
+            let (lo, hi) = ((v + n).sqrt(), (l.exp() * v + n).sqrt());
+            let s = if e > 0.0 { hi } else { lo };
+            2.0 / ((2.0 * std::f64::consts::PI).sqrt() * (lo + hi)) * (-0.5 * e * e / (s * s)).exp()
+        };
+        let log_post = |l: f64| {
+            let mut lp = -0.5 * (l / 0.7f64).powi(2);
+            for &(e, v, n) in &obs {
+                lp += density(e, v, n, l).ln();
+            }
+            lp
+        };
+        let (lo, hi, n) = (-3.0, 6.0, 200_000);
+        let h = (hi - lo) / n as f64;
+        let (mut w, mut m1, mut m2) = (0.0, 0.0, 0.0);
+        for i in 0..=n {
+            let l = lo + i as f64 * h;
+            let f = log_post(l).exp() * if i == 0 || i == n { 0.5 } else { 1.0 };
+            w += f;
+            m1 += f * l;
+            m2 += f * l * l;
+        }
+        let mean = m1 / w;
+        let sd = (m2 / w - mean * mean).sqrt();
+        let (m, s) = c.log_scale_moments();
+        assert!((m - mean).abs() < 1e-6, "{m} vs {mean}");
+        assert!((s - sd).abs() < 1e-6, "{s} vs {sd}");
+        assert!(
+            mean > 0.5,
+            "these innovations are too large for the model: {mean}"
+        );
+        // A bend far short of its prediction never widens the spread.
+        let mut short = Calibration::default();
+        short.update(-5.0, 0.25, 0.02);
+        assert!(short.log_scale_moments().0 < 0.0 && short.scale() == 1.0);
+        assert!((c.scale() - mean.exp()).abs() < 1e-5 * mean.exp());
+        // Unusable inputs are not counted.
+        for (e, v, n) in [(f64::NAN, 0.1, 0.1), (0.1, -1.0, 0.1), (0.1, 0.0, 0.0)] {
+            c.update(e, v, n);
+        }
+        assert_eq!(c.bends, 3);
+        assert!(Calibration::prior(0.0).is_err() && Calibration::prior(f64::NAN).is_err());
+    }
+
+    #[test]
+    fn the_calibration_posterior_is_calibrated() {
+        // Upper scales drawn from the prior, each seen through 8 innovations drawn from the
+        // split normal: the posterior mean's squared error averages the posterior variance
+        // (exact for exact Bayes; the range's truncation at 3 prior sd below and 6 above is
+        // negligible), and a model whose variance is right keeps its scale near 1.
+        let mut normal = normals(0x2545_f491_4f6c_dd1d);
+        // Phi of a standard normal draw is uniform on (0, 1).
+        let mut uniform = {
+            let mut z = normals(0x9e37_79b9_7f4a_7c15);
+            move || normal_cdf(z())
+        };
+        // A draw of the split normal with the scales `lo` below and `hi` above 0: above with
+        // probability hi / (lo + hi), the half normal of its side.
+        let split = |lo: f64, hi: f64, z: f64, p: f64| {
+            if p < hi / (lo + hi) {
+                hi * z.abs()
+            } else {
+                -lo * z.abs()
+            }
+        };
+        let trials = 3000;
+        let (mut sq_err, mut post_var) = (0.0, 0.0);
+        for _ in 0..trials {
+            let l = CALIBRATION_PRIOR_SD * normal();
+            let mut c = Calibration::default();
+            for k in 0..8 {
+                let v = 0.05 + 0.02 * k as f64;
+                let n = 0.01;
+                let e = split(
+                    (v + n).sqrt(),
+                    (l.exp() * v + n).sqrt(),
+                    normal(),
+                    uniform(),
+                );
+                c.update(e, v, n);
+            }
+            let (m, s) = c.log_scale_moments();
+            sq_err += (m - l).powi(2);
+            post_var += s * s;
+        }
+        let ratio = sq_err / post_var;
+        // The ratio's sampling error with 3000 trials is about 3 %.
+        assert!(
+            (ratio - 1.0).abs() < 0.1,
+            "MSE / posterior variance = {ratio}"
+        );
+        // Right variances: the geometric mean stays near 1 after 50 bends.
+        let mut c = Calibration::default();
+        for _ in 0..50 {
+            c.update((0.1f64 + 0.01).sqrt() * normal(), 0.1, 0.01);
+        }
+        let (m, s) = c.log_scale_moments();
+        assert!(m.abs() < 3.0 * s && s < 0.3, "{m} +- {s}");
+        // The upper variance understated fourfold: the scale finds it.
+        let mut c = Calibration::default();
+        for _ in 0..50 {
+            let e = split(0.11f64.sqrt(), 0.41f64.sqrt(), normal(), uniform());
+            c.update(e, 0.1, 0.01);
+        }
+        let (m, s) = c.log_scale_moments();
+        assert!((m - 4f64.ln()).abs() < 3.0 * s, "{m} +- {s}");
+        // Only the lower one (bends that land short): the scale stays 1.
+        let mut c = Calibration::default();
+        for _ in 0..50 {
+            let e = split(0.41f64.sqrt(), 0.11f64.sqrt(), normal(), uniform());
+            c.update(e, 0.1, 0.01);
+        }
+        assert_eq!(c.scale(), 1.0, "{:?}", c.log_scale_moments());
+    }
+
     use crate::model::Gardiner;
     use crate::problem::Stopping;
+
+    #[test]
+    fn a_controller_that_missed_widens_its_spread() {
+        // Before any bend a calibrating controller decides bit for bit as the plain one; after
+        // bends that landed several of their sd above its prediction it aims lower, and its
+        // stated overbend probability still honours eps under the widened spread.
+        let model = Gardiner::new(0.0785).unwrap();
+        let plain = controller(model, 20.0);
+        let mut cal = controller(model, 20.0).calibrating(Calibration::default());
+        let a = plain.next_input(0.0).unwrap();
+        assert_eq!(a, cal.next_input(0.0).unwrap());
+        for xm in [0.0, 0.001, 0.002] {
+            let d = cal.next_input(xm).unwrap();
+            cal.observe(xm, d.u, d.predicted + 4.0 * d.sd).unwrap();
+        }
+        let c = cal.calibration().unwrap();
+        assert_eq!(c.bends, 3);
+        assert!(c.scale() > 4.0, "{}", c.scale());
+        let b = cal.next_input(0.0).unwrap();
+        assert!(b.u < a.u && b.predicted < a.predicted, "{b:?} vs {a:?}");
+        assert!(b.sd > 1.9 * a.sd, "{} vs {}", b.sd, a.sd);
+        assert!(
+            b.p_overbend <= cal.settings().epsilon * (1.0 + 1e-9),
+            "{b:?}"
+        );
+        // The plain controller ignores what it is told.
+        let mut p2 = plain.clone();
+        p2.observe(0.0, 0.3, 0.3).unwrap();
+        assert_eq!(p2.next_input(0.0).unwrap(), a);
+    }
 
     #[test]
     fn quantiles_match_tables() {

@@ -56,7 +56,9 @@ pub mod problem;
 pub mod select;
 pub mod solver;
 
-pub use chance::{BatchScale, ChanceController, ChanceDecision, ChanceMode, ChanceSettings};
+pub use chance::{
+    BatchScale, Calibration, ChanceController, ChanceDecision, ChanceMode, ChanceSettings,
+};
 pub use controller::{Controller, Decision};
 pub use episode::{run_episode, Episode, Outcome, Plant, SolveRecord};
 pub use error::MpcError;

@@ -8,7 +8,7 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use crate::chance::{ChanceController, ChanceDecision, ChanceMode, ChanceSettings};
+use crate::chance::{Calibration, ChanceController, ChanceDecision, ChanceMode, ChanceSettings};
 use crate::controller::{Controller, Decision};
 use crate::model::{Gardiner, GpEnhanced, Sample, WithHistory};
 use crate::problem::{MpcProblem, Tail};
@@ -107,7 +107,9 @@ pub enum Learning {
     /// `gp-chance-online`: the GP learns every measured bend (its measured start, input and
     /// measured result) by a rank-one extension of its factor, hyperparameters fixed; it
     /// forgets the oldest past [`ONLINE_MEMORY`] bends. What it learns is local: the residual
-    /// near the bends it saw. `gp-chance-online-refitN`: its hyperparameters are also refitted
+    /// near the bends it saw. Beside it the controller calibrates its predictive spread from
+    /// the innovations of every bend ([`crate::Calibration`]): where its predictions missed by
+    /// more than their stated spread, it widens the spread of every later one. `gp-chance-online-refitN`: its hyperparameters are also refitted
     /// by maximum likelihood on everything it holds after every `N` measured bends
     /// ([`crate::GpEnhanced::refit_hyperparameters`]).
     Online {
@@ -460,6 +462,9 @@ impl<'a> AnyController<'a> {
                 refit_every,
                 seen,
             } => {
+                // The calibration judges the prediction the bend was chosen with, before
+                // the GP learns it.
+                ctl.observe(xm, u, xm_next)?;
                 learn(ctl, learned, xm, u, xm_next)?;
                 *seen += 1;
                 if refit_every.is_some_and(|n| *seen % n == 0) {
@@ -528,10 +533,15 @@ impl<'a> AnyController<'a> {
             } => {
                 let p = problem(lim.target, 1.0, Tail::Zero);
                 let cs = *ctl.settings();
-                // The next webbing is flat and virgin: what was learned stays, the history not.
+                let calibration = ctl.calibration().cloned().unwrap_or_default();
+                // The next webbing is flat and virgin: what was learned stays (the GP's bends
+                // and the calibration), the history not.
                 let model = WithHistory::new(ctl.into_model().model);
                 Ok(AnyController::ChanceOnline {
-                    ctl: Box::new(ChanceController::new(model, p, lim.tolerance, cs)?),
+                    ctl: Box::new(
+                        ChanceController::new(model, p, lim.tolerance, cs)?
+                            .calibrating(calibration),
+                    ),
                     learned,
                     refit_every,
                     seen,
@@ -631,7 +641,10 @@ impl<'a> AnyController<'a> {
                     (kind, Learning::Online { refit_every }) => {
                         let own = WithHistory::new(models.gp_of(kind, id)?.clone());
                         AnyController::ChanceOnline {
-                            ctl: Box::new(ChanceController::new(own, p, tol, cs)?),
+                            ctl: Box::new(
+                                ChanceController::new(own, p, tol, cs)?
+                                    .calibrating(Calibration::default()),
+                            ),
                             learned: 0,
                             refit_every,
                             seen: 0,

@@ -84,12 +84,20 @@ fn the_online_gp_refits_its_hyperparameters_every_n_bends() {
         }
     }
     assert_eq!(thetas[5], replay.gp.kernel().theta());
-    // The decision after the refits is the one of a controller on the replayed model.
+    // The decision after the refits is the one of a controller on the replayed model, with
+    // the calibration the bends taught it (the softer batch's bends missed the nominal
+    // prediction, so its spread widened).
     let x = 0.1;
     let (u_r, p_r) = refitting.decide(x, &band).unwrap();
+    let calibration = match &refitting {
+        AnyController::ChanceOnline { ctl, .. } => ctl.calibration().unwrap().clone(),
+        _ => unreachable!(),
+    };
+    assert_eq!(calibration.bends, 6);
     let mut fresh = AnyController::new(plain_id, &models, &band).unwrap();
     if let AnyController::ChanceOnline { ctl, .. } = &mut fresh {
         ctl.model_mut().model = replay.clone();
+        **ctl = (**ctl).clone().calibrating(calibration);
     }
     let (u_f, p_f) = fresh.decide(x, &band).unwrap();
     assert_eq!(

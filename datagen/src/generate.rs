@@ -90,7 +90,9 @@ impl GenerateConfig {
              # flags given on the command line override it. Unknown keys are an error.\n\
              # out: output folder; threads = 0: all cores; history_column: also write\n\
              # loaded_max_k_rad (each webbing's largest loaded angle before the bend).\n\
-             # [plan]: angles in degrees. [plant]: SI units (m, Pa, rad).\n\n{body}"
+             # [plan]: angles in degrees. [plant]: SI units (m, Pa, rad).\n\
+             # [plant.solver] max_increment (rad), when unset: the section's own loading\n\
+             # increment, 0.625 deg uniaxial, 0.3125 deg plane-strain.\n\n{body}"
         )
     }
 
@@ -411,7 +413,7 @@ pub fn run_checkpointed(
     let meta = Meta {
         generator: "datagen".into(),
         version: env!("CARGO_PKG_VERSION").into(),
-        plant: cfg.plant,
+        plant: cfg.plant.resolved(),
         backend: cfg.backend,
         solid,
         material: cfg.plant.grade().map(|g| g.id().to_string()),

@@ -52,7 +52,7 @@ fn main() {
     println!("\n# pivot mode: springback by load increment size, u = 20 deg");
     for inc in [5.0, 2.5, 1.0, 0.5, 0.25] {
         let mut cfg = base;
-        cfg.solver.max_increment = f64::to_radians(inc);
+        cfg.solver.max_increment = Some(f64::to_radians(inc));
         println!("{inc},{:.6}", springback(cfg, 20.0).to_degrees());
     }
     println!("\n# pivot vs free: springback (deg) for several u and d");

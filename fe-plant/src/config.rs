@@ -61,8 +61,11 @@ pub enum GripperMode {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSettings {
-    /// Largest gripper rotation per loading increment \[rad\].
-    pub max_increment: f64,
+    /// Largest gripper rotation per loading increment \[rad\]; unset (`None`, the default):
+    /// the section's own, [`DEFAULT_INCREMENT_UNIAXIAL`] or [`DEFAULT_INCREMENT_PLANE_STRAIN`]
+    /// ([`PlantConfig::max_increment`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_increment: Option<f64>,
     /// Number of equal increments of the release ramp.
     pub release_increments: usize,
     /// Convergence tolerance on the scaled residual (moments by `M_ref = min(M_y, EI/L)`,
@@ -80,10 +83,23 @@ pub struct SolverSettings {
     pub verify_mesh: f64,
 }
 
+/// The loading increment of the uniaxial section when none is set: 0.625 deg (0.0109 rad).
+/// Its springback converges smoothly in the step: a 20-deg bend of the default webbing moves by
+/// 3.5e-4 deg from 0.3125-deg steps, and by at most 0.005 deg from 0.078-deg steps along the
+/// yield-stress sweep of `tests/continuity.rs`
+/// (`cargo run --release -p fe-plant --example step_study`).
+pub const DEFAULT_INCREMENT_UNIAXIAL: f64 = 0.625 * std::f64::consts::PI / 180.0;
+
+/// The loading increment of the plane-strain section when none is set: 0.3125 deg. Its
+/// perfectly plastic pivot webbing has nearby equilibrium paths (its collapse mechanism is not
+/// unique), and at 0.625-deg steps Newton follows another one at 355 MPa, 0.04 deg of
+/// springback away from what every other step gives (`tests/continuity.rs`).
+pub const DEFAULT_INCREMENT_PLANE_STRAIN: f64 = 0.3125 * std::f64::consts::PI / 180.0;
+
 impl Default for SolverSettings {
     fn default() -> Self {
         Self {
-            max_increment: 0.3125f64.to_radians(),
+            max_increment: None,
             release_increments: 2,
             tolerance: 1e-8,
             max_iterations: 25,
@@ -198,6 +214,22 @@ fn positive(field: &'static str, v: f64) -> Result<(), FeError> {
 }
 
 impl PlantConfig {
+    /// The loading increment \[rad\]: `solver.max_increment` if set, else the section's default
+    /// ([`DEFAULT_INCREMENT_UNIAXIAL`], [`DEFAULT_INCREMENT_PLANE_STRAIN`]).
+    pub fn max_increment(&self) -> f64 {
+        self.solver.max_increment.unwrap_or(match self.section {
+            SectionKind::Uniaxial => DEFAULT_INCREMENT_UNIAXIAL,
+            SectionKind::PlaneStrain => DEFAULT_INCREMENT_PLANE_STRAIN,
+        })
+    }
+
+    /// The same config with its loading increment set to the one it resolves to
+    /// ([`PlantConfig::max_increment`]): what a record of the run (`meta.json`) holds.
+    pub fn resolved(mut self) -> Self {
+        self.solver.max_increment = Some(self.max_increment());
+        self
+    }
+
     /// The same config with the `free` (pure moment) gripper.
     pub fn free(mut self) -> Self {
         self.gripper = GripperMode::Free;
@@ -288,7 +320,9 @@ impl PlantConfig {
             }
         }
         let s = &self.solver;
-        positive("solver.max_increment", s.max_increment)?;
+        if let Some(inc) = s.max_increment {
+            positive("solver.max_increment", inc)?;
+        }
         positive("solver.tolerance", s.tolerance)?;
         if !s.verify_mesh.is_finite() || s.verify_mesh < 0.0 {
             return Err(FeError::InvalidConfig {
@@ -315,5 +349,48 @@ impl PlantConfig {
             });
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_loading_step_is_the_sections_unless_set() {
+        let c = PlantConfig::default();
+        assert_eq!(c.solver.max_increment, None);
+        assert_eq!(c.max_increment(), DEFAULT_INCREMENT_UNIAXIAL);
+        assert!((DEFAULT_INCREMENT_UNIAXIAL.to_degrees() - 0.625).abs() < 1e-12);
+        let ps = PlantConfig {
+            section: SectionKind::PlaneStrain,
+            ..c
+        };
+        assert_eq!(ps.max_increment(), DEFAULT_INCREMENT_PLANE_STRAIN);
+        assert!((DEFAULT_INCREMENT_PLANE_STRAIN.to_degrees() - 0.3125).abs() < 1e-12);
+        // A set step is kept whatever the section; `resolved` records the one in use.
+        let mut set = ps;
+        set.solver.max_increment = Some(1e-3);
+        assert_eq!(set.max_increment(), 1e-3);
+        assert_eq!(
+            ps.resolved().solver.max_increment,
+            Some(DEFAULT_INCREMENT_PLANE_STRAIN)
+        );
+        assert_eq!(set.resolved(), set);
+        // Unset, the field is absent from a record, and a record without it reads as unset.
+        let json = serde_json::to_string(&c).unwrap();
+        assert!(!json.contains("max_increment"), "{json}");
+        assert_eq!(serde_json::from_str::<PlantConfig>(&json).unwrap(), c);
+        let json = serde_json::to_string(&set).unwrap();
+        assert_eq!(serde_json::from_str::<PlantConfig>(&json).unwrap(), set);
+        let mut bad = c;
+        bad.solver.max_increment = Some(-1.0);
+        assert!(matches!(
+            bad.validate(),
+            Err(FeError::InvalidConfig {
+                field: "solver.max_increment",
+                ..
+            })
+        ));
     }
 }

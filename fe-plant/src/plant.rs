@@ -268,7 +268,6 @@ impl BendingPlant {
         let mut stats = Stats::default();
         let mut path = Vec::new();
         let mut peak: f64 = 0.0;
-        let s = self.config.solver;
         let gripper = self.config.gripper;
         let pivot = match gripper {
             GripperMode::Free => None,
@@ -297,7 +296,7 @@ impl BendingPlant {
         if u != 0.0 {
             // Loading: prescribed end motion.
             let x0 = self.beam.end_node();
-            let n_inc = (u.abs() / s.max_increment).ceil().max(1.0) as usize;
+            let n_inc = (u.abs() / self.config.max_increment()).ceil().max(1.0) as usize;
             self.ramp(
                 Phase::Loading,
                 n_inc,

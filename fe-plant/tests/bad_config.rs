@@ -54,7 +54,7 @@ fn invalid_fields_are_named() {
         ),
         (
             "solver.max_increment",
-            Box::new(|c| c.solver.max_increment = 0.0),
+            Box::new(|c| c.solver.max_increment = Some(0.0)),
         ),
         (
             "solver.tolerance",

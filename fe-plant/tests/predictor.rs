@@ -3,19 +3,25 @@
 //! smooth, so the start's third-order error is below what one Newton iteration removes: nearly
 //! every increment after the first two, which have fewer points to extrapolate from, converges
 //! in one iteration. The secant start it replaced needed two per increment in pivot mode (its
-//! second-order error loads the stiff axial dofs beside the moving end).
+//! second-order error loads the stiff axial dofs beside the moving end). The start's error
+//! grows with the cube of the step: the test holds the plane-strain default, 0.3125 deg, at
+//! which these counts were measured (at the uniaxial default, 0.625 deg, the same bends take
+//! 1.2-1.3 per increment at 20 and 40 deg and 1.6-1.7 at 5 deg, where the first two increments
+//! of each phase are most of them: more per increment, half the increments).
 mod common;
 use common::*;
 use fe_plant::{Material, PlantConfig};
 
 fn elastic(cfg: PlantConfig) -> PlantConfig {
-    PlantConfig {
+    let mut c = PlantConfig {
         material: Material {
             yield_stress: 50e9,
             ..cfg.material
         },
         ..cfg
-    }
+    };
+    c.solver.max_increment = Some(fe_plant::config::DEFAULT_INCREMENT_PLANE_STRAIN);
+    c
 }
 
 #[test]

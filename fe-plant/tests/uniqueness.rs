@@ -13,7 +13,7 @@ const SEQUENCE_41: [f64; 2] = [0.1089110979370578, 0.3032532854189194];
 fn rebend(h: f64, increment_deg: f64, tolerance: f64) -> f64 {
     let mut c = PlantConfig::default();
     c.material.hardening_modulus = h;
-    c.solver.max_increment = increment_deg.to_radians();
+    c.solver.max_increment = Some(increment_deg.to_radians());
     c.solver.tolerance = tolerance;
     let mut p = BendingPlant::new(c).expect("valid config");
     let mut x = f64::NAN;

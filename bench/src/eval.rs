@@ -577,13 +577,49 @@ impl<W: Webbing> Webbing for Mirrored<W> {
     }
 }
 
+/// The first bend from one start plant at the input bound, computed once for every run that
+/// takes it. Many runs begin with the largest bend (every far target, and every controller
+/// that approaches one), and the plant is deterministic: the released angle and the plant
+/// after it are a function of the start and the input, so one result serves them all, bit for
+/// bit, whatever the thread count (about a ninth of the default grid's bends, and its most
+/// expensive ones).
+pub(crate) struct FirstBend<W> {
+    /// The memoised input \[rad\] (the bound; other inputs are bent as they come).
+    u: f64,
+    result: std::sync::OnceLock<Result<(f64, W), fe_plant::FeError>>,
+}
+
+impl<W: Webbing> FirstBend<W> {
+    /// A memo of the bend by `u` \[rad\].
+    pub(crate) fn at(u: f64) -> Self {
+        Self {
+            u,
+            result: std::sync::OnceLock::new(),
+        }
+    }
+
+    /// The released angle and plant after bending `start` by `u`, if `u` is the memoised
+    /// input (bit for bit); computed on the first call.
+    fn bend(&self, start: &W, u: f64) -> Option<Result<(f64, W), fe_plant::FeError>> {
+        (u.to_bits() == self.u.to_bits()).then(|| {
+            self.result
+                .get_or_init(|| {
+                    let mut p = start.clone();
+                    p.bend(u).map(|x| (x, p))
+                })
+                .clone()
+        })
+    }
+}
+
 /// `sum_k |x[k+1] - x[k]|` over the true states \[deg\].
 fn plastic_rotation(states_deg: &[f64]) -> f64 {
     states_deg.windows(2).map(|w| (w[1] - w[0]).abs()).sum()
 }
 
 /// Runs one closed loop of `policy` on `plant` (consumed, its largest loaded angle so far
-/// `loaded_max` \[rad\]) with the noise stream `seed`.
+/// `loaded_max` \[rad\]) with the noise stream `seed`; a first bend that `first` memoises
+/// (from this start) is taken from it.
 pub(crate) fn run_closed_loop<W: Webbing>(
     policy: &mut Policy<'_>,
     mut plant: W,
@@ -591,6 +627,7 @@ pub(crate) fn run_closed_loop<W: Webbing>(
     lim: &Limits,
     noise_sd: f64,
     seed: u64,
+    first: Option<&FirstBend<W>>,
 ) -> Result<RunRecord, BenchError> {
     let noise =
         Normal::new(0.0, noise_sd).map_err(|e| BenchError::Input(format!("--noise-deg: {e}")))?;
@@ -636,7 +673,17 @@ pub(crate) fn run_closed_loop<W: Webbing>(
             refused = true;
             break;
         }
-        match plant.bend(u) {
+        let memo = first
+            .filter(|_| rec.inputs_deg.is_empty())
+            .and_then(|f| f.bend(&plant, u));
+        let bent = match memo {
+            Some(r) => r.map(|(x_after, p)| {
+                plant = p;
+                x_after
+            }),
+            None => plant.bend(u),
+        };
+        match bent {
             Ok(x_after) => {
                 last_move = (x_after - x).abs();
                 x = x_after;
@@ -1145,6 +1192,8 @@ pub fn run(
         }
     }
     let u_max = MpcProblem::paper().u_max;
+    let first_bends: Vec<FirstBend<AnyPlant>> =
+        pairs.iter().map(|_| FirstBend::at(u_max)).collect();
     let results: Vec<Result<Vec<RunRecord>, BenchError>> = jobs
         .par_iter()
         .map(|j| {
@@ -1173,6 +1222,7 @@ pub fn run(
                     &lim,
                     j.noise_sd,
                     seed,
+                    Some(&first_bends[j.plant]),
                 )?);
                 tick();
             }
@@ -1307,7 +1357,7 @@ mod tests {
         };
         let mut p = Policy::new(id, &models, &lim(15.0)).unwrap();
         let plant = BendingPlant::new(d.plant).unwrap();
-        let r = run_closed_loop(&mut p, plant.clone(), 0.0, &lim(15.0), 0.0, 1).unwrap();
+        let r = run_closed_loop(&mut p, plant.clone(), 0.0, &lim(15.0), 0.0, 1, None).unwrap();
         assert!(r.success && r.bends() >= 1, "{r:?}");
         let learned = |p: &Policy<'_>| match p {
             Policy::ChanceOnline { ctl, learned, .. } => (ctl.model().model.gp.len(), *learned),
@@ -1330,6 +1380,53 @@ mod tests {
             p.next_webbing(id, &models, &lim(22.0)).unwrap(),
             Policy::ChanceGp(_)
         ));
+    }
+
+    #[test]
+    fn a_memoised_first_bend_is_the_bend_itself() {
+        // Noisy runs to 40 deg open with the input bound: with the memo every run's record is
+        // the one without it (the solve time aside), the memo holds the bound's bend, and a
+        // bend by another input is not taken from it.
+        let d = crate::data::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/triplets.csv"),
+        )
+        .unwrap();
+        let gp = crate::control::train_gp(&d.samples(), d.c, 0, 1).unwrap();
+        let models = Models {
+            gardiner: mpc::Gardiner::new(d.c).unwrap(),
+            gp: Some(&gp),
+            gp_history: None,
+        };
+        let lim = Limits {
+            target: 40f64.to_radians(),
+            tolerance: 0.65f64.to_radians(),
+            u_max: MpcProblem::paper().u_max,
+            max_bends: 5,
+        };
+        let plant = BendingPlant::new(d.plant).unwrap();
+        let memo = FirstBend::at(lim.u_max);
+        for id in ["gp-chance", "gardiner-zero-qr10"] {
+            let id: ControllerId = id.parse().unwrap();
+            for seed in 1..4 {
+                let mut a = Policy::new(id, &models, &lim).unwrap();
+                let mut b = Policy::new(id, &models, &lim).unwrap();
+                let mut with =
+                    run_closed_loop(&mut a, plant.clone(), 0.0, &lim, 0.0014, seed, Some(&memo))
+                        .unwrap();
+                let without =
+                    run_closed_loop(&mut b, plant.clone(), 0.0, &lim, 0.0014, seed, None).unwrap();
+                with.solve_s = without.solve_s;
+                assert_eq!(with, without, "{id} seed {seed}");
+            }
+        }
+        let (x, after) = memo.result.get().unwrap().clone().unwrap();
+        let mut fresh = plant.clone();
+        assert_eq!(
+            Webbing::bend(&mut fresh, lim.u_max).unwrap().to_bits(),
+            x.to_bits()
+        );
+        assert_eq!(after.angle().to_bits(), fresh.angle().to_bits());
+        assert!(memo.bend(&plant, 0.5 * lim.u_max).is_none());
     }
 
     #[test]

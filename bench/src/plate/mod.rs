@@ -489,7 +489,15 @@ fn bend_plate<W: Webbing>(
                 Some(p) => p.next_webbing(s.controller, models, &lim)?,
                 None => Policy::new(s.controller, models, &lim)?,
             };
-            let rec = run_closed_loop(&mut p, plant, 0.0, &lim, s.noise_deg.to_radians(), seed)?;
+            let rec = run_closed_loop(
+                &mut p,
+                plant,
+                0.0,
+                &lim,
+                s.noise_deg.to_radians(),
+                seed,
+                None,
+            )?;
             policy = Some(p);
             rec
         };

@@ -1335,13 +1335,19 @@ impl EvalReport {
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_online_controller_carries_what_it_learned_to_the_next_webbing() {
+    /// The committed dataset and the control GP fitted on it (no restarts).
+    fn committed_data_and_gp() -> (crate::data::Data, mpc::GpEnhanced) {
         let d = crate::data::load(
             &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/triplets.csv"),
         )
         .unwrap();
         let gp = crate::control::train_gp(&d.samples(), d.c, 0, 1).unwrap();
+        (d, gp)
+    }
+
+    #[test]
+    fn the_online_controller_carries_what_it_learned_to_the_next_webbing() {
+        let (d, gp) = committed_data_and_gp();
         let n0 = gp.gp.len();
         let models = Models {
             gardiner: mpc::Gardiner::new(d.c).unwrap(),
@@ -1387,11 +1393,7 @@ mod tests {
         // Noisy runs to 40 deg open with the input bound: with the memo every run's record is
         // the one without it (the solve time aside), the memo holds the bound's bend, and a
         // bend by another input is not taken from it.
-        let d = crate::data::load(
-            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/triplets.csv"),
-        )
-        .unwrap();
-        let gp = crate::control::train_gp(&d.samples(), d.c, 0, 1).unwrap();
+        let (d, gp) = committed_data_and_gp();
         let models = Models {
             gardiner: mpc::Gardiner::new(d.c).unwrap(),
             gp: Some(&gp),

@@ -455,7 +455,7 @@ const CALIBRATION_RANGE: (f64, f64) = (-3.0, 6.0);
 /// points over `[-3, 6]`; Bayes' rule over every innovation seen):
 ///
 /// ```text
-/// log p(ln k2 | e_1..n) = -ln k2^2 / (2 prior_sd^2)
+/// log p(ln k2 | e_1..n) = -(ln k2)^2 / (2 prior_sd^2)
 ///                         - sum_i [ ln(s_lo,i + s_hi,i(k2)) + [e_i > 0] e_i^2 / (2 s_hi,i(k2)^2) ] + const,
 /// scale = max(1, exp(E[ln k2 | e_1..n]))
 /// ```

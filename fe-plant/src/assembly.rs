@@ -17,7 +17,9 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::config::PlantConfig;
-use crate::element::{basic_element, force_element, Corotational, ElementKind, ForceState, Vec6};
+use crate::element::{
+    basic_element, force_element, force_element_trial, Corotational, ElementKind, ForceState, Vec6,
+};
 use crate::fibers::FiberStates;
 use crate::section::Section;
 
@@ -206,6 +208,22 @@ impl Beam {
         sum
     }
 
+    /// Writes the fibers' trial states of the converged force-based elements
+    /// ([`force_element_trial`]; the state determination evaluates resultants only). The
+    /// displacement-based element writes them as it is assembled.
+    fn write_trial_fibers(&mut self) {
+        if self.kind != ElementKind::Force {
+            return;
+        }
+        let fpe = self.fibers_per_element;
+        for (e, state) in self.force_trial.iter().enumerate() {
+            let secs = &self.sections[e * self.points..(e + 1) * self.points];
+            let st = self.committed.view(e * fpe..(e + 1) * fpe);
+            let mut tr = self.trial.view_mut(e * fpe..(e + 1) * fpe);
+            force_element_trial(secs, st, &mut tr, state);
+        }
+    }
+
     /// Committed fiber states, `[element][integration point][fiber]`.
     pub fn fiber_states(&self) -> &FiberStates {
         &self.committed
@@ -237,9 +255,11 @@ impl Beam {
             let l0 = self.nodes[e + 1][0] - self.nodes[e][0];
             let secs = &self.sections[e * self.points..(e + 1) * self.points];
             let st = self.committed.view(e * fpe..(e + 1) * fpe);
-            let mut tr = self.trial.view_mut(e * fpe..(e + 1) * fpe);
             let b = match self.kind {
-                ElementKind::Displacement => basic_element(secs, rule, l0, cr.v, st, Some(tr)),
+                ElementKind::Displacement => {
+                    let tr = self.trial.view_mut(e * fpe..(e + 1) * fpe);
+                    basic_element(secs, rule, l0, cr.v, st, Some(tr))
+                }
                 ElementKind::Force => {
                     let (trial_state, committed_state) =
                         (&mut self.force_trial[e], &self.force_committed[e]);
@@ -250,7 +270,6 @@ impl Beam {
                         l0,
                         cr.v,
                         st,
-                        &mut tr,
                         trial_state,
                         committed_state,
                         m_ref,
@@ -466,6 +485,7 @@ impl Beam {
             if residual <= tolerance.max(self.roundoff_floor(&free))
                 || (stalled && residual <= kink_tolerance)
             {
+                self.write_trial_fibers();
                 self.plastic_work += self.increment_plastic_work();
                 self.committed.copy_from(&self.trial);
                 self.force_committed.copy_from_slice(&self.force_trial);

@@ -182,15 +182,15 @@ pub struct ForceState {
     /// Section deformations `(eps0, kappa)` per integration point.
     pub e: [[f64; 2]; LOBATTO_POINTS],
     /// The sections' response at `e` from the committed fibers, as the last state
-    /// determination left them (the fibers' trial states hold the same evaluation): the next
-    /// call starts from it instead of evaluating the same sections again. Valid only while
-    /// the committed fibers are the ones it was computed from ([`ForceState::forget`]).
+    /// determination left them: the next call starts from it instead of evaluating the same
+    /// sections again. Valid only while the committed fibers are the ones it was computed
+    /// from ([`ForceState::forget`]).
     sections: Option<[SectionEval; LOBATTO_POINTS]>,
 }
 
 impl ForceState {
     /// Drops the remembered section response: called when the committed fibers change (a
-    /// commit) or the fibers' trial states no longer match `e` (a failed determination).
+    /// commit) or `e` no longer matches it (a failed determination).
     pub fn forget(&mut self) {
         self.sections = None;
     }
@@ -234,25 +234,25 @@ const FORCE_TOLERANCE: f64 = 1e-10;
 /// state. Every fiber is evaluated from its committed state (backward Euler over the whole
 /// increment), so the answer does not depend on the starting point: Newton starts from
 /// `state` (the last trial), and if that fails, from `committed` in 2, 4, ... 32 sub-steps
-/// of `v`. `state` receives the converged state, `trial` the fibers' trial states. `None` if
-/// no start converges.
+/// of `v`. `state` receives the converged state; the fibers' trial states are not written
+/// (the iterations evaluate the sections' resultants only): [`force_element_trial`] writes
+/// them for the state an increment converges to. `None` if no start converges.
 pub fn force_element(
     sections: &[Section],
     rule: (&[f64], &[f64]),
     l0: f64,
     v: Vector3<f64>,
     committed: Fibers<'_>,
-    trial: &mut FibersMut<'_>,
     state: &mut ForceState,
     committed_state: &ForceState,
     m_ref: f64,
 ) -> Option<BasicResponse> {
     let mut s = *state;
-    if let Some(r) = force_iterations(sections, rule, l0, v, committed, trial, &mut s, m_ref) {
+    if let Some(r) = force_iterations(sections, rule, l0, v, committed, &mut s, m_ref) {
         *state = s;
         return Some(r);
     }
-    // The failed attempt overwrote the fibers' trial states.
+    // The failed attempt moved `e` away from the remembered sections.
     state.forget();
     let (xi, w) = rule;
     let mut v_c = Vector3::zeros();
@@ -267,7 +267,7 @@ pub fn force_element(
         let mut last = None;
         for j in 1..=n {
             let vj = v_c + (v - v_c) * (j as f64 / n as f64);
-            last = force_iterations(sections, rule, l0, vj, committed, trial, &mut s, m_ref);
+            last = force_iterations(sections, rule, l0, vj, committed, &mut s, m_ref);
             if last.is_none() {
                 break;
             }
@@ -286,6 +286,29 @@ fn force_interpolation(xi: f64) -> Matrix2x3<f64> {
     Matrix2x3::new(1.0, 0.0, 0.0, 0.0, xi - 1.0, xi)
 }
 
+/// The fibers' trial states of a force-based element at the converged `state` of
+/// [`force_element`]: each section evaluated from its committed fibers at the section
+/// deformations `state.e` (the evaluation the state determination converged on, so the same
+/// trial states), written into `trial`.
+pub fn force_element_trial(
+    sections: &[Section],
+    committed: Fibers<'_>,
+    trial: &mut FibersMut<'_>,
+    state: &ForceState,
+) {
+    let mut offset = 0;
+    for (g, sec) in sections.iter().enumerate() {
+        let nf = sec.fibers;
+        sec.evaluate_fibers(
+            committed.sub(offset..offset + nf),
+            state.e[g][0],
+            state.e[g][1],
+            Some(trial.sub(offset..offset + nf)),
+        );
+        offset += nf;
+    }
+}
+
 /// The Newton iterations of [`force_element`] from `state`.
 fn force_iterations(
     sections: &[Section],
@@ -293,7 +316,6 @@ fn force_iterations(
     l0: f64,
     v: Vector3<f64>,
     committed: Fibers<'_>,
-    trial: &mut FibersMut<'_>,
     state: &mut ForceState,
     m_ref: f64,
 ) -> Option<BasicResponse> {
@@ -332,7 +354,7 @@ fn force_iterations(
                         committed.sub(offset..offset + nf),
                         e[g][0],
                         e[g][1],
-                        Some(trial.sub(offset..offset + nf)),
+                        None,
                     );
                     let ks = Matrix2::new(
                         r.tangent[0][0],
@@ -596,7 +618,6 @@ mod tests {
     }
 
     fn force_q(v: Vector3<f64>, committed: &FiberStates, start: &ForceState) -> BasicResponse {
-        let mut trial = committed.clone();
         let mut state = *start;
         force_element(
             &force_sections(),
@@ -604,7 +625,6 @@ mod tests {
             0.75e-3,
             v,
             committed.all(),
-            &mut trial.all_mut(),
             &mut state,
             start,
             0.115,
@@ -661,12 +681,13 @@ mod tests {
             0.75e-3,
             Vector3::new(-2e-6, -0.02, 0.03),
             zero.all(),
-            &mut committed.all_mut(),
             &mut st,
             &ForceState::default(),
             0.115,
         )
         .unwrap();
+        force_element_trial(&force_sections(), zero.all(), &mut committed.all_mut(), &st);
+        assert_ne!(committed, zero, "the element yields");
         for v in [
             Vector3::new(-3e-6, -0.025, 0.035),
             Vector3::new(-1e-6, -0.015, 0.02),
@@ -703,18 +724,19 @@ mod tests {
         let zero = FiberStates::new(LOBATTO_POINTS * 24);
         let secs = force_sections();
         let run = |v: Vector3<f64>, state: &mut ForceState, trial: &mut FiberStates| {
-            force_element(
+            let r = force_element(
                 &secs,
                 ElementKind::Force.rule(),
                 0.75e-3,
                 v,
                 zero.all(),
-                &mut trial.all_mut(),
                 state,
                 &ForceState::default(),
                 0.115,
             )
-            .expect("converges")
+            .expect("converges");
+            force_element_trial(&secs, zero.all(), &mut trial.all_mut(), state);
+            r
         };
         let v0 = Vector3::new(-2e-6, -0.02, 0.03);
         let mut state = ForceState::default();

@@ -298,6 +298,20 @@ impl pulp::WithSimd for EppSection<'_, '_> {
     type Output = SectionResponse;
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, simd: S) -> SectionResponse {
+        // Two loops: without trial states to write, the return map's plastic increment and
+        // every store drop out.
+        if self.trial.is_some() {
+            self.run::<S, true>(simd)
+        } else {
+            self.run::<S, false>(simd)
+        }
+    }
+}
+
+impl EppSection<'_, '_> {
+    /// The loop of [`EppSection`], writing the trial states if `WRITE`.
+    #[inline(always)]
+    fn run<S: pulp::Simd, const WRITE: bool>(self, simd: S) -> SectionResponse {
         let sec = self.section;
         let m = &sec.material;
         let lanes = S::F64_LANES;
@@ -331,48 +345,52 @@ impl pulp::WithSimd for EppSection<'_, '_> {
         let mut acc = [[zero; SUM_LANES]; 5];
         let blocks = sec.fibers / SUM_LANES;
         let mut idx = simd.partial_load_f64s(&IOTA[..lanes]);
-        for j in 0..blocks * per {
-            // y_i = -t/2 + (i + 1/2) h, as `Section::height_in_layers`.
-            let y = simd.add_f64s(bottom, simd.mul_f64s(simd.add_f64s(idx, half), lh));
-            idx = simd.add_f64s(idx, step);
-            let sigma = simd.mul_f64s(
-                e,
-                simd.sub_f64s(simd.sub_f64s(eps0, simd.mul_f64s(y, kappa)), ep_v[j]),
-            );
-            let xi = simd.sub_f64s(sigma, back_v[j]);
-            let abs = simd.abs_f64s(xi);
-            let elastic = simd.less_than_or_equal_f64s(abs, radius);
-            // sign(xi) as `f64::signum`: +-1 by the sign bit, NaN for NaN.
-            let sign = simd.select_f64s(
-                simd.equal_f64s(xi, xi),
-                simd.or_f64s(simd.and_f64s(xi, sign_bit), one),
-                nan,
-            );
-            let d_gamma = simd.div_f64s(simd.sub_f64s(abs, s), e);
-            let stress = simd.select_f64s(
-                elastic,
-                sigma,
-                simd.add_f64s(back_v[j], simd.mul_f64s(s, sign)),
-            );
-            let fa = simd.mul_f64s(stress, area);
-            let ka = simd.mul_f64s(simd.select_f64s(elastic, e, zero), area);
-            let ky = simd.mul_f64s(ka, y);
-            let k = j % per;
-            for (a, v) in
-                acc.iter_mut()
-                    .zip([fa, simd.mul_f64s(fa, y), ka, ky, simd.mul_f64s(ky, y)])
-            {
-                a[k] = simd.add_f64s(a[k], v);
-            }
-            if let Some(t) = trial.as_mut() {
-                S::as_mut_simd_f64s(t.eps_p_x).0[j] = simd.select_f64s(
-                    elastic,
-                    ep_v[j],
-                    simd.add_f64s(ep_v[j], simd.mul_f64s(d_gamma, sign)),
+        // Block by block, the `per` vectors of a block unrolled: every partial sum's index is
+        // then a constant, so the sums live in registers.
+        for blk in 0..blocks {
+            for k in 0..per {
+                let j = blk * per + k;
+                // y_i = -t/2 + (i + 1/2) h, as `Section::height_in_layers`.
+                let y = simd.add_f64s(bottom, simd.mul_f64s(simd.add_f64s(idx, half), lh));
+                idx = simd.add_f64s(idx, step);
+                let sigma = simd.mul_f64s(
+                    e,
+                    simd.sub_f64s(simd.sub_f64s(eps0, simd.mul_f64s(y, kappa)), ep_v[j]),
                 );
-                S::as_mut_simd_f64s(t.eps_p_y).0[j] = simd.select_f64s(elastic, py_v[j], zero);
-                S::as_mut_simd_f64s(t.eps_bar).0[j] =
-                    simd.select_f64s(elastic, bar_v[j], simd.add_f64s(bar_v[j], d_gamma));
+                let xi = simd.sub_f64s(sigma, back_v[j]);
+                let abs = simd.abs_f64s(xi);
+                let elastic = simd.less_than_or_equal_f64s(abs, radius);
+                // sign(xi) as `f64::signum`: +-1 by the sign bit, NaN for NaN.
+                let sign = simd.select_f64s(
+                    simd.equal_f64s(xi, xi),
+                    simd.or_f64s(simd.and_f64s(xi, sign_bit), one),
+                    nan,
+                );
+                let d_gamma = simd.div_f64s(simd.sub_f64s(abs, s), e);
+                let stress = simd.select_f64s(
+                    elastic,
+                    sigma,
+                    simd.add_f64s(back_v[j], simd.mul_f64s(s, sign)),
+                );
+                let fa = simd.mul_f64s(stress, area);
+                let ka = simd.mul_f64s(simd.select_f64s(elastic, e, zero), area);
+                let ky = simd.mul_f64s(ka, y);
+                for (a, v) in
+                    acc.iter_mut()
+                        .zip([fa, simd.mul_f64s(fa, y), ka, ky, simd.mul_f64s(ky, y)])
+                {
+                    a[k] = simd.add_f64s(a[k], v);
+                }
+                if let Some(t) = trial.as_mut().filter(|_| WRITE) {
+                    S::as_mut_simd_f64s(t.eps_p_x).0[j] = simd.select_f64s(
+                        elastic,
+                        ep_v[j],
+                        simd.add_f64s(ep_v[j], simd.mul_f64s(d_gamma, sign)),
+                    );
+                    S::as_mut_simd_f64s(t.eps_p_y).0[j] = simd.select_f64s(elastic, py_v[j], zero);
+                    S::as_mut_simd_f64s(t.eps_bar).0[j] =
+                        simd.select_f64s(elastic, bar_v[j], simd.add_f64s(bar_v[j], d_gamma));
+                }
             }
         }
         // The partial sums in one fixed order, whatever the lane count.
@@ -513,6 +531,8 @@ mod tests {
                     Some(lane.all_mut()),
                 );
                 let r_none = s.evaluate_fibers(soa.all(), eps0, kappa, None);
+                let r_lane_none =
+                    s.integrate_epp_on(pulp::Scalar::new(), soa.all(), eps0, kappa, None);
                 let bits = |r: &SectionResponse| {
                     [
                         r.axial,
@@ -534,6 +554,7 @@ mod tests {
                     assert_eq!(avx2, simd);
                 }
                 assert_eq!(bits(&r_simd), bits(&r_none), "{fibers} fibers");
+                assert_eq!(bits(&r_lane), bits(&r_lane_none), "{fibers} fibers");
                 // The fiber-by-fiber sum, to the rounding of two orders of summation:
                 // (n - 1) eps times the sum of the terms' magnitudes, each.
                 let area = s.width * s.thickness / fibers as f64;

@@ -111,6 +111,8 @@ pub(crate) struct Beam {
     pub plastic_work: f64,
     force_scale: f64,
     moment_scale: f64,
+    /// The last assembly's `(kinematics, q, k_b)` per element ([`Beam::assemble_tangent`]).
+    element_tangents: Vec<(Corotational, Vector3<f64>, Matrix3<f64>)>,
 }
 
 impl Beam {
@@ -161,6 +163,7 @@ impl Beam {
             plastic_work: 0.0,
             force_scale: my / cfg.length,
             moment_scale: my,
+            element_tangents: Vec::with_capacity(ne),
         }
     }
 
@@ -233,19 +236,13 @@ impl Beam {
         DOF_PER_NODE * e..DOF_PER_NODE * e + 6
     }
 
-    /// Assembles `f_int(d)` (and `K(d)` when `k` is given), writing the fiber trial states.
-    fn assemble(
-        &mut self,
-        d: &[f64],
-        spring: Option<&EndSpring>,
-        f: &mut [f64],
-        mut k: Option<&mut BlockTri>,
-    ) {
+    /// Assembles `f_int(d)`, keeping each element's kinematics, basic forces and basic
+    /// tangent for [`Beam::assemble_tangent`] (Newton needs `K` only where it does not stop).
+    /// The displacement-based element writes the fibers' trial states.
+    fn assemble(&mut self, d: &[f64], spring: Option<&EndSpring>, f: &mut [f64]) {
         f.fill(0.0);
         self.f_abs.fill(0.0);
-        if let Some(k) = k.as_deref_mut() {
-            k.clear();
-        }
+        self.element_tangents.clear();
         let fpe = self.fibers_per_element;
         let rule = self.kind.rule();
         for e in 0..self.nodes.len() - 1 {
@@ -290,13 +287,7 @@ impl Beam {
                 f[r.start + i] += fe[i];
                 self.f_abs[r.start + i] += fm[i];
             }
-            if let Some(k) = k.as_deref_mut() {
-                let ke = cr.tangent(&b.q, &b.k);
-                k.diag[e] += ke.fixed_view::<3, 3>(0, 0);
-                k.upper[e] += ke.fixed_view::<3, 3>(0, 3);
-                k.lower[e] += ke.fixed_view::<3, 3>(3, 0);
-                k.diag[e + 1] += ke.fixed_view::<3, 3>(3, 3);
-            }
+            self.element_tangents.push((cr, b.q, b.k));
         }
         if let Some(sp) = spring {
             let e = self.end_dof();
@@ -304,11 +295,28 @@ impl Beam {
             for i in 0..DOF_PER_NODE {
                 f[e + i] += force[i];
             }
-            if let Some(k) = k {
-                let last = k.diag.len() - 1;
-                k.diag[last] += sp.stiffness;
-            }
         }
+    }
+
+    /// The tangent `K(d)` at the last [`Beam::assemble`]'s `d`, into `k`: false (and `k`
+    /// unusable) if that assembly stopped at an element without a state.
+    fn assemble_tangent(&self, spring: Option<&EndSpring>, k: &mut BlockTri) -> bool {
+        if self.element_tangents.len() != self.nodes.len() - 1 {
+            return false;
+        }
+        k.clear();
+        for (e, (cr, q, kb)) in self.element_tangents.iter().enumerate() {
+            let ke = cr.tangent(q, kb);
+            k.diag[e] += ke.fixed_view::<3, 3>(0, 0);
+            k.upper[e] += ke.fixed_view::<3, 3>(0, 3);
+            k.lower[e] += ke.fixed_view::<3, 3>(3, 0);
+            k.diag[e + 1] += ke.fixed_view::<3, 3>(3, 3);
+        }
+        if let Some(sp) = spring {
+            let last = k.diag.len() - 1;
+            k.diag[last] += sp.stiffness;
+        }
+        true
     }
 
     fn scale(&self, dof: usize) -> f64 {
@@ -444,8 +452,14 @@ impl Beam {
         let mut rhs = vec![0.0; n];
         let mut delta = vec![0.0; n];
         let mut residual = f64::NAN;
-        self.assemble(&d, spring, &mut f, Some(&mut k));
+        self.assemble(&d, spring, &mut f);
         if predictor {
+            if !self.assemble_tangent(spring, &mut k) {
+                return Err(Diverged {
+                    iterations: 0,
+                    residual,
+                });
+            }
             // Tangent predictor from the converged state: the prescribed increment enters as a
             // load, K_ff delta_f = f_ext - f - K_fp delta_p, so the free dofs follow the imposed
             // motion instead of one element absorbing all of it.
@@ -467,7 +481,7 @@ impl Beam {
             for i in 0..n {
                 d[i] += delta[i] + jump[i];
             }
-            self.assemble(&d, spring, &mut f, Some(&mut k));
+            self.assemble(&d, spring, &mut f);
         }
         let mut d_try = d.clone();
         let mut history = [f64::INFINITY; STALL_WINDOW];
@@ -515,7 +529,9 @@ impl Beam {
             for i in 0..n {
                 rhs[i] = if is_free[i] { f_ext[i] - f[i] } else { 0.0 };
             }
-            if !k.solve_constrained(&is_free, &mut rhs, &mut delta) {
+            if !self.assemble_tangent(spring, &mut k)
+                || !k.solve_constrained(&is_free, &mut rhs, &mut delta)
+            {
                 break;
             }
             self.limit_step(&free, &mut delta);
@@ -533,23 +549,22 @@ impl Beam {
             let slope =
                 |f: &[f64]| -> f64 { free.iter().map(|&i| delta[i] * (f[i] - f_ext[i])).sum() };
             let s0 = slope(&f);
-            let mut eval =
-                |alpha: f64, d_try: &mut Vec<f64>, f: &mut Vec<f64>, k: &mut BlockTri| {
-                    for i in 0..n {
-                        d_try[i] = d[i] + alpha * delta[i];
-                    }
-                    self.assemble(d_try, spring, f, Some(k));
-                    slope(f)
-                };
+            let mut eval = |alpha: f64, d_try: &mut Vec<f64>, f: &mut Vec<f64>| {
+                for i in 0..n {
+                    d_try[i] = d[i] + alpha * delta[i];
+                }
+                self.assemble(d_try, spring, f);
+                slope(f)
+            };
             // A step into a state the elements cannot take (a non-finite slope) is halved.
             let mut a1 = 1.0;
-            let mut s1 = eval(a1, &mut d_try, &mut f, &mut k);
+            let mut s1 = eval(a1, &mut d_try, &mut f);
             for _ in 0..LINE_SEARCH_STEPS {
                 if s1.is_finite() {
                     break;
                 }
                 a1 *= 0.5;
-                s1 = eval(a1, &mut d_try, &mut f, &mut k);
+                s1 = eval(a1, &mut d_try, &mut f);
             }
             if s0 < 0.0 && s1.is_finite() && s1 > LINE_SEARCH_SLOPE * s0.abs() {
                 let (mut a_lo, mut s_lo, mut a_hi, mut s_hi) = (0.0, s0, a1, s1);
@@ -561,7 +576,7 @@ impl Beam {
                     let guard = LINE_SEARCH_GUARD * (a_hi - a_lo);
                     let alpha = ((a_lo * s_hi - a_hi * s_lo) / (s_hi - s_lo))
                         .clamp(a_lo + guard, a_hi - guard);
-                    let sa = eval(alpha, &mut d_try, &mut f, &mut k);
+                    let sa = eval(alpha, &mut d_try, &mut f);
                     if !sa.is_finite() || sa.abs() <= LINE_SEARCH_SLOPE * s0.abs() {
                         met = true;
                         break;
@@ -586,7 +601,7 @@ impl Beam {
                 // The minimum is at a kink the slope jumps across (or was not reached): take
                 // the bracket's lower end, where the energy is still falling.
                 if !met && side == 1 && a_lo > 0.0 {
-                    eval(a_lo, &mut d_try, &mut f, &mut k);
+                    eval(a_lo, &mut d_try, &mut f);
                 }
             }
             std::mem::swap(&mut d, &mut d_try);
@@ -605,7 +620,10 @@ impl Beam {
         let d = self.disp.clone();
         let mut f = vec![0.0; n];
         let mut k = BlockTri::new(n / DOF_PER_NODE);
-        self.assemble(&d, None, &mut f, Some(&mut k));
+        self.assemble(&d, None, &mut f);
+        if !self.assemble_tangent(None, &mut k) {
+            return None;
+        }
         let mut free = vec![true; n];
         free[..DOF_PER_NODE].fill(false);
         if !k.factor(&free) {
@@ -621,7 +639,7 @@ impl Beam {
         let n = self.ndof();
         let d = self.disp.clone();
         let mut f = vec![0.0; n];
-        self.assemble(&d, None, &mut f, None);
+        self.assemble(&d, None, &mut f);
         let free: Vec<usize> = (DOF_PER_NODE..n).collect();
         let zero = vec![0.0; n];
         (

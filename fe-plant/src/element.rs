@@ -181,16 +181,16 @@ pub struct ForceState {
     pub q: [f64; 3],
     /// Section deformations `(eps0, kappa)` per integration point.
     pub e: [[f64; 2]; LOBATTO_POINTS],
-    /// The sections' response at `e` from the committed fibers, as the last state
-    /// determination left them: the next call starts from it instead of evaluating the same
-    /// sections again. Valid only while the committed fibers are the ones it was computed
-    /// from ([`ForceState::forget`]).
-    sections: Option<[SectionEval; LOBATTO_POINTS]>,
+    /// Each section's last evaluation from the committed fibers, as the last state
+    /// determination left them ([`SectionRef`]): the next call reuses it wherever the section
+    /// deformations stay within its reach. Valid only while the committed fibers are the ones
+    /// it was computed from ([`ForceState::forget`]).
+    sections: Option<[SectionRef; LOBATTO_POINTS]>,
 }
 
 impl ForceState {
-    /// Drops the remembered section response: called when the committed fibers change (a
-    /// commit) or `e` no longer matches it (a failed determination).
+    /// Drops the remembered section responses: called when the committed fibers change (a
+    /// commit) or a determination fails.
     pub fn forget(&mut self) {
         self.sections = None;
     }
@@ -203,6 +203,43 @@ struct SectionEval {
     s: Vector2<f64>,
     fs: Matrix2<f64>,
 }
+
+/// One evaluation of a section from the committed fibers: the section deformations `e` it was
+/// made at, its resultants `s`, tangent `k_s` and regularised flexibility `f_s`, and its reach
+/// `r` (strain): for `e'` with `|e'_0 - e_0| + y_max |e'_1 - e_1| < r` no fiber changes branch
+/// ([`crate::section::SectionResponse::margin`]), so the section's response there is
+/// `s + k_s (e' - e)` with the same tangent, exactly (to rounding), without an evaluation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SectionRef {
+    e: [f64; 2],
+    s: Vector2<f64>,
+    ks: Matrix2<f64>,
+    fs: Matrix2<f64>,
+    reach: f64,
+}
+
+impl SectionRef {
+    /// The response at `e` if it is within reach (or `e` itself).
+    #[inline]
+    fn at(&self, e: [f64; 2], y_max: f64) -> Option<SectionEval> {
+        let d = Vector2::new(e[0] - self.e[0], e[1] - self.e[1]);
+        if d == Vector2::zeros() {
+            return Some(SectionEval {
+                s: self.s,
+                fs: self.fs,
+            });
+        }
+        (d[0].abs() + y_max * d[1].abs() < self.reach).then(|| SectionEval {
+            s: self.s + self.ks * d,
+            fs: self.fs,
+        })
+    }
+}
+
+/// The part of a section's margin kept back for rounding, as a fraction of the yield stress:
+/// the trial stresses the margin is computed from carry rounding errors of order
+/// `eps E |eps|`, below `1e-9 S` for any strain below `1e6 S / E`.
+const MARGIN_ROUNDING: f64 = 1e-9;
 
 /// Iterations of the force-based element's state determination before it gives up.
 const FORCE_ITERATIONS: usize = 15;
@@ -331,24 +368,32 @@ fn force_iterations(
         s: Vector2::zeros(),
         fs: Matrix2::zeros(),
     }; LOBATTO_POINTS];
-    // The first iteration reuses the sections' response at `e` if the last determination
-    // left it (same committed fibers, same `e`: the same numbers an evaluation would give).
-    let mut known = state.sections.take();
-    // The flexibility's regularisation, once per call.
+    // Each section's last evaluation (this call's or the last determination's), reused
+    // within its reach: the same committed fibers, the same branch of every fiber.
+    let mut refs = state.sections.take();
+    // The flexibility's regularisation and the outer fibers' height, once per call.
     let mut reg = [Matrix2::zeros(); LOBATTO_POINTS];
-    for (r, sec) in reg.iter_mut().zip(sections) {
+    let mut y_max = [0.0; LOBATTO_POINTS];
+    for ((r, y), sec) in reg.iter_mut().zip(&mut y_max).zip(sections) {
         *r = sec.elastic_tangent() * FLEXIBILITY_REGULARISATION;
+        *y = sec.outer_fiber_height();
     }
     for _ in 0..FORCE_ITERATIONS {
         let mut f_el = Matrix3::zeros();
         let mut v_e = Vector3::zeros();
         let mut unbalance: f64 = 0.0;
         let mut offset = 0;
+        // Without references at the start of an iteration, all of its sections are evaluated.
+        let remembered = refs.is_some();
         for g in 0..np {
             let sec = &sections[g];
             let nf = sec.fibers;
-            let ev = match &known {
-                Some(k) => k[g],
+            let reused = refs
+                .as_ref()
+                .filter(|_| remembered)
+                .and_then(|r| r[g].at(e[g], y_max[g]));
+            let ev = match reused {
+                Some(ev) => ev,
                 None => {
                     let r = sec.evaluate_fibers(
                         committed.sub(offset..offset + nf),
@@ -362,9 +407,24 @@ fn force_iterations(
                         r.tangent[1][0],
                         r.tangent[1][1],
                     );
-                    SectionEval {
+                    let new = SectionRef {
+                        e: e[g],
                         s: Vector2::new(r.axial, r.moment),
+                        ks,
                         fs: (ks + reg[g]).try_inverse()?,
+                        reach: ((r.margin - MARGIN_ROUNDING * sec.material.yield_stress)
+                            / sec.material.youngs_modulus)
+                            .max(0.0),
+                    };
+                    match refs.as_mut() {
+                        Some(all) => all[g] = new,
+                        // The first evaluation of this call (none remembered): every
+                        // section is evaluated in this iteration.
+                        None => refs = Some([new; LOBATTO_POINTS]),
+                    }
+                    SectionEval {
+                        s: new.s,
+                        fs: new.fs,
                     }
                 }
             };
@@ -410,10 +470,9 @@ fn force_iterations(
         if unbalance <= FORCE_TOLERANCE && small <= FORCE_TOLERANCE {
             state.q = [q[0], q[1], q[2]];
             state.e = e;
-            state.sections = Some(evals);
+            state.sections = refs;
             return Some(BasicResponse { q, k });
         }
-        known = None;
         for g in 0..np {
             let step = evals[g].fs * (force_interpolation(xi[g]) * dq);
             e[g][0] += de[g][0] + step[0];
@@ -489,21 +548,31 @@ impl Corotational {
     }
 
     /// Global tangent `K = B^T k_b B + N/Ln z z^T + (M1+M2)/Ln^2 (r z^T + z r^T)`.
+    ///
+    /// Entry by entry, `K_ab = sum_ij (B_ia B_jb) k_ij + (z_a z_b) N/Ln
+    /// + (r_a z_b + r_b z_a) (M1 + M2)/Ln^2`, the terms with `k_ij = 0` left out.
     pub fn tangent(&self, q: &Vector3<f64>, kb: &Matrix3<f64>) -> Mat6 {
         let rows = [self.b_row(0), self.b_row(1), self.b_row(2)];
-        let mut k = Mat6::zeros();
-        for i in 0..3 {
-            for j in 0..3 {
+        let mut k = [[0.0f64; 6]; 6];
+        for (i, ri) in rows.iter().enumerate() {
+            for (j, rj) in rows.iter().enumerate() {
                 let kij = kb[(i, j)];
                 if kij != 0.0 {
-                    k += rows[i] * rows[j].transpose() * kij;
+                    for (a, ka) in k.iter_mut().enumerate() {
+                        for (b, kab) in ka.iter_mut().enumerate() {
+                            *kab += (ri[a] * rj[b]) * kij;
+                        }
+                    }
                 }
             }
         }
-        k += self.z * self.z.transpose() * (q[0] / self.ln);
-        let rz = self.r * self.z.transpose();
-        k += (rz + rz.transpose()) * ((q[1] + q[2]) / (self.ln * self.ln));
-        k
+        let g_axial = q[0] / self.ln;
+        let g_moment = (q[1] + q[2]) / (self.ln * self.ln);
+        let (r, z) = (&self.r, &self.z);
+        Mat6::from_fn(|a, b| {
+            let kab = k[a][b] + (z[a] * z[b]) * g_axial;
+            kab + (r[a] * z[b] + r[b] * z[a]) * g_moment
+        })
     }
 }
 
@@ -718,9 +787,11 @@ mod tests {
 
     #[test]
     fn remembered_sections_give_the_evaluated_answer() {
-        // A converged determination remembers its sections; the next call from that state
-        // must give, bit for bit, what it gives when the sections are evaluated afresh (the
-        // same q, tangent, element state and fiber trial states).
+        // A converged determination remembers its sections' evaluations. From that state, the
+        // same `v` gives bit for bit what fresh evaluations give; another `v` reuses every
+        // section whose deformations stay within its reach (affinely, the same branch of every
+        // fiber) and gives the fresh answer to rounding: q, tangent, element state and the
+        // fibers' trial states.
         let zero = FiberStates::new(LOBATTO_POINTS * 24);
         let secs = force_sections();
         let run = |v: Vector3<f64>, state: &mut ForceState, trial: &mut FiberStates| {
@@ -742,21 +813,50 @@ mod tests {
         let mut state = ForceState::default();
         let mut trial = zero.clone();
         run(v0, &mut state, &mut trial);
-        assert!(state.sections.is_some());
-        for v in [
+        let refs = state.sections.expect("remembered");
+        let close = |a: &[f64], b: &[f64], scale: f64| {
+            a.iter()
+                .zip(b)
+                .all(|(x, y)| (x - y).abs() <= 1e-12 * scale.max(x.abs()))
+        };
+        let mut reused_somewhere = false;
+        for (k, v) in [
             v0,
+            v0 * (1.0 + 1e-6),
             Vector3::new(-2.5e-6, -0.022, 0.033),
             Vector3::new(0.0, -0.01, 0.01),
-        ] {
+        ]
+        .into_iter()
+        .enumerate()
+        {
             let (mut a, mut ta) = (state, trial.clone());
             let (mut b, mut tb) = (state, trial.clone());
             b.forget();
             let (ra, rb) = (run(v, &mut a, &mut ta), run(v, &mut b, &mut tb));
-            assert_eq!(ra.q, rb.q);
-            assert_eq!(ra.k, rb.k);
-            assert_eq!((a.q, a.e), (b.q, b.e));
-            assert_eq!(ta, tb);
+            if k == 0 {
+                assert_eq!(ra.q, rb.q);
+                assert_eq!(ra.k, rb.k);
+                assert_eq!((a.q, a.e), (b.q, b.e));
+                assert_eq!(ta, tb);
+                continue;
+            }
+            // Sections still referenced at the old evaluation were not evaluated again.
+            let kept = a.sections.expect("remembered");
+            reused_somewhere |= kept.iter().zip(&refs).any(|(n, o)| n.e == o.e);
+            let q_scale = rb.q.amax();
+            assert!(close(ra.q.as_slice(), rb.q.as_slice(), q_scale), "{k}: q");
+            assert!(
+                close(ra.k.as_slice(), rb.k.as_slice(), rb.k.amax()),
+                "{k}: k"
+            );
+            let flat = |s: &ForceState| s.e.concat();
+            let e_scale = flat(&b).iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            assert!(close(&flat(&a), &flat(&b), e_scale), "{k}: e");
+            let (fa, fb) = (ta.all(), tb.all());
+            assert!(close(fa.eps_p_x, fb.eps_p_x, 1e-3), "{k}: plastic strains");
+            assert!(close(fa.eps_bar, fb.eps_bar, 1e-3), "{k}: plastic strains");
         }
+        assert!(reused_somewhere, "no section was reused");
     }
 
     #[test]

@@ -28,6 +28,14 @@ pub struct SectionResponse {
     pub moment: f64,
     /// Tangent `d(N, M) / d(eps0, kappa)`, row-major.
     pub tangent: [[f64; 2]; 2],
+    /// How far the response is affine \[Pa\]: the smallest distance of any fiber's trial
+    /// stress from its yield threshold, `min_i | |xi_i| - S (1 + YIELD_TOL) |` with
+    /// `xi_i = sigma_tr,i - alpha_i`. A change of the section strains with
+    /// `E (|d eps0| + y_max |d kappa|)` below it moves every `xi_i` by less, so no fiber
+    /// changes branch (or sign of flow) and the response is `(N, M) + k_s (d eps0, d kappa)`
+    /// exactly. Computed by the perfectly plastic uniaxial law only; 0 (never affine) for
+    /// every other law.
+    pub margin: f64,
 }
 
 impl SectionResponse {
@@ -74,6 +82,13 @@ impl Section {
     #[inline]
     fn height_in_layers(&self, i: usize, h: f64) -> f64 {
         -0.5 * self.thickness + (i as f64 + 0.5) * h
+    }
+
+    /// The largest fiber height `y_max = t/2 - t/(2n)` (the outer fibers').
+    pub fn outer_fiber_height(&self) -> f64 {
+        self.fiber_height(0)
+            .abs()
+            .max(self.fiber_height(self.fibers - 1).abs())
     }
 
     /// Elastic bending stiffness of the layered section, `E_eff b t^3/12 (1 - 1/n^2)`.
@@ -280,7 +295,8 @@ const SUM_LANES: usize = 8;
 /// `sigma_tr = E (eps0 - y kappa - ep)`, `xi = sigma_tr - back`; elastic if
 /// `|xi| <= S (1 + YIELD_TOL)`, else `dg = (|xi| - S) / E`, `sigma = back + S sign(xi)`,
 /// `ep += dg sign(xi)`, `py = 0`, `bar += dg`, each lane the scalar law's operations in its
-/// order without fused multiply-adds (the trial states are [`epp_trial`]'s bit for bit). The
+/// order without fused multiply-adds (`S sign(xi)` is `S` with the sign bit of `xi`, the same
+/// bits; the trial states are [`epp_trial`]'s bit for bit). The
 /// resultants `sum_i (sigma_i A_i, sigma_i A_i y_i, Et_i A_i, Et_i A_i y_i, Et_i A_i y_i^2)`
 /// are summed over the first `8 floor(n / 8)` fibers in [`SUM_LANES`] partial sums (fiber `i`
 /// into sum `i mod 8`, combined pairwise in one fixed order), then over the last `n mod 8`
@@ -318,11 +334,12 @@ impl EppSection<'_, '_> {
         let h = sec.layer_thickness();
         let area_s = sec.width * sec.thickness / sec.fibers as f64;
         let splat = |v: f64| simd.splat_f64s(v);
-        let (e, s, radius, area) = (
+        let (e, s, radius, area, e_area) = (
             splat(m.youngs_modulus),
             splat(m.yield_stress),
             splat(m.yield_stress * (1.0 + YIELD_TOL)),
             splat(area_s),
+            splat(m.youngs_modulus * area_s),
         );
         let (eps0, kappa) = (splat(self.eps0), splat(self.kappa));
         let (zero, one, nan, sign_bit) = (splat(0.0), splat(1.0), splat(f64::NAN), splat(-0.0));
@@ -343,6 +360,7 @@ impl EppSection<'_, '_> {
         // i mod SUM_LANES, held as `per` vectors of `lanes` lanes each.
         let per = SUM_LANES / lanes;
         let mut acc = [[zero; SUM_LANES]; 5];
+        let mut margin = splat(f64::INFINITY);
         let blocks = sec.fibers / SUM_LANES;
         let mut idx = simd.partial_load_f64s(&IOTA[..lanes]);
         // Block by block, the `per` vectors of a block unrolled: every partial sum's index is
@@ -359,22 +377,18 @@ impl EppSection<'_, '_> {
                 );
                 let xi = simd.sub_f64s(sigma, back_v[j]);
                 let abs = simd.abs_f64s(xi);
-                let elastic = simd.less_than_or_equal_f64s(abs, radius);
-                // sign(xi) as `f64::signum`: +-1 by the sign bit, NaN for NaN.
-                let sign = simd.select_f64s(
-                    simd.equal_f64s(xi, xi),
-                    simd.or_f64s(simd.and_f64s(xi, sign_bit), one),
-                    nan,
-                );
-                let d_gamma = simd.div_f64s(simd.sub_f64s(abs, s), e);
+                // Flowing: outside the surface (false for NaN, whose trial stress is kept).
+                let plastic = simd.greater_than_f64s(abs, radius);
+                // alpha + S sign(xi), with S's sign taken from xi's sign bit (S > 0).
                 let stress = simd.select_f64s(
-                    elastic,
+                    plastic,
+                    simd.add_f64s(back_v[j], simd.or_f64s(simd.and_f64s(xi, sign_bit), s)),
                     sigma,
-                    simd.add_f64s(back_v[j], simd.mul_f64s(s, sign)),
                 );
                 let fa = simd.mul_f64s(stress, area);
-                let ka = simd.mul_f64s(simd.select_f64s(elastic, e, zero), area);
+                let ka = simd.select_f64s(plastic, zero, e_area);
                 let ky = simd.mul_f64s(ka, y);
+                margin = simd.min_f64s(simd.abs_f64s(simd.sub_f64s(abs, radius)), margin);
                 for (a, v) in
                     acc.iter_mut()
                         .zip([fa, simd.mul_f64s(fa, y), ka, ky, simd.mul_f64s(ky, y)])
@@ -382,6 +396,14 @@ impl EppSection<'_, '_> {
                     a[k] = simd.add_f64s(a[k], v);
                 }
                 if let Some(t) = trial.as_mut().filter(|_| WRITE) {
+                    let elastic = simd.less_than_or_equal_f64s(abs, radius);
+                    // sign(xi) as `f64::signum`: +-1 by the sign bit, NaN for NaN.
+                    let sign = simd.select_f64s(
+                        simd.equal_f64s(xi, xi),
+                        simd.or_f64s(simd.and_f64s(xi, sign_bit), one),
+                        nan,
+                    );
+                    let d_gamma = simd.div_f64s(simd.sub_f64s(abs, s), e);
                     S::as_mut_simd_f64s(t.eps_p_x).0[j] = simd.select_f64s(
                         elastic,
                         ep_v[j],
@@ -407,10 +429,17 @@ impl EppSection<'_, '_> {
         out.tangent[0][0] = totals[2];
         out.tangent[0][1] = -totals[3];
         out.tangent[1][1] = totals[4];
+        // The minimum is exact, so its order does not matter.
+        let mut margin = simd.reduce_min_f64s(margin);
+        let radius_s = m.yield_stress * (1.0 + YIELD_TOL);
         // The fibers after the last whole block, one at a time (as `Section::integrate`).
         for i in blocks * SUM_LANES..sec.fibers {
             let y = sec.height_in_layers(i, h);
-            let r = epp_trial(m, c.get(i), self.eps0 - y * self.kappa);
+            let eps = self.eps0 - y * self.kappa;
+            let st = c.get(i);
+            let xi = m.youngs_modulus * (eps - st.eps_p_x) - st.back_stress;
+            margin = margin.min((xi.abs() - radius_s).abs());
+            let r = epp_trial(m, st, eps);
             out.add_fiber(r.stress * area_s, r.tangent * area_s, y);
             if let Some(t) = trial.as_mut() {
                 t.set(i, r.state);
@@ -420,6 +449,12 @@ impl EppSection<'_, '_> {
             t.back_stress.copy_from_slice(c.back_stress);
         }
         out.tangent[1][0] = out.tangent[0][1];
+        // A non-finite response is never extended.
+        out.margin = if out.axial.is_finite() && out.moment.is_finite() {
+            margin
+        } else {
+            0.0
+        };
         out
     }
 }
@@ -594,6 +629,92 @@ mod tests {
                 assert_eq!(lane, want);
             }
         }
+    }
+
+    #[test]
+    fn the_response_is_affine_within_the_margin_and_not_beyond() {
+        // Random plastic histories (a share of fibers on the yield surface) and section
+        // strains from elastic to far past yield. Within the margin (|d eps0| + y_max |d kappa|
+        // below margin / E, in a random direction) no fiber changes branch: the tangent is the
+        // same bits and the resultants are the affine extension to rounding. Beyond it by
+        // 1e-6 along eps0 towards the closest fiber's threshold, that fiber changes branch and
+        // the tangent changes: the margin is the distance, not a bound below it.
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut uniform = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let m = Material::AL6061;
+        let e_y = m.yield_stress / m.youngs_modulus;
+        let radius = m.yield_stress * (1.0 + YIELD_TOL);
+        let (mut affine, mut beyond) = (0, 0);
+        for fibers in [7, 24, 33] {
+            let s = section(SectionKind::Uniaxial, fibers);
+            let y_max = s.outer_fiber_height();
+            let k_y = 2.0 * e_y / s.thickness;
+            for _ in 0..300 {
+                let committed: Vec<FiberState> = (0..fibers)
+                    .map(|_| {
+                        let st = FiberState {
+                            eps_p_x: 3.0 * e_y * uniform(),
+                            ..FiberState::default()
+                        };
+                        if uniform() > 0.5 {
+                            st
+                        } else {
+                            let to_surface = m.yield_stress * uniform().signum() / m.youngs_modulus;
+                            epp_trial(&m, st, st.eps_p_x + to_surface).state
+                        }
+                    })
+                    .collect();
+                let soa = FiberStates::from_states(&committed);
+                let (eps0, kappa) = (2.0 * e_y * uniform(), 6.0 * k_y * uniform());
+                let r = s.evaluate_fibers(soa.all(), eps0, kappa, None);
+                assert!(r.margin >= 0.0 && r.margin.is_finite());
+                // The closest fiber, by the law's own arithmetic.
+                let xi = |i: usize, e0: f64| {
+                    let eps = e0 - s.fiber_height(i) * kappa;
+                    m.youngs_modulus * (eps - committed[i].eps_p_x) - committed[i].back_stress
+                };
+                let (closest, d_min) = (0..fibers)
+                    .map(|i| (i, (xi(i, eps0).abs() - radius).abs()))
+                    .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+                assert_eq!(d_min, r.margin);
+                let reach = r.margin / m.youngs_modulus * (1.0 - 1e-6);
+                if reach > 1e-9 * e_y {
+                    affine += 1;
+                    let (a, b) = (uniform(), uniform());
+                    let norm = a.abs() + y_max * b.abs() * k_y / e_y;
+                    let (d0, d1) = (reach * a / norm, reach * b * k_y / e_y / norm);
+                    let q = s.evaluate_fibers(soa.all(), eps0 + d0, kappa + d1, None);
+                    assert_eq!(q.tangent, r.tangent);
+                    let n = r.axial + r.tangent[0][0] * d0 + r.tangent[0][1] * d1;
+                    let mm = r.moment + r.tangent[1][0] * d0 + r.tangent[1][1] * d1;
+                    let scale = s.width * s.thickness * m.yield_stress;
+                    assert!((q.axial - n).abs() <= 1e-12 * scale, "{} vs {n}", q.axial);
+                    assert!((q.moment - mm).abs() <= 1e-12 * scale * s.thickness);
+                }
+                if r.margin > 1e-6 * m.yield_stress {
+                    beyond += 1;
+                    let x0 = xi(closest, eps0);
+                    // Towards the threshold: outwards if inside it, inwards if beyond.
+                    let towards = if x0.abs() < radius {
+                        x0.signum()
+                    } else {
+                        -x0.signum()
+                    };
+                    let d0 = towards * r.margin / m.youngs_modulus * (1.0 + 1e-6);
+                    let q = s.evaluate_fibers(soa.all(), eps0 + d0, kappa, None);
+                    assert_ne!(q.tangent, r.tangent, "the closest fiber changes branch");
+                }
+            }
+        }
+        assert!(
+            affine > 300 && beyond > 300,
+            "{affine} affine, {beyond} beyond"
+        );
     }
 
     #[test]

@@ -501,7 +501,10 @@ impl Beam {
             {
                 self.write_trial_fibers();
                 self.plastic_work += self.increment_plastic_work();
-                self.committed.copy_from(&self.trial);
+                // The trial states become the committed ones; the buffer left behind is
+                // stale, and every state in it is written again before the next commit
+                // (`write_trial_fibers`, or the displacement element's assembly).
+                std::mem::swap(&mut self.committed, &mut self.trial);
                 self.force_committed.copy_from_slice(&self.force_trial);
                 // The sections' remembered response was computed from the old committed fibers.
                 for st in self

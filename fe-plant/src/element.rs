@@ -186,6 +186,9 @@ pub struct ForceState {
     /// deformations stay within its reach. Valid only while the committed fibers are the ones
     /// it was computed from ([`ForceState::forget`]).
     sections: Option<[SectionRef; LOBATTO_POINTS]>,
+    /// The element stiffness `F^-1` from those references' flexibilities, while none has
+    /// changed since it was computed.
+    stiffness: Option<Matrix3<f64>>,
 }
 
 impl ForceState {
@@ -193,6 +196,7 @@ impl ForceState {
     /// commit) or a determination fails.
     pub fn forget(&mut self) {
         self.sections = None;
+        self.stiffness = None;
     }
 }
 
@@ -284,12 +288,10 @@ pub fn force_element(
     committed_state: &ForceState,
     m_ref: f64,
 ) -> Option<BasicResponse> {
-    let mut s = *state;
-    if let Some(r) = force_iterations(sections, rule, l0, v, committed, &mut s, m_ref) {
-        *state = s;
+    // A failed attempt leaves `q` and `e` as they were.
+    if let Some(r) = force_iterations(sections, rule, l0, v, committed, state, m_ref) {
         return Some(r);
     }
-    // The failed attempt moved `e` away from the remembered sections.
     state.forget();
     let (xi, w) = rule;
     let mut v_c = Vector3::zeros();
@@ -359,18 +361,24 @@ fn force_iterations(
     let np = sections.len();
     debug_assert!(np <= LOBATTO_POINTS);
     // The moment scale and the axial force that gives the same outer-fiber stress.
-    let m_y = m_ref;
-    let n_y = 6.0 * m_ref / sections[0].thickness;
-    let mut q = Vector3::from_column_slice(&state.q);
-    let mut e = state.e;
+    let inv_m = 1.0 / m_ref;
+    let inv_n = sections[0].thickness / (6.0 * m_ref);
+    let ForceState {
+        q: state_q,
+        e: state_e,
+        sections: refs,
+        stiffness,
+    } = state;
+    let mut q = Vector3::from_column_slice(state_q);
+    let mut e = *state_e;
     let mut de = [[0.0f64; 2]; LOBATTO_POINTS];
     let mut evals = [SectionEval {
         s: Vector2::zeros(),
         fs: Matrix2::zeros(),
     }; LOBATTO_POINTS];
     // Each section's last evaluation (this call's or the last determination's), reused
-    // within its reach: the same committed fibers, the same branch of every fiber.
-    let mut refs = state.sections.take();
+    // within its reach: the same committed fibers, the same branch of every fiber. Every
+    // evaluation is kept, converged or not (it is one of the committed fibers' responses).
     // The flexibility's regularisation and the outer fibers' height, once per call.
     let mut reg = [Matrix2::zeros(); LOBATTO_POINTS];
     let mut y_max = [0.0; LOBATTO_POINTS];
@@ -379,7 +387,6 @@ fn force_iterations(
         *y = sec.outer_fiber_height();
     }
     for _ in 0..FORCE_ITERATIONS {
-        let mut f_el = Matrix3::zeros();
         let mut v_e = Vector3::zeros();
         let mut unbalance: f64 = 0.0;
         let mut offset = 0;
@@ -411,7 +418,7 @@ fn force_iterations(
                         e: e[g],
                         s: Vector2::new(r.axial, r.moment),
                         ks,
-                        fs: (ks + reg[g]).try_inverse()?,
+                        fs: symmetric_inverse_2(&(ks + reg[g]))?,
                         reach: ((r.margin - MARGIN_ROUNDING * sec.material.yield_stress)
                             / sec.material.youngs_modulus)
                             .max(0.0),
@@ -420,8 +427,9 @@ fn force_iterations(
                         Some(all) => all[g] = new,
                         // The first evaluation of this call (none remembered): every
                         // section is evaluated in this iteration.
-                        None => refs = Some([new; LOBATTO_POINTS]),
+                        None => *refs = Some([new; LOBATTO_POINTS]),
                     }
+                    *stiffness = None;
                     SectionEval {
                         s: new.s,
                         fs: new.fs,
@@ -433,26 +441,17 @@ fn force_iterations(
             // With b_g = [[1, 0, 0], [0, a, b]] (a = xi - 1, b = xi), the products below are
             // b_g q, b_g^T f_s b_g and b_g^T e written out: every entry is one product (or a
             // sum of two), so they are nalgebra's products of the full matrices exactly.
+            // b_g q, b_g^T f_s b_g and b_g^T e written out, with b_g = [[1, 0, 0], [0, a, b]]
+            // (a = xi - 1, b = xi) and the flexibilities symmetric: F's upper triangle
+            // `f_el = (F00, F01, F02, F11, F12, F22)`.
             let (a, b) = (xi[g] - 1.0, xi[g]);
             let res = Vector2::new(q[0] - ev.s[0], (a * q[1] + b * q[2]) - ev.s[1]);
             unbalance = unbalance
-                .max((res[0] / n_y).abs())
-                .max((res[1] / m_y).abs());
-            let fs = ev.fs;
-            let d = fs * res;
+                .max((res[0] * inv_n).abs())
+                .max((res[1] * inv_m).abs());
+            let d = ev.fs * res;
             de[g] = [d[0], d[1]];
             let wl = w[g] * l0;
-            let (f00, f01, f10, f11) = (fs[(0, 0)], fs[(0, 1)], fs[(1, 0)], fs[(1, 1)]);
-            let (af10, af11, bf10, bf11) = (a * f10, a * f11, b * f10, b * f11);
-            f_el[(0, 0)] += f00 * wl;
-            f_el[(0, 1)] += (f01 * a) * wl;
-            f_el[(0, 2)] += (f01 * b) * wl;
-            f_el[(1, 0)] += af10 * wl;
-            f_el[(1, 1)] += (af11 * a) * wl;
-            f_el[(1, 2)] += (af11 * b) * wl;
-            f_el[(2, 0)] += bf10 * wl;
-            f_el[(2, 1)] += (bf11 * a) * wl;
-            f_el[(2, 2)] += (bf11 * b) * wl;
             let (v0, v1) = (e[g][0] + d[0], e[g][1] + d[1]);
             v_e[0] += v0 * wl;
             v_e[1] += (a * v1) * wl;
@@ -461,16 +460,35 @@ fn force_iterations(
         if !unbalance.is_finite() {
             return None;
         }
-        let k = f_el.try_inverse()?;
+        // The flexibility F = L0 sum_g w_g b_g^T f_s,g b_g changes only with a reference.
+        let k = match *stiffness {
+            Some(k) => k,
+            None => {
+                let mut f_el = [0.0f64; 6];
+                for g in 0..np {
+                    let (a, b) = (xi[g] - 1.0, xi[g]);
+                    let (fs, wl) = (evals[g].fs, w[g] * l0);
+                    let (f00, f01, f11) = (fs[(0, 0)] * wl, fs[(0, 1)] * wl, fs[(1, 1)] * wl);
+                    f_el[0] += f00;
+                    f_el[1] += f01 * a;
+                    f_el[2] += f01 * b;
+                    f_el[3] += f11 * (a * a);
+                    f_el[4] += f11 * (a * b);
+                    f_el[5] += f11 * (b * b);
+                }
+                let k = symmetric_inverse_3(&f_el)?;
+                *stiffness = Some(k);
+                k
+            }
+        };
         let dq = k * (v - v_e);
-        let small = (dq[0] / n_y)
+        let small = (dq[0] * inv_n)
             .abs()
-            .max((dq[1] / m_y).abs())
-            .max((dq[2] / m_y).abs());
+            .max((dq[1] * inv_m).abs())
+            .max((dq[2] * inv_m).abs());
         if unbalance <= FORCE_TOLERANCE && small <= FORCE_TOLERANCE {
-            state.q = [q[0], q[1], q[2]];
-            state.e = e;
-            state.sections = refs;
+            *state_q = [q[0], q[1], q[2]];
+            *state_e = e;
             return Some(BasicResponse { q, k });
         }
         for g in 0..np {
@@ -481,6 +499,40 @@ fn force_iterations(
         q += dq;
     }
     None
+}
+
+/// The inverse of the symmetric `[[a, b], [b, d]]` (`m`'s upper triangle) by its adjugate
+/// over one determinant; `None` if that is zero or not finite.
+#[inline]
+fn symmetric_inverse_2(m: &Matrix2<f64>) -> Option<Matrix2<f64>> {
+    let (a, b, d) = (m[(0, 0)], m[(0, 1)], m[(1, 1)]);
+    let det = a * d - b * b;
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let r = 1.0 / det;
+    let off = -b * r;
+    Some(Matrix2::new(d * r, off, off, a * r))
+}
+
+/// The inverse of the symmetric 3x3 matrix with upper triangle `(F00, F01, F02, F11, F12,
+/// F22)` by its cofactors over one determinant; `None` if that is zero or not finite.
+#[inline]
+fn symmetric_inverse_3(f: &[f64; 6]) -> Option<Matrix3<f64>> {
+    let [f00, f01, f02, f11, f12, f22] = *f;
+    let c00 = f11 * f22 - f12 * f12;
+    let c01 = f02 * f12 - f01 * f22;
+    let c02 = f01 * f12 - f02 * f11;
+    let det = f00 * c00 + f01 * c01 + f02 * c02;
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let r = 1.0 / det;
+    let c11 = (f00 * f22 - f02 * f02) * r;
+    let c12 = (f01 * f02 - f00 * f12) * r;
+    let c22 = (f00 * f11 - f01 * f01) * r;
+    let (c00, c01, c02) = (c00 * r, c01 * r, c02 * r);
+    Some(Matrix3::new(c00, c01, c02, c01, c11, c12, c02, c12, c22))
 }
 
 /// Corotational kinematics of one element: basic deformations and the transformation.
@@ -547,32 +599,24 @@ impl Corotational {
         f
     }
 
-    /// Global tangent `K = B^T k_b B + N/Ln z z^T + (M1+M2)/Ln^2 (r z^T + z r^T)`.
-    ///
-    /// Entry by entry, `K_ab = sum_ij (B_ia B_jb) k_ij + (z_a z_b) N/Ln
-    /// + (r_a z_b + r_b z_a) (M1 + M2)/Ln^2`, the terms with `k_ij = 0` left out.
+    /// Global tangent `K = B^T k_b B + N/Ln z z^T + (M1+M2)/Ln^2 (r z^T + z r^T)`, with
+    /// `B^T (k_b B)` as two small dense products.
     pub fn tangent(&self, q: &Vector3<f64>, kb: &Matrix3<f64>) -> Mat6 {
-        let rows = [self.b_row(0), self.b_row(1), self.b_row(2)];
-        let mut k = [[0.0f64; 6]; 6];
-        for (i, ri) in rows.iter().enumerate() {
-            for (j, rj) in rows.iter().enumerate() {
-                let kij = kb[(i, j)];
-                if kij != 0.0 {
-                    for (a, ka) in k.iter_mut().enumerate() {
-                        for (b, kab) in ka.iter_mut().enumerate() {
-                            *kab += (ri[a] * rj[b]) * kij;
-                        }
-                    }
-                }
-            }
-        }
+        let b = SMatrix::<f64, 3, 6>::from_rows(&[
+            self.b_row(0).transpose(),
+            self.b_row(1).transpose(),
+            self.b_row(2).transpose(),
+        ]);
+        let mut k = b.transpose() * (kb * b);
         let g_axial = q[0] / self.ln;
         let g_moment = (q[1] + q[2]) / (self.ln * self.ln);
         let (r, z) = (&self.r, &self.z);
-        Mat6::from_fn(|a, b| {
-            let kab = k[a][b] + (z[a] * z[b]) * g_axial;
-            kab + (r[a] * z[b] + r[b] * z[a]) * g_moment
-        })
+        for j in 0..6 {
+            for i in 0..6 {
+                k[(i, j)] += (z[i] * z[j]) * g_axial + (r[i] * z[j] + r[j] * z[i]) * g_moment;
+            }
+        }
+        k
     }
 }
 

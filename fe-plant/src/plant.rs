@@ -546,9 +546,11 @@ impl BendingPlant {
         let mut lam = 0.0;
         let mut step = nominal;
         let mut increment = 0;
-        // The two converged points before the current one, `(lambda, displacements)`, newest
-        // first, for the start's extrapolation.
-        let mut history: [Option<(f64, Vec<f64>)>; 2] = [None, None];
+        // The three converged points before the current one, `(lambda, displacements)`, newest
+        // first, for the start's extrapolation, and whether the increment that ended at each
+        // (and at the current one, `elastic[0]`) dissipated nothing.
+        let mut history: [Option<(f64, Vec<f64>)>; 3] = [None, None, None];
+        let mut elastic = [false; 3];
         let mut guess = vec![0.0; self.beam.ndof()];
         while lam < 1.0 {
             let target = if lam + step >= 1.0 - 1e-12 {
@@ -557,21 +559,32 @@ impl BendingPlant {
                 lam + step
             };
             let conditions = bc(target);
+            let current = (lam, self.beam.disp.as_slice());
             let start = match &history {
-                [Some(p), Some(q)] => {
-                    extrapolate_quadratic(&mut guess, (lam, &self.beam.disp), p, q, target);
+                // No fiber flowed since the oldest point: the path is smooth (elastic, with
+                // geometric nonlinearity only) and the cubic through the four points is the
+                // closer start. Where fibers yield, the path has kinks that the cubic
+                // amplifies: the quadratic.
+                [Some(p), Some(q), Some(r)] if elastic.iter().all(|&e| e) => {
+                    extrapolate(
+                        &mut guess,
+                        &[current, p.as_view(), q.as_view(), r.as_view()],
+                        target,
+                    );
                     Some(guess.as_slice())
                 }
-                [Some((lp, dp)), None] => {
-                    let ratio = (target - lam) / (lam - lp);
-                    for ((g, &dn), &dp) in guess.iter_mut().zip(&self.beam.disp).zip(dp) {
-                        *g = dn + ratio * (dn - dp);
-                    }
+                [Some(p), Some(q), _] => {
+                    extrapolate(&mut guess, &[current, p.as_view(), q.as_view()], target);
+                    Some(guess.as_slice())
+                }
+                [Some(p), None, _] => {
+                    extrapolate(&mut guess, &[current, p.as_view()], target);
                     Some(guess.as_slice())
                 }
                 _ => None,
             };
             let before = self.beam.disp.clone();
+            let work_before = self.beam.plastic_work;
             match self
                 .beam
                 .solve(&conditions, start, s.tolerance, s.max_iterations)
@@ -582,6 +595,8 @@ impl BendingPlant {
                     stats.iterations += it;
                     history.rotate_right(1);
                     history[0] = Some((lam, before));
+                    elastic.rotate_right(1);
+                    elastic[0] = self.beam.plastic_work == work_before;
                     lam = target;
                     step = (step * 2.0).min(nominal);
                     on_step(self, lam);
@@ -606,26 +621,41 @@ impl BendingPlant {
     }
 }
 
-/// The start of an increment to `target` from the converged points `(lambda, d)` of the
-/// current one and the two before it, `p` and `q`: the quadratic through the three,
-/// `d(target) = sum_j d_j prod_{m != j} (target - lambda_m) / (lambda_j - lambda_m)`
-/// (Lagrange). A secant through the last two misses the curvature of the prescribed path (the
-/// pivot moves the end on a circle): its error, second order in the step, loads the stiff
-/// axial dofs next to the end with residuals of the order of the reference moment, which cost
-/// an extra Newton iteration per increment; the quadratic's error is third order.
-fn extrapolate_quadratic(
-    out: &mut [f64],
-    (l0, d0): (f64, &[f64]),
-    (l1, d1): &(f64, Vec<f64>),
-    (l2, d2): &(f64, Vec<f64>),
-    target: f64,
-) {
-    let (l1, l2) = (*l1, *l2);
-    let w0 = (target - l1) * (target - l2) / ((l0 - l1) * (l0 - l2));
-    let w1 = (target - l0) * (target - l2) / ((l1 - l0) * (l1 - l2));
-    let w2 = (target - l0) * (target - l1) / ((l2 - l0) * (l2 - l1));
+/// A converged point `(lambda, displacements)` borrowed.
+trait AsView {
+    fn as_view(&self) -> (f64, &[f64]);
+}
+
+impl AsView for (f64, Vec<f64>) {
+    fn as_view(&self) -> (f64, &[f64]) {
+        (self.0, self.1.as_slice())
+    }
+}
+
+/// The start of an increment to `target` from converged points `(lambda_j, d_j)`: the
+/// polynomial through them, `d(target) = sum_j d_j prod_{m != j} (target - lambda_m) /
+/// (lambda_j - lambda_m)` (Lagrange): a secant through two, the quadratic through three, the
+/// cubic through four. A secant misses the curvature of the prescribed path (the pivot moves
+/// the end on a circle): its error, second order in the step, loads the stiff axial dofs next
+/// to the end with residuals of the order of the reference moment, which cost an extra Newton
+/// iteration per increment; the quadratic's error is third order (a residual of 8e-2 of the
+/// reference moment at 0.625-deg steps, 1e-2 at half the step), the cubic's fourth.
+fn extrapolate(out: &mut [f64], points: &[(f64, &[f64])], target: f64) {
+    let mut weights = [0.0f64; 4];
+    for (j, w) in weights.iter_mut().enumerate().take(points.len()) {
+        *w = points
+            .iter()
+            .enumerate()
+            .filter(|&(m, _)| m != j)
+            .map(|(_, &(lm, _))| (target - lm) / (points[j].0 - lm))
+            .product();
+    }
     for (i, g) in out.iter_mut().enumerate() {
-        *g = w0 * d0[i] + w1 * d1[i] + w2 * d2[i];
+        *g = points
+            .iter()
+            .zip(&weights)
+            .map(|(&(_, d), &w)| w * d[i])
+            .sum();
     }
 }
 
@@ -685,31 +715,39 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_start_reproduces_a_quadratic_path_with_unequal_steps() {
-        // d_i(lambda) = a_i + b_i lambda + c_i lambda^2 through three converged points spaced
-        // as after a cutback (0.5, then 0.25), evaluated a step of 0.125 on.
-        let path = |l: f64| -> Vec<f64> {
+    fn the_start_reproduces_polynomial_paths_with_unequal_steps() {
+        // d_i(lambda), a polynomial of degree p - 1, through p converged points spaced as after
+        // cutbacks, evaluated a step on: exact for the secant (p = 2), the quadratic (3) and
+        // the cubic (4); the degree above each is not reproduced (the test can fail).
+        let coef = |i: usize, k: usize| 1.0 - 0.3 * i as f64 + 0.7 * k as f64 * (i as f64 - 1.5);
+        let path = |l: f64, degree: usize| -> Vec<f64> {
             (0..5)
-                .map(|i| {
-                    let i = i as f64;
-                    1.0 - 0.3 * i + (2.0 + i) * l - (0.7 * i - 1.5) * l * l
-                })
+                .map(|i| (0..=degree).map(|k| coef(i, k) * l.powi(k as i32)).sum())
                 .collect()
         };
-        let (l2, l1, l0, target) = (0.0, 0.5, 0.75, 0.875);
-        let mut out = vec![0.0; 5];
-        extrapolate_quadratic(
-            &mut out,
-            (l0, &path(l0)),
-            &(l1, path(l1)),
-            &(l2, path(l2)),
-            target,
-        );
-        for (got, want) in out.iter().zip(path(target)) {
-            assert!(
-                (got - want).abs() <= 1e-14 * want.abs().max(1.0),
-                "{got} vs {want}"
-            );
+        let lambdas = [0.75, 0.5, 0.0, -0.5];
+        let target = 0.875;
+        for p in 2..=4 {
+            for (degree, exact) in [(p - 1, true), (p, false)] {
+                let paths: Vec<Vec<f64>> = lambdas[..p].iter().map(|&l| path(l, degree)).collect();
+                let points: Vec<(f64, &[f64])> = lambdas[..p]
+                    .iter()
+                    .zip(&paths)
+                    .map(|(&l, d)| (l, d.as_slice()))
+                    .collect();
+                let mut out = vec![0.0; 5];
+                extrapolate(&mut out, &points, target);
+                let err = out
+                    .iter()
+                    .zip(path(target, degree))
+                    .map(|(g, w)| (g - w).abs() / w.abs().max(1.0))
+                    .fold(0.0f64, f64::max);
+                if exact {
+                    assert!(err <= 1e-14, "{p} points, degree {degree}: {err:e}");
+                } else {
+                    assert!(err > 1e-6, "{p} points, degree {degree}: {err:e}");
+                }
+            }
         }
     }
 }

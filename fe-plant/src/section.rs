@@ -248,21 +248,48 @@ impl Section {
     }
 }
 
-/// The CPU's widest instruction set, detected once.
-fn simd_arch() -> pulp::Arch {
-    static ARCH: std::sync::OnceLock<pulp::Arch> = std::sync::OnceLock::new();
-    *ARCH.get_or_init(pulp::Arch::new)
+/// The instruction set the section runs on, detected once: AVX2 (4 lanes) where the CPU has
+/// it, else one lane at a time; off x86, pulp's run-time choice (at most 2 `f64` lanes).
+/// Wider vectors (AVX-512) are not used: the resultants' [`SUM_LANES`] partial sums fill one
+/// AVX2 vector, and the answer must not depend on the machine.
+#[derive(Debug, Clone, Copy)]
+enum SectionIsa {
+    #[cfg(target_arch = "x86_64")]
+    Avx2(pulp::x86::V3),
+    #[cfg(not(target_arch = "x86_64"))]
+    Native(pulp::Arch),
+    Scalar,
 }
 
-/// An instruction set to run [`EppSection`] on: pulp's run-time choice, or one lane at a time.
+fn simd_arch() -> SectionIsa {
+    static ARCH: std::sync::OnceLock<SectionIsa> = std::sync::OnceLock::new();
+    *ARCH.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v3) = pulp::x86::V3::try_new() {
+            return SectionIsa::Avx2(v3);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        return SectionIsa::Native(pulp::Arch::new());
+        #[allow(unreachable_code)]
+        SectionIsa::Scalar
+    })
+}
+
+/// An instruction set to run [`EppSection`] on: [`simd_arch`]'s choice, or one lane at a time.
 trait Isa: Copy {
     fn run(self, op: EppSection<'_, '_>) -> SectionResponse;
 }
 
-impl Isa for pulp::Arch {
+impl Isa for SectionIsa {
     #[inline(always)]
     fn run(self, op: EppSection<'_, '_>) -> SectionResponse {
-        self.dispatch(op)
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            SectionIsa::Avx2(v3) => pulp::Simd::vectorize(v3, op),
+            #[cfg(not(target_arch = "x86_64"))]
+            SectionIsa::Native(arch) => arch.dispatch(op),
+            SectionIsa::Scalar => pulp::Simd::vectorize(pulp::Scalar::new(), op),
+        }
     }
 }
 
@@ -273,7 +300,7 @@ impl Isa for pulp::Scalar {
     }
 }
 
-/// AVX2 + FMA, 4 lanes (the tests run it beside the widest set, which may be AVX-512).
+/// AVX2 + FMA, 4 lanes, for the tests whatever the CPU's choice.
 #[cfg(all(test, target_arch = "x86_64"))]
 impl Isa for pulp::x86::V3 {
     #[inline(always)]
@@ -282,12 +309,12 @@ impl Isa for pulp::x86::V3 {
     }
 }
 
-/// Lane indices `0, 1, ...` (the widest vector has 8 `f64` lanes).
-const IOTA: [f64; 8] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+/// Lane indices `0, 1, ...` (the widest vector used has 4 `f64` lanes).
+const IOTA: [f64; SUM_LANES] = [0.0, 1.0, 2.0, 3.0];
 
-/// Partial sums of [`EppSection`]'s resultants: a multiple of every lane count, so that the
-/// sums, and the section's answer, are the same on every instruction set.
-const SUM_LANES: usize = 8;
+/// Partial sums of [`EppSection`]'s resultants: a multiple of every lane count used, so that
+/// the sums, and the section's answer, are the same on every instruction set.
+const SUM_LANES: usize = 4;
 
 /// One section of [`Section::integrate_epp_on`]: every fiber's return map on whole vectors
 /// (the elastic and the plastic answer are both computed and one selected, so no yield kink
@@ -297,11 +324,12 @@ const SUM_LANES: usize = 8;
 /// `ep += dg sign(xi)`, `py = 0`, `bar += dg`, each lane the scalar law's operations in its
 /// order without fused multiply-adds (`S sign(xi)` is `S` with the sign bit of `xi`, the same
 /// bits; the trial states are [`epp_trial`]'s bit for bit). The
-/// resultants `sum_i (sigma_i A_i, sigma_i A_i y_i, Et_i A_i, Et_i A_i y_i, Et_i A_i y_i^2)`
-/// are summed over the first `8 floor(n / 8)` fibers in [`SUM_LANES`] partial sums (fiber `i`
-/// into sum `i mod 8`, combined pairwise in one fixed order), then over the last `n mod 8`
-/// fibers one at a time with [`epp_trial`] itself: the same answer on every instruction set
-/// and lane count (tests), equal to the fiber-by-fiber sum to rounding.
+/// resultants are `A sum_i (sigma_i, sigma_i y_i)` and `E A sum_i m_i (1, y_i, y_i^2)` with
+/// `m_i = 1` for an elastic fiber and 0 for a flowing one (equal layers, `A = b t / n`), each
+/// sum over the first `4 floor(n / 4)` fibers in [`SUM_LANES`] partial sums (fiber `i` into
+/// sum `i mod 4`, combined pairwise in one fixed order), then over the last `n mod 4` fibers
+/// one at a time with [`epp_trial`] itself: the same answer on every instruction set and lane
+/// count (tests), equal to the fiber-by-fiber sum to rounding.
 struct EppSection<'s, 'f> {
     section: &'s Section,
     committed: Fibers<'f>,
@@ -328,18 +356,20 @@ impl EppSection<'_, '_> {
     /// The loop of [`EppSection`], writing the trial states if `WRITE`.
     #[inline(always)]
     fn run<S: pulp::Simd, const WRITE: bool>(self, simd: S) -> SectionResponse {
+        let lanes = S::F64_LANES;
+        if lanes > SUM_LANES {
+            // Wider than the partial sums (never chosen by `simd_arch`): one lane at a time.
+            return pulp::Simd::vectorize(pulp::Scalar::new(), self);
+        }
         let sec = self.section;
         let m = &sec.material;
-        let lanes = S::F64_LANES;
         let h = sec.layer_thickness();
-        let area_s = sec.width * sec.thickness / sec.fibers as f64;
+        let area = sec.width * sec.thickness / sec.fibers as f64;
         let splat = |v: f64| simd.splat_f64s(v);
-        let (e, s, radius, area, e_area) = (
+        let (e, s, radius) = (
             splat(m.youngs_modulus),
             splat(m.yield_stress),
             splat(m.yield_stress * (1.0 + YIELD_TOL)),
-            splat(area_s),
-            splat(m.youngs_modulus * area_s),
         );
         let (eps0, kappa) = (splat(self.eps0), splat(self.kappa));
         let (zero, one, nan, sign_bit) = (splat(0.0), splat(1.0), splat(f64::NAN), splat(-0.0));
@@ -355,9 +385,8 @@ impl EppSection<'_, '_> {
         let (back_v, _) = S::as_simd_f64s(c.back_stress);
         let (bar_v, _) = S::as_simd_f64s(c.eps_bar);
         let mut trial = self.trial;
-        let mut out = SectionResponse::default();
-        // The resultants' five sums in SUM_LANES partial sums: fiber i joins partial sum
-        // i mod SUM_LANES, held as `per` vectors of `lanes` lanes each.
+        // The five sums in SUM_LANES partial sums: fiber i joins partial sum i mod SUM_LANES,
+        // held as `per` vectors of `lanes` lanes each.
         let per = SUM_LANES / lanes;
         let mut acc = [[zero; SUM_LANES]; 5];
         let mut margin = splat(f64::INFINITY);
@@ -385,14 +414,16 @@ impl EppSection<'_, '_> {
                     simd.add_f64s(back_v[j], simd.or_f64s(simd.and_f64s(xi, sign_bit), s)),
                     sigma,
                 );
-                let fa = simd.mul_f64s(stress, area);
-                let ka = simd.select_f64s(plastic, zero, e_area);
-                let ky = simd.mul_f64s(ka, y);
+                let elastic = simd.select_f64s(plastic, zero, one);
+                let ey = simd.mul_f64s(elastic, y);
                 margin = simd.min_f64s(simd.abs_f64s(simd.sub_f64s(abs, radius)), margin);
-                for (a, v) in
-                    acc.iter_mut()
-                        .zip([fa, simd.mul_f64s(fa, y), ka, ky, simd.mul_f64s(ky, y)])
-                {
+                for (a, v) in acc.iter_mut().zip([
+                    stress,
+                    simd.mul_f64s(stress, y),
+                    elastic,
+                    ey,
+                    simd.mul_f64s(ey, y),
+                ]) {
                     a[k] = simd.add_f64s(a[k], v);
                 }
                 if let Some(t) = trial.as_mut().filter(|_| WRITE) {
@@ -422,17 +453,12 @@ impl EppSection<'_, '_> {
             for (k, v) in a[..per].iter().enumerate() {
                 S::as_mut_simd_f64s(&mut p[k * lanes..(k + 1) * lanes]).0[0] = *v;
             }
-            *t = ((p[0] + p[1]) + (p[2] + p[3])) + ((p[4] + p[5]) + (p[6] + p[7]));
+            *t = (p[0] + p[1]) + (p[2] + p[3]);
         }
-        out.axial = totals[0];
-        out.moment = -totals[1];
-        out.tangent[0][0] = totals[2];
-        out.tangent[0][1] = -totals[3];
-        out.tangent[1][1] = totals[4];
         // The minimum is exact, so its order does not matter.
         let mut margin = simd.reduce_min_f64s(margin);
         let radius_s = m.yield_stress * (1.0 + YIELD_TOL);
-        // The fibers after the last whole block, one at a time (as `Section::integrate`).
+        // The fibers after the last whole block, one at a time.
         for i in blocks * SUM_LANES..sec.fibers {
             let y = sec.height_in_layers(i, h);
             let eps = self.eps0 - y * self.kappa;
@@ -440,7 +466,12 @@ impl EppSection<'_, '_> {
             let xi = m.youngs_modulus * (eps - st.eps_p_x) - st.back_stress;
             margin = margin.min((xi.abs() - radius_s).abs());
             let r = epp_trial(m, st, eps);
-            out.add_fiber(r.stress * area_s, r.tangent * area_s, y);
+            let elastic = if r.tangent == 0.0 { 0.0 } else { 1.0 };
+            totals[0] += r.stress;
+            totals[1] += r.stress * y;
+            totals[2] += elastic;
+            totals[3] += elastic * y;
+            totals[4] += elastic * y * y;
             if let Some(t) = trial.as_mut() {
                 t.set(i, r.state);
             }
@@ -448,13 +479,21 @@ impl EppSection<'_, '_> {
         if let Some(t) = trial.as_mut() {
             t.back_stress.copy_from_slice(c.back_stress);
         }
+        let e_area = m.youngs_modulus * area;
+        let mut out = SectionResponse {
+            axial: area * totals[0],
+            moment: -(area * totals[1]),
+            tangent: [
+                [e_area * totals[2], -(e_area * totals[3])],
+                [0.0, e_area * totals[4]],
+            ],
+            margin: 0.0,
+        };
         out.tangent[1][0] = out.tangent[0][1];
         // A non-finite response is never extended.
-        out.margin = if out.axial.is_finite() && out.moment.is_finite() {
-            margin
-        } else {
-            0.0
-        };
+        if out.axial.is_finite() && out.moment.is_finite() {
+            out.margin = margin;
+        }
         out
     }
 }

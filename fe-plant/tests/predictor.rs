@@ -1,13 +1,12 @@
-//! The increments' start: each loading increment starts from the quadratic through the last
-//! three converged states. On an elastic webbing (a yield stress no bend reaches) the path is
-//! smooth, so the start's third-order error is below what one Newton iteration removes: nearly
-//! every increment after the first two, which have fewer points to extrapolate from, converges
-//! in one iteration. The secant start it replaced needed two per increment in pivot mode (its
-//! second-order error loads the stiff axial dofs beside the moving end). The start's error
-//! grows with the cube of the step: the test holds the plane-strain default, 0.3125 deg, at
-//! which these counts were measured (at the uniaxial default, 0.625 deg, the same bends take
-//! 1.2-1.3 per increment at 20 and 40 deg and 1.6-1.7 at 5 deg, where the first two increments
-//! of each phase are most of them: more per increment, half the increments).
+//! The increments' start: each loading increment starts from the polynomial through the last
+//! converged states, the cubic through four where no fiber flowed since the oldest (on an
+//! elastic webbing, a yield stress no bend reaches: everywhere after the first three), the
+//! quadratic through three elsewhere. The path is smooth, so the start's error is below what
+//! one Newton iteration removes: nearly every increment after the first few, which have fewer
+//! points to extrapolate from, converges in one iteration. The secant start needed two per
+//! increment in pivot mode (its second-order error loads the stiff axial dofs beside the
+//! moving end). The start's error grows with a power of the step: the test holds the
+//! plane-strain default, 0.3125 deg, at which these counts were measured.
 mod common;
 use common::*;
 use fe_plant::{Material, PlantConfig};
@@ -35,10 +34,10 @@ fn an_elastic_bend_needs_about_one_newton_iteration_per_increment() {
                 .bend(f64::to_radians(u_deg))
                 .expect("elastic bend");
             assert_eq!(out.cutbacks, 0, "{name} {u_deg} deg");
-            // Loading and release increments, each at least one iteration; the first two
+            // Loading and release increments, each at least one iteration; the first few
             // of each phase, and a few where the large rotation bends the path most, take
             // two. Measured: 1.1-1.4 per increment in pivot mode (the secant start: 2.0-2.1),
-            // 1.1-1.2 in free mode (the same as before: its prescribed path is linear).
+            // 1.1-1.2 in free mode (its prescribed path is linear).
             assert!(
                 4 * out.iterations <= 6 * out.increments,
                 "{name} {u_deg} deg: {} iterations for {} increments",

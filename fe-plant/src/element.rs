@@ -220,6 +220,8 @@ struct SectionRef {
     ks: Matrix2<f64>,
     fs: Matrix2<f64>,
     reach: f64,
+    /// Every fiber elastic (and so, within reach, at every point the reference serves).
+    elastic: bool,
 }
 
 impl SectionRef {
@@ -328,7 +330,8 @@ fn force_interpolation(xi: f64) -> Matrix2x3<f64> {
 /// The fibers' trial states of a force-based element at the converged `state` of
 /// [`force_element`]: each section evaluated from its committed fibers at the section
 /// deformations `state.e` (the evaluation the state determination converged on, so the same
-/// trial states), written into `trial`.
+/// trial states), written into `trial`; a section whose converged response came from a
+/// reference with every fiber elastic keeps its committed states (copied).
 pub fn force_element_trial(
     sections: &[Section],
     committed: Fibers<'_>,
@@ -338,6 +341,13 @@ pub fn force_element_trial(
     let mut offset = 0;
     for (g, sec) in sections.iter().enumerate() {
         let nf = sec.fibers;
+        if state.sections.is_some_and(|r| r[g].elastic) {
+            trial
+                .sub(offset..offset + nf)
+                .copy_from(committed.sub(offset..offset + nf));
+            offset += nf;
+            continue;
+        }
         sec.evaluate_fibers(
             committed.sub(offset..offset + nf),
             state.e[g][0],
@@ -422,6 +432,7 @@ fn force_iterations(
                         reach: ((r.margin - MARGIN_ROUNDING * sec.material.yield_stress)
                             / sec.material.youngs_modulus)
                             .max(0.0),
+                        elastic: r.all_elastic,
                     };
                     match refs.as_mut() {
                         Some(all) => all[g] = new,
@@ -552,16 +563,19 @@ impl Corotational {
     pub fn new(x1: [f64; 2], x2: [f64; 2], d: &Vec6) -> Self {
         let dx0 = x2[0] - x1[0];
         let dy0 = x2[1] - x1[1];
-        let l0 = dx0.hypot(dy0);
-        let (c0, s0) = (dx0 / l0, dy0 / l0);
-        let dx = dx0 + d[3] - d[0];
-        let dy = dy0 + d[4] - d[1];
-        let ln = dx.hypot(dy);
-        let (c, s) = (dx / ln, dy / ln);
-        // Rigid rotation of the chord, alpha = beta - beta0, in (-pi, pi].
-        let alpha = (c0 * s - s0 * c).atan2(c0 * c + s0 * s);
-        // u_bar = Ln - L0 written without cancellation.
-        let u_bar = (ln * ln - l0 * l0) / (ln + l0);
+        let (du, dv) = (d[3] - d[0], d[4] - d[1]);
+        let (dx, dy) = (dx0 + du, dy0 + dv);
+        // Millimetre lengths: the squares neither overflow nor underflow.
+        let l0 = (dx0 * dx0 + dy0 * dy0).sqrt();
+        let ln = (dx * dx + dy * dy).sqrt();
+        let inv = 1.0 / ln;
+        let (c, s) = (dx * inv, dy * inv);
+        // Rigid rotation of the chord, alpha = beta - beta0, in (-pi, pi]: the angle from the
+        // initial chord to the current one.
+        let alpha = (dx0 * dy - dy0 * dx).atan2(dx0 * dx + dy0 * dy);
+        // u_bar = Ln - L0 = (Ln^2 - L0^2) / (Ln + L0), the difference of squares from the
+        // relative displacement without cancellation.
+        let u_bar = (du * (dx + dx0) + dv * (dy + dy0)) / (ln + l0);
         let v = Vector3::new(u_bar, d[2] - alpha, d[5] - alpha);
         let r = Vec6::from_column_slice(&[-c, -s, 0.0, c, s, 0.0]);
         let z = Vec6::from_column_slice(&[s, -c, 0.0, -s, c, 0.0]);
@@ -901,6 +915,64 @@ mod tests {
             assert!(close(fa.eps_bar, fb.eps_bar, 1e-3), "{k}: plastic strains");
         }
         assert!(reused_somewhere, "no section was reused");
+    }
+
+    #[test]
+    fn the_trial_states_are_the_sections_own_at_the_converged_state() {
+        // force_element_trial copies the committed states of sections whose reference is all
+        // elastic and evaluates the others: either way the states a fresh evaluation of each
+        // section at the converged deformations writes, bit for bit.
+        let zero = FiberStates::new(LOBATTO_POINTS * 24);
+        let secs = force_sections();
+        let mut committed = zero.clone();
+        let mut st = ForceState::default();
+        force_element(
+            &secs,
+            ElementKind::Force.rule(),
+            0.75e-3,
+            Vector3::new(-2e-6, -0.02, 0.03),
+            zero.all(),
+            &mut st,
+            &ForceState::default(),
+            0.115,
+        )
+        .unwrap();
+        force_element_trial(&secs, zero.all(), &mut committed.all_mut(), &st);
+        let mut copied = 0;
+        // Further loading, and unloading (every fiber elastic).
+        for v in [
+            Vector3::new(-2e-6, -0.0201, 0.0301),
+            Vector3::new(-1e-6, -0.021, 0.032),
+            Vector3::new(-2e-6, -0.0195, 0.0295),
+        ] {
+            let mut state = ForceState::default();
+            force_element(
+                &secs,
+                ElementKind::Force.rule(),
+                0.75e-3,
+                v,
+                committed.all(),
+                &mut state,
+                &ForceState::default(),
+                0.115,
+            )
+            .unwrap();
+            let mut got = zero.clone();
+            force_element_trial(&secs, committed.all(), &mut got.all_mut(), &state);
+            let mut want = zero.clone();
+            for (g, sec) in secs.iter().enumerate() {
+                let r = g * 24..(g + 1) * 24;
+                sec.evaluate_fibers(
+                    committed.view(r.clone()),
+                    state.e[g][0],
+                    state.e[g][1],
+                    Some(want.view_mut(r)),
+                );
+            }
+            assert_eq!(got, want);
+            copied += state.sections.unwrap().iter().filter(|r| r.elastic).count();
+        }
+        assert!(copied > 0, "no section was copied");
     }
 
     #[test]

@@ -193,4 +193,12 @@ impl FibersMut<'_> {
             eps_bar: &mut self.eps_bar[range],
         }
     }
+
+    /// Copies every state of `from` (of the same length) into these fibers.
+    pub fn copy_from(&mut self, from: Fibers<'_>) {
+        self.eps_p_x.copy_from_slice(from.eps_p_x);
+        self.eps_p_y.copy_from_slice(from.eps_p_y);
+        self.back_stress.copy_from_slice(from.back_stress);
+        self.eps_bar.copy_from_slice(from.eps_bar);
+    }
 }

@@ -36,6 +36,9 @@ pub struct SectionResponse {
     /// exactly. Computed by the perfectly plastic uniaxial law only; 0 (never affine) for
     /// every other law.
     pub margin: f64,
+    /// Whether every fiber is on its elastic branch (its state unchanged by the evaluation).
+    /// Known for the perfectly plastic uniaxial law only; false for every other law.
+    pub all_elastic: bool,
 }
 
 impl SectionResponse {
@@ -488,6 +491,8 @@ impl EppSection<'_, '_> {
                 [0.0, e_area * totals[4]],
             ],
             margin: 0.0,
+            // The elastic fibers' count is a sum of ones, exact.
+            all_elastic: totals[2] == sec.fibers as f64,
         };
         out.tangent[1][0] = out.tangent[0][1];
         // A non-finite response is never extended.

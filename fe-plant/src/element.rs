@@ -796,10 +796,10 @@ mod tests {
         assert!((r.q - q).norm() < 1e-8 * q.norm());
     }
 
-    #[test]
-    fn force_element_tangent_matches_finite_differences() {
+    /// A committed plastic state: the element bent well past yield from virgin fibers, its
+    /// converged state and fibers kept.
+    fn plastic_element() -> (FiberStates, ForceState) {
         let zero = FiberStates::new(LOBATTO_POINTS * 24);
-        // A committed plastic state: bend the element well past yield and keep its fibers.
         let mut committed = zero.clone();
         let mut st = ForceState::default();
         force_element(
@@ -815,6 +815,12 @@ mod tests {
         .unwrap();
         force_element_trial(&force_sections(), zero.all(), &mut committed.all_mut(), &st);
         assert_ne!(committed, zero, "the element yields");
+        (committed, st)
+    }
+
+    #[test]
+    fn force_element_tangent_matches_finite_differences() {
+        let (committed, st) = plastic_element();
         for v in [
             Vector3::new(-3e-6, -0.025, 0.035),
             Vector3::new(-1e-6, -0.015, 0.02),
@@ -924,20 +930,7 @@ mod tests {
         // section at the converged deformations writes, bit for bit.
         let zero = FiberStates::new(LOBATTO_POINTS * 24);
         let secs = force_sections();
-        let mut committed = zero.clone();
-        let mut st = ForceState::default();
-        force_element(
-            &secs,
-            ElementKind::Force.rule(),
-            0.75e-3,
-            Vector3::new(-2e-6, -0.02, 0.03),
-            zero.all(),
-            &mut st,
-            &ForceState::default(),
-            0.115,
-        )
-        .unwrap();
-        force_element_trial(&secs, zero.all(), &mut committed.all_mut(), &st);
+        let (committed, _) = plastic_element();
         let mut copied = 0;
         // Further loading, and unloading (every fiber elastic).
         for v in [

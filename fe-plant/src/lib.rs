@@ -31,6 +31,8 @@ pub mod material;
 pub mod plant;
 pub mod section;
 pub mod solid;
+#[cfg(test)]
+mod test_util;
 
 pub use any::{AnyPlant, Backend};
 pub use config::{GripperMode, PlantConfig, SolverSettings, WidthProfile};

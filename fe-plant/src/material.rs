@@ -492,13 +492,7 @@ mod tests {
     fn perfectly_plastic_law_is_the_general_law_at_zero_hardening() {
         // A seeded sweep over committed states (plastic strain, back stress, accumulated
         // strain) and total strains from deep elastic to far past yield, every hardening kind.
-        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
-        let mut uniform = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut uniform = crate::test_util::uniform(0x9e37_79b9_7f4a_7c15);
         let e_y = Material::AL6061.yield_stress / Material::AL6061.youngs_modulus;
         for hardening in [Hardening::Isotropic, Hardening::Kinematic, Hardening::Mixed] {
             let m = Material {

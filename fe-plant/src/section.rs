@@ -565,13 +565,7 @@ mod tests {
         // rounding. Committed states from random plastic histories
         // (a share of fibers left on the yield surface, where the tolerance decides), section
         // strains from elastic to far past yield, fiber counts below, at and above the chunk.
-        let mut x: u64 = 0x2545_f491_4f6c_dd1d;
-        let mut uniform = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut uniform = crate::test_util::uniform(0x2545_f491_4f6c_dd1d);
         let m = Material::AL6061;
         let e_y = m.yield_stress / m.youngs_modulus;
         for fibers in [2, 7, 24, 32, 33, 97] {
@@ -683,13 +677,7 @@ mod tests {
         // same bits and the resultants are the affine extension to rounding. Beyond it by
         // 1e-6 along eps0 towards the closest fiber's threshold, that fiber changes branch and
         // the tangent changes: the margin is the distance, not a bound below it.
-        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
-        let mut uniform = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut uniform = crate::test_util::uniform(0x9e37_79b9_7f4a_7c15);
         let m = Material::AL6061;
         let e_y = m.yield_stress / m.youngs_modulus;
         let radius = m.yield_stress * (1.0 + YIELD_TOL);

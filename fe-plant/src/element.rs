@@ -386,10 +386,11 @@ fn force_iterations(
         s: Vector2::zeros(),
         fs: Matrix2::zeros(),
     }; LOBATTO_POINTS];
-    // Each section's last evaluation (this call's or the last determination's), reused
-    // within its reach: the same committed fibers, the same branch of every fiber. Every
-    // evaluation is kept, converged or not (it is one of the committed fibers' responses).
-    // The flexibility's regularisation and the outer fibers' height, once per call.
+    // `refs` holds each section's last evaluation (this call's or the last determination's),
+    // reused within its reach: the same committed fibers, the same branch of every fiber.
+    // Every evaluation is kept, converged or not (it is one of the committed fibers'
+    // responses). The flexibility's regularisation and the outer fibers' height, once per
+    // call:
     let mut reg = [Matrix2::zeros(); LOBATTO_POINTS];
     let mut y_max = [0.0; LOBATTO_POINTS];
     for ((r, y), sec) in reg.iter_mut().zip(&mut y_max).zip(sections) {
@@ -449,12 +450,8 @@ fn force_iterations(
             };
             offset += nf;
             evals[g] = ev;
-            // With b_g = [[1, 0, 0], [0, a, b]] (a = xi - 1, b = xi), the products below are
-            // b_g q, b_g^T f_s b_g and b_g^T e written out: every entry is one product (or a
-            // sum of two), so they are nalgebra's products of the full matrices exactly.
-            // b_g q, b_g^T f_s b_g and b_g^T e written out, with b_g = [[1, 0, 0], [0, a, b]]
-            // (a = xi - 1, b = xi) and the flexibilities symmetric: F's upper triangle
-            // `f_el = (F00, F01, F02, F11, F12, F22)`.
+            // b_g q and b_g^T (e + f_s r) written out, with b_g = [[1, 0, 0], [0, a, b]]
+            // (a = xi - 1, b = xi).
             let (a, b) = (xi[g] - 1.0, xi[g]);
             let res = Vector2::new(q[0] - ev.s[0], (a * q[1] + b * q[2]) - ev.s[1]);
             unbalance = unbalance
@@ -471,7 +468,8 @@ fn force_iterations(
         if !unbalance.is_finite() {
             return None;
         }
-        // The flexibility F = L0 sum_g w_g b_g^T f_s,g b_g changes only with a reference.
+        // The flexibility F = L0 sum_g w_g b_g^T f_s,g b_g changes only with a reference; its
+        // upper triangle `f_el = (F00, F01, F02, F11, F12, F22)` (the f_s are symmetric).
         let k = match *stiffness {
             Some(k) => k,
             None => {

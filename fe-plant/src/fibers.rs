@@ -88,14 +88,6 @@ impl FiberStates {
         }
     }
 
-    /// Copies every state of `other` (of the same length) into `self`.
-    pub fn copy_from(&mut self, other: &Self) {
-        self.eps_p_x.copy_from_slice(&other.eps_p_x);
-        self.eps_p_y.copy_from_slice(&other.eps_p_y);
-        self.back_stress.copy_from_slice(&other.back_stress);
-        self.eps_bar.copy_from_slice(&other.eps_bar);
-    }
-
     /// Whether every plastic strain is finite.
     pub fn plastic_strains_finite(&self) -> bool {
         self.eps_p_x

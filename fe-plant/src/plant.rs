@@ -566,19 +566,15 @@ impl BendingPlant {
                 // closer start. Where fibers yield, the path has kinks that the cubic
                 // amplifies: the quadratic.
                 [Some(p), Some(q), Some(r)] if elastic.iter().all(|&e| e) => {
-                    extrapolate(
-                        &mut guess,
-                        &[current, p.as_view(), q.as_view(), r.as_view()],
-                        target,
-                    );
+                    extrapolate(&mut guess, &[current, view(p), view(q), view(r)], target);
                     Some(guess.as_slice())
                 }
                 [Some(p), Some(q), _] => {
-                    extrapolate(&mut guess, &[current, p.as_view(), q.as_view()], target);
+                    extrapolate(&mut guess, &[current, view(p), view(q)], target);
                     Some(guess.as_slice())
                 }
                 [Some(p), None, _] => {
-                    extrapolate(&mut guess, &[current, p.as_view()], target);
+                    extrapolate(&mut guess, &[current, view(p)], target);
                     Some(guess.as_slice())
                 }
                 _ => None,
@@ -622,14 +618,8 @@ impl BendingPlant {
 }
 
 /// A converged point `(lambda, displacements)` borrowed.
-trait AsView {
-    fn as_view(&self) -> (f64, &[f64]);
-}
-
-impl AsView for (f64, Vec<f64>) {
-    fn as_view(&self) -> (f64, &[f64]) {
-        (self.0, self.1.as_slice())
-    }
+fn view((lambda, d): &(f64, Vec<f64>)) -> (f64, &[f64]) {
+    (*lambda, d)
 }
 
 /// The start of an increment to `target` from converged points `(lambda_j, d_j)`: the
@@ -641,6 +631,7 @@ impl AsView for (f64, Vec<f64>) {
 /// iteration per increment; the quadratic's error is third order (a residual of 8e-2 of the
 /// reference moment at 0.625-deg steps, 1e-2 at half the step), the cubic's fourth.
 fn extrapolate(out: &mut [f64], points: &[(f64, &[f64])], target: f64) {
+    debug_assert!((2..=4).contains(&points.len()));
     let mut weights = [0.0f64; 4];
     for (j, w) in weights.iter_mut().enumerate().take(points.len()) {
         *w = points

@@ -182,6 +182,85 @@ impl Beam {
         self.nodes[self.nodes.len() - 1]
     }
 
+    /// The start of an increment to `target` from converged points `(lambda_j, d_j)`, newest
+    /// first: the Lagrange polynomial through them (a secant through two, the quadratic through
+    /// three, the cubic through four, [`lagrange_weights`]), not of the displacements but of
+    /// the chain's own coordinates: each node's rotation, each element's chord length `l_e` and
+    /// its chord's rotation `a_e` from the newest point's (`atan2` of their cross and dot
+    /// products, so any winding is fine). The positions are rebuilt from the clamp,
+    /// `p_{e+1} = p_e + l_e (cos, sin)(a_e)`. Where the end's position is `prescribed`, the gap
+    /// `g` between it and the rebuilt end is spread along the strip, node `i` moved by
+    /// `g s_i / L` (`s_i` its distance from the clamp).
+    ///
+    /// Why not the displacements themselves: a part of the strip that rotates moves its nodes
+    /// on arcs, which a polynomial in the displacements misses at order `p` in the step, and the
+    /// stiff axial springs turn that miss into force residuals of the order of the reference
+    /// moment (one more Newton iteration per increment). A rotation is linear in `a_e`, and the
+    /// chord lengths barely change: once a plastic hinge has formed, the quadratic start's
+    /// residual falls from 8e-2 to 1e-4 and its increments converge in one iteration.
+    pub fn extrapolate(
+        &self,
+        points: &[(f64, &[f64])],
+        target: f64,
+        prescribed: &[(usize, f64)],
+        out: &mut [f64],
+    ) {
+        let w = lagrange_weights(points, target);
+        let w = &w[..points.len()];
+        let newest = points[0].1;
+        let mix = |i: usize| -> f64 { points.iter().zip(w).map(|(&(_, d), &w)| w * d[i]).sum() };
+        for i in (2..out.len()).step_by(DOF_PER_NODE) {
+            out[i] = mix(i);
+        }
+        let position = |d: &[f64], i: usize| -> [f64; 2] {
+            [
+                self.nodes[i][0] + d[DOF_PER_NODE * i],
+                self.nodes[i][1] + d[DOF_PER_NODE * i + 1],
+            ]
+        };
+        let chord = |d: &[f64], e: usize| -> [f64; 2] {
+            let (a, b) = (position(d, e), position(d, e + 1));
+            [b[0] - a[0], b[1] - a[1]]
+        };
+        // The clamp's (fixed) position, then element by element.
+        let n = self.nodes.len();
+        let mut p = [mix(0) + self.nodes[0][0], mix(1) + self.nodes[0][1]];
+        out[0] = p[0] - self.nodes[0][0];
+        out[1] = p[1] - self.nodes[0][1];
+        for e in 0..n - 1 {
+            let c0 = chord(newest, e);
+            let (mut length, mut turn) = (0.0, 0.0);
+            for (&(_, d), &wj) in points.iter().zip(w) {
+                let c = chord(d, e);
+                length += wj * c[0].hypot(c[1]);
+                turn += wj * (c0[0] * c[1] - c0[1] * c[0]).atan2(c0[0] * c[0] + c0[1] * c[1]);
+            }
+            let (sn, cs) = turn.sin_cos();
+            let scale = length / c0[0].hypot(c0[1]);
+            p[0] += scale * (cs * c0[0] - sn * c0[1]);
+            p[1] += scale * (sn * c0[0] + cs * c0[1]);
+            out[DOF_PER_NODE * (e + 1)] = p[0] - self.nodes[e + 1][0];
+            out[DOF_PER_NODE * (e + 1) + 1] = p[1] - self.nodes[e + 1][1];
+        }
+        // The prescribed end position's gap, spread in proportion to the distance from the
+        // clamp along the (initially straight) strip.
+        let end = self.end_dof();
+        let mut gap = [0.0; 2];
+        for &(i, v) in prescribed {
+            if (end..end + 2).contains(&i) {
+                gap[i - end] = v - out[i];
+            }
+        }
+        if gap != [0.0; 2] {
+            let reach = self.nodes[n - 1][0] - self.nodes[0][0];
+            for i in 1..n {
+                let f = (self.nodes[i][0] - self.nodes[0][0]) / reach;
+                out[DOF_PER_NODE * i] += f * gap[0];
+                out[DOF_PER_NODE * i + 1] += f * gap[1];
+            }
+        }
+    }
+
     /// Plastic work of the trial increment [J]: `sum` over fibers of their volume
     /// `w_g l_e b t / n` times [`crate::material::fiber_dissipation`].
     fn increment_plastic_work(&self) -> f64 {
@@ -821,9 +900,166 @@ impl BlockTri {
     }
 }
 
+/// The Lagrange weights of the polynomial through the points `(lambda_j, .)` at `target`,
+/// `w_j = prod_{m != j} (target - lambda_m) / (lambda_j - lambda_m)` (at most four points; the
+/// weights past the points' count are 0).
+pub(crate) fn lagrange_weights(points: &[(f64, &[f64])], target: f64) -> [f64; 4] {
+    debug_assert!((2..=4).contains(&points.len()));
+    let mut weights = [0.0f64; 4];
+    for (j, w) in weights.iter_mut().enumerate().take(points.len()) {
+        *w = points
+            .iter()
+            .enumerate()
+            .filter(|&(m, _)| m != j)
+            .map(|(_, &(lm, _))| (target - lm) / (points[j].0 - lm))
+            .product();
+    }
+    weights
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A path through the chain's coordinates (see [`Beam::extrapolate`]), polynomials of
+    /// `lambda` of `degree`: chord angles (up to about 0.5 rad), chord lengths (strains of
+    /// 1e-3) and the nodal rotations but the clamp's, as displacements.
+    fn chain_path(beam: &Beam, lambda: f64, degree: usize) -> Vec<f64> {
+        let n = beam.nodes.len();
+        let le = beam.nodes[1][0] - beam.nodes[0][0];
+        let poly = |i: usize| -> f64 {
+            (0..=degree)
+                .map(|k| (0.5 - 0.1 * i as f64 + 0.3 * k as f64) * lambda.powi(k as i32))
+                .sum()
+        };
+        let mut d = vec![0.0; DOF_PER_NODE * n];
+        let mut p = beam.nodes[0];
+        for e in 0..n - 1 {
+            let (angle, length) = (0.4 * poly(e), le * (1.0 + 1e-3 * poly(e + 3)));
+            p = [p[0] + length * angle.cos(), p[1] + length * angle.sin()];
+            d[DOF_PER_NODE * (e + 1)] = p[0] - beam.nodes[e + 1][0];
+            d[DOF_PER_NODE * (e + 1) + 1] = p[1] - beam.nodes[e + 1][1];
+        }
+        // The clamp (node 0) does not move.
+        for i in 1..n {
+            d[DOF_PER_NODE * i + 2] = poly(i + 1);
+        }
+        d
+    }
+
+    /// Largest difference of two displacement vectors, translations in units of the length.
+    fn path_error(beam: &Beam, a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .enumerate()
+            .map(|(i, (x, y))| {
+                let unit = if i % DOF_PER_NODE == 2 {
+                    1.0
+                } else {
+                    beam.length
+                };
+                (x - y).abs() / unit
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn the_start_reproduces_polynomial_chain_paths_with_unequal_steps() {
+        // A chain path of degree p - 1 through p converged points spaced as after cutbacks,
+        // a step on: exact for the secant (p = 2), the quadratic (3) and the cubic (4), with
+        // the end free and with its position prescribed on the path; the degree above each is
+        // not reproduced (the test can fail).
+        let beam = Beam::new(&PlantConfig::default());
+        let end = beam.end_dof();
+        let lambdas = [0.75, 0.5, 0.0, -0.5];
+        let target = 0.875;
+        let mut out = vec![0.0; beam.ndof()];
+        for p in 2..=4 {
+            for (degree, exact) in [(p - 1, true), (p, false)] {
+                let paths: Vec<Vec<f64>> = lambdas[..p]
+                    .iter()
+                    .map(|&l| chain_path(&beam, l, degree))
+                    .collect();
+                let points: Vec<(f64, &[f64])> = lambdas[..p]
+                    .iter()
+                    .zip(&paths)
+                    .map(|(&l, d)| (l, d.as_slice()))
+                    .collect();
+                let want = chain_path(&beam, target, degree);
+                let on_path = [(end, want[end]), (end + 1, want[end + 1])];
+                for prescribed in [&[][..], &on_path[..]] {
+                    beam.extrapolate(&points, target, prescribed, &mut out);
+                    let err = path_error(&beam, &out, &want);
+                    if exact {
+                        assert!(err <= 1e-14, "{p} points, degree {degree}: {err:e}");
+                    } else {
+                        assert!(err > 1e-6, "{p} points, degree {degree}: {err:e}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_start_spreads_the_prescribed_ends_gap_along_the_strip() {
+        // The end prescribed off the extrapolated path by g: the start puts the end there and
+        // moves node i by g s_i / L; rotations and the clamp stay.
+        let beam = Beam::new(&PlantConfig::default());
+        let (n, end) = (beam.nodes.len(), beam.end_dof());
+        let paths: Vec<Vec<f64>> = [0.5, 0.25, 0.0]
+            .iter()
+            .map(|&l| chain_path(&beam, l, 2))
+            .collect();
+        let points: Vec<(f64, &[f64])> = [0.5, 0.25, 0.0]
+            .iter()
+            .zip(&paths)
+            .map(|(&l, d)| (l, d.as_slice()))
+            .collect();
+        let want = chain_path(&beam, 0.75, 2);
+        let gap = [1e-5 * beam.length, -2e-5 * beam.length];
+        let prescribed = [(end, want[end] + gap[0]), (end + 1, want[end + 1] + gap[1])];
+        let mut out = vec![0.0; beam.ndof()];
+        beam.extrapolate(&points, 0.75, &prescribed, &mut out);
+        let mut moved = want.clone();
+        for i in 0..n {
+            let f = beam.nodes[i][0] / beam.length;
+            moved[DOF_PER_NODE * i] += f * gap[0];
+            moved[DOF_PER_NODE * i + 1] += f * gap[1];
+        }
+        assert!(path_error(&beam, &out, &moved) <= 1e-14);
+        assert!((out[end] - prescribed[0].1).abs() <= 1e-15 * beam.length);
+        assert!((out[end + 1] - prescribed[1].1).abs() <= 1e-15 * beam.length);
+        assert_eq!(&out[..DOF_PER_NODE], &[0.0; DOF_PER_NODE]);
+    }
+
+    #[test]
+    fn the_start_follows_a_rigid_rotation_that_displacements_miss() {
+        // The whole strip turning about the clamp, 0.1 rad per step: on the chain's coordinates
+        // the secant is exact; on the displacements (their Lagrange polynomial, the same
+        // weights) the end misses the arc by about L dphi^2.
+        let beam = Beam::new(&PlantConfig::default());
+        let turned = |phi: f64| -> Vec<f64> {
+            let mut d = vec![0.0; beam.ndof()];
+            for (i, x) in beam.nodes.iter().enumerate() {
+                d[DOF_PER_NODE * i] = x[0] * (phi.cos() - 1.0);
+                d[DOF_PER_NODE * i + 1] = x[0] * phi.sin();
+                d[DOF_PER_NODE * i + 2] = phi;
+            }
+            d
+        };
+        let (a, b) = (turned(0.1), turned(0.0));
+        let points = [(1.0, a.as_slice()), (0.0, b.as_slice())];
+        let want = turned(0.2);
+        let mut out = vec![0.0; beam.ndof()];
+        beam.extrapolate(&points, 2.0, &[], &mut out);
+        assert!(path_error(&beam, &out, &want) <= 1e-15);
+        let w = lagrange_weights(&points, 2.0);
+        let linear: Vec<f64> = (0..beam.ndof())
+            .map(|i| w[0] * a[i] + w[1] * b[i])
+            .collect();
+        let miss = path_error(&beam, &linear, &want);
+        assert!((0.005..0.02).contains(&miss), "{miss:e}");
+    }
 
     #[test]
     fn block_tridiagonal_solve_works() {

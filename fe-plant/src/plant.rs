@@ -566,15 +566,30 @@ impl BendingPlant {
                 // closer start. Where fibers yield, the path has kinks that the cubic
                 // amplifies: the quadratic.
                 [Some(p), Some(q), Some(r)] if elastic.iter().all(|&e| e) => {
-                    extrapolate(&mut guess, &[current, view(p), view(q), view(r)], target);
+                    self.beam.extrapolate(
+                        &[current, view(p), view(q), view(r)],
+                        target,
+                        &conditions.prescribed,
+                        &mut guess,
+                    );
                     Some(guess.as_slice())
                 }
                 [Some(p), Some(q), _] => {
-                    extrapolate(&mut guess, &[current, view(p), view(q)], target);
+                    self.beam.extrapolate(
+                        &[current, view(p), view(q)],
+                        target,
+                        &conditions.prescribed,
+                        &mut guess,
+                    );
                     Some(guess.as_slice())
                 }
                 [Some(p), None, _] => {
-                    extrapolate(&mut guess, &[current, view(p)], target);
+                    self.beam.extrapolate(
+                        &[current, view(p)],
+                        target,
+                        &conditions.prescribed,
+                        &mut guess,
+                    );
                     Some(guess.as_slice())
                 }
                 _ => None,
@@ -620,34 +635,6 @@ impl BendingPlant {
 /// A converged point `(lambda, displacements)` borrowed.
 fn view((lambda, d): &(f64, Vec<f64>)) -> (f64, &[f64]) {
     (*lambda, d)
-}
-
-/// The start of an increment to `target` from converged points `(lambda_j, d_j)`: the
-/// polynomial through them, `d(target) = sum_j d_j prod_{m != j} (target - lambda_m) /
-/// (lambda_j - lambda_m)` (Lagrange): a secant through two, the quadratic through three, the
-/// cubic through four. A secant misses the curvature of the prescribed path (the pivot moves
-/// the end on a circle): its error, second order in the step, loads the stiff axial dofs next
-/// to the end with residuals of the order of the reference moment, which cost an extra Newton
-/// iteration per increment; the quadratic's error is third order (a residual of 8e-2 of the
-/// reference moment at 0.625-deg steps, 1e-2 at half the step), the cubic's fourth.
-fn extrapolate(out: &mut [f64], points: &[(f64, &[f64])], target: f64) {
-    debug_assert!((2..=4).contains(&points.len()));
-    let mut weights = [0.0f64; 4];
-    for (j, w) in weights.iter_mut().enumerate().take(points.len()) {
-        *w = points
-            .iter()
-            .enumerate()
-            .filter(|&(m, _)| m != j)
-            .map(|(_, &(lm, _))| (target - lm) / (points[j].0 - lm))
-            .product();
-    }
-    for (i, g) in out.iter_mut().enumerate() {
-        *g = points
-            .iter()
-            .zip(&weights)
-            .map(|(&(_, d), &w)| w * d[i])
-            .sum();
-    }
 }
 
 /// The released-angle range check of every bend, shared by the beam and the solid plants:
@@ -700,45 +687,3 @@ pub const ANGLE_TOL_REL_FREE: f64 = 1e-6;
 /// (`cargo run --release -p fe-plant --example drift`). The bound keeps that physics, with
 /// room for other webbings, and rejects anything larger.
 pub const ANGLE_TOL_REL_PIVOT: f64 = 5e-3;
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_start_reproduces_polynomial_paths_with_unequal_steps() {
-        // d_i(lambda), a polynomial of degree p - 1, through p converged points spaced as after
-        // cutbacks, evaluated a step on: exact for the secant (p = 2), the quadratic (3) and
-        // the cubic (4); the degree above each is not reproduced (the test can fail).
-        let coef = |i: usize, k: usize| 1.0 - 0.3 * i as f64 + 0.7 * k as f64 * (i as f64 - 1.5);
-        let path = |l: f64, degree: usize| -> Vec<f64> {
-            (0..5)
-                .map(|i| (0..=degree).map(|k| coef(i, k) * l.powi(k as i32)).sum())
-                .collect()
-        };
-        let lambdas = [0.75, 0.5, 0.0, -0.5];
-        let target = 0.875;
-        for p in 2..=4 {
-            for (degree, exact) in [(p - 1, true), (p, false)] {
-                let paths: Vec<Vec<f64>> = lambdas[..p].iter().map(|&l| path(l, degree)).collect();
-                let points: Vec<(f64, &[f64])> = lambdas[..p]
-                    .iter()
-                    .zip(&paths)
-                    .map(|(&l, d)| (l, d.as_slice()))
-                    .collect();
-                let mut out = vec![0.0; 5];
-                extrapolate(&mut out, &points, target);
-                let err = out
-                    .iter()
-                    .zip(path(target, degree))
-                    .map(|(g, w)| (g - w).abs() / w.abs().max(1.0))
-                    .fold(0.0f64, f64::max);
-                if exact {
-                    assert!(err <= 1e-14, "{p} points, degree {degree}: {err:e}");
-                } else {
-                    assert!(err > 1e-6, "{p} points, degree {degree}: {err:e}");
-                }
-            }
-        }
-    }
-}

@@ -222,21 +222,24 @@ struct SectionRef {
     reach: f64,
     /// Every fiber elastic (and so, within reach, at every point the reference serves).
     elastic: bool,
+    /// `f_s` is `k_s^-1` itself, unregularised (see [`FLEXIBILITY_REGULARISATION`]).
+    exact: bool,
 }
 
 impl SectionRef {
+    /// Whether `e` is within reach: `|e_0 - ref_0| + y_max |e_1 - ref_1| < reach`, or `e` is
+    /// the reference's own point.
+    #[inline]
+    fn reaches(&self, e: [f64; 2], y_max: f64) -> bool {
+        let d = [e[0] - self.e[0], e[1] - self.e[1]];
+        d == [0.0; 2] || d[0].abs() + y_max * d[1].abs() < self.reach
+    }
+
     /// The response at `e` if it is within reach (or `e` itself).
     #[inline]
     fn at(&self, e: [f64; 2], y_max: f64) -> Option<SectionEval> {
-        let d = Vector2::new(e[0] - self.e[0], e[1] - self.e[1]);
-        if d == Vector2::zeros() {
-            return Some(SectionEval {
-                s: self.s,
-                fs: self.fs,
-            });
-        }
-        (d[0].abs() + y_max * d[1].abs() < self.reach).then(|| SectionEval {
-            s: self.s + self.ks * d,
+        self.reaches(e, y_max).then(|| SectionEval {
+            s: self.s + self.ks * Vector2::new(e[0] - self.e[0], e[1] - self.e[1]),
             fs: self.fs,
         })
     }
@@ -253,8 +256,17 @@ const FORCE_ITERATIONS: usize = 15;
 /// Flexibility regularisation: `f_s = (k_s + delta k_el)^-1` with `delta` this fraction of the
 /// elastic section stiffness, so that a section whose every fiber flows (a singular
 /// perfectly plastic tangent) still gives an iteration direction. It changes the iteration
-/// matrix only, never the section forces, so converged states are exact.
+/// matrix only, never the section forces, so converged states are exact. A section whose
+/// tangent is far from singular, `det k_s >= EXACT_FLEXIBILITY det k_el`, takes `f_s = k_s^-1`
+/// itself instead, which makes the element's Newton step exact where it is linear.
 const FLEXIBILITY_REGULARISATION: f64 = 1e-9;
+
+/// The least `det k_s / det k_el` at which a section's flexibility is its tangent's exact
+/// inverse ([`FLEXIBILITY_REGULARISATION`]). Above it the smaller eigenvalue of `k_s` is at
+/// least about 1e-6 of the elastic one, so the regularisation would have changed `f_s` by at
+/// most about 1e-3 of itself; two elastic fibers symmetric about the middle of 24 give about
+/// `(2/24)^4 = 5e-5`, one elastic fiber or none give 0 (regularised).
+const EXACT_FLEXIBILITY: f64 = 1e-6;
 
 /// Tolerance of the element's state determination: the sections' unbalance and the last
 /// force correction, as fractions of the reference moment and force.
@@ -273,7 +285,10 @@ const FORCE_TOLERANCE: f64 = 1e-10;
 /// `dq = F^-1 (v - L0 sum w_g b_g^T (e_g + f_g r_g))`, `e_g += f_g (r_g + b_g dq)`, `q += dq`,
 /// until the unbalance and the force correction `dq` are below `FORCE_TOLERANCE` (1e-10) of the
 /// reference moment `m_ref` (the webbing's, see `assembly`) and of the axial force
-/// `6 m_ref / t` that stresses the outer fibers as much. The consistent tangent is `k_b = F^-1` at the converged
+/// `6 m_ref / t` that stresses the outer fibers as much, or until a step was exact: every
+/// section's response affine on the step (within its reference's reach, where no fiber
+/// changes branch) with `f_g = k_s,g^-1`, so that the equations were linear and one Newton
+/// step solved them. The consistent tangent is `k_b = F^-1` at the converged
 /// state. Every fiber is evaluated from its committed state (backward Euler over the whole
 /// increment), so the answer does not depend on the starting point: Newton starts from
 /// `state` (the last trial), and if that fails, from `committed` in 2, 4, ... 32 sub-steps
@@ -291,7 +306,7 @@ pub fn force_element(
     m_ref: f64,
 ) -> Option<BasicResponse> {
     // A failed attempt leaves `q` and `e` as they were.
-    if let Some(r) = force_iterations(sections, rule, l0, v, committed, state, m_ref) {
+    if let Some((r, _)) = force_iterations(sections, rule, l0, v, committed, state, m_ref) {
         return Some(r);
     }
     state.forget();
@@ -308,7 +323,8 @@ pub fn force_element(
         let mut last = None;
         for j in 1..=n {
             let vj = v_c + (v - v_c) * (j as f64 / n as f64);
-            last = force_iterations(sections, rule, l0, vj, committed, &mut s, m_ref);
+            last =
+                force_iterations(sections, rule, l0, vj, committed, &mut s, m_ref).map(|(r, _)| r);
             if last.is_none() {
                 break;
             }
@@ -358,7 +374,7 @@ pub fn force_element_trial(
     }
 }
 
-/// The Newton iterations of [`force_element`] from `state`.
+/// The Newton iterations of [`force_element`] from `state`, and how many it took.
 fn force_iterations(
     sections: &[Section],
     (xi, w): (&[f64], &[f64]),
@@ -367,7 +383,7 @@ fn force_iterations(
     committed: Fibers<'_>,
     state: &mut ForceState,
     m_ref: f64,
-) -> Option<BasicResponse> {
+) -> Option<(BasicResponse, usize)> {
     let np = sections.len();
     debug_assert!(np <= LOBATTO_POINTS);
     // The moment scale and the axial force that gives the same outer-fiber stress.
@@ -392,12 +408,15 @@ fn force_iterations(
     // responses). The flexibility's regularisation and the outer fibers' height, once per
     // call:
     let mut reg = [Matrix2::zeros(); LOBATTO_POINTS];
+    let mut det_el = [0.0; LOBATTO_POINTS];
     let mut y_max = [0.0; LOBATTO_POINTS];
-    for ((r, y), sec) in reg.iter_mut().zip(&mut y_max).zip(sections) {
-        *r = sec.elastic_tangent() * FLEXIBILITY_REGULARISATION;
-        *y = sec.outer_fiber_height();
+    for (g, sec) in sections.iter().enumerate() {
+        let k_el = sec.elastic_tangent();
+        reg[g] = k_el * FLEXIBILITY_REGULARISATION;
+        det_el[g] = k_el[(0, 0)] * k_el[(1, 1)] - k_el[(0, 1)] * k_el[(1, 0)];
+        y_max[g] = sec.outer_fiber_height();
     }
-    for _ in 0..FORCE_ITERATIONS {
+    for iteration in 1..=FORCE_ITERATIONS {
         let mut v_e = Vector3::zeros();
         let mut unbalance: f64 = 0.0;
         let mut offset = 0;
@@ -425,11 +444,19 @@ fn force_iterations(
                         r.tangent[1][0],
                         r.tangent[1][1],
                     );
+                    let exact = ks[(0, 0)] * ks[(1, 1)] - ks[(0, 1)] * ks[(1, 0)]
+                        >= EXACT_FLEXIBILITY * det_el[g];
+                    let fs = if exact {
+                        symmetric_inverse_2(&ks)?
+                    } else {
+                        symmetric_inverse_2(&(ks + reg[g]))?
+                    };
                     let new = SectionRef {
                         e: e[g],
                         s: Vector2::new(r.axial, r.moment),
                         ks,
-                        fs: symmetric_inverse_2(&(ks + reg[g]))?,
+                        fs,
+                        exact,
                         reach: ((r.margin - MARGIN_ROUNDING * sec.material.yield_stress)
                             / sec.material.youngs_modulus)
                             .max(0.0),
@@ -498,7 +525,7 @@ fn force_iterations(
         if unbalance <= FORCE_TOLERANCE && small <= FORCE_TOLERANCE {
             *state_q = [q[0], q[1], q[2]];
             *state_e = e;
-            return Some(BasicResponse { q, k });
+            return Some((BasicResponse { q, k }, iteration));
         }
         for g in 0..np {
             let step = evals[g].fs * (force_interpolation(xi[g]) * dq);
@@ -506,6 +533,19 @@ fn force_iterations(
             e[g][1] += de[g][1] + step[1];
         }
         q += dq;
+        // Every section's response this iteration was its reference's affine extension, with
+        // `f_s = k_s^-1`: the element's equations are linear between here and the new point,
+        // so if every section's new deformations are still within its reference's reach (the
+        // same branch of every fiber), this Newton step was exact and the new state solves
+        // them (to rounding), with the tangent `k` of the same references.
+        let linear = refs
+            .as_ref()
+            .is_some_and(|r| (0..np).all(|g| r[g].exact && r[g].reaches(e[g], y_max[g])));
+        if linear {
+            *state_q = [q[0], q[1], q[2]];
+            *state_e = e;
+            return Some((BasicResponse { q, k }, iteration));
+        }
     }
     None
 }
@@ -919,6 +959,64 @@ mod tests {
             assert!(close(fa.eps_bar, fb.eps_bar, 1e-3), "{k}: plastic strains");
         }
         assert!(reused_somewhere, "no section was reused");
+    }
+
+    #[test]
+    fn a_step_on_which_every_section_stays_affine_solves_the_element() {
+        // From a converged plastic state, a change of v small enough that no fiber changes
+        // branch: the first iteration's step is exact and ends the determination. Its answer
+        // satisfies the element's equations (each section, evaluated afresh, in equilibrium
+        // with b q; the deformations compatible with v) to rounding, and is the answer that
+        // iterations from the committed state reach.
+        let (committed, start) = plastic_element();
+        let secs = force_sections();
+        let (rule, l0, m_ref) = (ElementKind::Force.rule(), 0.75e-3, 0.115);
+        let determine = |v: Vector3<f64>, state: &mut ForceState| {
+            force_iterations(&secs, rule, l0, v, committed.all(), state, m_ref).expect("converges")
+        };
+        let v1 = Vector3::new(-2.2e-6, -0.021, 0.031);
+        let mut state = start;
+        state.forget();
+        determine(v1, &mut state);
+        let solves = |v: Vector3<f64>, st: &ForceState, q: Vector3<f64>| {
+            let (xi, w) = rule;
+            let mut v_e = Vector3::zeros();
+            for (g, sec) in secs.iter().enumerate() {
+                let e = st.e[g];
+                let r = sec.evaluate_fibers(
+                    committed.all().sub(g * 24..(g + 1) * 24),
+                    e[0],
+                    e[1],
+                    None,
+                );
+                let bq = force_interpolation(xi[g]) * q;
+                assert!((r.axial - bq[0]).abs() <= 1e-9 * 6.0 * m_ref / secs[g].thickness);
+                assert!((r.moment - bq[1]).abs() <= 1e-9 * m_ref, "{g}");
+                v_e +=
+                    force_interpolation(xi[g]).transpose() * Vector2::new(e[0], e[1]) * (w[g] * l0);
+            }
+            assert!((v_e - v).amax() <= 1e-12 * v.amax(), "{v_e} against {v}");
+        };
+        for dv in [
+            Vector3::new(1e-12, 1e-9, -1e-9),
+            Vector3::new(-1e-11, -2e-8, 1e-8),
+        ] {
+            let v2 = v1 + dv;
+            let mut near = state;
+            let (r, iterations) = determine(v2, &mut near);
+            assert_eq!(iterations, 1, "{dv}");
+            solves(v2, &near, r.q);
+            let mut far = start;
+            far.forget();
+            let (rf, iterations_far) = determine(v2, &mut far);
+            assert!(iterations_far > 1);
+            assert!(
+                (r.q - rf.q).amax() <= 1e-10 * m_ref,
+                "{} against {}",
+                r.q,
+                rf.q
+            );
+        }
     }
 
     #[test]

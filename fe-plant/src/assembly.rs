@@ -585,13 +585,14 @@ impl Beam {
                 // (`write_trial_fibers`, or the displacement element's assembly).
                 std::mem::swap(&mut self.committed, &mut self.trial);
                 self.force_committed.copy_from_slice(&self.force_trial);
-                // The sections' remembered response was computed from the old committed fibers.
+                // The sections' remembered responses were computed from the old committed
+                // fibers: only those of sections whose fibers did not change stay.
                 for st in self
                     .force_committed
                     .iter_mut()
                     .chain(self.force_trial.iter_mut())
                 {
-                    st.forget();
+                    st.commit();
                 }
                 // The stored internal force is the webbing's own, without the springs.
                 if let Some(sp) = spring {

@@ -184,7 +184,8 @@ pub struct ForceState {
     /// Each section's last evaluation from the committed fibers, as the last state
     /// determination left them ([`SectionRef`]): the next call reuses it wherever the section
     /// deformations stay within its reach. Valid only while the committed fibers are the ones
-    /// it was computed from ([`ForceState::forget`]).
+    /// it was computed from: a commit keeps those of sections whose fibers stayed elastic
+    /// ([`ForceState::commit`]), a failed determination drops all ([`ForceState::forget`]).
     sections: Option<[SectionRef; LOBATTO_POINTS]>,
     /// The element stiffness `F^-1` from those references' flexibilities, while none has
     /// changed since it was computed.
@@ -192,11 +193,34 @@ pub struct ForceState {
 }
 
 impl ForceState {
-    /// Drops the remembered section responses: called when the committed fibers change (a
-    /// commit) or a determination fails.
+    /// Drops the remembered section responses: called when a determination fails (every
+    /// start is then tried afresh).
     pub fn forget(&mut self) {
         self.sections = None;
         self.stiffness = None;
+    }
+
+    /// At a commit: keeps the remembered responses of the sections whose every fiber was
+    /// elastic at the converged state (their trial states are their committed ones,
+    /// [`force_element_trial`], so the new committed fibers are the ones they were computed
+    /// from) and drops the others (with the element stiffness, if any is dropped).
+    pub fn commit(&mut self) {
+        let Some(refs) = self.sections.as_mut() else {
+            return;
+        };
+        let mut kept = 0;
+        for r in refs.iter_mut() {
+            if r.elastic {
+                kept += 1;
+            } else {
+                *r = SectionRef::NONE;
+            }
+        }
+        if kept == 0 {
+            self.forget();
+        } else if kept < LOBATTO_POINTS {
+            self.stiffness = None;
+        }
     }
 }
 
@@ -227,6 +251,17 @@ struct SectionRef {
 }
 
 impl SectionRef {
+    /// No reference: it reaches nowhere, its own point included.
+    const NONE: SectionRef = SectionRef {
+        e: [f64::NAN; 2],
+        s: Vector2::new(f64::NAN, f64::NAN),
+        ks: Matrix2::new(f64::NAN, f64::NAN, f64::NAN, f64::NAN),
+        fs: Matrix2::new(f64::NAN, f64::NAN, f64::NAN, f64::NAN),
+        reach: f64::NEG_INFINITY,
+        elastic: false,
+        exact: false,
+    };
+
     /// Whether `e` is within reach: `|e_0 - ref_0| + y_max |e_1 - ref_1| < reach`, or `e` is
     /// the reference's own point.
     #[inline]
@@ -1017,6 +1052,67 @@ mod tests {
                 rf.q
             );
         }
+    }
+
+    #[test]
+    fn a_commit_keeps_the_references_of_elastic_sections_only() {
+        // An element bent in double curvature, its middle section elastic and the others
+        // flowing, converged and committed: the elastic
+        // sections' references stay (their fibers did not change), the others go. From the
+        // kept references and the new committed fibers, a nearby v gives the answer of a
+        // determination with none remembered, to rounding, and reuses a kept reference.
+        let zero = FiberStates::new(LOBATTO_POINTS * 24);
+        let secs = force_sections();
+        let (rule, l0, m_ref) = (ElementKind::Force.rule(), 0.75e-3, 0.115);
+        let v0 = Vector3::new(-1e-7, 0.004, 0.004);
+        let mut state = ForceState::default();
+        force_element(
+            &secs,
+            rule,
+            l0,
+            v0,
+            zero.all(),
+            &mut state,
+            &ForceState::default(),
+            m_ref,
+        )
+        .expect("converges");
+        let mut committed = zero.clone();
+        force_element_trial(&secs, zero.all(), &mut committed.all_mut(), &state);
+        let before = state.sections.expect("remembered");
+        let mut kept = state;
+        kept.commit();
+        let after = kept.sections.expect("some section stays elastic");
+        let elastic: Vec<bool> = before.iter().map(|r| r.elastic).collect();
+        assert!(
+            elastic.contains(&true) && elastic.contains(&false),
+            "{elastic:?}"
+        );
+        for g in 0..LOBATTO_POINTS {
+            if elastic[g] {
+                assert_eq!(after[g], before[g], "{g}");
+            } else {
+                assert!(
+                    !after[g].reaches(after[g].e, 1.0) && !after[g].elastic,
+                    "{g}"
+                );
+            }
+        }
+        assert_eq!(kept.stiffness, None);
+        let v1 = v0 * (1.0 + 1e-4);
+        let (mut a, mut b) = (kept, kept);
+        b.forget();
+        let ra = force_element(&secs, rule, l0, v1, committed.all(), &mut a, &kept, m_ref).unwrap();
+        let rb = force_element(&secs, rule, l0, v1, committed.all(), &mut b, &kept, m_ref).unwrap();
+        assert!(
+            (ra.q - rb.q).amax() <= 1e-12 * rb.q.amax(),
+            "{} against {}",
+            ra.q,
+            rb.q
+        );
+        assert!((ra.k - rb.k).amax() <= 1e-9 * rb.k.amax());
+        let reused = a.sections.expect("remembered");
+        assert!((0..LOBATTO_POINTS).any(|g| elastic[g] && reused[g].e == before[g].e));
     }
 
     #[test]

@@ -394,58 +394,76 @@ impl EppSection<'_, '_> {
         let mut acc = [[zero; SUM_LANES]; 5];
         let mut margin = splat(f64::INFINITY);
         let blocks = sec.fibers / SUM_LANES;
-        let mut idx = simd.partial_load_f64s(&IOTA[..lanes]);
-        // Block by block, the `per` vectors of a block unrolled: every partial sum's index is
-        // then a constant, so the sums live in registers.
-        for blk in 0..blocks {
-            for k in 0..per {
-                let j = blk * per + k;
-                // y_i = -t/2 + (i + 1/2) h, as `Section::height_in_layers`.
-                let y = simd.add_f64s(bottom, simd.mul_f64s(simd.add_f64s(idx, half), lh));
-                idx = simd.add_f64s(idx, step);
-                let sigma = simd.mul_f64s(
-                    e,
-                    simd.sub_f64s(simd.sub_f64s(eps0, simd.mul_f64s(y, kappa)), ep_v[j]),
-                );
-                let xi = simd.sub_f64s(sigma, back_v[j]);
-                let abs = simd.abs_f64s(xi);
-                // Flowing: outside the surface (false for NaN, whose trial stress is kept).
-                let plastic = simd.greater_than_f64s(abs, radius);
-                // alpha + S sign(xi), with S's sign taken from xi's sign bit (S > 0).
-                let stress = simd.select_f64s(
-                    plastic,
-                    simd.add_f64s(back_v[j], simd.or_f64s(simd.and_f64s(xi, sign_bit), s)),
-                    sigma,
-                );
-                let elastic = simd.select_f64s(plastic, zero, one);
-                let ey = simd.mul_f64s(elastic, y);
-                margin = simd.min_f64s(simd.abs_f64s(simd.sub_f64s(abs, radius)), margin);
-                for (a, v) in acc.iter_mut().zip([
-                    stress,
-                    simd.mul_f64s(stress, y),
-                    elastic,
-                    ey,
-                    simd.mul_f64s(ey, y),
-                ]) {
-                    a[k] = simd.add_f64s(a[k], v);
-                }
-                if let Some(t) = trial.as_mut().filter(|_| WRITE) {
-                    let elastic = simd.less_than_or_equal_f64s(abs, radius);
-                    // sign(xi) as `f64::signum`: +-1 by the sign bit, NaN for NaN.
-                    let sign = simd.select_f64s(
-                        simd.equal_f64s(xi, xi),
-                        simd.or_f64s(simd.and_f64s(xi, sign_bit), one),
-                        nan,
+        // The whole vectors, sliced once (no bounds check in the loop); lanes <= SUM_LANES, so
+        // IOTA's first `lanes` entries are one whole vector.
+        let nvec = blocks * per;
+        let (ep_v, back_v) = (&ep_v[..nvec], &back_v[..nvec]);
+        let mut idx = S::as_simd_f64s(&IOTA[..lanes]).0[0];
+        {
+            let mut out = trial.as_mut().filter(|_| WRITE).map(|t| {
+                (
+                    S::as_mut_simd_f64s(t.eps_p_x).0,
+                    S::as_mut_simd_f64s(t.eps_p_y).0,
+                    S::as_mut_simd_f64s(t.eps_bar).0,
+                )
+            });
+            // Block by block, the `per` vectors of a block unrolled: every partial sum's index
+            // is then a constant, so the sums live in registers.
+            for (blk, (eps_p, back)) in ep_v
+                .chunks_exact(per)
+                .zip(back_v.chunks_exact(per))
+                .enumerate()
+            {
+                for k in 0..per {
+                    let (ep, back) = (eps_p[k], back[k]);
+                    // y_i = -t/2 + (i + 1/2) h, as `Section::height_in_layers`.
+                    let y = simd.add_f64s(bottom, simd.mul_f64s(simd.add_f64s(idx, half), lh));
+                    idx = simd.add_f64s(idx, step);
+                    let sigma = simd.mul_f64s(
+                        e,
+                        simd.sub_f64s(simd.sub_f64s(eps0, simd.mul_f64s(y, kappa)), ep),
                     );
-                    let d_gamma = simd.div_f64s(simd.sub_f64s(abs, s), e);
-                    S::as_mut_simd_f64s(t.eps_p_x).0[j] = simd.select_f64s(
+                    let xi = simd.sub_f64s(sigma, back);
+                    let abs = simd.abs_f64s(xi);
+                    // Flowing: outside the surface (false for NaN, whose trial stress is kept).
+                    let plastic = simd.greater_than_f64s(abs, radius);
+                    // alpha + S sign(xi), with S's sign taken from xi's sign bit (S > 0).
+                    let stress = simd.select_f64s(
+                        plastic,
+                        simd.add_f64s(back, simd.or_f64s(simd.and_f64s(xi, sign_bit), s)),
+                        sigma,
+                    );
+                    let elastic = simd.select_f64s(plastic, zero, one);
+                    let ey = simd.mul_f64s(elastic, y);
+                    margin = simd.min_f64s(simd.abs_f64s(simd.sub_f64s(abs, radius)), margin);
+                    for (a, v) in acc.iter_mut().zip([
+                        stress,
+                        simd.mul_f64s(stress, y),
                         elastic,
-                        ep_v[j],
-                        simd.add_f64s(ep_v[j], simd.mul_f64s(d_gamma, sign)),
-                    );
-                    S::as_mut_simd_f64s(t.eps_p_y).0[j] = simd.select_f64s(elastic, py_v[j], zero);
-                    S::as_mut_simd_f64s(t.eps_bar).0[j] =
-                        simd.select_f64s(elastic, bar_v[j], simd.add_f64s(bar_v[j], d_gamma));
+                        ey,
+                        simd.mul_f64s(ey, y),
+                    ]) {
+                        a[k] = simd.add_f64s(a[k], v);
+                    }
+                    if let Some((t_ep, t_py, t_bar)) = out.as_mut() {
+                        let j = blk * per + k;
+                        let elastic = simd.less_than_or_equal_f64s(abs, radius);
+                        // sign(xi) as `f64::signum`: +-1 by the sign bit, NaN for NaN.
+                        let sign = simd.select_f64s(
+                            simd.equal_f64s(xi, xi),
+                            simd.or_f64s(simd.and_f64s(xi, sign_bit), one),
+                            nan,
+                        );
+                        let d_gamma = simd.div_f64s(simd.sub_f64s(abs, s), e);
+                        t_ep[j] = simd.select_f64s(
+                            elastic,
+                            ep,
+                            simd.add_f64s(ep, simd.mul_f64s(d_gamma, sign)),
+                        );
+                        t_py[j] = simd.select_f64s(elastic, py_v[j], zero);
+                        t_bar[j] =
+                            simd.select_f64s(elastic, bar_v[j], simd.add_f64s(bar_v[j], d_gamma));
+                    }
                 }
             }
         }

@@ -19,6 +19,7 @@ use nalgebra::{Matrix3, Vector3};
 use crate::config::PlantConfig;
 use crate::element::{
     basic_element, force_element, force_element_trial, Corotational, ElementKind, ForceState, Vec6,
+    FORCE_PATH_VALUES,
 };
 use crate::fibers::FiberStates;
 use crate::section::Section;
@@ -261,6 +262,16 @@ impl Beam {
         }
     }
 
+    /// The committed states of the force-based elements, [`ForceState::path_values`] one
+    /// after the other (empty for the displacement element): a point of the path the ramp
+    /// extrapolates each increment's element start from ([`Beam::solve`]).
+    pub fn element_path(&self) -> Vec<f64> {
+        self.force_committed
+            .iter()
+            .flat_map(|st| st.path_values())
+            .collect()
+    }
+
     /// Plastic work of the trial increment [J]: `sum` over fibers of their volume
     /// `w_g l_e b t / n` times [`crate::material::fiber_dissipation`].
     fn increment_plastic_work(&self) -> f64 {
@@ -496,12 +507,23 @@ impl Beam {
         &mut self,
         bc: &Conditions,
         guess: Option<&[f64]>,
+        element_guess: Option<&[f64]>,
         tolerance: f64,
         max_iterations: usize,
     ) -> Result<usize, Diverged> {
         let n = self.ndof();
-        // Every attempt starts the element iterations from the committed state.
+        // Every attempt starts the element iterations from the committed state, or from the
+        // element states extrapolated with the start (in [`Beam::element_path`]'s layout).
         self.force_trial.copy_from_slice(&self.force_committed);
+        if let Some(g) = element_guess {
+            for (st, v) in self
+                .force_trial
+                .iter_mut()
+                .zip(g.chunks_exact(FORCE_PATH_VALUES))
+            {
+                st.set_path_values(v);
+            }
+        }
         let mut d = self.disp.clone();
         let mut is_free = vec![true; n];
         is_free[..DOF_PER_NODE].fill(false);

@@ -192,7 +192,32 @@ pub struct ForceState {
     stiffness: Option<Matrix3<f64>>,
 }
 
+/// Values of a force-based element's state along a path ([`ForceState::path_values`]): its
+/// basic forces and its sections' deformations.
+pub const FORCE_PATH_VALUES: usize = 3 + 2 * LOBATTO_POINTS;
+
 impl ForceState {
+    /// The state's basic forces and section deformations `(q, e_0, ..., e_4)`, flattened: the
+    /// values the ramp extrapolates along the path.
+    pub fn path_values(&self) -> [f64; FORCE_PATH_VALUES] {
+        let mut v = [0.0; FORCE_PATH_VALUES];
+        v[..3].copy_from_slice(&self.q);
+        for (g, e) in self.e.iter().enumerate() {
+            v[3 + 2 * g..5 + 2 * g].copy_from_slice(e);
+        }
+        v
+    }
+
+    /// Sets the basic forces and section deformations from [`ForceState::path_values`]'
+    /// layout (the start of the next determination; the remembered sections stay, since
+    /// they depend on the committed fibers only).
+    pub fn set_path_values(&mut self, v: &[f64]) {
+        self.q.copy_from_slice(&v[..3]);
+        for (g, e) in self.e.iter_mut().enumerate() {
+            e.copy_from_slice(&v[3 + 2 * g..5 + 2 * g]);
+        }
+    }
+
     /// Drops the remembered section responses: called when a determination fails (every
     /// start is then tried afresh).
     pub fn forget(&mut self) {
@@ -1113,6 +1138,22 @@ mod tests {
         assert!((ra.k - rb.k).amax() <= 1e-9 * rb.k.amax());
         let reused = a.sections.expect("remembered");
         assert!((0..LOBATTO_POINTS).any(|g| elastic[g] && reused[g].e == before[g].e));
+    }
+
+    #[test]
+    fn path_values_carry_the_forces_and_deformations_and_nothing_else() {
+        // The ramp extrapolates these values and starts the next determination there: they
+        // must round-trip q and e exactly and leave the remembered sections alone.
+        let (_, st) = plastic_element();
+        let v = st.path_values();
+        assert_eq!(&v[..3], &st.q);
+        let mut other = ForceState::default();
+        other.set_path_values(&v);
+        assert_eq!((other.q, other.e), (st.q, st.e));
+        let mut kept = st;
+        kept.set_path_values(&[0.0; FORCE_PATH_VALUES]);
+        assert_eq!(kept.sections, st.sections);
+        assert_eq!((kept.q, kept.e), ([0.0; 3], [[0.0; 2]; LOBATTO_POINTS]));
     }
 
     #[test]

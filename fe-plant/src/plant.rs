@@ -25,7 +25,7 @@ use serde::Serialize;
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::assembly::{Beam, Conditions, EndSpring};
+use crate::assembly::{lagrange_weights, Beam, Conditions, EndSpring};
 use crate::config::{GripperMode, PlantConfig};
 use crate::error::{FeError, Phase};
 use crate::material::FiberState;
@@ -546,12 +546,13 @@ impl BendingPlant {
         let mut lam = 0.0;
         let mut step = nominal;
         let mut increment = 0;
-        // The three converged points before the current one, `(lambda, displacements)`, newest
-        // first, for the start's extrapolation, and whether the increment that ended at each
-        // (and at the current one, `elastic[0]`) dissipated nothing.
-        let mut history: [Option<(f64, Vec<f64>)>; 3] = [None, None, None];
+        // The three converged points before the current one, newest first, for the start's
+        // extrapolation, and whether the increment that ended at each (and at the current
+        // one, `elastic[0]`) dissipated nothing.
+        let mut history: [Option<Converged>; 3] = [None, None, None];
         let mut elastic = [false; 3];
         let mut guess = vec![0.0; self.beam.ndof()];
+        let mut element_guess = Vec::new();
         while lam < 1.0 {
             let target = if lam + step >= 1.0 - 1e-12 {
                 1.0
@@ -559,53 +560,63 @@ impl BendingPlant {
                 lam + step
             };
             let conditions = bc(target);
-            let current = (lam, self.beam.disp.as_slice());
-            let start = match &history {
-                // No fiber flowed since the oldest point: the path is smooth (elastic, with
-                // geometric nonlinearity only) and the cubic through the four points is the
-                // closer start. Where fibers yield, the path has kinks that the cubic
-                // amplifies: the quadratic.
-                [Some(p), Some(q), Some(r)] if elastic.iter().all(|&e| e) => {
-                    self.beam.extrapolate(
-                        &[current, view(p), view(q), view(r)],
-                        target,
-                        &conditions.prescribed,
-                        &mut guess,
-                    );
-                    Some(guess.as_slice())
+            let elements = self.beam.element_path();
+            // The points the start goes through: no fiber flowed since the oldest of four, the
+            // path is smooth (elastic, with geometric nonlinearity only) and the cubic through
+            // them is the closer start; where fibers yield, the path has kinks that the cubic
+            // amplifies: the quadratic through three; the secant through two after the first
+            // increment.
+            let known = history.iter().take_while(|h| h.is_some()).count();
+            let points = match known {
+                3 if elastic.iter().all(|&e| e) => 4,
+                0 => 1,
+                k => (k + 1).min(3),
+            };
+            let start = if points > 1 {
+                let mut disp = [(lam, self.beam.disp.as_slice()); 4];
+                let mut elem = [(lam, elements.as_slice()); 4];
+                for (j, h) in history.iter().take(points - 1).enumerate() {
+                    let h = h.as_ref().expect("counted");
+                    disp[j + 1] = (h.lambda, h.disp.as_slice());
+                    elem[j + 1] = (h.lambda, h.elements.as_slice());
                 }
-                [Some(p), Some(q), _] => {
-                    self.beam.extrapolate(
-                        &[current, view(p), view(q)],
-                        target,
-                        &conditions.prescribed,
-                        &mut guess,
-                    );
-                    Some(guess.as_slice())
-                }
-                [Some(p), None, _] => {
-                    self.beam.extrapolate(
-                        &[current, view(p)],
-                        target,
-                        &conditions.prescribed,
-                        &mut guess,
-                    );
-                    Some(guess.as_slice())
-                }
-                _ => None,
+                self.beam
+                    .extrapolate(&disp[..points], target, &conditions.prescribed, &mut guess);
+                // The element states along the same polynomial (Lagrange): the elements'
+                // iterations start near their answer instead of an increment behind it.
+                let w = lagrange_weights(&elem[..points], target);
+                element_guess.clear();
+                element_guess.extend((0..elements.len()).map(|i| {
+                    elem[..points]
+                        .iter()
+                        .zip(&w)
+                        .map(|(&(_, v), &wj)| wj * v[i])
+                        .sum::<f64>()
+                }));
+                Some(guess.as_slice())
+            } else {
+                None
             };
             let before = self.beam.disp.clone();
             let work_before = self.beam.plastic_work;
-            match self
-                .beam
-                .solve(&conditions, start, s.tolerance, s.max_iterations)
-            {
+            let element_start = start.map(|_| element_guess.as_slice());
+            match self.beam.solve(
+                &conditions,
+                start,
+                element_start,
+                s.tolerance,
+                s.max_iterations,
+            ) {
                 Ok(it) => {
                     increment += 1;
                     stats.increments += 1;
                     stats.iterations += it;
                     history.rotate_right(1);
-                    history[0] = Some((lam, before));
+                    history[0] = Some(Converged {
+                        lambda: lam,
+                        disp: before,
+                        elements,
+                    });
                     elastic.rotate_right(1);
                     elastic[0] = self.beam.plastic_work == work_before;
                     lam = target;
@@ -632,9 +643,12 @@ impl BendingPlant {
     }
 }
 
-/// A converged point `(lambda, displacements)` borrowed.
-fn view((lambda, d): &(f64, Vec<f64>)) -> (f64, &[f64]) {
-    (*lambda, d)
+/// A converged point of a ramp: its `lambda`, displacements and element states
+/// ([`Beam::element_path`]).
+struct Converged {
+    lambda: f64,
+    disp: Vec<f64>,
+    elements: Vec<f64>,
 }
 
 /// The released-angle range check of every bend, shared by the beam and the solid plants:

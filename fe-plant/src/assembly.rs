@@ -272,15 +272,23 @@ impl Beam {
             .collect()
     }
 
-    /// Plastic work of the trial increment [J]: `sum` over fibers of their volume
-    /// `w_g l_e b t / n` times [`crate::material::fiber_dissipation`].
-    fn increment_plastic_work(&self) -> f64 {
+    /// The volume of one fiber of section `k`, `w_g l_e b t / n` \[m^3\].
+    fn fiber_volume(&self, k: usize) -> f64 {
         let (_, w) = self.kind.rule();
         let le = self.length / (self.sections.len() / self.points) as f64;
+        let sec = &self.sections[k];
+        w[k % self.points] * le * sec.width * sec.thickness / sec.fibers as f64
+    }
+
+    /// Plastic work of the trial increment [J]: `sum` over fibers of their volume
+    /// ([`Beam::fiber_volume`]) times [`crate::material::fiber_dissipation`], fiber by fiber
+    /// (the displacement element's; the force-based one's comes with its trial states,
+    /// [`Beam::write_trial_fibers`]).
+    fn increment_plastic_work(&self) -> f64 {
         let mut sum = 0.0;
         let mut base = 0;
         for (k, sec) in self.sections.iter().enumerate() {
-            let vol = w[k % self.points] * le * sec.width * sec.thickness / sec.fibers as f64;
+            let vol = self.fiber_volume(k);
             let range = base..base + sec.fibers;
             let (a, b) = (self.committed.view(range.clone()), self.trial.view(range));
             for i in 0..sec.fibers {
@@ -304,17 +312,28 @@ impl Beam {
     /// Writes the fibers' trial states of the converged force-based elements
     /// ([`force_element_trial`]; the state determination evaluates resultants only). The
     /// displacement-based element writes them as it is assembled.
-    fn write_trial_fibers(&mut self) {
+    ///
+    /// Returns the increment's plastic work \[J\]: for the force-based element, each
+    /// section's dissipation from its trial states times its fibers' volume; for the
+    /// displacement element, [`Beam::increment_plastic_work`].
+    fn write_trial_fibers(&mut self) -> f64 {
         if self.kind != ElementKind::Force {
-            return;
+            return self.increment_plastic_work();
         }
         let fpe = self.fibers_per_element;
+        let mut work = 0.0;
         for (e, state) in self.force_trial.iter().enumerate() {
             let secs = &self.sections[e * self.points..(e + 1) * self.points];
             let st = self.committed.view(e * fpe..(e + 1) * fpe);
             let mut tr = self.trial.view_mut(e * fpe..(e + 1) * fpe);
-            force_element_trial(secs, st, &mut tr, state);
+            let dissipation = force_element_trial(secs, st, &mut tr, state);
+            for (g, d) in dissipation.iter().enumerate().take(self.points) {
+                if *d != 0.0 {
+                    work += self.fiber_volume(e * self.points + g) * d;
+                }
+            }
         }
+        work
     }
 
     /// Committed fiber states, `[element][integration point][fiber]`.
@@ -600,8 +619,7 @@ impl Beam {
             if residual <= tolerance.max(self.roundoff_floor(&free))
                 || (stalled && residual <= kink_tolerance)
             {
-                self.write_trial_fibers();
-                self.plastic_work += self.increment_plastic_work();
+                self.plastic_work += self.write_trial_fibers();
                 // The trial states become the committed ones; the buffer left behind is
                 // stale, and every state in it is written again before the next commit
                 // (`write_trial_fibers`, or the displacement element's assembly).

@@ -407,13 +407,18 @@ fn force_interpolation(xi: f64) -> Matrix2x3<f64> {
 /// [`force_element`]: each section evaluated from its committed fibers at the section
 /// deformations `state.e` (the evaluation the state determination converged on, so the same
 /// trial states), written into `trial`; a section whose converged response came from a
-/// reference with every fiber elastic keeps its committed states (copied).
+/// reference with every fiber elastic keeps its committed states (copied). Returns each
+/// section's plastic dissipation over the step ([`SectionResponse::dissipation`], 0 where
+/// the states were copied).
+///
+/// [`SectionResponse::dissipation`]: crate::section::SectionResponse::dissipation
 pub fn force_element_trial(
     sections: &[Section],
     committed: Fibers<'_>,
     trial: &mut FibersMut<'_>,
     state: &ForceState,
-) {
+) -> [f64; LOBATTO_POINTS] {
+    let mut dissipation = [0.0; LOBATTO_POINTS];
     let mut offset = 0;
     for (g, sec) in sections.iter().enumerate() {
         let nf = sec.fibers;
@@ -424,14 +429,17 @@ pub fn force_element_trial(
             offset += nf;
             continue;
         }
-        sec.evaluate_fibers(
-            committed.sub(offset..offset + nf),
-            state.e[g][0],
-            state.e[g][1],
-            Some(trial.sub(offset..offset + nf)),
-        );
+        dissipation[g] = sec
+            .evaluate_fibers(
+                committed.sub(offset..offset + nf),
+                state.e[g][0],
+                state.e[g][1],
+                Some(trial.sub(offset..offset + nf)),
+            )
+            .dissipation;
         offset += nf;
     }
+    dissipation
 }
 
 /// The Newton iterations of [`force_element`] from `state`, and how many it took.

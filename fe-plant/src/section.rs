@@ -39,6 +39,11 @@ pub struct SectionResponse {
     /// Whether every fiber is on its elastic branch (its state unchanged by the evaluation).
     /// Known for the perfectly plastic uniaxial law only; false for every other law.
     pub all_elastic: bool,
+    /// With the trial states written: the sum over fibers of their plastic dissipation over
+    /// the step, `sum_i w_i` with `w_i` of [`crate::material::fiber_dissipation`] between
+    /// the committed and the trial state \[J/m^3\] (times a fiber's volume, the plastic
+    /// work); 0 when the trial states are not written.
+    pub dissipation: f64,
 }
 
 impl SectionResponse {
@@ -205,13 +210,13 @@ impl Section {
     /// the law is inlined into the loop: `N = sum sigma_i A_i`, `M = -sum sigma_i y_i A_i`,
     /// `k_s = sum Et_i A_i [[1, -y_i], [-y_i, y_i^2]]`.
     #[inline(always)]
-    fn integrate(
+    fn integrate<S: TrialSink>(
         &self,
         committed: impl Fn(usize) -> FiberState,
         eps0: f64,
         kappa: f64,
         law: impl Fn(FiberState, f64) -> crate::material::FiberResponse,
-        mut sink: impl TrialSink,
+        mut sink: S,
     ) -> SectionResponse {
         let area = self.width * self.thickness / self.fibers as f64;
         // The layer thickness once per section (the same arithmetic as `fiber_height`).
@@ -222,6 +227,10 @@ impl Section {
             let y = self.height_in_layers(i, h);
             let r = law(st, eps0 - y * kappa);
             out.add_fiber(r.stress * area, r.tangent * area, y);
+            if S::WRITES {
+                out.dissipation +=
+                    crate::material::fiber_dissipation(&self.material, self.kind, st, r.state);
+            }
             sink.put(i, r.state);
         }
         out.tangent[1][0] = out.tangent[0][1];
@@ -392,6 +401,10 @@ impl EppSection<'_, '_> {
         // held as `per` vectors of `lanes` lanes each.
         let per = SUM_LANES / lanes;
         let mut acc = [[zero; SUM_LANES]; 5];
+        // With trial states: each flowing fiber's dissipation, `(alpha + S sign(dx)) dx` with
+        // `dx` the change of its plastic strain as stored (0 for the others), in the same
+        // partial sums.
+        let mut work = [zero; SUM_LANES];
         let mut margin = splat(f64::INFINITY);
         let blocks = sec.fibers / SUM_LANES;
         // The whole vectors, sliced once (no bounds check in the loop); lanes <= SUM_LANES, so
@@ -455,11 +468,18 @@ impl EppSection<'_, '_> {
                             nan,
                         );
                         let d_gamma = simd.div_f64s(simd.sub_f64s(abs, s), e);
-                        t_ep[j] = simd.select_f64s(
+                        let new_ep = simd.select_f64s(
                             elastic,
                             ep,
                             simd.add_f64s(ep, simd.mul_f64s(d_gamma, sign)),
                         );
+                        t_ep[j] = new_ep;
+                        let dx = simd.sub_f64s(new_ep, ep);
+                        let w = simd.mul_f64s(
+                            simd.add_f64s(back, simd.or_f64s(simd.and_f64s(dx, sign_bit), s)),
+                            dx,
+                        );
+                        work[k] = simd.add_f64s(work[k], w);
                         t_py[j] = simd.select_f64s(elastic, py_v[j], zero);
                         t_bar[j] =
                             simd.select_f64s(elastic, bar_v[j], simd.add_f64s(bar_v[j], d_gamma));
@@ -476,6 +496,13 @@ impl EppSection<'_, '_> {
             }
             *t = (p[0] + p[1]) + (p[2] + p[3]);
         }
+        let mut dissipation = {
+            let mut p = [0.0f64; SUM_LANES];
+            for (k, v) in work[..per].iter().enumerate() {
+                S::as_mut_simd_f64s(&mut p[k * lanes..(k + 1) * lanes]).0[0] = *v;
+            }
+            (p[0] + p[1]) + (p[2] + p[3])
+        };
         // The minimum is exact, so its order does not matter.
         let mut margin = simd.reduce_min_f64s(margin);
         let radius_s = m.yield_stress * (1.0 + YIELD_TOL);
@@ -494,6 +521,8 @@ impl EppSection<'_, '_> {
             totals[3] += elastic * y;
             totals[4] += elastic * y * y;
             if let Some(t) = trial.as_mut() {
+                dissipation +=
+                    crate::material::fiber_dissipation(m, SectionKind::Uniaxial, st, r.state);
                 t.set(i, r.state);
             }
         }
@@ -511,6 +540,7 @@ impl EppSection<'_, '_> {
             margin: 0.0,
             // The elastic fibers' count is a sum of ones, exact.
             all_elastic: totals[2] == sec.fibers as f64,
+            dissipation: if WRITE { dissipation } else { 0.0 },
         };
         out.tangent[1][0] = out.tangent[0][1];
         // A non-finite response is never extended.
@@ -523,6 +553,8 @@ impl EppSection<'_, '_> {
 
 /// Where [`Section::integrate`] puts the fibers' trial states: a slice, or nowhere.
 trait TrialSink {
+    /// Whether the states are kept (and the step's dissipation is wanted).
+    const WRITES: bool = true;
     fn put(&mut self, i: usize, state: FiberState);
 }
 
@@ -544,6 +576,7 @@ impl TrialSink for FibersMut<'_> {
 struct Discard;
 
 impl TrialSink for Discard {
+    const WRITES: bool = false;
     #[inline(always)]
     fn put(&mut self, _: usize, _: FiberState) {}
 }
@@ -642,6 +675,7 @@ mod tests {
                     let mut avx2 = FiberStates::new(fibers);
                     let r = s.integrate_epp_on(v3, soa.all(), eps0, kappa, Some(avx2.all_mut()));
                     assert_eq!(bits(&r), bits(&r_simd), "{fibers} fibers, AVX2");
+                    assert_eq!(r.dissipation.to_bits(), r_simd.dissipation.to_bits());
                     assert_eq!(avx2, simd);
                 }
                 assert_eq!(bits(&r_simd), bits(&r_none), "{fibers} fibers");
@@ -680,6 +714,24 @@ mod tests {
                     r_simd.tangent[1][0].to_bits(),
                     r_simd.tangent[0][1].to_bits()
                 );
+                // The step's dissipation: the same bits on every instruction set, 0 without
+                // trial states, and the sum of each fiber's (the fiber-by-fiber routine's, and
+                // `fiber_dissipation` between the committed and the trial states) to rounding.
+                assert_eq!(r_simd.dissipation.to_bits(), r_lane.dissipation.to_bits());
+                assert_eq!((r_none.dissipation, r_lane_none.dissipation), (0.0, 0.0));
+                let w: Vec<f64> = committed
+                    .iter()
+                    .zip(&want)
+                    .map(|(&a, &b)| crate::material::fiber_dissipation(&m, s.kind, a, b))
+                    .collect();
+                let sum: f64 = w.iter().sum();
+                let size: f64 = w.iter().map(|x| x.abs()).sum();
+                assert!(
+                    (r_simd.dissipation - sum).abs() <= tol(size),
+                    "{fibers} fibers: dissipation {:e} vs {sum:e}",
+                    r_simd.dissipation
+                );
+                assert!((r_want.dissipation - sum).abs() <= tol(size));
                 let want = FiberStates::from_states(&want);
                 assert_eq!(simd, want);
                 assert_eq!(lane, want);

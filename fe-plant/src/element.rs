@@ -354,7 +354,9 @@ const FORCE_TOLERANCE: f64 = 1e-10;
 /// `state` (the last trial), and if that fails, from `committed` in 2, 4, ... 32 sub-steps
 /// of `v`. `state` receives the converged state; the fibers' trial states are not written
 /// (the iterations evaluate the sections' resultants only): [`force_element_trial`] writes
-/// them for the state an increment converges to. `None` if no start converges.
+/// them for the state an increment converges to. `sections` and `rule` are the element's
+/// [`LOBATTO_POINTS`] points ([`ElementKind::Force`]'s rule). `None` if no start converges,
+/// or for any other number of points.
 pub fn force_element(
     sections: &[Section],
     rule: (&[f64], &[f64]),
@@ -452,8 +454,11 @@ fn force_iterations(
     state: &mut ForceState,
     m_ref: f64,
 ) -> Option<(BasicResponse, usize)> {
-    let np = sections.len();
-    debug_assert!(np <= LOBATTO_POINTS);
+    // The element's five points as fixed arrays: every loop below has a constant trip count.
+    let sections: &[Section; LOBATTO_POINTS] = sections.try_into().ok()?;
+    let xi: &[f64; LOBATTO_POINTS] = xi.try_into().ok()?;
+    let w: &[f64; LOBATTO_POINTS] = w.try_into().ok()?;
+    let np = LOBATTO_POINTS;
     // The moment scale and the axial force that gives the same outer-fiber stress.
     let inv_m = 1.0 / m_ref;
     let inv_n = sections[0].thickness / (6.0 * m_ref);

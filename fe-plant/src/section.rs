@@ -411,13 +411,14 @@ impl EppSection<'_, '_> {
         // IOTA's first `lanes` entries are one whole vector.
         let nvec = blocks * per;
         let (ep_v, back_v) = (&ep_v[..nvec], &back_v[..nvec]);
+        let (py_v, bar_v) = (&py_v[..nvec], &bar_v[..nvec]);
         let mut idx = S::as_simd_f64s(&IOTA[..lanes]).0[0];
         {
             let mut out = trial.as_mut().filter(|_| WRITE).map(|t| {
                 (
-                    S::as_mut_simd_f64s(t.eps_p_x).0,
-                    S::as_mut_simd_f64s(t.eps_p_y).0,
-                    S::as_mut_simd_f64s(t.eps_bar).0,
+                    &mut S::as_mut_simd_f64s(t.eps_p_x).0[..nvec],
+                    &mut S::as_mut_simd_f64s(t.eps_p_y).0[..nvec],
+                    &mut S::as_mut_simd_f64s(t.eps_bar).0[..nvec],
                 )
             });
             // Block by block, the `per` vectors of a block unrolled: every partial sum's index

@@ -228,16 +228,20 @@ impl Beam {
         let mut p = [mix(0) + self.nodes[0][0], mix(1) + self.nodes[0][1]];
         out[0] = p[0] - self.nodes[0][0];
         out[1] = p[1] - self.nodes[0][1];
+        // Lengths from squares: chords are far from overflow or underflow in metres.
+        let norm = |c: [f64; 2]| (c[0] * c[0] + c[1] * c[1]).sqrt();
         for e in 0..n - 1 {
             let c0 = chord(newest, e);
-            let (mut length, mut turn) = (0.0, 0.0);
-            for (&(_, d), &wj) in points.iter().zip(w) {
+            let l0 = norm(c0);
+            // The newest point's own turn is 0.
+            let (mut length, mut turn) = (w[0] * l0, 0.0);
+            for (&(_, d), &wj) in points.iter().zip(w).skip(1) {
                 let c = chord(d, e);
-                length += wj * c[0].hypot(c[1]);
+                length += wj * norm(c);
                 turn += wj * (c0[0] * c[1] - c0[1] * c[0]).atan2(c0[0] * c[0] + c0[1] * c[1]);
             }
             let (sn, cs) = turn.sin_cos();
-            let scale = length / c0[0].hypot(c0[1]);
+            let scale = length / l0;
             p[0] += scale * (cs * c0[0] - sn * c0[1]);
             p[1] += scale * (sn * c0[0] + cs * c0[1]);
             out[DOF_PER_NODE * (e + 1)] = p[0] - self.nodes[e + 1][0];

@@ -478,17 +478,8 @@ fn force_iterations(
     // `refs` holds each section's last evaluation (this call's or the last determination's),
     // reused within its reach: the same committed fibers, the same branch of every fiber.
     // Every evaluation is kept, converged or not (it is one of the committed fibers'
-    // responses). The flexibility's regularisation and the outer fibers' height, once per
-    // call:
-    let mut reg = [Matrix2::zeros(); LOBATTO_POINTS];
-    let mut det_el = [0.0; LOBATTO_POINTS];
-    let mut y_max = [0.0; LOBATTO_POINTS];
-    for (g, sec) in sections.iter().enumerate() {
-        let k_el = sec.elastic_tangent();
-        reg[g] = k_el * FLEXIBILITY_REGULARISATION;
-        det_el[g] = k_el[(0, 0)] * k_el[(1, 1)] - k_el[(0, 1)] * k_el[(1, 0)];
-        y_max[g] = sec.outer_fiber_height();
-    }
+    // responses). The outer fibers' heights, once per call:
+    let y_max = sections.map(|sec| sec.outer_fiber_height());
     for iteration in 1..=FORCE_ITERATIONS {
         let mut v_e = Vector3::zeros();
         let mut unbalance: f64 = 0.0;
@@ -517,12 +508,13 @@ fn force_iterations(
                         r.tangent[1][0],
                         r.tangent[1][1],
                     );
+                    let k_el = sec.elastic_tangent();
                     let exact = ks[(0, 0)] * ks[(1, 1)] - ks[(0, 1)] * ks[(1, 0)]
-                        >= EXACT_FLEXIBILITY * det_el[g];
+                        >= EXACT_FLEXIBILITY * (k_el[(0, 0)] * k_el[(1, 1)]);
                     let fs = if exact {
                         symmetric_inverse_2(&ks)?
                     } else {
-                        symmetric_inverse_2(&(ks + reg[g]))?
+                        symmetric_inverse_2(&(ks + k_el * FLEXIBILITY_REGULARISATION))?
                     };
                     let new = SectionRef {
                         e: e[g],

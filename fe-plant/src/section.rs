@@ -40,9 +40,10 @@ pub struct SectionResponse {
     /// Known for the perfectly plastic uniaxial law only; false for every other law.
     pub all_elastic: bool,
     /// With the trial states written: the sum over fibers of their plastic dissipation over
-    /// the step, `sum_i w_i` with `w_i` of [`crate::material::fiber_dissipation`] between
-    /// the committed and the trial state \[J/m^3\] (times a fiber's volume, the plastic
-    /// work); 0 when the trial states are not written.
+    /// the step \[J/m^3\] (times a fiber's volume, the plastic work), `sum_i w_i` with, for
+    /// the uniaxial law, `w_i = (alpha_i + S_i sign(d eps_p,i)) d eps_p,i` between the
+    /// committed and the trial state (`S_i` the yield radius there; plane strain:
+    /// `S d eps_bar`); 0 when the trial states are not written.
     pub dissipation: f64,
 }
 

@@ -575,8 +575,8 @@ impl BendingPlant {
             let start = if points > 1 {
                 let mut disp = [(lam, self.beam.disp.as_slice()); 4];
                 let mut elem = [(lam, elements.as_slice()); 4];
-                for (j, h) in history.iter().take(points - 1).enumerate() {
-                    let h = h.as_ref().expect("counted");
+                // The first `known` entries are the converged points, in order.
+                for (j, h) in history.iter().flatten().take(points - 1).enumerate() {
                     disp[j + 1] = (h.lambda, h.disp.as_slice());
                     elem[j + 1] = (h.lambda, h.elements.as_slice());
                 }

@@ -544,7 +544,10 @@ impl Beam {
                 .iter_mut()
                 .zip(g.chunks_exact(FORCE_PATH_VALUES))
             {
-                st.set_path_values(v);
+                // Every exact chunk is one state's values.
+                if let Ok(v) = v.try_into() {
+                    st.set_path_values(v);
+                }
             }
         }
         let mut d = self.disp.clone();

@@ -211,7 +211,7 @@ impl ForceState {
     /// Sets the basic forces and section deformations from [`ForceState::path_values`]'
     /// layout (the start of the next determination; the remembered sections stay, since
     /// they depend on the committed fibers only).
-    pub fn set_path_values(&mut self, v: &[f64]) {
+    pub fn set_path_values(&mut self, v: &[f64; FORCE_PATH_VALUES]) {
         self.q.copy_from_slice(&v[..3]);
         for (g, e) in self.e.iter_mut().enumerate() {
             e.copy_from_slice(&v[3 + 2 * g..5 + 2 * g]);

@@ -846,7 +846,7 @@ fn bad_curves_are_refused_naming_the_line() {
 #[test]
 fn eval_on_the_solid_plant_runs_its_grid_and_says_so() {
     // Sim-to-real on the CalculiX solid (coarse mesh: the plumbing, not the numbers; the
-    // README table is a finer run). Needs ccx; SPRINGBACK_SKIP_SOLID=1 skips.
+    // README table is a finer run). Needs ccx (scripts/test installs it).
     let refused = |args: &[&str], needle: &str| {
         let mut all = vec!["eval", "-q"];
         all.extend(args);
@@ -861,10 +861,6 @@ fn eval_on_the_solid_plant_runs_its_grid_and_says_so() {
         &["--plant", "solid", "--solid-mesh", "0x1x2"],
         "--solid-mesh",
     );
-    if std::env::var_os("SPRINGBACK_SKIP_SOLID").is_some() {
-        eprintln!("SPRINGBACK_SKIP_SOLID is set: the solid evaluation is skipped");
-        return;
-    }
     let d = scratch("eval-solid");
     let json = d.join("eval.json");
     let (code, out, e) = bench(&[

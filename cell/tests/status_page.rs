@@ -1,8 +1,8 @@
 //! The status page in a real headless browser (Debian's `chromium`): loaded while a session
 //! runs, its plotted points read back from the DOM equal the journal's measured angles.
 //!
-//! `.ci/run` installs chromium; elsewhere install it (`apt-get install chromium`), point
-//! `CELL_CHROMIUM` at another Chromium, or set `CELL_SKIP_BROWSER=1` to skip this test.
+//! `scripts/test` installs chromium; elsewhere install it (`apt-get install chromium`) or point
+//! `CELL_CHROMIUM` at another Chromium. A missing browser fails the test; it never skips.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -13,10 +13,7 @@ use cell::drive::Client;
 
 const TOKEN: &str = "status-token-0123456789abcdef";
 
-fn chromium() -> Option<String> {
-    if std::env::var_os("CELL_SKIP_BROWSER").is_some() {
-        return None;
-    }
+fn chromium() -> String {
     let bin = std::env::var("CELL_CHROMIUM").unwrap_or_else(|_| "chromium".into());
     let found = Command::new(&bin)
         .arg("--version")
@@ -24,9 +21,9 @@ fn chromium() -> Option<String> {
         .is_ok_and(|o| o.status.success());
     assert!(
         found,
-        "no `{bin}`: install Debian's chromium (apt-get install chromium), set CELL_CHROMIUM, or CELL_SKIP_BROWSER=1"
+        "no `{bin}`: install Debian's chromium (apt-get install chromium), set CELL_CHROMIUM, or run scripts/test, which installs it"
     );
-    Some(bin)
+    bin
 }
 
 /// The DOM after the page's script ran.
@@ -70,7 +67,7 @@ fn points(dom: &str, session: &str) -> Vec<(usize, f64)> {
 
 #[test]
 fn the_status_page_plots_what_the_journal_holds() {
-    let Some(bin) = chromium() else { return };
+    let bin = chromium();
     let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("cell-status");
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();

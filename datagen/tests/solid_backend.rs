@@ -1,18 +1,23 @@
 //! `--backend solid` through the command line: `datagen bend` gives the library's solid plant's
 //! angles, `datagen generate` writes a dataset that records its backend and does not depend on
 //! the worker count, and bad solid flags exit 2 naming the flag. Needs CalculiX's `ccx`
-//! (`.ci/run` installs it); `SPRINGBACK_SKIP_SOLID=1` skips the runs.
+//! (`scripts/test` installs it); without it the runs fail and say how to get it.
 mod common;
 use common::datagen;
 
 use fe_plant::{PlantConfig, SolidMesh, SolidPlant, SolidSettings};
 
-fn skip() -> bool {
-    let skip = std::env::var_os("SPRINGBACK_SKIP_SOLID").is_some();
-    if skip {
-        eprintln!("SPRINGBACK_SKIP_SOLID is set: the solid backend's test is skipped");
-    }
-    skip
+/// Fails (never skips) where CalculiX's `ccx` is missing, saying how to get it.
+fn require_ccx() {
+    let found = std::process::Command::new("ccx")
+        .arg("-v")
+        .output()
+        .is_ok();
+    assert!(
+        found,
+        "no `ccx` on the PATH: install Debian's calculix-ccx (apt-get install calculix-ccx), \
+         or run scripts/test, which installs it"
+    );
 }
 
 /// The coarsest mesh that still bends like a strip (about 0.3 s a bend): for plumbing tests.
@@ -20,9 +25,7 @@ const MESH: &str = "6x1x2";
 
 #[test]
 fn bend_on_the_solid_backend_is_the_solid_plant() {
-    if skip() {
-        return;
-    }
+    require_ccx();
     let (code, stdout, stderr) = datagen(&[
         "bend",
         "--u-deg",
@@ -56,9 +59,7 @@ fn bend_on_the_solid_backend_is_the_solid_plant() {
 
 #[test]
 fn a_solid_dataset_records_its_backend_and_does_not_depend_on_the_thread_count() {
-    if skip() {
-        return;
-    }
+    require_ccx();
     let root = std::env::temp_dir().join(format!("springback-solid-gen-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
     let run = |threads: &str| {

@@ -22,12 +22,17 @@ fn pivot(d_over_l: f64, elements: usize, fibers: usize) -> PlantConfig {
 fn pivot_springback_converges_and_is_tabulated() {
     let base = PlantConfig::default();
     println!("u_deg  d/L   free_deg  pivot(8x24)  pivot(16x48)  pivot(32x96)  pivot/free");
-    for u in [3.0, 5.0, 10.0, 20.0, 30.0] {
+    const DS: [f64; 3] = [0.25, 0.5, 1.0];
+    const US: [f64; 5] = [3.0, 5.0, 10.0, 20.0, 30.0];
+    // Rows whose three meshes all converged (so every check below ran on them), per d.
+    let mut checked = [0usize; DS.len()];
+    for u in US {
         let free = virgin_springback(base.free(), u);
-        for d in [0.25, 0.5, 1.0] {
+        for (di, d) in DS.into_iter().enumerate() {
             // An S-shaped webbing (d != L/2) can stall the force-based element's Newton at the
             // fibers' kinks on some meshes: a clear NoConvergence, never a number. Such rows
-            // print NaN and are left out of the physics checks below.
+            // print NaN, are left out of the physics checks below and are counted: at most one
+            // u per d may be left out (measured: none is).
             let run = |elements: usize, fibers: usize| -> f64 {
                 let mut p = plant(pivot(d, elements, fibers));
                 match p.bend(u.to_radians()) {
@@ -60,6 +65,7 @@ fn pivot_springback_converges_and_is_tabulated() {
             if fine.is_nan() {
                 continue;
             }
+            checked[di] += usize::from(!(coarse.is_nan() || mid.is_nan()));
             let err = |v: f64| (v - fine).abs() / fine;
             if d == 0.25 {
                 if !(coarse.is_nan() || mid.is_nan()) {
@@ -95,5 +101,13 @@ fn pivot_springback_converges_and_is_tabulated() {
                 assert!(fine < 0.95 * free, "u {u} d {d}: {fine} vs free {free}");
             }
         }
+    }
+    println!("rows checked on all three meshes, per d/L {DS:?}: {checked:?} of {}", US.len());
+    for (d, n) in DS.iter().zip(checked) {
+        assert!(
+            n + 1 >= US.len(),
+            "d/L {d}: only {n} of {} rows converged on all three meshes",
+            US.len()
+        );
     }
 }

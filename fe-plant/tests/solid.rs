@@ -1,7 +1,6 @@
 //! The CalculiX solid plant against closed forms, its own path independence, the beam plant,
-//! and bad input. Needs `ccx` (Debian `calculix-ccx`; `.ci/run` installs it). Set
-//! `SPRINGBACK_SKIP_SOLID=1` to skip these tests on a machine without it (they then pass
-//! vacuously and say so).
+//! and bad input. Needs `ccx` (Debian `calculix-ccx`; `scripts/test` installs it): without it
+//! these tests fail and say so, they never pass vacuously.
 
 use fe_plant::analytic::gardiner;
 use fe_plant::{
@@ -10,12 +9,17 @@ use fe_plant::{
 };
 use rand::{Rng, SeedableRng};
 
-fn skip() -> bool {
-    let skip = std::env::var_os("SPRINGBACK_SKIP_SOLID").is_some();
-    if skip {
-        eprintln!("SPRINGBACK_SKIP_SOLID is set: the solid plant's test is skipped");
-    }
-    skip
+/// Fails (never skips) where CalculiX's `ccx` is missing, saying how to get it.
+fn require_ccx() {
+    let found = std::process::Command::new("ccx")
+        .arg("-v")
+        .output()
+        .is_ok();
+    assert!(
+        found,
+        "no `ccx` on the PATH: install Debian's calculix-ccx (apt-get install calculix-ccx), \
+         or run scripts/test, which installs it"
+    );
 }
 
 /// The coarse mesh (12 x 1 x 2): a bend in about a second, 3.5 % of springback off the
@@ -37,9 +41,7 @@ fn deg(x: f64) -> f64 {
 
 #[test]
 fn elastic_bend_springs_back_fully_with_the_stiffness_between_beam_and_plate() {
-    if skip() {
-        return;
-    }
+    require_ccx();
     let cfg = PlantConfig::default().free();
     let mut p = SolidPlant::new(cfg, coarse()).unwrap();
     // 1 deg is below first yield, 2c = 2.75 deg.
@@ -70,9 +72,7 @@ fn elastic_bend_springs_back_fully_with_the_stiffness_between_beam_and_plate() {
 
 #[test]
 fn pure_moment_springback_is_gardiners_within_one_percent() {
-    if skip() {
-        return;
-    }
+    require_ccx();
     // A narrow strip under a pure moment is Gardiner's uniaxial bending (its assumptions
     // hold but for the 3-D stress state at the clamp). 24 x 2 x 4: under a pure moment the
     // thickness divisions beyond 4 change the springback by 0.2 % (the README's table).
@@ -102,9 +102,7 @@ fn pure_moment_springback_is_gardiners_within_one_percent() {
 
 #[test]
 fn a_pure_moment_rebend_is_a_virgin_bend_to_the_same_loaded_angle() {
-    if skip() {
-        return;
-    }
+    require_ccx();
     // Under a pure moment the released state depends only on the largest curvature: a
     // re-bend past it replays the history (here through the replayed first bend and its
     // recorded release) and lands where a single bend to the same loaded angle lands.
@@ -130,9 +128,7 @@ fn a_pure_moment_rebend_is_a_virgin_bend_to_the_same_loaded_angle() {
 
 #[test]
 fn the_pivot_gripper_turns_the_face_on_its_circle_and_regrips_at_the_released_pose() {
-    if skip() {
-        return;
-    }
+    require_ccx();
     let cfg = PlantConfig::default();
     let GripperMode::Pivot { distance } = cfg.gripper else {
         panic!("the default gripper is the pivot");
@@ -166,9 +162,7 @@ fn the_pivot_gripper_turns_the_face_on_its_circle_and_regrips_at_the_released_po
 
 #[test]
 fn the_hardening_laws_shift_a_reverse_bend_as_in_the_beam() {
-    if skip() {
-        return;
-    }
+    require_ccx();
     // After +20 deg, a -10 deg reverse bend: the Bauschinger effect (kinematic hardening)
     // yields the reverse bend earlier, so it ends lower than with isotropic hardening, and
     // mixed hardening (half each) in between. The solid and the beam model the same laws in
@@ -213,9 +207,7 @@ fn the_hardening_laws_shift_a_reverse_bend_as_in_the_beam() {
 
 #[test]
 fn a_seeded_sweep_of_plants_and_inputs_gives_checked_bends_or_errors() {
-    if skip() {
-        return;
-    }
+    require_ccx();
     // Random webbings (grade, thickness, length, gripper) and two random bends each over
     // the legal range: every result passed the plant's checks (a bend that breaks one is an
     // error, never a number), so here the outcomes are checked once more from outside.
@@ -266,9 +258,7 @@ fn a_seeded_sweep_of_plants_and_inputs_gives_checked_bends_or_errors() {
 
 #[test]
 fn a_clone_bends_without_touching_the_original() {
-    if skip() {
-        return;
-    }
+    require_ccx();
     let mut p = SolidPlant::new(PlantConfig::default().free(), coarse()).unwrap();
     p.bend(deg(12.0)).unwrap();
     let mut q = p.clone();
@@ -313,9 +303,7 @@ fn bad_settings_and_inputs_are_refused_with_their_field() {
             thickness: 2
         }
     );
-    if skip() {
-        return;
-    }
+    require_ccx();
     let mut p = SolidPlant::new(PlantConfig::default(), coarse()).unwrap();
     assert!(matches!(p.bend(f64::NAN), Err(FeError::InvalidInput(_))));
     assert_eq!(p.bends(), 0);

@@ -12,10 +12,13 @@
 //! * `free` gripper (uniform moment; the mesh only resolves the geometry): within
 //!   [`FREE_REL`] of the springback accumulated over the sequence plus [`REFINED_ABS`], on
 //!   every bend;
-//! * `pivot` gripper: measured and reported, not asserted. The plastic hinges sit where the
-//!   moment peaks, which an element end must resolve, and away from the default webbing
-//!   (d/L = 0.5, L/t = 6) the springback still moves with the mesh by more than any tolerance
-//!   this sweep could state honestly (the README quotes the full sweep's distribution); the
+//! * `pivot` gripper: the plastic hinges sit where the moment peaks, which an element end must
+//!   resolve, and away from the default webbing (d/L = 0.5, L/t = 6) the springback still moves
+//!   with the mesh by several percent (a stated limit; `--verify-mesh-pct` makes the plant say
+//!   so per bend). Asserted are what the mechanics does guarantee: no bend is grossly off its
+//!   refined run ([`PIVOT_MAX_REL`] of the accumulated springback; the 1000-case sweep's worst
+//!   is 45 %), and the typical bend is converged (the median over a seed's bends within
+//!   [`PIVOT_MEDIAN_REL`]; measured 0.01-1.2 % per CI seed, 0.37 % over 1000 cases). The
 //!   default webbing's own convergence is asserted in `plant_truth.rs`.
 //!
 //! Cases run on every core, with the same tally on any thread count (they are drawn first and
@@ -32,6 +35,11 @@ const CASES_CI: usize = 12;
 const CASES_FULL: usize = 1000;
 /// Free mode: relative tolerance on the accumulated springback (measured: at most 0.2 %).
 const FREE_REL: f64 = 0.005;
+/// Pivot mode: the largest distance of one bend to its refined run, relative to the
+/// accumulated springback.
+const PIVOT_MAX_REL: f64 = 0.5;
+/// Pivot mode: the largest median (over one seed's compared bends) of that distance.
+const PIVOT_MEDIAN_REL: f64 = 0.02;
 /// Absolute part of the refined-run tolerance [rad].
 const REFINED_ABS: f64 = 0.01 * std::f64::consts::PI / 180.0;
 
@@ -177,6 +185,12 @@ fn run_case(id: usize, case: &Case, tally: &mut Tally) {
                 reference.x_after.to_degrees(),
             );
         } else {
+            assert!(
+                rel <= PIVOT_MAX_REL,
+                "case {id} bend {k}: pivot {} vs refined {} deg\n{case:?}",
+                out.x_after.to_degrees(),
+                reference.x_after.to_degrees(),
+            );
             tally.pivot.push(rel);
         }
     }
@@ -235,8 +249,14 @@ fn report(what: &str, t: &Tally) {
 fn check(seed: u64) {
     let t = sweep(seed, CASES_CI);
     report(&format!("seed {seed}"), &t);
-    // The sweep must exercise the plant, not only its refusals.
+    // The sweep must exercise the plant, not only its refusals, in both gripper modes.
     assert!(t.compared >= t.bends / 2, "{t:?}");
+    assert!(!t.pivot.is_empty(), "no pivot bend compared: {t:?}");
+    assert!(
+        t.pivot_quantile(0.5) <= PIVOT_MEDIAN_REL,
+        "pivot mode's median distance to the refined run {:.4}: {t:?}",
+        t.pivot_quantile(0.5)
+    );
 }
 
 #[test]

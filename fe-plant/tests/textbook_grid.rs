@@ -124,6 +124,7 @@ fn plane_strain_free_bends_lie_between_their_two_gardiner_bounds() {
 
 #[test]
 fn elastic_bends_spring_back_flat_and_reverse_bends_mirror() {
+    let (mut pairs, mut mirrored) = (0usize, 0usize);
     for base in webbings() {
         for section in [SectionKind::Uniaxial, SectionKind::PlaneStrain] {
             for cfg in [base, base.free()] {
@@ -146,10 +147,25 @@ fn elastic_bends_spring_back_flat_and_reverse_bends_mirror() {
                 let x = released(cfg, u).expect("an elastic bend is always resolved");
                 assert_close(&format!("{what}: elastic bend"), x, 0.0, 1e-9 * u.max(1.0));
                 let u = (8.0 * c1).min(30f64.to_radians());
-                if let (Some(f), Some(r)) = (released(cfg, u), released(cfg, -u)) {
-                    assert_close(&format!("{what}: mirrored bend"), r, -f, 1e-9);
+                pairs += 1;
+                match (released(cfg, u), released(cfg, -u)) {
+                    (Some(f), Some(r)) => {
+                        assert_close(&format!("{what}: mirrored bend"), r, -f, 1e-9);
+                        mirrored += 1;
+                    }
+                    // The fiber resolution is symmetric: one side refused, the other not,
+                    // is itself a broken mirror.
+                    (None, None) => {}
+                    (f, r) => panic!("{what}: +u gave {f:?}, -u gave {r:?}"),
                 }
             }
         }
     }
+    // A pair the plant refuses on both sides (beyond the fiber resolution) is counted, not
+    // compared; most pairs must be compared.
+    println!("{mirrored} of {pairs} mirrored pairs compared");
+    assert!(
+        mirrored * 10 >= pairs * 9,
+        "only {mirrored} of {pairs} mirrored pairs resolved on both sides"
+    );
 }

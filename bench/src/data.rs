@@ -61,12 +61,36 @@ impl Data {
     }
 }
 
-/// Reads `file` (a `triplets.csv`). With a `meta.json` beside it the dataset is checked against
-/// it (checksum, rows, datagen's sequence structure) and its plant is the data's plant.
-/// Without `meta.json` (data from elsewhere) only the file format is checked (header, fields,
-/// finite values, rows ordered by `(seq, step)`; sequences may start bent and steps may skip),
-/// and DESIGN.md's default webbing defines `c` unless [`Data::with_plant`] replaces it.
+/// The measurement tolerance data from elsewhere is held to by default \[deg\]: a released
+/// angle may lie this far outside `[x_k, x_k + u_k]`. The difference of two readings of the
+/// paper's sensor (sd 0.08 deg each) has sd 0.11 deg, so 0.5 deg is 4.4 of its standard
+/// deviations (a false refusal about once in 200,000 rows), while a row 2.9 deg past its
+/// loaded angle is refused.
+pub const MEASUREMENT_TOL_DEG: f64 = 0.5;
+
+/// The source named for `c` when DESIGN.md's default webbing is assumed.
+pub const ASSUMED_C_SOURCE: &str = "DESIGN.md default webbing (no meta.json beside the data)";
+
+/// Reads `file` (a `triplets.csv`) as [`load_with`] does, with the default
+/// [`MEASUREMENT_TOL_DEG`].
 pub fn load(file: &Path) -> Result<Data, BenchError> {
+    load_with(file, MEASUREMENT_TOL_DEG)
+}
+
+/// Reads `file` (a `triplets.csv`). With a `meta.json` beside it the dataset is checked against
+/// it (checksum, rows, datagen's sequence structure, the plant's released-angle range) and its
+/// plant is the data's plant. Without `meta.json` (data from elsewhere) the file format is
+/// checked (header, fields, finite values, rows ordered by `(seq, step)`; sequences may start
+/// bent and steps may skip) and every row is held to the physics that needs no plant
+/// ([`dataset::Checks::Measured`]: the released angle between the start and the loaded angle,
+/// within `measurement_tol_deg`); DESIGN.md's default webbing then defines `c` unless
+/// [`Data::with_plant`] or [`Data::with_c`] replaces it ([`Data::c_assumed`] says so).
+pub fn load_with(file: &Path, measurement_tol_deg: f64) -> Result<Data, BenchError> {
+    if !(measurement_tol_deg.is_finite() && measurement_tol_deg >= 0.0) {
+        return Err(BenchError::Input(format!(
+            "--measurement-tol-deg: {measurement_tol_deg} is not a finite angle >= 0"
+        )));
+    }
     let dir = file
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -83,11 +107,14 @@ pub fn load(file: &Path) -> Result<Data, BenchError> {
         )
     } else {
         // Data from elsewhere: the file format, not datagen's sequence structure.
+        let checks = dataset::Checks::Measured {
+            tol_rad: measurement_tol_deg.to_radians(),
+        };
         (
-            dataset::read_csv_with(file, dataset::Checks::Format)?,
+            dataset::read_csv_with(file, checks)?,
             PlantConfig::default(),
             None,
-            "DESIGN.md default webbing (no meta.json beside the data)".into(),
+            ASSUMED_C_SOURCE.into(),
         )
     };
     if rows.is_empty() {
@@ -118,6 +145,27 @@ impl Data {
             c_source,
             ..self
         }
+    }
+
+    /// The same triplets with the Gardiner constant `c` \[rad\] given by the user
+    /// (`--gardiner-c`); the plant stays the one the closed loops run on.
+    pub fn with_c(self, c: f64) -> Result<Data, BenchError> {
+        if !(c.is_finite() && c > 0.0 && c < 1.0) {
+            return Err(BenchError::Input(format!(
+                "--gardiner-c: {c} is not a Gardiner constant in (0, 1) rad (c = S L / (E t))"
+            )));
+        }
+        Ok(Data {
+            c,
+            c_source: "--gardiner-c".into(),
+            ..self
+        })
+    }
+
+    /// Whether `c` is DESIGN.md's default webbing's by assumption (data without `meta.json`,
+    /// no plant flags, no `--gardiner-c`).
+    pub fn c_assumed(&self) -> bool {
+        self.c_source == ASSUMED_C_SOURCE
     }
 }
 

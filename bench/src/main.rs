@@ -75,6 +75,14 @@ struct DataArgs {
     /// Plant flags: override the plant of meta.json (or define it without one).
     #[command(flatten)]
     plant: PlantArgs,
+    /// Gardiner constant c = S L / (E t) of data from elsewhere [rad] [default: from meta.json,
+    /// or the plant flags; without either, DESIGN.md's default webbing, said on stderr].
+    #[arg(long = "gardiner-c")]
+    gardiner_c: Option<f64>,
+    /// How far a released angle of data without meta.json may lie outside [x_k, x_k + u_k]
+    /// (measurement error) [deg] [default: 0.5].
+    #[arg(long = "measurement-tol-deg")]
+    measurement_tol_deg: Option<f64>,
 }
 
 impl DataArgs {
@@ -129,14 +137,36 @@ fn write_json(path: &Path, v: &serde_json::Value) -> Result<(), BenchError> {
     report::write_atomic(path, text.as_bytes())
 }
 
-/// The dataset at `path` with the plant flags, if any, applied to its plant.
-fn load_data(path: &Path, flags: &PlantArgs) -> Result<data::Data, BenchError> {
-    let d = data::load(path)?;
-    if flags.is_empty() {
-        return Ok(d);
+/// The dataset of `args` with the plant flags, if any, applied to its plant and `--gardiner-c`,
+/// if given, as its Gardiner constant. An assumed `c` is said on stderr.
+fn load_data(cfg: &BenchConfig, args: &DataArgs) -> Result<data::Data, BenchError> {
+    let path = args.path(cfg);
+    let tol = args
+        .measurement_tol_deg
+        .unwrap_or(data::MEASUREMENT_TOL_DEG);
+    let mut d = data::load_with(&path, tol)?;
+    if !args.plant.is_empty() {
+        let plant = args.plant.apply(d.plant)?;
+        d = d.with_plant(plant);
     }
-    let plant = flags.apply(d.plant)?;
-    Ok(d.with_plant(plant))
+    if let Some(c) = args.gardiner_c {
+        d = d.with_c(c)?;
+    }
+    say_assumed_c(&d);
+    Ok(d)
+}
+
+/// Says on stderr where `c` came from when it is assumed (data without `meta.json`).
+fn say_assumed_c(d: &data::Data) {
+    if d.c_assumed() {
+        eprintln!(
+            "bench: {}: no meta.json beside it; Gardiner c = {:.5} rad assumed from {} \
+             (give --gardiner-c RAD or the plant flags)",
+            d.path.display(),
+            d.c,
+            data::ASSUMED_C_SOURCE
+        );
+    }
 }
 
 fn parse_list<T>(
@@ -708,7 +738,7 @@ fn run_cv(
 ) -> Result<(), BenchError> {
     let s = a.settings(cfg);
     report::check_output_paths(json, None)?;
-    let data = load_data(&d.path(cfg), &d.plant)?;
+    let data = load_data(cfg, d)?;
     let h = cv_histories(&data, false);
     let r = cv::run(&data.samples(), h.as_deref(), data.c, &s)?;
     print_cv(&r);
@@ -763,7 +793,7 @@ fn run_mpc(
     if let Some(ids) = &a.controllers {
         return run_mpc_controllers(cfg, d, &s, ids, json);
     }
-    let data = load_data(&d.path(cfg), &d.plant)?;
+    let data = load_data(cfg, d)?;
     let (r, _) = control_study(&data, &s, false)?;
     out!("{}", report::steps_table(&r));
     if let Some(h) = report::headline(&r) {
@@ -813,7 +843,7 @@ fn run_mpc_controllers(
         ..EvalSettings::default()
     };
     es.validate()?;
-    let data = load_data(&d.path(cfg), &d.plant)?;
+    let data = load_data(cfg, d)?;
     let gp = if es.controllers.iter().any(ControllerId::needs_gp) {
         Some(control::train_gp(
             &data.samples(),
@@ -896,6 +926,7 @@ fn run_eval(
     let s = a.on_plant(e.settings()?)?;
     report::check_output_paths(json, figures)?;
     let data = data::load(data_path)?;
+    say_assumed_c(&data);
     let mut gp = if s.controllers.iter().any(ControllerId::needs_gp) {
         log(quiet, "fitting the control GP on all data");
         Some(control::train_gp(
@@ -1008,6 +1039,7 @@ fn run_plate(
     // The plan (and the reach) is checked before the model is trained.
     plate::plan(&curve, &s)?;
     let data = data::load(data_path)?;
+    say_assumed_c(&data);
     let gp = if s.controller.needs_gp() {
         log(quiet, "fitting the control GP on all data");
         Some(control::train_gp(
@@ -1044,7 +1076,7 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
     let ms = a.mpc.settings(&cfg)?;
     let out_dir = a.out.clone().unwrap_or_else(|| cfg.out.clone());
     let eval_runs = a.eval_runs.unwrap_or(cfg.main_eval_runs);
-    let data = load_data(&a.data.path(&cfg), &a.data.plant)?;
+    let data = load_data(&cfg, &a.data)?;
     std::fs::create_dir_all(&out_dir).map_err(|e| {
         BenchError::Io(
             out_dir.clone(),

@@ -425,7 +425,7 @@ fn bad_input_exits_2_with_a_named_flag() {
 }
 
 #[test]
-fn cv_accepts_triplets_from_elsewhere_with_only_the_format_checked() {
+fn cv_holds_triplets_from_elsewhere_to_the_format_and_the_plant_free_physics() {
     // Measured data: sequences that start bent (the first bend of each dropped), steps that
     // skip, re-measured x_k that differ slightly from the previous x_next.
     let d = scratch("outside");
@@ -464,6 +464,72 @@ fn cv_accepts_triplets_from_elsewhere_with_only_the_format_checked() {
     ]);
     assert_eq!(code, 0, "{e}");
     assert!(stdout.contains("trial 1"), "{stdout}");
+    // Without meta.json the Gardiner constant is DESIGN.md's default webbing's: said, not silent.
+    assert!(
+        e.contains("no meta.json")
+            && e.contains("0.02403 rad assumed")
+            && e.contains("--gardiner-c"),
+        "{e}"
+    );
+    // Given, it is not assumed (and a c that is none is refused by name).
+    let cv_c = |c: &str| {
+        bench(&[
+            "cv",
+            "--data",
+            csv.to_str().unwrap(),
+            "--trials",
+            "1",
+            "--folds",
+            "0",
+            "--restarts",
+            "0",
+            "--gardiner-c",
+            c,
+        ])
+    };
+    let (code, _, e) = cv_c("0.024");
+    assert_eq!(code, 0, "{e}");
+    assert!(!e.contains("assumed"), "{e}");
+    let (code, _, e) = cv_c("-1");
+    assert_eq!(code, 2);
+    assert!(e.contains("--gardiner-c"), "{e}");
+    // The physics that needs no plant: a released angle 2.9 deg past its loaded angle is no
+    // bend of any webbing, and is refused with its line (within the stated measurement
+    // tolerance a noisy reading passes).
+    let mut lines: Vec<String> = out.lines().map(str::to_string).collect();
+    let mut v: Vec<String> = lines[5].split(',').map(str::to_string).collect();
+    let (x, u): (f64, f64) = (v[2].parse().unwrap(), v[3].parse().unwrap());
+    let past = |deg: f64| x + u + deg.to_radians() * u.signum();
+    v[4] = format!("{}", past(2.9));
+    lines[5] = v.join(",");
+    std::fs::write(&csv, lines.join("\n") + "\n").unwrap();
+    let (code, _, e) = cv_c("0.024");
+    assert_eq!(code, 2, "{e}");
+    assert!(
+        e.contains("measured.csv:6:") && e.contains("released-angle-range"),
+        "{e}"
+    );
+    v[4] = format!("{}", past(0.3));
+    lines[5] = v.join(",");
+    std::fs::write(&csv, lines.join("\n") + "\n").unwrap();
+    let (code, _, e) = cv_c("0.024");
+    assert_eq!(code, 0, "within the 0.5-deg measurement tolerance: {e}");
+    let (code, _, e) = bench(&[
+        "cv",
+        "--data",
+        csv.to_str().unwrap(),
+        "--trials",
+        "1",
+        "--folds",
+        "0",
+        "--restarts",
+        "0",
+        "--measurement-tol-deg",
+        "0.1",
+    ]);
+    assert_eq!(code, 2, "past a 0.1-deg tolerance: {e}");
+    assert!(e.contains("measured.csv:6:"), "{e}");
+    std::fs::write(&csv, &out).unwrap();
     // The format is still checked: a row out of order is named by its line.
     let mut lines: Vec<&str> = out.lines().collect();
     lines.swap(2, 3);

@@ -240,12 +240,22 @@ fn bad_data(path: &Path, line: usize, reason: String) -> DatagenError {
 }
 
 /// How much of a dataset's structure to check.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Checks {
     /// The file format: the header (five columns, or six with `loaded_max_k_rad`), as many
     /// fields per row, integers and finite floats, rows strictly ordered by `(seq, step)`.
     /// What any triplet dataset (measured, from another code) satisfies.
     Format,
+    /// The format, and the physics that holds without knowing the plant: a bend releases
+    /// between its start and its loaded angle, `x_k - tol <= x_next <= x_k + u + tol`
+    /// (mirrored for `u < 0`), where `tol = tol_rad + ANGLE_TOL_REL_PIVOT |u|` allows a
+    /// measurement error of up to `tol_rad` and the pivot gripper's re-yield drift. What
+    /// measured data, or data from another code, is held to when no `meta.json` names its
+    /// plant.
+    Measured {
+        /// The measurement tolerance \[rad\].
+        tol_rad: f64,
+    },
     /// The format, and what datagen's sequences satisfy: steps count up from 0 in each
     /// sequence, each sequence starts at the flat webbing (`x_k = 0`), every `x_k` equals
     /// the previous row's `x_next`, and a history column equals the sequence's replay
@@ -256,11 +266,17 @@ pub enum Checks {
 /// The physics of one generated row: the FE plant releases a forward bend between its start
 /// and its loaded angle, `x_k - tol <= x_next <= x_k + u + tol` (mirrored for `u < 0`), with
 /// the plant's own bound `tol = ANGLE_TOL_ABS + ANGLE_TOL_REL_PIVOT |u|` (the looser of its
-/// two gripper modes). Measured data from elsewhere (`Checks::Format`) is not held to it: its
-/// noise may cross the bound.
-fn check_released_range(path: &Path, line: usize, t: &Triplet) -> Result<(), DatagenError> {
-    use fe_plant::plant::{ANGLE_TOL_ABS, ANGLE_TOL_REL_PIVOT};
-    let tol = ANGLE_TOL_ABS + ANGLE_TOL_REL_PIVOT * t.u_k.abs();
+/// two gripper modes). Measured data from elsewhere is held to the same range with its
+/// measurement tolerance `tol_abs` in place of the plant's `ANGLE_TOL_ABS`
+/// ([`Checks::Measured`]).
+fn check_released_range(
+    path: &Path,
+    line: usize,
+    t: &Triplet,
+    tol_abs: f64,
+) -> Result<(), DatagenError> {
+    use fe_plant::plant::ANGLE_TOL_REL_PIVOT;
+    let tol = tol_abs + ANGLE_TOL_REL_PIVOT * t.u_k.abs();
     let (lo, hi) = if t.u_k >= 0.0 {
         (t.x_k, t.x_k + t.u_k)
     } else {
@@ -274,7 +290,7 @@ fn check_released_range(path: &Path, line: usize, t: &Triplet) -> Result<(), Dat
         line,
         format!(
             "released-angle-range: x_next_rad = {} outside [x_k, x_k + u_k] = [{lo}, {hi}] \
-             (tolerance {tol:e} rad): no bend of the FE plant can release there",
+             (tolerance {tol:e} rad): no bend of a webbing releases there",
             t.x_next
         ),
     ))
@@ -464,8 +480,11 @@ pub fn parse_csv_with(
                 }
             }
         }
+        if let Checks::Measured { tol_rad } = checks {
+            check_released_range(path, line, &t, tol_rad)?;
+        }
         if generated {
-            check_released_range(path, line, &t)?;
+            check_released_range(path, line, &t, fe_plant::plant::ANGLE_TOL_ABS)?;
             if t.step == 0 {
                 replay = 0.0;
             }

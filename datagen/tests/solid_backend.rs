@@ -9,10 +9,7 @@ use fe_plant::{PlantConfig, SolidMesh, SolidPlant, SolidSettings};
 
 /// Fails (never skips) where CalculiX's `ccx` is missing, saying how to get it.
 fn require_ccx() {
-    let found = std::process::Command::new("ccx")
-        .arg("-v")
-        .output()
-        .is_ok();
+    let found = std::process::Command::new("ccx").arg("-v").output().is_ok();
     assert!(
         found,
         "no `ccx` on the PATH: install Debian's calculix-ccx (apt-get install calculix-ccx), \

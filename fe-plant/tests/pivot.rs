@@ -102,7 +102,10 @@ fn pivot_springback_converges_and_is_tabulated() {
             }
         }
     }
-    println!("rows checked on all three meshes, per d/L {DS:?}: {checked:?} of {}", US.len());
+    println!(
+        "rows checked on all three meshes, per d/L {DS:?}: {checked:?} of {}",
+        US.len()
+    );
     for (d, n) in DS.iter().zip(checked) {
         assert!(
             n + 1 >= US.len(),

@@ -80,6 +80,9 @@ pub struct ServeConfig {
     /// A folder of trained models (`cell train` writes them) that a session may name with
     /// `model: NAME.json`; none: a session may only use the served model.
     pub models_dir: Option<PathBuf>,
+    /// Serve the status page (`GET /`) without the token; refused unless `addr` is a
+    /// loopback address.
+    pub public_status: bool,
 }
 
 impl Default for ServeConfig {
@@ -91,11 +94,31 @@ impl Default for ServeConfig {
             model: None,
             data: PathBuf::from("data/triplets.csv"),
             models_dir: None,
+            public_status: false,
         }
     }
 }
 
 impl ServeConfig {
+    /// The address to listen on, checked: a public status page only on loopback.
+    pub fn socket_addr(&self) -> Result<SocketAddr, CellError> {
+        let addr: SocketAddr = self.addr.parse().map_err(|e| CellError::Field {
+            field: "addr",
+            what: format!("'{}': {e}", self.addr),
+        })?;
+        if self.public_status && !addr.ip().is_loopback() {
+            return Err(CellError::Field {
+                field: "public_status",
+                what: format!(
+                    "the status page shows every session's angles: it is public only on a \
+                     loopback address (127.0.0.1, ::1), not on {addr}; drop --public-status \
+                     and sign in at the page with the token"
+                ),
+            });
+        }
+        Ok(addr)
+    }
+
     /// Reads a (possibly partial) TOML file.
     pub fn read(path: &Path) -> Result<Self, CellError> {
         let text = std::fs::read_to_string(path)
@@ -203,6 +226,7 @@ pub fn read_token(path: &Path) -> Result<Vec<u8>, CellError> {
 /// Everything `serve` needs, loaded and checked before it listens.
 pub fn state(cfg: &ServeConfig) -> Result<Arc<server::AppState>, CellError> {
     let token = read_token(&cfg.token_file)?;
+    let status_cookie = status::cookie_value(&token);
     // The service lives as long as the process: its models are leaked once, so that every
     // session's controller can borrow them.
     let leak = |gp: GpEnhanced| -> &'static GpEnhanced { Box::leak(Box::new(gp)) };
@@ -236,17 +260,16 @@ pub fn state(cfg: &ServeConfig) -> Result<Arc<server::AppState>, CellError> {
         models_dir,
         named: Mutex::new(std::collections::HashMap::new()),
         token,
+        status_cookie,
+        public_status: cfg.public_status,
         cache: Mutex::new(std::collections::HashMap::new()),
     }))
 }
 
 /// Serves until Ctrl-C; prints `listening on ADDR` (the bound address) on stderr once ready.
 pub async fn serve(cfg: &ServeConfig) -> Result<(), CellError> {
+    let addr = cfg.socket_addr()?;
     let st = state(cfg)?;
-    let addr: SocketAddr = cfg.addr.parse().map_err(|e| CellError::Field {
-        field: "addr",
-        what: format!("'{}': {e}", cfg.addr),
-    })?;
     let listener = tokio::net::TcpListener::bind(addr)
         .await
         .map_err(|e| CellError::Io(format!("bind {addr}: {e}")))?;

@@ -1,7 +1,7 @@
 //! `cell`: the controller as a service for the robot cell.
 //!
 //! * `cell serve [--config FILE] [--addr 127.0.0.1:8750] [--db cell.sqlite] [--token-file TOKEN]
-//!   [--model FILE | --data data/triplets.csv] [--models-dir DIR]`;
+//!   [--model FILE | --data data/triplets.csv] [--models-dir DIR] [--public-status]`;
 //! * `cell train [--data data/triplets.csv] --out model.json [--history]`: the default model
 //!   (or the history-aware one), saved;
 //! * `cell drive --url URL --token-file FILE [--webbings N] [--target-deg 20] [--controller ID]
@@ -36,7 +36,7 @@ struct Cli {
 enum Command {
     /// Serve the controller over HTTP/JSON, journaled in SQLite.
     Serve {
-        /// Settings file (TOML: addr, db, token_file, model, data, models_dir); flags override it.
+        /// Settings file (TOML: addr, db, token_file, model, data, models_dir, public_status); flags override it.
         #[arg(long)]
         config: Option<PathBuf>,
         /// Address to listen on [default: 127.0.0.1:8750].
@@ -57,6 +57,10 @@ enum Command {
         /// A folder of trained models a session may name (`"model": "NAME.json"`).
         #[arg(long = "models-dir")]
         models_dir: Option<PathBuf>,
+        /// Serve the status page without the token (loopback addresses only; otherwise the
+        /// page asks for the token once and keeps a read-only cookie).
+        #[arg(long = "public-status")]
+        public_status: bool,
     },
     /// Train the default model (the main job's control GP) and save it.
     Train {
@@ -148,6 +152,7 @@ fn run(cli: Cli) -> Result<(), CellError> {
             model,
             data,
             models_dir,
+            public_status,
         } => {
             let mut c = match config {
                 Some(p) => ServeConfig::read(&p)?,
@@ -171,6 +176,7 @@ fn run(cli: Cli) -> Result<(), CellError> {
             if models_dir.is_some() {
                 c.models_dir = models_dir;
             }
+            c.public_status |= public_status;
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .enable_all()
                 .build()

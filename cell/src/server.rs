@@ -1,6 +1,7 @@
 //! The HTTP/JSON service (axum on tokio).
 //!
-//! Routes: `GET /` (the status page, [`crate::status`]), `GET /healthz` and
+//! Routes: `GET /` (the status page, [`crate::status`]: the token, the status cookie that
+//! `POST /login` sets, or `--public-status` on loopback), `GET /healthz` and
 //! `GET /openapi.json` (no authentication); `POST /v1/sessions`,
 //! `GET /v1/sessions`, `GET /v1/sessions/{id}`, `POST /v1/sessions/{id}/measurements`
 //! (`Authorization: Bearer <token>`, compared in constant time). Bodies are at most
@@ -70,6 +71,10 @@ pub struct AppState {
     pub named: Mutex<std::collections::HashMap<String, Models<'static>>>,
     /// The bearer token.
     pub token: Vec<u8>,
+    /// The status page's cookie value ([`crate::status::cookie_value`] of the token).
+    pub status_cookie: String,
+    /// Whether the status page is served without the token (loopback only).
+    pub public_status: bool,
     /// The controller of each open session after its last journaled measurement.
     pub cache: Mutex<std::collections::HashMap<String, OpenSession>>,
 }
@@ -485,7 +490,77 @@ async fn list_sessions(
     Ok(Json(v).into_response())
 }
 
-async fn status_page(State(st): State<Arc<AppState>>) -> Result<Response, ApiError> {
+/// Whether `headers` carry the bearer token.
+fn has_token(st: &AppState, headers: &header::HeaderMap) -> bool {
+    headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .is_some_and(|t| bool::from(t.as_bytes().ct_eq(&st.token)))
+}
+
+/// Whether `headers` carry the status page's cookie.
+fn has_status_cookie(st: &AppState, headers: &header::HeaderMap) -> bool {
+    headers
+        .get_all(header::COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(';'))
+        .filter_map(|kv| kv.trim().split_once('='))
+        .any(|(k, v)| {
+            k == crate::status::COOKIE
+                && bool::from(v.as_bytes().ct_eq(st.status_cookie.as_bytes()))
+        })
+}
+
+/// `POST /login`'s form.
+#[derive(Debug, Deserialize)]
+struct Login {
+    token: String,
+}
+
+/// The status page's token prompt: the right token sets the read-only status cookie and
+/// goes back to the page; a wrong one gets the prompt again (401).
+async fn login(
+    State(st): State<Arc<AppState>>,
+    form: Result<axum::Form<Login>, axum::extract::rejection::FormRejection>,
+) -> Response {
+    let ok = form
+        .as_ref()
+        .is_ok_and(|f| bool::from(f.token.trim().as_bytes().ct_eq(&st.token)));
+    if !ok {
+        return (
+            StatusCode::UNAUTHORIZED,
+            axum::response::Html(crate::status::login_page(true)),
+        )
+            .into_response();
+    }
+    let cookie = format!(
+        "{}={}; HttpOnly; SameSite=Strict; Path=/",
+        crate::status::COOKIE,
+        st.status_cookie
+    );
+    (
+        StatusCode::SEE_OTHER,
+        [
+            (header::LOCATION, "/".to_string()),
+            (header::SET_COOKIE, cookie),
+        ],
+    )
+        .into_response()
+}
+
+async fn status_page(
+    State(st): State<Arc<AppState>>,
+    headers: header::HeaderMap,
+) -> Result<Response, ApiError> {
+    if !(st.public_status || has_token(&st, &headers) || has_status_cookie(&st, &headers)) {
+        return Ok((
+            StatusCode::UNAUTHORIZED,
+            axum::response::Html(crate::status::login_page(false)),
+        )
+            .into_response());
+    }
     let html = with_journal(&st, |_, j| {
         let mut out = Vec::new();
         for id in j.status_ids(crate::status::RECENT_FINISHED)? {
@@ -500,13 +575,7 @@ async fn status_page(State(st): State<Arc<AppState>>) -> Result<Response, ApiErr
 }
 
 async fn auth(State(st): State<Arc<AppState>>, req: Request, next: Next) -> Response {
-    let given = req
-        .headers()
-        .get(header::AUTHORIZATION)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "));
-    let ok = given.is_some_and(|t| bool::from(t.as_bytes().ct_eq(&st.token)));
-    if !ok {
+    if !has_token(&st, req.headers()) {
         let mut r = ApiError::new(
             StatusCode::UNAUTHORIZED,
             "missing or wrong bearer token (Authorization: Bearer <token>)",
@@ -531,7 +600,8 @@ pub fn openapi() -> serde_json::Value {
         "info": {"title": "springback-mpc cell", "version": env!("CARGO_PKG_VERSION"),
                  "description": "One call per bend: the measured angle in, the next bend out. Journaled in SQLite."},
         "components": {
-            "securitySchemes": {"bearer": {"type": "http", "scheme": "bearer"}},
+            "securitySchemes": {"bearer": {"type": "http", "scheme": "bearer"},
+                                "statusCookie": {"type": "apiKey", "in": "cookie", "name": crate::status::COOKIE}},
             "schemas": {
                 "Error": {"type": "object", "required": ["error"], "properties": {
                     "error": {"type": "string"}, "field": {"type": "string"}}},
@@ -554,6 +624,12 @@ pub fn openapi() -> serde_json::Value {
         },
         "paths": {
             "/healthz": {"get": {"security": [], "responses": {"200": {"description": "alive"}}}},
+            "/": {"get": {"security": [{"bearer": []}, {"statusCookie": []}],
+                          "description": "the status page (HTML); without the token or the status cookie, the token prompt (401); public with --public-status on loopback",
+                          "responses": {"200": {"description": "the status page"}, "401": {"description": "the token prompt"}}}},
+            "/login": {"post": {"security": [],
+                                "requestBody": {"content": {"application/x-www-form-urlencoded": {"schema": {"type": "object", "required": ["token"], "properties": {"token": {"type": "string"}}}}}},
+                                "responses": {"303": {"description": "signed in: the read-only status cookie is set, back to /"}, "401": {"description": "wrong token: the prompt again"}}}},
             "/v1/sessions": {
                 "post": {"security": [{"bearer": []}],
                          "requestBody": {"content": {"application/json": {"schema": {"$ref": "#/components/schemas/SessionSpec"}}}},
@@ -583,6 +659,7 @@ pub fn router(state: Arc<AppState>) -> Router {
         .layer(middleware::from_fn_with_state(Arc::clone(&state), auth));
     Router::new()
         .route("/", get(status_page))
+        .route("/login", post(login))
         .route("/healthz", get(|| async { "ok\n" }))
         .route("/openapi.json", get(|| async { Json(openapi()) }))
         .merge(v1)

@@ -1,13 +1,50 @@
 //! The status page at `/`: server-rendered HTML with the sessions' data embedded as JSON and
 //! a small script (no build step) that plots each webbing's measured angle after every bend
-//! against its target band; it reloads itself every 10 s. Read-only and without the token (it shows angles, not control):
-//! serve the cell on loopback or the cell's own network.
+//! against its target band; it reloads itself every 10 s.
+//!
+//! The page shows every session's angles, so it is behind the service's token: a request
+//! with the bearer token, or a browser that signed in once at the page's token prompt
+//! ([`login_page`], `POST /login`), which sets the read-only cookie [`COOKIE`] (an HttpOnly,
+//! SameSite=Strict cookie whose value is [`cookie_value`], a hash of the token: it opens this
+//! page and nothing else). `cell serve --public-status` serves it without the token, on a
+//! loopback address only.
 //!
 //! Every plotted point is an SVG `circle` with `class="point"` and `data-session`, `data-k`
 //! (the measurement's index, 0 before any bend) and `data-angle` (degrees, as journaled), so
 //! a test or a tool reads the plot back from the DOM.
 
 use crate::journal::SessionRecord;
+
+/// The status page's cookie name.
+pub const COOKIE: &str = "cell_status";
+
+/// The status cookie's value for `token`: the hex SHA-256 of a fixed domain-separation
+/// prefix and the token, so the cookie reveals nothing of the token and is no bearer token.
+pub fn cookie_value(token: &[u8]) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    h.update(b"springback-mpc cell status page v1\0");
+    h.update(token);
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The token prompt shown instead of the page to a request without the token (no session
+/// data in it); `wrong` adds that the last token given was not the service's.
+pub fn login_page(wrong: bool) -> String {
+    let note = if wrong {
+        "<p class=\"error\">That is not the service's token.</p>"
+    } else {
+        ""
+    };
+    format!(
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>springback-mpc cell: sign in</title></head>\
+         <body><h1>springback-mpc cell</h1><p>The status page shows the sessions' angles: give the \
+         service's token (the file <code>cell serve --token-file</code> names).</p>{note}\
+         <form method=\"post\" action=\"/login\"><input type=\"password\" name=\"token\" \
+         autocomplete=\"current-password\" required> <button type=\"submit\">Sign in</button></form>\
+         </body></html>"
+    )
+}
 
 /// Finished sessions the page shows besides the open ones.
 pub const RECENT_FINISHED: usize = 10;

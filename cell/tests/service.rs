@@ -798,3 +798,152 @@ fn the_service_refuses_to_start_with_a_readable_token_or_a_bad_config() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("adress"));
 }
+
+/// A request with extra headers and a body, no redirect followed: (status, headers, text).
+fn http(
+    url: &str,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: Option<(&str, &str)>,
+) -> (u16, Vec<(String, String)>, String) {
+    let agent: ureq::Agent = ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .max_redirects(0)
+        .build()
+        .into();
+    let full = format!("{url}{path}");
+    let mut resp = match (method, body) {
+        ("GET", None) => {
+            let mut r = agent.get(&full);
+            for (k, v) in headers {
+                r = r.header(*k, *v);
+            }
+            r.call().unwrap()
+        }
+        (_, b) => {
+            let (ctype, text) = b.unwrap_or(("text/plain", ""));
+            let mut r = agent.post(&full).header("Content-Type", ctype);
+            for (k, v) in headers {
+                r = r.header(*k, *v);
+            }
+            r.send(text).unwrap()
+        }
+    };
+    let status = resp.status().as_u16();
+    let hs = resp
+        .headers()
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_str().unwrap_or("").to_string()))
+        .collect();
+    let text = resp.body_mut().read_to_string().unwrap_or_default();
+    (status, hs, text)
+}
+
+#[test]
+fn the_status_page_is_behind_the_token_unless_public_on_loopback() {
+    let d = scratch("status-auth");
+    let srv = serve(&d, &d.join("cell.sqlite"), free_port(), None);
+    let u = srv.url.as_str();
+    let spec = r#"{"target_deg": 17.5, "controller": "secant"}"#;
+    let (s, v) = raw(u, "POST", "/v1/sessions", Some(TOKEN), Some(spec));
+    assert_eq!(s, 201, "{v}");
+    let id = v["id"].as_str().unwrap().to_string();
+    let m = format!("/v1/sessions/{id}/measurements");
+    let (s, _) = raw(
+        u,
+        "POST",
+        &m,
+        Some(TOKEN),
+        Some(r#"{"angle_deg": 3.25, "request_id": "a"}"#),
+    );
+    assert_eq!(s, 200);
+    let shows_data = |text: &str| text.contains(&id) || text.contains("3.25");
+    // Without the token: the prompt, and nothing of the sessions.
+    let (s, _, text) = http(u, "GET", "/", &[], None);
+    assert_eq!(s, 401);
+    assert!(
+        text.contains("name=\"token\"") && !shows_data(&text),
+        "{text}"
+    );
+    let wrong_cookie = format!("{}={}", cell::status::COOKIE, "0".repeat(64));
+    let (s, _, text) = http(u, "GET", "/", &[("Cookie", &wrong_cookie)], None);
+    assert_eq!(s, 401);
+    assert!(!shows_data(&text));
+    // With the bearer token: the page.
+    let bearer = format!("Bearer {TOKEN}");
+    let (s, _, text) = http(u, "GET", "/", &[("Authorization", &bearer)], None);
+    assert_eq!(s, 200);
+    assert!(shows_data(&text), "{text}");
+    // The prompt: a wrong token is 401 and sets nothing; the token sets the read-only cookie.
+    let form = "application/x-www-form-urlencoded";
+    let (s, hs, text) = http(
+        u,
+        "POST",
+        "/login",
+        &[],
+        Some((form, "token=not-the-token")),
+    );
+    assert_eq!(s, 401);
+    assert!(hs.iter().all(|(k, _)| k != "set-cookie") && !shows_data(&text));
+    let (s, hs, _) = http(
+        u,
+        "POST",
+        "/login",
+        &[],
+        Some((form, &format!("token={TOKEN}"))),
+    );
+    assert_eq!(s, 303);
+    let set = hs
+        .iter()
+        .find(|(k, _)| k == "set-cookie")
+        .map(|(_, v)| v.clone())
+        .expect("a cookie is set");
+    assert!(
+        set.contains("HttpOnly") && set.contains("SameSite=Strict"),
+        "{set}"
+    );
+    let cookie = set.split(';').next().unwrap().to_string();
+    assert!(
+        !cookie.contains(TOKEN),
+        "the cookie is not the token: {cookie}"
+    );
+    let (s, _, text) = http(u, "GET", "/", &[("Cookie", &cookie)], None);
+    assert_eq!(s, 200);
+    assert!(shows_data(&text));
+    // The cookie opens the page only, never the API.
+    let (s, _, _) = http(u, "GET", "/v1/sessions", &[("Cookie", &cookie)], None);
+    assert_eq!(s, 401);
+    drop(srv);
+    // Public on loopback; refused, before any work, anywhere else.
+    let srv = serve_with(
+        &d,
+        &d.join("cell.sqlite"),
+        free_port(),
+        None,
+        &["--public-status"],
+    );
+    let (s, _, text) = http(&srv.url, "GET", "/", &[], None);
+    assert_eq!(s, 200);
+    assert!(shows_data(&text));
+    drop(srv);
+    let out = Command::new(env!("CARGO_BIN_EXE_cell"))
+        .args([
+            "serve",
+            "--addr",
+            "0.0.0.0:0",
+            "--public-status",
+            "--token-file",
+            token_file(&d).to_str().unwrap(),
+            "--model",
+            model().to_str().unwrap(),
+            "--db",
+            d.join("public.sqlite").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("public_status") && e.contains("loopback"), "{e}");
+    assert!(!d.join("public.sqlite").exists(), "refused before any work");
+}

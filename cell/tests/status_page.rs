@@ -95,6 +95,9 @@ fn the_status_page_plots_what_the_journal_holds() {
             d.join("cell.sqlite").to_str().unwrap(),
             "--token-file",
             tok.to_str().unwrap(),
+            // The page is behind the token (a browser signs in once); on loopback it may be
+            // public, which the headless browser's one-shot DOM dump needs.
+            "--public-status",
         ])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())

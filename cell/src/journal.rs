@@ -146,13 +146,34 @@ impl Journal {
     /// documents; a creation is [`Writer::create`]'s, whose refusal (a request id with
     /// another body) is that item's outcome alone. The outcomes come back in order.
     pub fn write_batch(&mut self, batch: &[Work]) -> Result<Vec<Written>, CellError> {
+        self.write_batch_failing(batch, None)
+    }
+
+    /// [`Journal::write_batch`], failing (for the fault-injection tests) after `fail_after`
+    /// items when given: the transaction is dropped uncommitted and nothing of the batch
+    /// remains.
+    fn write_batch_failing(
+        &mut self,
+        batch: &[Work],
+        fail_after: Option<usize>,
+    ) -> Result<Vec<Written>, CellError> {
         let ts = now_ms();
         let tx = self
             .db
             .transaction_with_behavior(TransactionBehavior::Immediate)
             .map_err(sql)?;
         let mut out = Vec::with_capacity(batch.len());
+        let failed = |written: usize| {
+            CellError::Journal(format!(
+                "fault injection ({FAULT_FAIL_BATCH}): the group commit failed after {written} \
+                 of its {} items",
+                batch.len()
+            ))
+        };
         for w in batch {
+            if fail_after == Some(out.len()) {
+                return Err(failed(out.len()));
+            }
             out.push(match w {
                 Work::Append(a) => Written::Appended(append_in(&tx, a, ts)?),
                 Work::Create(spec) => Written::Created(match create_in(&tx, spec) {
@@ -160,6 +181,10 @@ impl Journal {
                     other => Ok(other?),
                 }),
             });
+        }
+        // A batch shorter than the fault's count fails after its last item, still uncommitted.
+        if fail_after.is_some() {
+            return Err(failed(out.len()));
         }
         tx.commit().map_err(sql)?;
         Ok(out)
@@ -393,6 +418,11 @@ pub struct Writer {
     tx: std::sync::mpsc::Sender<Job>,
 }
 
+/// Fault injection for the tests: with `CELL_FAULT_FAIL_BATCH=N` in the environment the
+/// writer's `N`-th group commit fails part-way, after its first item is written and before
+/// the commit, so the transaction rolls back and every request waiting on it gets the error.
+pub const FAULT_FAIL_BATCH: &str = "CELL_FAULT_FAIL_BATCH";
+
 /// Most items one group commit takes.
 pub const MAX_BATCH: usize = 256;
 
@@ -401,6 +431,10 @@ impl Writer {
     pub fn start(path: &Path) -> Result<Self, CellError> {
         let mut j = Journal::open(path)?;
         let (tx, rx) = std::sync::mpsc::channel::<Job>();
+        let fail_at = std::env::var(FAULT_FAIL_BATCH)
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok());
+        let mut batches = 0usize;
         std::thread::Builder::new()
             .name("cell-journal-writer".into())
             .spawn(move || {
@@ -413,7 +447,9 @@ impl Writer {
                         }
                     }
                     let (work, replies): (Vec<Work>, Vec<_>) = jobs.into_iter().unzip();
-                    match j.write_batch(&work) {
+                    batches += 1;
+                    let fail = (fail_at == Some(batches)).then_some(1);
+                    match j.write_batch_failing(&work, fail) {
                         Ok(out) => {
                             for (reply, o) in replies.into_iter().zip(out) {
                                 let _ = reply.send(Ok(o));

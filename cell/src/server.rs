@@ -37,21 +37,45 @@ pub const MAX_REQUEST_ID: usize = 128;
 /// Most sessions a page lists.
 pub const MAX_PAGE: usize = 1000;
 
-/// Fault injection for the crash tests: with `CELL_FAULT_ABORT_AFTER_APPEND=N` in the
-/// environment the process aborts right after journaling its `N`-th measurement, before the
-/// reply leaves (the worst moment for a power cut).
-fn fault_after_append() {
-    use std::sync::atomic::{AtomicUsize, Ordering};
-    static APPENDS: AtomicUsize = AtomicUsize::new(0);
-    let Some(n) = std::env::var("CELL_FAULT_ABORT_AFTER_APPEND")
+/// Fault injection for the crash tests, read from the environment (the tests choose the
+/// moment by count, never by the clock):
+///
+/// * `CELL_FAULT_ABORT_AFTER_APPEND=N`: the process aborts right after journaling its `N`-th
+///   measurement, before the reply leaves (the worst moment for a power cut);
+/// * `CELL_FAULT_ABORT_BEFORE_APPEND=N`: it aborts after deciding its `N`-th measurement,
+///   before journaling it (the decision is lost and must be decided again, equally);
+/// * `CELL_FAULT_PAUSE_BEFORE_APPEND_MS=T`: every measurement waits `T` ms between its
+///   decision and its journaling (so that two requests of one session overlap: the race).
+///
+/// The journal writer's own fault (a group commit failing part-way) is
+/// [`crate::journal::FAULT_FAIL_BATCH`].
+fn fault_count(var: &str, counter: &std::sync::atomic::AtomicUsize) {
+    use std::sync::atomic::Ordering;
+    let Some(n) = std::env::var(var)
         .ok()
         .and_then(|v| v.parse::<usize>().ok())
     else {
         return;
     };
-    if APPENDS.fetch_add(1, Ordering::SeqCst) + 1 == n {
-        eprintln!("cell: fault injection: aborting after journaled measurement {n}");
+    if counter.fetch_add(1, Ordering::SeqCst) + 1 == n {
+        eprintln!("cell: fault injection ({var}): aborting at measurement {n}");
         std::process::abort();
+    }
+}
+
+fn fault_after_append() {
+    static APPENDS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    fault_count("CELL_FAULT_ABORT_AFTER_APPEND", &APPENDS);
+}
+
+fn fault_before_append() {
+    static DECIDED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    fault_count("CELL_FAULT_ABORT_BEFORE_APPEND", &DECIDED);
+    if let Some(ms) = std::env::var("CELL_FAULT_PAUSE_BEFORE_APPEND_MS")
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok())
+    {
+        std::thread::sleep(std::time::Duration::from_millis(ms));
     }
 }
 
@@ -377,6 +401,7 @@ fn decide_measurement(
     let d = open.stepper.step(req.angle_deg)?;
     let reply = serde_json::to_string(&d)
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+    fault_before_append();
     let appended = st.writer.append(crate::journal::Append {
         session: id.to_string(),
         k,

@@ -1,5 +1,9 @@
 //! The service end to end on loopback: the robot's loop against the in-process controller,
-//! kill -9 and restart, retries, bad input and authentication.
+//! crashes at moments chosen by fault injection (before and after journaling, counted, never
+//! timed) and restarts, retries, the race of two requests of one session (409), a journal the
+//! controller no longer reproduces (500), a group commit failing part-way, bad input and
+//! authentication. Every service binds a port itself (`--addr 127.0.0.1:0`) and the test
+//! reads it from the printed address; only a restart binds the same port again.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -47,18 +51,39 @@ fn model() -> &'static Path {
     })
 }
 
-/// A free loopback port.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
+/// Any free port: `cell serve --addr 127.0.0.1:0` binds one itself and prints it, so no
+/// port is picked, released and re-bound by the test (a race with other processes).
+const ANY_PORT: u16 = 0;
+
+/// A fault to inject into a started service (see `cell::server`'s fault injection).
+#[derive(Clone, Copy, Debug)]
+enum Fault {
+    /// Abort right after journaling the n-th measurement, before its reply.
+    AfterAppend(usize),
+    /// Abort after deciding the n-th measurement, before journaling it.
+    BeforeAppend(usize),
+    /// The n-th group commit fails part-way (rolled back).
+    FailBatch(usize),
+    /// Every measurement waits this many ms between its decision and its journaling.
+    PauseBeforeAppend(u64),
+}
+
+impl Fault {
+    fn env(self) -> (&'static str, String) {
+        match self {
+            Fault::AfterAppend(n) => ("CELL_FAULT_ABORT_AFTER_APPEND", n.to_string()),
+            Fault::BeforeAppend(n) => ("CELL_FAULT_ABORT_BEFORE_APPEND", n.to_string()),
+            Fault::FailBatch(n) => (cell::journal::FAULT_FAIL_BATCH, n.to_string()),
+            Fault::PauseBeforeAppend(ms) => ("CELL_FAULT_PAUSE_BEFORE_APPEND_MS", ms.to_string()),
+        }
+    }
 }
 
 struct Server {
     child: Child,
     url: String,
+    /// The port it bound (a restart binds it again: the robot keeps its URL).
+    port: u16,
 }
 
 impl Drop for Server {
@@ -68,16 +93,25 @@ impl Drop for Server {
     }
 }
 
-/// Starts `cell serve` on `port` with the journal `db`; waits until it listens (retrying a
-/// start that fails, e.g. while the port of a killed predecessor is released).
-fn serve(dir: &Path, db: &Path, port: u16, fault: Option<usize>) -> Server {
-    serve_with(dir, db, port, fault, &[])
+/// Starts `cell serve` on `port` ([`ANY_PORT`]: one the service binds itself) with the
+/// journal `db`, aborting after journaling measurement `abort_after` if given; waits until it
+/// listens.
+fn serve(dir: &Path, db: &Path, port: u16, abort_after: Option<usize>) -> Server {
+    let faults: Vec<Fault> = abort_after.map(Fault::AfterAppend).into_iter().collect();
+    serve_full(dir, db, port, &faults, &[])
 }
 
 /// [`serve`] with more `cell serve` arguments.
 fn serve_with(dir: &Path, db: &Path, port: u16, fault: Option<usize>, extra: &[&str]) -> Server {
+    let faults: Vec<Fault> = fault.map(Fault::AfterAppend).into_iter().collect();
+    serve_full(dir, db, port, &faults, extra)
+}
+
+/// [`serve`] with any faults and arguments. A restart on a given port retries while the port
+/// of its killed predecessor is being released.
+fn serve_full(dir: &Path, db: &Path, port: u16, faults: &[Fault], extra: &[&str]) -> Server {
     for _ in 0..20 {
-        if let Some(s) = try_serve(dir, db, port, fault, extra) {
+        if let Some(s) = try_serve(dir, db, port, faults, extra) {
             return s;
         }
         std::thread::sleep(Duration::from_millis(100));
@@ -85,13 +119,7 @@ fn serve_with(dir: &Path, db: &Path, port: u16, fault: Option<usize>, extra: &[&
     panic!("cell serve did not start on port {port}");
 }
 
-fn try_serve(
-    dir: &Path,
-    db: &Path,
-    port: u16,
-    fault: Option<usize>,
-    extra: &[&str],
-) -> Option<Server> {
+fn try_serve(dir: &Path, db: &Path, port: u16, faults: &[Fault], extra: &[&str]) -> Option<Server> {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_cell"));
     cmd.args([
         "serve",
@@ -101,28 +129,30 @@ fn try_serve(
         db.to_str().unwrap(),
         "--token-file",
         token_file(dir).to_str().unwrap(),
-        "--model",
-        model().to_str().unwrap(),
     ])
     .args(extra)
     .stdout(Stdio::null())
     .stderr(Stdio::piped());
-    if let Some(n) = fault {
-        cmd.env("CELL_FAULT_ABORT_AFTER_APPEND", n.to_string());
+    if !extra.contains(&"--model") {
+        cmd.args(["--model", model().to_str().unwrap()]);
+    }
+    for f in faults {
+        let (k, v) = f.env();
+        cmd.env(k, v);
     }
     let mut child = cmd.spawn().unwrap();
     let mut err = BufReader::new(child.stderr.take().unwrap());
     let mut line = String::new();
-    loop {
+    let bound = loop {
         line.clear();
         if err.read_line(&mut line).unwrap_or(0) == 0 {
             let _ = child.wait();
             return None;
         }
-        if line.contains("listening on") {
-            break;
+        if let Some(a) = line.trim().strip_prefix("cell: listening on ") {
+            break a.to_string();
         }
-    }
+    };
     // Keep draining its stderr so that it never blocks on a full pipe.
     std::thread::spawn(move || {
         let mut sink = String::new();
@@ -130,9 +160,11 @@ fn try_serve(
             sink.clear();
         }
     });
+    let port: u16 = bound.rsplit(':').next().unwrap().parse().unwrap();
     Some(Server {
         child,
-        url: format!("http://127.0.0.1:{port}"),
+        url: format!("http://{bound}"),
+        port,
     })
 }
 
@@ -206,7 +238,7 @@ fn in_process_with(s: &DriveSettings, w: usize, file: &Path) -> (Vec<f64>, Vec<f
 #[test]
 fn a_driven_session_bends_as_the_in_process_controller() {
     let d = scratch("e2e");
-    let srv = serve(&d, &d.join("cell.sqlite"), free_port(), None);
+    let srv = serve(&d, &d.join("cell.sqlite"), ANY_PORT, None);
     for controller in ["gp-chance-online", "gp", "secant"] {
         let s = settings(&srv.url, 2, controller, 7);
         let runs = drive::drive(&s).unwrap();
@@ -272,15 +304,15 @@ fn journal_is_tight(url: &str, runs: &[WebbingRun]) {
 #[test]
 fn a_crash_between_journal_and_reply_changes_nothing() {
     let d = scratch("crash-reply");
-    let port = free_port();
     let reference = {
-        let srv = serve(&d, &d.join("ref.sqlite"), free_port(), None);
+        let srv = serve(&d, &d.join("ref.sqlite"), ANY_PORT, None);
         drive::drive(&settings(&srv.url, 3, "gp-chance-online", 11)).unwrap()
     };
     // The service dies right after journaling its 2nd, then (restarted) its 3rd measurement,
     // each time before the reply: the robot retries the same request and gets the stored one.
     let db = d.join("cell.sqlite");
-    let mut srv = serve(&d, &db, port, Some(2));
+    let mut srv = serve(&d, &db, ANY_PORT, Some(2));
+    let port = srv.port;
     let s = settings(&srv.url, 3, "gp-chance-online", 11);
     let robot = std::thread::spawn(move || drive::drive(&s));
     for fault in [Some(3), None] {
@@ -298,30 +330,48 @@ fn a_crash_between_journal_and_reply_changes_nothing() {
 }
 
 #[test]
-fn kill_9_at_random_moments_loses_no_session_and_changes_no_decision() {
+fn crashes_at_seeded_moments_lose_no_session_and_change_no_decision() {
+    // The service aborts (as under kill -9 or a power cut) at moments drawn from a seeded
+    // generator: before or after journaling its n-th measurement since its (re)start, n in
+    // 1..=8. 50 webbings take about 200 measurements, so every drawn fault fires while the
+    // robot runs: the moments are chosen by count, not by the clock.
     use rand::{Rng, SeedableRng};
-    let d = scratch("crash-random");
-    let port = free_port();
+    let d = scratch("crash-seeded");
     let n = 50;
     let reference = {
-        let srv = serve(&d, &d.join("ref.sqlite"), free_port(), None);
+        let srv = serve(&d, &d.join("ref.sqlite"), ANY_PORT, None);
         drive::drive(&settings(&srv.url, n, "gp-chance-online", 3)).unwrap()
     };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(19);
+    let mut draw = || {
+        let k = rng.random_range(1..=8);
+        if rng.random_bool(0.5) {
+            Fault::BeforeAppend(k)
+        } else {
+            Fault::AfterAppend(k)
+        }
+    };
     let db = d.join("cell.sqlite");
-    let mut srv = serve(&d, &db, port, None);
+    let mut srv = serve_full(&d, &db, ANY_PORT, &[draw()], &[]);
+    let port = srv.port;
     let s = settings(&srv.url, n, "gp-chance-online", 3);
     let robot = std::thread::spawn(move || drive::drive(&s));
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(19);
-    let mut kills = 0;
-    while !robot.is_finished() && kills < 10 {
-        std::thread::sleep(Duration::from_millis(rng.random_range(20..120)));
-        srv.child.kill().unwrap(); // SIGKILL
-        srv.child.wait().unwrap();
-        kills += 1;
-        srv = serve(&d, &db, port, None);
+    let crashes = 8;
+    for i in 0..crashes {
+        let st = srv.child.wait().unwrap();
+        assert!(!st.success(), "crash {i}: the fault aborts the service");
+        let next: Vec<Fault> = if i + 1 < crashes {
+            vec![draw()]
+        } else {
+            vec![]
+        };
+        srv = serve_full(&d, &db, port, &next, &[]);
     }
     let runs = robot.join().unwrap().unwrap();
-    assert!(kills >= 3, "{kills} kills");
+    assert!(
+        runs.iter().map(|r| r.retries).sum::<usize>() >= crashes,
+        "every crash costs the robot a retry"
+    );
     same_runs(&runs, &reference);
     journal_is_tight(&srv.url, &runs);
     let c = Client::new(&srv.url, TOKEN, Duration::ZERO);
@@ -352,9 +402,9 @@ fn a_session_names_a_model_of_the_models_folder() {
     std::os::unix::fs::symlink(d.join("outside.json"), dir.join("link.json")).unwrap();
     std::fs::write(dir.join("broken.json"), "{}").unwrap();
     let db = d.join("cell.sqlite");
-    let port = free_port();
     let args = ["--models-dir", dir.to_str().unwrap()];
-    let mut srv = serve_with(&d, &db, port, None, &args);
+    let mut srv = serve_with(&d, &db, ANY_PORT, None, &args);
+    let port = srv.port;
     // Refused before any session exists, each naming the field.
     let (u, t) = (srv.url.clone(), Some(TOKEN));
     for name in [
@@ -379,20 +429,20 @@ fn a_session_names_a_model_of_the_models_folder() {
     let mut s = settings(&srv.url, 20, "gp-chance-online", 5);
     s.spec.model = Some("soft-batch_7.json".into());
     let s2 = s.clone();
+    // Two crashes under the robot (after its 5th and, restarted, its 7th journaled
+    // measurement: 20 webbings take about 80), each restart rebuilding the sessions.
+    drop(srv);
+    srv = serve_with(&d, &db, port, Some(5), &args);
     let robot = std::thread::spawn(move || drive::drive(&s2));
-    let mut live_kills = 0;
-    for _ in 0..2 {
-        std::thread::sleep(Duration::from_millis(60));
-        live_kills += usize::from(!robot.is_finished());
-        srv.child.kill().unwrap();
-        srv.child.wait().unwrap();
-        srv = serve_with(&d, &db, port, None, &args);
+    for fault in [Some(7), None] {
+        let st = srv.child.wait().unwrap();
+        assert!(
+            !st.success(),
+            "the fault aborts the service under the robot"
+        );
+        srv = serve_with(&d, &db, port, fault, &args);
     }
     let runs = robot.join().unwrap().unwrap();
-    assert!(
-        live_kills >= 1,
-        "the service must be killed under the robot"
-    );
     let mut differs = false;
     for (w, r) in runs.iter().enumerate() {
         let (inputs, _) = in_process_with(&s, w, &soft);
@@ -422,7 +472,7 @@ fn a_pre_bent_webbing_states_its_history_to_the_history_aware_model() {
     let gph = cell::read_model(&hist).unwrap();
     assert!(gph.history && gph.gp.dim() == 3);
     let args = ["--models-dir", dir.to_str().unwrap()];
-    let srv = serve_with(&d, &d.join("cell.sqlite"), free_port(), None, &args);
+    let srv = serve_with(&d, &d.join("cell.sqlite"), ANY_PORT, None, &args);
     let (u, t) = (srv.url.clone(), Some(TOKEN));
     // A webbing pre-bent by 14 deg, measured.
     let mut plant = fe_plant::BendingPlant::new(fe_plant::PlantConfig::default()).unwrap();
@@ -484,7 +534,7 @@ fn a_pre_bent_webbing_states_its_history_to_the_history_aware_model() {
 #[test]
 fn a_short_load_run_reports_what_it_measured() {
     let d = scratch("load");
-    let srv = serve(&d, &d.join("cell.sqlite"), free_port(), None);
+    let srv = serve(&d, &d.join("cell.sqlite"), ANY_PORT, None);
     let json = d.join("load.json");
     let run = |extra: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_cell"))
@@ -563,7 +613,7 @@ fn raw(
 #[test]
 fn bad_requests_get_their_status_and_name_the_field() {
     let d = scratch("bad");
-    let srv = serve(&d, &d.join("cell.sqlite"), free_port(), None);
+    let srv = serve(&d, &d.join("cell.sqlite"), ANY_PORT, None);
     let u = srv.url.as_str();
     let t = Some(TOKEN);
     assert_eq!(raw(u, "GET", "/healthz", None, None).0, 200);
@@ -843,7 +893,7 @@ fn http(
 #[test]
 fn the_status_page_is_behind_the_token_unless_public_on_loopback() {
     let d = scratch("status-auth");
-    let srv = serve(&d, &d.join("cell.sqlite"), free_port(), None);
+    let srv = serve(&d, &d.join("cell.sqlite"), ANY_PORT, None);
     let u = srv.url.as_str();
     let spec = r#"{"target_deg": 17.5, "controller": "secant"}"#;
     let (s, v) = raw(u, "POST", "/v1/sessions", Some(TOKEN), Some(spec));
@@ -919,7 +969,7 @@ fn the_status_page_is_behind_the_token_unless_public_on_loopback() {
     let srv = serve_with(
         &d,
         &d.join("cell.sqlite"),
-        free_port(),
+        ANY_PORT,
         None,
         &["--public-status"],
     );
@@ -946,4 +996,214 @@ fn the_status_page_is_behind_the_token_unless_public_on_loopback() {
     let e = String::from_utf8_lossy(&out.stderr);
     assert!(e.contains("public_status") && e.contains("loopback"), "{e}");
     assert!(!d.join("public.sqlite").exists(), "refused before any work");
+}
+
+/// Creates a session of `spec` (JSON) on `url`; its id.
+fn create(url: &str, spec: &str) -> String {
+    let (s, v) = raw(url, "POST", "/v1/sessions", Some(TOKEN), Some(spec));
+    assert_eq!(s, 201, "{v}");
+    v["id"].as_str().unwrap().to_string()
+}
+
+/// Posts measurement `angle_deg` with `request_id` to session `id`: (status, reply).
+fn measure(url: &str, id: &str, angle_deg: f64, request_id: &str) -> (u16, serde_json::Value) {
+    let body = serde_json::json!({"angle_deg": angle_deg, "request_id": request_id}).to_string();
+    raw(
+        url,
+        "POST",
+        &format!("/v1/sessions/{id}/measurements"),
+        Some(TOKEN),
+        Some(&body),
+    )
+}
+
+/// A session's journaled history.
+fn history(url: &str, id: &str) -> Vec<serde_json::Value> {
+    let (s, v) = raw(url, "GET", &format!("/v1/sessions/{id}"), Some(TOKEN), None);
+    assert_eq!(s, 200, "{v}");
+    v["history"].as_array().unwrap().clone()
+}
+
+const SPEC: &str = r#"{"target_deg": 20, "controller": "gp-chance-online"}"#;
+
+#[test]
+fn a_measurement_overtaken_by_another_of_its_session_is_409_and_journals_nothing() {
+    // Every measurement waits 300 ms between its decision and its journaling, so a second
+    // request of the same session, sent 100 ms after the first, decides the same measurement
+    // number from the journal and loses the race to journal it.
+    let d = scratch("race");
+    let srv = serve_full(
+        &d,
+        &d.join("cell.sqlite"),
+        ANY_PORT,
+        &[Fault::PauseBeforeAppend(300)],
+        &[],
+    );
+    let u = srv.url.clone();
+    let id = create(&u, SPEC);
+    assert_eq!(measure(&u, &id, 0.0, "m0").0, 200);
+    let (first, second) = std::thread::scope(|sc| {
+        let a = sc.spawn(|| measure(&u, &id, 12.5, "a"));
+        std::thread::sleep(Duration::from_millis(100));
+        let b = sc.spawn(|| measure(&u, &id, 12.6, "b"));
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    assert_eq!(first.0, 200, "{}", first.1);
+    assert_eq!(second.0, 409, "{}", second.1);
+    assert!(
+        second.1["error"]
+            .as_str()
+            .unwrap()
+            .contains("journaled first"),
+        "{}",
+        second.1
+    );
+    let h = history(&u, &id);
+    assert_eq!(h.len(), 2, "the loser journals nothing");
+    assert_eq!(h[1]["request_id"], "a");
+    // Measured again (the same request id: it was never journaled), it is the next
+    // measurement.
+    let (s, v) = measure(&u, &id, 12.6, "b");
+    assert_eq!(s, 200, "{v}");
+    assert_eq!(history(&u, &id).len(), 3);
+}
+
+#[test]
+fn two_robots_posting_to_one_session_at_once_get_journaled_replies_or_409() {
+    let d = scratch("two-robots");
+    let srv = serve(&d, &d.join("cell.sqlite"), ANY_PORT, None);
+    let u = srv.url.clone();
+    for round in 0..3 {
+        let id = create(&u, SPEC);
+        assert_eq!(measure(&u, &id, 0.0, "m0").0, 200);
+        let barrier = std::sync::Barrier::new(8);
+        let replies: Vec<(String, u16, serde_json::Value)> = std::thread::scope(|sc| {
+            let hs: Vec<_> = (0..8)
+                .map(|r| {
+                    let (u, id, barrier) = (&u, &id, &barrier);
+                    sc.spawn(move || {
+                        let rid = format!("robot{r}");
+                        barrier.wait();
+                        let (s, v) = measure(u, id, 11.0 + 0.1 * r as f64, &rid);
+                        (rid, s, v)
+                    })
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        // Each request either was journaled, and its reply is the journaled decision of its
+        // measurement, or was refused (overtaken, or the session had finished) and left no
+        // trace; never an error of the service.
+        let h = history(&u, &id);
+        let ok: Vec<_> = replies.iter().filter(|(_, s, _)| *s == 200).collect();
+        println!("round {round}: {} of 8 journaled", ok.len());
+        assert!(!ok.is_empty(), "round {round}: one of them must win");
+        assert_eq!(h.len(), 1 + ok.len(), "round {round}: {replies:?}");
+        for (rid, s, v) in &replies {
+            match s {
+                200 => {
+                    let e = h.iter().find(|e| e["request_id"] == *rid).unwrap();
+                    assert_eq!(&e["decision"], v, "round {round} {rid}");
+                }
+                409 => assert!(h.iter().all(|e| e["request_id"] != *rid)),
+                _ => panic!("round {round} {rid}: HTTP {s}: {v}"),
+            }
+        }
+    }
+}
+
+#[test]
+fn a_group_commit_failing_part_way_fails_every_waiting_request_and_writes_nothing() {
+    // Six sessions are created one by one (six group commits); the first measurement of each
+    // is then posted at once, and the writer's 7th group commit, the first that holds
+    // measurements, fails after its first item.
+    let d = scratch("batch-fail");
+    let srv = serve_full(
+        &d,
+        &d.join("cell.sqlite"),
+        ANY_PORT,
+        &[Fault::FailBatch(7)],
+        &[],
+    );
+    let u = srv.url.clone();
+    let ids: Vec<String> = (0..6).map(|_| create(&u, SPEC)).collect();
+    let barrier = std::sync::Barrier::new(ids.len());
+    let first: Vec<(u16, serde_json::Value)> = std::thread::scope(|sc| {
+        let hs: Vec<_> = ids
+            .iter()
+            .map(|id| {
+                let (u, barrier) = (&u, &barrier);
+                sc.spawn(move || {
+                    barrier.wait();
+                    measure(u, id, 0.0, "m0")
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let failed = first.iter().filter(|(s, _)| *s == 500).count();
+    println!("{failed} of {} first measurements in the failed group commit", ids.len());
+    assert!(failed >= 1, "{first:?}");
+    for (id, (s, v)) in ids.iter().zip(&first) {
+        let h = history(&u, id);
+        match s {
+            200 => assert_eq!(h.len(), 1, "{id}"),
+            500 => {
+                assert!(
+                    v["error"].as_str().unwrap().contains("group commit failed"),
+                    "{v}"
+                );
+                assert!(h.is_empty(), "{id}: a failed commit left {h:?}");
+            }
+            _ => panic!("{id}: HTTP {s}: {v}"),
+        }
+    }
+    // The writer goes on: the failed requests, retried, are journaled and decide as the
+    // others did (the same spec and angle).
+    for (id, (s, _)) in ids.iter().zip(&first) {
+        if *s == 500 {
+            let (s, v) = measure(&u, id, 0.0, "m0");
+            assert_eq!(s, 200, "{v}");
+            assert_eq!(history(&u, id).len(), 1);
+        }
+    }
+    let decisions: Vec<_> = ids
+        .iter()
+        .map(|id| history(&u, id)[0]["decision"].clone())
+        .collect();
+    assert!(decisions.windows(2).all(|w| w[0] == w[1]), "{decisions:?}");
+}
+
+#[test]
+fn a_journal_the_controller_no_longer_reproduces_is_500_never_another_answer() {
+    // A session journaled under one model, then served by another (a Gardiner constant 10 %
+    // larger): the replay after the restart decides otherwise, which is an error.
+    let d = scratch("replay-mismatch");
+    let db = d.join("cell.sqlite");
+    let srv = serve(&d, &db, ANY_PORT, None);
+    let u = srv.url.clone();
+    let id = create(&u, SPEC);
+    assert_eq!(measure(&u, &id, 0.0, "m0").0, 200);
+    let (s, v) = measure(&u, &id, 14.0, "m1");
+    assert_eq!(s, 200, "{v}");
+    assert_eq!(v["done"], false, "{v}");
+    let port = srv.port;
+    drop(srv);
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model()).unwrap()).unwrap();
+    let c = m["gardiner"]["c"].as_f64().unwrap();
+    m["gardiner"]["c"] = serde_json::json!(1.1 * c);
+    let other = d.join("other.json");
+    std::fs::write(&other, m.to_string()).unwrap();
+    let srv = serve_with(&d, &db, port, None, &["--model", other.to_str().unwrap()]);
+    let (s, v) = measure(&srv.url, &id, 17.0, "m2");
+    assert_eq!(s, 500, "{v}");
+    assert!(
+        v["error"]
+            .as_str()
+            .unwrap()
+            .contains("no longer reproduces journaled decision"),
+        "{v}"
+    );
+    assert_eq!(history(&srv.url, &id).len(), 2, "nothing journaled");
 }

@@ -1,7 +1,7 @@
-//! Writes the default cross-validation's training sets (4 shuffle splits, then 5 folds, as
-//! `bench cv` draws them) and Gardiner's `c` as JSON, for an outside tool to fit the same
-//! training sets: `tests/scripts/sklearn_lml_floor.py` reads it to record scikit-learn's
-//! likelihood on each split.
+//! Writes the default cross-validation's splits (4 shuffle splits, then 5 folds, as `bench cv`
+//! draws them: training and test indices), the settings that drew them and Gardiner's `c` as
+//! JSON, for an outside tool to fit and test the same splits: `tests/scripts/sklearn_lml_floor.py`
+//! reads it to record scikit-learn's likelihood and test RMSEs on each split.
 //!
 //! `cargo run --release -p bench --example cv_splits > target/cv_splits.json`
 use bench::cv::CvSettings;
@@ -12,14 +12,23 @@ fn main() {
         .expect("the committed dataset loads");
     let s = CvSettings::default();
     let n = data.samples().len();
-    let train = |splits: Vec<(Vec<usize>, Vec<usize>)>| -> Vec<Vec<usize>> {
-        splits.into_iter().map(|(train, _)| train).collect()
+    let part = |splits: &[(Vec<usize>, Vec<usize>)], test: bool| -> Vec<Vec<usize>> {
+        splits
+            .iter()
+            .map(|(tr, te)| if test { te.clone() } else { tr.clone() })
+            .collect()
     };
+    let trials = shuffle_split(n, s.test_fraction, s.trials, s.seed);
+    let folds = kfold(n, s.folds, s.seed);
     let out = serde_json::json!({
         "c_rad": data.c,
+        "seed": s.seed,
         "restarts": s.restarts,
-        "trials": train(shuffle_split(n, s.test_fraction, s.trials, s.seed)),
-        "folds": train(kfold(n, s.folds, s.seed)),
+        "test_fraction": s.test_fraction,
+        "trials": part(&trials, false),
+        "trials_test": part(&trials, true),
+        "folds": part(&folds, false),
+        "folds_test": part(&folds, true),
     });
     println!("{out}");
 }

@@ -347,7 +347,11 @@ fn main_job_writes_the_report() {
         .collect();
     assert_eq!(names, ["retarget", "fixed", "reversed"]);
     assert_eq!(plate["runs"].as_array().unwrap().len(), 6);
-    assert!(md.contains("| retarget | 1.43 |"), "{md}");
+    // The re-targeting band is the eyelet tolerance over the lever from the hinge to the next
+    // eyelet (a closed form of the plate's settings).
+    let f = |k: &str| plate[k].as_f64().unwrap();
+    let band = (f("tolerance_mm") / (f("pitch_mm") - f("hinge_mm"))).to_degrees();
+    assert!(md.contains(&format!("| retarget | {band:.2} |")), "{md}");
     let svg = std::fs::read_to_string(d.join("parity.svg")).unwrap();
     assert!(
         svg.starts_with("<svg") && svg.contains("<circle"),

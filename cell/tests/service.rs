@@ -1142,7 +1142,10 @@ fn a_group_commit_failing_part_way_fails_every_waiting_request_and_writes_nothin
         hs.into_iter().map(|h| h.join().unwrap()).collect()
     });
     let failed = first.iter().filter(|(s, _)| *s == 500).count();
-    println!("{failed} of {} first measurements in the failed group commit", ids.len());
+    println!(
+        "{failed} of {} first measurements in the failed group commit",
+        ids.len()
+    );
     assert!(failed >= 1, "{first:?}");
     for (id, (s, v)) in ids.iter().zip(&first) {
         let h = history(&u, id);

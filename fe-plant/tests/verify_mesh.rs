@@ -44,6 +44,18 @@ fn a_mesh_sensitive_bend_is_an_error_and_the_state_is_kept() {
         },
         ..PlantConfig::default()
     };
+    // The oracle: the same two bends on a plant refined 2x in elements and fibers, run
+    // independently of the verification.
+    let mut fine_cfg = cfg;
+    fine_cfg.elements = (2 * fine_cfg.elements).min(fe_plant::config::MAX_ELEMENTS);
+    fine_cfg.fibers *= 2;
+    let mut fine = plant(fine_cfg);
+    fine.bend(f64::to_radians(7.759)).unwrap();
+    let refined = fine
+        .bend(f64::to_radians(22.755))
+        .unwrap()
+        .x_after
+        .to_degrees();
     cfg.solver.verify_mesh = 0.02;
     let mut p = plant(cfg);
     p.bend(f64::to_radians(7.759)).unwrap();
@@ -51,7 +63,8 @@ fn a_mesh_sensitive_bend_is_an_error_and_the_state_is_kept() {
     match p.bend(f64::to_radians(22.755)) {
         Err(e @ FeError::MeshSensitive { .. }) => {
             let text = e.to_string();
-            assert!(text.contains("a 2x refined run gives 26.12"), "{text}");
+            let want = format!("a 2x refined run gives {refined:.4} deg");
+            assert!(text.contains(&want), "{text} (want {want})");
             assert!(text.contains("refine the mesh"), "{text}");
         }
         other => panic!("expected MeshSensitive, got {other:?}"),

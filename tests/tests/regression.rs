@@ -1,6 +1,8 @@
 //! Regression tests on the committed data (`data/`): the dataset is what its metadata says and
-//! what the plant regenerates; prediction RMSEs and closed-loop step counts equal the golden
-//! values of `tests/golden.json`.
+//! what the plant regenerates; every split's prediction RMSEs and likelihoods agree with
+//! scikit-learn's fits of the same splits (`tests/sklearn_lml.json`, an outside reference);
+//! the closed loops' step counts equal `tests/change_detectors.json`, which is labelled and kept
+//! apart as what it is: the program's own earlier output, pinned to see a change.
 use std::path::{Path, PathBuf};
 
 use bench::control::{self, ControlSettings};
@@ -13,9 +15,11 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-fn golden() -> serde_json::Value {
-    let text = std::fs::read_to_string(root().join("tests/golden.json")).expect("golden.json");
-    serde_json::from_str(&text).expect("golden.json parses")
+/// The change detectors: the program's own earlier output (not a reference).
+fn change_detectors() -> serde_json::Value {
+    let text = std::fs::read_to_string(root().join("tests/change_detectors.json"))
+        .expect("tests/change_detectors.json");
+    serde_json::from_str(&text).expect("tests/change_detectors.json parses")
 }
 
 #[test]
@@ -97,92 +101,149 @@ fn every_sequence_regenerates_byte_identical() {
 }
 
 #[test]
-fn golden_values_belong_to_the_committed_dataset() {
-    // A regenerated dataset must come with regenerated golden values (and a commit saying
+fn change_detectors_belong_to_the_committed_dataset() {
+    // A regenerated dataset must come with regenerated change detectors (and a commit saying
     // why they moved), never with the old ones silently passing or failing.
     let ds = dataset::load(&root().join("data")).unwrap();
     assert_eq!(
-        golden()["data_sha256"].as_str(),
+        change_detectors()["data_sha256"].as_str(),
         Some(ds.meta.csv_sha256.as_str()),
-        "tests/golden.json was computed on another dataset"
+        "tests/change_detectors.json was computed on another dataset"
     );
 }
 
+/// scikit-learn's reference (`tests/sklearn_lml.json`, written by
+/// `tests/scripts/sklearn_lml_floor.py` from the splits `cargo run -p bench --example
+/// cv_splits` prints): an outside fit and test of every split of the default cross-validation.
+fn sklearn() -> serde_json::Value {
+    let text = std::fs::read_to_string(root().join("tests/sklearn_lml.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+/// The SHA-256 of the default splits as the reference script hashes them (compact JSON of
+/// `[trials' training sets, trials' test sets, folds' training sets, folds' test sets]`).
+fn splits_sha256(n: usize, s: &CvSettings) -> String {
+    use bench::split::{kfold, shuffle_split};
+    let trials = shuffle_split(n, s.test_fraction, s.trials, s.seed);
+    let folds = kfold(n, s.folds, s.seed);
+    let part = |v: &[(Vec<usize>, Vec<usize>)], test: bool| -> Vec<Vec<usize>> {
+        v.iter()
+            .map(|(a, b)| if test { b.clone() } else { a.clone() })
+            .collect()
+    };
+    let canon = serde_json::to_string(&[
+        part(&trials, false),
+        part(&trials, true),
+        part(&folds, false),
+        part(&folds, true),
+    ])
+    .unwrap();
+    dataset::sha256_hex(canon.as_bytes())
+}
+
+/// Gardiner's RMSE is a closed form on the data: the reference's numpy evaluation and ours
+/// agree to rounding.
+const GARDINER_RMSE_REL: f64 = 1e-9;
+/// The GPs' test RMSEs against scikit-learn's fits of the same split, kernel, bounds and
+/// restarts (relative). Both reach the same optimum on every split, so the predictions agree
+/// to the optimisers' stopping tolerances (measured: at most 3e-7 for the paper's GP and 5e-6
+/// for the history-aware one).
+const GP_RMSE_REL: f64 = 1e-4;
+const GP_HISTORY_RMSE_REL: f64 = 1e-4;
+
 #[test]
-fn prediction_rmse_matches_golden_and_the_gp_beats_gardiner() {
-    let g = golden();
+fn prediction_rmse_matches_scikit_learn_and_the_gp_beats_gardiner() {
     let data = bench::data::load(&root().join("data/triplets.csv")).unwrap();
     let h = data.histories().unwrap();
-    let r = cv::run(&data.samples(), Some(&h), data.c, &CvSettings::default()).unwrap();
-    let gr = &g["rmse"];
-    let rel = gr["rel_tol"].as_f64().unwrap();
-    let abs_imp = gr["improvement_abs_tol_pct"].as_f64().unwrap();
-    let want_g = gr["gardiner_rad"].as_f64().unwrap();
-    let want_gp = gr["gp_rad"].as_f64().unwrap();
-    let want_imp = gr["improvement_pct"].as_f64().unwrap();
-    assert!(r.gp_rad.mean < r.gardiner_rad.mean, "{r:?}");
-    for t in &r.trials {
-        assert!(t.gp_rad < t.gardiner_rad, "every trial: {t:?}");
-    }
-    assert!(
-        (r.gardiner_rad.mean - want_g).abs() <= rel * want_g,
-        "Gardiner RMSE {} vs golden {want_g}",
-        r.gardiner_rad.mean
-    );
-    assert!(
-        (r.gp_rad.mean - want_gp).abs() <= rel * want_gp,
-        "GP RMSE {} vs golden {want_gp}",
-        r.gp_rad.mean
-    );
-    assert!(
-        (r.improvement_pct.mean - want_imp).abs() <= abs_imp,
-        "improvement {} vs golden {want_imp}",
-        r.improvement_pct.mean
-    );
-    // The history-aware GP (inputs x, u and the largest loaded angle so far) on the same
-    // splits: its golden value, and better than the paper's GP on the mean and on every fold.
-    let hist = r
-        .gp_history_rad
-        .expect("the committed data give every row's history");
-    let want_h = gr["gp_history_rad"].as_f64().unwrap();
-    assert!(
-        (hist.mean - want_h).abs() <= rel * want_h,
-        "history-aware GP RMSE {} vs golden {want_h}",
-        hist.mean
-    );
-    assert!(
-        hist.mean < 0.75 * r.gp_rad.mean,
-        "{hist:?} vs {:?}",
-        r.gp_rad
-    );
-    for f in &r.folds {
-        assert!(f.gp_history_rad.unwrap() < f.gp_rad, "every fold: {f:?}");
-    }
-    // Every split's fit reaches at least the likelihood scikit-learn's reaches (an outside
-    // reference: a search that lands in a weaker optimum fails here even if the RMSE holds).
-    // The floor is the committed output of tests/scripts/sklearn_lml_floor.py, for exactly
-    // the committed dataset.
-    let sk: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(root().join("tests/sklearn_lml.json")).unwrap(),
-    )
-    .unwrap();
+    let s = CvSettings::default();
+    let r = cv::run(&data.samples(), Some(&h), data.c, &s).unwrap();
+    // The reference is for exactly this dataset, these splits (seed, test fraction) and this
+    // restart count: a change of any of them fails here until the script is re-run.
+    let sk = sklearn();
+    let stale =
+        "tests/sklearn_lml.json is for other data or splits: re-run tests/scripts/sklearn_lml_floor.py";
+    assert_eq!(sk["csv_sha256"].as_str(), data.sha256.as_deref(), "{stale}");
+    assert_eq!(sk["seed"].as_u64(), Some(s.seed), "{stale}");
+    assert_eq!(sk["restarts"].as_u64(), Some(s.restarts as u64), "{stale}");
     assert_eq!(
-        sk["csv_sha256"].as_str(),
-        data.sha256.as_deref(),
-        "tests/sklearn_lml.json is for another dataset: re-run tests/scripts/sklearn_lml_floor.py"
+        sk["test_fraction"].as_f64(),
+        Some(s.test_fraction),
+        "{stale}"
     );
+    assert_eq!(sk["c_rad"].as_f64(), Some(data.c), "{stale}");
+    assert_eq!(
+        sk["splits_sha256"].as_str(),
+        Some(splits_sha256(data.samples().len(), &s).as_str()),
+        "{stale}"
+    );
+    let close = |what: &str, ours: f64, theirs: f64, rel: f64| {
+        println!(
+            "{what}: ours {ours:.6e}, scikit-learn {theirs:.6e}, {:+.3e} relative",
+            ours / theirs - 1.0
+        );
+        assert!(
+            (ours - theirs).abs() <= rel * theirs,
+            "{what}: {ours} vs scikit-learn's {theirs} (tolerance {rel} relative)"
+        );
+    };
     for (name, splits) in [("trials", &r.trials), ("folds", &r.folds)] {
         let want = sk[name].as_array().unwrap();
         assert_eq!(want.len(), splits.len(), "{name}");
-        for (i, (s, w)) in splits.iter().zip(want).enumerate() {
-            let w = w.as_f64().unwrap();
-            assert!(
-                s.lml >= w - SKLEARN_LML_TOL,
-                "{name} {i}: LML {} below scikit-learn's {w}",
-                s.lml
+        for (i, (ours, w)) in splits.iter().zip(want).enumerate() {
+            let at = format!("{name} {i}");
+            let f = |k: &str| w[k].as_f64().unwrap();
+            close(
+                &format!("{at} Gardiner RMSE"),
+                ours.gardiner_rad,
+                f("gardiner_rad"),
+                GARDINER_RMSE_REL,
             );
+            close(
+                &format!("{at} GP RMSE"),
+                ours.gp_rad,
+                f("gp_rad"),
+                GP_RMSE_REL,
+            );
+            close(
+                &format!("{at} history-aware GP RMSE"),
+                ours.gp_history_rad.unwrap(),
+                f("gp_history_rad"),
+                GP_HISTORY_RMSE_REL,
+            );
+            // Every fit reaches at least the likelihood scikit-learn's reaches (a search that
+            // lands in a weaker optimum fails here even if the RMSE holds).
+            assert!(
+                ours.lml >= f("lml") - SKLEARN_LML_TOL,
+                "{at}: LML {} below scikit-learn's {}",
+                ours.lml,
+                f("lml")
+            );
+            // The paper's claim, on every split: the GP beats Gardiner, and the history-aware
+            // GP beats the paper's GP.
+            assert!(ours.gp_rad < ours.gardiner_rad, "{at}: {ours:?}");
+            assert!(ours.gp_history_rad.unwrap() < ours.gp_rad, "{at}: {ours:?}");
         }
     }
+    // The means the report states are the trials' means of those per-split values.
+    let mean = |k: &str| {
+        let v = sk["trials"].as_array().unwrap();
+        v.iter().map(|t| t[k].as_f64().unwrap()).sum::<f64>() / v.len() as f64
+    };
+    close(
+        "mean Gardiner RMSE",
+        r.gardiner_rad.mean,
+        mean("gardiner_rad"),
+        GARDINER_RMSE_REL,
+    );
+    close("mean GP RMSE", r.gp_rad.mean, mean("gp_rad"), GP_RMSE_REL);
+    let imp: f64 = r.trials.iter().map(|t| t.improvement_pct).sum::<f64>() / r.trials.len() as f64;
+    assert!((r.improvement_pct.mean - imp).abs() < 1e-9);
+    assert!(
+        r.gp_history_rad.unwrap().mean < 0.75 * r.gp_rad.mean,
+        "{:?} vs {:?}",
+        r.gp_history_rad,
+        r.gp_rad
+    );
 }
 
 /// The floor is rounded to 1e-6 by the script; a fit at the same optimum may differ by
@@ -190,8 +251,8 @@ fn prediction_rmse_matches_golden_and_the_gp_beats_gardiner() {
 const SKLEARN_LML_TOL: f64 = 1e-5;
 
 #[test]
-fn closed_loop_steps_match_golden() {
-    let g = golden();
+fn closed_loop_steps_match_their_change_detectors() {
+    let g = change_detectors();
     let data = bench::data::load(&root().join("data/triplets.csv")).unwrap();
     let s = ControlSettings {
         runs: 0,

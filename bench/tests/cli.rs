@@ -165,7 +165,12 @@ fn mpc_runs_controllers_by_id_on_the_matched_plant() {
         (Some(1), Some(0))
     );
     // Nobody reaches the band in fewer bends than the oracle.
-    assert!(oracle["bends_mean"].as_f64() <= chance["bends_mean"].as_f64());
+    let bends = |c: &serde_json::Value| {
+        c["bends_mean"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no bends_mean: {c}"))
+    };
+    assert!(bends(oracle) >= 1.0 && bends(oracle) <= bends(chance));
     assert_eq!(cell("gp-chance", 0.08)["runs"].as_u64(), Some(3));
 }
 
@@ -967,7 +972,7 @@ fn eval_on_the_solid_plant_runs_its_grid_and_says_so() {
 #[test]
 fn eval_with_fidelity_data_learns_the_other_plant_on_top_of_the_beam_model() {
     // Multi-fidelity plumbing on the beam (fast): 24 bends of a 20 %-softer plant, learned on
-    // top of the nominal model, change what the GP controller does on that plant.
+    // top of the nominal model, improve what the GP controller does on that plant.
     let d = scratch("fidelity");
     let mut cfg = datagen::GenerateConfig {
         samples: 24,
@@ -1016,7 +1021,18 @@ fn eval_with_fidelity_data_learns_the_other_plant_on_top_of_the_beam_model() {
     assert_eq!(multi["fidelity_data"][1], 24);
     assert!(md.contains("multi-fidelity"), "{md}");
     let err = |v: &serde_json::Value| v["cells"][0]["true_error_abs_mean_deg"].as_f64().unwrap();
-    assert_ne!(err(&plain), err(&multi), "the model did not change");
+    // The beam-trained model overbends the 20 %-softer plant (its springback is smaller);
+    // learned on top of it, the soft plant's 24 bends bring the webbing into the band
+    // (measured: 0.69 deg overbent against 0.09 deg inside).
+    let cell = |v: &serde_json::Value, k: &str| v["cells"][0][k].as_u64().unwrap();
+    assert_eq!((cell(&plain, "overbent"), cell(&plain, "success")), (1, 0));
+    assert_eq!((cell(&multi, "overbent"), cell(&multi, "success")), (0, 1));
+    assert!(
+        err(&multi) < 0.5 * err(&plain),
+        "the fidelity data must improve the final error: {} vs {}",
+        err(&multi),
+        err(&plain)
+    );
     // Too few rows, or no GP controller to use them: refused.
     let (code, _, e) = bench(&[
         "eval",
@@ -1028,4 +1044,163 @@ fn eval_with_fidelity_data_learns_the_other_plant_on_top_of_the_beam_model() {
     ]);
     assert_eq!(code, 2);
     assert!(e.contains("--fidelity-data"), "{e}");
+}
+
+/// The Wilson score interval at 95 %, written out here as the independent check of the
+/// report's intervals: `(p + z^2/2n +- z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)`.
+fn wilson(k: usize, n: usize) -> [f64; 2] {
+    let z = 1.959_963_984_540_054_f64;
+    let (k, n) = (k as f64, n as f64);
+    let p = k / n;
+    let d = 1.0 + z * z / n;
+    let c = (p + z * z / (2.0 * n)) / d;
+    let h = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / d;
+    [(c - h).max(0.0), (c + h).min(1.0)]
+}
+
+#[test]
+fn eval_aggregates_are_what_eval_runs_csv_holds() {
+    // Every aggregate of every cell is recomputed from the per-bend CSV the evaluation writes
+    // (true and measured angles, inputs), with the definitions of DESIGN.md: overbent (a true
+    // angle ever past target + tolerance), success (the true final angle within tolerance),
+    // false convergence (the final measurement inside, the truth outside), bends (mean,
+    // median, nearest-rank p90, histogram), reverse bends, the final error, and the Wilson
+    // intervals.
+    let d = scratch("eval-recompute");
+    let json = d.join("eval.json");
+    let figs = d.join("figs");
+    let (code, _, e) = bench(&[
+        "eval",
+        "--targets-deg",
+        "15,25",
+        "--batches",
+        "nominal,S-20%,t+5%",
+        "--starts",
+        "flat,pre:14,8.8",
+        "--noise-deg",
+        "0.2",
+        "--controllers",
+        "gp-chance,gardiner,secant,gp-zero-qr1000",
+        "--runs",
+        "8",
+        "-q",
+        "--json",
+        json.to_str().unwrap(),
+        "--figures",
+        figs.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{e}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let tol = v["eval"]["tolerance_deg"].as_f64().unwrap();
+    // (controller, batch, target, start, noise) -> run -> [(x_true, x_measured, u)]
+    type Key = (String, String, String, String, String);
+    let mut runs: std::collections::BTreeMap<Key, Vec<Vec<(f64, f64, Option<f64>)>>> =
+        Default::default();
+    let mut rdr = csv::Reader::from_path(figs.join("eval_runs.csv")).unwrap();
+    for rec in rdr.records() {
+        let r = rec.unwrap();
+        let key: Key = (
+            r[0].into(),
+            r[1].into(),
+            r[2].into(),
+            r[3].into(),
+            r[4].into(),
+        );
+        let (run, bend): (usize, usize) = (r[5].parse().unwrap(), r[6].parse().unwrap());
+        let f = |i: usize| r[i].parse::<f64>().unwrap();
+        let u = (!r[9].is_empty()).then(|| f(9));
+        let rs = runs.entry(key).or_default();
+        if run == rs.len() {
+            rs.push(Vec::new());
+        }
+        assert_eq!(rs[run].len(), bend, "bends in order");
+        rs[run].push((f(7), f(8), u));
+    }
+    let cells = v["eval"]["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), runs.len(), "one cell per CSV group");
+    let mut noisy_cells = 0;
+    for c in cells {
+        let s = |k: &str| c[k].as_str().unwrap().to_string();
+        let num = |k: &str| c[k].as_f64().unwrap();
+        let int = |k: &str| c[k].as_u64().unwrap() as usize;
+        let fmt = |x: f64| format!("{x}");
+        let key: Key = (
+            s("controller"),
+            s("batch"),
+            fmt(num("target_deg")),
+            s("start"),
+            fmt(num("noise_deg")),
+        );
+        let rs = runs
+            .get(&key)
+            .unwrap_or_else(|| panic!("no runs of {key:?}"));
+        let at = format!("{key:?}");
+        let target = num("target_deg");
+        let n = rs.len();
+        noisy_cells += usize::from(n > 1);
+        assert_eq!(int("runs"), n, "{at}");
+        assert_eq!(
+            int("plant_failed"),
+            0,
+            "{at}: the grid is inside the plant's range"
+        );
+        let last = |r: &[(f64, f64, Option<f64>)]| *r.last().unwrap();
+        let over = rs
+            .iter()
+            .filter(|r| r.iter().any(|b| b.0 > target + tol))
+            .count();
+        let ok = rs
+            .iter()
+            .filter(|r| (last(r).0 - target).abs() <= tol)
+            .count();
+        let false_conv = rs
+            .iter()
+            .filter(|r| (last(r).1 - target).abs() <= tol && (last(r).0 - target).abs() > tol)
+            .count();
+        assert_eq!(int("overbent"), over, "{at}");
+        assert_eq!(int("success"), ok, "{at}");
+        assert_eq!(int("false_converged"), false_conv, "{at}");
+        let mut bends: Vec<usize> = rs
+            .iter()
+            .map(|r| r.iter().filter(|b| b.2.is_some()).count())
+            .collect();
+        let reverse: usize = rs
+            .iter()
+            .flatten()
+            .filter(|b| b.2.is_some_and(|u| u < 0.0))
+            .count();
+        assert_eq!(int("reverse_bends"), reverse, "{at}");
+        let mean = bends.iter().sum::<usize>() as f64 / n as f64;
+        assert!((num("bends_mean") - mean).abs() < 1e-12, "{at}");
+        let hist = c["bends_hist"].as_array().unwrap();
+        for (k, h) in hist.iter().enumerate() {
+            let want = bends.iter().filter(|b| **b == k).count();
+            assert_eq!(h.as_u64().unwrap() as usize, want, "{at}: bends = {k}");
+        }
+        bends.sort_unstable();
+        let p90 = bends[((0.9 * n as f64).ceil() as usize).max(1) - 1];
+        assert_eq!(num("bends_p90"), p90 as f64, "{at}");
+        let median = if n % 2 == 1 {
+            bends[n / 2] as f64
+        } else {
+            0.5 * (bends[n / 2 - 1] + bends[n / 2]) as f64
+        };
+        assert_eq!(num("bends_median"), median, "{at}");
+        let err = rs.iter().map(|r| (last(r).0 - target).abs()).sum::<f64>() / n as f64;
+        assert!((num("true_error_abs_mean_deg") - err).abs() < 1e-9, "{at}");
+        for (k, ci) in [("overbent_ci95", over), ("success_ci95", ok)] {
+            let want = wilson(ci, n);
+            let got = c[k].as_array().unwrap();
+            for (g, w) in got.iter().zip(want) {
+                assert!((g.as_f64().unwrap() - w).abs() < 1e-12, "{at} {k}");
+            }
+        }
+    }
+    assert!(noisy_cells >= 20, "{noisy_cells} cells with several runs");
+    // The grid exercises both sides of each count (measured: 35 of 224 runs overbent, 5
+    // falsely converged, 188 successful).
+    let total = |k: &str| cells.iter().map(|c| c[k].as_u64().unwrap()).sum::<u64>();
+    assert!(total("overbent") > 0 && total("false_converged") > 0);
+    assert!(total("success") > 0 && total("success") < total("runs"));
 }

@@ -512,10 +512,7 @@ fn the_history_column_is_optional_replays_each_sequence_and_is_checked() {
     );
     let (code, stdout, stderr) = datagen(&["check", s(&hist)]);
     assert_eq!(code, 0, "{stderr}");
-    assert!(
-        stdout.contains("40 rows") || stdout.contains("40"),
-        "{stdout}"
-    );
+    assert!(stdout.contains("rows 40 in"), "{stdout}");
 
     // A history that disagrees with its sequence is refused with its line.
     let mut lines: Vec<String> = text.lines().map(str::to_string).collect();

@@ -43,6 +43,7 @@ mod fit;
 mod likelihood;
 mod persist;
 mod predict;
+pub use predict::normal_quantile;
 mod profile;
 
 #[cfg(test)]

@@ -26,6 +26,6 @@ mod simd;
 
 pub use covariance::{Compiled, ScaledRbf, Slot};
 pub use error::GpError;
-pub use gpr::{FitReport, GaussianProcess, GpOptions, Prediction, StartReport};
+pub use gpr::{normal_quantile, FitReport, GaussianProcess, GpOptions, Prediction, StartReport};
 pub use kernel::{Hyper, Kernel};
 pub use optim::Termination;

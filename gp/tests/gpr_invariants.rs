@@ -875,3 +875,140 @@ fn means_along_a_line_match_the_means_point_by_point() {
         assert!(gp.predict_mean_line(&[0.0; 2], 0, 0.1, &mut out).is_err());
     }
 }
+
+#[test]
+fn noise_variance_is_the_white_kernel_in_raw_units() {
+    // With fixed hyperparameters the white noise is known: s2n in normalised units, times the
+    // targets' variance when they are normalised; an observation's predictive variance at a
+    // point is the latent variance plus it; a kernel without white noise has none. Both the
+    // fast path (constant x RBF + white) and the generic kernel tree.
+    let (x, y) = data_2d_noisy();
+    let n = y.len() as f64;
+    let mean = y.iter().sum::<f64>() / n;
+    let y_var = y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    for kernel in [
+        Kernel::constant_rbf_white(Hyper::fixed(1.3), Hyper::fixed(0.7), Hyper::fixed(0.04)),
+        generic_ard(
+            Hyper::fixed(1.3),
+            vec![Hyper::fixed(0.7); 2],
+            Hyper::fixed(0.04),
+        ),
+    ] {
+        for normalize_y in [false, true] {
+            let o = GpOptions {
+                optimize: false,
+                normalize_y,
+                ..opts(0)
+            };
+            let gp = GaussianProcess::fit(kernel.clone(), &x, 2, &y, &o).unwrap();
+            let want = if normalize_y { 0.04 * y_var } else { 0.04 };
+            assert!(
+                (gp.noise_variance() - want).abs() <= 1e-12 * want,
+                "{normalize_y}: {} vs {want}",
+                gp.noise_variance()
+            );
+        }
+    }
+    let gp = GaussianProcess::fit(
+        rbf_kernel(),
+        &x,
+        2,
+        &y,
+        &GpOptions {
+            optimize: false,
+            ..opts(0)
+        },
+    )
+    .unwrap();
+    assert_eq!(gp.noise_variance(), 0.0);
+}
+
+#[test]
+fn leave_one_out_closed_form_equals_refits_without_the_point() {
+    // The oracle: the model conditioned from scratch on the other n - 1 points with the same
+    // hyperparameters, normalisation and jitter (`refit`), predicting the left-out target's
+    // observation (latent variance plus white noise). Fitted kernels, both input sizes.
+    for (x, dim, y, kernel) in [
+        {
+            let (x, y) = data_2d_noisy();
+            (x, 2, y, noisy_kernel())
+        },
+        {
+            let (x, y) = data_2d_noisy();
+            (x, 2, y, ard_kernel())
+        },
+    ] {
+        let gp = GaussianProcess::fit(kernel, &x, dim, &y, &opts(2)).unwrap();
+        let loo = gp.loo();
+        assert_eq!(loo.len(), y.len());
+        for i in [0, 7, y.len() / 2, y.len() - 1] {
+            let other = gp.refit(|j| j != i).unwrap();
+            let (m, v) = other.predict_mean_var(&x[i * dim..(i + 1) * dim]).unwrap();
+            let v = v + other.noise_variance();
+            assert!(
+                (loo[i].0 - m).abs() <= 1e-8 * (1.0 + m.abs()),
+                "row {i}: LOO mean {} vs refit {m}",
+                loo[i].0
+            );
+            assert!(
+                (loo[i].1 - v).abs() <= 1e-7 * v,
+                "row {i}: LOO variance {} vs refit {v}",
+                loo[i].1
+            );
+        }
+        // Groups of up to four neighbouring rows, each predicted from the rest.
+        let groups: Vec<usize> = (0..y.len()).map(|i| (i * 7 / 3) / 4).collect();
+        let lgo = gp.loo_grouped(&groups).unwrap();
+        for g in [0, groups[y.len() / 2], groups[y.len() - 1]] {
+            let other = gp.refit(|j| groups[j] != g).unwrap();
+            for i in (0..y.len()).filter(|&i| groups[i] == g) {
+                let (m, v) = other.predict_mean_var(&x[i * dim..(i + 1) * dim]).unwrap();
+                let v = v + other.noise_variance();
+                assert!(
+                    (lgo[i].0 - m).abs() <= 1e-8 * (1.0 + m.abs()),
+                    "group {g} row {i}"
+                );
+                assert!((lgo[i].1 - v).abs() <= 1e-7 * v, "group {g} row {i}");
+            }
+        }
+        assert!(gp.loo_grouped(&groups[1..]).is_err(), "one label per point");
+    }
+}
+
+#[test]
+fn conformal_scale_is_the_loo_quantile_over_the_normal_one() {
+    // The normal quantile against tabulated values (relative to the rounding of p itself,
+    // which moves the quantile by dp / pdf(z): 6e-12 at p = 1 - 1e-6).
+    for (p, z) in [
+        (0.5, 0.0),
+        (0.975, 1.959_963_984_540_054),
+        (0.995, 2.575_829_303_548_901),
+        (0.025, -1.959_963_984_540_054),
+        (0.999_999, 4.753_424_308_822_899),
+    ] {
+        let q = gp::normal_quantile(p);
+        assert!((q - z).abs() < 1e-11, "{p}: {q} vs {z}");
+    }
+    // The scale, recomputed from the LOO predictions by sorting.
+    let (x, y) = data_2d_noisy();
+    let gp = GaussianProcess::fit(noisy_kernel(), &x, 2, &y, &opts(2)).unwrap();
+    let mut z: Vec<f64> = gp
+        .loo()
+        .iter()
+        .zip(&y)
+        .map(|(&(m, v), &t)| (t - m).abs() / v.sqrt())
+        .collect();
+    z.sort_by(f64::total_cmp);
+    let n = z.len();
+    let k = ((n + 1) as f64 * 0.9).ceil() as usize;
+    let want = z[k - 1] / 1.644_853_626_951_472_2;
+    let each: Vec<usize> = (0..n).collect();
+    assert!((gp.conformal_scale(0.9, &each).unwrap() - want).abs() < 1e-12);
+    // Noise of the stated size (uniform, sd 0.05, fitted with a white kernel): the Gaussian
+    // intervals are about right, so the scale is near 1.
+    let s = gp.conformal_scale(0.9, &each).unwrap();
+    assert!((0.7..1.4).contains(&s), "{s}");
+    assert!(
+        gp.conformal_scale(1.0, &each).is_err() && gp.conformal_scale(f64::NAN, &each).is_err()
+    );
+}

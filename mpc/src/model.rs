@@ -391,6 +391,37 @@ impl GpEnhanced {
         }
     }
 
+    /// The calibration factor of this model's predictive intervals at `level` (for example
+    /// 0.95): [`gp::GaussianProcess::conformal_scale`] of the residual GP, each training bend
+    /// predicted without the bends of its own group (`groups[i]`, e.g. the sequence of
+    /// training sample `i`, so that each webbing is predicted as a new one would be). 1 when
+    /// the Gaussian intervals are right; the committed data's GP needs about 1.3.
+    pub fn calibration_scale(&self, level: f64, groups: &[usize]) -> Result<f64, MpcError> {
+        Ok(self.gp.conformal_scale(level, groups)?)
+    }
+
+    /// The predictive interval of a *measured* released angle after the bend `(x, u; h)` at
+    /// `level` \[rad\]: `F +- scale z_((1+level)/2) sqrt(var + s2n)`, with the latent
+    /// variance ([`Self::variance_at`]) and the residual GP's white noise `s2n`; `scale` 1 for
+    /// the Gaussian interval, [`Self::calibration_scale`] for the calibrated one. `None` when
+    /// the GP cannot predict or `level` is not in (0, 1).
+    pub fn interval_at(
+        &self,
+        x: f64,
+        u: f64,
+        h: f64,
+        level: f64,
+        scale: f64,
+    ) -> Option<(f64, f64)> {
+        if !(level > 0.0 && level < 1.0 && scale.is_finite() && scale > 0.0) {
+            return None;
+        }
+        let (m, v) = self.predict_mean_var_at(x, u, h);
+        let v = v? + self.gp.noise_variance();
+        let half = scale * gp::normal_quantile(0.5 * (1.0 + level)) * v.sqrt();
+        m.is_finite().then_some((m - half, m + half))
+    }
+
     /// The predictive variance of `F(x, u; h)` \[rad^2\].
     pub fn variance_at(&self, x: f64, u: f64, h: f64) -> Option<f64> {
         let (z, d) = self.input(x, u, h.max(x));

@@ -1,6 +1,7 @@
 //! Prediction: posterior mean, variance and their input gradients, one point or a batch,
 //! through the kernel's [`Covariance`](crate::covariance) implementation.
 
+use faer::linalg::solvers::{DenseSolveCore, Solve};
 use faer::Mat;
 
 use super::*;
@@ -109,6 +110,125 @@ impl GaussianProcess {
     pub fn prior_variance(&self) -> f64 {
         let z = vec![0.0; self.dim];
         self.y_std * self.y_std * self.cov.prior(&z)
+    }
+
+    /// The white-noise variance of an observation in raw units, `s2n y_std^2` (`k(x, x)` of a
+    /// training point less that of a test point; 0 without a white kernel). A new
+    /// observation's predictive variance is the latent variance
+    /// ([`GaussianProcess::predict_mean_var`]) plus this.
+    pub fn noise_variance(&self) -> f64 {
+        let z = vec![0.0; self.dim];
+        self.y_std * self.y_std * (self.cov.k_same(&z) - self.cov.prior(&z)).max(0.0)
+    }
+
+    /// `L^-1 e_c` for every column `c` (zero above row `c`), column by column: the factor's
+    /// inverse, from which `K^-1 = L^-T L^-1` has entries `[K^-1]_ij = (L^-1 e_i) . (L^-1 e_j)`.
+    fn inverse_factor_columns(&self) -> Vec<Vec<f64>> {
+        let n = self.len();
+        let row = |i: usize| &self.chol_rows[i * (i + 1) / 2..i * (i + 1) / 2 + i + 1];
+        (0..n)
+            .map(|c| {
+                let mut v = vec![0.0; n];
+                for j in c..n {
+                    let lj = row(j);
+                    let s =
+                        if j == c { 1.0 } else { 0.0 } - (c..j).map(|k| lj[k] * v[k]).sum::<f64>();
+                    v[j] = s * self.chol_inv_diag[j];
+                }
+                v
+            })
+            .collect()
+    }
+
+    /// The leave-one-out predictive distribution of every training target, `(mean, var)` in
+    /// raw units: [`GaussianProcess::loo_grouped`] with every point its own group
+    /// (Rasmussen & Williams 2006, eq. 5.12: `mean_-i = y_i - alpha_i / [K^-1]_ii`,
+    /// `var_-i = 1 / [K^-1]_ii`).
+    pub fn loo(&self) -> Vec<(f64, f64)> {
+        let groups: Vec<usize> = (0..self.len()).collect();
+        self.loo_grouped(&groups).unwrap_or_default()
+    }
+
+    /// The leave-one-group-out predictive distribution of every training target, `(mean,
+    /// var)` in raw units, in closed form from the factor: with `K` the training Gram matrix
+    /// (noise and jitter included), `alpha = K^-1 y` and `A = [K^-1]_BB` the block of the
+    /// group `B` a point belongs to, the targets of `B` predicted from all other points have
+    /// mean `y_B - A^-1 alpha_B` and covariance `A^-1` (of *observations*: white noise
+    /// included); each point gets its marginal. `groups[i]` names point `i`'s group (for
+    /// example the bend sequence a row belongs to, so that a sequence is predicted without
+    /// its own other bends, as a new webbing is). O(n^3) for the factor's inverse, then one
+    /// small solve per group. Hyperparameters and normalisation stay those of the full fit
+    /// (as [`GaussianProcess::refit`] without the group would keep them).
+    pub fn loo_grouped(&self, groups: &[usize]) -> Result<Vec<(f64, f64)>, GpError> {
+        let n = self.len();
+        if groups.len() != n {
+            return Err(GpError::Options(format!(
+                "{} group labels for {n} training points",
+                groups.len()
+            )));
+        }
+        let cols = self.inverse_factor_columns();
+        let kinv = |i: usize, j: usize| -> f64 {
+            let (a, b) = (&cols[i], &cols[j]);
+            (i.max(j)..n).map(|k| a[k] * b[k]).sum()
+        };
+        let mut members: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
+        for (i, &g) in groups.iter().enumerate() {
+            members.entry(g).or_default().push(i);
+        }
+        let mut out = vec![(f64::NAN, f64::NAN); n];
+        for idx in members.values() {
+            let b = idx.len();
+            let a = Mat::<f64>::from_fn(b, b, |r, c| kinv(idx[r], idx[c]));
+            let llt = a
+                .llt(faer::Side::Lower)
+                .map_err(|_| GpError::NotPositiveDefinite {
+                    jitter: self.jitter_used,
+                })?;
+            let cov = llt.inverse();
+            let alpha_b = Mat::<f64>::from_fn(b, 1, |r, _| self.alpha[idx[r]]);
+            let shift = llt.solve(&alpha_b);
+            for (r, &i) in idx.iter().enumerate() {
+                let y_n = (self.y_raw[i] - self.y_mean) / self.y_std;
+                out[i] = (
+                    self.y_mean + self.y_std * (y_n - shift[(r, 0)]),
+                    self.y_std * self.y_std * cov[(r, r)],
+                );
+            }
+        }
+        Ok(out)
+    }
+
+    /// The factor by which the Gaussian predictive intervals at `level` must be widened so
+    /// that they cover the training targets' leave-one-group-out residuals at that level: the
+    /// split-conformal quantile (rank `ceil((n + 1) level)`) of `|y_i - mean_-i| / sd_-i`
+    /// over [`GaussianProcess::loo_grouped`], divided by the normal quantile
+    /// `z_((1 + level) / 2)`. About 1 for a model whose intervals are right; above 1 where
+    /// they are too narrow (e.g. a stationary noise level where the residual's spread varies).
+    /// An interval `mean +- scale z sqrt(var + noise)` then covers a new observation
+    /// exchangeable with the training groups with probability about `level`.
+    pub fn conformal_scale(&self, level: f64, groups: &[usize]) -> Result<f64, GpError> {
+        if !(level.is_finite() && level > 0.0 && level < 1.0) {
+            return Err(GpError::Options(format!(
+                "coverage level must lie in (0, 1), got {level}"
+            )));
+        }
+        let mut z: Vec<f64> = self
+            .loo_grouped(groups)?
+            .iter()
+            .zip(&self.y_raw)
+            .map(|(&(m, v), &y)| (y - m).abs() / v.sqrt())
+            .collect();
+        let n = z.len();
+        let rank = ((n + 1) as f64 * level).ceil() as usize;
+        if rank > n {
+            return Err(GpError::Options(format!(
+                "{n} training points cannot calibrate a {level} interval (needs at least {})",
+                (level / (1.0 - level)).ceil()
+            )));
+        }
+        z.sort_by(f64::total_cmp);
+        Ok(z[rank - 1] / normal_quantile(0.5 * (1.0 + level)))
     }
 
     /// Posterior mean and variance at `x` without gradients, `(mean, var)` in raw units: one
@@ -265,4 +385,25 @@ impl Prediction {
     pub fn std(&self) -> f64 {
         self.variance.sqrt()
     }
+}
+
+/// The standard normal quantile `Phi^-1(p)` for `p` in (0, 1): Newton's method on the lower
+/// tail `Phi(z) = erfc(-z / sqrt 2) / 2` (accurate relative to `p` there), the upper tail by
+/// symmetry, `Phi^-1(p) = -Phi^-1(1 - p)`.
+pub fn normal_quantile(p: f64) -> f64 {
+    if p > 0.5 {
+        return -normal_quantile(1.0 - p);
+    }
+    let mut z = 0.0f64;
+    for _ in 0..200 {
+        let cdf = 0.5 * libm::erfc(-z / std::f64::consts::SQRT_2);
+        let pdf = (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt();
+        let step = (cdf - p) / pdf.max(f64::MIN_POSITIVE);
+        // Damped far in the tail, where the density is tiny.
+        z -= step.clamp(-1.0, 1.0);
+        if step.abs() < 1e-15 * (1.0 + z.abs()) {
+            break;
+        }
+    }
+    z
 }

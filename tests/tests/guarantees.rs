@@ -1,0 +1,200 @@
+//! The models' and controllers' stated guarantees against what the FE plant actually does:
+//!
+//! * the GP's calibrated 95 % predictive intervals (latent variance plus the fitted white
+//!   noise, widened by the leave-one-sequence-out conformal scale) on held-out FE bends, drawn
+//!   by datagen's plan with another seed than the training data's, must cover between 90 and
+//!   98 % of the released angles (the plain Gaussian intervals are reported beside them);
+//! * the chance controller's stated overbend probability of every bend, binned, against how
+//!   often the FE plant overbent on that bend: each bin's mean stated probability must lie in
+//!   the Wilson 95 % interval of the observed frequency. The plants are drawn from the
+//!   uncertainty the controller assumes (a 10 % spread of the springback between webbings,
+//!   through the yield stress; the paper's 0.08-deg sensor), so the statement can be checked.
+use std::path::{Path, PathBuf};
+
+use bench::eval::wilson95;
+use fe_plant::{BendingPlant, PlantConfig};
+use mpc::select::{AnyController, Band, ControllerId, Models};
+use mpc::GpEnhanced;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The main job's control model, trained on the committed data.
+fn control_gp() -> (bench::data::Data, GpEnhanced) {
+    let data = bench::data::load(&root().join("data/triplets.csv")).unwrap();
+    let gp = bench::control::train_gp(
+        &data.samples(),
+        data.c,
+        GpEnhanced::DEFAULT_RESTARTS,
+        GpEnhanced::DEFAULT_SEED,
+    )
+    .unwrap();
+    (data, gp)
+}
+
+#[test]
+fn gp_95_percent_intervals_cover_held_out_fe_bends() {
+    let (data, gp) = control_gp();
+    // 1000 held-out bends of the same plan and plant, another seed: new webbings.
+    let cfg = datagen::GenerateConfig {
+        samples: 1000,
+        seed: 77,
+        threads: 1,
+        plant: data.plant,
+        ..Default::default()
+    };
+    let held = datagen::generate::run(&cfg, None, datagen::generate::Progress::Quiet).unwrap();
+    assert!(held.rows.len() >= 990, "{} rows", held.rows.len());
+    // The calibration: each committed sequence predicted without its own other bends.
+    let seqs: Vec<usize> = data.rows.iter().map(|r| r.seq).collect();
+    let scale = gp.calibration_scale(0.95, &seqs).unwrap();
+    let cover = |scale: f64| {
+        let inside = held
+            .rows
+            .iter()
+            .filter(|r| {
+                let h = GpEnhanced::default_history(r.x_k);
+                let (lo, hi) = gp.interval_at(r.x_k, r.u_k, h, 0.95, scale).unwrap();
+                (lo..=hi).contains(&r.x_next)
+            })
+            .count();
+        inside as f64 / held.rows.len() as f64
+    };
+    let (raw, calibrated) = (cover(1.0), cover(scale));
+    println!(
+        "GP 95 % intervals on {} held-out FE bends: Gaussian {:.1} %, calibrated (scale {scale:.3}) {:.1} %",
+        held.rows.len(),
+        100.0 * raw,
+        100.0 * calibrated
+    );
+    // The Gaussian intervals of a stationary, homoscedastic GP are too narrow on re-bends
+    // inside the loaded range (whose residual depends on the history the inputs [x, u] do
+    // not hold) and too wide on first bends: the calibration widens them to the spread the
+    // training sequences show when each is left out, and must cover the stated 95 % within
+    // [90, 98] %.
+    assert!(
+        scale > 1.0,
+        "the committed GP's intervals are too narrow: {scale}"
+    );
+    assert!(calibrated > raw);
+    assert!(
+        (0.90..=0.98).contains(&calibrated),
+        "calibrated coverage {:.1} % of {} held-out bends is outside [90, 98] %",
+        100.0 * calibrated,
+        held.rows.len()
+    );
+}
+
+/// The chance controllers whose stated risk is checked: the GP-based ones. Gardiner's model
+/// overestimates the pivot gripper's springback, so `gardiner-chance` states far less risk than
+/// it takes (measured with this test's loop: 951 of 2,831 bends stated at 0.5-2 % overbent;
+/// the README's evaluation has it at 33 % overbent): a known limit of that baseline, not a
+/// guarantee it makes good.
+const RELIABLE: [&str; 3] = ["gp-chance", "gp-chance-online", "gph-chance"];
+
+/// Every bend of `runs` webbings bent by `id` to targets in [10, 30] deg: (stated overbend
+/// probability, overbent). Each webbing's springback differs from the nominal by the 10 %
+/// spread the controller assumes (through the yield stress, to which the springback is
+/// proportional to first order), and every angle is measured with the paper's sensor.
+fn bends_of(
+    id: ControllerId,
+    models: &Models<'_>,
+    plant: PlantConfig,
+    runs: usize,
+) -> Vec<(f64, bool)> {
+    let noise = Normal::new(0.0f64, 0.08f64.to_radians()).unwrap();
+    let spread = Normal::new(1.0f64, 0.10).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2026);
+    let mut bends = Vec::new();
+    for _ in 0..runs {
+        let target = (10.0 + 20.0 * rand::Rng::random::<f64>(&mut rng)).to_radians();
+        let band = Band {
+            target,
+            tolerance: 0.65f64.to_radians(),
+            u_max: 30f64.to_radians(),
+            max_bends: 5,
+        };
+        let mut cfg = plant;
+        cfg.material.yield_stress *= spread.sample(&mut rng).clamp(0.6, 1.4);
+        let mut plant = BendingPlant::new(cfg).unwrap();
+        let mut ctl = AnyController::new(id, models, &band).unwrap();
+        let mut xm = noise.sample(&mut rng);
+        for _ in 0..band.max_bends {
+            if (xm - target).abs() <= band.tolerance {
+                break;
+            }
+            let c = ctl.choose(xm, &band).unwrap();
+            if c.u <= 0.0 {
+                break;
+            }
+            let p = c.p_overbend.expect("a chance controller states its risk");
+            let x = plant.bend(c.u).unwrap().x_after;
+            bends.push((p, x > target + band.tolerance));
+            let next = x + noise.sample(&mut rng);
+            ctl.observe(xm, c.u, next).unwrap();
+            xm = next;
+        }
+    }
+    bends
+}
+
+#[test]
+fn stated_overbend_probabilities_match_the_fe_plants_frequency() {
+    let (data, gp) = control_gp();
+    let h = data.histories().unwrap();
+    let mut opts = GpEnhanced::default_options(GpEnhanced::DEFAULT_SEED);
+    opts.restarts = GpEnhanced::DEFAULT_RESTARTS;
+    let g = mpc::Gardiner::new(data.c).unwrap();
+    let gph =
+        GpEnhanced::train_history(g, &data.samples(), &h, GpEnhanced::history_kernel(), &opts)
+            .unwrap();
+    let models = Models {
+        gp: Some(&gp),
+        gp_history: Some(&gph),
+        ..Models::gardiner(g)
+    };
+    let edges = [0.0, 1e-3, 5e-3, 2e-2, 1.0 + 1e-12];
+    let mut failed = Vec::new();
+    for name in RELIABLE {
+        let bends = bends_of(name.parse().unwrap(), &models, data.plant, 3000);
+        println!("{name}: stated p_overbend bin | bends | mean stated | observed | Wilson 95 %");
+        let mut checked = 0;
+        for w in edges.windows(2) {
+            let bin: Vec<_> = bends.iter().filter(|b| b.0 >= w[0] && b.0 < w[1]).collect();
+            let n = bin.len();
+            if n == 0 {
+                continue;
+            }
+            let k = bin.iter().filter(|b| b.1).count();
+            let stated = bin.iter().map(|b| b.0).sum::<f64>() / n as f64;
+            let ci = wilson95(k, n);
+            println!(
+                "  [{:.3}, {:.3}) | {n} | {stated:.4} | {k} ({:.4}) | [{:.4}, {:.4}]",
+                w[0],
+                w[1],
+                k as f64 / n as f64,
+                ci[0],
+                ci[1]
+            );
+            // A bin of fewer than 100 bends says little either way.
+            if n >= 100 {
+                checked += 1;
+                if !(ci[0]..=ci[1]).contains(&stated) {
+                    failed.push(format!(
+                        "{name}: bin [{}, {}): stated {stated:.4}, observed {k} of {n} \
+                         (Wilson 95 % [{:.4}, {:.4}])",
+                        w[0], w[1], ci[0], ci[1]
+                    ));
+                }
+            }
+        }
+        assert!(
+            checked >= 2,
+            "{name}: only {checked} bins with 100 bends or more"
+        );
+    }
+    assert!(failed.is_empty(), "{}", failed.join("\n"));
+}

@@ -9,7 +9,8 @@ use std::process::Command;
 use datagen::checkpoint::{CHECKPOINT_FILE, FAULT_ABORT_AFTER};
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("springback-ckpt-{name}-{}", std::process::id()));
+    let d = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("springback-ckpt-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d

@@ -8,7 +8,8 @@ use std::process::Command;
 
 #[test]
 fn the_job_array_run_task_by_task_equals_a_local_run() {
-    let d = std::env::temp_dir().join(format!("springback-slurm-{}", std::process::id()));
+    let d = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("springback-slurm-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     let (job, local) = (d.join("job"), d.join("local"));
     let common = ["--samples", "40", "--seed", "7", "--gripper", "free"];
@@ -58,7 +59,8 @@ fn the_job_array_run_task_by_task_equals_a_local_run() {
 
 #[test]
 fn flags_the_array_sets_are_refused_and_shards_are_checked() {
-    let d = std::env::temp_dir().join(format!("springback-slurm-bad-{}", std::process::id()));
+    let d = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("springback-slurm-bad-{}", std::process::id()));
     let dir = d.to_str().unwrap();
     for (extra, flag) in [
         (vec!["--shard", "1/2"], "--shard"),

@@ -57,7 +57,8 @@ fn bend_on_the_solid_backend_is_the_solid_plant() {
 #[test]
 fn a_solid_dataset_records_its_backend_and_does_not_depend_on_the_thread_count() {
     require_ccx();
-    let root = std::env::temp_dir().join(format!("springback-solid-gen-{}", std::process::id()));
+    let root = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("springback-solid-gen-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
     let run = |threads: &str| {
         let out = root.join(format!("t{threads}"));

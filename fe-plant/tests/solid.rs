@@ -312,7 +312,8 @@ fn a_failing_solver_is_an_error_naming_the_phase_and_the_plant_keeps_its_state()
     use std::os::unix::fs::PermissionsExt;
     // A stand-in for ccx that reports a version, then fails every run the way CalculiX
     // reports a diverged increment (on stdout, with exit code 0).
-    let dir = std::env::temp_dir().join(format!("springback-fake-ccx-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("springback-fake-ccx-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let fake = dir.join("ccx");
     std::fs::write(
@@ -355,7 +356,8 @@ fn a_failing_solver_is_an_error_naming_the_phase_and_the_plant_keeps_its_state()
 #[test]
 fn a_solver_past_its_time_limit_is_stopped_and_the_bend_fails() {
     use std::os::unix::fs::PermissionsExt;
-    let dir = std::env::temp_dir().join(format!("springback-slow-ccx-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("springback-slow-ccx-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let fake = dir.join("ccx");
     std::fs::write(

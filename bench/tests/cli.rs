@@ -1095,8 +1095,8 @@ fn eval_aggregates_are_what_eval_runs_csv_holds() {
     let tol = v["eval"]["tolerance_deg"].as_f64().unwrap();
     // (controller, batch, target, start, noise) -> run -> [(x_true, x_measured, u)]
     type Key = (String, String, String, String, String);
-    let mut runs: std::collections::BTreeMap<Key, Vec<Vec<(f64, f64, Option<f64>)>>> =
-        Default::default();
+    type Bend = (f64, f64, Option<f64>);
+    let mut runs: std::collections::BTreeMap<Key, Vec<Vec<Bend>>> = Default::default();
     let mut rdr = csv::Reader::from_path(figs.join("eval_runs.csv")).unwrap();
     for rec in rdr.records() {
         let r = rec.unwrap();
@@ -1145,7 +1145,7 @@ fn eval_aggregates_are_what_eval_runs_csv_holds() {
             0,
             "{at}: the grid is inside the plant's range"
         );
-        let last = |r: &[(f64, f64, Option<f64>)]| *r.last().unwrap();
+        let last = |r: &[Bend]| *r.last().unwrap();
         let over = rs
             .iter()
             .filter(|r| r.iter().any(|b| b.0 > target + tol))

@@ -40,6 +40,7 @@ use crate::optim::{cauchy_step, minimize_box, Termination};
 use crate::simd;
 
 mod fit;
+pub(crate) use fit::column_stats;
 mod likelihood;
 mod persist;
 mod predict;

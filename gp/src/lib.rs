@@ -23,9 +23,11 @@ pub mod gpr;
 pub mod kernel;
 pub mod optim;
 mod simd;
+pub mod sparse;
 
 pub use covariance::{Compiled, ScaledRbf, Slot};
 pub use error::GpError;
 pub use gpr::{normal_quantile, FitReport, GaussianProcess, GpOptions, Prediction, StartReport};
 pub use kernel::{Hyper, Kernel};
 pub use optim::Termination;
+pub use sparse::{SparseGp, SparseOptions, SparseReport};

@@ -317,7 +317,7 @@ impl GaussianProcess {
     }
 }
 
-pub(super) fn column_stats(x: &[f64], dim: usize) -> (Vec<f64>, Vec<f64>) {
+pub(crate) fn column_stats(x: &[f64], dim: usize) -> (Vec<f64>, Vec<f64>) {
     let n = x.len() / dim;
     let mut mean = vec![0.0; dim];
     let mut std = vec![0.0; dim];

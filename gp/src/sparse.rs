@@ -1,0 +1,815 @@
+//! Sparse GP regression: the variational free energy of Titsias (2009, "Variational learning of
+//! inducing variables in sparse Gaussian processes", AISTATS), the collapsed bound known as
+//! VFE or SGPR, with `m` inducing inputs `Z` for `n` training points.
+//!
+//! The kernel is the exact GP's ([`Kernel`]): a latent covariance `k` plus a white-noise term,
+//! whose variance `s2` is the likelihood's noise (`beta = 1 / s2`). With `Kuu = k(Z, Z) +
+//! jitter I = L L^T`, `Kuf = k(Z, X)`, `A = L^-1 Kuf`, `C = A A^T`, `B = I + beta C = L_B L_B^T`
+//! and `c = L_B^-1 A y`:
+//!
+//! ```text
+//! F = log N(y | 0, Qff + s2 I) - beta/2 tr(Kff - Qff),          Qff = Kfu Kuu^-1 Kuf
+//!   = -1/2 ln|B| + n/2 ln beta - 1/2 (beta y'y - beta^2 c'c) - n/2 ln 2pi
+//!     - beta/2 (sum_i k(x_i, x_i) - tr C)
+//! ```
+//!
+//! `F <= log p(y)` of the exact GP with the same hyperparameters, with equality when `Z = X`
+//! (and the jitters agree). Its gradient with respect to the log-hyperparameters goes through
+//! the adjoints of the kernel matrices: with `P = Kuu + beta Kuf Kfu = L B L^T`,
+//! `v = P^-1 Kuf y` and `r = y - beta Kfu v`,
+//!
+//! ```text
+//! dF/dKuu = L^-T [(I - B^-1)/2 - beta C/2] L^-1 - beta^2/2 v v'
+//! dF/dKuf = beta L^-T (I - B^-1) A + beta^2 v r'
+//! dF/dk(x_i, x_i) = -beta/2
+//! dF/dbeta = n/(2 beta) - tr(B^-1 C)/2 - (y'y - 2 beta c'c + beta^2 |Kfu v|^2)/2
+//!            - (sum_i k(x_i, x_i) - tr C)/2
+//! ```
+//!
+//! contracted with the kernel's own derivatives ([`Kernel::eval_grad`]). The optimal
+//! variational posterior gives the predictions, `mean(x*) = beta k*' P^-1 Kuf y` (O(m) per
+//! point with the weights kept) and `var(x*) = k** - |L^-1 k*|^2 + |L_P^-1 k*|^2` with
+//! `L_P = L L_B` the factor of `P` (O(m^2)). A new observation adds `beta k k'` to `P` and
+//! `k y` to `Kuf y`: a rank-one update of `L_P`, O(m^2), with the hyperparameters kept.
+//!
+//! Inducing inputs: all training inputs when `m >= n`, else k-means (k-means++ seeding from
+//! the options' seed, then Lloyd's iterations) on the normalised inputs; or given.
+
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
+use faer::{Accum, Mat, Par, Side};
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::error::GpError;
+use crate::kernel::Kernel;
+use crate::optim::{cauchy_step, minimize_box, Termination};
+
+/// Fitting options of the sparse GP.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SparseOptions {
+    /// Inducing inputs `m` (all training inputs when `m >= n`).
+    pub inducing: usize,
+    /// Maximise the bound over the hyperparameters (else keep the kernel's values).
+    pub optimize: bool,
+    /// Random restarts after the first start (log-uniform inside the bounds).
+    pub restarts: usize,
+    /// Seed of the restarts and of the k-means seeding.
+    pub seed: u64,
+    /// Normalise inputs to zero mean and unit variance per dimension.
+    pub normalize_x: bool,
+    /// Normalise targets to zero mean and unit variance.
+    pub normalize_y: bool,
+    /// Jitter on the diagonal of `Kuu` (normalised units).
+    pub jitter: f64,
+    /// Lloyd iterations of the k-means initialisation.
+    pub kmeans_iterations: usize,
+    /// Optimiser iteration limit per start.
+    pub max_iter: usize,
+    /// Projected-gradient tolerance of the optimiser.
+    pub gtol: f64,
+    /// Relative-decrease tolerance of the optimiser.
+    pub ftol: f64,
+}
+
+impl Default for SparseOptions {
+    /// 128 inducing inputs, 10 restarts, seed 0, normalised inputs and targets, jitter 1e-6,
+    /// 25 Lloyd iterations, the exact GP's optimiser settings.
+    fn default() -> Self {
+        Self {
+            inducing: 128,
+            optimize: true,
+            restarts: 10,
+            seed: 0,
+            normalize_x: true,
+            normalize_y: true,
+            jitter: 1e-6,
+            kmeans_iterations: 25,
+            max_iter: 200,
+            gtol: 1e-5,
+            ftol: 1e7 * f64::EPSILON,
+        }
+    }
+}
+
+/// A fitted sparse GP (VFE): the inducing inputs, the factors of `Kuu` and `P`, and the
+/// prediction weights, in normalised units; predictions in raw units.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SparseGp {
+    kernel: Kernel,
+    options: SparseOptions,
+    dim: usize,
+    /// Training points seen (fit and online updates).
+    n: usize,
+    x_mean: Vec<f64>,
+    x_std: Vec<f64>,
+    y_mean: f64,
+    y_std: f64,
+    /// Normalised inducing inputs, row-major `m x dim`.
+    z: Vec<f64>,
+    /// `L` of `Kuu = L L^T`, column-major `m x m` (lower triangle).
+    l_uu: Vec<f64>,
+    /// `L_P` of `P = Kuu + beta Kuf Kfu`, column-major `m x m` (lower triangle).
+    l_p: Vec<f64>,
+    /// `Kuf y` (normalised targets).
+    b: Vec<f64>,
+    /// The mean's weights `beta P^-1 Kuf y`.
+    w: Vec<f64>,
+    /// The noise variance `s2` (normalised units).
+    noise: f64,
+    /// The bound at the fit (`None` after an online update).
+    bound: Option<f64>,
+    /// The search's report (not saved).
+    #[serde(skip)]
+    report: SparseReport,
+}
+
+/// How the bound's maximisation went: per start, its bound and termination.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SparseReport {
+    /// Bound at the end of each start (`-inf` where the start failed).
+    pub bounds: Vec<f64>,
+    /// Why each start stopped (`None`: no search).
+    pub terminations: Vec<Option<Termination>>,
+    /// The winning start.
+    pub best: Option<usize>,
+}
+
+/// A column-major `m x m` buffer as a faer matrix.
+fn to_mat(v: &[f64], m: usize) -> Mat<f64> {
+    Mat::from_fn(m, m, |i, j| v[j * m + i])
+}
+
+fn from_mat(a: &Mat<f64>) -> Vec<f64> {
+    let m = a.nrows();
+    (0..m * m).map(|k| a[(k % m, k / m)]).collect()
+}
+
+/// The noise variance of `kernel` (its white-noise part: `k(x, x)` of a training point less
+/// that of a test point) and its gradient with respect to the free log-hyperparameters.
+fn noise_of(kernel: &Kernel, x: &[f64]) -> (f64, Vec<f64>) {
+    let p = kernel.n_free();
+    let (mut gs, mut gd) = (vec![0.0; p], vec![0.0; p]);
+    let s = kernel.eval_grad(x, x, true, &mut gs) - kernel.eval_grad(x, x, false, &mut gd);
+    (s, gs.iter().zip(&gd).map(|(a, b)| a - b).collect())
+}
+
+/// The normalised data of one fit.
+struct Data<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    z: &'a [f64],
+    dim: usize,
+    jitter: f64,
+}
+
+/// The factors at one kernel: what the bound, its gradient and the posterior need.
+struct Factors {
+    l: Mat<f64>,
+    lb: Mat<f64>,
+    a: Mat<f64>,
+    c: Mat<f64>,
+    cvec: Mat<f64>,
+    beta: f64,
+    bound: f64,
+}
+
+impl Data<'_> {
+    fn n(&self) -> usize {
+        self.y.len()
+    }
+    fn m(&self) -> usize {
+        self.z.len() / self.dim
+    }
+    fn xi(&self, i: usize) -> &[f64] {
+        &self.x[i * self.dim..(i + 1) * self.dim]
+    }
+    fn za(&self, a: usize) -> &[f64] {
+        &self.z[a * self.dim..(a + 1) * self.dim]
+    }
+
+    /// `Kuf`, `m x n`.
+    fn kuf(&self, kernel: &Kernel) -> Mat<f64> {
+        Mat::from_fn(self.m(), self.n(), |a, i| {
+            kernel.eval(self.za(a), self.xi(i), false)
+        })
+    }
+
+    /// The bound and its factors, or `None` where a factorisation fails or the noise is not
+    /// positive.
+    fn factors(&self, kernel: &Kernel) -> Option<Factors> {
+        let (n, m) = (self.n(), self.m());
+        let (s2, _) = noise_of(kernel, self.xi(0));
+        if !(s2.is_finite() && s2 > 0.0) {
+            return None;
+        }
+        let beta = 1.0 / s2;
+        let mut kuu = Mat::from_fn(m, m, |a, b| kernel.eval(self.za(a), self.za(b), false));
+        for a in 0..m {
+            kuu[(a, a)] += self.jitter;
+        }
+        let l = kuu.llt(Side::Lower).ok()?.L().to_owned();
+        let mut a = self.kuf(kernel);
+        solve_lower_triangular_in_place(l.as_ref(), a.as_mut(), Par::Seq);
+        let mut c = Mat::<f64>::zeros(m, m);
+        faer::linalg::matmul::matmul(
+            c.as_mut(),
+            Accum::Replace,
+            a.as_ref(),
+            a.transpose(),
+            1.0,
+            Par::Seq,
+        );
+        let bm = Mat::from_fn(m, m, |i, j| {
+            beta * c[(i, j)] + if i == j { 1.0 } else { 0.0 }
+        });
+        let lb = bm.llt(Side::Lower).ok()?.L().to_owned();
+        let ycol = Mat::from_fn(n, 1, |i, _| self.y[i]);
+        let mut cvec = &a * &ycol;
+        solve_lower_triangular_in_place(lb.as_ref(), cvec.as_mut(), Par::Seq);
+        let yty: f64 = self.y.iter().map(|v| v * v).sum();
+        let ctc: f64 = (0..m).map(|i| cvec[(i, 0)].powi(2)).sum();
+        let tr_c: f64 = (0..m).map(|i| c[(i, i)]).sum();
+        let kff: f64 = (0..n)
+            .map(|i| kernel.eval(self.xi(i), self.xi(i), false))
+            .sum();
+        let log_det_b: f64 = 2.0 * (0..m).map(|i| lb[(i, i)].ln()).sum::<f64>();
+        let nf = n as f64;
+        let bound = -0.5 * log_det_b + 0.5 * nf * beta.ln()
+            - 0.5 * (beta * yty - beta * beta * ctc)
+            - 0.5 * nf * (2.0 * std::f64::consts::PI).ln()
+            - 0.5 * beta * (kff - tr_c);
+        bound.is_finite().then_some(Factors {
+            l,
+            lb,
+            a,
+            c,
+            cvec,
+            beta,
+            bound,
+        })
+    }
+
+    /// `-F` and, with a buffer, its gradient with respect to the kernel's free
+    /// log-hyperparameters; `None` where the bound cannot be evaluated.
+    fn neg_bound(&self, kernel: &Kernel, grad: Option<&mut [f64]>) -> Option<f64> {
+        let f = self.factors(kernel)?;
+        let Some(grad) = grad else {
+            return Some(-f.bound);
+        };
+        let (n, m, p) = (self.n(), self.m(), kernel.n_free());
+        let beta = f.beta;
+        // v = L^-T L_B^-T c.
+        let mut v = f.cvec.clone();
+        solve_upper_triangular_in_place(f.lb.transpose(), v.as_mut(), Par::Seq);
+        solve_upper_triangular_in_place(f.l.transpose(), v.as_mut(), Par::Seq);
+        // B^-1 from its factor.
+        let mut binv = Mat::<f64>::identity(m, m);
+        solve_lower_triangular_in_place(f.lb.as_ref(), binv.as_mut(), Par::Seq);
+        solve_upper_triangular_in_place(f.lb.transpose(), binv.as_mut(), Par::Seq);
+        // dF/dKuu = L^-T inner L^-1 - beta^2/2 v v'.
+        let inner = Mat::from_fn(m, m, |i, j| {
+            0.5 * ((if i == j { 1.0 } else { 0.0 }) - binv[(i, j)]) - 0.5 * beta * f.c[(i, j)]
+        });
+        let mut t = inner;
+        // t <- L^-T t L^-1: solve L^T X = t, then X L = ... (X L^-1 = (L^-T X^T)^T).
+        solve_upper_triangular_in_place(f.l.transpose(), t.as_mut(), Par::Seq);
+        let mut tt = t.transpose().to_owned();
+        solve_upper_triangular_in_place(f.l.transpose(), tt.as_mut(), Par::Seq);
+        let s_uu = Mat::from_fn(m, m, |i, j| {
+            0.5 * (tt[(i, j)] + tt[(j, i)]) - 0.5 * beta * beta * v[(i, 0)] * v[(j, 0)]
+        });
+        // dF/dKuf = beta L^-T (I - B^-1) A + beta^2 v r'.
+        let i_binv = Mat::from_fn(m, m, |i, j| (if i == j { 1.0 } else { 0.0 }) - binv[(i, j)]);
+        let mut s_uf = &i_binv * &f.a;
+        solve_upper_triangular_in_place(f.l.transpose(), s_uf.as_mut(), Par::Seq);
+        let kuf = self.kuf(kernel);
+        let kfu_v = kuf.transpose() * &v;
+        for i in 0..n {
+            let r = self.y[i] - beta * kfu_v[(i, 0)];
+            for a in 0..m {
+                s_uf[(a, i)] = beta * s_uf[(a, i)] + beta * beta * v[(a, 0)] * r;
+            }
+        }
+        // dF/dbeta.
+        let yty: f64 = self.y.iter().map(|v| v * v).sum();
+        let ctc: f64 = (0..m).map(|i| f.cvec[(i, 0)].powi(2)).sum();
+        let tr_c: f64 = (0..m).map(|i| f.c[(i, i)]).sum();
+        let tr_binv_c: f64 = (0..m)
+            .map(|i| (0..m).map(|j| binv[(i, j)] * f.c[(j, i)]).sum::<f64>())
+            .sum();
+        let kfu_v2: f64 = (0..n).map(|i| kfu_v[(i, 0)].powi(2)).sum();
+        let mut kff = 0.0;
+        let mut dkff = vec![0.0; p];
+        let mut g = vec![0.0; p];
+        for i in 0..n {
+            kff += kernel.eval_grad(self.xi(i), self.xi(i), false, &mut g);
+            for (d, gj) in dkff.iter_mut().zip(&g) {
+                *d += gj;
+            }
+        }
+        let nf = n as f64;
+        let df_dbeta = 0.5 * nf / beta
+            - 0.5 * tr_binv_c
+            - 0.5 * (yty - 2.0 * beta * ctc + beta * beta * kfu_v2)
+            - 0.5 * (kff - tr_c);
+        // Contractions with the kernel's derivatives.
+        let mut df = vec![0.0; p];
+        for a in 0..m {
+            for b in 0..=a {
+                kernel.eval_grad(self.za(a), self.za(b), false, &mut g);
+                let w = if a == b {
+                    s_uu[(a, a)]
+                } else {
+                    2.0 * s_uu[(a, b)]
+                };
+                for (d, gj) in df.iter_mut().zip(&g) {
+                    *d += w * gj;
+                }
+            }
+        }
+        for i in 0..n {
+            for a in 0..m {
+                kernel.eval_grad(self.za(a), self.xi(i), false, &mut g);
+                let w = s_uf[(a, i)];
+                for (d, gj) in df.iter_mut().zip(&g) {
+                    *d += w * gj;
+                }
+            }
+        }
+        let (_, ds2) = noise_of(kernel, self.xi(0));
+        for j in 0..p {
+            df[j] += -0.5 * beta * dkff[j] - df_dbeta * beta * beta * ds2[j];
+        }
+        for (o, d) in grad.iter_mut().zip(&df) {
+            *o = -d;
+        }
+        Some(-f.bound)
+    }
+}
+
+/// A value the optimiser backs away from.
+const BAD: f64 = 1e300;
+
+/// k-means on the rows of `x` (`n x dim`, row-major): k-means++ seeding from `ChaCha8(seed)`,
+/// then `iterations` Lloyd steps (an empty cluster keeps its centre). Returns `k x dim`.
+fn kmeans(x: &[f64], dim: usize, k: usize, seed: u64, iterations: usize) -> Vec<f64> {
+    let n = x.len() / dim;
+    let row = |i: usize| &x[i * dim..(i + 1) * dim];
+    let d2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum::<f64>();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut centres: Vec<f64> = row(rng.random_range(0..n)).to_vec();
+    let mut best: Vec<f64> = (0..n).map(|i| d2(row(i), &centres[..dim])).collect();
+    while centres.len() < k * dim {
+        let total: f64 = best.iter().sum();
+        let pick = if total > 0.0 {
+            let mut t = rng.random::<f64>() * total;
+            let mut pick = n - 1;
+            for (i, b) in best.iter().enumerate() {
+                if t < *b {
+                    pick = i;
+                    break;
+                }
+                t -= b;
+            }
+            pick
+        } else {
+            rng.random_range(0..n)
+        };
+        let c = row(pick).to_vec();
+        for (i, b) in best.iter_mut().enumerate() {
+            *b = b.min(d2(row(i), &c));
+        }
+        centres.extend(c);
+    }
+    let mut assign = vec![0usize; n];
+    for _ in 0..iterations {
+        for (i, a) in assign.iter_mut().enumerate() {
+            let r = row(i);
+            let mut bd = f64::INFINITY;
+            for c in 0..k {
+                let d = d2(r, &centres[c * dim..(c + 1) * dim]);
+                if d < bd {
+                    bd = d;
+                    *a = c;
+                }
+            }
+        }
+        let mut sum = vec![0.0; k * dim];
+        let mut count = vec![0usize; k];
+        for (i, &a) in assign.iter().enumerate() {
+            count[a] += 1;
+            for d in 0..dim {
+                sum[a * dim + d] += row(i)[d];
+            }
+        }
+        for c in 0..k {
+            if count[c] > 0 {
+                for d in 0..dim {
+                    centres[c * dim + d] = sum[c * dim + d] / count[c] as f64;
+                }
+            }
+        }
+    }
+    centres
+}
+
+impl SparseGp {
+    /// Fits the sparse GP of `kernel` (a latent covariance plus a white-noise term) to the
+    /// `n` points `x` (row-major `n x dim`) and targets `y`: the inducing inputs as the module
+    /// describes (or `inducing`, raw units, row-major `m x dim`, when given), then the bound
+    /// maximised over the kernel's free log-hyperparameters from its own values and
+    /// `restarts` seeded starts; the best bound wins (in start order, so the result does not
+    /// depend on the thread count).
+    pub fn fit(
+        kernel: Kernel,
+        x: &[f64],
+        dim: usize,
+        y: &[f64],
+        inducing: Option<&[f64]>,
+        opts: &SparseOptions,
+    ) -> Result<Self, GpError> {
+        kernel.validate().map_err(GpError::Kernel)?;
+        let n = y.len();
+        if n == 0 {
+            return Err(GpError::EmptyData);
+        }
+        if dim == 0 || x.len() != n * dim {
+            return Err(GpError::ShapeMismatch {
+                inputs: x.len(),
+                dim,
+                targets: n,
+            });
+        }
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(GpError::NonFinite {
+                what: "inputs",
+                row: i / dim,
+            });
+        }
+        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+            return Err(GpError::NonFinite {
+                what: "targets",
+                row: i,
+            });
+        }
+        if !(opts.jitter.is_finite() && opts.jitter >= 0.0) || opts.inducing == 0 {
+            return Err(GpError::Options(format!(
+                "inducing inputs must be >= 1 (got {}) and the jitter finite and >= 0 (got {})",
+                opts.inducing, opts.jitter
+            )));
+        }
+        let (s2, _) = noise_of(&kernel, &x[..dim]);
+        if s2.is_nan() || s2 <= 0.0 {
+            return Err(GpError::Kernel(
+                "the sparse GP needs a white-noise term (its likelihood's noise variance)".into(),
+            ));
+        }
+        let (x_mean, x_std) = if opts.normalize_x {
+            crate::gpr::column_stats(x, dim)
+        } else {
+            (vec![0.0; dim], vec![1.0; dim])
+        };
+        let (y_mean, y_std) = if opts.normalize_y {
+            let mean = y.iter().sum::<f64>() / n as f64;
+            let var = y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
+            (mean, if var > 0.0 { var.sqrt() } else { 1.0 })
+        } else {
+            (0.0, 1.0)
+        };
+        let norm =
+            |r: &[f64]| -> Vec<f64> { (0..dim).map(|d| (r[d] - x_mean[d]) / x_std[d]).collect() };
+        let xn: Vec<f64> = x.chunks(dim).flat_map(norm).collect();
+        let yn: Vec<f64> = y.iter().map(|v| (v - y_mean) / y_std).collect();
+        let z: Vec<f64> = match inducing {
+            Some(zr) => {
+                if zr.is_empty() || zr.len() % dim != 0 {
+                    return Err(GpError::Options(format!(
+                        "{} inducing values do not form rows of dimension {dim}",
+                        zr.len()
+                    )));
+                }
+                if let Some(i) = zr.iter().position(|v| !v.is_finite()) {
+                    return Err(GpError::NonFinite {
+                        what: "inducing inputs",
+                        row: i / dim,
+                    });
+                }
+                zr.chunks(dim).flat_map(norm).collect()
+            }
+            None if opts.inducing >= n => xn.clone(),
+            None => kmeans(&xn, dim, opts.inducing, opts.seed, opts.kmeans_iterations),
+        };
+        let data = Data {
+            x: &xn,
+            y: &yn,
+            z: &z,
+            dim,
+            jitter: opts.jitter,
+        };
+        let (kernel, report) = if opts.optimize && kernel.n_free() > 0 {
+            optimise(kernel, &data, opts)
+        } else {
+            (kernel, SparseReport::default())
+        };
+        let f = data.factors(&kernel).ok_or(GpError::NotPositiveDefinite {
+            jitter: opts.jitter,
+        })?;
+        let m = data.m();
+        let lp = &f.l * &f.lb;
+        let kuf = data.kuf(&kernel);
+        let ycol = Mat::from_fn(n, 1, |i, _| yn[i]);
+        let b = &kuf * &ycol;
+        let (noise, _) = noise_of(&kernel, &xn[..dim]);
+        let mut gp = Self {
+            kernel,
+            options: opts.clone(),
+            dim,
+            n,
+            x_mean,
+            x_std,
+            y_mean,
+            y_std,
+            z,
+            l_uu: from_mat(&f.l),
+            l_p: from_mat(&lp),
+            b: (0..m).map(|i| b[(i, 0)]).collect(),
+            w: Vec::new(),
+            noise,
+            bound: Some(f.bound),
+            report,
+        };
+        gp.update_weights();
+        Ok(gp)
+    }
+
+    /// `w = beta P^-1 b` through `L_P`.
+    fn update_weights(&mut self) {
+        let m = self.b.len();
+        let lp = to_mat(&self.l_p, m);
+        let mut w = Mat::from_fn(m, 1, |i, _| self.b[i]);
+        solve_lower_triangular_in_place(lp.as_ref(), w.as_mut(), Par::Seq);
+        solve_upper_triangular_in_place(lp.transpose(), w.as_mut(), Par::Seq);
+        self.w = (0..m).map(|i| w[(i, 0)] / self.noise).collect();
+    }
+
+    fn normalise(&self, x: &[f64]) -> Vec<f64> {
+        (0..self.dim)
+            .map(|d| (x[d] - self.x_mean[d]) / self.x_std[d])
+            .collect()
+    }
+
+    fn check(&self, x: &[f64]) -> Result<(), GpError> {
+        if x.len() != self.dim {
+            return Err(GpError::ShapeMismatch {
+                inputs: x.len(),
+                dim: self.dim,
+                targets: 1,
+            });
+        }
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(GpError::NonFinite {
+                what: "inputs",
+                row: 0,
+            });
+        }
+        Ok(())
+    }
+
+    /// `k(Z, x)` of a normalised point.
+    fn k_u(&self, xn: &[f64]) -> Vec<f64> {
+        self.z
+            .chunks(self.dim)
+            .map(|za| self.kernel.eval(za, xn, false))
+            .collect()
+    }
+
+    /// The posterior mean at `x` (raw units), O(m).
+    pub fn predict_mean(&self, x: &[f64]) -> Result<f64, GpError> {
+        self.check(x)?;
+        let k = self.k_u(&self.normalise(x));
+        let mean: f64 = k.iter().zip(&self.w).map(|(a, b)| a * b).sum();
+        Ok(self.y_mean + self.y_std * mean)
+    }
+
+    /// The posterior mean and the latent variance at `x` (raw units, white noise excluded),
+    /// O(m^2): `k** - |L^-1 k*|^2 + |L_P^-1 k*|^2`.
+    pub fn predict_mean_var(&self, x: &[f64]) -> Result<(f64, f64), GpError> {
+        self.check(x)?;
+        let xn = self.normalise(x);
+        let k = self.k_u(&xn);
+        let m = k.len();
+        let mean: f64 = k.iter().zip(&self.w).map(|(a, b)| a * b).sum();
+        let solve = |l: &[f64]| {
+            let lm = to_mat(l, m);
+            let mut v = Mat::from_fn(m, 1, |i, _| k[i]);
+            solve_lower_triangular_in_place(lm.as_ref(), v.as_mut(), Par::Seq);
+            (0..m).map(|i| v[(i, 0)].powi(2)).sum::<f64>()
+        };
+        let var =
+            (self.kernel.eval(&xn, &xn, false) - solve(&self.l_uu) + solve(&self.l_p)).max(0.0);
+        Ok((
+            self.y_mean + self.y_std * mean,
+            self.y_std * self.y_std * var,
+        ))
+    }
+
+    /// The noise variance of an observation in raw units.
+    pub fn noise_variance(&self) -> f64 {
+        self.noise * self.y_std * self.y_std
+    }
+
+    /// Learns one observation `(x, y)` with the hyperparameters, the inducing inputs and the
+    /// normalisation kept: `P += beta k k'` by a rank-one update of its factor and
+    /// `Kuf y += k y`, O(m^2). Equals a fit on all the data with the same (fixed) settings.
+    pub fn add_observation(&mut self, x: &[f64], y: f64) -> Result<(), GpError> {
+        self.check(x)?;
+        if !y.is_finite() {
+            return Err(GpError::NonFinite {
+                what: "targets",
+                row: 0,
+            });
+        }
+        let k = self.k_u(&self.normalise(x));
+        let yn = (y - self.y_mean) / self.y_std;
+        let m = k.len();
+        // Rank-one Cholesky update of L_P with sqrt(beta) k (Golub & Van Loan, alg. 6.5.4
+        // in its column form).
+        let mut l = to_mat(&self.l_p, m);
+        let mut v: Vec<f64> = k.iter().map(|ki| ki / self.noise.sqrt()).collect();
+        for j in 0..m {
+            let ljj = l[(j, j)];
+            let r = (ljj * ljj + v[j] * v[j]).sqrt();
+            let (c, s) = (r / ljj, v[j] / ljj);
+            l[(j, j)] = r;
+            for i in j + 1..m {
+                l[(i, j)] = (l[(i, j)] + s * v[i]) / c;
+                v[i] = c * v[i] - s * l[(i, j)];
+            }
+        }
+        self.l_p = from_mat(&l);
+        for (bi, ki) in self.b.iter_mut().zip(&k) {
+            *bi += ki * yn;
+        }
+        self.n += 1;
+        self.bound = None;
+        self.update_weights();
+        Ok(())
+    }
+
+    /// The variational bound at the fit (normalised targets, as the exact GP's likelihood);
+    /// `None` after an online update.
+    pub fn bound(&self) -> Option<f64> {
+        self.bound
+    }
+
+    /// The fitted kernel.
+    pub fn kernel(&self) -> &Kernel {
+        &self.kernel
+    }
+
+    /// Inducing inputs `m`.
+    pub fn inducing(&self) -> usize {
+        self.b.len()
+    }
+
+    /// The inducing inputs in raw units, row-major `m x dim`.
+    pub fn inducing_inputs(&self) -> Vec<f64> {
+        self.z
+            .chunks(self.dim)
+            .flat_map(|r| {
+                (0..self.dim)
+                    .map(|d| r[d] * self.x_std[d] + self.x_mean[d])
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    }
+
+    /// Training points seen.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Never true for a fitted model.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Input dimension.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// How the search went.
+    pub fn report(&self) -> &SparseReport {
+        &self.report
+    }
+
+    /// The bound and its gradient with respect to the free log-hyperparameters `theta` of this
+    /// model's kernel, on new data `x`, `y` normalised as this model's and its inducing inputs
+    /// (for tests and studies of the bound).
+    pub fn bound_at(
+        &self,
+        theta: &[f64],
+        x: &[f64],
+        y: &[f64],
+    ) -> Result<(f64, Vec<f64>), GpError> {
+        let mut k = self.kernel.clone();
+        k.set_theta(theta)?;
+        let xn: Vec<f64> = x.chunks(self.dim).flat_map(|r| self.normalise(r)).collect();
+        let yn: Vec<f64> = y.iter().map(|v| (v - self.y_mean) / self.y_std).collect();
+        let data = Data {
+            x: &xn,
+            y: &yn,
+            z: &self.z,
+            dim: self.dim,
+            jitter: self.options.jitter,
+        };
+        let mut g = vec![0.0; k.n_free()];
+        let f = data
+            .neg_bound(&k, Some(&mut g))
+            .ok_or(GpError::NotPositiveDefinite {
+                jitter: self.options.jitter,
+            })?;
+        Ok((-f, g.iter().map(|v| -v).collect()))
+    }
+
+    /// Saves the model as JSON.
+    pub fn to_json(&self) -> Result<String, GpError> {
+        serde_json::to_string(self).map_err(|e| GpError::Io(e.to_string()))
+    }
+
+    /// Loads a model [`SparseGp::to_json`] wrote.
+    pub fn from_json(text: &str) -> Result<Self, GpError> {
+        let gp: Self = serde_json::from_str(text).map_err(|e| GpError::Io(e.to_string()))?;
+        let m = gp.b.len();
+        if gp.dim == 0
+            || gp.z.len() != m * gp.dim
+            || gp.l_uu.len() != m * m
+            || gp.l_p.len() != m * m
+            || gp.w.len() != m
+            || gp.x_mean.len() != gp.dim
+            || gp.x_std.len() != gp.dim
+        {
+            return Err(GpError::Io("sparse GP file: inconsistent sizes".into()));
+        }
+        Ok(gp)
+    }
+}
+
+/// Maximises the bound from the kernel's values and `restarts` seeded starts, in parallel;
+/// the best in start order wins.
+fn optimise(kernel: Kernel, data: &Data<'_>, opts: &SparseOptions) -> (Kernel, SparseReport) {
+    use rayon::prelude::*;
+    let bounds = kernel.log_bounds();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
+    let mut starts = vec![kernel.theta()];
+    for _ in 0..opts.restarts {
+        starts.push(
+            bounds
+                .iter()
+                .map(|&(lo, hi)| {
+                    if hi > lo {
+                        rng.random_range(lo..hi)
+                    } else {
+                        lo
+                    }
+                })
+                .collect(),
+        );
+    }
+    let results: Vec<(f64, Vec<f64>, Option<Termination>)> = starts
+        .par_iter()
+        .map(|s| {
+            let mut work = kernel.clone();
+            let mut f = |theta: &[f64], g: Option<&mut [f64]>| {
+                if work.set_theta(theta).is_err() {
+                    return BAD;
+                }
+                data.neg_bound(&work, g).unwrap_or(BAD)
+            };
+            let first = cauchy_step(&mut f, s, &bounds).map_or_else(|| s.clone(), |(x, _)| x);
+            let r = minimize_box(f, &first, &bounds, opts.max_iter, opts.gtol, opts.ftol);
+            (r.f, r.x, Some(r.termination))
+        })
+        .collect();
+    let mut report = SparseReport::default();
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    for (i, (f, theta, term)) in results.into_iter().enumerate() {
+        report
+            .bounds
+            .push(if f < BAD { -f } else { f64::NEG_INFINITY });
+        report.terminations.push(term);
+        if f < BAD && best.as_ref().is_none_or(|(bf, _)| f < *bf) {
+            best = Some((f, theta));
+            report.best = Some(i);
+        }
+    }
+    let mut out = kernel;
+    if let Some((_, theta)) = best {
+        let _ = out.set_theta(&theta);
+    }
+    (out, report)
+}

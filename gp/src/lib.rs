@@ -16,6 +16,7 @@
 //! assert!((gp.predict_mean(&[0.5]).unwrap() - 3f64.sin()).abs() < 1e-2);
 //! ```
 
+pub mod any;
 pub mod covariance;
 pub mod error;
 mod fastexp;
@@ -25,6 +26,7 @@ pub mod optim;
 mod simd;
 pub mod sparse;
 
+pub use any::AnyGp;
 pub use covariance::{Compiled, ScaledRbf, Slot};
 pub use error::GpError;
 pub use gpr::{normal_quantile, FitReport, GaussianProcess, GpOptions, Prediction, StartReport};

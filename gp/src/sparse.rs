@@ -103,6 +103,10 @@ pub struct SparseGp {
     dim: usize,
     /// Training points seen (fit and online updates).
     n: usize,
+    /// The raw training inputs (row-major `n x dim`, with every added observation).
+    x_raw: Vec<f64>,
+    /// The raw training targets.
+    y_raw: Vec<f64>,
     x_mean: Vec<f64>,
     x_std: Vec<f64>,
     y_mean: f64,
@@ -481,8 +485,6 @@ impl SparseGp {
         };
         let norm =
             |r: &[f64]| -> Vec<f64> { (0..dim).map(|d| (r[d] - x_mean[d]) / x_std[d]).collect() };
-        let xn: Vec<f64> = x.chunks(dim).flat_map(norm).collect();
-        let yn: Vec<f64> = y.iter().map(|v| (v - y_mean) / y_std).collect();
         let z: Vec<f64> = match inducing {
             Some(zr) => {
                 if zr.is_empty() || zr.len() % dim != 0 {
@@ -499,9 +501,36 @@ impl SparseGp {
                 }
                 zr.chunks(dim).flat_map(norm).collect()
             }
-            None if opts.inducing >= n => xn.clone(),
-            None => kmeans(&xn, dim, opts.inducing, opts.seed, opts.kmeans_iterations),
+            None if opts.inducing >= n => x.chunks(dim).flat_map(norm).collect(),
+            None => {
+                let xn: Vec<f64> = x.chunks(dim).flat_map(norm).collect();
+                kmeans(&xn, dim, opts.inducing, opts.seed, opts.kmeans_iterations)
+            }
         };
+        Self::fit_normalised(kernel, x, dim, y, z, (x_mean, x_std, y_mean, y_std), opts)
+    }
+
+    /// The fit on raw data `x`, `y` with the normalised inducing inputs `z` and the
+    /// normalisation `(x_mean, x_std, y_mean, y_std)` given.
+    fn fit_normalised(
+        kernel: Kernel,
+        x: &[f64],
+        dim: usize,
+        y: &[f64],
+        z: Vec<f64>,
+        (x_mean, x_std, y_mean, y_std): (Vec<f64>, Vec<f64>, f64, f64),
+        opts: &SparseOptions,
+    ) -> Result<Self, GpError> {
+        let n = y.len();
+        let xn: Vec<f64> = x
+            .chunks(dim)
+            .flat_map(|r| {
+                (0..dim)
+                    .map(|d| (r[d] - x_mean[d]) / x_std[d])
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let yn: Vec<f64> = y.iter().map(|v| (v - y_mean) / y_std).collect();
         let data = Data {
             x: &xn,
             y: &yn,
@@ -528,6 +557,8 @@ impl SparseGp {
             options: opts.clone(),
             dim,
             n,
+            x_raw: x.to_vec(),
+            y_raw: y.to_vec(),
             x_mean,
             x_std,
             y_mean,
@@ -654,9 +685,138 @@ impl SparseGp {
             *bi += ki * yn;
         }
         self.n += 1;
+        self.x_raw.extend_from_slice(x);
+        self.y_raw.push(y);
         self.bound = None;
         self.update_weights();
         Ok(())
+    }
+
+    /// The posterior mean at `x` and its input gradient written into `grad` (raw units),
+    /// `dm/dx = y_std sum_a w_a dk(x, z_a)/dx / x_std`, O(m).
+    pub fn predict_mean_grad(&self, x: &[f64], grad: &mut [f64]) -> Result<f64, GpError> {
+        self.check(x)?;
+        if grad.len() != self.dim {
+            return Err(GpError::ShapeMismatch {
+                inputs: grad.len(),
+                dim: self.dim,
+                targets: 1,
+            });
+        }
+        let xn = self.normalise(x);
+        grad.fill(0.0);
+        let mut mean = 0.0;
+        for (za, wa) in self.z.chunks(self.dim).zip(&self.w) {
+            mean += wa * self.kernel.eval(za, &xn, false);
+            self.kernel.add_grad_input(&xn, za, *wa, grad);
+        }
+        for (g, sd) in grad.iter_mut().zip(&self.x_std) {
+            *g *= self.y_std / sd;
+        }
+        Ok(self.y_mean + self.y_std * mean)
+    }
+
+    /// Mean, latent variance and their input gradients at `x` (raw units), O(m^2):
+    /// `dvar/dx = -2 (Kuu^-1 k*)' dk*/dx + 2 (P^-1 k*)' dk*/dx` (a stationary kernel's
+    /// `k(x, x)` does not move).
+    pub fn predict(&self, x: &[f64]) -> Result<crate::Prediction, GpError> {
+        self.check(x)?;
+        let xn = self.normalise(x);
+        let k = self.k_u(&xn);
+        let m = k.len();
+        let half = |l: &[f64]| {
+            let lm = to_mat(l, m);
+            let mut v = Mat::from_fn(m, 1, |i, _| k[i]);
+            solve_lower_triangular_in_place(lm.as_ref(), v.as_mut(), Par::Seq);
+            let q: f64 = (0..m).map(|i| v[(i, 0)].powi(2)).sum();
+            solve_upper_triangular_in_place(lm.transpose(), v.as_mut(), Par::Seq);
+            (q, (0..m).map(|i| v[(i, 0)]).collect::<Vec<f64>>())
+        };
+        let (q_uu, kuu_k) = half(&self.l_uu);
+        let (q_p, p_k) = half(&self.l_p);
+        let var = (self.kernel.eval(&xn, &xn, false) - q_uu + q_p).max(0.0);
+        let mut mg = vec![0.0; self.dim];
+        let mut vg = vec![0.0; self.dim];
+        let mut mean = 0.0;
+        for (a, za) in self.z.chunks(self.dim).enumerate() {
+            mean += self.w[a] * k[a];
+            self.kernel.add_grad_input(&xn, za, self.w[a], &mut mg);
+            self.kernel
+                .add_grad_input(&xn, za, 2.0 * (p_k[a] - kuu_k[a]), &mut vg);
+        }
+        let s2 = self.y_std * self.y_std;
+        Ok(crate::Prediction {
+            mean: self.y_mean + self.y_std * mean,
+            variance: s2 * var,
+            mean_grad: mg
+                .iter()
+                .zip(&self.x_std)
+                .map(|(g, sd)| g * self.y_std / sd)
+                .collect(),
+            variance_grad: vg
+                .iter()
+                .zip(&self.x_std)
+                .map(|(g, sd)| g * s2 / sd)
+                .collect(),
+        })
+    }
+
+    /// The prior variance `k(x, x)` of the latent function in raw units (stationary kernels).
+    pub fn prior_variance(&self) -> f64 {
+        let z = vec![0.0; self.dim];
+        self.y_std * self.y_std * self.kernel.eval(&z, &z, false)
+    }
+
+    /// The raw training inputs (row-major, with every added observation).
+    pub fn training_inputs(&self) -> &[f64] {
+        &self.x_raw
+    }
+
+    /// The same model fitted again on the rows `keep` selects, with its hyperparameters,
+    /// inducing inputs and normalisation (a way to drop observations).
+    pub fn refit(&self, keep: impl Fn(usize) -> bool) -> Result<Self, GpError> {
+        self.refit_with(keep, false)
+    }
+
+    /// The bound maximised again on every point the model holds, from its present
+    /// hyperparameters, without restarts, with its inducing inputs and normalisation.
+    pub fn refit_hyperparameters(&self) -> Result<Self, GpError> {
+        self.refit_with(|_| true, true)
+    }
+
+    fn refit_with(&self, keep: impl Fn(usize) -> bool, optimize: bool) -> Result<Self, GpError> {
+        let dim = self.dim;
+        let rows: Vec<usize> = (0..self.y_raw.len()).filter(|&i| keep(i)).collect();
+        if rows.is_empty() {
+            return Err(GpError::EmptyData);
+        }
+        let x: Vec<f64> = rows
+            .iter()
+            .flat_map(|&i| self.x_raw[i * dim..(i + 1) * dim].iter().copied())
+            .collect();
+        let y: Vec<f64> = rows.iter().map(|&i| self.y_raw[i]).collect();
+        let opts = SparseOptions {
+            optimize,
+            restarts: 0,
+            ..self.options.clone()
+        };
+        let norm = (
+            self.x_mean.clone(),
+            self.x_std.clone(),
+            self.y_mean,
+            self.y_std,
+        );
+        let mut out = Self::fit_normalised(
+            self.kernel.clone(),
+            &x,
+            dim,
+            &y,
+            self.z.clone(),
+            norm,
+            &opts,
+        )?;
+        out.options = self.options.clone();
+        Ok(out)
     }
 
     /// The variational bound at the fit (normalised targets, as the exact GP's likelihood);
@@ -752,6 +912,7 @@ impl SparseGp {
             || gp.w.len() != m
             || gp.x_mean.len() != gp.dim
             || gp.x_std.len() != gp.dim
+            || gp.x_raw.len() != gp.y_raw.len() * gp.dim
         {
             return Err(GpError::Io("sparse GP file: inconsistent sizes".into()));
         }

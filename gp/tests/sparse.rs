@@ -241,3 +241,67 @@ fn bad_input_gets_clear_errors() {
     let e = SparseGp::fit(kernel(1.0, 1.0, 0.1), &x, 2, &y, None, &o).unwrap_err();
     assert!(e.to_string().contains("row 4"), "{e}");
 }
+
+#[test]
+fn prediction_gradients_match_central_differences_and_refits_match_fits() {
+    let (x, y) = data(90);
+    let o = SparseOptions {
+        inducing: 15,
+        restarts: 1,
+        ..SparseOptions::default()
+    };
+    let g = SparseGp::fit(ard(0.8, [0.7, 1.3], 0.03), &x, 2, &y, None, &o).unwrap();
+    for p in [[0.2, 1.1], [-1.4, 2.5]] {
+        let pr = g.predict(&p).unwrap();
+        let mut mg = [0.0; 2];
+        let m = g.predict_mean_grad(&p, &mut mg).unwrap();
+        assert!((m - pr.mean).abs() < 1e-12);
+        for d in 0..2 {
+            let h = 1e-6;
+            let (mut a, mut b) = (p, p);
+            a[d] += h;
+            b[d] -= h;
+            let (ma, va) = g.predict_mean_var(&a).unwrap();
+            let (mb, vb) = g.predict_mean_var(&b).unwrap();
+            let (fm, fv) = ((ma - mb) / (2.0 * h), (va - vb) / (2.0 * h));
+            assert!(
+                (pr.mean_grad[d] - fm).abs() <= 1e-6 * fm.abs().max(1.0),
+                "{p:?} {d}"
+            );
+            assert!((mg[d] - fm).abs() <= 1e-6 * fm.abs().max(1.0), "{p:?} {d}");
+            assert!(
+                (pr.variance_grad[d] - fv).abs() <= 1e-5 * fv.abs().max(1e-3),
+                "{p:?} {d}: {} vs {fv}",
+                pr.variance_grad[d]
+            );
+        }
+        let (mv, vv) = g.predict_mean_var(&p).unwrap();
+        assert!((mv - pr.mean).abs() < 1e-12 && (vv - pr.variance).abs() < 1e-12);
+    }
+    // A refit on every row is the model itself; dropping rows equals fitting without them
+    // (same inducing inputs, hyperparameters and normalisation: fixed).
+    let same = g.refit(|_| true).unwrap();
+    let p = [0.5, 0.5];
+    assert!((same.predict_mean(&p).unwrap() - g.predict_mean(&p).unwrap()).abs() < 1e-10);
+    let raw = SparseOptions {
+        normalize_x: false,
+        normalize_y: false,
+        ..fixed(15, 1e-6)
+    };
+    let all = SparseGp::fit(g.kernel().clone(), &x, 2, &y, None, &raw).unwrap();
+    let dropped = all.refit(|i| i >= 10).unwrap();
+    let direct = SparseGp::fit(
+        g.kernel().clone(),
+        &x[20..],
+        2,
+        &y[10..],
+        Some(&all.inducing_inputs()),
+        &raw,
+    )
+    .unwrap();
+    assert!((dropped.predict_mean(&p).unwrap() - direct.predict_mean(&p).unwrap()).abs() < 1e-10);
+    assert_eq!(dropped.len(), 80);
+    // Refitting the hyperparameters from the optimum stays there.
+    let again = g.refit_hyperparameters().unwrap();
+    assert!(again.bound().unwrap() >= g.bound().unwrap() - 1e-6);
+}

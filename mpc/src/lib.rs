@@ -62,7 +62,7 @@ pub use chance::{
 pub use controller::{Controller, Decision};
 pub use episode::{run_episode, Episode, Outcome, Plant, SolveRecord};
 pub use error::MpcError;
-pub use model::{Gardiner, GpEnhanced, Sample, SpringbackModel, WithHistory};
+pub use model::{Gardiner, GpEnhanced, GpFit, GpKind, Sample, SpringbackModel, WithHistory};
 pub use problem::{MpcProblem, Stopping, Tail};
 pub use select::{AnyController, Band, ControllerId, Learning, ModelKind, Models};
 pub use solver::{SolveStatus, Solver, SolverSettings};

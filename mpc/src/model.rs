@@ -2,7 +2,7 @@
 
 use std::borrow::Borrow;
 
-use gp::{GaussianProcess, GpOptions, Hyper, Kernel};
+use gp::{AnyGp, GaussianProcess, GpOptions, Hyper, Kernel, SparseGp, SparseOptions};
 use serde::{Deserialize, Serialize};
 
 use crate::MpcError;
@@ -157,6 +157,73 @@ pub struct Sample {
     pub x_next: f64,
 }
 
+/// Which GP a model's residual is fitted with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GpKind {
+    /// The exact GP (O(n^3) fit, O(n) mean, O(n^2) variance).
+    #[default]
+    Exact,
+    /// The sparse VFE GP with inducing inputs (O(n m^2) fit, O(m) mean, O(m^2) variance).
+    Sparse,
+    /// Exact up to [`GpKind::AUTO_SPARSE_ABOVE`] training points, sparse above.
+    Auto,
+}
+
+impl GpKind {
+    /// Above this many training points `auto` fits the sparse GP.
+    pub const AUTO_SPARSE_ABOVE: usize = 2000;
+
+    /// The kind fitted for `n` training points (`auto` resolved).
+    pub fn resolve(self, n: usize) -> GpKind {
+        match self {
+            GpKind::Auto if n > Self::AUTO_SPARSE_ABOVE => GpKind::Sparse,
+            GpKind::Auto => GpKind::Exact,
+            k => k,
+        }
+    }
+
+    /// `exact`, `sparse` or `auto`.
+    pub fn name(self) -> &'static str {
+        match self {
+            GpKind::Exact => "exact",
+            GpKind::Sparse => "sparse",
+            GpKind::Auto => "auto",
+        }
+    }
+}
+
+impl std::str::FromStr for GpKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "exact" => Ok(GpKind::Exact),
+            "sparse" => Ok(GpKind::Sparse),
+            "auto" => Ok(GpKind::Auto),
+            _ => Err(format!("'{s}' is not a GP kind (exact, sparse, auto)")),
+        }
+    }
+}
+
+/// How a residual GP is fitted: its kind and, for the sparse GP, the inducing inputs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GpFit {
+    /// The kind.
+    pub kind: GpKind,
+    /// Inducing inputs of the sparse GP.
+    pub inducing: usize,
+}
+
+impl Default for GpFit {
+    /// The exact GP (the paper's); 128 inducing inputs when sparse.
+    fn default() -> Self {
+        Self {
+            kind: GpKind::Exact,
+            inducing: 128,
+        }
+    }
+}
+
 /// The GP-enhanced model: `x[k+1] = x[k] + g(u[k]) + m(x[k], u[k])`, where `m` is the posterior
 /// mean of a GP trained on the Gardiner residuals `x[k+1] - (x[k] + g(u[k]))` with inputs
 /// `[x[k], u[k]]`.
@@ -178,8 +245,9 @@ pub struct Sample {
 pub struct GpEnhanced {
     /// The physics part (of the base model, for a stacked one).
     pub gardiner: Gardiner,
-    /// The residual GP (inputs `[x, u]` in rad, target in rad): of Gardiner, or of the base.
-    pub gp: GaussianProcess,
+    /// The residual GP (inputs `[x, u]` in rad, target in rad): of Gardiner, or of the base;
+    /// exact or sparse.
+    pub gp: AnyGp,
     /// The frozen lower-fidelity model whose prediction is this one's prior mean (`None`:
     /// Gardiner's equation).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -282,8 +350,39 @@ impl GpEnhanced {
         kernel: Kernel,
         options: &GpOptions,
     ) -> Result<Self, MpcError> {
+        Self::train_fit(
+            gardiner,
+            samples,
+            loaded_max,
+            kernel,
+            options,
+            GpFit::default(),
+        )
+    }
+
+    /// [`Self::train`] (with `loaded_max`, [`Self::train_history`]) with the GP `fit` says:
+    /// the exact GP, or the sparse one with `fit.inducing` inducing inputs and the restarts,
+    /// seed, normalisation and optimiser settings of `options`; `auto` picks by the number
+    /// of samples ([`GpKind::resolve`]).
+    pub fn train_fit(
+        gardiner: Gardiner,
+        samples: &[Sample],
+        loaded_max: Option<&[f64]>,
+        kernel: Kernel,
+        options: &GpOptions,
+        fit: GpFit,
+    ) -> Result<Self, MpcError> {
+        if let Some(h) = loaded_max {
+            if h.len() != samples.len() {
+                return Err(MpcError::Data(format!(
+                    "{} histories for {} samples",
+                    h.len(),
+                    samples.len()
+                )));
+            }
+        }
         let prior = |x, u| gardiner.predict(x, u);
-        let gp = fit_residuals(samples, loaded_max, prior, kernel, options)?;
+        let gp = fit_residuals(samples, loaded_max, prior, kernel, options, fit)?;
         Ok(Self {
             gardiner,
             gp,
@@ -301,7 +400,14 @@ impl GpEnhanced {
         kernel: Kernel,
         options: &GpOptions,
     ) -> Result<Self, MpcError> {
-        let gp = fit_residuals(samples, None, |x, u| base.predict(x, u), kernel, options)?;
+        let gp = fit_residuals(
+            samples,
+            None,
+            |x, u| base.predict(x, u),
+            kernel,
+            options,
+            GpFit::default(),
+        )?;
         Ok(Self {
             gardiner: base.gardiner,
             gp,
@@ -495,14 +601,16 @@ impl GpEnhanced {
 }
 
 /// A GP on the residuals `x_next - prior(x, u)` of `samples`, inputs `[x, u]`, or `[x, u, h]`
-/// with the histories `loaded_max` (each at least its sample's `x`).
+/// with the histories `loaded_max` (each at least its sample's `x`), exact or sparse as `fit`
+/// says.
 fn fit_residuals(
     samples: &[Sample],
     loaded_max: Option<&[f64]>,
     prior: impl Fn(f64, f64) -> f64,
     kernel: Kernel,
     options: &GpOptions,
-) -> Result<GaussianProcess, MpcError> {
+    fit: GpFit,
+) -> Result<AnyGp, MpcError> {
     if samples.is_empty() {
         return Err(MpcError::Data("no samples".into()));
     }
@@ -525,7 +633,24 @@ fn fit_residuals(
         }
         y.push(s.x_next - prior(s.x, s.u));
     }
-    Ok(GaussianProcess::fit(kernel, &x, dim, &y, options)?)
+    Ok(match fit.kind.resolve(samples.len()) {
+        GpKind::Sparse => {
+            let so = SparseOptions {
+                inducing: fit.inducing,
+                optimize: options.optimize,
+                restarts: options.restarts,
+                seed: options.seed,
+                normalize_x: options.normalize_x,
+                normalize_y: options.normalize_y,
+                max_iter: options.max_iter,
+                gtol: options.gtol,
+                ftol: options.ftol,
+                ..SparseOptions::default()
+            };
+            SparseGp::fit(kernel, &x, dim, &y, None, &so)?.into()
+        }
+        _ => GaussianProcess::fit(kernel, &x, dim, &y, options)?.into(),
+    })
 }
 
 impl SpringbackModel for GpEnhanced {

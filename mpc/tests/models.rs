@@ -239,3 +239,78 @@ fn gp_enhanced_model_round_trips_through_json() {
     }
     assert_eq!(back.gardiner, gp.gardiner);
 }
+
+#[test]
+fn a_sparse_gp_model_predicts_and_controls_as_the_exact_one_it_approximates() {
+    use mpc::{ChanceController, ChanceSettings, GpEnhanced, GpFit, GpKind, Sample};
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let samples: Vec<Sample> = (0..80)
+        .map(|_| {
+            let x = rng.random_range(0.0..0.36);
+            let u = rng.random_range(-0.05..0.53);
+            Sample {
+                x,
+                u,
+                x_next: true_law(x, u),
+            }
+        })
+        .collect();
+    let g = Gardiner::new(c()).unwrap();
+    let mut opts = GpEnhanced::default_options(3);
+    opts.restarts = 2;
+    let train = |kind, inducing| {
+        let fit = GpFit { kind, inducing };
+        GpEnhanced::train_fit(g, &samples, None, GpEnhanced::default_kernel(), &opts, fit).unwrap()
+    };
+    let exact = train(GpKind::Exact, 0);
+    // Every sample inducing: the same model to the optimisers' tolerance.
+    let full = train(GpKind::Sparse, 1000);
+    assert_eq!(full.gp.kind(), "sparse");
+    // 24 inducing inputs: an approximation within the noise of this smooth law.
+    let small = train(GpKind::Sparse, 24);
+    assert_eq!(
+        train(GpKind::Auto, 0).gp.kind(),
+        "exact",
+        "80 samples: auto is exact"
+    );
+    for (x, u) in [(0.0, 0.35), (0.1, 0.2), (0.3, 0.05), (0.05, 0.5)] {
+        let (e, f, s) = (exact.predict(x, u), full.predict(x, u), small.predict(x, u));
+        assert!(
+            (e - f).abs() < 2e-4,
+            "({x}, {u}): exact {e}, sparse with every input {f}"
+        );
+        assert!(
+            (e - s).abs() < 1e-3,
+            "({x}, {u}): exact {e}, 24 inducing {s}"
+        );
+        assert!((s - true_law(x, u)).abs() < 2e-3);
+        fd_check(&small, x, u, 1e-6);
+        assert!(small.variance(x, u).is_some_and(|v| v >= 0.0));
+    }
+    // A chance controller runs on it and chooses nearly the exact model's first bend.
+    let p = mpc::select::problem(0.3, 1.0, Tail::Zero);
+    let tol = 0.65f64.to_radians();
+    let ce = ChanceController::new(&exact, p, tol, ChanceSettings::default()).unwrap();
+    let cs = ChanceController::new(&small, p, tol, ChanceSettings::default()).unwrap();
+    let (de, ds) = (ce.next_input(0.0).unwrap(), cs.next_input(0.0).unwrap());
+    assert!(
+        (de.u - ds.u).abs() < 0.2f64.to_radians(),
+        "{de:?} vs {ds:?}"
+    );
+    // Online learning and persistence work on the sparse model too.
+    let mut online = small.clone();
+    online
+        .observe(Sample {
+            x: 0.1,
+            u: 0.2,
+            x_next: true_law(0.1, 0.2),
+        })
+        .unwrap();
+    assert_eq!(online.gp.len(), 81);
+    let back: GpEnhanced = serde_json::from_str(&serde_json::to_string(&online).unwrap()).unwrap();
+    assert_eq!(back.predict(0.2, 0.3), online.predict(0.2, 0.3));
+    let exact_back: GpEnhanced =
+        serde_json::from_str(&serde_json::to_string(&exact).unwrap()).unwrap();
+    assert_eq!(exact_back.gp.kind(), "exact");
+}

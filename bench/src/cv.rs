@@ -22,6 +22,11 @@ pub struct CvSettings {
     pub seed: u64,
     /// GP restarts per fit.
     pub restarts: usize,
+    /// The residual GP: `exact`, `sparse` or `auto` (exact up to
+    /// [`mpc::GpKind::AUTO_SPARSE_ABOVE`] training rows, sparse above).
+    pub gp: mpc::GpKind,
+    /// Inducing inputs of the sparse GP.
+    pub inducing: usize,
 }
 
 /// GP restarts per cross-validation fit. The likelihood has several local optima: with 10
@@ -37,6 +42,8 @@ impl Default for CvSettings {
             folds: 5,
             seed: mpc::GpEnhanced::DEFAULT_SEED,
             restarts: CV_RESTARTS,
+            gp: mpc::GpKind::Exact,
+            inducing: mpc::GpFit::default().inducing,
         }
     }
 }
@@ -126,11 +133,12 @@ fn one_split(
     test: &[usize],
     restarts: usize,
     seed: u64,
+    fit: mpc::GpFit,
 ) -> Result<(SplitResult, Predictions), BenchError> {
     let tr: Vec<Sample> = train.iter().map(|&i| samples[i]).collect();
     let mut opts = GpEnhanced::default_options(seed);
     opts.restarts = restarts;
-    let model = GpEnhanced::train(g, &tr, GpEnhanced::default_kernel(), &opts)?;
+    let model = GpEnhanced::train_fit(g, &tr, None, GpEnhanced::default_kernel(), &opts, fit)?;
     let preds: Predictions = test
         .iter()
         .map(|&i| {
@@ -143,7 +151,8 @@ fn one_split(
     let gp_history_rad = match histories {
         Some(h) => {
             let th: Vec<f64> = train.iter().map(|&i| h[i]).collect();
-            let m = GpEnhanced::train_history(g, &tr, &th, GpEnhanced::history_kernel(), &opts)?;
+            let m =
+                GpEnhanced::train_fit(g, &tr, Some(&th), GpEnhanced::history_kernel(), &opts, fit)?;
             Some(rmse(test.iter().map(|&i| {
                 let s = samples[i];
                 m.predict_at(s.x, s.u, h[i]) - s.x_next
@@ -200,6 +209,11 @@ pub fn run(
             s.test_fraction
         )));
     }
+    if s.inducing == 0 {
+        return Err(BenchError::Input(
+            "--inducing: the sparse GP needs at least 1 inducing input".into(),
+        ));
+    }
     if histories.is_some_and(|h| h.len() != samples.len()) {
         return Err(BenchError::Input(
             "cross-validation: one history per sample is needed".into(),
@@ -231,6 +245,10 @@ pub fn run(
                 te,
                 s.restarts,
                 s.seed.wrapping_add(j as u64),
+                mpc::GpFit {
+                    kind: s.gp,
+                    inducing: s.inducing,
+                },
             )
         })
         .collect();

@@ -115,8 +115,15 @@ struct CvArgs {
     #[arg(long = "cv-seed")]
     cv_seed: Option<u64>,
     /// GP restarts per fit [default: 20].
-    #[arg(long)]
+    #[arg(long, visible_alias = "gp-restarts")]
     restarts: Option<usize>,
+    /// The residual GP: exact, sparse, or auto (exact up to 2,000 training rows, sparse
+    /// above; the output says which) [default: exact].
+    #[arg(long)]
+    gp: Option<mpc::GpKind>,
+    /// Inducing inputs of the sparse GP [default: 128].
+    #[arg(long)]
+    inducing: Option<usize>,
 }
 
 impl CvArgs {
@@ -127,6 +134,8 @@ impl CvArgs {
         over!(s.folds, self.folds);
         over!(s.seed, self.cv_seed);
         over!(s.restarts, self.restarts);
+        over!(s.gp, self.gp);
+        over!(s.inducing, self.inducing);
         s
     }
 }
@@ -741,6 +750,29 @@ fn run_cv(
     let data = load_data(cfg, d)?;
     let h = cv_histories(&data, false);
     let r = cv::run(&data.samples(), h.as_deref(), data.c, &s)?;
+    let n_train = r
+        .trials
+        .first()
+        .or(r.folds.first())
+        .map_or(0, |t| t.n_train);
+    let kind = s.gp.resolve(n_train);
+    outln!(
+        "GP: {}{}{}",
+        kind.name(),
+        if kind == mpc::GpKind::Sparse {
+            format!(" with {} inducing inputs", s.inducing)
+        } else {
+            String::new()
+        },
+        if s.gp == mpc::GpKind::Auto {
+            format!(
+                " (auto: {n_train} training rows, sparse above {})",
+                mpc::GpKind::AUTO_SPARSE_ABOVE
+            )
+        } else {
+            String::new()
+        }
+    );
     print_cv(&r);
     if let Some(p) = json {
         let v = serde_json::json!({ "rmse": report::rmse_json(&r) });

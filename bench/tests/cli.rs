@@ -1204,3 +1204,62 @@ fn eval_aggregates_are_what_eval_runs_csv_holds() {
     assert!(total("overbent") > 0 && total("false_converged") > 0);
     assert!(total("success") > 0 && total("success") < total("runs"));
 }
+
+#[test]
+fn cv_fits_the_sparse_gp_on_request_and_says_which_gp_it_fitted() {
+    let run = |gp: &str, extra: &[&str]| {
+        let mut a = vec![
+            "cv",
+            "--trials",
+            "1",
+            "--folds",
+            "0",
+            "--gp-restarts",
+            "0",
+            "--gp",
+            gp,
+        ];
+        a.extend(extra);
+        bench(&a)
+    };
+    let (code, exact, e) = run("exact", &[]);
+    assert_eq!(code, 0, "{e}");
+    assert!(exact.starts_with("GP: exact\n"), "{exact}");
+    let (code, auto, e) = run("auto", &[]);
+    assert_eq!(code, 0, "{e}");
+    assert!(
+        auto.starts_with("GP: exact (auto: 190 training rows, sparse above 2000)"),
+        "{auto}"
+    );
+    // With every training row inducing, the sparse fit is the exact one: the same table.
+    let (code, full, e) = run("sparse", &["--inducing", "1000"]);
+    assert_eq!(code, 0, "{e}");
+    assert!(
+        full.starts_with("GP: sparse with 1000 inducing inputs\n"),
+        "{full}"
+    );
+    let table = |s: &str| s.lines().skip(1).map(str::to_string).collect::<Vec<_>>();
+    let gp_rmse = |s: &str| -> f64 {
+        let row = s.lines().find(|l| l.starts_with("| trial 1")).unwrap();
+        row.split('|').nth(4).unwrap().trim().parse().unwrap()
+    };
+    assert!(
+        (gp_rmse(&full) - gp_rmse(&exact)).abs() <= 2e-5,
+        "{:?}\n{:?}",
+        table(&full),
+        table(&exact)
+    );
+    // 32 inducing inputs: an approximation, still far better than Gardiner's 0.013 rad.
+    let (code, small, e) = run("sparse", &["--inducing", "32"]);
+    assert_eq!(code, 0, "{e}");
+    assert!(gp_rmse(&small) < 0.004, "{small}");
+    let (code, _, e) = run("sparse", &["--inducing", "0"]);
+    assert_eq!(code, 2);
+    assert!(e.contains("--inducing"), "{e}");
+    let (code, _, e) = run("dense", &[]);
+    assert_eq!(code, 2);
+    assert!(
+        e.contains("--gp") && e.contains("exact, sparse, auto"),
+        "{e}"
+    );
+}

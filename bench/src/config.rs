@@ -41,6 +41,10 @@ pub struct EvalConfig {
     pub gp_restarts: usize,
     /// Seed of the control model's fit.
     pub gp_seed: u64,
+    /// The control models' GP: exact, sparse or auto.
+    pub gp: mpc::GpKind,
+    /// Inducing inputs of the sparse GP.
+    pub inducing: usize,
     /// Worker threads (0: all cores).
     pub threads: usize,
 }
@@ -64,12 +68,27 @@ impl Default for EvalConfig {
             design: s.design,
             gp_restarts: mpc::GpEnhanced::DEFAULT_RESTARTS,
             gp_seed: mpc::GpEnhanced::DEFAULT_SEED,
+            gp: mpc::GpKind::Exact,
+            inducing: mpc::GpFit::default().inducing,
             threads: 0,
         }
     }
 }
 
 impl EvalConfig {
+    /// How the control models' GPs are fitted.
+    pub fn gp_fit(&self) -> Result<mpc::GpFit, BenchError> {
+        if self.inducing == 0 {
+            return Err(BenchError::Input(
+                "--inducing: the sparse GP needs at least 1 inducing input".into(),
+            ));
+        }
+        Ok(mpc::GpFit {
+            kind: self.gp,
+            inducing: self.inducing,
+        })
+    }
+
     /// The validated evaluation settings; a bad entry is named by its flag and value.
     pub fn settings(&self) -> Result<EvalSettings, BenchError> {
         let each = |flag: &str, v: &[String]| -> Result<Vec<String>, BenchError> {

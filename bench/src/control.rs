@@ -283,19 +283,32 @@ impl ControlReport {
 /// Fewest triplets the control GP is trained on (as cross-validation needs).
 pub const MIN_TRAINING_ROWS: usize = 5;
 
-/// Trains the control GP on every sample.
+/// Trains the control GP on every sample (the exact GP).
 pub fn train_gp(
     samples: &[Sample],
     c: f64,
     restarts: usize,
     seed: u64,
 ) -> Result<GpEnhanced, BenchError> {
+    train_gp_fit(samples, c, restarts, seed, mpc::GpFit::default())
+}
+
+/// [`train_gp`] with the GP `fit` says (exact, sparse or auto; [`GpEnhanced::train_fit`]).
+pub fn train_gp_fit(
+    samples: &[Sample],
+    c: f64,
+    restarts: usize,
+    seed: u64,
+    fit: mpc::GpFit,
+) -> Result<GpEnhanced, BenchError> {
     let opts = control_options(samples, restarts, seed)?;
-    Ok(GpEnhanced::train(
+    Ok(GpEnhanced::train_fit(
         Gardiner::new(c)?,
         samples,
+        None,
         GpEnhanced::default_kernel(),
         &opts,
+        fit,
     )?)
 }
 
@@ -308,13 +321,26 @@ pub fn train_history_gp(
     restarts: usize,
     seed: u64,
 ) -> Result<GpEnhanced, BenchError> {
+    train_history_gp_fit(samples, histories, c, restarts, seed, mpc::GpFit::default())
+}
+
+/// [`train_history_gp`] with the GP `fit` says.
+pub fn train_history_gp_fit(
+    samples: &[Sample],
+    histories: &[f64],
+    c: f64,
+    restarts: usize,
+    seed: u64,
+    fit: mpc::GpFit,
+) -> Result<GpEnhanced, BenchError> {
     let opts = control_options(samples, restarts, seed)?;
-    Ok(GpEnhanced::train_history(
+    Ok(GpEnhanced::train_fit(
         Gardiner::new(c)?,
         samples,
-        histories,
+        Some(histories),
         GpEnhanced::history_kernel(),
         &opts,
+        fit,
     )?)
 }
 

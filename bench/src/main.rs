@@ -318,6 +318,13 @@ struct EvalArgs {
     /// Seed of the control model's fit [default: 2024].
     #[arg(long = "gp-seed")]
     gp_seed: Option<u64>,
+    /// The control models' GP: exact, sparse, or auto (exact up to 2,000 training rows)
+    /// [default: exact].
+    #[arg(long)]
+    gp: Option<mpc::GpKind>,
+    /// Inducing inputs of the sparse GP [default: 128].
+    #[arg(long)]
+    inducing: Option<usize>,
     /// Worker threads (0: all cores) [default: 0].
     #[arg(long)]
     threads: Option<usize>,
@@ -420,6 +427,8 @@ impl EvalArgs {
         }
         over!(e.gp_restarts, self.gp_restarts);
         over!(e.gp_seed, self.gp_seed);
+        over!(e.gp, self.gp);
+        over!(e.inducing, self.inducing);
         over!(e.threads, self.threads);
         Ok(e)
     }
@@ -487,6 +496,13 @@ struct PlateArgs {
     /// Seed of the control model's fit [default: 2024].
     #[arg(long = "gp-seed")]
     gp_seed: Option<u64>,
+    /// The control models' GP: exact, sparse, or auto (exact up to 2,000 training rows)
+    /// [default: exact].
+    #[arg(long)]
+    gp: Option<mpc::GpKind>,
+    /// Inducing inputs of the sparse GP [default: 128].
+    #[arg(long)]
+    inducing: Option<usize>,
 }
 
 impl PlateArgs {
@@ -905,12 +921,50 @@ fn history_gp(
     seed: u64,
     quiet: bool,
 ) -> Result<Option<mpc::GpEnhanced>, BenchError> {
+    history_gp_fit(
+        data,
+        controllers,
+        restarts,
+        seed,
+        mpc::GpFit::default(),
+        quiet,
+    )
+}
+
+/// [`history_gp`] with the GP `fit` says.
+fn history_gp_fit(
+    data: &data::Data,
+    controllers: &[ControllerId],
+    restarts: usize,
+    seed: u64,
+    fit: mpc::GpFit,
+    quiet: bool,
+) -> Result<Option<mpc::GpEnhanced>, BenchError> {
     if !controllers.iter().any(ControllerId::needs_history_gp) {
         return Ok(None);
     }
     let h = data.histories()?;
-    log(quiet, "fitting the history-aware control GP on all data");
-    control::train_history_gp(&data.samples(), &h, data.c, restarts, seed).map(Some)
+    log(
+        quiet,
+        &format!(
+            "fitting the history-aware control GP on all data ({})",
+            gp_said(fit, &h)
+        ),
+    );
+    control::train_history_gp_fit(&data.samples(), &h, data.c, restarts, seed, fit).map(Some)
+}
+
+/// Which GP `fit` fits on `rows` (`auto` resolved), as the logs say it.
+fn gp_said<T>(fit: mpc::GpFit, rows: &[T]) -> String {
+    let kind = fit.kind.resolve(rows.len());
+    let mut s = kind.name().to_string();
+    if kind == mpc::GpKind::Sparse {
+        s += &format!(", {} inducing inputs", fit.inducing);
+    }
+    if fit.kind == mpc::GpKind::Auto {
+        s += &format!(", auto on {} rows", rows.len());
+    }
+    s
 }
 
 /// Runs the evaluation in a pool of `threads` workers (0: all cores) with a progress bar.
@@ -959,18 +1013,26 @@ fn run_eval(
     report::check_output_paths(json, figures)?;
     let data = data::load(data_path)?;
     say_assumed_c(&data);
+    let fit = e.gp_fit()?;
     let mut gp = if s.controllers.iter().any(ControllerId::needs_gp) {
-        log(quiet, "fitting the control GP on all data");
-        Some(control::train_gp(
+        log(
+            quiet,
+            &format!(
+                "fitting the control GP on all data ({})",
+                gp_said(fit, &data.rows)
+            ),
+        );
+        Some(control::train_gp_fit(
             &data.samples(),
             data.c,
             e.gp_restarts,
             e.gp_seed,
+            fit,
         )?)
     } else {
         None
     };
-    let gph = history_gp(&data, &s.controllers, e.gp_restarts, e.gp_seed, quiet)?;
+    let gph = history_gp_fit(&data, &s.controllers, e.gp_restarts, e.gp_seed, fit, quiet)?;
     let mut fidelity = None;
     if let Some(path) = &a.fidelity_data {
         if gph.is_some() {
@@ -1072,20 +1134,33 @@ fn run_plate(
     plate::plan(&curve, &s)?;
     let data = data::load(data_path)?;
     say_assumed_c(&data);
+    let restarts = a.gp_restarts.unwrap_or(cfg.eval.gp_restarts);
+    let seed = a.gp_seed.unwrap_or(cfg.eval.gp_seed);
+    let fit = EvalConfig {
+        gp: a.gp.unwrap_or(cfg.eval.gp),
+        inducing: a.inducing.unwrap_or(cfg.eval.inducing),
+        ..EvalConfig::default()
+    }
+    .gp_fit()?;
     let gp = if s.controller.needs_gp() {
-        log(quiet, "fitting the control GP on all data");
-        Some(control::train_gp(
+        log(
+            quiet,
+            &format!(
+                "fitting the control GP on all data ({})",
+                gp_said(fit, &data.rows)
+            ),
+        );
+        Some(control::train_gp_fit(
             &data.samples(),
             data.c,
-            a.gp_restarts.unwrap_or(cfg.eval.gp_restarts),
-            a.gp_seed.unwrap_or(cfg.eval.gp_seed),
+            restarts,
+            seed,
+            fit,
         )?)
     } else {
         None
     };
-    let restarts = a.gp_restarts.unwrap_or(cfg.eval.gp_restarts);
-    let seed = a.gp_seed.unwrap_or(cfg.eval.gp_seed);
-    let gph = history_gp(&data, &[s.controller], restarts, seed, quiet)?;
+    let gph = history_gp_fit(&data, &[s.controller], restarts, seed, fit, quiet)?;
     let r = plate_study(&data, gp.as_ref(), gph.as_ref(), &curve, &s, quiet)?;
     out!("{}", report::plate_table(&r));
     if let Some(p) = out.plan {

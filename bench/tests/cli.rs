@@ -1263,3 +1263,54 @@ fn cv_fits_the_sparse_gp_on_request_and_says_which_gp_it_fitted() {
         "{e}"
     );
 }
+
+#[test]
+fn eval_and_plate_fit_the_gp_the_flags_name() {
+    let d = scratch("gp-flags");
+    let (code, out, e) = bench(&[
+        "eval",
+        "--targets-deg",
+        "20",
+        "--batches",
+        "nominal",
+        "--starts",
+        "flat",
+        "--noise-deg",
+        "0",
+        "--controllers",
+        "gp-chance-online,gph-chance",
+        "--gp",
+        "sparse",
+        "--inducing",
+        "64",
+        "--gp-restarts",
+        "0",
+    ]);
+    assert_eq!(code, 0, "{e}");
+    assert!(
+        e.contains("fitting the control GP on all data (sparse, 64 inducing inputs)")
+            && e.contains("history-aware control GP on all data (sparse, 64 inducing inputs)"),
+        "{e}"
+    );
+    assert!(out.contains("| gp-chance-online |"), "{out}");
+    let (code, _, e) = bench(&[
+        "plate",
+        "--curve",
+        "mandible",
+        "--runs",
+        "1",
+        "--strategies",
+        "retarget",
+        "--plan",
+        d.join("plan.csv").to_str().unwrap(),
+        "--gp",
+        "auto",
+        "--gp-restarts",
+        "0",
+    ]);
+    assert_eq!(code, 0, "{e}");
+    assert!(e.contains("(exact, auto on 238 rows)"), "{e}");
+    let (code, _, e) = bench(&["eval", "--gp", "sparse", "--inducing", "0", "-q"]);
+    assert_eq!(code, 2);
+    assert!(e.contains("--inducing"), "{e}");
+}

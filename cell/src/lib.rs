@@ -130,17 +130,38 @@ impl ServeConfig {
 /// Trains the default model on the dataset at `csv` (its folder's `meta.json` gives the
 /// plant and so `c`): the GP-enhanced model the main job trains.
 pub fn train_default(csv: &Path) -> Result<GpEnhanced, CellError> {
-    train_from(csv, false)
+    train_with(csv, false, &TrainSettings::default())
 }
 
 /// The history-aware model (`gph` controller ids): the main job's, inputs `[x, u, h]`, each
 /// row's history `h` from the file's `loaded_max_k_rad` column or its sequence replayed from
 /// flat (datagen's sequences start flat).
 pub fn train_default_history(csv: &Path) -> Result<GpEnhanced, CellError> {
-    train_from(csv, true)
+    train_with(csv, true, &TrainSettings::default())
 }
 
-fn train_from(csv: &Path, history: bool) -> Result<GpEnhanced, CellError> {
+/// How `cell train` fits its model: the GP (exact, sparse or auto, with its inducing inputs)
+/// and the restarts; the defaults are the main job's control model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainSettings {
+    /// The GP and its inducing inputs.
+    pub fit: mpc::GpFit,
+    /// Seeded restarts of the fit.
+    pub restarts: usize,
+}
+
+impl Default for TrainSettings {
+    fn default() -> Self {
+        Self {
+            fit: mpc::GpFit::default(),
+            restarts: GpEnhanced::DEFAULT_RESTARTS,
+        }
+    }
+}
+
+/// The model of the dataset at `csv` (its folder's `meta.json` gives the plant and so `c`),
+/// history-aware or not, fitted as `s` says.
+pub fn train_with(csv: &Path, history: bool, s: &TrainSettings) -> Result<GpEnhanced, CellError> {
     let dir = csv
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -155,15 +176,24 @@ fn train_from(csv: &Path, history: bool) -> Result<GpEnhanced, CellError> {
             x_next: r.x_next,
         })
         .collect();
-    // The main job's control model: mpc's default restarts and seed.
-    let opts = GpEnhanced::default_options(GpEnhanced::DEFAULT_SEED);
+    if s.fit.inducing == 0 {
+        return Err(CellError::Field {
+            field: "--inducing",
+            what: "the sparse GP needs at least 1 inducing input".into(),
+        });
+    }
+    // The main job's control model: mpc's default seed.
+    let mut opts = GpEnhanced::default_options(GpEnhanced::DEFAULT_SEED);
+    opts.restarts = s.restarts;
     let g = Gardiner::new(ds.meta.plant.gardiner_c())?;
     if !history {
-        return Ok(GpEnhanced::train(
+        return Ok(GpEnhanced::train_fit(
             g,
             &samples,
+            None,
             GpEnhanced::default_kernel(),
             &opts,
+            s.fit,
         )?);
     }
     // A generated dataset's sequences start flat, so its histories are always known.
@@ -171,12 +201,13 @@ fn train_from(csv: &Path, history: bool) -> Result<GpEnhanced, CellError> {
         field: "data",
         what: format!("row {} has no known plastic history", i + 2),
     })?;
-    Ok(GpEnhanced::train_history(
+    Ok(GpEnhanced::train_fit(
         g,
         &samples,
-        &h,
+        Some(&h),
         GpEnhanced::history_kernel(),
         &opts,
+        s.fit,
     )?)
 }
 

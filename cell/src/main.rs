@@ -2,8 +2,8 @@
 //!
 //! * `cell serve [--config FILE] [--addr 127.0.0.1:8750] [--db cell.sqlite] [--token-file TOKEN]
 //!   [--model FILE | --data data/triplets.csv] [--models-dir DIR] [--public-status]`;
-//! * `cell train [--data data/triplets.csv] --out model.json [--history]`: the default model
-//!   (or the history-aware one), saved;
+//! * `cell train [--data data/triplets.csv] --out model.json [--history] [--gp exact|sparse|auto]
+//!   [--inducing 128] [--gp-restarts 10]`: the default model (or the history-aware one), saved;
 //! * `cell drive --url URL --token-file FILE [--webbings N] [--target-deg 20] [--controller ID]
 //!   [--noise-deg 0.08] [--seed 1]`: the robot against the FE plant;
 //! * `cell load --url URL --token-file FILE [--sessions 64] [--seconds 60] [--think-ms 100]
@@ -73,6 +73,16 @@ enum Command {
         /// The history-aware model instead (inputs `[x, u, h]`, for the `gph` controller ids).
         #[arg(long)]
         history: bool,
+        /// The GP: exact, sparse, or auto (exact up to 2,000 rows, sparse above; said on
+        /// stderr).
+        #[arg(long, default_value = "exact")]
+        gp: mpc::GpKind,
+        /// Inducing inputs of the sparse GP.
+        #[arg(long, default_value_t = 128)]
+        inducing: usize,
+        /// Seeded restarts of the fit.
+        #[arg(long = "gp-restarts", default_value_t = 10)]
+        gp_restarts: usize,
     },
     /// A bounded load test of a running service: N robots for S seconds; prints requests/s
     /// and the decisions' latency quantiles.
@@ -246,12 +256,28 @@ fn run(cli: Cli) -> Result<(), CellError> {
             }
             Ok(())
         }
-        Command::Train { data, out, history } => {
-            let gp = if history {
-                cell::train_default_history(&data)?
-            } else {
-                cell::train_default(&data)?
+        Command::Train {
+            data,
+            out,
+            history,
+            gp,
+            inducing,
+            gp_restarts,
+        } => {
+            let s = cell::TrainSettings {
+                fit: mpc::GpFit { kind: gp, inducing },
+                restarts: gp_restarts,
             };
+            let gp = cell::train_with(&data, history, &s)?;
+            eprintln!(
+                "cell: trained the {} GP on {} rows{}",
+                gp.gp.kind(),
+                gp.gp.len(),
+                gp.gp.as_sparse().map_or(String::new(), |g| format!(
+                    ", {} inducing inputs",
+                    g.inducing()
+                ))
+            );
             let text = serde_json::to_string(&gp).map_err(|e| CellError::Io(e.to_string()))?;
             datagen::dataset::write_atomic(&out, text.as_bytes())?;
             eprintln!("cell: wrote {}", out.display());

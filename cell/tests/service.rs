@@ -1210,3 +1210,59 @@ fn a_journal_the_controller_no_longer_reproduces_is_500_never_another_answer() {
     );
     assert_eq!(history(&srv.url, &id).len(), 2, "nothing journaled");
 }
+
+#[test]
+fn a_sparse_model_trained_by_cell_train_is_served_and_bends_as_in_process() {
+    let d = scratch("sparse-model");
+    let file = d.join("sparse.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_cell"))
+        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+        .args([
+            "train",
+            "--out",
+            file.to_str().unwrap(),
+            "--gp",
+            "sparse",
+            "--inducing",
+            "48",
+            "--gp-restarts",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("trained the sparse GP on 238 rows, 48 inducing inputs"),
+        "{e}"
+    );
+    let gp = cell::read_model(&file).unwrap();
+    assert_eq!(gp.gp.kind(), "sparse");
+    let srv = serve_with(
+        &d,
+        &d.join("cell.sqlite"),
+        ANY_PORT,
+        None,
+        &["--model", file.to_str().unwrap()],
+    );
+    let s = settings(&srv.url, 2, "gp-chance-online", 9);
+    let runs = drive::drive(&s).unwrap();
+    for (w, r) in runs.iter().enumerate() {
+        let (inputs, _) = in_process_with(&s, w, &file);
+        assert_eq!(r.inputs_deg.len(), inputs.len(), "webbing {w}");
+        for (a, b) in r.inputs_deg.iter().zip(&inputs) {
+            assert!((a - b).abs() < 1e-9, "webbing {w}: {a} vs {b}");
+        }
+    }
+    // A bad GP kind is refused by the flag.
+    let out = Command::new(env!("CARGO_BIN_EXE_cell"))
+        .args(["train", "--out", "x.json", "--gp", "dense"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--gp"));
+}

@@ -171,6 +171,7 @@ struct Data<'a> {
 
 /// The factors at one kernel: what the bound, its gradient and the posterior need.
 struct Factors {
+    kuf: Mat<f64>,
     l: Mat<f64>,
     lb: Mat<f64>,
     a: Mat<f64>,
@@ -215,7 +216,8 @@ impl Data<'_> {
             kuu[(a, a)] += self.jitter;
         }
         let l = kuu.llt(Side::Lower).ok()?.L().to_owned();
-        let mut a = self.kuf(kernel);
+        let kuf = self.kuf(kernel);
+        let mut a = kuf.clone();
         solve_lower_triangular_in_place(l.as_ref(), a.as_mut(), Par::Seq);
         let mut c = Mat::<f64>::zeros(m, m);
         faer::linalg::matmul::matmul(
@@ -246,6 +248,7 @@ impl Data<'_> {
             - 0.5 * nf * (2.0 * std::f64::consts::PI).ln()
             - 0.5 * beta * (kff - tr_c);
         bound.is_finite().then_some(Factors {
+            kuf,
             l,
             lb,
             a,
@@ -289,8 +292,7 @@ impl Data<'_> {
         let i_binv = Mat::from_fn(m, m, |i, j| (if i == j { 1.0 } else { 0.0 }) - binv[(i, j)]);
         let mut s_uf = &i_binv * &f.a;
         solve_upper_triangular_in_place(f.l.transpose(), s_uf.as_mut(), Par::Seq);
-        let kuf = self.kuf(kernel);
-        let kfu_v = kuf.transpose() * &v;
+        let kfu_v = f.kuf.transpose() * &v;
         for i in 0..n {
             let r = self.y[i] - beta * kfu_v[(i, 0)];
             for a in 0..m {
@@ -548,9 +550,8 @@ impl SparseGp {
         })?;
         let m = data.m();
         let lp = &f.l * &f.lb;
-        let kuf = data.kuf(&kernel);
         let ycol = Mat::from_fn(n, 1, |i, _| yn[i]);
-        let b = &kuf * &ycol;
+        let b = &f.kuf * &ycol;
         let (noise, _) = noise_of(&kernel, &xn[..dim]);
         let mut gp = Self {
             kernel,

@@ -72,11 +72,15 @@ pub struct SparseOptions {
     pub gtol: f64,
     /// Relative-decrease tolerance of the optimiser.
     pub ftol: f64,
+    /// Above this many training rows the starts search the bound of a seeded subsample of
+    /// this many rows (the same inducing inputs), and only the best start is then searched on
+    /// all the rows (0: every start on all the rows).
+    pub restart_rows: usize,
 }
 
 impl Default for SparseOptions {
     /// 128 inducing inputs, 10 restarts, seed 0, normalised inputs and targets, jitter 1e-6,
-    /// 25 Lloyd iterations, the exact GP's optimiser settings.
+    /// 25 Lloyd iterations, the exact GP's optimiser settings, restarts on 4,000 rows.
     fn default() -> Self {
         Self {
             inducing: 128,
@@ -90,6 +94,7 @@ impl Default for SparseOptions {
             max_iter: 200,
             gtol: 1e-5,
             ftol: 1e7 * f64::EPSILON,
+            restart_rows: 4000,
         }
     }
 }
@@ -160,6 +165,89 @@ fn noise_of(kernel: &Kernel, x: &[f64]) -> (f64, Vec<f64>) {
     (s, gs.iter().zip(&gd).map(|(a, b)| a - b).collect())
 }
 
+/// The kernels the bound evaluates without walking the kernel tree: `s2 exp(-1/2 sum_d
+/// (a_d - b_d)^2 / l_d^2) + n2 delta` (the paper's isotropic kernel and the ARD one), every
+/// hyperparameter free, so the log-hyperparameters are `[ln s2, ln l_1.. , ln n2]`. Its
+/// derivatives follow from the covariance itself: `dk/d ln s2 = k`, `dk/d ln l_d = k (a_d -
+/// b_d)^2 / l_d^2`.
+struct FastRbf {
+    s2: f64,
+    /// `1 / l_d^2` for every input dimension (the isotropic kernel repeats its one).
+    inv_l2: Vec<f64>,
+    /// Whether the length scale is one for all dimensions.
+    iso: bool,
+}
+
+impl FastRbf {
+    fn of(kernel: &Kernel, dim: usize) -> Option<Self> {
+        let Kernel::Sum(a, b) = kernel else {
+            return None;
+        };
+        let Kernel::White { noise } = b.as_ref() else {
+            return None;
+        };
+        let Kernel::Product(c, r) = a.as_ref() else {
+            return None;
+        };
+        let Kernel::Constant { variance } = c.as_ref() else {
+            return None;
+        };
+        if noise.fixed || variance.fixed {
+            return None;
+        }
+        let (inv_l2, iso) = match r.as_ref() {
+            Kernel::Rbf { length_scale } if !length_scale.fixed => (
+                vec![1.0 / (length_scale.value * length_scale.value); dim],
+                true,
+            ),
+            Kernel::Ard { length_scales }
+                if length_scales.len() == dim && length_scales.iter().all(|l| !l.fixed) =>
+            {
+                (
+                    length_scales
+                        .iter()
+                        .map(|l| 1.0 / (l.value * l.value))
+                        .collect(),
+                    false,
+                )
+            }
+            _ => return None,
+        };
+        Some(Self {
+            s2: variance.value,
+            inv_l2,
+            iso,
+        })
+    }
+
+    /// `k(a, b)` of the latent part.
+    #[inline]
+    fn k(&self, a: &[f64], b: &[f64]) -> f64 {
+        let r2: f64 = a
+            .iter()
+            .zip(b)
+            .zip(&self.inv_l2)
+            .map(|((x, y), w)| (x - y) * (x - y) * w)
+            .sum();
+        self.s2 * (-0.5 * r2).exp()
+    }
+
+    /// Adds `w dk(a, b)/d theta` for `k = k(a, b)` into `g` (`[ln s2, ln l.., ln n2]`).
+    #[inline]
+    fn add_grad(&self, a: &[f64], b: &[f64], k: f64, w: f64, g: &mut [f64]) {
+        let wk = w * k;
+        g[0] += wk;
+        if self.iso {
+            let r2: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
+            g[1] += wk * r2 * self.inv_l2[0];
+        } else {
+            for (d, ((x, y), il)) in a.iter().zip(b).zip(&self.inv_l2).enumerate() {
+                g[1 + d] += wk * (x - y) * (x - y) * il;
+            }
+        }
+    }
+}
+
 /// The normalised data of one fit.
 struct Data<'a> {
     x: &'a [f64],
@@ -174,7 +262,6 @@ struct Factors {
     kuf: Mat<f64>,
     l: Mat<f64>,
     lb: Mat<f64>,
-    a: Mat<f64>,
     c: Mat<f64>,
     cvec: Mat<f64>,
     beta: f64,
@@ -197,6 +284,33 @@ impl Data<'_> {
 
     /// `Kuf`, `m x n`.
     fn kuf(&self, kernel: &Kernel) -> Mat<f64> {
+        if let Some(f) = FastRbf::of(kernel, self.dim) {
+            // Four inducing inputs at a time through the crate's vectorised exp.
+            let (m, n) = (self.m(), self.n());
+            let mut out = Mat::<f64>::zeros(m, n);
+            for i in 0..n {
+                let x = self.xi(i);
+                let col = out.col_as_slice_mut(i);
+                for (a0, chunk) in col.chunks_mut(4).enumerate() {
+                    let mut r = [0.0f64; 4];
+                    for (j, rj) in r.iter_mut().enumerate().take(chunk.len()) {
+                        let z = self.za(4 * a0 + j);
+                        let r2: f64 = z
+                            .iter()
+                            .zip(x)
+                            .zip(&f.inv_l2)
+                            .map(|((p, q), w)| (p - q) * (p - q) * w)
+                            .sum();
+                        *rj = -0.5 * r2;
+                    }
+                    let e = crate::fastexp::exp4(r);
+                    for (c, ej) in chunk.iter_mut().zip(e) {
+                        *c = f.s2 * ej;
+                    }
+                }
+            }
+            return out;
+        }
         Mat::from_fn(self.m(), self.n(), |a, i| {
             kernel.eval(self.za(a), self.xi(i), false)
         })
@@ -251,7 +365,6 @@ impl Data<'_> {
             kuf,
             l,
             lb,
-            a,
             c,
             cvec,
             beta,
@@ -289,9 +402,13 @@ impl Data<'_> {
             0.5 * (tt[(i, j)] + tt[(j, i)]) - 0.5 * beta * beta * v[(i, 0)] * v[(j, 0)]
         });
         // dF/dKuf = beta L^-T (I - B^-1) A + beta^2 v r'.
-        let i_binv = Mat::from_fn(m, m, |i, j| (if i == j { 1.0 } else { 0.0 }) - binv[(i, j)]);
-        let mut s_uf = &i_binv * &f.a;
-        solve_upper_triangular_in_place(f.l.transpose(), s_uf.as_mut(), Par::Seq);
+        // S_uf's first term is beta L^-T (I - B^-1) L^-1 Kuf: the m x m product first, then one
+        // m x m by m x n product.
+        let mut mm = Mat::from_fn(m, m, |i, j| (if i == j { 1.0 } else { 0.0 }) - binv[(i, j)]);
+        solve_upper_triangular_in_place(f.l.transpose(), mm.as_mut(), Par::Seq);
+        let mut mt = mm.transpose().to_owned();
+        solve_upper_triangular_in_place(f.l.transpose(), mt.as_mut(), Par::Seq);
+        let mut s_uf = mt.transpose() * &f.kuf;
         let kfu_v = f.kuf.transpose() * &v;
         for i in 0..n {
             let r = self.y[i] - beta * kfu_v[(i, 0)];
@@ -323,6 +440,40 @@ impl Data<'_> {
             - 0.5 * (kff - tr_c);
         // Contractions with the kernel's derivatives.
         let mut df = vec![0.0; p];
+        if let Some(fk) = FastRbf::of(kernel, self.dim) {
+            for a in 0..m {
+                for b in 0..=a {
+                    let w = if a == b {
+                        s_uu[(a, a)]
+                    } else {
+                        2.0 * s_uu[(a, b)]
+                    };
+                    let k = fk.k(self.za(a), self.za(b));
+                    fk.add_grad(self.za(a), self.za(b), k, w, &mut df);
+                }
+            }
+            for i in 0..n {
+                for a in 0..m {
+                    fk.add_grad(self.za(a), self.xi(i), f.kuf[(a, i)], s_uf[(a, i)], &mut df);
+                }
+            }
+        } else {
+            self.contract_generic(kernel, &s_uu, &s_uf, &mut df);
+        }
+        let (_, ds2) = noise_of(kernel, self.xi(0));
+        for j in 0..p {
+            df[j] += -0.5 * beta * dkff[j] - df_dbeta * beta * beta * ds2[j];
+        }
+        for (o, d) in grad.iter_mut().zip(&df) {
+            *o = -d;
+        }
+        Some(-f.bound)
+    }
+
+    /// `df += sum_ab S_uu dKuu/dtheta + sum_ai S_uf dKuf/dtheta` through the kernel tree.
+    fn contract_generic(&self, kernel: &Kernel, s_uu: &Mat<f64>, s_uf: &Mat<f64>, df: &mut [f64]) {
+        let (n, m) = (self.n(), self.m());
+        let mut g = vec![0.0; kernel.n_free()];
         for a in 0..m {
             for b in 0..=a {
                 kernel.eval_grad(self.za(a), self.za(b), false, &mut g);
@@ -345,14 +496,6 @@ impl Data<'_> {
                 }
             }
         }
-        let (_, ds2) = noise_of(kernel, self.xi(0));
-        for j in 0..p {
-            df[j] += -0.5 * beta * dkff[j] - df_dbeta * beta * beta * ds2[j];
-        }
-        for (o, d) in grad.iter_mut().zip(&df) {
-            *o = -d;
-        }
-        Some(-f.bound)
     }
 }
 
@@ -922,7 +1065,8 @@ impl SparseGp {
 }
 
 /// Maximises the bound from the kernel's values and `restarts` seeded starts, in parallel;
-/// the best in start order wins.
+/// the best in start order wins. Above `restart_rows` training rows the starts search a
+/// seeded subsample's bound and the best of them is searched again on all the rows.
 fn optimise(kernel: Kernel, data: &Data<'_>, opts: &SparseOptions) -> (Kernel, SparseReport) {
     use rayon::prelude::*;
     let bounds = kernel.log_bounds();
@@ -942,20 +1086,54 @@ fn optimise(kernel: Kernel, data: &Data<'_>, opts: &SparseOptions) -> (Kernel, S
                 .collect(),
         );
     }
+    let n = data.n();
+    let sub = (opts.restart_rows > 0 && n > opts.restart_rows && starts.len() > 1).then(|| {
+        // A seeded draw of restart_rows rows without replacement (a partial Fisher-Yates
+        // shuffle), kept in their order.
+        let mut idx: Vec<usize> = (0..n).collect();
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0x5eed_5ab5_a3b1_e000);
+        for i in 0..opts.restart_rows {
+            let j = r.random_range(i..n);
+            idx.swap(i, j);
+        }
+        let mut rows = idx[..opts.restart_rows].to_vec();
+        rows.sort_unstable();
+        let x: Vec<f64> = rows
+            .iter()
+            .flat_map(|&i| data.xi(i).iter().copied())
+            .collect();
+        let y: Vec<f64> = rows.iter().map(|&i| data.y[i]).collect();
+        (x, y)
+    });
+    let searched = match &sub {
+        Some((x, y)) => Data {
+            x,
+            y,
+            z: data.z,
+            dim: data.dim,
+            jitter: data.jitter,
+        },
+        None => Data { ..*data },
+    };
+    let search = |d: &Data<'_>, s: &[f64], first_step: bool| {
+        let mut work = kernel.clone();
+        let mut f = |theta: &[f64], g: Option<&mut [f64]>| {
+            if work.set_theta(theta).is_err() {
+                return BAD;
+            }
+            d.neg_bound(&work, g).unwrap_or(BAD)
+        };
+        let first = if first_step {
+            cauchy_step(&mut f, s, &bounds).map_or_else(|| s.to_vec(), |(x, _)| x)
+        } else {
+            s.to_vec()
+        };
+        let r = minimize_box(f, &first, &bounds, opts.max_iter, opts.gtol, opts.ftol);
+        (r.f, r.x, Some(r.termination))
+    };
     let results: Vec<(f64, Vec<f64>, Option<Termination>)> = starts
         .par_iter()
-        .map(|s| {
-            let mut work = kernel.clone();
-            let mut f = |theta: &[f64], g: Option<&mut [f64]>| {
-                if work.set_theta(theta).is_err() {
-                    return BAD;
-                }
-                data.neg_bound(&work, g).unwrap_or(BAD)
-            };
-            let first = cauchy_step(&mut f, s, &bounds).map_or_else(|| s.clone(), |(x, _)| x);
-            let r = minimize_box(f, &first, &bounds, opts.max_iter, opts.gtol, opts.ftol);
-            (r.f, r.x, Some(r.termination))
-        })
+        .map(|s| search(&searched, s, true))
         .collect();
     let mut report = SparseReport::default();
     let mut best: Option<(f64, Vec<f64>)> = None;
@@ -967,6 +1145,14 @@ fn optimise(kernel: Kernel, data: &Data<'_>, opts: &SparseOptions) -> (Kernel, S
         if f < BAD && best.as_ref().is_none_or(|(bf, _)| f < *bf) {
             best = Some((f, theta));
             report.best = Some(i);
+        }
+    }
+    if sub.is_some() {
+        if let Some((_, theta)) = &best {
+            let (f, t, _) = search(data, theta, false);
+            if f < BAD {
+                best = Some((f, t));
+            }
         }
     }
     let mut out = kernel;

@@ -123,7 +123,38 @@ fn with_fewer_inducing_inputs_the_bound_lies_below_the_exact_likelihood_and_rise
 #[test]
 fn bound_gradient_matches_central_differences() {
     let (x, y) = data(80);
-    for k in [kernel(1.1, 0.9, 0.02), ard(0.8, [0.7, 1.3], 0.03)] {
+    // The paper's kernels go through the bound's fast path; the same covariance with the
+    // product's factors swapped goes through the kernel tree.
+    let swapped = Kernel::Sum(
+        Box::new(Kernel::Product(
+            Box::new(Kernel::Rbf {
+                length_scale: Hyper::new(0.9, 1e-2, 1e2),
+            }),
+            Box::new(Kernel::Constant {
+                variance: Hyper::new(1.1, 1e-3, 1e3),
+            }),
+        )),
+        Box::new(Kernel::White {
+            noise: Hyper::new(0.02, 1e-6, 1.0),
+        }),
+    );
+    let fast = kernel(1.1, 0.9, 0.02);
+    {
+        let a = SparseGp::fit(fast.clone(), &x, 2, &y, None, &fixed(20, 1e-6)).unwrap();
+        let b = SparseGp::fit(swapped.clone(), &x, 2, &y, None, &fixed(20, 1e-6)).unwrap();
+        let (fa, ga) = a.bound_at(&fast.theta(), &x, &y).unwrap();
+        let t = swapped.theta();
+        let (fb, gb) = b.bound_at(&t, &x, &y).unwrap();
+        // theta orders: [s2, l, n2] and [l, s2, n2].
+        assert!((fa - fb).abs() < 1e-9 * fa.abs(), "{fa} vs {fb}");
+        for (i, j) in [(0, 1), (1, 0), (2, 2)] {
+            assert!(
+                (ga[i] - gb[j]).abs() < 1e-7 * ga[i].abs().max(1.0),
+                "{ga:?} vs {gb:?}"
+            );
+        }
+    }
+    for k in [fast, ard(0.8, [0.7, 1.3], 0.03), swapped] {
         let sp = SparseGp::fit(k.clone(), &x, 2, &y, None, &fixed(20, 1e-6)).unwrap();
         let theta = k.theta();
         let (_, g) = sp.bound_at(&theta, &x, &y).unwrap();
@@ -304,4 +335,28 @@ fn prediction_gradients_match_central_differences_and_refits_match_fits() {
     // Refitting the hyperparameters from the optimum stays there.
     let again = g.refit_hyperparameters().unwrap();
     assert!(again.bound().unwrap() >= g.bound().unwrap() - 1e-6);
+}
+
+#[test]
+fn restarts_on_a_subsample_reach_the_optimum_of_restarts_on_every_row() {
+    let (x, y) = data(600);
+    let fit = |restarts: usize, restart_rows: usize| {
+        let o = SparseOptions {
+            inducing: 24,
+            restarts,
+            restart_rows,
+            seed: 5,
+            ..SparseOptions::default()
+        };
+        SparseGp::fit(kernel(1.0, 1.0, 0.1), &x, 2, &y, None, &o).unwrap()
+    };
+    let all = fit(6, 0).bound().unwrap();
+    let sub = fit(6, 150).bound().unwrap();
+    let one = fit(0, 150).bound().unwrap();
+    // The subsample picks the start; the search on every row then ends at the same optimum.
+    assert!(
+        (sub - all).abs() <= 1e-6 * all.abs(),
+        "subsample {sub}, every row {all}"
+    );
+    assert!(sub >= one - 1e-6, "{sub} vs one start's {one}");
 }

@@ -371,6 +371,17 @@ pub fn train_on(
     restarts: usize,
     seed: u64,
 ) -> Result<GpEnhanced, BenchError> {
+    train_on_fit(base, samples, restarts, seed, mpc::GpFit::default())
+}
+
+/// [`train_on`] with the residual GP `fit` says (the base may hold either GP).
+pub fn train_on_fit(
+    base: GpEnhanced,
+    samples: &[Sample],
+    restarts: usize,
+    seed: u64,
+    fit: mpc::GpFit,
+) -> Result<GpEnhanced, BenchError> {
     if samples.len() < MIN_TRAINING_ROWS {
         return Err(BenchError::Input(format!(
             "--fidelity-data: the residual GP needs at least {MIN_TRAINING_ROWS} triplets, the \
@@ -380,11 +391,12 @@ pub fn train_on(
     }
     let mut opts = GpEnhanced::default_options(seed);
     opts.restarts = restarts;
-    Ok(GpEnhanced::train_on(
+    Ok(GpEnhanced::train_on_fit(
         base,
         samples,
         GpEnhanced::default_kernel(),
         &opts,
+        fit,
     )?)
 }
 

@@ -1055,11 +1055,12 @@ fn run_eval(
                 path.display()
             ),
         );
-        gp = Some(control::train_on(
+        gp = Some(control::train_on_fit(
             base,
             &hi.samples(),
             e.gp_restarts,
             e.gp_seed,
+            fit,
         )?);
     }
     let mut r = eval_study(&data, gp.as_ref(), gph.as_ref(), &s, e.threads, quiet)?;

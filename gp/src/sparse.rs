@@ -146,9 +146,28 @@ pub struct SparseReport {
     pub best: Option<usize>,
 }
 
-/// A column-major `m x m` buffer as a faer matrix.
-fn to_mat(v: &[f64], m: usize) -> Mat<f64> {
-    Mat::from_fn(m, m, |i, j| v[j * m + i])
+/// `v <- L^-1 v` for the lower-triangular `L` stored column-major `m x m` in `l` (forward
+/// substitution by columns, contiguous reads).
+fn forward(l: &[f64], v: &mut [f64]) {
+    let m = v.len();
+    for j in 0..m {
+        let col = &l[j * m..(j + 1) * m];
+        v[j] /= col[j];
+        let vj = v[j];
+        for i in j + 1..m {
+            v[i] -= col[i] * vj;
+        }
+    }
+}
+
+/// `v <- L^-T v` for the same storage (back substitution by columns).
+fn backward_t(l: &[f64], v: &mut [f64]) {
+    let m = v.len();
+    for j in (0..m).rev() {
+        let col = &l[j * m..(j + 1) * m];
+        let s: f64 = (j + 1..m).map(|i| col[i] * v[i]).sum();
+        v[j] = (v[j] - s) / col[j];
+    }
 }
 
 fn from_mat(a: &Mat<f64>) -> Vec<f64> {
@@ -722,12 +741,13 @@ impl SparseGp {
 
     /// `w = beta P^-1 b` through `L_P`.
     fn update_weights(&mut self) {
-        let m = self.b.len();
-        let lp = to_mat(&self.l_p, m);
-        let mut w = Mat::from_fn(m, 1, |i, _| self.b[i]);
-        solve_lower_triangular_in_place(lp.as_ref(), w.as_mut(), Par::Seq);
-        solve_upper_triangular_in_place(lp.transpose(), w.as_mut(), Par::Seq);
-        self.w = (0..m).map(|i| w[(i, 0)] / self.noise).collect();
+        let mut w = self.b.clone();
+        forward(&self.l_p, &mut w);
+        backward_t(&self.l_p, &mut w);
+        for wi in &mut w {
+            *wi /= self.noise;
+        }
+        self.w = w;
     }
 
     fn normalise(&self, x: &[f64]) -> Vec<f64> {
@@ -755,6 +775,9 @@ impl SparseGp {
 
     /// `k(Z, x)` of a normalised point.
     fn k_u(&self, xn: &[f64]) -> Vec<f64> {
+        if let Some(f) = FastRbf::of(&self.kernel, self.dim) {
+            return self.z.chunks(self.dim).map(|za| f.k(za, xn)).collect();
+        }
         self.z
             .chunks(self.dim)
             .map(|za| self.kernel.eval(za, xn, false))
@@ -775,13 +798,11 @@ impl SparseGp {
         self.check(x)?;
         let xn = self.normalise(x);
         let k = self.k_u(&xn);
-        let m = k.len();
         let mean: f64 = k.iter().zip(&self.w).map(|(a, b)| a * b).sum();
         let solve = |l: &[f64]| {
-            let lm = to_mat(l, m);
-            let mut v = Mat::from_fn(m, 1, |i, _| k[i]);
-            solve_lower_triangular_in_place(lm.as_ref(), v.as_mut(), Par::Seq);
-            (0..m).map(|i| v[(i, 0)].powi(2)).sum::<f64>()
+            let mut v = k.clone();
+            forward(l, &mut v);
+            v.iter().map(|x| x * x).sum::<f64>()
         };
         let var =
             (self.kernel.eval(&xn, &xn, false) - solve(&self.l_uu) + solve(&self.l_p)).max(0.0);
@@ -811,20 +832,20 @@ impl SparseGp {
         let yn = (y - self.y_mean) / self.y_std;
         let m = k.len();
         // Rank-one Cholesky update of L_P with sqrt(beta) k (Golub & Van Loan, alg. 6.5.4
-        // in its column form).
-        let mut l = to_mat(&self.l_p, m);
+        // in its column form), in place in the column-major storage.
+        let l = &mut self.l_p;
         let mut v: Vec<f64> = k.iter().map(|ki| ki / self.noise.sqrt()).collect();
         for j in 0..m {
-            let ljj = l[(j, j)];
+            let col = &mut l[j * m..(j + 1) * m];
+            let ljj = col[j];
             let r = (ljj * ljj + v[j] * v[j]).sqrt();
             let (c, s) = (r / ljj, v[j] / ljj);
-            l[(j, j)] = r;
+            col[j] = r;
             for i in j + 1..m {
-                l[(i, j)] = (l[(i, j)] + s * v[i]) / c;
-                v[i] = c * v[i] - s * l[(i, j)];
+                col[i] = (col[i] + s * v[i]) / c;
+                v[i] = c * v[i] - s * col[i];
             }
         }
-        self.l_p = from_mat(&l);
         for (bi, ki) in self.b.iter_mut().zip(&k) {
             *bi += ki * yn;
         }
@@ -850,9 +871,19 @@ impl SparseGp {
         let xn = self.normalise(x);
         grad.fill(0.0);
         let mut mean = 0.0;
-        for (za, wa) in self.z.chunks(self.dim).zip(&self.w) {
-            mean += wa * self.kernel.eval(za, &xn, false);
-            self.kernel.add_grad_input(&xn, za, *wa, grad);
+        if let Some(f) = FastRbf::of(&self.kernel, self.dim) {
+            for (za, wa) in self.z.chunks(self.dim).zip(&self.w) {
+                let k = f.k(za, &xn);
+                mean += wa * k;
+                for d in 0..self.dim {
+                    grad[d] -= wa * k * (xn[d] - za[d]) * f.inv_l2[d];
+                }
+            }
+        } else {
+            for (za, wa) in self.z.chunks(self.dim).zip(&self.w) {
+                mean += wa * self.kernel.eval(za, &xn, false);
+                self.kernel.add_grad_input(&xn, za, *wa, grad);
+            }
         }
         for (g, sd) in grad.iter_mut().zip(&self.x_std) {
             *g *= self.y_std / sd;
@@ -867,14 +898,12 @@ impl SparseGp {
         self.check(x)?;
         let xn = self.normalise(x);
         let k = self.k_u(&xn);
-        let m = k.len();
         let half = |l: &[f64]| {
-            let lm = to_mat(l, m);
-            let mut v = Mat::from_fn(m, 1, |i, _| k[i]);
-            solve_lower_triangular_in_place(lm.as_ref(), v.as_mut(), Par::Seq);
-            let q: f64 = (0..m).map(|i| v[(i, 0)].powi(2)).sum();
-            solve_upper_triangular_in_place(lm.transpose(), v.as_mut(), Par::Seq);
-            (q, (0..m).map(|i| v[(i, 0)]).collect::<Vec<f64>>())
+            let mut v = k.clone();
+            forward(l, &mut v);
+            let q: f64 = v.iter().map(|x| x * x).sum();
+            backward_t(l, &mut v);
+            (q, v)
         };
         let (q_uu, kuu_k) = half(&self.l_uu);
         let (q_p, p_k) = half(&self.l_p);
@@ -882,11 +911,24 @@ impl SparseGp {
         let mut mg = vec![0.0; self.dim];
         let mut vg = vec![0.0; self.dim];
         let mut mean = 0.0;
+        let fast = FastRbf::of(&self.kernel, self.dim);
         for (a, za) in self.z.chunks(self.dim).enumerate() {
             mean += self.w[a] * k[a];
-            self.kernel.add_grad_input(&xn, za, self.w[a], &mut mg);
-            self.kernel
-                .add_grad_input(&xn, za, 2.0 * (p_k[a] - kuu_k[a]), &mut vg);
+            let wv = 2.0 * (p_k[a] - kuu_k[a]);
+            match &fast {
+                // dk(x, z)/dx_d = -k (x_d - z_d) / l_d^2.
+                Some(f) => {
+                    for d in 0..self.dim {
+                        let g = -k[a] * (xn[d] - za[d]) * f.inv_l2[d];
+                        mg[d] += self.w[a] * g;
+                        vg[d] += wv * g;
+                    }
+                }
+                None => {
+                    self.kernel.add_grad_input(&xn, za, self.w[a], &mut mg);
+                    self.kernel.add_grad_input(&xn, za, wv, &mut vg);
+                }
+            }
         }
         let s2 = self.y_std * self.y_std;
         Ok(crate::Prediction {

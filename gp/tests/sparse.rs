@@ -360,3 +360,53 @@ fn restarts_on_a_subsample_reach_the_optimum_of_restarts_on_every_row() {
     );
     assert!(sub >= one - 1e-6, "{sub} vs one start's {one}");
 }
+
+#[test]
+fn the_kernel_tree_and_the_fast_path_predict_alike() {
+    // The same covariance as the paper's kernel with the product's factors swapped goes through
+    // the kernel tree everywhere; at the same fixed hyperparameters every prediction and
+    // gradient agrees with the fast path's.
+    let (x, y) = data(70);
+    let fast = kernel(1.1, 0.9, 0.02);
+    let swapped = Kernel::Sum(
+        Box::new(Kernel::Product(
+            Box::new(Kernel::Rbf {
+                length_scale: Hyper::new(0.9, 1e-2, 1e2),
+            }),
+            Box::new(Kernel::Constant {
+                variance: Hyper::new(1.1, 1e-3, 1e3),
+            }),
+        )),
+        Box::new(Kernel::White {
+            noise: Hyper::new(0.02, 1e-6, 1.0),
+        }),
+    );
+    let a = SparseGp::fit(fast, &x, 2, &y, None, &fixed(12, 1e-6)).unwrap();
+    let mut b = SparseGp::fit(swapped, &x, 2, &y, None, &fixed(12, 1e-6)).unwrap();
+    let mut a = a;
+    for step in 0..2 {
+        for p in [[0.4, 0.9], [-1.1, 2.0]] {
+            let (pa, pb) = (a.predict(&p).unwrap(), b.predict(&p).unwrap());
+            let close = |u: f64, v: f64| (u - v).abs() <= 1e-9 * (1.0 + u.abs());
+            assert!(
+                close(pa.mean, pb.mean) && close(pa.variance, pb.variance),
+                "{step}"
+            );
+            for d in 0..2 {
+                assert!(close(pa.mean_grad[d], pb.mean_grad[d]), "{step} {d}");
+                assert!(
+                    close(pa.variance_grad[d], pb.variance_grad[d]),
+                    "{step} {d}"
+                );
+            }
+            let (mut ga, mut gb) = ([0.0; 2], [0.0; 2]);
+            let (ma, mb) = (
+                a.predict_mean_grad(&p, &mut ga).unwrap(),
+                b.predict_mean_grad(&p, &mut gb).unwrap(),
+            );
+            assert!(close(ma, mb) && close(ga[0], gb[0]) && close(ga[1], gb[1]));
+        }
+        a.add_observation(&[0.3, 1.2], 0.5).unwrap();
+        b.add_observation(&[0.3, 1.2], 0.5).unwrap();
+    }
+}

@@ -400,13 +400,25 @@ impl GpEnhanced {
         kernel: Kernel,
         options: &GpOptions,
     ) -> Result<Self, MpcError> {
+        Self::train_on_fit(base, samples, kernel, options, GpFit::default())
+    }
+
+    /// [`Self::train_on`] with the residual GP `fit` says (exact, sparse or auto); the base
+    /// may hold either GP too.
+    pub fn train_on_fit(
+        base: GpEnhanced,
+        samples: &[Sample],
+        kernel: Kernel,
+        options: &GpOptions,
+        fit: GpFit,
+    ) -> Result<Self, MpcError> {
         let gp = fit_residuals(
             samples,
             None,
             |x, u| base.predict(x, u),
             kernel,
             options,
-            GpFit::default(),
+            fit,
         )?;
         Ok(Self {
             gardiner: base.gardiner,

@@ -117,3 +117,49 @@ fn an_observed_bend_is_learned_against_the_base_and_survives_serde() {
     let plain = serde_json::to_value(gp_model()).unwrap();
     assert!(plain.get("base").is_none());
 }
+
+#[test]
+fn the_stacked_model_takes_either_gp() {
+    // A sparse residual GP (16 inducing inputs for 30 bends) on the exact base, and the
+    // exact one on the same base: both remove most of the base's offset.
+    use mpc::{GpFit, GpKind};
+    let base = gp_model();
+    let test = samples(200, 99);
+    let rmse = |m: &GpEnhanced| {
+        (test
+            .iter()
+            .map(|s| (m.predict(s.x, s.u) - s.x_next).powi(2))
+            .sum::<f64>()
+            / test.len() as f64)
+            .sqrt()
+    };
+    let mut opts = GpEnhanced::default_options(5);
+    opts.restarts = 2;
+    let fit = GpFit {
+        kind: GpKind::Sparse,
+        inducing: 16,
+    };
+    let top = GpEnhanced::train_on_fit(
+        base.clone(),
+        &samples(30, 7),
+        GpEnhanced::default_kernel(),
+        &opts,
+        fit,
+    )
+    .unwrap();
+    assert_eq!(top.gp.kind(), "sparse");
+    let (b, t) = (rmse(&base), rmse(&top));
+    assert!(
+        t < 0.2 * b,
+        "sparse stacked {t} rad against the base's {b} rad"
+    );
+    println!(
+        "base {b}, exact stacked {}, sparse stacked {t} rad",
+        rmse(&stacked())
+    );
+    // Its variance is the sum of the two GPs' too.
+    let (x, u) = (0.1, 0.3);
+    let v = top.variance(x, u).unwrap();
+    let vb = base.variance(x, u).unwrap();
+    assert!(v > vb, "{v} vs the base's {vb}");
+}

@@ -40,7 +40,7 @@ use crate::optim::{cauchy_step, minimize_box, Termination};
 use crate::simd;
 
 mod fit;
-pub(crate) use fit::column_stats;
+pub(crate) use fit::{check_data, check_point, column_stats};
 mod likelihood;
 mod persist;
 mod predict;
@@ -326,20 +326,7 @@ impl GaussianProcess {
     }
 
     fn check_point(&self, x: &[f64]) -> Result<(), GpError> {
-        if x.len() != self.dim {
-            return Err(GpError::ShapeMismatch {
-                inputs: x.len(),
-                dim: self.dim,
-                targets: 1,
-            });
-        }
-        if x.iter().any(|v| !v.is_finite()) {
-            return Err(GpError::NonFinite {
-                what: "test input",
-                row: 0,
-            });
-        }
-        Ok(())
+        fit::check_point(x, self.dim)
     }
 
     /// The normalised training inputs in both layouts.

@@ -601,28 +601,7 @@ impl SparseGp {
     ) -> Result<Self, GpError> {
         kernel.validate().map_err(GpError::Kernel)?;
         let n = y.len();
-        if n == 0 {
-            return Err(GpError::EmptyData);
-        }
-        if dim == 0 || x.len() != n * dim {
-            return Err(GpError::ShapeMismatch {
-                inputs: x.len(),
-                dim,
-                targets: n,
-            });
-        }
-        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
-            return Err(GpError::NonFinite {
-                what: "inputs",
-                row: i / dim,
-            });
-        }
-        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
-            return Err(GpError::NonFinite {
-                what: "targets",
-                row: i,
-            });
-        }
+        crate::gpr::check_data(x, dim, y)?;
         if !(opts.jitter.is_finite() && opts.jitter >= 0.0) || opts.inducing == 0 {
             return Err(GpError::Options(format!(
                 "inducing inputs must be >= 1 (got {}) and the jitter finite and >= 0 (got {})",
@@ -757,20 +736,7 @@ impl SparseGp {
     }
 
     fn check(&self, x: &[f64]) -> Result<(), GpError> {
-        if x.len() != self.dim {
-            return Err(GpError::ShapeMismatch {
-                inputs: x.len(),
-                dim: self.dim,
-                targets: 1,
-            });
-        }
-        if x.iter().any(|v| !v.is_finite()) {
-            return Err(GpError::NonFinite {
-                what: "inputs",
-                row: 0,
-            });
-        }
-        Ok(())
+        crate::gpr::check_point(x, self.dim)
     }
 
     /// `k(Z, x)` of a normalised point.

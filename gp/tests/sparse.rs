@@ -50,6 +50,24 @@ fn ard(s2: f64, l: [f64; 2], n2: f64) -> Kernel {
     )
 }
 
+/// `kernel(1.1, 0.9, 0.02)` with the product's factors swapped: the same covariance, which the
+/// bound's fast path does not recognise, so it goes through the kernel tree.
+fn swapped() -> Kernel {
+    Kernel::Sum(
+        Box::new(Kernel::Product(
+            Box::new(Kernel::Rbf {
+                length_scale: Hyper::new(0.9, 1e-2, 1e2),
+            }),
+            Box::new(Kernel::Constant {
+                variance: Hyper::new(1.1, 1e-3, 1e3),
+            }),
+        )),
+        Box::new(Kernel::White {
+            noise: Hyper::new(0.02, 1e-6, 1.0),
+        }),
+    )
+}
+
 fn fixed(inducing: usize, jitter: f64) -> SparseOptions {
     SparseOptions {
         inducing,
@@ -125,19 +143,7 @@ fn bound_gradient_matches_central_differences() {
     let (x, y) = data(80);
     // The paper's kernels go through the bound's fast path; the same covariance with the
     // product's factors swapped goes through the kernel tree.
-    let swapped = Kernel::Sum(
-        Box::new(Kernel::Product(
-            Box::new(Kernel::Rbf {
-                length_scale: Hyper::new(0.9, 1e-2, 1e2),
-            }),
-            Box::new(Kernel::Constant {
-                variance: Hyper::new(1.1, 1e-3, 1e3),
-            }),
-        )),
-        Box::new(Kernel::White {
-            noise: Hyper::new(0.02, 1e-6, 1.0),
-        }),
-    );
+    let swapped = swapped();
     let fast = kernel(1.1, 0.9, 0.02);
     {
         let a = SparseGp::fit(fast.clone(), &x, 2, &y, None, &fixed(20, 1e-6)).unwrap();
@@ -368,19 +374,7 @@ fn the_kernel_tree_and_the_fast_path_predict_alike() {
     // gradient agrees with the fast path's.
     let (x, y) = data(70);
     let fast = kernel(1.1, 0.9, 0.02);
-    let swapped = Kernel::Sum(
-        Box::new(Kernel::Product(
-            Box::new(Kernel::Rbf {
-                length_scale: Hyper::new(0.9, 1e-2, 1e2),
-            }),
-            Box::new(Kernel::Constant {
-                variance: Hyper::new(1.1, 1e-3, 1e3),
-            }),
-        )),
-        Box::new(Kernel::White {
-            noise: Hyper::new(0.02, 1e-6, 1.0),
-        }),
-    );
+    let swapped = swapped();
     let a = SparseGp::fit(fast, &x, 2, &y, None, &fixed(12, 1e-6)).unwrap();
     let mut b = SparseGp::fit(swapped, &x, 2, &y, None, &fixed(12, 1e-6)).unwrap();
     let mut a = a;

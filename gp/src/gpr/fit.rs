@@ -18,28 +18,7 @@ impl GaussianProcess {
         opts: &GpOptions,
     ) -> Result<Self, GpError> {
         let n = y.len();
-        if n == 0 {
-            return Err(GpError::EmptyData);
-        }
-        if dim == 0 || x.len() != n * dim {
-            return Err(GpError::ShapeMismatch {
-                inputs: x.len(),
-                dim,
-                targets: n,
-            });
-        }
-        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
-            return Err(GpError::NonFinite {
-                what: "input",
-                row: i / dim,
-            });
-        }
-        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
-            return Err(GpError::NonFinite {
-                what: "target",
-                row: i,
-            });
-        }
+        check_data(x, dim, y)?;
         kernel.validate().map_err(GpError::Kernel)?;
         if let Some(d) = kernel.input_dim() {
             if d != dim {
@@ -496,4 +475,51 @@ pub(super) fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> (Ke
         let _ = out.set_theta(&theta);
     }
     (out, report)
+}
+
+/// The checks every fit makes of its training data: points, a positive dimension, `n x dim`
+/// inputs, every value finite (the error names the first bad row).
+pub(crate) fn check_data(x: &[f64], dim: usize, y: &[f64]) -> Result<(), GpError> {
+    let n = y.len();
+    if n == 0 {
+        return Err(GpError::EmptyData);
+    }
+    if dim == 0 || x.len() != n * dim {
+        return Err(GpError::ShapeMismatch {
+            inputs: x.len(),
+            dim,
+            targets: n,
+        });
+    }
+    if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+        return Err(GpError::NonFinite {
+            what: "input",
+            row: i / dim,
+        });
+    }
+    if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+        return Err(GpError::NonFinite {
+            what: "target",
+            row: i,
+        });
+    }
+    Ok(())
+}
+
+/// The checks of a test point: `dim` values, every one finite.
+pub(crate) fn check_point(x: &[f64], dim: usize) -> Result<(), GpError> {
+    if x.len() != dim {
+        return Err(GpError::ShapeMismatch {
+            inputs: x.len(),
+            dim,
+            targets: 1,
+        });
+    }
+    if x.iter().any(|v| !v.is_finite()) {
+        return Err(GpError::NonFinite {
+            what: "test input",
+            row: 0,
+        });
+    }
+    Ok(())
 }

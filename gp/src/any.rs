@@ -90,7 +90,7 @@ impl AnyGp {
     }
 
     /// Posterior means along a line: `out[k]` at `x` with input `dim` moved by `k dt`
-    /// ([`GaussianProcess::predict_mean_line`]; the sparse GP point by point).
+    /// ([`GaussianProcess::predict_mean_line`], [`SparseGp::predict_mean_line`]).
     pub fn predict_mean_line(
         &self,
         x: &[f64],
@@ -100,20 +100,7 @@ impl AnyGp {
     ) -> Result<(), GpError> {
         match self {
             AnyGp::Exact(g) => g.predict_mean_line(x, dim, dt, out),
-            AnyGp::Sparse(g) => {
-                if dim >= g.dim() || !dt.is_finite() {
-                    return Err(GpError::Options(format!(
-                        "a line along input {dim} of {} with step {dt}",
-                        g.dim()
-                    )));
-                }
-                let mut p = x.to_vec();
-                for (k, o) in out.iter_mut().enumerate() {
-                    p[dim] = x[dim] + k as f64 * dt;
-                    *o = g.predict_mean(&p)?;
-                }
-                Ok(())
-            }
+            AnyGp::Sparse(g) => g.predict_mean_line(x, dim, dt, out),
         }
     }
 

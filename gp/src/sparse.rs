@@ -778,6 +778,62 @@ impl SparseGp {
         ))
     }
 
+    /// Posterior means along a line: `out[k] = m(x_k)`, `x_k` = `x` with input `dim` set to
+    /// `x[dim] + k dt` (raw units). For the paper's kernels each inducing input's covariance
+    /// along the line is `exp(a + b k + c k^2)`, evaluated by the recurrence of its ratio
+    /// (two exponentials per inducing input, then products: an error of about `k` ulp after
+    /// `k` points); other kernels, one [`Self::predict_mean`] per point.
+    pub fn predict_mean_line(
+        &self,
+        x: &[f64],
+        dim: usize,
+        dt: f64,
+        out: &mut [f64],
+    ) -> Result<(), GpError> {
+        self.check(x)?;
+        if dim >= self.dim || !dt.is_finite() {
+            return Err(GpError::Options(format!(
+                "a line along input {dim} of {} with step {dt}",
+                self.dim
+            )));
+        }
+        let Some(f) = FastRbf::of(&self.kernel, self.dim) else {
+            let mut p = x.to_vec();
+            for (k, o) in out.iter_mut().enumerate() {
+                p[dim] = x[dim] + k as f64 * dt;
+                *o = self.predict_mean(&p)?;
+            }
+            return Ok(());
+        };
+        let xn = self.normalise(x);
+        let dtn = dt / self.x_std[dim];
+        let w_d = f.inv_l2[dim];
+        out.fill(0.0);
+        for (za, wa) in self.z.chunks(self.dim).zip(&self.w) {
+            // -1/2 r2(k) = a + b k + c k^2 with the line's offset d = x_dim - z_dim.
+            let r2: f64 = za
+                .iter()
+                .zip(&xn)
+                .zip(&f.inv_l2)
+                .map(|((p, q), w)| (q - p) * (q - p) * w)
+                .sum();
+            let d = xn[dim] - za[dim];
+            let (a, b, c) = (-0.5 * r2, -d * dtn * w_d, -0.5 * dtn * dtn * w_d);
+            let mut term = wa * f.s2 * a.exp();
+            let mut ratio = (b + c).exp();
+            let step = (2.0 * c).exp();
+            for o in out.iter_mut() {
+                *o += term;
+                term *= ratio;
+                ratio *= step;
+            }
+        }
+        for o in out.iter_mut() {
+            *o = self.y_mean + self.y_std * *o;
+        }
+        Ok(())
+    }
+
     /// The noise variance of an observation in raw units.
     pub fn noise_variance(&self) -> f64 {
         self.noise * self.y_std * self.y_std

@@ -404,3 +404,32 @@ fn the_kernel_tree_and_the_fast_path_predict_alike() {
         b.add_observation(&[0.3, 1.2], 0.5).unwrap();
     }
 }
+
+#[test]
+fn means_along_a_line_equal_the_point_by_point_means() {
+    let (x, y) = data(90);
+    for k in [
+        kernel(1.1, 0.9, 0.02),
+        ard(0.8, [0.7, 1.3], 0.03),
+        swapped(),
+    ] {
+        let g = SparseGp::fit(k, &x, 2, &y, None, &fixed(20, 1e-6)).unwrap();
+        for (dim, dt) in [(1, 0.01), (0, -0.03)] {
+            let start = [0.3, 0.2];
+            let mut line = vec![0.0; 48];
+            g.predict_mean_line(&start, dim, dt, &mut line).unwrap();
+            for (k, v) in line.iter().enumerate() {
+                let mut p = start;
+                p[dim] += k as f64 * dt;
+                let m = g.predict_mean(&p).unwrap();
+                assert!(
+                    (v - m).abs() <= 1e-11 * (1.0 + m.abs()),
+                    "dim {dim} k {k}: {v} vs {m}"
+                );
+            }
+        }
+        assert!(g
+            .predict_mean_line(&[0.0, 0.0], 2, 0.1, &mut [0.0; 3])
+            .is_err());
+    }
+}

@@ -1,7 +1,8 @@
 //! Criterion benchmark: one MPC solve with P = 2, M = 1 (the paper's problem) for the Gardiner
 //! and the GP-enhanced model (GP on 238 synthetic samples of a springback law, the dataset's
 //! size), cold and warm-started, from a virgin webbing and from just short of the target; the
-//! chance controller's decision with the two-input and the history-aware (`gph`) model.
+//! chance controller's decision with the two-input and the history-aware (`gph`) model, and with
+//! a sparse model (4,000 samples, 128 inducing inputs).
 use criterion::{criterion_group, criterion_main, Criterion};
 use mpc::model::gardiner;
 use mpc::{
@@ -22,6 +23,11 @@ fn gp_model() -> GpEnhanced {
 }
 
 fn gp_model_n(n: usize) -> GpEnhanced {
+    gp_model_fit(n, mpc::GpFit::default())
+}
+
+/// The model of [`gp_model_n`] fitted with the GP `fit` says (exact or sparse).
+fn gp_model_fit(n: usize, fit: mpc::GpFit) -> GpEnhanced {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let samples: Vec<Sample> = (0..n)
         .map(|_| {
@@ -35,11 +41,13 @@ fn gp_model_n(n: usize) -> GpEnhanced {
             }
         })
         .collect();
-    GpEnhanced::train(
+    GpEnhanced::train_fit(
         Gardiner::new(gardiner_c()).unwrap(),
         &samples,
+        None,
         GpEnhanced::default_kernel(),
         &GpEnhanced::default_options(1),
+        fit,
     )
     .unwrap()
 }
@@ -117,6 +125,24 @@ fn chance(c: &mut Criterion) {
     )
     .unwrap();
     c.bench_function("gph_chance_decision_virgin", |b| {
+        b.iter(|| ctl.next_input(black_box(0.0)).unwrap())
+    });
+    // The same decision on a sparse model of 4,000 samples with 128 inducing inputs.
+    let sparse = gp_model_fit(
+        4000,
+        mpc::GpFit {
+            kind: mpc::GpKind::Sparse,
+            inducing: 128,
+        },
+    );
+    let ctl = ChanceController::new(
+        &sparse,
+        MpcProblem::paper(),
+        Stopping::paper().tolerance,
+        ChanceSettings::default(),
+    )
+    .unwrap();
+    c.bench_function("sparse_chance_decision_virgin", |b| {
         b.iter(|| ctl.next_input(black_box(0.0)).unwrap())
     });
     let base = gp_model_n(300);

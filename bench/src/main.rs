@@ -115,7 +115,7 @@ struct CvArgs {
     #[arg(long = "cv-seed")]
     cv_seed: Option<u64>,
     /// GP restarts per fit [default: 20].
-    #[arg(long, visible_alias = "gp-restarts")]
+    #[arg(long)]
     restarts: Option<usize>,
     /// The residual GP: exact, sparse, or auto (exact up to 2,000 training rows, sparse
     /// above; the output says which) [default: exact].
@@ -576,6 +576,10 @@ enum Command {
         data: DataArgs,
         #[command(flatten)]
         cv: CvArgs,
+        /// GP restarts per fit, as --restarts (the name `bench eval`, `bench plate` and `cell
+        /// train` give it) [default: 20].
+        #[arg(long = "gp-restarts", conflicts_with = "restarts")]
+        gp_restarts: Option<usize>,
         /// Write this part of results.json here.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -656,11 +660,17 @@ fn main() -> ExitCode {
         Some(Command::Cv {
             config,
             data,
-            cv,
+            mut cv,
+            gp_restarts,
             json,
-        }) => config
-            .load()
-            .and_then(|c| run_cv(&c, &data, &cv, json.as_deref())),
+        }) => {
+            if gp_restarts.is_some() {
+                cv.restarts = gp_restarts;
+            }
+            config
+                .load()
+                .and_then(|c| run_cv(&c, &data, &cv, json.as_deref()))
+        }
         Some(Command::Mpc {
             config,
             data,

@@ -40,7 +40,7 @@ use crate::optim::{cauchy_step, minimize_box, Termination};
 use crate::simd;
 
 mod fit;
-pub(crate) use fit::{check_data, check_point, column_stats};
+pub(crate) use fit::{check_data, check_point, column_stats, starts};
 mod likelihood;
 mod persist;
 mod predict;

@@ -1134,22 +1134,7 @@ impl SparseGp {
 fn optimise(kernel: Kernel, data: &Data<'_>, opts: &SparseOptions) -> (Kernel, SparseReport) {
     use rayon::prelude::*;
     let bounds = kernel.log_bounds();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
-    let mut starts = vec![kernel.theta()];
-    for _ in 0..opts.restarts {
-        starts.push(
-            bounds
-                .iter()
-                .map(|&(lo, hi)| {
-                    if hi > lo {
-                        rng.random_range(lo..hi)
-                    } else {
-                        lo
-                    }
-                })
-                .collect(),
-        );
-    }
+    let starts = crate::gpr::starts(&kernel, opts.restarts, opts.seed);
     let n = data.n();
     let sub = (opts.restart_rows > 0 && n > opts.restart_rows && starts.len() > 1).then(|| {
         // A seeded draw of restart_rows rows without replacement (a partial Fisher-Yates

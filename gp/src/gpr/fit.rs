@@ -401,15 +401,15 @@ pub(super) fn search(
     }
 }
 
-/// Maximum likelihood: the kernel's own values as the first start, then `restarts` starts drawn
-/// log-uniformly in the bounds from `ChaCha8(seed)`; the best optimum wins. The draws are a
-/// prefix-stable stream, so more restarts can only raise the optimum.
-pub(super) fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> (Kernel, FitReport) {
+/// The starts of a hyperparameter search: the kernel's own log-hyperparameters, then
+/// `restarts` points drawn log-uniformly in its bounds from `ChaCha8(seed)` (a prefix-stable
+/// stream: more restarts add starts and change none).
+pub(crate) fn starts(kernel: &Kernel, restarts: usize, seed: u64) -> Vec<Vec<f64>> {
     let bounds = kernel.log_bounds();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
-    let mut starts = vec![kernel.theta()];
-    for _ in 0..opts.restarts {
-        starts.push(
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut out = vec![kernel.theta()];
+    for _ in 0..restarts {
+        out.push(
             bounds
                 .iter()
                 .map(|&(lo, hi)| {
@@ -422,6 +422,15 @@ pub(super) fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> (Ke
                 .collect(),
         );
     }
+    out
+}
+
+/// Maximum likelihood: the kernel's own values as the first start, then `restarts` starts drawn
+/// log-uniformly in the bounds from `ChaCha8(seed)`; the best optimum wins. The draws are a
+/// prefix-stable stream, so more restarts can only raise the optimum.
+pub(super) fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> (Kernel, FitReport) {
+    let bounds = kernel.log_bounds();
+    let starts = starts(&kernel, opts.restarts, opts.seed);
     // The starts run in parallel, each with its own evaluator; the best is chosen in start
     // order (strictly lower wins), so the result does not depend on the thread count.
     use rayon::prelude::*;

@@ -40,7 +40,8 @@ use crate::optim::{cauchy_step, minimize_box, Termination};
 use crate::simd;
 
 mod fit;
-pub(crate) use fit::{check_data, check_point, column_stats, starts};
+pub(crate) use fit::{check_data, check_line, check_point, normalisation, starts};
+pub(crate) use persist::Normalisation;
 mod likelihood;
 mod persist;
 mod predict;
@@ -50,7 +51,7 @@ mod profile;
 #[cfg(test)]
 use fit::search;
 use likelihood::*;
-use persist::{Normalisation, SavedGp};
+use persist::SavedGp;
 pub use predict::Prediction;
 
 /// Fitting options.

@@ -614,20 +614,7 @@ impl SparseGp {
                 "the sparse GP needs a white-noise term (its likelihood's noise variance)".into(),
             ));
         }
-        let (x_mean, x_std) = if opts.normalize_x {
-            crate::gpr::column_stats(x, dim)
-        } else {
-            (vec![0.0; dim], vec![1.0; dim])
-        };
-        let (y_mean, y_std) = if opts.normalize_y {
-            let mean = y.iter().sum::<f64>() / n as f64;
-            let var = y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
-            (mean, if var > 0.0 { var.sqrt() } else { 1.0 })
-        } else {
-            (0.0, 1.0)
-        };
-        let norm =
-            |r: &[f64]| -> Vec<f64> { (0..dim).map(|d| (r[d] - x_mean[d]) / x_std[d]).collect() };
+        let norm = crate::gpr::normalisation(x, dim, y, opts.normalize_x, opts.normalize_y);
         let z: Vec<f64> = match inducing {
             Some(zr) => {
                 if zr.is_empty() || zr.len() % dim != 0 {
@@ -642,38 +629,39 @@ impl SparseGp {
                         row: i / dim,
                     });
                 }
-                zr.chunks(dim).flat_map(norm).collect()
+                norm.inputs(zr)
             }
-            None if opts.inducing >= n => x.chunks(dim).flat_map(norm).collect(),
-            None => {
-                let xn: Vec<f64> = x.chunks(dim).flat_map(norm).collect();
-                kmeans(&xn, dim, opts.inducing, opts.seed, opts.kmeans_iterations)
-            }
+            None if opts.inducing >= n => norm.inputs(x),
+            None => kmeans(
+                &norm.inputs(x),
+                dim,
+                opts.inducing,
+                opts.seed,
+                opts.kmeans_iterations,
+            ),
         };
-        Self::fit_normalised(kernel, x, dim, y, z, (x_mean, x_std, y_mean, y_std), opts)
+        Self::fit_normalised(kernel, x, dim, y, z, norm, opts)
     }
 
     /// The fit on raw data `x`, `y` with the normalised inducing inputs `z` and the
-    /// normalisation `(x_mean, x_std, y_mean, y_std)` given.
+    /// normalisation `norm` given.
     fn fit_normalised(
         kernel: Kernel,
         x: &[f64],
         dim: usize,
         y: &[f64],
         z: Vec<f64>,
-        (x_mean, x_std, y_mean, y_std): (Vec<f64>, Vec<f64>, f64, f64),
+        norm: crate::gpr::Normalisation,
         opts: &SparseOptions,
     ) -> Result<Self, GpError> {
         let n = y.len();
-        let xn: Vec<f64> = x
-            .chunks(dim)
-            .flat_map(|r| {
-                (0..dim)
-                    .map(|d| (r[d] - x_mean[d]) / x_std[d])
-                    .collect::<Vec<_>>()
-            })
-            .collect();
-        let yn: Vec<f64> = y.iter().map(|v| (v - y_mean) / y_std).collect();
+        let (xn, yn) = (norm.inputs(x), norm.targets(y));
+        let crate::gpr::Normalisation {
+            x_mean,
+            x_std,
+            y_mean,
+            y_std,
+        } = norm;
         let data = Data {
             x: &xn,
             y: &yn,
@@ -790,13 +778,7 @@ impl SparseGp {
         dt: f64,
         out: &mut [f64],
     ) -> Result<(), GpError> {
-        self.check(x)?;
-        if dim >= self.dim || !dt.is_finite() {
-            return Err(GpError::Options(format!(
-                "a line along input {dim} of {} with step {dt}",
-                self.dim
-            )));
-        }
+        crate::gpr::check_line(x, self.dim, dim, dt)?;
         let Some(f) = FastRbf::of(&self.kernel, self.dim) else {
             let mut p = x.to_vec();
             for (k, o) in out.iter_mut().enumerate() {
@@ -1008,12 +990,12 @@ impl SparseGp {
             restarts: 0,
             ..self.options.clone()
         };
-        let norm = (
-            self.x_mean.clone(),
-            self.x_std.clone(),
-            self.y_mean,
-            self.y_std,
-        );
+        let norm = crate::gpr::Normalisation {
+            x_mean: self.x_mean.clone(),
+            x_std: self.x_std.clone(),
+            y_mean: self.y_mean,
+            y_std: self.y_std,
+        };
         let mut out = Self::fit_normalised(
             self.kernel.clone(),
             &x,

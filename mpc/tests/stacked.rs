@@ -29,6 +29,16 @@ fn samples(n: usize, seed: u64) -> Vec<Sample> {
         .collect()
 }
 
+/// The RMSE of `m`'s predictions on `test` [rad].
+fn rmse(m: &GpEnhanced, test: &[Sample]) -> f64 {
+    (test
+        .iter()
+        .map(|s| (m.predict(s.x, s.u) - s.x_next).powi(2))
+        .sum::<f64>()
+        / test.len() as f64)
+        .sqrt()
+}
+
 fn stacked() -> GpEnhanced {
     let mut opts = GpEnhanced::default_options(5);
     opts.restarts = 2;
@@ -46,14 +56,7 @@ fn thirty_expensive_bends_correct_the_cheap_model() {
     let base = gp_model();
     let top = stacked();
     let test = samples(200, 99);
-    let rmse = |m: &GpEnhanced| {
-        (test
-            .iter()
-            .map(|s| (m.predict(s.x, s.u) - s.x_next).powi(2))
-            .sum::<f64>()
-            / test.len() as f64)
-            .sqrt()
-    };
+    let rmse = |m: &GpEnhanced| rmse(m, &test);
     let (b, t) = (rmse(&base), rmse(&top));
     // The offset is 0.002-0.0095 rad over the range; the stacked model removes most of it.
     assert!(b > 0.003, "the base is off by {b} rad");
@@ -125,14 +128,7 @@ fn the_stacked_model_takes_either_gp() {
     use mpc::{GpFit, GpKind};
     let base = gp_model();
     let test = samples(200, 99);
-    let rmse = |m: &GpEnhanced| {
-        (test
-            .iter()
-            .map(|s| (m.predict(s.x, s.u) - s.x_next).powi(2))
-            .sum::<f64>()
-            / test.len() as f64)
-            .sqrt()
-    };
+    let rmse = |m: &GpEnhanced| rmse(m, &test);
     let mut opts = GpEnhanced::default_options(5);
     opts.restarts = 2;
     let fit = GpFit {

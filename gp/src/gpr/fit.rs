@@ -33,25 +33,7 @@ impl GaussianProcess {
                 opts.jitter
             )));
         }
-        // Normalisation.
-        let (x_mean, x_std) = if opts.normalize_x {
-            column_stats(x, dim)
-        } else {
-            (vec![0.0; dim], vec![1.0; dim])
-        };
-        let (y_mean, y_std) = if opts.normalize_y {
-            let m = y.iter().sum::<f64>() / n as f64;
-            let s = (y.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n as f64).sqrt();
-            (m, if s > 0.0 { s } else { 1.0 })
-        } else {
-            (0.0, 1.0)
-        };
-        let norm = Normalisation {
-            x_mean,
-            x_std,
-            y_mean,
-            y_std,
-        };
+        let norm = normalisation(x, dim, y, opts.normalize_x, opts.normalize_y);
         let (xn, yn) = (norm.inputs(x), norm.targets(y));
         let Normalisation {
             x_mean,
@@ -484,6 +466,48 @@ pub(super) fn optimize(kernel: Kernel, data: &Data<'_>, opts: &GpOptions) -> (Ke
         let _ = out.set_theta(&theta);
     }
     (out, report)
+}
+
+/// The normalisation of a fit's data: per input the mean and population standard deviation
+/// (1 where an input is constant) when `normalize_x`, the targets' likewise when
+/// `normalize_y`, else the identity.
+pub(crate) fn normalisation(
+    x: &[f64],
+    dim: usize,
+    y: &[f64],
+    normalize_x: bool,
+    normalize_y: bool,
+) -> Normalisation {
+    let n = y.len();
+    let (x_mean, x_std) = if normalize_x {
+        column_stats(x, dim)
+    } else {
+        (vec![0.0; dim], vec![1.0; dim])
+    };
+    let (y_mean, y_std) = if normalize_y {
+        let m = y.iter().sum::<f64>() / n as f64;
+        let s = (y.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n as f64).sqrt();
+        (m, if s > 0.0 { s } else { 1.0 })
+    } else {
+        (0.0, 1.0)
+    };
+    Normalisation {
+        x_mean,
+        x_std,
+        y_mean,
+        y_std,
+    }
+}
+
+/// The checks of a line of test points: a valid start, an input that exists, a finite step.
+pub(crate) fn check_line(x: &[f64], dims: usize, dim: usize, dt: f64) -> Result<(), GpError> {
+    check_point(x, dims)?;
+    if dim >= dims || !dt.is_finite() {
+        return Err(GpError::Options(format!(
+            "a line along input {dim} of {dims} with step {dt}"
+        )));
+    }
+    Ok(())
 }
 
 /// The checks every fit makes of its training data: points, a positive dimension, `n x dim`

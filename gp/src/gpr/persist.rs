@@ -26,16 +26,16 @@ pub(super) struct SavedGp {
 /// Input and target normalisation: `(x_d - x_mean_d) / x_std_d`, `(y - y_mean) / y_std`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub(super) struct Normalisation {
-    pub(super) x_mean: Vec<f64>,
-    pub(super) x_std: Vec<f64>,
-    pub(super) y_mean: f64,
-    pub(super) y_std: f64,
+pub(crate) struct Normalisation {
+    pub(crate) x_mean: Vec<f64>,
+    pub(crate) x_std: Vec<f64>,
+    pub(crate) y_mean: f64,
+    pub(crate) y_std: f64,
 }
 
 impl Normalisation {
     /// Raw inputs (`n x dim`, row-major) in normalised units.
-    pub(super) fn inputs(&self, x: &[f64]) -> Vec<f64> {
+    pub(crate) fn inputs(&self, x: &[f64]) -> Vec<f64> {
         let dim = self.x_mean.len();
         x.iter()
             .enumerate()
@@ -44,7 +44,7 @@ impl Normalisation {
     }
 
     /// Raw targets in normalised units.
-    pub(super) fn targets(&self, y: &[f64]) -> Vec<f64> {
+    pub(crate) fn targets(&self, y: &[f64]) -> Vec<f64> {
         y.iter().map(|v| (v - self.y_mean) / self.y_std).collect()
     }
 

@@ -280,13 +280,7 @@ impl GaussianProcess {
         dt: f64,
         out: &mut [f64],
     ) -> Result<(), GpError> {
-        self.check_point(x)?;
-        if dim >= self.dim || !dt.is_finite() {
-            return Err(GpError::Options(format!(
-                "a line along input {dim} of {} with step {dt}",
-                self.dim
-            )));
-        }
+        super::check_line(x, self.dim, dim, dt)?;
         let mut xn = vec![0.0; self.dim];
         self.normalise(x, &mut xn);
         let dtn = dt / self.x_std[dim];

@@ -30,9 +30,6 @@ use std::time::Instant;
 
 use fe_plant::{AnyPlant, Backend, BendingPlant, GripperMode, PlantConfig, SolidSettings};
 use mpc::MpcProblem;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -232,8 +229,9 @@ impl fmt::Display for Start {
     }
 }
 
-pub(crate) use mpc::select::{AnyController as Policy, Band as Limits};
+pub(crate) use mpc::select::{AnyController, Band as Limits};
 pub use mpc::select::{ControllerId, ModelKind, Models, ONLINE_MEMORY};
+use mpc::{DoneReason, End, Policy, Session};
 
 /// How the grid's axes are crossed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -453,7 +451,7 @@ impl EvalSettings {
     }
 }
 
-/// One run of one controller.
+/// One run of one controller, its angles in the plant's frame (signed as the target).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
     /// True angles, start included \[deg\].
@@ -486,26 +484,6 @@ pub struct RunRecord {
 }
 
 impl RunRecord {
-    /// A run that has not bent yet, from the true angle `x0` \[rad\] (measured as itself until
-    /// a measurement replaces it).
-    fn starting_at(x0: f64, lim: &Limits) -> Self {
-        Self {
-            states_deg: vec![x0.to_degrees()],
-            measured_deg: vec![x0.to_degrees()],
-            inputs_deg: Vec::new(),
-            predicted_deg: Vec::new(),
-            overbent: x0 > lim.target + lim.tolerance,
-            success: false,
-            measured_converged: false,
-            stalled: false,
-            plant_failed: None,
-            plastic_rotation_deg: 0.0,
-            plastic_work_mj: 0.0,
-            solve_s: 0.0,
-            decisions: 0,
-        }
-    }
-
     /// Bends applied.
     pub fn bends(&self) -> usize {
         self.inputs_deg.len()
@@ -617,104 +595,88 @@ fn plastic_rotation(states_deg: &[f64]) -> f64 {
     states_deg.windows(2).map(|w| (w[1] - w[0]).abs()).sum()
 }
 
-/// Runs one closed loop of `policy` on `plant` (consumed, its largest loaded angle so far
-/// `loaded_max` \[rad\]) with the noise stream `seed`; a first bend that `first` memoises
-/// (from this start) is taken from it.
-pub(crate) fn run_closed_loop<W: Webbing>(
-    policy: &mut Policy<'_>,
-    mut plant: W,
-    loaded_max: f64,
-    lim: &Limits,
+/// A webbing as the closed loop's plant ([`mpc::Plant`]): its first bend is taken from the
+/// memo `first` when that holds it.
+struct Bent<'a, W> {
+    plant: W,
+    first: Option<&'a FirstBend<W>>,
+    bent: bool,
+}
+
+impl<W: Webbing> mpc::Plant for Bent<'_, W> {
+    fn bend(&mut self, u: f64) -> Result<f64, Box<dyn std::error::Error + Send + Sync>> {
+        let memo = self
+            .first
+            .filter(|_| !self.bent)
+            .and_then(|f| f.bend(&self.plant, u));
+        self.bent = true;
+        let bent = match memo {
+            Some(r) => r.map(|(x_after, p)| {
+                self.plant = p;
+                x_after
+            }),
+            None => self.plant.bend(u),
+        };
+        bent.map_err(|e| Box::new(e) as Box<dyn std::error::Error + Send + Sync>)
+    }
+}
+
+/// Runs one webbing's closed loop ([`mpc::simulate`]) of `session` on `plant` (consumed)
+/// with the noise stream `seed`; a first bend that `first` memoises (from this start) is
+/// taken from it. The record's angles are the plant's (signed as the target); its flags are
+/// judged in the rule's frame, against the session's band.
+pub(crate) fn run_closed_loop<W: Webbing, P: Policy>(
+    session: &mut Session<P>,
+    plant: W,
     noise_sd: f64,
     seed: u64,
     first: Option<&FirstBend<W>>,
 ) -> Result<RunRecord, BenchError> {
-    let noise =
-        Normal::new(0.0, noise_sd).map_err(|e| BenchError::Input(format!("--noise-deg: {e}")))?;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut measure = |x: f64| {
-        if noise_sd > 0.0 {
-            x + noise.sample(&mut rng)
-        } else {
-            x
-        }
-    };
+    let mut sensor = mpc::Sensor::new(noise_sd, seed)
+        .map_err(|e| BenchError::Input(format!("--noise-deg: {e}")))?;
     let x0 = plant.angle();
     let work0 = plant.plastic_work();
-    let mut rec = RunRecord::starting_at(x0, lim);
-    if let Policy::Secant { last_springback } = policy {
-        *last_springback = None;
-    }
-    // The webbing's own history; a learning rule's runs share only what it learned.
-    policy.start_history(loaded_max)?;
-    let mut x = x0;
-    let mut xm = measure(x0);
-    rec.measured_deg[0] = xm.to_degrees();
-    let mut last_move = f64::INFINITY;
-    let mut refused = false;
-    for _ in 0..lim.max_bends {
-        if (xm - lim.target).abs() <= lim.tolerance {
-            rec.measured_converged = true;
-            break;
-        }
-        if xm > lim.target + lim.tolerance {
-            break;
-        }
-        let t = Instant::now();
-        let (u, predicted) = policy.decide(xm, lim)?;
-        rec.solve_s += t.elapsed().as_secs_f64();
-        rec.decisions += 1;
-        if !u.is_finite() {
-            return Err(BenchError::Input(format!(
-                "a controller returned a non-finite input {u}"
-            )));
-        }
-        if u == 0.0 {
-            refused = true;
-            break;
-        }
-        let memo = first
-            .filter(|_| rec.inputs_deg.is_empty())
-            .and_then(|f| f.bend(&plant, u));
-        let bent = match memo {
-            Some(r) => r.map(|(x_after, p)| {
-                plant = p;
-                x_after
-            }),
-            None => plant.bend(u),
-        };
-        match bent {
-            Ok(x_after) => {
-                last_move = (x_after - x).abs();
-                x = x_after;
-            }
-            Err(e) => {
-                rec.plant_failed = Some(e.to_string());
-                break;
-            }
-        }
-        rec.inputs_deg.push(u.to_degrees());
-        rec.predicted_deg.push(predicted.to_degrees());
-        rec.states_deg.push(x.to_degrees());
-        let xm_before = xm;
-        xm = measure(x);
-        rec.measured_deg.push(xm.to_degrees());
-        rec.overbent |= x > lim.target + lim.tolerance;
-        policy.observe(xm_before, u, xm)?;
-    }
-    if rec.plant_failed.is_none() && !rec.measured_converged {
-        // The last measurement of a run that used every bend.
-        rec.measured_converged = (xm - lim.target).abs() <= lim.tolerance;
-    }
-    let ok = rec.plant_failed.is_none();
-    rec.success = ok && (x - lim.target).abs() <= lim.tolerance;
-    rec.stalled = ok
-        && !rec.success
-        && x < lim.target - lim.tolerance
-        && (refused || last_move < 0.1 * lim.tolerance);
-    rec.plastic_rotation_deg = plastic_rotation(&rec.states_deg);
-    rec.plastic_work_mj = 1e3 * (plant.plastic_work() - work0);
-    Ok(rec)
+    let mut bent = Bent {
+        plant,
+        first,
+        bent: false,
+    };
+    let t = mpc::simulate(session, &mut bent, x0, &mut sensor)?;
+    let (band, sign) = (*session.band(), session.sign());
+    let deg = |v: &[f64]| v.iter().map(|x| x.to_degrees()).collect::<Vec<f64>>();
+    let x = sign * t.final_state();
+    let ok = !matches!(t.end, End::PlantFailed(_));
+    let success = ok && (x - band.target).abs() <= band.tolerance;
+    let last_move = match t.states.as_slice() {
+        [.., a, b] => (b - a).abs(),
+        _ => f64::INFINITY,
+    };
+    let states_deg = deg(&t.states);
+    Ok(RunRecord {
+        plastic_rotation_deg: plastic_rotation(&states_deg),
+        overbent: t
+            .states
+            .iter()
+            .any(|&x| sign * x > band.target + band.tolerance),
+        success,
+        measured_converged: t.end == End::Done(DoneReason::InBand),
+        stalled: ok
+            && !success
+            && x < band.target - band.tolerance
+            && (t.end == End::Done(DoneReason::ControllerStopped)
+                || last_move < 0.1 * band.tolerance),
+        plant_failed: match &t.end {
+            End::PlantFailed(e) => Some(e.clone()),
+            End::Done(_) => None,
+        },
+        plastic_work_mj: 1e3 * (bent.plant.plastic_work() - work0),
+        solve_s: t.decisions.iter().map(|d| d.solve_s).sum(),
+        decisions: t.decisions.len(),
+        states_deg,
+        measured_deg: deg(&t.measured),
+        inputs_deg: deg(&t.inputs),
+        predicted_deg: deg(&t.predicted),
+    })
 }
 
 /// Released angle after bending a clone of `plant` by `u`.
@@ -724,46 +686,60 @@ fn try_bend<W: Webbing>(plant: &W, u: f64) -> Result<(f64, W), fe_plant::FeError
     Ok((x, p))
 }
 
-/// The oracle: for each bend, the input that lands closest to the target (a bracketed
-/// Illinois search on clones of the true plant, stopped within 1 % of the tolerance); when
-/// even `u_max` falls short, it bends by `u_max` and searches again at the next bend
-/// (the released angle grows with the input, so the largest bend is the one that leaves the
-/// fewest bends to go).
-pub(crate) fn run_oracle<W: Webbing>(start: W, lim: &Limits) -> RunRecord {
-    let t = Instant::now();
-    let mut plant = start;
-    let x0 = plant.angle();
-    let work0 = plant.plastic_work();
-    let mut rec = RunRecord::starting_at(x0, lim);
-    let mut x = x0;
-    for _ in 0..lim.max_bends {
-        if (x - lim.target).abs() <= lim.tolerance || x > lim.target {
-            break;
+/// The oracle as a decision rule ([`Policy`]): for each bend, the input that lands closest to
+/// the target (a bracketed Illinois search on clones of the true plant, stopped within 1 % of
+/// the tolerance); when even `u_max` falls short, it bends by `u_max` and searches again at
+/// the next bend (the released angle grows with the input, so the largest bend is the one
+/// that leaves the fewest bends to go). It holds its own copy of the true plant, in the
+/// rule's frame, and ignores the measurements: a lower bound no controller can beat, run
+/// without noise.
+pub(crate) struct Oracle<W> {
+    plant: W,
+    /// The searched input and the plant after it, which the bend it chose leaves.
+    next: Option<(f64, W)>,
+    bends: usize,
+}
+
+impl<W: Webbing> Oracle<W> {
+    /// The oracle of the true plant `plant`, seen in the rule's frame.
+    pub(crate) fn new(plant: W) -> Self {
+        Self {
+            plant,
+            next: None,
+            bends: 0,
         }
-        rec.decisions += 1;
-        let step = match oracle_bend(&plant, x, lim) {
-            Ok(s) => s,
-            Err(e) => {
-                rec.plant_failed = Some(e.to_string());
-                break;
-            }
-        };
-        let (u, xn, p) = step;
-        rec.inputs_deg.push(u.to_degrees());
-        rec.predicted_deg.push(xn.to_degrees());
-        rec.states_deg.push(xn.to_degrees());
-        rec.measured_deg.push(xn.to_degrees());
-        rec.overbent |= xn > lim.target + lim.tolerance;
-        x = xn;
-        plant = p;
     }
-    let ok = rec.plant_failed.is_none();
-    rec.measured_converged = ok && (x - lim.target).abs() <= lim.tolerance;
-    rec.success = rec.measured_converged;
-    rec.plastic_rotation_deg = plastic_rotation(&rec.states_deg);
-    rec.plastic_work_mj = 1e3 * (plant.plastic_work() - work0);
-    rec.solve_s = t.elapsed().as_secs_f64();
-    rec
+}
+
+impl<W: Webbing> Policy for Oracle<W> {
+    fn choose(&mut self, _xm: f64, band: &Limits) -> Result<mpc::Choice, mpc::MpcError> {
+        let failed = |e: fe_plant::FeError| mpc::MpcError::Plant {
+            bend: self.bends,
+            reason: e.to_string(),
+        };
+        let (u, xn, p) = oracle_bend(&self.plant, self.plant.angle(), band).map_err(failed)?;
+        self.next = Some((u, p));
+        Ok(mpc::Choice {
+            u,
+            predicted: xn,
+            p_overbend: None,
+            status: None,
+        })
+    }
+
+    fn observe(&mut self, _xm: f64, u: f64, _xm_next: f64) -> Result<(), mpc::MpcError> {
+        match self.next.take() {
+            Some((v, p)) if v.to_bits() == u.to_bits() => self.plant = p,
+            _ => {
+                self.plant.bend(u).map_err(|e| mpc::MpcError::Plant {
+                    bend: self.bends,
+                    reason: e.to_string(),
+                })?;
+            }
+        }
+        self.bends += 1;
+        Ok(())
+    }
 }
 
 fn oracle_bend<W: Webbing>(
@@ -1064,7 +1040,7 @@ pub fn planned_runs(s: &EvalSettings) -> usize {
 /// called once per finished run.
 pub fn run(
     nominal: &PlantConfig,
-    models: &Models<'_>,
+    models: &Models,
     s: &EvalSettings,
     tick: &(dyn Fn() + Sync),
 ) -> Result<EvalReport, BenchError> {
@@ -1208,22 +1184,30 @@ pub fn run(
                 max_bends: s.max_bends,
             };
             let mut out = Vec::with_capacity(j.seeds.len());
+            let first = Some(&first_bends[j.plant]);
             if j.controller == ControllerId::Oracle {
-                out.push(run_oracle(start.clone(), &lim));
+                let oracle = Oracle::new(start.clone());
+                let mut session = Session::new(oracle, lim, 1.0)?;
+                out.push(run_closed_loop(&mut session, start.clone(), 0.0, 0, first)?);
                 tick();
                 return Ok(out);
             }
-            let mut policy = Policy::new(j.controller, models, &lim)?;
+            // A learning rule's runs are webbings of one batch, in order: what it learned
+            // goes on to the next; each webbing has its own history.
+            let mut session: Option<Session<AnyController>> = None;
             for &seed in &j.seeds {
+                let mut s = match session.take() {
+                    Some(s) => s.next_webbing(j.controller, models, lim, loaded_max)?,
+                    None => Session::open(j.controller, models, lim, loaded_max)?,
+                };
                 out.push(run_closed_loop(
-                    &mut policy,
+                    &mut s,
                     start.clone(),
-                    loaded_max,
-                    &lim,
                     j.noise_sd,
                     seed,
-                    Some(&first_bends[j.plant]),
+                    first,
                 )?);
+                session = Some(s);
                 tick();
             }
             Ok(out)
@@ -1349,11 +1333,7 @@ mod tests {
     fn the_online_controller_carries_what_it_learned_to_the_next_webbing() {
         let (d, gp) = committed_data_and_gp();
         let n0 = gp.gp.len();
-        let models = Models {
-            gardiner: mpc::Gardiner::new(d.c).unwrap(),
-            gp: Some(&gp),
-            gp_history: None,
-        };
+        let models = Models::of(gp);
         let id: ControllerId = "gp-chance-online".parse().unwrap();
         let lim = |deg: f64| Limits {
             target: deg.to_radians(),
@@ -1361,30 +1341,33 @@ mod tests {
             u_max: MpcProblem::paper().u_max,
             max_bends: 5,
         };
-        let mut p = Policy::new(id, &models, &lim(15.0)).unwrap();
+        let mut s = Session::open(id, &models, lim(15.0), 0.0).unwrap();
         let plant = BendingPlant::new(d.plant).unwrap();
-        let r = run_closed_loop(&mut p, plant.clone(), 0.0, &lim(15.0), 0.0, 1, None).unwrap();
+        let r = run_closed_loop(&mut s, plant.clone(), 0.0, 1, None).unwrap();
         assert!(r.success && r.bends() >= 1, "{r:?}");
-        let learned = |p: &Policy<'_>| match p {
-            Policy::ChanceOnline { ctl, learned, .. } => (ctl.model().model.gp.len(), *learned),
+        let learned = |p: &AnyController| match p {
+            AnyController::ChanceOnline { ctl, learned, .. } => {
+                (ctl.model().model.gp.len(), *learned)
+            }
             _ => panic!("not the online controller"),
         };
+        let p = s.into_policy();
         assert_eq!(learned(&p), (n0 + r.bends(), r.bends()));
         // The next webbing, at another target: the same GP, the new target.
         let q = p.next_webbing(id, &models, &lim(22.0)).unwrap();
         assert_eq!(learned(&q), (n0 + r.bends(), r.bends()));
         match &q {
-            Policy::ChanceOnline { ctl, .. } => {
+            AnyController::ChanceOnline { ctl, .. } => {
                 assert_eq!(ctl.problem().x_ref, 22f64.to_radians());
             }
             _ => unreachable!(),
         }
         // A controller that does not learn starts afresh.
         let id: ControllerId = "gp-chance".parse().unwrap();
-        let p = Policy::new(id, &models, &lim(15.0)).unwrap();
+        let p = AnyController::new(id, &models, &lim(15.0)).unwrap();
         assert!(matches!(
             p.next_webbing(id, &models, &lim(22.0)).unwrap(),
-            Policy::ChanceGp(_)
+            AnyController::ChanceGp(_)
         ));
     }
 
@@ -1394,11 +1377,7 @@ mod tests {
         // the one without it (the solve time aside), the memo holds the bound's bend, and a
         // bend by another input is not taken from it.
         let (d, gp) = committed_data_and_gp();
-        let models = Models {
-            gardiner: mpc::Gardiner::new(d.c).unwrap(),
-            gp: Some(&gp),
-            gp_history: None,
-        };
+        let models = Models::of(gp);
         let lim = Limits {
             target: 40f64.to_radians(),
             tolerance: 0.65f64.to_radians(),
@@ -1410,13 +1389,11 @@ mod tests {
         for id in ["gp-chance", "gardiner-zero-qr10"] {
             let id: ControllerId = id.parse().unwrap();
             for seed in 1..4 {
-                let mut a = Policy::new(id, &models, &lim).unwrap();
-                let mut b = Policy::new(id, &models, &lim).unwrap();
+                let mut a = Session::open(id, &models, lim, 0.0).unwrap();
+                let mut b = Session::open(id, &models, lim, 0.0).unwrap();
                 let mut with =
-                    run_closed_loop(&mut a, plant.clone(), 0.0, &lim, 0.0014, seed, Some(&memo))
-                        .unwrap();
-                let without =
-                    run_closed_loop(&mut b, plant.clone(), 0.0, &lim, 0.0014, seed, None).unwrap();
+                    run_closed_loop(&mut a, plant.clone(), 0.0014, seed, Some(&memo)).unwrap();
+                let without = run_closed_loop(&mut b, plant.clone(), 0.0014, seed, None).unwrap();
                 with.solve_s = without.solve_s;
                 assert_eq!(with, without, "{id} seed {seed}");
             }

@@ -913,7 +913,7 @@ fn run_mpc_controllers(
         None
     };
     let gph = history_gp(&data, &es.controllers, s.restarts, s.gp_seed, true)?;
-    let r = eval_study(&data, gp.as_ref(), gph.as_ref(), &es, 0, false)?;
+    let r = eval_study(&data, &models_of(&data, gp, gph)?, &es, 0, false)?;
     out!("{}", report::controllers_table(&r));
     if let Some(p) = json {
         let v = serde_json::json!({ "controllers": r.to_json() });
@@ -977,20 +977,27 @@ fn gp_said<T>(fit: mpc::GpFit, rows: &[T]) -> String {
     s
 }
 
+/// The controllers' models: Gardiner with the data's `c` and the GPs trained on the data.
+fn models_of(
+    data: &data::Data,
+    gp: Option<mpc::GpEnhanced>,
+    gp_history: Option<mpc::GpEnhanced>,
+) -> Result<eval::Models, BenchError> {
+    Ok(eval::Models {
+        gardiner: mpc::Gardiner::new(data.c)?,
+        gp: gp.map(std::sync::Arc::new),
+        gp_history: gp_history.map(std::sync::Arc::new),
+    })
+}
+
 /// Runs the evaluation in a pool of `threads` workers (0: all cores) with a progress bar.
 fn eval_study(
     data: &data::Data,
-    gp: Option<&mpc::GpEnhanced>,
-    gp_history: Option<&mpc::GpEnhanced>,
+    models: &eval::Models,
     s: &EvalSettings,
     threads: usize,
     quiet: bool,
 ) -> Result<eval::EvalReport, BenchError> {
-    let models = eval::Models {
-        gardiner: mpc::Gardiner::new(data.c)?,
-        gp,
-        gp_history,
-    };
     let n = eval::planned_runs(s);
     log(quiet, &format!("evaluation: at most {n} closed-loop runs"));
     let b = bar(n, quiet, "evaluation");
@@ -1003,7 +1010,7 @@ fn eval_study(
         .num_threads(threads)
         .build()
         .map_err(|e| BenchError::Input(format!("--threads: {e}")))?;
-    let r = pool.install(|| eval::run(&data.plant, &models, s, &tick))?;
+    let r = pool.install(|| eval::run(&data.plant, models, s, &tick))?;
     if let Some(b) = b {
         b.finish_and_clear();
     }
@@ -1073,7 +1080,7 @@ fn run_eval(
             fit,
         )?);
     }
-    let mut r = eval_study(&data, gp.as_ref(), gph.as_ref(), &s, e.threads, quiet)?;
+    let mut r = eval_study(&data, &models_of(&data, gp, gph)?, &s, e.threads, quiet)?;
     r.fidelity_data = fidelity;
     out!("{}", report::eval_markdown(&r));
     if let Some(dir) = figures {
@@ -1096,17 +1103,11 @@ struct PlateOutputs<'a> {
 /// The plate study on the nominal dataset's plant with its models.
 fn plate_study(
     data: &data::Data,
-    gp: Option<&mpc::GpEnhanced>,
-    gp_history: Option<&mpc::GpEnhanced>,
+    models: &eval::Models,
     curve: &Curve,
     s: &PlateSettings,
     quiet: bool,
 ) -> Result<plate::PlateReport, BenchError> {
-    let models = eval::Models {
-        gardiner: mpc::Gardiner::new(data.c)?,
-        gp,
-        gp_history,
-    };
     log(
         quiet,
         &format!(
@@ -1122,7 +1123,7 @@ fn plate_study(
             b.inc(1);
         }
     };
-    let r = plate::run(curve, &data.plant, &models, s, &tick)?;
+    let r = plate::run(curve, &data.plant, models, s, &tick)?;
     if let Some(b) = b {
         b.finish_and_clear();
     }
@@ -1172,7 +1173,7 @@ fn run_plate(
         None
     };
     let gph = history_gp_fit(&data, &[s.controller], restarts, seed, fit, quiet)?;
-    let r = plate_study(&data, gp.as_ref(), gph.as_ref(), &curve, &s, quiet)?;
+    let r = plate_study(&data, &models_of(&data, gp, gph)?, &curve, &s, quiet)?;
     out!("{}", report::plate_table(&r));
     if let Some(p) = out.plan {
         report::write_atomic(p, r.plan_csv().as_bytes())?;
@@ -1224,14 +1225,19 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
         ..EvalSettings::reduced()
     };
     let gph = history_gp(&data, &es.controllers, ms.restarts, ms.gp_seed, a.quiet)?;
-    let ev = eval_study(&data, Some(&gp), gph.as_ref(), &es, 0, a.quiet)?;
+    let gp = std::sync::Arc::new(gp);
+    let models = eval::Models {
+        gp: Some(std::sync::Arc::clone(&gp)),
+        ..models_of(&data, None, gph)?
+    };
+    let ev = eval_study(&data, &models, &es, 0, a.quiet)?;
     let ps = PlateSettings {
         runs: cfg.main_plate_runs,
         ..cfg.plate.settings()?
     };
     ps.validate()?;
     let curve = Curve::resolve(&cfg.plate.curve)?;
-    let plate_r = plate_study(&data, Some(&gp), gph.as_ref(), &curve, &ps, a.quiet)?;
+    let plate_r = plate_study(&data, &models, &curve, &ps, a.quiet)?;
     log(a.quiet, "timings");
     let episode_s = timing::median(
         ctl.results

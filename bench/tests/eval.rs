@@ -37,7 +37,7 @@ fn settings() -> EvalSettings {
 fn run_with(threads: usize, s: &EvalSettings, gp: &GpEnhanced, c: f64) -> EvalReport {
     let models = Models {
         gardiner: Gardiner::new(c).unwrap(),
-        gp: Some(gp),
+        gp: Some(std::sync::Arc::new(gp.clone())),
         gp_history: None,
     };
     rayon::ThreadPoolBuilder::new()
@@ -200,7 +200,7 @@ fn a_plant_that_fails_counts_as_a_failure() {
     };
     let models = Models {
         gardiner: Gardiner::new(c).unwrap(),
-        gp: Some(&gp),
+        gp: Some(std::sync::Arc::new(gp.clone())),
         gp_history: None,
     };
     let r = eval::run(&nominal, &models, &s, &|| {}).expect("eval");

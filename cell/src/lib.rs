@@ -211,16 +211,6 @@ pub fn train_with(csv: &Path, history: bool, s: &TrainSettings) -> Result<GpEnha
     )?)
 }
 
-/// The models of a service that serves `gp` (kept for the process's life): a history-aware
-/// model serves the `gph` ids, another the `gp` ids; Gardiner's `c` is the model's.
-pub fn models_of(gp: &'static GpEnhanced) -> Models<'static> {
-    Models {
-        gardiner: gp.gardiner,
-        gp: (!gp.history).then_some(gp),
-        gp_history: gp.history.then_some(gp),
-    }
-}
-
 /// Reads a model `cell train` wrote.
 pub fn read_model(path: &Path) -> Result<GpEnhanced, CellError> {
     let text = std::fs::read_to_string(path)
@@ -258,16 +248,12 @@ pub fn read_token(path: &Path) -> Result<Vec<u8>, CellError> {
 pub fn state(cfg: &ServeConfig) -> Result<Arc<server::AppState>, CellError> {
     let token = read_token(&cfg.token_file)?;
     let status_cookie = status::cookie_value(&token);
-    // The service lives as long as the process: its models are leaked once, so that every
-    // session's controller can borrow them.
-    let leak = |gp: GpEnhanced| -> &'static GpEnhanced { Box::leak(Box::new(gp)) };
     let models = match &cfg.model {
-        Some(p) => models_of(leak(read_model(p)?)),
-        None => {
-            let mut m = models_of(leak(train_default(&cfg.data)?));
-            m.gp_history = Some(leak(train_default_history(&cfg.data)?));
-            m
-        }
+        Some(p) => Models::of(read_model(p)?),
+        None => Models {
+            gp_history: Some(Arc::new(train_default_history(&cfg.data)?)),
+            ..Models::of(train_default(&cfg.data)?)
+        },
     };
     let models_dir = match &cfg.models_dir {
         Some(d) => Some(

@@ -86,13 +86,13 @@ pub struct AppState {
     /// The journal's measurement writer (group commit).
     pub writer: crate::journal::Writer,
     /// The models every session's controller is built from.
-    pub models: Models<'static>,
+    pub models: Models,
     /// The model file the service loaded (`None`: trained from the default data).
     pub model_path: Option<String>,
     /// The folder of models a session may name (canonical), if the service has one.
     pub models_dir: Option<std::path::PathBuf>,
     /// The named models loaded so far (each read once and kept for the process's life).
-    pub named: Mutex<std::collections::HashMap<String, Models<'static>>>,
+    pub named: Mutex<std::collections::HashMap<String, Models>>,
     /// The bearer token.
     pub token: Vec<u8>,
     /// The status page's cookie value ([`crate::status::cookie_value`] of the token).
@@ -198,12 +198,12 @@ const MAX_MODEL_NAME: usize = 128;
 /// A name is a file name (letters, digits, `.`, `_`, `-`; not starting with `.`; ending in
 /// `.json`) that resolves, links followed, inside the folder; anything else is 422 naming
 /// `model`. Blocking (it may read a file).
-fn session_models(st: &AppState, spec: &SessionSpec) -> Result<Models<'static>, ApiError> {
+fn session_models(st: &AppState, spec: &SessionSpec) -> Result<Models, ApiError> {
     let Some(name) = spec.model.as_deref() else {
-        return Ok(st.models);
+        return Ok(st.models.clone());
     };
     if st.model_path.as_deref() == Some(name) {
-        return Ok(st.models);
+        return Ok(st.models.clone());
     }
     let refuse = |why: String| ApiError {
         status: StatusCode::UNPROCESSABLE_ENTITY,
@@ -231,7 +231,7 @@ fn session_models(st: &AppState, spec: &SessionSpec) -> Result<Models<'static>, 
         )));
     }
     if let Some(m) = lock(&st.named)?.get(name) {
-        return Ok(*m);
+        return Ok(m.clone());
     }
     let path = dir
         .join(name)
@@ -242,11 +242,11 @@ fn session_models(st: &AppState, spec: &SessionSpec) -> Result<Models<'static>, 
     }
     let gp = crate::read_model(&path).map_err(|e| refuse(e.to_string()))?;
     let mut named = lock(&st.named)?;
-    let m = named.entry(name.to_string()).or_insert_with(|| {
-        // Kept for the process's life, as the served model is: sessions borrow it.
-        crate::models_of(Box::leak(Box::new(gp)))
-    });
-    Ok(*m)
+    // Read once and kept: every later session of this name shares it.
+    let m = named
+        .entry(name.to_string())
+        .or_insert_with(|| Models::of(gp));
+    Ok(m.clone())
 }
 
 /// Runs `f` on the journal in a blocking thread.
@@ -348,7 +348,7 @@ fn retried(stored: &str, reply: String, text: &str, request_id: &str) -> Result<
 /// the last journaled measurement and the request ids journaled so far (a retry is answered
 /// from the journal).
 pub struct OpenSession {
-    stepper: session::Stepper<'static>,
+    stepper: session::Stepper,
     request_ids: std::collections::HashSet<String>,
 }
 
@@ -391,13 +391,13 @@ fn decide_measurement(
                     format!("session '{id}' is finished ({why:?})"),
                 ));
             }
-            match cached.filter(|o| o.stepper.taken == rec.history.len()) {
+            match cached.filter(|o| o.stepper.taken() == rec.history.len()) {
                 Some(o) => o,
                 None => replayed(st, id, &rec)?,
             }
         }
     };
-    let k = open.stepper.taken;
+    let k = open.stepper.taken();
     let d = open.stepper.step(req.angle_deg)?;
     let reply = serde_json::to_string(&d)
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;

@@ -9,7 +9,7 @@
 //! and a learning controller's state is rebuilt from the journal.
 
 use mpc::select::{AnyController, Band, ControllerId, Models};
-use mpc::MpcProblem;
+use mpc::{MpcProblem, Next, Session, Step};
 use serde::{Deserialize, Serialize};
 
 use crate::CellError;
@@ -123,40 +123,9 @@ impl SessionSpec {
         }
         Ok(id)
     }
-
-    /// The band in the controller's frame (angles mirrored for a negative target) \[rad\].
-    fn band(&self) -> Band {
-        Band {
-            target: self.target_deg.abs().to_radians(),
-            tolerance: self.tolerance_deg.to_radians(),
-            u_max: MpcProblem::paper().u_max,
-            max_bends: self.max_bends,
-        }
-    }
-
-    /// +1, or -1 for a negative target.
-    fn sign(&self) -> f64 {
-        if self.target_deg < 0.0 {
-            -1.0
-        } else {
-            1.0
-        }
-    }
 }
 
-/// Why a session is finished.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum DoneReason {
-    /// The measured angle is within tolerance.
-    InBand,
-    /// The measured angle is past the band: bending cannot undo it.
-    Overbent,
-    /// Every bend allowed was used.
-    OutOfBends,
-    /// The controller chose not to bend (no bend it may make has an effect or is safe).
-    ControllerStopped,
-}
+pub use mpc::DoneReason;
 
 /// The reply to one measurement.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -175,90 +144,79 @@ pub struct Decision {
     pub reason: Option<DoneReason>,
 }
 
-fn finished(reason: DoneReason, bends: usize) -> Decision {
-    Decision {
-        u_deg: 0.0,
-        predicted_deg: None,
-        p_overbend: None,
-        done: true,
-        bend: bends,
-        reason: Some(reason),
+impl Decision {
+    /// The reply for one step of the controller's session ([`mpc::Session::step`]).
+    fn of(step: &Step) -> Self {
+        match step.next {
+            Next::Done(reason) => Decision {
+                u_deg: 0.0,
+                predicted_deg: None,
+                p_overbend: None,
+                done: true,
+                bend: step.bends,
+                reason: Some(reason),
+            },
+            Next::Bend { u } => {
+                let c = step.decided.map(|d| d.choice);
+                Decision {
+                    u_deg: u.to_degrees(),
+                    predicted_deg: c
+                        .map(|c| c.predicted)
+                        .filter(|p| p.is_finite())
+                        .map(f64::to_degrees),
+                    p_overbend: c.and_then(|c| c.p_overbend).filter(|p| p.is_finite()),
+                    done: false,
+                    bend: step.bends,
+                    reason: None,
+                }
+            }
+        }
     }
 }
 
-/// A session's controller between two measurements: what [`replay`] steps, and what the
-/// service keeps in memory for an open session so that the next measurement costs one
+/// A session's controller between two measurements: the closed loop's state machine
+/// ([`mpc::Session`]) on the session's band. [`replay`] steps it over the journal; the
+/// service keeps it in memory for an open session so that the next measurement costs one
 /// decision instead of a replay.
-pub struct Stepper<'a> {
-    ctl: AnyController<'a>,
-    band: Band,
-    sign: f64,
-    bends: usize,
-    /// The last measurement \[deg\] and its decision.
-    last: Option<(f64, Decision)>,
-    /// Measurements taken.
-    pub taken: usize,
+pub struct Stepper {
+    session: Session<AnyController>,
 }
 
-impl<'a> Stepper<'a> {
+impl Stepper {
     /// A session's controller before its first measurement.
-    pub fn new(spec: &SessionSpec, models: &Models<'a>) -> Result<Self, CellError> {
+    pub fn new(spec: &SessionSpec, models: &Models) -> Result<Self, CellError> {
         let id = spec.validate()?;
-        let band = spec.band();
-        let mut ctl = AnyController::new(id, models, &band)?;
-        ctl.start_history(spec.loaded_max_deg.unwrap_or(0.0).to_radians())?;
+        let band = Band {
+            target: spec.target_deg.to_radians(),
+            tolerance: spec.tolerance_deg.to_radians(),
+            u_max: MpcProblem::paper().u_max,
+            max_bends: spec.max_bends,
+        };
+        let loaded_max = spec.loaded_max_deg.unwrap_or(0.0).to_radians();
         Ok(Self {
-            ctl,
-            band,
-            sign: spec.sign(),
-            bends: 0,
-            last: None,
-            taken: 0,
+            session: Session::open(id, models, band, loaded_max)?,
         })
+    }
+
+    /// Measurements taken.
+    pub fn taken(&self) -> usize {
+        self.session.taken()
     }
 
     /// The decision at the next measured angle `m` \[deg\] (the controller first observes the
     /// bend that led to it).
     pub fn step(&mut self, m: f64) -> Result<Decision, CellError> {
         check_angle("angle_deg", m)?;
-        let (band, sign) = (self.band, self.sign);
-        let xm = sign * m.to_radians();
-        if let Some((m_prev, prev)) = &self.last {
-            if prev.done {
-                return Err(CellError::Finished(self.taken));
-            }
-            self.ctl.observe(
-                sign * m_prev.to_radians(),
-                sign * prev.u_deg.to_radians(),
-                xm,
-            )?;
+        if self.session.is_done() {
+            return Err(CellError::Finished(self.session.taken()));
         }
-        let bends = self.bends;
-        let d = if (xm - band.target).abs() <= band.tolerance {
-            finished(DoneReason::InBand, bends)
-        } else if xm > band.target + band.tolerance {
-            finished(DoneReason::Overbent, bends)
-        } else if bends >= band.max_bends {
-            finished(DoneReason::OutOfBends, bends)
-        } else {
-            let (u, predicted, p_overbend) = decide(&mut self.ctl, xm, &band)?;
-            if u == 0.0 {
-                finished(DoneReason::ControllerStopped, bends)
-            } else {
-                self.bends += 1;
-                Decision {
-                    u_deg: sign * u.to_degrees(),
-                    predicted_deg: predicted.is_finite().then(|| sign * predicted.to_degrees()),
-                    p_overbend,
-                    done: false,
-                    bend: self.bends,
-                    reason: None,
-                }
-            }
-        };
-        self.last = Some((m, d.clone()));
-        self.taken += 1;
-        Ok(d)
+        let step = self.session.step(m.to_radians()).map_err(|e| match e {
+            mpc::MpcError::NotFinite { field: "u", value } => CellError::Internal(format!(
+                "the controller returned a non-finite input {value}"
+            )),
+            e => CellError::Mpc(e),
+        })?;
+        Ok(Decision::of(&step))
     }
 }
 
@@ -267,27 +225,11 @@ impl<'a> Stepper<'a> {
 /// that finished the session is an error.
 pub fn replay(
     spec: &SessionSpec,
-    models: &Models<'_>,
+    models: &Models,
     measured_deg: &[f64],
 ) -> Result<Vec<Decision>, CellError> {
     let mut st = Stepper::new(spec, models)?;
     measured_deg.iter().map(|&m| st.step(m)).collect()
-}
-
-/// One decision: input, predicted angle, and the chance controllers' overbend probability.
-fn decide(
-    ctl: &mut AnyController<'_>,
-    xm: f64,
-    band: &Band,
-) -> Result<(f64, f64, Option<f64>), CellError> {
-    let c = ctl.choose(xm, band)?;
-    if !c.u.is_finite() {
-        return Err(CellError::Internal(format!(
-            "the controller returned a non-finite input {}",
-            c.u
-        )));
-    }
-    Ok((c.u, c.predicted, c.p_overbend.filter(|p| p.is_finite())))
 }
 
 #[cfg(test)]
@@ -306,12 +248,8 @@ mod tests {
         }
     }
 
-    fn models() -> Models<'static> {
-        Models {
-            gardiner: mpc::Gardiner::new(0.024).unwrap(),
-            gp: None,
-            gp_history: None,
-        }
+    fn models() -> Models {
+        Models::gardiner(mpc::Gardiner::new(0.024).unwrap())
     }
 
     #[test]

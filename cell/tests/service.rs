@@ -202,7 +202,7 @@ fn in_process_with(s: &DriveSettings, w: usize, file: &Path) -> (Vec<f64>, Vec<f
     let gp = cell::read_model(file).unwrap();
     let models = Models {
         gardiner: gp.gardiner,
-        gp: Some(&gp),
+        gp: Some(std::sync::Arc::new(gp.clone())),
         gp_history: None,
     };
     let band = Band {
@@ -495,7 +495,7 @@ fn a_pre_bent_webbing_states_its_history_to_the_history_aware_model() {
     let models = Models {
         gardiner: gph.gardiner,
         gp: None,
-        gp_history: Some(&gph),
+        gp_history: Some(std::sync::Arc::new(gph.clone())),
     };
     let band = Band {
         target: 20f64.to_radians(),

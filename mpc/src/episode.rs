@@ -1,7 +1,6 @@
-//! The closed loop: the plant interface a controller bends, and an episode runner with seeded
-//! measurement noise (measure, decide, bend, until the band, a pass, a stop or the bend limit).
-
-use std::time::Instant;
+//! The simulated closed loop: the plant interface a controller bends, a seeded sensor, and
+//! [`simulate`], which drives a [`Session`] (whose stopping rules end it) against a plant;
+//! [`run_episode`] is the eq.-7 controller's loop in the paper's record.
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -11,6 +10,8 @@ use serde::{Deserialize, Serialize};
 use crate::controller::{Controller, Decision};
 use crate::model::SpringbackModel;
 use crate::problem::Stopping;
+use crate::select::Band;
+use crate::session::{Decided, DoneReason, Next, Policy, Session};
 use crate::MpcError;
 
 /// The plant as the controller sees it: apply a bend, get the measured angle back. The FE
@@ -90,11 +91,136 @@ pub struct Episode {
     pub final_error: f64,
 }
 
-/// Runs the closed loop: measure, solve, bend, until the measured angle is within
-/// `stop.tolerance` of the controller's target, the target is passed beyond it, the controller
-/// stops, the plant fails, or `stop.max_bends` bends are used. The plant starts at the true
-/// angle `x0`; measurements add zero-mean Gaussian noise of standard deviation `noise_sd`
-/// \[rad\] drawn from ChaCha8 seeded with `seed`.
+/// A sensor with zero-mean Gaussian noise of standard deviation `sd` \[rad\], drawn from
+/// ChaCha8 seeded with `seed` (one draw per measurement; `sd = 0` measures exactly).
+#[derive(Debug, Clone)]
+pub struct Sensor {
+    sd: f64,
+    noise: Normal<f64>,
+    rng: ChaCha8Rng,
+}
+
+impl Sensor {
+    /// A sensor of noise sd `sd` \[rad\] (finite, `>= 0`) and stream `seed`.
+    pub fn new(sd: f64, seed: u64) -> Result<Self, MpcError> {
+        if !(sd.is_finite() && sd >= 0.0) {
+            return Err(MpcError::Invalid {
+                field: "noise_sd",
+                reason: format!("must be finite and >= 0, got {sd}"),
+            });
+        }
+        let noise = Normal::new(0.0, sd).map_err(|e| MpcError::Invalid {
+            field: "noise_sd",
+            reason: e.to_string(),
+        })?;
+        Ok(Self {
+            sd,
+            noise,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        })
+    }
+
+    /// The measurement of the true angle `x` \[rad\]: `x + n`, `n ~ N(0, sd^2)`.
+    pub fn measure(&mut self, x: f64) -> f64 {
+        if self.sd > 0.0 {
+            x + self.noise.sample(&mut self.rng)
+        } else {
+            x
+        }
+    }
+}
+
+/// How a simulated closed loop ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum End {
+    /// The session finished.
+    Done(DoneReason),
+    /// The plant failed on a bend (or on a rule's search of a clone of it, the oracle's).
+    PlantFailed(String),
+}
+
+/// A simulated closed loop on one webbing, in the plant's frame \[rad\].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trace {
+    /// True angles, the start included.
+    pub states: Vec<f64>,
+    /// Measured angles, one per state.
+    pub measured: Vec<f64>,
+    /// Inputs applied (a bend the plant failed on excluded).
+    pub inputs: Vec<f64>,
+    /// The rule's predicted angle after each input (NaN where it stated none).
+    pub predicted: Vec<f64>,
+    /// Every decision the rule was asked for (one declining to bend included).
+    pub decisions: Vec<Decided>,
+    /// How it ended.
+    pub end: End,
+}
+
+impl Trace {
+    /// The last true angle.
+    pub fn final_state(&self) -> f64 {
+        self.states.last().copied().unwrap_or(f64::NAN)
+    }
+}
+
+/// The simulated closed loop: the plant starts at the true angle `x0`; measure (with
+/// `sensor`), [`Session::step`], bend, until the session is done or the plant fails. A rule's
+/// [`MpcError::Plant`] (a search on a clone of the plant) ends the loop as a plant failure;
+/// any other error is returned.
+pub fn simulate<P: Policy, W: Plant + ?Sized>(
+    session: &mut Session<P>,
+    plant: &mut W,
+    x0: f64,
+    sensor: &mut Sensor,
+) -> Result<Trace, MpcError> {
+    let mut t = Trace {
+        states: vec![x0],
+        measured: vec![sensor.measure(x0)],
+        inputs: Vec::new(),
+        predicted: Vec::new(),
+        decisions: Vec::new(),
+        end: End::Done(DoneReason::OutOfBends),
+    };
+    loop {
+        let xm = t.measured.last().copied().unwrap_or(x0);
+        let step = match session.step(xm) {
+            Ok(s) => s,
+            Err(MpcError::Plant { reason, .. }) => {
+                t.end = End::PlantFailed(reason);
+                return Ok(t);
+            }
+            Err(e) => return Err(e),
+        };
+        t.decisions.extend(step.decided);
+        let u = match step.next {
+            Next::Done(reason) => {
+                t.end = End::Done(reason);
+                return Ok(t);
+            }
+            Next::Bend { u } => u,
+        };
+        match plant.bend(u) {
+            Ok(x) => {
+                t.inputs.push(u);
+                t.predicted
+                    .push(step.decided.map_or(f64::NAN, |d| d.choice.predicted));
+                t.states.push(x);
+                t.measured.push(sensor.measure(x));
+            }
+            Err(e) => {
+                t.end = End::PlantFailed(e.to_string());
+                return Ok(t);
+            }
+        }
+    }
+}
+
+/// Runs the eq.-7 controller's closed loop ([`simulate`] with a [`Session`] whose band is
+/// the problem's `x_ref +- stop.tolerance`, unmirrored, and `stop.max_bends`): measure,
+/// solve, bend, until the measured angle is within tolerance, the target is passed beyond
+/// it, the controller stops, the plant fails, or the bends are used. The plant starts at the
+/// true angle `x0`; measurements add zero-mean Gaussian noise of standard deviation
+/// `noise_sd` \[rad\] drawn from ChaCha8 seeded with `seed` ([`Sensor`]).
 pub fn run_episode<M: SpringbackModel, P: Plant + ?Sized>(
     controller: &mut Controller<M>,
     plant: &mut P,
@@ -104,80 +230,47 @@ pub fn run_episode<M: SpringbackModel, P: Plant + ?Sized>(
     seed: u64,
 ) -> Result<Episode, MpcError> {
     stop.validate()?;
-    if !(noise_sd.is_finite() && noise_sd >= 0.0) {
-        return Err(MpcError::Invalid {
-            field: "noise_sd",
-            reason: format!("must be finite and >= 0, got {noise_sd}"),
-        });
-    }
-    let noise = Normal::new(0.0, noise_sd).map_err(|e| MpcError::Invalid {
-        field: "noise_sd",
-        reason: e.to_string(),
-    })?;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut measure = |x: f64| {
-        if noise_sd > 0.0 {
-            x + noise.sample(&mut rng)
-        } else {
-            x
-        }
-    };
+    let mut sensor = Sensor::new(noise_sd, seed)?;
     controller.reset();
     let p = *controller.problem();
-    let mut ep = Episode {
-        states: vec![x0],
-        measured: vec![measure(x0)],
-        inputs: Vec::new(),
-        solves: Vec::new(),
-        outcome: Outcome::MaxBends { steps: 0 },
-        final_error: x0 - p.x_ref,
+    let band = Band {
+        target: p.x_ref,
+        tolerance: stop.tolerance,
+        u_max: p.u_max,
+        max_bends: stop.max_bends,
     };
-    let judge = |xm: f64, steps: usize| -> Option<Outcome> {
-        if (xm - p.x_ref).abs() <= stop.tolerance {
-            Some(Outcome::Converged { steps })
-        } else if xm > p.x_ref + stop.tolerance {
-            Some(Outcome::TargetPassed { steps })
-        } else {
-            None
-        }
+    let mut session = Session::new(&mut *controller, band, 1.0)?;
+    let t = simulate(&mut session, plant, x0, &mut sensor)?;
+    let steps = t.inputs.len();
+    let final_error = t.final_state() - p.x_ref;
+    let outcome = match t.end {
+        End::Done(DoneReason::InBand) => Outcome::Converged { steps },
+        End::Done(DoneReason::Overbent) => Outcome::TargetPassed { steps },
+        End::Done(DoneReason::ControllerStopped) => Outcome::Stalled { steps },
+        End::Done(DoneReason::OutOfBends) => Outcome::MaxBends { steps },
+        End::PlantFailed(reason) => Outcome::PlantFailed { steps, reason },
     };
-    if let Some(o) = judge(ep.measured[0], 0) {
-        ep.outcome = o;
-        return Ok(ep);
-    }
-    for k in 0..stop.max_bends {
-        let xm = *ep.measured.last().unwrap_or(&x0);
-        let t = Instant::now();
-        let decision = controller.next_input(xm)?;
-        ep.solves.push(SolveRecord {
-            decision,
-            time_s: t.elapsed().as_secs_f64(),
-        });
-        if decision.u == 0.0 {
-            ep.outcome = Outcome::Stalled { steps: k };
-            return Ok(ep);
-        }
-        let x = match plant.bend(decision.u) {
-            Ok(x) => x,
-            Err(e) => {
-                ep.outcome = Outcome::PlantFailed {
-                    steps: k,
-                    reason: e.to_string(),
-                };
-                return Ok(ep);
-            }
-        };
-        ep.inputs.push(decision.u);
-        ep.states.push(x);
-        ep.measured.push(measure(x));
-        ep.final_error = x - p.x_ref;
-        if let Some(o) = judge(*ep.measured.last().unwrap_or(&x), k + 1) {
-            ep.outcome = o;
-            return Ok(ep);
-        }
-    }
-    ep.outcome = Outcome::MaxBends {
-        steps: stop.max_bends,
-    };
-    Ok(ep)
+    // The eq.-7 controller states its solve's status with every decision.
+    let solves = t
+        .decisions
+        .iter()
+        .filter_map(|d| {
+            Some(SolveRecord {
+                decision: Decision {
+                    u: d.choice.u,
+                    predicted: d.choice.predicted,
+                    status: d.choice.status?,
+                },
+                time_s: d.solve_s,
+            })
+        })
+        .collect();
+    Ok(Episode {
+        final_error,
+        states: t.states,
+        measured: t.measured,
+        inputs: t.inputs,
+        solves,
+        outcome,
+    })
 }

@@ -14,8 +14,15 @@
 //!   overbend with the model's predictive variance and picks the bend most likely to land in
 //!   the band;
 //! * [`controller`]: [`Controller::next_input`] once per bend;
-//! * [`episode`]: the [`Plant`] trait and [`run_episode`], the closed loop with seeded
-//!   measurement noise (the simulator beside the controller, not inside it).
+//! * [`select`]: every controller by its stable id ([`ControllerId`], [`AnyController`]),
+//!   built from shared [`Models`];
+//! * [`session`]: one webbing's closed loop as a state machine ([`Session::step`]: a
+//!   measurement in, the next bend or why it is done out), which owns the stopping rules, the
+//!   mirroring of negative targets, the hand-off to the next webbing and the replay, for every
+//!   caller;
+//! * [`episode`]: the [`Plant`] trait, a seeded [`Sensor`] and [`simulate`], a session driven
+//!   against a plant (the simulator beside the controller, not inside it); [`run_episode`] in
+//!   the paper's record.
 //!
 //! Angles are radians throughout.
 //!
@@ -54,15 +61,19 @@ mod error;
 pub mod model;
 pub mod problem;
 pub mod select;
+pub mod session;
 pub mod solver;
 
 pub use chance::{
     BatchScale, Calibration, ChanceController, ChanceDecision, ChanceMode, ChanceSettings,
 };
 pub use controller::{Controller, Decision};
-pub use episode::{run_episode, Episode, Outcome, Plant, SolveRecord};
+pub use episode::{
+    run_episode, simulate, End, Episode, Outcome, Plant, Sensor, SolveRecord, Trace,
+};
 pub use error::MpcError;
 pub use model::{Gardiner, GpEnhanced, GpFit, GpKind, Sample, SpringbackModel, WithHistory};
 pub use problem::{MpcProblem, Stopping, Tail};
-pub use select::{AnyController, Band, ControllerId, Learning, ModelKind, Models};
+pub use select::{AnyController, Band, Choice, ControllerId, Learning, ModelKind, Models};
+pub use session::{Decided, DoneReason, Next, Policy, Session, Step};
 pub use solver::{SolveStatus, Solver, SolverSettings};

@@ -5,6 +5,7 @@
 
 use std::fmt;
 use std::str::FromStr;
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
@@ -12,7 +13,7 @@ use crate::chance::{Calibration, ChanceController, ChanceDecision, ChanceMode, C
 use crate::controller::{Controller, Decision};
 use crate::model::{Gardiner, GpEnhanced, Sample, WithHistory};
 use crate::problem::{MpcProblem, Tail};
-use crate::solver::SolverSettings;
+use crate::solver::{SolveStatus, SolverSettings};
 use crate::MpcError;
 
 /// The model an MPC controller predicts with (`gardiner`, `gp`, `gph` in flags and files).
@@ -312,18 +313,19 @@ impl FromStr for ControllerId {
 }
 
 /// The models a controller is built from: Gardiner with the training data's `c`, and the
-/// GP-enhanced models when they were trained (a copy borrows the same models).
-#[derive(Debug, Clone, Copy)]
-pub struct Models<'a> {
+/// GP-enhanced models when they were trained, shared (a clone shares the same models; a
+/// controller holds its own reference, so it lives as long as anyone needs it).
+#[derive(Debug, Clone)]
+pub struct Models {
     /// Gardiner with the training data's `c`.
     pub gardiner: Gardiner,
     /// The GP-enhanced model, when a controller needs it.
-    pub gp: Option<&'a GpEnhanced>,
+    pub gp: Option<Arc<GpEnhanced>>,
     /// The history-aware GP-enhanced model (`gph` ids), when a controller needs it.
-    pub gp_history: Option<&'a GpEnhanced>,
+    pub gp_history: Option<Arc<GpEnhanced>>,
 }
 
-impl<'a> Models<'a> {
+impl Models {
     /// Gardiner with constant `gardiner` alone.
     pub fn gardiner(gardiner: Gardiner) -> Self {
         Self {
@@ -333,13 +335,26 @@ impl<'a> Models<'a> {
         }
     }
 
+    /// The models of a service or study that has trained `gp`: a history-aware model serves
+    /// the `gph` ids, another the `gp` ids; Gardiner's `c` is the model's.
+    pub fn of(gp: GpEnhanced) -> Self {
+        let gardiner = gp.gardiner;
+        let history = gp.history;
+        let gp = Arc::new(gp);
+        Self {
+            gardiner,
+            gp: (!history).then(|| Arc::clone(&gp)),
+            gp_history: history.then_some(gp),
+        }
+    }
+
     /// The GP model of `kind` (`None` for Gardiner), or an error naming the missing one.
-    fn gp_of(&self, kind: ModelKind, id: ControllerId) -> Result<&'a GpEnhanced, MpcError> {
+    fn gp_of(&self, kind: ModelKind, id: ControllerId) -> Result<&Arc<GpEnhanced>, MpcError> {
         let (m, what) = match kind {
-            ModelKind::GpHistory => (self.gp_history, "a history-aware GP model"),
-            _ => (self.gp, "a GP model"),
+            ModelKind::GpHistory => (&self.gp_history, "a history-aware GP model"),
+            _ => (&self.gp, "a GP model"),
         };
-        m.ok_or_else(|| MpcError::Invalid {
+        m.as_ref().ok_or_else(|| MpcError::Invalid {
             field: "controller",
             reason: format!("'{id}' needs {what} and none was trained"),
         })
@@ -390,15 +405,15 @@ pub fn mpc_problem(target: f64, q: f64, tail: Tail, m: usize) -> MpcProblem {
 /// largest loaded angle, from the measured angles and the inputs; [`WithHistory`]), which the
 /// history-aware model (`gph` ids) predicts with; a pre-bent webbing states it with
 /// [`AnyController::start_history`].
-pub enum AnyController<'a> {
+pub enum AnyController {
     /// An eq.-7 MPC on Gardiner's model.
     Gardiner(Controller<Gardiner>),
     /// An eq.-7 MPC on a GP-enhanced model.
-    Gp(Controller<WithHistory<&'a GpEnhanced>>),
+    Gp(Controller<WithHistory<Arc<GpEnhanced>>>),
     /// The chance-constrained controller on Gardiner's model.
     ChanceGardiner(ChanceController<Gardiner>),
     /// The chance-constrained controller on a GP-enhanced model.
-    ChanceGp(ChanceController<WithHistory<&'a GpEnhanced>>),
+    ChanceGp(ChanceController<WithHistory<Arc<GpEnhanced>>>),
     /// `gp-chance-online`, `gph-chance-online`: its own copy of the GP, which learns every
     /// measured bend.
     ChanceOnline {
@@ -418,7 +433,7 @@ pub enum AnyController<'a> {
     },
 }
 
-impl<'a> AnyController<'a> {
+impl AnyController {
     /// The bend to apply at the measured angle `xm` \[rad\] and the angle the rule expects
     /// after it (NaN when it expects none), 0 when it chooses not to bend.
     pub fn decide(&mut self, xm: f64, lim: &Band) -> Result<(f64, f64), MpcError> {
@@ -444,6 +459,7 @@ impl<'a> AnyController<'a> {
                         f64::NAN
                     },
                     p_overbend: None,
+                    status: None,
                 }
             }
         })
@@ -521,9 +537,9 @@ impl<'a> AnyController<'a> {
     pub fn next_webbing(
         self,
         id: ControllerId,
-        models: &Models<'a>,
+        models: &Models,
         lim: &Band,
-    ) -> Result<AnyController<'a>, MpcError> {
+    ) -> Result<AnyController, MpcError> {
         match self {
             AnyController::ChanceOnline {
                 ctl,
@@ -575,6 +591,7 @@ fn decision(d: Decision) -> Choice {
         u: d.u,
         predicted: d.predicted,
         p_overbend: None,
+        status: Some(d.status),
     }
 }
 
@@ -585,11 +602,13 @@ fn chance(d: ChanceDecision) -> Choice {
             u: 0.0,
             predicted: f64::NAN,
             p_overbend: None,
+            status: None,
         },
         ChanceMode::Reach | ChanceMode::Approach => Choice {
             u: d.u,
             predicted: d.predicted,
             p_overbend: Some(d.p_overbend),
+            status: None,
         },
     }
 }
@@ -603,13 +622,19 @@ pub struct Choice {
     pub predicted: f64,
     /// The chance controllers' predicted probability of passing `target + tolerance`.
     pub p_overbend: Option<f64>,
+    /// The eq.-7 solve's status (`None` for the other rules).
+    pub status: Option<SolveStatus>,
 }
 
-impl<'a> AnyController<'a> {
+impl AnyController {
     /// The decision rule of `id` for a webbing with band `lim`: eq.-7 ids get
     /// [`mpc_problem`], the chance ids [`problem`] with [`ChanceSettings::default`].
-    pub fn new(id: ControllerId, models: &Models<'a>, lim: &Band) -> Result<Self, MpcError> {
-        let gp = |kind| models.gp_of(kind, id).map(WithHistory::new);
+    pub fn new(id: ControllerId, models: &Models, lim: &Band) -> Result<Self, MpcError> {
+        let gp = |kind| {
+            models
+                .gp_of(kind, id)
+                .map(|g| WithHistory::new(Arc::clone(g)))
+        };
         let tol = lim.tolerance;
         Ok(match id {
             ControllerId::Oracle => {
@@ -639,7 +664,7 @@ impl<'a> AnyController<'a> {
                         with_learning(ChanceController::new(gp(kind)?, p, tol, cs)?, learning),
                     ),
                     (kind, Learning::Online { refit_every }) => {
-                        let own = WithHistory::new(models.gp_of(kind, id)?.clone());
+                        let own = WithHistory::new(GpEnhanced::clone(models.gp_of(kind, id)?));
                         AnyController::ChanceOnline {
                             ctl: Box::new(
                                 ChanceController::new(own, p, tol, cs)?

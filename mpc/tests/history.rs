@@ -209,7 +209,7 @@ fn the_controllers_carry_each_webbings_history() {
     let models = Models {
         gardiner: Gardiner::new(c()).unwrap(),
         gp: None,
-        gp_history: Some(&with),
+        gp_history: Some(std::sync::Arc::new(with.clone())),
     };
     let band = Band {
         target: 15f64.to_radians(),

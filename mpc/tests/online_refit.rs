@@ -31,7 +31,7 @@ fn the_online_gp_refits_its_hyperparameters_every_n_bends() {
     let gp = gp_model();
     let models = Models {
         gardiner: Gardiner::new(common::c()).unwrap(),
-        gp: Some(&gp),
+        gp: Some(std::sync::Arc::new(gp.clone())),
         gp_history: None,
     };
     let band = Band {
@@ -40,7 +40,7 @@ fn the_online_gp_refits_its_hyperparameters_every_n_bends() {
         u_max: MpcProblem::paper().u_max,
         max_bends: 5,
     };
-    let theta = |c: &AnyController<'_>| match c {
+    let theta = |c: &AnyController| match c {
         AnyController::ChanceOnline { ctl, .. } => ctl.model().model.gp.kernel().theta(),
         _ => panic!("not the online rule"),
     };

@@ -101,7 +101,7 @@ const RELIABLE: [&str; 3] = ["gp-chance", "gp-chance-online", "gph-chance"];
 /// proportional to first order), and every angle is measured with the paper's sensor.
 fn bends_of(
     id: ControllerId,
-    models: &Models<'_>,
+    models: &Models,
     plant: PlantConfig,
     runs: usize,
 ) -> Vec<(f64, bool)> {
@@ -152,8 +152,8 @@ fn stated_overbend_probabilities_match_the_fe_plants_frequency() {
         GpEnhanced::train_history(g, &data.samples(), &h, GpEnhanced::history_kernel(), &opts)
             .unwrap();
     let models = Models {
-        gp: Some(&gp),
-        gp_history: Some(&gph),
+        gp: Some(std::sync::Arc::new(gp.clone())),
+        gp_history: Some(std::sync::Arc::new(gph.clone())),
         ..Models::gardiner(g)
     };
     let edges = [0.0, 1e-3, 5e-3, 2e-2, 1.0 + 1e-12];

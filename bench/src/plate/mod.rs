@@ -29,7 +29,7 @@ use std::str::FromStr;
 use std::time::Instant;
 
 use fe_plant::{BendingPlant, PlantConfig};
-use mpc::MpcProblem;
+use mpc::{MpcProblem, Session};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -37,7 +37,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::eval::{
-    fnv1a, run_closed_loop, run_oracle, Batch, ControllerId, Limits, Mirrored, Models, Policy,
+    fnv1a, run_closed_loop, AnyController, Batch, ControllerId, Limits, Mirrored, Models, Oracle,
     RunRecord, Webbing, INTERPOLATION_LIMIT_DEG,
 };
 use crate::BenchError;
@@ -442,7 +442,7 @@ fn bend_plate<W: Webbing>(
     curve: &Curve,
     placed: &Placement,
     webbing: &dyn Fn(usize) -> Result<W, BenchError>,
-    models: &Models<'_>,
+    models: &Models,
     s: &PlateSettings,
     strategy: Strategy,
     run: usize,
@@ -466,39 +466,34 @@ fn bend_plate<W: Webbing>(
     let mut overbent = 0;
     let mut bends = 0;
     let mut plant_failed = None;
-    let mut policy: Option<Policy<'_>> = None;
+    let mut session: Option<Session<AnyController>> = None;
     for &j in &order {
         let target = targets[j];
         bent_targets[j] = target.to_degrees();
-        let sign = if target < 0.0 { -1.0 } else { 1.0 };
         let lim = Limits {
-            target: target.abs(),
+            target,
             tolerance: band,
             u_max,
             max_bends: s.max_bends,
         };
-        let plant = Mirrored {
-            plant: webbing(j)?,
-            sign,
-        };
+        let plant = webbing(j)?;
         let seed = s.seed ^ fnv1a(&format!("plate|{run}|{j}"));
         let rec: RunRecord = if s.controller == ControllerId::Oracle {
-            run_oracle(plant, &lim)
+            // The oracle searches its own copy of the webbing, seen in the rule's frame.
+            let sign = if target < 0.0 { -1.0 } else { 1.0 };
+            let oracle = Oracle::new(Mirrored {
+                plant: plant.clone(),
+                sign,
+            });
+            let mut o = Session::signed(oracle, lim)?;
+            run_closed_loop(&mut o, plant, 0.0, seed, None)?
         } else {
-            let mut p = match policy.take() {
-                Some(p) => p.next_webbing(s.controller, models, &lim)?,
-                None => Policy::new(s.controller, models, &lim)?,
+            let mut p = match session.take() {
+                Some(p) => p.next_webbing(s.controller, models, lim, 0.0)?,
+                None => Session::open(s.controller, models, lim, 0.0)?,
             };
-            let rec = run_closed_loop(
-                &mut p,
-                plant,
-                0.0,
-                &lim,
-                s.noise_deg.to_radians(),
-                seed,
-                None,
-            )?;
-            policy = Some(p);
+            let rec = run_closed_loop(&mut p, plant, s.noise_deg.to_radians(), seed, None)?;
+            session = Some(p);
             rec
         };
         for (k, &u) in rec.inputs_deg.iter().enumerate() {
@@ -508,17 +503,17 @@ fn bend_plate<W: Webbing>(
                 webbing: j,
                 bend: k + 1,
                 target_deg: target.to_degrees(),
-                u_deg: sign * u,
-                predicted_deg: sign * rec.predicted_deg[k],
-                measured_deg: sign * rec.measured_deg[k + 1],
-                true_deg: sign * rec.states_deg[k + 1],
+                u_deg: u,
+                predicted_deg: rec.predicted_deg[k],
+                measured_deg: rec.measured_deg[k + 1],
+                true_deg: rec.states_deg[k + 1],
             });
         }
         bends += rec.bends();
         overbent += usize::from(rec.overbent);
         let last = |v: &[f64]| v.last().copied().unwrap_or(0.0);
-        true_angles[j] = (sign * last(&rec.states_deg)).to_radians();
-        reached_measured[j] = (sign * last(&rec.measured_deg)).to_radians();
+        true_angles[j] = last(&rec.states_deg).to_radians();
+        reached_measured[j] = last(&rec.measured_deg).to_radians();
         if s.measurements > 1 && s.noise_deg > 0.0 {
             let mut rng =
                 ChaCha8Rng::seed_from_u64(s.seed ^ fnv1a(&format!("remeasure|{run}|{j}")));
@@ -579,7 +574,7 @@ fn bend_plate<W: Webbing>(
 pub fn run(
     curve: &Curve,
     nominal: &PlantConfig,
-    models: &Models<'_>,
+    models: &Models,
     s: &PlateSettings,
     tick: &(dyn Fn() + Sync),
 ) -> Result<PlateReport, BenchError> {

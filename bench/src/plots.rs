@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::control::ControlReport;
 use crate::BenchError;
@@ -304,70 +305,138 @@ pub fn episodes(path: &Path, rep: &ControlReport, inputs: bool) -> Result<(), Be
     root.present().map_err(perr)
 }
 
-/// Overbend probability per batch and controller (core start and noise, targets up to the
-/// interpolation limit pooled), with Wilson 95 % intervals.
-pub fn overbend_by_batch(path: &Path, e: &crate::eval::EvalReport) -> Result<(), BenchError> {
-    let (groups, pooled) = e.pool(|c| e.is_core(c), |c| c.batch.clone());
+/// What a controller x batch heatmap shows of each pooled cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// The fraction of runs whose true angle ever passed the band.
+    Overbent,
+    /// The fraction of runs whose true final angle lies in the band.
+    Success,
+}
+
+/// A controller x batch heatmap of `what` (core start and noise, targets up to the
+/// interpolation limit pooled): each cell coloured by the fraction and labelled with it and
+/// its Wilson 95 % interval; the colour scale beside the grid, off the data.
+pub fn outcome_heatmap(
+    path: &Path,
+    e: &crate::eval::EvalReport,
+    what: Outcome,
+) -> Result<(), BenchError> {
+    let (batches, pooled) = e.pool(|c| e.is_core(c), |c| c.batch.clone());
     let ctls = e.controllers();
-    let nb = groups.len().max(1) as f64;
-    let root = SVGBackend::new(path, (1100, 620)).into_drawing_area();
+    let (nb, nc) = (batches.len().max(1), ctls.len().max(1));
+    let (cell_w, cell_h) = (92u32, 34u32);
+    let (left, top, bottom, bar_w) = (190u32, 56u32, 70u32, 130u32);
+    let w = (left + cell_w * nb as u32 + bar_w).max(760);
+    let h = top + cell_h * nc as u32 + bottom;
+    let root = SVGBackend::new(path, (w, h)).into_drawing_area();
     root.fill(&WHITE).map_err(perr)?;
-    let mut ch = ChartBuilder::on(&root)
-        .caption(
-            format!(
-                "Overbend probability per plant batch (start {}, noise {} deg, targets <= {} deg), Wilson 95 %",
-                e.core_start,
-                e.core_noise_deg,
-                crate::eval::INTERPOLATION_LIMIT_DEG
-            ),
-            ("sans-serif", 17),
-        )
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(55)
-        .build_cartesian_2d(-0.5..(nb - 0.5), 0.0..1.0)
+    let (head, body) = root.split_vertically(top);
+    let (grid, scale) = body.split_horizontally(w - bar_w);
+    let (name, hue): (&str, fn(f64) -> RGBColor) = match what {
+        // White to red, and white to green: the darker, the more runs.
+        Outcome::Overbent => ("P(overbent)", |f| {
+            RGBColor(
+                255 - (41.0 * f) as u8,
+                255 - (216.0 * f) as u8,
+                255 - (215.0 * f) as u8,
+            )
+        }),
+        Outcome::Success => ("P(success)", |f| {
+            RGBColor(
+                255 - (225.0 * f) as u8,
+                255 - (135.0 * f) as u8,
+                255 - (215.0 * f) as u8,
+            )
+        }),
+    };
+    head.draw_text(
+        &format!("{name} per controller and plant batch"),
+        &("sans-serif", 17).into_font().color(&BLACK),
+        (12, 8),
+    )
+    .map_err(perr)?;
+    head.draw_text(
+        &format!(
+            "start {}, noise {} deg, targets <= {} deg pooled; each cell: the fraction of runs and its Wilson 95 % interval [%]",
+            e.core_start,
+            e.core_noise_deg,
+            crate::eval::INTERPOLATION_LIMIT_DEG
+        ),
+        &("sans-serif", 12).into_font().color(&BLACK),
+        (12, 32),
+    )
+    .map_err(perr)?;
+    let mut ch = ChartBuilder::on(&grid)
+        .margin(8)
+        .x_label_area_size(bottom - 20)
+        .y_label_area_size(left - 10)
+        .build_cartesian_2d(-0.5..(nb as f64 - 0.5), (nc as f64 - 0.5)..-0.5)
         .map_err(perr)?;
-    let labels = groups.clone();
+    let (bl, cl) = (batches.clone(), ctls.clone());
     ch.configure_mesh()
-        .disable_x_mesh()
-        .x_labels(groups.len().max(1))
-        .x_label_formatter(&|x| category_tick(&labels, *x))
-        .x_desc("batch")
-        .y_desc("P(overbent)")
+        .disable_mesh()
+        .x_labels(nb)
+        .y_labels(nc)
+        .x_label_formatter(&|x| category_tick(&bl, *x))
+        .y_label_formatter(&|y| category_tick(&cl, *y))
+        .x_desc("plant batch")
         .draw()
         .map_err(perr)?;
-    let w = 0.8 / ctls.len().max(1) as f64;
+    let centre = Pos::new(HPos::Center, VPos::Center);
     for (ci, c) in ctls.iter().enumerate() {
-        let col = PALETTE[ci % PALETTE.len()];
-        let pts: Vec<(f64, f64, f64, f64)> = groups
-            .iter()
-            .enumerate()
-            .filter_map(|(gi, g)| {
-                let p = pooled.get(&(c.clone(), g.clone()))?;
-                let [lo, hi] = crate::eval::wilson95(p.overbent, p.runs);
-                let x = gi as f64 - 0.4 + w * (ci as f64 + 0.5);
-                Some((x, lo, p.overbent as f64 / p.runs.max(1) as f64, hi))
-            })
-            .collect();
-        ch.draw_series(
-            pts.iter()
-                .map(|&(x, lo, m, hi)| ErrorBar::new_vertical(x, lo, m, hi, col.filled(), 4)),
-        )
-        .map_err(perr)?
-        .label(c.clone())
-        .legend(move |(x, y)| Circle::new((x + 6, y), 4, col.filled()));
-        ch.draw_series(
-            pts.iter()
-                .map(|&(x, _, m, _)| Circle::new((x, m), 3, col.filled())),
-        )
-        .map_err(perr)?;
+        for (bi, b) in batches.iter().enumerate() {
+            let Some(p) = pooled.get(&(c.clone(), b.clone())) else {
+                continue;
+            };
+            let k = match what {
+                Outcome::Overbent => p.overbent,
+                Outcome::Success => p.success,
+            };
+            let f = k as f64 / p.runs.max(1) as f64;
+            let [lo, hi] = crate::eval::wilson95(k, p.runs);
+            let (x, y) = (bi as f64, ci as f64);
+            ch.draw_series(std::iter::once(Rectangle::new(
+                [(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)],
+                hue(f).filled(),
+            )))
+            .map_err(perr)?;
+            let ink = if f > 0.6 { WHITE } else { BLACK };
+            let big = ("sans-serif", 12).into_font().color(&ink).pos(centre);
+            let small = ("sans-serif", 9).into_font().color(&ink).pos(centre);
+            ch.draw_series([
+                Text::new(format!("{:.0} %", 100.0 * f), (x, y - 0.17), big),
+                Text::new(
+                    format!("{:.0}-{:.0}", 100.0 * lo, 100.0 * hi),
+                    (x, y + 0.22),
+                    small,
+                ),
+            ])
+            .map_err(perr)?;
+        }
     }
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
+    // The colour scale, in its own area right of the grid.
+    let mut sc = ChartBuilder::on(&scale)
+        .caption(name, ("sans-serif", 12))
+        .margin_top(8)
+        .margin_bottom(bottom as i32 - 10)
+        .margin_right(50)
+        .y_label_area_size(48)
+        .build_cartesian_2d(0.0..1.0, 0.0..1.0)
+        .map_err(perr)?;
+    sc.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_labels(6)
+        .y_label_style(("sans-serif", 11))
+        .y_label_formatter(&|v| format!("{:.0} %", 100.0 * v))
         .draw()
         .map_err(perr)?;
+    sc.draw_series((0..50).map(|i| {
+        let (a, b) = (i as f64 / 50.0, (i + 1) as f64 / 50.0);
+        Rectangle::new([(0.0, a), (1.0, b)], hue(0.5 * (a + b)).filled())
+    }))
+    .map_err(perr)?;
     root.present().map_err(perr)
 }
 

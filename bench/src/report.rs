@@ -645,7 +645,7 @@ pub fn write(out: &Path, r: &Inputs<'_>) -> Result<Vec<PathBuf>, BenchError> {
         r.eval.runs_per_cell
     );
     md.push_str(&eval_markdown(r.eval));
-    let _ = writeln!(md, "\nFigures: `overbend.svg` (overbend probability per batch and controller), `bends.svg` (how runs end). Data: `eval_cells.csv`, `eval_runs.csv`.\n");
+    let _ = writeln!(md, "\nFigures: `overbend.svg` and `success.svg` (overbend and success probability per controller and batch, heatmaps with Wilson 95 % intervals), `bends.svg` (how runs end). Data: `eval_cells.csv`, `eval_runs.csv`.\n");
     let _ = writeln!(md, "## 4. The whole plate\n");
     let _ = writeln!(
         md,
@@ -965,7 +965,8 @@ fn eval_winners(e: &crate::eval::EvalReport) -> String {
 }
 
 /// Writes the evaluation's files into `dir`: `eval_cells.csv` (one row per cell),
-/// `eval_runs.csv` (every bend of every run), `overbend.svg` and `bends.svg`.
+/// `eval_runs.csv` (every bend of every run), `overbend.svg` and `success.svg` (controller x
+/// batch heatmaps) and `bends.svg`.
 pub fn write_eval_files(
     dir: &Path,
     e: &crate::eval::EvalReport,
@@ -1040,18 +1041,17 @@ pub fn write_eval_files(
     let p = dir.join("eval_runs.csv");
     write_atomic(&p, s.as_bytes())?;
     files.push(p);
-    for (name, draw) in [
-        (
-            "overbend.svg",
-            crate::plots::overbend_by_batch
-                as fn(&Path, &crate::eval::EvalReport) -> Result<(), BenchError>,
-        ),
-        ("bends.svg", crate::plots::bends_distribution),
+    for (name, what) in [
+        ("overbend.svg", crate::plots::Outcome::Overbent),
+        ("success.svg", crate::plots::Outcome::Success),
     ] {
         let p = dir.join(name);
-        figure(&p, |t| draw(t, e))?;
+        figure(&p, |t| crate::plots::outcome_heatmap(t, e, what))?;
         files.push(p);
     }
+    let p = dir.join("bends.svg");
+    figure(&p, |t| crate::plots::bends_distribution(t, e))?;
+    files.push(p);
     Ok(files)
 }
 

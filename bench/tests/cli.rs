@@ -269,6 +269,7 @@ fn main_job_writes_the_report() {
         "increments.svg",
         "noisy_runs.svg",
         "overbend.svg",
+        "success.svg",
         "bends.svg",
         "plate.svg",
     ] {
@@ -285,6 +286,34 @@ fn main_job_writes_the_report() {
         assert!(
             svg.matches("<text").count() >= 10,
             "{f}: axis labels missing"
+        );
+    }
+    // The heatmaps: one labelled row per controller and column per batch of the evaluation,
+    // a filled cell and a percentage for each pooled (controller, batch), within the grid.
+    let mut rd = csv::Reader::from_path(d.join("eval_cells.csv")).unwrap();
+    let (mut ctls, mut batches) = (Vec::<String>::new(), Vec::<String>::new());
+    for rec in rd.records() {
+        let rec = rec.unwrap();
+        for (v, i) in [(&mut ctls, 0), (&mut batches, 1)] {
+            if !v.iter().any(|x| x == &rec[i]) {
+                v.push(rec[i].to_string());
+            }
+        }
+    }
+    for f in ["overbend.svg", "success.svg"] {
+        let svg = std::fs::read_to_string(d.join(f)).unwrap();
+        for name in ctls.iter().chain(&batches) {
+            assert!(
+                svg.contains(&format!(">\n{name}\n</text>")),
+                "{f}: no label {name}"
+            );
+        }
+        let pct = svg.matches(" %\n</text>").count();
+        assert!(
+            pct >= ctls.len() * batches.len(),
+            "{f}: {pct} percentages for {} x {} cells",
+            ctls.len(),
+            batches.len()
         );
     }
     let report = std::fs::read_to_string(d.join("report.md")).unwrap();
@@ -603,6 +632,7 @@ fn eval_runs_a_small_grid_and_writes_every_cell() {
         "eval_cells.csv",
         "eval_runs.csv",
         "overbend.svg",
+        "success.svg",
         "bends.svg",
     ] {
         assert!(figs.join(f).exists(), "{f}");

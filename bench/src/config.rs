@@ -9,8 +9,8 @@ use serde::{Deserialize, Serialize};
 use crate::control::ControlSettings;
 use crate::cv::CvSettings;
 use crate::eval::{Batch, ControllerId, Design, EvalSettings, Start};
-use crate::plate::{PlateSettings, Strategy};
 use crate::BenchError;
+use plate::{PlateSettings, Strategy};
 
 /// The settings of the evaluation (`bench eval`) as written in a file: lists of the ids the
 /// flags take.
@@ -189,7 +189,7 @@ impl Default for PlateConfig {
     fn default() -> Self {
         let s = PlateSettings::default();
         Self {
-            curve: crate::plate::DEFAULT_CURVE.to_string(),
+            curve: plate::DEFAULT_CURVE.to_string(),
             controller: s.controller.to_string(),
             eyelets: s.eyelets.unwrap_or(0),
             pitch_mm: s.pitch_mm,

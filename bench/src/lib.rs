@@ -13,7 +13,6 @@ pub mod control;
 pub mod cv;
 pub mod data;
 pub mod eval;
-pub mod plate;
 pub mod plots;
 pub mod report;
 pub mod split;
@@ -43,4 +42,15 @@ pub enum BenchError {
     /// A figure.
     #[error("plot: {0}")]
     Plot(String),
+}
+
+impl From<plate::PlateError> for BenchError {
+    fn from(e: plate::PlateError) -> Self {
+        match e {
+            plate::PlateError::Input(s) => BenchError::Input(s),
+            plate::PlateError::Io(p, s) => BenchError::Io(p, s),
+            plate::PlateError::Plant(e) => BenchError::Plant(e),
+            plate::PlateError::Mpc(e) => BenchError::Mpc(e),
+        }
+    }
 }

@@ -17,11 +17,11 @@ use bench::config::{BenchConfig, EvalConfig};
 use bench::control::{self, ControlSettings};
 use bench::cv::{self, CvSettings};
 use bench::eval::{self, ControllerId, Design, EvalSettings, Start};
-use bench::plate::{self, curve::Curve, PlateSettings, Strategy};
 use bench::{data, report, timing, BenchError};
 use clap::{Args, Parser, Subcommand};
 use datagen::PlantArgs;
 use mpc::Tail;
+use plate::{curve::Curve, PlateSettings, Strategy};
 
 /// `println!` through [`datagen::cli_out::emit`]: a closed pipe ends quietly, a write error exits 1.
 macro_rules! outln {

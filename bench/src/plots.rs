@@ -713,7 +713,7 @@ pub fn noisy_runs(
 /// The plate study: left, the target curve with the flat plate before bending and the bent
 /// plate of every strategy (plate 0); right, each eyelet's distance to the curve over every
 /// plate (points) and its mean (line), per strategy.
-pub fn plate(path: &Path, p: &crate::plate::PlateReport) -> Result<(), BenchError> {
+pub fn plate(path: &Path, p: &plate::PlateReport) -> Result<(), BenchError> {
     let root = SVGBackend::new(path, (1300, 620)).into_drawing_area();
     root.fill(&WHITE).map_err(perr)?;
     let (left, right) = root.split_horizontally(660);
@@ -834,7 +834,7 @@ pub fn plate(path: &Path, p: &crate::plate::PlateReport) -> Result<(), BenchErro
     .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK.mix(0.5)));
     for (k, s) in p.strategies.iter().enumerate() {
         let col = colours[k % colours.len()];
-        let mine: Vec<&crate::plate::PlateRun> =
+        let mine: Vec<&plate::PlateRun> =
             p.runs.iter().filter(|r| r.strategy == s.strategy).collect();
         let dx = 0.12 * (k as f64 - 0.5 * (p.strategies.len() as f64 - 1.0));
         ch.draw_series(mine.iter().flat_map(|r| {

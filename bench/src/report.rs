@@ -20,7 +20,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), BenchError> {
 /// Writes the plate study's plan CSV and figure into `out`.
 fn put_plate(
     out: &Path,
-    p: &crate::plate::PlateReport,
+    p: &plate::PlateReport,
     files: &mut Vec<PathBuf>,
 ) -> Result<(), BenchError> {
     let csv = out.join("plate_plan.csv");
@@ -33,7 +33,7 @@ fn put_plate(
 }
 
 /// Draws the plate study's figure into `path` (atomically).
-pub fn plate_figure(path: &Path, p: &crate::plate::PlateReport) -> Result<(), BenchError> {
+pub fn plate_figure(path: &Path, p: &plate::PlateReport) -> Result<(), BenchError> {
     figure(path, |t| crate::plots::plate(t, p))
 }
 
@@ -319,7 +319,7 @@ pub struct Inputs<'a> {
     /// The evaluation on blind plates (the main job's reduced grid).
     pub eval: &'a crate::eval::EvalReport,
     /// The whole-plate example.
-    pub plate: &'a crate::plate::PlateReport,
+    pub plate: &'a plate::PlateReport,
     /// Wall time of the main job so far \[s\].
     pub wall_s: f64,
 }
@@ -1056,7 +1056,7 @@ pub fn write_eval_files(
 }
 
 /// The plate study's table (markdown), one row per strategy.
-pub fn plate_table(p: &crate::plate::PlateReport) -> String {
+pub fn plate_table(p: &plate::PlateReport) -> String {
     let mut md = String::new();
     let _ = writeln!(
         md,

@@ -16,8 +16,8 @@
 
 use nalgebra::{DMatrix, DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
-use super::curve::Curve;
-use crate::BenchError;
+use crate::curve::Curve;
+use crate::PlateError;
 
 /// One webbing's rotation. Planar bending is a rotation by `bend` about the plate's width
 /// axis (z, normal to the bending plane), positive counterclockwise: a left turn of the
@@ -64,14 +64,14 @@ pub fn wrap(a: f64) -> f64 {
 
 impl Chain {
     /// A checked chain.
-    pub fn new(pitch: f64, hinge: f64) -> Result<Self, BenchError> {
+    pub fn new(pitch: f64, hinge: f64) -> Result<Self, PlateError> {
         if !(pitch.is_finite() && pitch > 0.0) {
-            return Err(BenchError::Input(format!(
+            return Err(PlateError::Input(format!(
                 "--pitch-mm: {pitch} must be finite and > 0"
             )));
         }
         if !(hinge.is_finite() && hinge > 0.0 && hinge <= 0.5 * pitch) {
-            return Err(BenchError::Input(format!(
+            return Err(PlateError::Input(format!(
                 "--hinge-mm: {hinge} must lie in (0, pitch / 2 = {}]: past the middle, an eyelet's heading error grows by hinge / (pitch - hinge) from webbing to webbing when the next eyelets are put on the curve, so no plan is stable; plan such a plate from its other end (reverse the curve)",
                 0.5 * pitch
             )));
@@ -153,7 +153,7 @@ pub fn place(
     curve: &Curve,
     chain: &Chain,
     eyelets: Option<usize>,
-) -> Result<Placement, BenchError> {
+) -> Result<Placement, PlateError> {
     let tangent = curve.start_heading(0.5 * chain.pitch);
     let first = place_from(curve, chain, eyelets, tangent)?;
     let m = first.bends.len();
@@ -194,10 +194,10 @@ pub fn place_from(
     chain: &Chain,
     eyelets: Option<usize>,
     heading: f64,
-) -> Result<Placement, BenchError> {
+) -> Result<Placement, PlateError> {
     if let Some(n) = eyelets {
         if n < 2 {
-            return Err(BenchError::Input(format!(
+            return Err(PlateError::Input(format!(
                 "--eyelets: a plate has at least 2 eyelets, not {n}"
             )));
         }
@@ -232,7 +232,7 @@ pub fn place_from(
     }
     let n = out.centres.len();
     if eyelets.is_some_and(|want| n < want) || n < 2 {
-        return Err(BenchError::Input(format!(
+        return Err(PlateError::Input(format!(
             "curve {}: too short for the plate: {} mm long, it holds {n} eyelet{} at a pitch of {} mm{}",
             curve.name(),
             curve.length(),
@@ -251,12 +251,12 @@ pub fn check_reach(
     chain: &Chain,
     placed: &Placement,
     reach: f64,
-) -> Result<(), BenchError> {
+) -> Result<(), PlateError> {
     let (_, hinges) = chain.planar(placed.origin, placed.heading, &placed.bends);
     for (j, (&theta, h)) in placed.bends.iter().zip(&hinges).enumerate() {
         if theta.abs() > reach {
             let line = curve.line_at(curve.nearest(*h).s);
-            return Err(BenchError::Input(format!(
+            return Err(PlateError::Input(format!(
                 "{}:{line}: webbing {j} must turn {:.2} deg, beyond the reach of {:.2} deg (--reach-deg); a contour this sharp needs a shorter pitch",
                 curve.name(),
                 theta.to_degrees(),

@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use crate::BenchError;
+use crate::PlateError;
 
 /// The built-in curves: a circular arc, a mandible-like contour and a curve that turns both
 /// ways.
@@ -87,24 +87,24 @@ impl Curve {
         name: impl Into<String>,
         points: Vec<[f64; 2]>,
         lines: Vec<usize>,
-    ) -> Result<Self, BenchError> {
+    ) -> Result<Self, PlateError> {
         let name = name.into();
-        let bad = |line: usize, what: String| BenchError::Input(format!("{name}:{line}: {what}"));
+        let bad = |line: usize, what: String| PlateError::Input(format!("{name}:{line}: {what}"));
         if points.len() != lines.len() {
-            return Err(BenchError::Input(format!(
+            return Err(PlateError::Input(format!(
                 "{name}: {} points but {} line numbers",
                 points.len(),
                 lines.len()
             )));
         }
         if points.len() < 2 {
-            return Err(BenchError::Input(format!(
+            return Err(PlateError::Input(format!(
                 "{name}: a curve needs at least 2 points, it has {}",
                 points.len()
             )));
         }
         if points.len() > MAX_POINTS {
-            return Err(BenchError::Input(format!(
+            return Err(PlateError::Input(format!(
                 "{name}: at most {MAX_POINTS} points, it has {}",
                 points.len()
             )));
@@ -175,9 +175,9 @@ impl Curve {
     }
 
     /// Reads a CSV with the header `x_mm,y_mm`.
-    pub fn load(path: &Path) -> Result<Self, BenchError> {
+    pub fn load(path: &Path) -> Result<Self, PlateError> {
         let name = path.display().to_string();
-        let io = |e: String| BenchError::Io(path.to_path_buf(), e);
+        let io = |e: String| PlateError::Io(path.to_path_buf(), e);
         let mut rd = csv::ReaderBuilder::new()
             .has_headers(true)
             .trim(csv::Trim::All)
@@ -188,7 +188,7 @@ impl Curve {
             .map_err(|e| io(format!("line 1: {e}")))?
             .clone();
         if header.len() != 2 || &header[0] != "x_mm" || &header[1] != "y_mm" {
-            return Err(BenchError::Input(format!(
+            return Err(PlateError::Input(format!(
                 "{name}:1: the header must be `x_mm,y_mm`, found `{}`",
                 header.iter().collect::<Vec<_>>().join(",")
             )));
@@ -198,11 +198,11 @@ impl Curve {
         for rec in rd.records() {
             let rec = rec.map_err(|e| {
                 let line = e.position().map_or(0, |p| p.line());
-                BenchError::Input(format!("{name}:{line}: {e}"))
+                PlateError::Input(format!("{name}:{line}: {e}"))
             })?;
             let line = rec.position().map_or(0, |p| p.line()) as usize;
             if rec.len() != 2 {
-                return Err(BenchError::Input(format!(
+                return Err(PlateError::Input(format!(
                     "{name}:{line}: expected 2 fields (x_mm,y_mm), found {}",
                     rec.len()
                 )));
@@ -210,7 +210,7 @@ impl Curve {
             let mut p = [0.0; 2];
             for (k, axis) in ["x_mm", "y_mm"].iter().enumerate() {
                 p[k] = rec[k].parse::<f64>().map_err(|_| {
-                    BenchError::Input(format!(
+                    PlateError::Input(format!(
                         "{name}:{line}: {axis} '{}' is not a number",
                         &rec[k]
                     ))
@@ -258,7 +258,7 @@ impl Curve {
     }
 
     /// A built-in curve by name, or else the CSV at that path.
-    pub fn resolve(spec: &str) -> Result<Self, BenchError> {
+    pub fn resolve(spec: &str) -> Result<Self, PlateError> {
         match Self::builtin(spec) {
             Some(c) => Ok(c),
             None => Self::load(Path::new(spec)),
@@ -408,7 +408,7 @@ impl Curve {
 mod tests {
     use super::*;
 
-    fn curve(pts: &[[f64; 2]]) -> Result<Curve, BenchError> {
+    fn curve(pts: &[[f64; 2]]) -> Result<Curve, PlateError> {
         Curve::new("t", pts.to_vec(), (2..pts.len() + 2).collect())
     }
 

@@ -1,4 +1,6 @@
-//! `bench plate`: a whole plate bent to a target curve, webbing by webbing.
+//! # plate
+//!
+//! A whole plate bent to a target curve, webbing by webbing (`bench plate` runs it).
 //!
 //! The surgeon's input is a contour ([`curve::Curve`]); the plate is a chain of `n`
 //! eyelets joined by `n - 1` webbings ([`chain::Chain`]), each webbing its own FE plant
@@ -20,6 +22,9 @@
 //! A controller that learns (`gp-chance-online`) carries what it learned from one webbing to
 //! the next of the same plate. Measurement noise streams are keyed by (run, webbing), and the
 //! plants of a run are the same for every strategy (paired comparison).
+//!
+//! Each webbing's closed loop is [`webbing::run_closed_loop`], an [`mpc::Session`] driven
+//! against the webbing's plant; `bench eval` runs the same loop on its grid.
 
 pub mod chain;
 pub mod curve;
@@ -36,13 +41,17 @@ use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::eval::{
-    fnv1a, run_closed_loop, AnyController, Batch, ControllerId, Limits, Mirrored, Models, Oracle,
-    RunRecord, Webbing, INTERPOLATION_LIMIT_DEG,
-};
-use crate::BenchError;
 use chain::{Chain, Placement};
 use curve::Curve;
+use mpc::select::{AnyController, Band as Limits, ControllerId, Models};
+use webbing::{
+    fnv1a, run_closed_loop, Batch, Mirrored, Oracle, RunRecord, Webbing, INTERPOLATION_LIMIT_DEG,
+};
+
+mod error;
+pub mod webbing;
+
+pub use error::PlateError;
 
 /// The curve `bench plate` bends to when none is given.
 pub const DEFAULT_CURVE: &str = "mandible";
@@ -152,7 +161,7 @@ impl Default for PlateSettings {
             runs: 10,
             seed: 1,
             controller: ControllerId::Chance {
-                model: crate::control::ModelKind::Gp,
+                model: mpc::ModelKind::Gp,
                 learning: mpc::select::Learning::ONLINE,
             },
             strategies: Strategy::all(),
@@ -164,8 +173,8 @@ impl Default for PlateSettings {
 
 impl PlateSettings {
     /// Checks every field, naming its flag.
-    pub fn validate(&self) -> Result<(), BenchError> {
-        let bad = |flag: &str, what: String| Err(BenchError::Input(format!("--{flag}: {what}")));
+    pub fn validate(&self) -> Result<(), PlateError> {
+        let bad = |flag: &str, what: String| Err(PlateError::Input(format!("--{flag}: {what}")));
         let pos = |v: f64| v.is_finite() && v > 0.0;
         if !pos(self.tolerance_mm) {
             return bad(
@@ -226,7 +235,7 @@ impl PlateSettings {
     }
 
     /// The chain these settings describe.
-    pub fn chain(&self) -> Result<Chain, BenchError> {
+    pub fn chain(&self) -> Result<Chain, PlateError> {
         Chain::new(self.pitch_mm, self.hinge())
     }
 
@@ -242,7 +251,7 @@ impl PlateSettings {
 }
 
 /// The plan: where the eyelets go and each webbing's target, checked against the reach.
-pub fn plan(curve: &Curve, s: &PlateSettings) -> Result<Placement, BenchError> {
+pub fn plan(curve: &Curve, s: &PlateSettings) -> Result<Placement, PlateError> {
     s.validate()?;
     let chain = s.chain()?;
     let placed = chain::place(curve, &chain, s.eyelets)?;
@@ -419,7 +428,7 @@ fn plants(
     s: &PlateSettings,
     run: usize,
     n: usize,
-) -> Result<Vec<PlantConfig>, BenchError> {
+) -> Result<Vec<PlantConfig>, PlateError> {
     let base = s.batch.apply(nominal)?;
     (0..n)
         .map(|j| {
@@ -431,7 +440,7 @@ fn plants(
                 c.material.yield_stress *= 1.0 + s.scatter_pct / 100.0 * z.clamp(-3.0, 3.0);
             }
             c.validate()
-                .map_err(|e| BenchError::Input(format!("--scatter-pct: webbing {j}: {e}")))?;
+                .map_err(|e| PlateError::Input(format!("--scatter-pct: webbing {j}: {e}")))?;
             Ok(c)
         })
         .collect()
@@ -441,12 +450,12 @@ fn plants(
 fn bend_plate<W: Webbing>(
     curve: &Curve,
     placed: &Placement,
-    webbing: &dyn Fn(usize) -> Result<W, BenchError>,
+    webbing: &dyn Fn(usize) -> Result<W, PlateError>,
     models: &Models,
     s: &PlateSettings,
     strategy: Strategy,
     run: usize,
-) -> Result<(PlateRun, Vec<BendRow>), BenchError> {
+) -> Result<(PlateRun, Vec<BendRow>), PlateError> {
     let t0 = Instant::now();
     let chain = s.chain()?;
     let n = placed.bends.len();
@@ -577,11 +586,11 @@ pub fn run(
     models: &Models,
     s: &PlateSettings,
     tick: &(dyn Fn() + Sync),
-) -> Result<PlateReport, BenchError> {
+) -> Result<PlateReport, PlateError> {
     let t0 = Instant::now();
     let placed = plan(curve, s)?;
     if s.controller.needs_gp() && models.gp.is_none() {
-        return Err(BenchError::Input(format!(
+        return Err(PlateError::Input(format!(
             "--controller {}: needs a GP model and none was trained",
             s.controller
         )));
@@ -595,7 +604,7 @@ pub fn run(
         .iter()
         .flat_map(|&st| (0..s.runs).map(move |r| (st, r)))
         .collect();
-    let results: Vec<Result<(PlateRun, Vec<BendRow>), BenchError>> = jobs
+    let results: Vec<Result<(PlateRun, Vec<BendRow>), PlateError>> = jobs
         .par_iter()
         .map(|&(st, r)| {
             let make = |j: usize| Ok(BendingPlant::new(configs[r][j])?);

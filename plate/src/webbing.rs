@@ -1,0 +1,525 @@
+//! One webbing bent in simulation: the FE plant as the closed loop's plant ([`Webbing`],
+//! [`Mirrored`], a memo of a shared first bend [`FirstBend`]), one closed loop of any rule
+//! ([`run_closed_loop`], which drives an [`mpc::Session`]), the oracle's search as a rule
+//! ([`Oracle`]), the run's record ([`RunRecord`]) and the plant batches a run bends
+//! ([`Batch`]). `bench eval` runs a grid of these; the plate planner one per webbing.
+
+use std::fmt;
+use std::str::FromStr;
+
+use fe_plant::{AnyPlant, BendingPlant, GripperMode, PlantConfig};
+use mpc::select::Band as Limits;
+use mpc::{DoneReason, End, Policy, Session};
+use serde::{Deserialize, Serialize};
+
+use crate::PlateError;
+
+/// Targets at or below this angle \[deg\] are inside the training data's range; the ones
+/// above are reported apart, as extrapolation (the dataset's loaded angles stop at 35 deg
+/// and few released angles pass 30).
+pub const INTERPOLATION_LIMIT_DEG: f64 = 30.0;
+
+/// A blind plant batch: how the cell's plant differs from the nominal one the model was
+/// trained on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Batch {
+    /// The nominal webbing.
+    Nominal,
+    /// Yield stress scaled by `1 + pct/100` (`S-10%`, `S+20%`, ...).
+    Yield(f64),
+    /// Thickness scaled (`t-5%`, `t+5%`); the mesh keeps the nominal element count.
+    Thickness(f64),
+    /// Young's modulus scaled (`E-5%`, `E+5%`).
+    Youngs(f64),
+    /// Pivot distance scaled (`d-20%`, `d+20%`); pivot gripper only.
+    Pivot(f64),
+    /// The nominal webbing on a mesh refined 4x in elements and fibers.
+    FineMesh,
+    /// The nominal webbing held by a `free` gripper (pure end moment).
+    FreeGripper,
+}
+
+impl Batch {
+    /// The batches of the issue, in their order.
+    pub fn all() -> Vec<Batch> {
+        vec![
+            Batch::Nominal,
+            Batch::Yield(-10.0),
+            Batch::Yield(10.0),
+            Batch::Yield(-20.0),
+            Batch::Yield(20.0),
+            Batch::Thickness(-5.0),
+            Batch::Thickness(5.0),
+            Batch::Youngs(-5.0),
+            Batch::Youngs(5.0),
+            Batch::Pivot(-20.0),
+            Batch::Pivot(20.0),
+            Batch::FineMesh,
+            Batch::FreeGripper,
+        ]
+    }
+
+    /// The cell's plant: `nominal` changed as the batch says.
+    pub fn apply(&self, nominal: &PlantConfig) -> Result<PlantConfig, PlateError> {
+        let mut c = *nominal;
+        let f = |pct: f64| 1.0 + pct / 100.0;
+        match *self {
+            Batch::Nominal => {}
+            Batch::Yield(p) => c.material.yield_stress *= f(p),
+            Batch::Thickness(p) => c.thickness *= f(p),
+            Batch::Youngs(p) => c.material.youngs_modulus *= f(p),
+            Batch::Pivot(p) => match &mut c.gripper {
+                GripperMode::Pivot { distance } => *distance *= f(p),
+                GripperMode::Free => {
+                    return Err(PlateError::Input(format!(
+                        "--batches: '{self}' scales the pivot distance, but the nominal plant's gripper is free"
+                    )))
+                }
+            },
+            Batch::FineMesh => {
+                c.elements = (4 * c.elements).min(fe_plant::config::MAX_ELEMENTS);
+                c.fibers *= 4;
+            }
+            Batch::FreeGripper => c.gripper = GripperMode::Free,
+        }
+        c.validate()
+            .map_err(|e| PlateError::Input(format!("--batches: '{self}': {e}")))?;
+        Ok(c)
+    }
+}
+
+impl fmt::Display for Batch {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let pct = |f: &mut fmt::Formatter<'_>, q: &str, p: f64| write!(f, "{q}{p:+}%");
+        match *self {
+            Batch::Nominal => write!(f, "nominal"),
+            Batch::Yield(p) => pct(f, "S", p),
+            Batch::Thickness(p) => pct(f, "t", p),
+            Batch::Youngs(p) => pct(f, "E", p),
+            Batch::Pivot(p) => pct(f, "d", p),
+            Batch::FineMesh => write!(f, "fine-mesh"),
+            Batch::FreeGripper => write!(f, "free-gripper"),
+        }
+    }
+}
+
+impl FromStr for Batch {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "nominal" => return Ok(Batch::Nominal),
+            "fine-mesh" => return Ok(Batch::FineMesh),
+            "free-gripper" => return Ok(Batch::FreeGripper),
+            _ => {}
+        }
+        let bad = || {
+            format!(
+                "unknown batch '{s}' (nominal, fine-mesh, free-gripper, or S|t|E|d followed by a signed percentage such as S-10%)"
+            )
+        };
+        let mut ch = s.chars();
+        let q = ch.next().ok_or_else(bad)?;
+        let rest = ch.as_str();
+        let num = rest.strip_suffix('%').ok_or_else(bad)?;
+        if !(num.starts_with('+') || num.starts_with('-')) {
+            return Err(bad());
+        }
+        let p: f64 = num.parse().map_err(|_| bad())?;
+        if !(p.is_finite() && p > -100.0) {
+            return Err(format!("batch '{s}': the change must be above -100 %"));
+        }
+        match q {
+            'S' => Ok(Batch::Yield(p)),
+            't' => Ok(Batch::Thickness(p)),
+            'E' => Ok(Batch::Youngs(p)),
+            'd' => Ok(Batch::Pivot(p)),
+            _ => Err(bad()),
+        }
+    }
+}
+
+/// One run of one controller, its angles in the plant's frame (signed as the target).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// True angles, start included \[deg\].
+    pub states_deg: Vec<f64>,
+    /// Measured angles, one per state \[deg\].
+    pub measured_deg: Vec<f64>,
+    /// Inputs applied \[deg\].
+    pub inputs_deg: Vec<f64>,
+    /// The angle the controller expected after each input \[deg\] (NaN when it stated
+    /// none: the secant rule's first bend; the oracle's is the searched plant's).
+    pub predicted_deg: Vec<f64>,
+    /// The true angle was ever beyond `target + tolerance`.
+    pub overbent: bool,
+    /// The true final angle is within tolerance.
+    pub success: bool,
+    /// The run stopped on a measurement within tolerance.
+    pub measured_converged: bool,
+    /// Ended short, the controller refusing to bend or bending without effect.
+    pub stalled: bool,
+    /// The plant's error, when a bend failed.
+    pub plant_failed: Option<String>,
+    /// Accumulated permanent rotation `sum_k |x[k+1] - x[k]|` of the run's bends \[deg\].
+    pub plastic_rotation_deg: f64,
+    /// Plastic work the run's bends dissipated in the webbing \[mJ\] (pre-bends excluded).
+    pub plastic_work_mj: f64,
+    /// Total solve time of the controller \[s\].
+    pub solve_s: f64,
+    /// Decisions taken.
+    pub decisions: usize,
+}
+
+impl RunRecord {
+    /// Bends applied.
+    pub fn bends(&self) -> usize {
+        self.inputs_deg.len()
+    }
+}
+
+/// A stable 64-bit FNV-1a hash: the noise stream of a run is keyed by its condition's name.
+pub fn fnv1a(s: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in s.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// What a closed loop bends: a webbing's plant, or the same seen mirrored ([`Mirrored`]).
+pub trait Webbing: Clone {
+    /// The released angle now \[rad\].
+    fn angle(&self) -> f64;
+    /// Bends by `u` \[rad\] and returns the released angle.
+    fn bend(&mut self, u: f64) -> Result<f64, fe_plant::FeError>;
+    /// Plastic work dissipated so far \[J\].
+    fn plastic_work(&self) -> f64;
+}
+
+impl Webbing for AnyPlant {
+    fn angle(&self) -> f64 {
+        AnyPlant::angle(self)
+    }
+    fn bend(&mut self, u: f64) -> Result<f64, fe_plant::FeError> {
+        AnyPlant::bend(self, u).map(|o| o.x_after)
+    }
+    fn plastic_work(&self) -> f64 {
+        AnyPlant::plastic_work(self)
+    }
+}
+
+impl Webbing for BendingPlant {
+    fn angle(&self) -> f64 {
+        BendingPlant::angle(self)
+    }
+    fn bend(&mut self, u: f64) -> Result<f64, fe_plant::FeError> {
+        BendingPlant::bend(self, u).map(|o| o.x_after)
+    }
+    fn plastic_work(&self) -> f64 {
+        BendingPlant::plastic_work(self)
+    }
+}
+
+/// A plant seen with its angles and inputs multiplied by `sign` (+1 or -1): a controller
+/// that bends toward positive angles bends the webbing toward `sign`. A virgin webbing is
+/// symmetric, so its mirror image is the same webbing.
+#[derive(Clone)]
+pub struct Mirrored<W> {
+    /// The plant, in its own frame.
+    pub plant: W,
+    /// +1 or -1.
+    pub sign: f64,
+}
+
+impl<W: Webbing> Webbing for Mirrored<W> {
+    fn angle(&self) -> f64 {
+        self.sign * self.plant.angle()
+    }
+    fn bend(&mut self, u: f64) -> Result<f64, fe_plant::FeError> {
+        self.plant.bend(self.sign * u).map(|x| self.sign * x)
+    }
+    fn plastic_work(&self) -> f64 {
+        self.plant.plastic_work()
+    }
+}
+
+/// The first bend from one start plant at the input bound, computed once for every run that
+/// takes it. Many runs begin with the largest bend (every far target, and every controller
+/// that approaches one), and the plant is deterministic: the released angle and the plant
+/// after it are a function of the start and the input, so one result serves them all, bit for
+/// bit, whatever the thread count (about a ninth of the default grid's bends, and its most
+/// expensive ones).
+pub struct FirstBend<W> {
+    /// The memoised input \[rad\] (the bound; other inputs are bent as they come).
+    u: f64,
+    result: std::sync::OnceLock<Result<(f64, W), fe_plant::FeError>>,
+}
+
+impl<W: Webbing> FirstBend<W> {
+    /// A memo of the bend by `u` \[rad\].
+    pub fn at(u: f64) -> Self {
+        Self {
+            u,
+            result: std::sync::OnceLock::new(),
+        }
+    }
+
+    /// The released angle and plant after bending `start` by `u`, if `u` is the memoised
+    /// input (bit for bit); computed on the first call.
+    pub fn bend(&self, start: &W, u: f64) -> Option<Result<(f64, W), fe_plant::FeError>> {
+        (u.to_bits() == self.u.to_bits()).then(|| {
+            self.result
+                .get_or_init(|| {
+                    let mut p = start.clone();
+                    p.bend(u).map(|x| (x, p))
+                })
+                .clone()
+        })
+    }
+}
+
+/// `sum_k |x[k+1] - x[k]|` over the true states \[deg\].
+fn plastic_rotation(states_deg: &[f64]) -> f64 {
+    states_deg.windows(2).map(|w| (w[1] - w[0]).abs()).sum()
+}
+
+/// A webbing as the closed loop's plant ([`mpc::Plant`]): its first bend is taken from the
+/// memo `first` when that holds it.
+struct Bent<'a, W> {
+    plant: W,
+    first: Option<&'a FirstBend<W>>,
+    bent: bool,
+}
+
+impl<W: Webbing> mpc::Plant for Bent<'_, W> {
+    fn bend(&mut self, u: f64) -> Result<f64, Box<dyn std::error::Error + Send + Sync>> {
+        let memo = self
+            .first
+            .filter(|_| !self.bent)
+            .and_then(|f| f.bend(&self.plant, u));
+        self.bent = true;
+        let bent = match memo {
+            Some(r) => r.map(|(x_after, p)| {
+                self.plant = p;
+                x_after
+            }),
+            None => self.plant.bend(u),
+        };
+        bent.map_err(|e| Box::new(e) as Box<dyn std::error::Error + Send + Sync>)
+    }
+}
+
+/// Runs one webbing's closed loop ([`mpc::simulate`]) of `session` on `plant` (consumed)
+/// with the noise stream `seed`; a first bend that `first` memoises (from this start) is
+/// taken from it. The record's angles are the plant's (signed as the target); its flags are
+/// judged in the rule's frame, against the session's band.
+pub fn run_closed_loop<W: Webbing, P: Policy>(
+    session: &mut Session<P>,
+    plant: W,
+    noise_sd: f64,
+    seed: u64,
+    first: Option<&FirstBend<W>>,
+) -> Result<RunRecord, PlateError> {
+    let mut sensor = mpc::Sensor::new(noise_sd, seed)
+        .map_err(|e| PlateError::Input(format!("--noise-deg: {e}")))?;
+    let x0 = plant.angle();
+    let work0 = plant.plastic_work();
+    let mut bent = Bent {
+        plant,
+        first,
+        bent: false,
+    };
+    let t = mpc::simulate(session, &mut bent, x0, &mut sensor)?;
+    let (band, sign) = (*session.band(), session.sign());
+    let deg = |v: &[f64]| v.iter().map(|x| x.to_degrees()).collect::<Vec<f64>>();
+    let x = sign * t.final_state();
+    let ok = !matches!(t.end, End::PlantFailed(_));
+    let success = ok && (x - band.target).abs() <= band.tolerance;
+    let last_move = match t.states.as_slice() {
+        [.., a, b] => (b - a).abs(),
+        _ => f64::INFINITY,
+    };
+    let states_deg = deg(&t.states);
+    Ok(RunRecord {
+        plastic_rotation_deg: plastic_rotation(&states_deg),
+        overbent: t
+            .states
+            .iter()
+            .any(|&x| sign * x > band.target + band.tolerance),
+        success,
+        measured_converged: t.end == End::Done(DoneReason::InBand),
+        stalled: ok
+            && !success
+            && x < band.target - band.tolerance
+            && (t.end == End::Done(DoneReason::ControllerStopped)
+                || last_move < 0.1 * band.tolerance),
+        plant_failed: match &t.end {
+            End::PlantFailed(e) => Some(e.clone()),
+            End::Done(_) => None,
+        },
+        plastic_work_mj: 1e3 * (bent.plant.plastic_work() - work0),
+        solve_s: t.decisions.iter().map(|d| d.solve_s).sum(),
+        decisions: t.decisions.len(),
+        states_deg,
+        measured_deg: deg(&t.measured),
+        inputs_deg: deg(&t.inputs),
+        predicted_deg: deg(&t.predicted),
+    })
+}
+
+/// Released angle after bending a clone of `plant` by `u`.
+fn try_bend<W: Webbing>(plant: &W, u: f64) -> Result<(f64, W), fe_plant::FeError> {
+    let mut p = plant.clone();
+    let x = p.bend(u)?;
+    Ok((x, p))
+}
+
+/// The oracle as a decision rule ([`Policy`]): for each bend, the input that lands closest to
+/// the target (a bracketed Illinois search on clones of the true plant, stopped within 1 % of
+/// the tolerance); when even `u_max` falls short, it bends by `u_max` and searches again at
+/// the next bend (the released angle grows with the input, so the largest bend is the one
+/// that leaves the fewest bends to go). It holds its own copy of the true plant, in the
+/// rule's frame, and ignores the measurements: a lower bound no controller can beat, run
+/// without noise.
+pub struct Oracle<W> {
+    plant: W,
+    /// The searched input and the plant after it, which the bend it chose leaves.
+    next: Option<(f64, W)>,
+    bends: usize,
+}
+
+impl<W: Webbing> Oracle<W> {
+    /// The oracle of the true plant `plant`, seen in the rule's frame.
+    pub fn new(plant: W) -> Self {
+        Self {
+            plant,
+            next: None,
+            bends: 0,
+        }
+    }
+}
+
+impl<W: Webbing> Policy for Oracle<W> {
+    fn choose(&mut self, _xm: f64, band: &Limits) -> Result<mpc::Choice, mpc::MpcError> {
+        let failed = |e: fe_plant::FeError| mpc::MpcError::Plant {
+            bend: self.bends,
+            reason: e.to_string(),
+        };
+        let (u, xn, p) = oracle_bend(&self.plant, self.plant.angle(), band).map_err(failed)?;
+        self.next = Some((u, p));
+        Ok(mpc::Choice {
+            u,
+            predicted: xn,
+            p_overbend: None,
+            status: None,
+        })
+    }
+
+    fn observe(&mut self, _xm: f64, u: f64, _xm_next: f64) -> Result<(), mpc::MpcError> {
+        match self.next.take() {
+            Some((v, p)) if v.to_bits() == u.to_bits() => self.plant = p,
+            _ => {
+                self.plant.bend(u).map_err(|e| mpc::MpcError::Plant {
+                    bend: self.bends,
+                    reason: e.to_string(),
+                })?;
+            }
+        }
+        self.bends += 1;
+        Ok(())
+    }
+}
+
+fn oracle_bend<W: Webbing>(
+    plant: &W,
+    x: f64,
+    lim: &Limits,
+) -> Result<(f64, f64, W), fe_plant::FeError> {
+    let (x_hi, p_hi) = try_bend(plant, lim.u_max)?;
+    if x_hi <= lim.target {
+        return Ok((lim.u_max, x_hi, p_hi));
+    }
+    // h(u) = x(u) - target: h(0) = x - target < 0, h(u_max) > 0.
+    let (mut a, mut ha) = (0.0, x - lim.target);
+    let (mut b, mut hb) = (lim.u_max, x_hi - lim.target);
+    let mut best = (lim.u_max, x_hi, p_hi);
+    let mut side = 0i8;
+    for _ in 0..40 {
+        let mut u = b - hb * (b - a) / (hb - ha);
+        if !(u > a && u < b) {
+            u = 0.5 * (a + b);
+        }
+        let (xu, pu) = try_bend(plant, u)?;
+        let h = xu - lim.target;
+        if h.abs() < (best.1 - lim.target).abs() {
+            best = (u, xu, pu);
+        }
+        if h.abs() <= 0.01 * lim.tolerance {
+            break;
+        }
+        if h < 0.0 {
+            a = u;
+            ha = h;
+            if side == -1 {
+                hb *= 0.5;
+            }
+            side = -1;
+        } else {
+            b = u;
+            hb = h;
+            if side == 1 {
+                ha *= 0.5;
+            }
+            side = 1;
+        }
+    }
+    Ok(best)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn batch_names_round_trip() {
+        let names = [
+            "nominal",
+            "S-10%",
+            "S+10%",
+            "S-20%",
+            "S+20%",
+            "t-5%",
+            "t+5%",
+            "E-5%",
+            "E+5%",
+            "d-20%",
+            "d+20%",
+            "fine-mesh",
+            "free-gripper",
+        ];
+        let all: Vec<String> = Batch::all().iter().map(Batch::to_string).collect();
+        assert_eq!(all, names);
+        for n in names {
+            assert_eq!(n.parse::<Batch>().unwrap().to_string(), n);
+        }
+        for bad in ["S10%", "S-10", "X-10%", "S-100%", "", "S+abc%"] {
+            assert!(bad.parse::<Batch>().is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn batches_change_what_they_name() {
+        let n = PlantConfig::default();
+        let s = Batch::Yield(-20.0).apply(&n).unwrap();
+        assert!((s.material.yield_stress / n.material.yield_stress - 0.8).abs() < 1e-12);
+        let t = Batch::Thickness(5.0).apply(&n).unwrap();
+        assert!((t.thickness / n.thickness - 1.05).abs() < 1e-12);
+        assert_eq!(t.elements, n.elements);
+        let f = Batch::FineMesh.apply(&n).unwrap();
+        assert_eq!((f.elements, f.fibers), (4 * n.elements, 4 * n.fibers));
+        let g = Batch::FreeGripper.apply(&n).unwrap();
+        assert_eq!(g.gripper, GripperMode::Free);
+        assert!(Batch::Pivot(20.0).apply(&g).is_err());
+    }
+}

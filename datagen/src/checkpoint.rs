@@ -19,7 +19,7 @@ use std::sync::Mutex;
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::{sha256_hex, LostSequence, Triplet};
-use crate::generate::{GenerateConfig, SequenceResult, Shard};
+use crate::job::{GenerateConfig, SequenceResult, Shard};
 use crate::DatagenError;
 
 /// File name of the checkpoint inside the output folder.

@@ -20,6 +20,7 @@ pub mod checkpoint;
 pub mod cli_out;
 pub mod dataset;
 pub mod generate;
+pub mod job;
 pub mod plan;
 mod plant_args;
 pub mod slurm;

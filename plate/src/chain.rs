@@ -16,6 +16,7 @@
 
 use nalgebra::{DMatrix, DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
+pub use crate::curve::wrap;
 use crate::curve::Curve;
 use crate::PlateError;
 
@@ -49,17 +50,6 @@ pub struct Chain {
     /// Eyelet centre to the webbing's hinge \[mm\], in `(0, pitch / 2]` (the stable range, see
     /// [`place`]).
     pub hinge: f64,
-}
-
-/// Wraps an angle into `(-pi, pi]`.
-pub fn wrap(a: f64) -> f64 {
-    let tau = std::f64::consts::TAU;
-    let w = a - tau * (a / tau).round();
-    if w <= -std::f64::consts::PI {
-        w + tau
-    } else {
-        w
-    }
 }
 
 impl Chain {

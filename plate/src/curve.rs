@@ -43,6 +43,17 @@ pub struct Nearest {
     pub gradient: [f64; 2],
 }
 
+/// Wraps an angle into `(-pi, pi]`.
+pub fn wrap(a: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    let w = a - tau * (a / tau).round();
+    if w <= -std::f64::consts::PI {
+        w + tau
+    } else {
+        w
+    }
+}
+
 fn sub(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     [a[0] - b[0], a[1] - b[1]]
 }
@@ -313,7 +324,7 @@ impl Curve {
         if l0 + l1 > span {
             return a0;
         }
-        let turn = super::chain::wrap(a1 - a0);
+        let turn = wrap(a1 - a0);
         a0 - turn * l0 / (l0 + l1)
     }
 

@@ -80,7 +80,7 @@ impl Default for ControlSettings {
             target_deg: p.x_ref.to_degrees(),
             tolerance_deg: stop.tolerance.to_degrees(),
             max_bends: stop.max_bends,
-            noise_deg: 0.08,
+            noise_deg: mpc::defaults::NOISE_DEG,
             runs: 10,
             seed: 1,
             q_over_r: vec![p.q / p.r, 1000.0],

@@ -10,45 +10,10 @@
 use std::path::Path;
 
 use rusqlite::{params, Connection, OptionalExtension, TransactionBehavior};
-use serde::{Deserialize, Serialize};
 
-use crate::session::{Decision, SessionSpec};
+use crate::api::SessionSpec;
+pub use crate::api::{Entry, SessionRecord};
 use crate::CellError;
-
-/// One journaled measurement.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Entry {
-    /// 0 for the measurement before the first bend.
-    pub k: usize,
-    /// The client's request id.
-    pub request_id: String,
-    /// The measured angle \[deg\].
-    pub angle_deg: f64,
-    /// The decision returned.
-    pub decision: Decision,
-    /// When it was journaled \[ms since the Unix epoch\].
-    pub ts_ms: i64,
-}
-
-/// A session as the journal holds it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SessionRecord {
-    /// Its id.
-    pub id: String,
-    /// When it was created \[ms since the Unix epoch\].
-    pub created_ms: i64,
-    /// What was asked for.
-    pub spec: SessionSpec,
-    /// Every measurement and decision, in order.
-    pub history: Vec<Entry>,
-}
-
-impl SessionRecord {
-    /// Whether its last decision finished it.
-    pub fn done(&self) -> bool {
-        self.history.last().is_some_and(|e| e.decision.done)
-    }
-}
 
 /// The journal's connection.
 pub struct Journal {
@@ -254,7 +219,7 @@ fn session_on(db: &Connection, id: &str) -> Result<Option<SessionRecord>, CellEr
         let (k, request_id, request, reply, ts_ms) = row.map_err(sql)?;
         let bad =
             |e: serde_json::Error| CellError::Journal(format!("session {id} measurement {k}: {e}"));
-        let req: crate::server::MeasurementRequest = serde_json::from_str(&request).map_err(bad)?;
+        let req: crate::api::MeasurementRequest = serde_json::from_str(&request).map_err(bad)?;
         history.push(Entry {
             k: usize::try_from(k).unwrap_or(0),
             request_id,

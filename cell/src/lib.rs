@@ -19,12 +19,19 @@ use mpc::select::Models;
 use mpc::{Gardiner, GpEnhanced};
 use serde::{Deserialize, Serialize};
 
+pub mod api;
 pub mod drive;
 pub mod journal;
 pub mod load;
 pub mod server;
 pub mod session;
 pub mod status;
+
+/// The address `cell serve` listens on by default.
+pub const DEFAULT_ADDR: &str = "127.0.0.1:8750";
+
+/// The service's URL the robot-side commands (`cell drive`, `cell load`) call by default.
+pub const DEFAULT_URL: &str = "http://127.0.0.1:8750";
 
 /// Errors of the cell.
 #[derive(Debug, thiserror::Error)]
@@ -88,7 +95,7 @@ pub struct ServeConfig {
 impl Default for ServeConfig {
     fn default() -> Self {
         Self {
-            addr: "127.0.0.1:8750".into(),
+            addr: DEFAULT_ADDR.into(),
             db: PathBuf::from("cell.sqlite"),
             token_file: PathBuf::from("TOKEN"),
             model: None,

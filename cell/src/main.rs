@@ -88,7 +88,7 @@ enum Command {
     /// and the decisions' latency quantiles.
     Load {
         /// The service.
-        #[arg(long, default_value = "http://127.0.0.1:8750")]
+        #[arg(long, default_value = cell::DEFAULT_URL)]
         url: String,
         /// The bearer token's file.
         #[arg(long = "token-file", default_value = "TOKEN")]
@@ -120,7 +120,7 @@ enum Command {
     /// Play the robot against the FE plant: measure, ask, bend, repeat.
     Drive {
         /// The service.
-        #[arg(long, default_value = "http://127.0.0.1:8750")]
+        #[arg(long, default_value = cell::DEFAULT_URL)]
         url: String,
         /// The bearer token's file.
         #[arg(long = "token-file", default_value = "TOKEN")]
@@ -135,13 +135,13 @@ enum Command {
         #[arg(long, default_value = "gp-chance-online")]
         controller: String,
         /// Band half-width, in deg.
-        #[arg(long = "tolerance-deg", default_value_t = 0.65)]
+        #[arg(long = "tolerance-deg", default_value_t = mpc::defaults::TOLERANCE_DEG)]
         tolerance_deg: f64,
         /// Most bends per webbing.
         #[arg(long = "max-bends", default_value_t = 5)]
         max_bends: usize,
         /// Measurement noise sd, in deg.
-        #[arg(long = "noise-deg", default_value_t = 0.08)]
+        #[arg(long = "noise-deg", default_value_t = mpc::defaults::NOISE_DEG)]
         noise_deg: f64,
         /// Seed of webbing 0's noise (webbing w: seed + w).
         #[arg(long, default_value_t = 1)]
@@ -216,8 +216,8 @@ fn run(cli: Cli) -> Result<(), CellError> {
                 target_deg,
                 controller,
                 model: None,
-                tolerance_deg: 0.65,
-                max_bends: 5,
+                tolerance_deg: mpc::defaults::TOLERANCE_DEG,
+                max_bends: mpc::defaults::MAX_BENDS,
                 loaded_max_deg: None,
                 request_id: None,
             };

@@ -20,19 +20,20 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use mpc::select::Models;
-use serde::{Deserialize, Serialize};
-use serde_json::json;
+use serde::Deserialize;
 use subtle::ConstantTimeEq;
 
+pub use crate::api::MAX_REQUEST_ID;
+use crate::api::{
+    Created, Decision, ErrorBody, MeasurementRequest, SessionList, SessionRecord, SessionSpec,
+    SessionSummary,
+};
 use crate::journal::Journal;
-use crate::session::{self, SessionSpec};
+use crate::session;
 use crate::CellError;
 
 /// Largest request body \[bytes\].
 pub const BODY_LIMIT: usize = 16 * 1024;
-
-/// Longest request id.
-pub const MAX_REQUEST_ID: usize = 128;
 
 /// Most sessions a page lists.
 pub const MAX_PAGE: usize = 1000;
@@ -103,16 +104,6 @@ pub struct AppState {
     pub cache: Mutex<std::collections::HashMap<String, OpenSession>>,
 }
 
-/// `POST /v1/sessions/{id}/measurements`'s body.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MeasurementRequest {
-    /// The measured angle \[deg\].
-    pub angle_deg: f64,
-    /// The client's id of this request: a retry with the same id gets the stored reply.
-    pub request_id: String,
-}
-
 /// An error reply.
 #[derive(Debug)]
 pub struct ApiError {
@@ -133,10 +124,10 @@ impl ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        let mut body = json!({ "error": self.error });
-        if let Some(f) = self.field {
-            body["field"] = json!(f);
-        }
+        let body = ErrorBody {
+            error: self.error,
+            field: self.field,
+        };
         (self.status, Json(body)).into_response()
     }
 }
@@ -265,6 +256,16 @@ async fn with_journal<T: Send + 'static>(
     .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("worker: {e}")))?
 }
 
+/// Opens a session: the webbing's target and controller.
+#[utoipa::path(post, path = "/v1/sessions", request_body = SessionSpec,
+    security(("bearer" = [])),
+    responses(
+        (status = 201, description = "created", body = Created),
+        (status = 400, description = "malformed JSON", body = ErrorBody),
+        (status = 401, description = "no or wrong token", body = ErrorBody),
+        (status = 409, description = "request_id reused with another body", body = ErrorBody),
+        (status = 413, description = "body too large", body = ErrorBody),
+        (status = 422, description = "a field out of range", body = ErrorBody)))]
 async fn create_session(
     State(st): State<Arc<AppState>>,
     body: Result<Bytes, BytesRejection>,
@@ -294,11 +295,26 @@ async fn create_session(
     .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("worker: {e}")))??;
     Ok((
         StatusCode::CREATED,
-        Json(json!({ "id": rec.id, "session": rec })),
+        Json(Created {
+            id: rec.id.clone(),
+            session: rec,
+        }),
     )
         .into_response())
 }
 
+/// One measurement of the session's webbing, and the next bend.
+#[utoipa::path(post, path = "/v1/sessions/{id}/measurements", request_body = MeasurementRequest,
+    params(("id" = String, Path, description = "the session's id")),
+    security(("bearer" = [])),
+    responses(
+        (status = 200, description = "the decision", body = Decision),
+        (status = 400, description = "malformed JSON", body = ErrorBody),
+        (status = 401, description = "no or wrong token", body = ErrorBody),
+        (status = 404, description = "no such session", body = ErrorBody),
+        (status = 409, description = "request_id reused with another body, or the session is finished", body = ErrorBody),
+        (status = 413, description = "body too large", body = ErrorBody),
+        (status = 422, description = "a field out of range", body = ErrorBody)))]
 async fn measurement(
     State(st): State<Arc<AppState>>,
     Path(id): Path<String>,
@@ -457,6 +473,14 @@ fn replayed(
     })
 }
 
+/// A session with every measurement and decision.
+#[utoipa::path(get, path = "/v1/sessions/{id}",
+    params(("id" = String, Path, description = "the session's id")),
+    security(("bearer" = [])),
+    responses(
+        (status = 200, description = "the session", body = SessionRecord),
+        (status = 401, description = "no or wrong token", body = ErrorBody),
+        (status = 404, description = "no such session", body = ErrorBody)))]
 async fn get_session(
     State(st): State<Arc<AppState>>,
     Path(id): Path<String>,
@@ -470,13 +494,24 @@ async fn get_session(
 }
 
 /// `GET /v1/sessions`'s query.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
 struct Page {
+    /// List the sessions created after this one.
     after: Option<String>,
+    /// Most sessions listed (default 100).
+    #[param(minimum = 1, maximum = 1000)]
     limit: Option<usize>,
 }
 
+/// The sessions, in creation order, a page at a time.
+#[utoipa::path(get, path = "/v1/sessions", params(Page),
+    security(("bearer" = [])),
+    responses(
+        (status = 200, description = "a page of sessions", body = SessionList),
+        (status = 401, description = "no or wrong token", body = ErrorBody),
+        (status = 422, description = "a parameter out of range", body = ErrorBody)))]
 async fn list_sessions(
     State(st): State<Arc<AppState>>,
     page: Result<Query<Page>, axum::extract::rejection::QueryRejection>,
@@ -493,23 +528,14 @@ async fn list_sessions(
     }
     let v = with_journal(&st, move |_, j| {
         let ids = j.list(page.after.as_deref(), limit)?;
-        let mut out = Vec::with_capacity(ids.len());
+        let mut sessions = Vec::with_capacity(ids.len());
         for id in &ids {
             if let Some(r) = j.session(id)? {
-                out.push(json!({
-                    "id": r.id,
-                    "created_ms": r.created_ms,
-                    "target_deg": r.spec.target_deg,
-                    "controller": r.spec.controller,
-                    "measurements": r.history.len(),
-                    "bends": r.history.iter().filter(|e| e.decision.u_deg != 0.0).count(),
-                    "done": r.done(),
-                    "last_angle_deg": r.history.last().map(|e| e.angle_deg),
-                }));
+                sessions.push(SessionSummary::of(&r));
             }
         }
         let next = (ids.len() == limit).then(|| ids.last().cloned()).flatten();
-        Ok(json!({ "sessions": out, "next": next }))
+        Ok(SessionList { sessions, next })
     })
     .await?;
     Ok(Json(v).into_response())
@@ -539,13 +565,20 @@ fn has_status_cookie(st: &AppState, headers: &header::HeaderMap) -> bool {
 }
 
 /// `POST /login`'s form.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
 struct Login {
+    /// The bearer token.
     token: String,
 }
 
 /// The status page's token prompt: the right token sets the read-only status cookie and
 /// goes back to the page; a wrong one gets the prompt again (401).
+/// The status page's sign-in: the token in a form.
+#[utoipa::path(post, path = "/login", security(),
+    request_body(content = Login, content_type = "application/x-www-form-urlencoded"),
+    responses(
+        (status = 303, description = "signed in: the read-only status cookie is set, back to /"),
+        (status = 401, description = "wrong token: the prompt again")))]
 async fn login(
     State(st): State<Arc<AppState>>,
     form: Result<axum::Form<Login>, axum::extract::rejection::FormRejection>,
@@ -575,6 +608,12 @@ async fn login(
         .into_response()
 }
 
+/// The status page (HTML): open sessions and the ten last finished. Without the token or
+/// the status cookie, the token prompt (401); public with `--public-status` on loopback.
+#[utoipa::path(get, path = "/", security(("bearer" = []), ("statusCookie" = [])),
+    responses(
+        (status = 200, description = "the status page", content_type = "text/html"),
+        (status = 401, description = "the token prompt", content_type = "text/html")))]
 async fn status_page(
     State(st): State<Arc<AppState>>,
     headers: header::HeaderMap,
@@ -615,64 +654,72 @@ async fn auth(State(st): State<Arc<AppState>>, req: Request, next: Next) -> Resp
     next.run(req).await
 }
 
-/// The OpenAPI 3 description of the service.
+/// Liveness: `ok`.
+#[utoipa::path(get, path = "/healthz", security(),
+    responses((status = 200, description = "alive", body = String, content_type = "text/plain")))]
+async fn healthz() -> &'static str {
+    "ok\n"
+}
+
+/// This document.
+#[utoipa::path(get, path = "/openapi.json", security(),
+    responses((status = 200, description = "the service's OpenAPI document")))]
+async fn openapi_json() -> Json<serde_json::Value> {
+    Json(openapi())
+}
+
+/// The service's security schemes: the bearer token, and the status page's cookie.
+struct Security;
+
+impl utoipa::Modify for Security {
+    fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::security::{
+            ApiKey, ApiKeyValue, HttpAuthScheme, HttpBuilder, SecurityScheme,
+        };
+        let c = doc.components.get_or_insert_with(Default::default);
+        c.add_security_scheme(
+            "bearer",
+            SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
+        );
+        c.add_security_scheme(
+            "statusCookie",
+            SecurityScheme::ApiKey(ApiKey::Cookie(ApiKeyValue::new(crate::status::COOKIE))),
+        );
+    }
+}
+
+/// The service's OpenAPI document, generated from its routes and API types
+/// ([`crate::api`]).
+#[derive(utoipa::OpenApi)]
+#[openapi(
+    info(
+        title = "springback-mpc cell",
+        description = "One call per bend: the measured angle in, the next bend out. Journaled in SQLite."
+    ),
+    paths(
+        healthz,
+        openapi_json,
+        status_page,
+        login,
+        create_session,
+        list_sessions,
+        get_session,
+        measurement
+    ),
+    modifiers(&Security)
+)]
+struct ApiDoc;
+
+/// The OpenAPI 3.1 description of the service, generated from the routes and the API types.
 pub fn openapi() -> serde_json::Value {
-    let err = json!({"$ref": "#/components/schemas/Error"});
-    let resp =
-        |d: &str| json!({"description": d, "content": {"application/json": {"schema": err}}});
-    json!({
-        "openapi": "3.0.3",
-        "info": {"title": "springback-mpc cell", "version": env!("CARGO_PKG_VERSION"),
-                 "description": "One call per bend: the measured angle in, the next bend out. Journaled in SQLite."},
-        "components": {
-            "securitySchemes": {"bearer": {"type": "http", "scheme": "bearer"},
-                                "statusCookie": {"type": "apiKey", "in": "cookie", "name": crate::status::COOKIE}},
-            "schemas": {
-                "Error": {"type": "object", "required": ["error"], "properties": {
-                    "error": {"type": "string"}, "field": {"type": "string"}}},
-                "SessionSpec": {"type": "object", "required": ["target_deg", "controller"], "additionalProperties": false, "properties": {
-                    "target_deg": {"type": "number", "minimum": -90, "maximum": 90},
-                    "controller": {"type": "string", "example": "gp-chance-online"},
-                    "model": {"type": "string", "description": "a model file name in the service's models folder (serve --models-dir); default: the served model"},
-                    "tolerance_deg": {"type": "number", "default": 0.65},
-                    "max_bends": {"type": "integer", "default": 5, "minimum": 1, "maximum": 50},
-                    "loaded_max_deg": {"type": "number", "minimum": 0, "maximum": 90, "description": "a pre-bent webbing's largest loaded angle so far, in the target's bending direction; default: flat and virgin (the gph controllers predict with it)"}}},
-                "Measurement": {"type": "object", "required": ["angle_deg", "request_id"], "additionalProperties": false, "properties": {
-                    "angle_deg": {"type": "number", "minimum": -90, "maximum": 90},
-                    "request_id": {"type": "string", "maxLength": MAX_REQUEST_ID}}},
-                "Decision": {"type": "object", "properties": {
-                    "u_deg": {"type": "number"}, "predicted_deg": {"type": "number", "nullable": true},
-                    "p_overbend": {"type": "number", "nullable": true}, "done": {"type": "boolean"},
-                    "bend": {"type": "integer"},
-                    "reason": {"type": "string", "nullable": true, "enum": ["in-band", "overbent", "out-of-bends", "controller-stopped"]}}}
-            }
-        },
-        "paths": {
-            "/healthz": {"get": {"security": [], "responses": {"200": {"description": "alive"}}}},
-            "/": {"get": {"security": [{"bearer": []}, {"statusCookie": []}],
-                          "description": "the status page (HTML); without the token or the status cookie, the token prompt (401); public with --public-status on loopback",
-                          "responses": {"200": {"description": "the status page"}, "401": {"description": "the token prompt"}}}},
-            "/login": {"post": {"security": [],
-                                "requestBody": {"content": {"application/x-www-form-urlencoded": {"schema": {"type": "object", "required": ["token"], "properties": {"token": {"type": "string"}}}}}},
-                                "responses": {"303": {"description": "signed in: the read-only status cookie is set, back to /"}, "401": {"description": "wrong token: the prompt again"}}}},
-            "/v1/sessions": {
-                "post": {"security": [{"bearer": []}],
-                         "requestBody": {"content": {"application/json": {"schema": {"$ref": "#/components/schemas/SessionSpec"}}}},
-                         "responses": {"201": {"description": "created: {id, session}"}, "400": resp("malformed JSON"), "401": resp("no or wrong token"), "422": resp("a field out of range")}},
-                "get": {"security": [{"bearer": []}],
-                        "parameters": [{"name": "after", "in": "query", "schema": {"type": "string"}}, {"name": "limit", "in": "query", "schema": {"type": "integer", "default": 100}}],
-                        "responses": {"200": {"description": "{sessions, next}"}, "401": resp("no or wrong token")}}},
-            "/v1/sessions/{id}": {"get": {"security": [{"bearer": []}],
-                "parameters": [{"name": "id", "in": "path", "required": true, "schema": {"type": "string"}}],
-                "responses": {"200": {"description": "the session with every measurement and decision"}, "404": resp("no such session")}}},
-            "/v1/sessions/{id}/measurements": {"post": {"security": [{"bearer": []}],
-                "parameters": [{"name": "id", "in": "path", "required": true, "schema": {"type": "string"}}],
-                "requestBody": {"content": {"application/json": {"schema": {"$ref": "#/components/schemas/Measurement"}}}},
-                "responses": {"200": {"description": "the decision", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Decision"}}}},
-                              "404": resp("no such session"), "409": resp("request_id reused with another body, or the session is finished"),
-                              "413": resp("body too large"), "422": resp("a field out of range")}}}
-        }
-    })
+    use utoipa::OpenApi;
+    // The descriptions are the types' doc comments, whose brackets are escaped for rustdoc.
+    let text = ApiDoc::openapi()
+        .to_json()
+        .unwrap_or_default()
+        .replace("\\\\[", "[")
+        .replace("\\\\]", "]");
+    serde_json::from_str(&text).unwrap_or(serde_json::Value::Null)
 }
 
 /// The service's routes over `state`.
@@ -685,10 +732,106 @@ pub fn router(state: Arc<AppState>) -> Router {
     Router::new()
         .route("/", get(status_page))
         .route("/login", post(login))
-        .route("/healthz", get(|| async { "ok\n" }))
-        .route("/openapi.json", get(|| async { Json(openapi()) }))
+        .route("/healthz", get(healthz))
+        .route("/openapi.json", get(openapi_json))
         .merge(v1)
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such route") })
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
         .with_state(state)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_openapi_document_states_the_limits_the_code_checks() {
+        let v = openapi();
+        assert!(
+            v["openapi"].as_str().unwrap().starts_with("3."),
+            "{}",
+            v["openapi"]
+        );
+        for (path, method) in [
+            ("/", "get"),
+            ("/login", "post"),
+            ("/healthz", "get"),
+            ("/openapi.json", "get"),
+            ("/v1/sessions", "post"),
+            ("/v1/sessions", "get"),
+            ("/v1/sessions/{id}", "get"),
+            ("/v1/sessions/{id}/measurements", "post"),
+        ] {
+            assert!(v["paths"][path][method].is_object(), "{method} {path}");
+        }
+        let s = &v["components"]["schemas"];
+        let spec = &s["SessionSpec"]["properties"];
+        let max = crate::session::MAX_ANGLE_DEG;
+        for p in [
+            &spec["target_deg"],
+            &s["MeasurementRequest"]["properties"]["angle_deg"],
+        ] {
+            assert_eq!(
+                (p["minimum"].as_f64(), p["maximum"].as_f64()),
+                (Some(-max), Some(max))
+            );
+        }
+        assert_eq!(spec["loaded_max_deg"]["maximum"].as_f64(), Some(max));
+        assert_eq!(
+            spec["max_bends"]["maximum"].as_u64(),
+            Some(crate::session::MAX_BENDS as u64)
+        );
+        assert_eq!(
+            spec["max_bends"]["default"].as_u64(),
+            Some(mpc::defaults::MAX_BENDS as u64)
+        );
+        assert_eq!(
+            spec["tolerance_deg"]["default"].as_f64(),
+            Some(mpc::defaults::TOLERANCE_DEG)
+        );
+        for p in [
+            &spec["request_id"],
+            &s["MeasurementRequest"]["properties"]["request_id"],
+        ] {
+            assert_eq!(p["maxLength"].as_u64(), Some(MAX_REQUEST_ID as u64));
+        }
+        assert_eq!(s["SessionSpec"]["additionalProperties"], false);
+        assert_eq!(s["MeasurementRequest"]["additionalProperties"], false);
+        let limit = v["paths"]["/v1/sessions"]["get"]["parameters"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["name"] == "limit")
+            .unwrap();
+        assert_eq!(limit["schema"]["maximum"].as_u64(), Some(MAX_PAGE as u64));
+        // Every reason the closed loop gives, as it is serialised.
+        let reasons: Vec<String> = [
+            mpc::DoneReason::InBand,
+            mpc::DoneReason::Overbent,
+            mpc::DoneReason::OutOfBends,
+            mpc::DoneReason::ControllerStopped,
+        ]
+        .iter()
+        .map(|r| {
+            serde_json::to_value(r)
+                .unwrap()
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
+        .collect();
+        let listed: Vec<String> = s["DoneReason"]["enum"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r.as_str().unwrap().to_string())
+            .collect();
+        assert_eq!(listed, reasons);
+        assert!(v["components"]["securitySchemes"]["bearer"].is_object());
+        let text = v.to_string();
+        assert!(
+            !text.contains("\\\\["),
+            "rustdoc escapes left in the descriptions"
+        );
+    }
 }

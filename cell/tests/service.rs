@@ -619,7 +619,7 @@ fn bad_requests_get_their_status_and_name_the_field() {
     assert_eq!(raw(u, "GET", "/healthz", None, None).0, 200);
     let (s, v) = raw(u, "GET", "/openapi.json", None, None);
     assert_eq!(s, 200);
-    assert_eq!(v["openapi"], "3.0.3");
+    assert!(v["openapi"].as_str().unwrap().starts_with("3."), "{v}");
     assert!(v["paths"]["/v1/sessions/{id}/measurements"]["post"].is_object());
     // Authentication.
     assert_eq!(raw(u, "GET", "/v1/sessions", None, None).0, 401);

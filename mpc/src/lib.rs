@@ -13,6 +13,8 @@
 //! * [`chance`]: [`ChanceController`] (`gp-chance`), which bounds the probability of an
 //!   overbend with the model's predictive variance and picks the bend most likely to land in
 //!   the band;
+//! * [`defaults`]: the paper's experiment (band, sensor, bend budget, target, input bound),
+//!   stated once;
 //! * [`controller`]: [`Controller::next_input`] once per bend;
 //! * [`select`]: every controller by its stable id ([`ControllerId`], [`AnyController`]),
 //!   built from shared [`Models`];
@@ -56,6 +58,7 @@
 pub mod brent;
 pub mod chance;
 pub mod controller;
+pub mod defaults;
 pub mod episode;
 mod error;
 pub mod model;

@@ -297,7 +297,7 @@ impl GpEnhanced {
     pub const DEFAULT_RESTARTS: usize = 10;
 
     /// Seed of the default fit (the project's seed, as the dataset's).
-    pub const DEFAULT_SEED: u64 = 2024;
+    pub const DEFAULT_SEED: u64 = crate::defaults::GP_SEED;
 
     /// Default fit options: [`Self::DEFAULT_RESTARTS`] seeded restarts, inputs and targets
     /// normalised.

@@ -83,10 +83,10 @@ impl MpcProblem {
             r: 1.0,
             qf: 10.0,
             u_min: 0.0,
-            u_max: 30f64.to_radians(),
+            u_max: crate::defaults::U_MAX_DEG.to_radians(),
             x_min: 0.0,
-            x_max: 20f64.to_radians(),
-            x_ref: 20f64.to_radians(),
+            x_max: crate::defaults::TARGET_DEG.to_radians(),
+            x_ref: crate::defaults::TARGET_DEG.to_radians(),
             tail: Tail::Zero,
         }
     }
@@ -175,8 +175,8 @@ impl Stopping {
     /// The paper's: within 0.65 deg, at most 5 bends.
     pub fn paper() -> Self {
         Self {
-            tolerance: 0.65f64.to_radians(),
-            max_bends: 5,
+            tolerance: crate::defaults::TOLERANCE_DEG.to_radians(),
+            max_bends: crate::defaults::MAX_BENDS,
         }
     }
 

@@ -97,6 +97,7 @@ impl Policy for AnyController {
 
 /// Why a webbing is done.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "kebab-case")]
 pub enum DoneReason {
     /// The measured angle is within tolerance.

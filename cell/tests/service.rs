@@ -211,7 +211,12 @@ fn in_process_with(s: &DriveSettings, w: usize, file: &Path) -> (Vec<f64>, Vec<f
         u_max: mpc::MpcProblem::paper().u_max,
         max_bends: s.spec.max_bends,
     };
-    let mut ctl = AnyController::new(s.spec.controller.parse().unwrap(), &models, &band).unwrap();
+    let mut ctl = AnyController::new(
+        s.spec.controller.parse::<mpc::ControllerId>().unwrap(),
+        &models,
+        &band,
+    )
+    .unwrap();
     let noise = rand_distr::Normal::new(0.0, s.noise_deg).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s.seed + w as u64);
     let mut plant = fe_plant::BendingPlant::new(s.plant).unwrap();
@@ -503,7 +508,12 @@ fn a_pre_bent_webbing_states_its_history_to_the_history_aware_model() {
         u_max: mpc::MpcProblem::paper().u_max,
         max_bends: 5,
     };
-    let mut ctl = AnyController::new("gph-chance".parse().unwrap(), &models, &band).unwrap();
+    let mut ctl = AnyController::new(
+        "gph-chance".parse::<mpc::ControllerId>().unwrap(),
+        &models,
+        &band,
+    )
+    .unwrap();
     ctl.start_history(14f64.to_radians()).unwrap();
     let (u_in, _) = ctl.decide(x0.to_radians(), &band).unwrap();
     assert!(

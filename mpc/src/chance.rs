@@ -129,9 +129,9 @@ pub fn normal_quantile(p: f64) -> f64 {
     x - u / (1.0 + 0.5 * x * u)
 }
 
-/// Settings of the chance-constrained controller.
+/// Settings of the chance-constrained controller; in files, a missing field takes its default.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct ChanceSettings {
     /// Largest accepted probability of passing `x_ref + tol` with one bend.
     pub epsilon: f64,
@@ -166,7 +166,7 @@ impl Default for ChanceSettings {
     fn default() -> Self {
         Self {
             epsilon: 0.01,
-            noise_sd: 0.08f64.to_radians(),
+            noise_sd: crate::defaults::NOISE_DEG.to_radians(),
             batch_rel_sd: 0.10,
             p_reach: 0.5,
             min_effect: 0.05f64.to_radians(),

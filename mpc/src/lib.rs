@@ -77,6 +77,8 @@ pub use episode::{
 pub use error::MpcError;
 pub use model::{Gardiner, GpEnhanced, GpFit, GpKind, Sample, SpringbackModel, WithHistory};
 pub use problem::{MpcProblem, Stopping, Tail};
-pub use select::{AnyController, Band, Choice, ControllerId, Learning, ModelKind, Models};
+pub use select::{
+    AnyController, Band, Choice, ControllerId, ControllerSpec, Learning, ModelKind, Models,
+};
 pub use session::{Decided, DoneReason, Next, Policy, Session, Step};
 pub use solver::{SolveStatus, Solver, SolverSettings};

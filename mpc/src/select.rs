@@ -60,8 +60,9 @@ impl FromStr for ModelKind {
 }
 
 /// A controller, by its stable id (`gp-chance-online`, `gardiner-zero-qr1000`, ...): what the
-/// evaluation, the plate planner and the cell service name it by.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// evaluation, the plate planner and the cell service name it by; in files, the id's string.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
 pub enum ControllerId {
     /// The paper's eq.-7 MPC: `gardiner-zero-qr10`, `gp-hold-qr1000`, ...; a suffix `-m2` or
     /// `-m3` plans that many bends (control horizon M, prediction horizon max(2, M)).
@@ -312,6 +313,84 @@ impl FromStr for ControllerId {
     }
 }
 
+impl TryFrom<String> for ControllerId {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<ControllerId> for String {
+    fn from(id: ControllerId) -> String {
+        id.to_string()
+    }
+}
+
+/// A controller as a value: its id and the settings of the chance rules (the other rules
+/// ignore them), in files `{id = "gp-chance", chance = {epsilon = 0.05}}` (the chance
+/// settings' missing fields at their defaults) or just the id's string. Every caller that
+/// builds a controller ([`AnyController::new`], [`crate::Session::open`]) takes one; an id
+/// is a spec with the default settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ControllerSpec {
+    /// The rule.
+    pub id: ControllerId,
+    /// The chance controllers' settings ([`ChanceSettings`]).
+    pub chance: ChanceSettings,
+}
+
+/// A spec's table in a file.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SpecTable {
+    id: ControllerId,
+    #[serde(default)]
+    chance: ChanceSettings,
+}
+
+impl<'de> Deserialize<'de> for ControllerSpec {
+    /// The id's string, or a table `{id, chance}` (serde's messages name the bad field).
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl<'de> serde::de::Visitor<'de> for Visitor {
+            type Value = ControllerSpec;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a controller id, or a table {id, chance}")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<ControllerSpec, E> {
+                v.parse::<ControllerId>().map(Into::into).map_err(E::custom)
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> Result<ControllerSpec, A::Error> {
+                let t = SpecTable::deserialize(serde::de::value::MapAccessDeserializer::new(map))?;
+                Ok(ControllerSpec {
+                    id: t.id,
+                    chance: t.chance,
+                })
+            }
+        }
+        d.deserialize_any(Visitor)
+    }
+}
+
+impl From<ControllerId> for ControllerSpec {
+    fn from(id: ControllerId) -> Self {
+        Self {
+            id,
+            chance: ChanceSettings::default(),
+        }
+    }
+}
+
+impl ControllerSpec {
+    /// Checks the settings (the id is valid by construction).
+    pub fn validate(&self) -> Result<(), MpcError> {
+        self.chance.validate()
+    }
+}
+
 /// The models a controller is built from: Gardiner with the training data's `c`, and the
 /// GP-enhanced models when they were trained, shared (a clone shares the same models; a
 /// controller holds its own reference, so it lives as long as anyone needs it).
@@ -536,10 +615,11 @@ impl AnyController {
     /// start afresh.
     pub fn next_webbing(
         self,
-        id: ControllerId,
+        spec: impl Into<ControllerSpec>,
         models: &Models,
         lim: &Band,
     ) -> Result<AnyController, MpcError> {
+        let spec = spec.into();
         match self {
             AnyController::ChanceOnline {
                 ctl,
@@ -565,7 +645,7 @@ impl AnyController {
             }
             // A rule that learns its batch's scale hands it on.
             AnyController::ChanceGp(c) if c.learns_batch() => {
-                match AnyController::new(id, models, lim)? {
+                match AnyController::new(spec, models, lim)? {
                     AnyController::ChanceGp(n) => {
                         Ok(AnyController::ChanceGp(n.with_batch(c.batch())))
                     }
@@ -573,14 +653,14 @@ impl AnyController {
                 }
             }
             AnyController::ChanceGardiner(c) if c.learns_batch() => {
-                match AnyController::new(id, models, lim)? {
+                match AnyController::new(spec, models, lim)? {
                     AnyController::ChanceGardiner(n) => {
                         Ok(AnyController::ChanceGardiner(n.with_batch(c.batch())))
                     }
                     other => Ok(other),
                 }
             }
-            _ => AnyController::new(id, models, lim),
+            _ => AnyController::new(spec, models, lim),
         }
     }
 }
@@ -627,9 +707,16 @@ pub struct Choice {
 }
 
 impl AnyController {
-    /// The decision rule of `id` for a webbing with band `lim`: eq.-7 ids get
-    /// [`mpc_problem`], the chance ids [`problem`] with [`ChanceSettings::default`].
-    pub fn new(id: ControllerId, models: &Models, lim: &Band) -> Result<Self, MpcError> {
+    /// The decision rule of `spec` (an id, or an id with chance settings) for a webbing with
+    /// band `lim`: eq.-7 ids get [`mpc_problem`], the chance ids [`problem`] with the spec's
+    /// [`ChanceSettings`] (an id's: the defaults).
+    pub fn new(
+        spec: impl Into<ControllerSpec>,
+        models: &Models,
+        lim: &Band,
+    ) -> Result<Self, MpcError> {
+        let ControllerSpec { id, chance: cs } = spec.into();
+        cs.validate()?;
         let gp = |kind| {
             models
                 .gp_of(kind, id)
@@ -648,7 +735,6 @@ impl AnyController {
             },
             ControllerId::Chance { model, learning } => {
                 let p = problem(lim.target, 1.0, Tail::Zero);
-                let cs = ChanceSettings::default();
                 match (model, learning) {
                     (ModelKind::Gardiner, Learning::Online { .. }) => {
                         return Err(MpcError::Invalid {
@@ -679,11 +765,14 @@ impl AnyController {
             }
             ControllerId::Paper { model } => {
                 return AnyController::new(
-                    ControllerId::Mpc {
-                        model,
-                        tail: Tail::Zero,
-                        q_over_r: 10.0,
-                        m: 1,
+                    ControllerSpec {
+                        id: ControllerId::Mpc {
+                            model,
+                            tail: Tail::Zero,
+                            q_over_r: 10.0,
+                            m: 1,
+                        },
+                        chance: cs,
                     },
                     models,
                     lim,
@@ -768,6 +857,64 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_spec_is_an_id_or_a_table_and_its_settings_reach_the_rule() {
+        let spec: ControllerSpec = serde_json::from_str(r#""gp-chance""#).unwrap();
+        assert_eq!(
+            spec,
+            ControllerSpec::from(ControllerId::from_str("gp-chance").unwrap())
+        );
+        let spec: ControllerSpec =
+            serde_json::from_str(r#"{"id": "gardiner-chance", "chance": {"epsilon": 0.2}}"#)
+                .unwrap();
+        assert_eq!(spec.chance.epsilon, 0.2);
+        assert_eq!(spec.chance.scan, ChanceSettings::default().scan);
+        let back: ControllerSpec =
+            serde_json::from_str(&serde_json::to_string(&spec).unwrap()).unwrap();
+        assert_eq!(back, spec);
+        for (bad, names) in [
+            (r#""pid""#, "pid"),
+            (r#"{"id": "gp", "chanse": {}}"#, "chanse"),
+            // serde_json names a nested value by its position.
+            (r#"{"id": "gp", "chance": {"epsilon": "x"}}"#, "column 38"),
+            (r#"{"chance": {}}"#, "id"),
+        ] {
+            let e = serde_json::from_str::<ControllerSpec>(bad)
+                .err()
+                .unwrap()
+                .to_string();
+            assert!(e.contains(names), "{bad}: {e}");
+        }
+        // A larger accepted overbend risk bends further at once, never less far; an invalid
+        // one is refused by name.
+        let models = Models::gardiner(Gardiner::new(0.024).unwrap());
+        let band = band_20();
+        let u = |eps: f64| {
+            let spec = ControllerSpec {
+                chance: ChanceSettings {
+                    epsilon: eps,
+                    ..ChanceSettings::default()
+                },
+                ..spec
+            };
+            let mut c = AnyController::new(spec, &models, &band).unwrap();
+            c.choose(0.0, &band).unwrap()
+        };
+        let (cautious, bold) = (u(0.01), u(0.3));
+        assert!(bold.u > cautious.u, "{bold:?} vs {cautious:?}");
+        assert!(cautious.p_overbend.unwrap() <= 0.01 + 1e-9);
+        assert!(bold.p_overbend.unwrap() <= 0.3 + 1e-9);
+        let bad = ControllerSpec {
+            chance: ChanceSettings {
+                epsilon: 1.5,
+                ..ChanceSettings::default()
+            },
+            ..spec
+        };
+        let e = AnyController::new(bad, &models, &band).err().unwrap();
+        assert!(e.to_string().contains("epsilon"), "{e}");
+    }
+
     /// A 20-deg target with the paper's band, input bound and bend budget.
     fn band_20() -> Band {
         Band {
@@ -802,10 +949,18 @@ mod tests {
         // bit, at every angle.
         let models = Models::gardiner(Gardiner::new(0.024).unwrap());
         let band = band_20();
-        let mut fixed =
-            AnyController::new("gardiner-chance".parse().unwrap(), &models, &band).unwrap();
-        let mut batch =
-            AnyController::new("gardiner-chance-batch".parse().unwrap(), &models, &band).unwrap();
+        let mut fixed = AnyController::new(
+            "gardiner-chance".parse::<ControllerId>().unwrap(),
+            &models,
+            &band,
+        )
+        .unwrap();
+        let mut batch = AnyController::new(
+            "gardiner-chance-batch".parse::<ControllerId>().unwrap(),
+            &models,
+            &band,
+        )
+        .unwrap();
         let bits = |c: Choice| {
             (
                 c.u.to_bits(),
@@ -918,7 +1073,7 @@ mod tests {
         }
         // A GP id without a GP, and the oracle, are refused by name.
         for id in ["gp", "gp-chance-online", "gph-chance", "oracle"] {
-            let e = AnyController::new(id.parse().unwrap(), &models, &band)
+            let e = AnyController::new(id.parse::<ControllerId>().unwrap(), &models, &band)
                 .err()
                 .unwrap()
                 .to_string();

@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::controller::Controller;
 use crate::model::SpringbackModel;
-use crate::select::{AnyController, Band, Choice, ControllerId, Models};
+use crate::select::{AnyController, Band, Choice, ControllerSpec, Models};
 use crate::MpcError;
 
 /// A decision rule the session calls once per bend, in the rule's frame (targets and angles
@@ -356,17 +356,17 @@ fn sign_of(target: f64) -> f64 {
 }
 
 impl Session<AnyController> {
-    /// The session of controller `id` on a webbing with the signed target `band.target`
-    /// (plant's frame) and plastic history `loaded_max` \[rad\], in the bending direction
-    /// (0: flat and virgin).
+    /// The session of controller `spec` (an id, or an id with chance settings) on a webbing
+    /// with the signed target `band.target` (plant's frame) and plastic history `loaded_max`
+    /// \[rad\], in the bending direction (0: flat and virgin).
     pub fn open(
-        id: ControllerId,
+        spec: impl Into<ControllerSpec>,
         models: &Models,
         band: Band,
         loaded_max: f64,
     ) -> Result<Self, MpcError> {
         let (rule_band, sign) = rule_frame(band)?;
-        let mut ctl = AnyController::new(id, models, &rule_band)?;
+        let mut ctl = AnyController::new(spec, models, &rule_band)?;
         ctl.start_history(loaded_max)?;
         Session::new(ctl, rule_band, sign)
     }
@@ -376,13 +376,13 @@ impl Session<AnyController> {
     /// its calibration, or the batch's scale; the other rules start afresh).
     pub fn next_webbing(
         self,
-        id: ControllerId,
+        spec: impl Into<ControllerSpec>,
         models: &Models,
         band: Band,
         loaded_max: f64,
     ) -> Result<Self, MpcError> {
         let (rule_band, sign) = rule_frame(band)?;
-        let mut ctl = self.policy.next_webbing(id, models, &rule_band)?;
+        let mut ctl = self.policy.next_webbing(spec, models, &rule_band)?;
         ctl.start_history(loaded_max)?;
         Session::new(ctl, rule_band, sign)
     }
@@ -403,6 +403,7 @@ fn rule_frame(band: Band) -> Result<(Band, f64), MpcError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::select::ControllerId;
     use crate::Gardiner;
 
     fn band(target_deg: f64) -> Band {
@@ -420,7 +421,7 @@ mod tests {
 
     fn open(target_deg: f64, id: &str) -> Session<AnyController> {
         Session::open(
-            id.parse().unwrap(),
+            id.parse::<ControllerId>().unwrap(),
             &gardiner_models(),
             band(target_deg),
             0.0,
@@ -453,7 +454,7 @@ mod tests {
         );
         // Out of bends: the budget is checked after the band, before the rule is asked.
         let mut s = Session::open(
-            "secant".parse().unwrap(),
+            "secant".parse::<ControllerId>().unwrap(),
             &gardiner_models(),
             Band {
                 max_bends: 1,

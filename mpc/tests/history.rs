@@ -245,7 +245,7 @@ fn the_controllers_carry_each_webbings_history() {
     }
     // Without a history model the gph ids are refused by name.
     let e = AnyController::new(
-        "gph-chance".parse().unwrap(),
+        "gph-chance".parse::<mpc::ControllerId>().unwrap(),
         &Models::gardiner(Gardiner::new(c()).unwrap()),
         &band,
     )

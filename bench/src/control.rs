@@ -400,7 +400,7 @@ pub fn train_on_fit(
     )?)
 }
 
-fn run_config<M: SpringbackModel>(
+fn run_config<M: SpringbackModel + mpc::Memory>(
     model: M,
     plant: &PlantConfig,
     s: &ControlSettings,

@@ -2,9 +2,11 @@
 //!
 //! The paper's evaluation from committed data: prediction accuracy of Gardiner vs
 //! Gardiner + GP ([`cv`]), closed loops of Gardiner-MPC and GP-MPC on the FE plant
-//! ([`control`]), a timing table ([`timing`]), and the report with figures ([`report`],
-//! [`plots`]). The binary `bench` runs it all (`cargo run --release -p bench`) or a part
-//! (`bench cv`, `bench mpc`).
+//! ([`control`]), the blind evaluation's grid and runner ([`eval`]) and its statistics
+//! ([`stats`]), a timing table ([`timing`]), and the report with figures ([`report`],
+//! [`plots`]); the whole plate is the `plate` crate's. The binary `bench` runs it all
+//! (`cargo run --release -p bench`) or a part (`bench cv`, `bench mpc`, `bench eval`,
+//! `bench plate`).
 
 use std::path::PathBuf;
 
@@ -16,6 +18,7 @@ pub mod eval;
 pub mod plots;
 pub mod report;
 pub mod split;
+pub mod stats;
 pub mod timing;
 
 /// Errors of the harness.

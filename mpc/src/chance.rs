@@ -1092,6 +1092,45 @@ fn golden(
     best
 }
 
+impl<M: SpringbackModel + crate::model::Memory> crate::session::Policy for ChanceController<M> {
+    /// The chance decision at `xm` (its own band); the input 0 when it stops or is done.
+    fn choose(
+        &mut self,
+        xm: f64,
+        _band: &crate::select::Band,
+    ) -> Result<crate::select::Choice, MpcError> {
+        let d = self.next_input(xm)?;
+        Ok(match d.mode {
+            ChanceMode::Done | ChanceMode::Stop => crate::select::Choice {
+                u: 0.0,
+                predicted: f64::NAN,
+                p_overbend: None,
+                status: None,
+            },
+            ChanceMode::Reach | ChanceMode::Approach => crate::select::Choice {
+                u: d.u,
+                predicted: d.predicted,
+                p_overbend: Some(d.p_overbend),
+                status: None,
+            },
+        })
+    }
+
+    /// The batch's scale (when it learns one) from the prediction before the bend moved the
+    /// history; then the model records the bend.
+    fn observe(&mut self, xm: f64, u: f64, xm_next: f64) -> Result<(), MpcError> {
+        ChanceController::observe(self, xm, u, xm_next)?;
+        self.model_mut().record_bend(xm, u);
+        Ok(())
+    }
+
+    fn start_history(&mut self, loaded_max: f64) -> Result<(), MpcError> {
+        crate::session::check_history(loaded_max)?;
+        self.model_mut().set_loaded_max(loaded_max);
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

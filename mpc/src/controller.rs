@@ -3,8 +3,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::SpringbackModel;
+use crate::model::{Memory, SpringbackModel};
 use crate::problem::{MpcProblem, MAX_CONTROL_HORIZON};
+use crate::select::{Band, Choice};
+use crate::session::{check_history, Policy};
 use crate::solver::{SolveStatus, Solver, SolverSettings};
 use crate::MpcError;
 
@@ -99,6 +101,32 @@ impl<M: SpringbackModel> Controller<M> {
             predicted: self.model.predict(x_measured, u0),
             status,
         })
+    }
+}
+
+impl<M: SpringbackModel + Memory> Policy for Controller<M> {
+    /// The eq.-7 MPC's decision at `xm` (its own problem's bounds; the band's are the
+    /// session's).
+    fn choose(&mut self, xm: f64, _band: &Band) -> Result<Choice, MpcError> {
+        let d = self.next_input(xm)?;
+        Ok(Choice {
+            u: d.u,
+            predicted: d.predicted,
+            p_overbend: None,
+            status: Some(d.status),
+        })
+    }
+
+    /// The eq.-7 MPC learns nothing from a bend; its model records the webbing's history.
+    fn observe(&mut self, xm: f64, u: f64, _xm_next: f64) -> Result<(), MpcError> {
+        self.model.record_bend(xm, u);
+        Ok(())
+    }
+
+    fn start_history(&mut self, loaded_max: f64) -> Result<(), MpcError> {
+        check_history(loaded_max)?;
+        self.model.set_loaded_max(loaded_max);
+        Ok(())
     }
 }
 

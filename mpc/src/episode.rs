@@ -221,7 +221,7 @@ pub fn simulate<P: Policy, W: Plant + ?Sized>(
 /// it, the controller stops, the plant fails, or the bends are used. The plant starts at the
 /// true angle `x0`; measurements add zero-mean Gaussian noise of standard deviation
 /// `noise_sd` \[rad\] drawn from ChaCha8 seeded with `seed` ([`Sensor`]).
-pub fn run_episode<M: SpringbackModel, P: Plant + ?Sized>(
+pub fn run_episode<M: SpringbackModel + crate::model::Memory, P: Plant + ?Sized>(
     controller: &mut Controller<M>,
     plant: &mut P,
     x0: f64,

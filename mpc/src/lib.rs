@@ -62,7 +62,9 @@ pub mod defaults;
 pub mod episode;
 mod error;
 pub mod model;
+pub mod online;
 pub mod problem;
+pub mod secant;
 pub mod select;
 pub mod session;
 pub mod solver;
@@ -75,8 +77,12 @@ pub use episode::{
     run_episode, simulate, End, Episode, Outcome, Plant, Sensor, SolveRecord, Trace,
 };
 pub use error::MpcError;
-pub use model::{Gardiner, GpEnhanced, GpFit, GpKind, Sample, SpringbackModel, WithHistory};
+pub use model::{
+    Gardiner, GpEnhanced, GpFit, GpKind, Memory, Sample, SpringbackModel, WithHistory,
+};
+pub use online::OnlineChance;
 pub use problem::{MpcProblem, Stopping, Tail};
+pub use secant::Secant;
 pub use select::{
     AnyController, Band, Choice, ControllerId, ControllerSpec, Learning, ModelKind, Models,
 };

@@ -702,6 +702,29 @@ impl SpringbackModel for GpEnhanced {
     }
 }
 
+/// A model's memory of the webbing it predicts for, which a decision rule keeps up to date
+/// after every bend ([`crate::Policy::observe`]): the plastic history `h` of
+/// [`WithHistory`]; nothing for the models without one (Gardiner's law, a bare GP).
+pub trait Memory {
+    /// Records a bend by `u` from the released angle `x` \[rad\] (`h <- max(h, x + u)`).
+    fn record_bend(&mut self, _x: f64, _u: f64) {}
+    /// States the history of a webbing bent before: its largest loaded angle `h` \[rad\].
+    fn set_loaded_max(&mut self, _loaded_max: f64) {}
+}
+
+impl Memory for Gardiner {}
+impl Memory for GpEnhanced {}
+impl<M: ?Sized> Memory for &M {}
+
+impl<M: Borrow<GpEnhanced>> Memory for WithHistory<M> {
+    fn record_bend(&mut self, x: f64, u: f64) {
+        self.bend(x, u);
+    }
+    fn set_loaded_max(&mut self, loaded_max: f64) {
+        self.loaded_max = loaded_max;
+    }
+}
+
 /// A GP-enhanced model beside one webbing's plastic history `h` (its largest loaded angle so
 /// far \[rad\], 0 for a flat virgin webbing): predicts `F(x, u; h)` for a history-aware model
 /// and is the model itself for one without the history input. `bend` keeps `h` up to date.

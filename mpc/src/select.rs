@@ -9,10 +9,13 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::chance::{Calibration, ChanceController, ChanceDecision, ChanceMode, ChanceSettings};
-use crate::controller::{Controller, Decision};
-use crate::model::{Gardiner, GpEnhanced, Sample, WithHistory};
+use crate::chance::{ChanceController, ChanceSettings};
+use crate::controller::Controller;
+use crate::model::{Gardiner, GpEnhanced, WithHistory};
+use crate::online::OnlineChance;
 use crate::problem::{MpcProblem, Tail};
+use crate::secant::Secant;
+use crate::session::Policy;
 use crate::solver::{SolveStatus, SolverSettings};
 use crate::MpcError;
 
@@ -440,9 +443,7 @@ impl Models {
     }
 }
 
-/// Most bends `gp-chance-online` keeps learned; past it the oldest learned bend is dropped
-/// (a refit of the remaining data with the same hyperparameters).
-pub const ONLINE_MEMORY: usize = 400;
+pub use crate::online::ONLINE_MEMORY;
 
 /// One webbing's band and bounds \[rad\].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -479,11 +480,13 @@ pub fn mpc_problem(target: f64, q: f64, tail: Tail, m: usize) -> MpcProblem {
 }
 
 /// The decision rule of a controller id, built for one webbing's band ([`AnyController::new`]):
-/// called once per bend with the measured angle ([`AnyController::decide`]), told what the bend
-/// did ([`AnyController::observe`]). The GP rules carry the webbing's plastic history (its
-/// largest loaded angle, from the measured angles and the inputs; [`WithHistory`]), which the
-/// history-aware model (`gph` ids) predicts with; a pre-bent webbing states it with
-/// [`AnyController::start_history`].
+/// each variant is its rule's own type, which implements [`Policy`] (called once per bend
+/// with the measured angle, [`Policy::choose`], and told what the bend did,
+/// [`Policy::observe`]). The GP rules carry the webbing's plastic history (its largest loaded
+/// angle, from the measured angles and the inputs; [`WithHistory`]), which the history-aware
+/// model (`gph` ids) predicts with; a pre-bent webbing states it with
+/// [`Policy::start_history`].
+#[derive(Debug, Clone)]
 pub enum AnyController {
     /// An eq.-7 MPC on Gardiner's model.
     Gardiner(Controller<Gardiner>),
@@ -494,25 +497,25 @@ pub enum AnyController {
     /// The chance-constrained controller on a GP-enhanced model.
     ChanceGp(ChanceController<WithHistory<Arc<GpEnhanced>>>),
     /// `gp-chance-online`, `gph-chance-online`: its own copy of the GP, which learns every
-    /// measured bend.
-    ChanceOnline {
-        /// The controller, owning its GP.
-        ctl: Box<ChanceController<WithHistory<GpEnhanced>>>,
-        /// Bends learned so far (at most [`ONLINE_MEMORY`]).
-        learned: usize,
-        /// Bends between refits of the hyperparameters (`None`: never).
-        refit_every: Option<usize>,
-        /// Bends measured since the batch began (the refits' clock).
-        seen: usize,
-    },
-    /// The secant rule.
-    Secant {
-        /// The springback of the last bend, measured (none before the first).
-        last_springback: Option<f64>,
-    },
+    /// measured bend ([`OnlineChance`]).
+    ChanceOnline(Box<OnlineChance>),
+    /// The secant rule ([`Secant`]).
+    Secant(Secant),
 }
 
 impl AnyController {
+    /// The rule as a [`Policy`].
+    fn rule(&mut self) -> &mut dyn Policy {
+        match self {
+            AnyController::Gardiner(c) => c,
+            AnyController::Gp(c) => c,
+            AnyController::ChanceGardiner(c) => c,
+            AnyController::ChanceGp(c) => c,
+            AnyController::ChanceOnline(c) => c.as_mut(),
+            AnyController::Secant(c) => c,
+        }
+    }
+
     /// The bend to apply at the measured angle `xm` \[rad\] and the angle the rule expects
     /// after it (NaN when it expects none), 0 when it chooses not to bend.
     pub fn decide(&mut self, xm: f64, lim: &Band) -> Result<(f64, f64), MpcError> {
@@ -521,27 +524,7 @@ impl AnyController {
 
     /// [`AnyController::decide`] with the chance controllers' overbend probability.
     pub fn choose(&mut self, xm: f64, lim: &Band) -> Result<Choice, MpcError> {
-        Ok(match self {
-            AnyController::Gardiner(c) => decision(c.next_input(xm)?),
-            AnyController::Gp(c) => decision(c.next_input(xm)?),
-            AnyController::ChanceGardiner(c) => chance(c.next_input(xm)?),
-            AnyController::ChanceGp(c) => chance(c.next_input(xm)?),
-            AnyController::ChanceOnline { ctl, .. } => chance(ctl.next_input(xm)?),
-            AnyController::Secant { last_springback } => {
-                let aim = lim.target - 0.5 * lim.tolerance;
-                let u = (aim + last_springback.unwrap_or(0.0) - xm).clamp(0.0, lim.u_max);
-                Choice {
-                    u,
-                    predicted: if last_springback.is_some() {
-                        aim
-                    } else {
-                        f64::NAN
-                    },
-                    p_overbend: None,
-                    status: None,
-                }
-            }
-        })
+        self.rule().choose(xm, lim)
     }
 
     /// What the rule learns from one bend: from the measured `xm` by `u` to the measured
@@ -549,68 +532,28 @@ impl AnyController {
     /// batch learners their batch's springback scale, every GP rule the webbing's history
     /// `h <- max(h, xm + u)`).
     pub fn observe(&mut self, xm: f64, u: f64, xm_next: f64) -> Result<(), MpcError> {
-        match self {
-            AnyController::Secant { last_springback } => *last_springback = Some(xm + u - xm_next),
-            AnyController::ChanceOnline {
-                ctl,
-                learned,
-                refit_every,
-                seen,
-            } => {
-                // The calibration judges the prediction the bend was chosen with, before
-                // the GP learns it.
-                ctl.observe(xm, u, xm_next)?;
-                learn(ctl, learned, xm, u, xm_next)?;
-                *seen += 1;
-                if refit_every.is_some_and(|n| *seen % n == 0) {
-                    ctl.model_mut().model.refit_hyperparameters()?;
-                }
-                ctl.model_mut().bend(xm, u);
-            }
-            AnyController::Gp(c) => c.model_mut().bend(xm, u),
-            AnyController::ChanceGp(c) => {
-                // The batch's scale is learned from the prediction before the bend moved
-                // the history.
-                c.observe(xm, u, xm_next)?;
-                c.model_mut().bend(xm, u);
-            }
-            AnyController::ChanceGardiner(c) => c.observe(xm, u, xm_next)?,
-            AnyController::Gardiner(_) => {}
-        }
-        Ok(())
+        self.rule().observe(xm, u, xm_next)
     }
 
     /// States the plastic history of a webbing bent before this rule took over: its largest
     /// loaded angle so far `loaded_max` \[rad\] (0 for a flat, virgin webbing, the default).
     /// The history-aware model predicts with it; the other rules ignore it.
     pub fn start_history(&mut self, loaded_max: f64) -> Result<(), MpcError> {
-        if !loaded_max.is_finite() {
-            return Err(MpcError::NotFinite {
-                field: "loaded_max",
-                value: loaded_max,
-            });
-        }
-        match self {
-            AnyController::ChanceOnline { ctl, .. } => ctl.model_mut().loaded_max = loaded_max,
-            AnyController::Gp(c) => c.model_mut().loaded_max = loaded_max,
-            AnyController::ChanceGp(c) => c.model_mut().loaded_max = loaded_max,
-            _ => {}
-        }
-        Ok(())
+        self.rule().start_history(loaded_max)
     }
 
     /// The webbing's plastic history as the rule holds it \[rad\] (`None` for the rules
     /// without a GP).
     pub fn loaded_max(&self) -> Option<f64> {
         match self {
-            AnyController::ChanceOnline { ctl, .. } => Some(ctl.model().loaded_max),
+            AnyController::ChanceOnline(c) => Some(c.ctl.model().loaded_max),
             AnyController::Gp(c) => Some(c.model().loaded_max),
             AnyController::ChanceGp(c) => Some(c.model().loaded_max),
             _ => None,
         }
     }
 
-    /// The rule of `id` for the next webbing of the same plate, with limits `lim`: a rule
+    /// The rule of `spec` for the next webbing of the same plate, with limits `lim`: a rule
     /// that learns keeps what it learned (the online GP, or the batch's scale); the others
     /// start afresh.
     pub fn next_webbing(
@@ -621,27 +564,8 @@ impl AnyController {
     ) -> Result<AnyController, MpcError> {
         let spec = spec.into();
         match self {
-            AnyController::ChanceOnline {
-                ctl,
-                learned,
-                refit_every,
-                seen,
-            } => {
-                let p = problem(lim.target, 1.0, Tail::Zero);
-                let cs = *ctl.settings();
-                let calibration = ctl.calibration().cloned().unwrap_or_default();
-                // The next webbing is flat and virgin: what was learned stays (the GP's bends
-                // and the calibration), the history not.
-                let model = WithHistory::new(ctl.into_model().model);
-                Ok(AnyController::ChanceOnline {
-                    ctl: Box::new(
-                        ChanceController::new(model, p, lim.tolerance, cs)?
-                            .calibrating(calibration),
-                    ),
-                    learned,
-                    refit_every,
-                    seen,
-                })
+            AnyController::ChanceOnline(c) => {
+                Ok(AnyController::ChanceOnline(Box::new(c.next_webbing(lim)?)))
             }
             // A rule that learns its batch's scale hands it on.
             AnyController::ChanceGp(c) if c.learns_batch() => {
@@ -662,34 +586,6 @@ impl AnyController {
             }
             _ => AnyController::new(spec, models, lim),
         }
-    }
-}
-
-/// An eq.-7 decision as (input, predicted angle).
-fn decision(d: Decision) -> Choice {
-    Choice {
-        u: d.u,
-        predicted: d.predicted,
-        p_overbend: None,
-        status: Some(d.status),
-    }
-}
-
-/// A chance decision as a choice, the input 0 when it stops or is done.
-fn chance(d: ChanceDecision) -> Choice {
-    match d.mode {
-        ChanceMode::Done | ChanceMode::Stop => Choice {
-            u: 0.0,
-            predicted: f64::NAN,
-            p_overbend: None,
-            status: None,
-        },
-        ChanceMode::Reach | ChanceMode::Approach => Choice {
-            u: d.u,
-            predicted: d.predicted,
-            p_overbend: Some(d.p_overbend),
-            status: None,
-        },
     }
 }
 
@@ -730,9 +626,7 @@ impl AnyController {
                     reason: "the oracle searches the plant; it has no decision rule".into(),
                 })
             }
-            ControllerId::Secant => AnyController::Secant {
-                last_springback: None,
-            },
+            ControllerId::Secant => AnyController::Secant(Secant::default()),
             ControllerId::Chance { model, learning } => {
                 let p = problem(lim.target, 1.0, Tail::Zero);
                 match (model, learning) {
@@ -750,16 +644,13 @@ impl AnyController {
                         with_learning(ChanceController::new(gp(kind)?, p, tol, cs)?, learning),
                     ),
                     (kind, Learning::Online { refit_every }) => {
-                        let own = WithHistory::new(GpEnhanced::clone(models.gp_of(kind, id)?));
-                        AnyController::ChanceOnline {
-                            ctl: Box::new(
-                                ChanceController::new(own, p, tol, cs)?
-                                    .calibrating(Calibration::default()),
-                            ),
-                            learned: 0,
+                        let own = GpEnhanced::clone(models.gp_of(kind, id)?);
+                        AnyController::ChanceOnline(Box::new(OnlineChance::new(
+                            own,
+                            lim,
+                            cs,
                             refit_every,
-                            seen: 0,
-                        }
+                        )?))
                     }
                 }
             }
@@ -810,26 +701,6 @@ fn with_learning<M: crate::SpringbackModel>(
     } else {
         c
     }
-}
-
-/// Adds one measured bend to the online controller's GP, dropping its oldest learned bend
-/// once [`ONLINE_MEMORY`] are held.
-fn learn(
-    ctl: &mut ChanceController<WithHistory<GpEnhanced>>,
-    learned: &mut usize,
-    x: f64,
-    u: f64,
-    x_next: f64,
-) -> Result<(), MpcError> {
-    let WithHistory { model, loaded_max } = ctl.model_mut();
-    if *learned >= ONLINE_MEMORY {
-        let n0 = model.gp.len() - *learned;
-        model.gp = model.gp.refit(|i| i != n0)?;
-        *learned -= 1;
-    }
-    model.observe_at(Sample { x, u, x_next }, *loaded_max)?;
-    *learned += 1;
-    Ok(())
 }
 
 #[cfg(test)]

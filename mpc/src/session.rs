@@ -22,8 +22,6 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use crate::controller::Controller;
-use crate::model::SpringbackModel;
 use crate::select::{AnyController, Band, Choice, ControllerSpec, Models};
 use crate::MpcError;
 
@@ -41,14 +39,19 @@ pub trait Policy {
     /// States the plastic history of a webbing bent before the session: its largest loaded
     /// angle so far \[rad\] (0: flat and virgin). Rules without a history model ignore it.
     fn start_history(&mut self, loaded_max: f64) -> Result<(), MpcError> {
-        if loaded_max.is_finite() {
-            Ok(())
-        } else {
-            Err(MpcError::NotFinite {
-                field: "loaded_max",
-                value: loaded_max,
-            })
-        }
+        check_history(loaded_max)
+    }
+}
+
+/// A stated plastic history must be finite.
+pub(crate) fn check_history(loaded_max: f64) -> Result<(), MpcError> {
+    if loaded_max.is_finite() {
+        Ok(())
+    } else {
+        Err(MpcError::NotFinite {
+            field: "loaded_max",
+            value: loaded_max,
+        })
     }
 }
 
@@ -61,25 +64,6 @@ impl<P: Policy + ?Sized> Policy for &mut P {
     }
     fn start_history(&mut self, loaded_max: f64) -> Result<(), MpcError> {
         (**self).start_history(loaded_max)
-    }
-}
-
-impl<M: SpringbackModel> Policy for Controller<M> {
-    /// The eq.-7 MPC's decision at `xm` (its own problem's bounds; the band's are the
-    /// session's).
-    fn choose(&mut self, xm: f64, _band: &Band) -> Result<Choice, MpcError> {
-        let d = self.next_input(xm)?;
-        Ok(Choice {
-            u: d.u,
-            predicted: d.predicted,
-            p_overbend: None,
-            status: Some(d.status),
-        })
-    }
-
-    /// The eq.-7 MPC learns nothing from a bend.
-    fn observe(&mut self, _xm: f64, _u: f64, _xm_next: f64) -> Result<(), MpcError> {
-        Ok(())
     }
 }
 

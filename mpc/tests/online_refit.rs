@@ -41,7 +41,7 @@ fn the_online_gp_refits_its_hyperparameters_every_n_bends() {
         max_bends: 5,
     };
     let theta = |c: &AnyController| match c {
-        AnyController::ChanceOnline { ctl, .. } => ctl.model().model.gp.kernel().theta(),
+        AnyController::ChanceOnline(c) => c.ctl.model().model.gp.kernel().theta(),
         _ => panic!("not the online rule"),
     };
     let mut refitting = AnyController::new(id, &models, &band).unwrap();
@@ -90,14 +90,14 @@ fn the_online_gp_refits_its_hyperparameters_every_n_bends() {
     let x = 0.1;
     let (u_r, p_r) = refitting.decide(x, &band).unwrap();
     let calibration = match &refitting {
-        AnyController::ChanceOnline { ctl, .. } => ctl.calibration().unwrap().clone(),
+        AnyController::ChanceOnline(c) => c.ctl.calibration().unwrap().clone(),
         _ => unreachable!(),
     };
     assert_eq!(calibration.bends, 6);
     let mut fresh = AnyController::new(plain_id, &models, &band).unwrap();
-    if let AnyController::ChanceOnline { ctl, .. } = &mut fresh {
-        ctl.model_mut().model = replay.clone();
-        **ctl = (**ctl).clone().calibrating(calibration);
+    if let AnyController::ChanceOnline(c) = &mut fresh {
+        c.ctl.model_mut().model = replay.clone();
+        c.ctl = c.ctl.clone().calibrating(calibration);
     }
     let (u_f, p_f) = fresh.decide(x, &band).unwrap();
     assert_eq!(

@@ -19,6 +19,7 @@ pub mod plots;
 pub mod report;
 pub mod split;
 pub mod stats;
+pub mod studies;
 pub mod timing;
 
 /// Errors of the harness.

@@ -350,9 +350,12 @@ impl Session<AnyController> {
         loaded_max: f64,
     ) -> Result<Self, MpcError> {
         let (rule_band, sign) = rule_frame(band)?;
-        let mut ctl = AnyController::new(spec, models, &rule_band)?;
-        ctl.start_history(loaded_max)?;
-        Session::new(ctl, rule_band, sign)
+        Self::started(
+            AnyController::new(spec, models, &rule_band)?,
+            rule_band,
+            sign,
+            loaded_max,
+        )
     }
 
     /// The session of the next webbing (signed target `band.target`, history `loaded_max`),
@@ -366,9 +369,19 @@ impl Session<AnyController> {
         loaded_max: f64,
     ) -> Result<Self, MpcError> {
         let (rule_band, sign) = rule_frame(band)?;
-        let mut ctl = self.policy.next_webbing(spec, models, &rule_band)?;
+        let ctl = self.policy.next_webbing(spec, models, &rule_band)?;
+        Self::started(ctl, rule_band, sign, loaded_max)
+    }
+
+    /// The session of `ctl` on a webbing with history `loaded_max`.
+    fn started(
+        mut ctl: AnyController,
+        band: Band,
+        sign: f64,
+        loaded_max: f64,
+    ) -> Result<Self, MpcError> {
         ctl.start_history(loaded_max)?;
-        Session::new(ctl, rule_band, sign)
+        Session::new(ctl, band, sign)
     }
 }
 

@@ -470,10 +470,13 @@ pub fn bends_distribution(path: &Path, e: &crate::eval::EvalReport) -> Result<()
         }
     }
     let n = ctls.len().max(1);
-    let root = SVGBackend::new(path, (980, 120 + 38 * n as u32)).into_drawing_area();
+    let (w, legend_w) = (1180u32, 200u32);
+    let root = SVGBackend::new(path, (w, 120 + 38 * n as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(perr)?;
+    // The legend in its own area right of the bars, off the data.
+    let (plot, legend) = root.split_horizontally(w - legend_w);
     let labels = ctls.clone();
-    let mut ch = ChartBuilder::on(&root)
+    let mut ch = ChartBuilder::on(&plot)
         .caption(
             "How runs end: success after k bends, overbent, short or failed (all cells)",
             ("sans-serif", 17),
@@ -505,6 +508,7 @@ pub fn bends_distribution(path: &Path, e: &crate::eval::EvalReport) -> Result<()
             )
         }
     };
+    let mut keys: Vec<(String, RGBColor)> = Vec::new();
     for slot in 0..max_b + 3 {
         let col = colour(slot);
         let label = if slot == max_b + 1 {
@@ -532,17 +536,22 @@ pub fn bends_distribution(path: &Path, e: &crate::eval::EvalReport) -> Result<()
         if bars.is_empty() {
             continue;
         }
-        ch.draw_series(bars)
-            .map_err(perr)?
-            .label(label)
-            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], col.filled()));
+        ch.draw_series(bars).map_err(perr)?;
+        keys.push((label, col));
     }
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .draw()
-        .map_err(perr)?;
+    for (i, (label, col)) in keys.iter().enumerate() {
+        let y = 50 + 22 * i as i32;
+        legend
+            .draw(&Rectangle::new([(8, y - 6), (24, y + 6)], col.filled()))
+            .map_err(perr)?;
+        legend
+            .draw_text(
+                label,
+                &("sans-serif", 12).into_font().color(&BLACK),
+                (30, y - 6),
+            )
+            .map_err(perr)?;
+    }
     root.present().map_err(perr)
 }
 

@@ -196,15 +196,8 @@ impl<P: Policy> Session<P> {
     /// A session for a signed target `band.target` (the plant's frame): a negative target
     /// is bent as its mirror image.
     pub fn signed(policy: P, band: Band) -> Result<Self, MpcError> {
-        let sign = sign_of(band.target);
-        Self::new(
-            policy,
-            Band {
-                target: band.target.abs(),
-                ..band
-            },
-            sign,
-        )
+        let (band, sign) = rule_frame(band)?;
+        Self::new(policy, band, sign)
     }
 
     /// The decision at the next measured angle `measured` \[rad\], in the plant's frame (the

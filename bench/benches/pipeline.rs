@@ -32,11 +32,11 @@ fn pipeline(c: &mut Criterion) {
         b.iter(|| datagen::generate::run(&cfg, None, datagen::generate::Progress::Quiet).unwrap())
     });
     g.bench_function("gp_fit_238_10_restarts", |b| {
-        b.iter(|| train_gp(&samples, data.c, 10, 2024).unwrap())
+        b.iter(|| train_gp(&samples, data.c, 10, mpc::defaults::GP_SEED).unwrap())
     });
     g.finish();
 
-    let gp = train_gp(&samples, data.c, 10, 2024).unwrap();
+    let gp = train_gp(&samples, data.c, 10, mpc::defaults::GP_SEED).unwrap();
     c.bench_function("gp_predict_one_point", |b| {
         b.iter(|| gp.predict(black_box(0.2), black_box(0.1)))
     });

@@ -27,7 +27,7 @@ fn main() {
     let n: usize = args[2].parse().expect("N");
     let m: usize = args[3].parse().expect("M");
     let samples = data.samples();
-    let split = bench::split::shuffle_split(samples.len(), 0.2, 1, 2024);
+    let split = bench::split::shuffle_split(samples.len(), 0.2, 1, mpc::defaults::GP_SEED);
     let rows: Vec<usize> = split[0].0.iter().copied().take(n).collect();
     let g = Gardiner::new(data.c).unwrap();
     let x: Vec<f64> = rows

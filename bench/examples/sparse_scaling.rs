@@ -38,7 +38,7 @@ fn main() {
     let restarts: usize = arg(&args, "--restarts", 10);
     let exact_max: usize = arg(&args, "--exact-max", 3000);
     let samples = data.samples();
-    let split = bench::split::shuffle_split(samples.len(), 0.2, 1, 2024);
+    let split = bench::split::shuffle_split(samples.len(), 0.2, 1, mpc::defaults::GP_SEED);
     let (train, test) = &split[0];
     let test: Vec<Sample> = test.iter().map(|&i| samples[i]).collect();
     let g = Gardiner::new(data.c).unwrap();
@@ -66,7 +66,7 @@ fn main() {
             if kind == GpKind::Exact && n > exact_max {
                 continue;
             }
-            let mut opts = GpEnhanced::default_options(2024);
+            let mut opts = GpEnhanced::default_options(mpc::defaults::GP_SEED);
             opts.restarts = restarts;
             let t = Instant::now();
             let model = GpEnhanced::train_fit(

@@ -37,35 +37,49 @@ impl Plant for FePlant {
 
 pub use mpc::select::ModelKind;
 
-/// Settings of the closed-loop study.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// Settings of the closed-loop study (`bench mpc`'s flags, the main job's and the `[mpc]`
+/// section of the file).
+#[derive(Debug, Clone, PartialEq, clap::Args, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ControlSettings {
-    /// Target angle \[deg\].
+    /// Target angle, in deg (also the upper state bound).
+    #[arg(long = "target-deg", default_value_t = ControlSettings::default().target_deg)]
     pub target_deg: f64,
-    /// Tolerance \[deg\].
+    /// Tolerance, in deg.
+    #[arg(long = "tolerance-deg", default_value_t = ControlSettings::default().tolerance_deg)]
     pub tolerance_deg: f64,
     /// Most bends per webbing.
+    #[arg(long = "max-bends", default_value_t = ControlSettings::default().max_bends)]
     pub max_bends: usize,
-    /// Measurement noise standard deviation of the noisy runs \[deg\].
+    /// Measurement noise sd of the noisy runs, in deg.
+    #[arg(long = "noise-deg", default_value_t = ControlSettings::default().noise_deg)]
     pub noise_deg: f64,
-    /// Number of noisy runs per configuration.
+    /// Noisy runs per configuration.
+    #[arg(long, default_value_t = ControlSettings::default().runs)]
     pub runs: usize,
     /// Seed of the first noisy run (run `i` uses `seed + i`).
+    #[arg(long, default_value_t = ControlSettings::default().seed)]
     pub seed: u64,
-    /// Q/R values (Q = Qf, R = 1).
+    /// Q/R values, comma separated (Q = Qf, R = 1).
+    #[arg(long = "qr", value_delimiter = ',', default_values_t = ControlSettings::default().q_over_r)]
     pub q_over_r: Vec<f64>,
-    /// Control-horizon conventions.
+    /// Control-horizon conventions, comma separated: zero, hold.
+    #[arg(long = "tail", value_delimiter = ',', default_values_t = ControlSettings::default().tails)]
     pub tails: Vec<Tail>,
-    /// Models.
+    /// Models, comma separated: gardiner, gp.
+    #[arg(long = "model", value_delimiter = ',', default_values_t = ControlSettings::default().models)]
     pub models: Vec<ModelKind>,
     /// Prediction horizon P.
+    #[arg(long, default_value_t = ControlSettings::default().horizon)]
     pub horizon: usize,
     /// Control horizon M.
+    #[arg(long = "control-horizon", default_value_t = ControlSettings::default().control_horizon)]
     pub control_horizon: usize,
     /// GP restarts of the control model's fit (trained on the whole dataset).
+    #[arg(id = "mpc.restarts", long = "gp-restarts", default_value_t = ControlSettings::default().restarts)]
     pub restarts: usize,
     /// Seed of that fit.
+    #[arg(long = "gp-seed", default_value_t = ControlSettings::default().gp_seed)]
     pub gp_seed: u64,
 }
 

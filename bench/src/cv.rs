@@ -8,24 +8,32 @@ use serde::{Deserialize, Serialize};
 
 use crate::BenchError;
 
-/// Settings of the cross-validation.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// Settings of the cross-validation (`bench cv`'s flags, the main job's and the `[cv]`
+/// section of the file).
+#[derive(Debug, Clone, Copy, PartialEq, clap::Args, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CvSettings {
-    /// Random 80/20 splits (the paper's 4 trials).
+    /// Random train/test splits (the paper's 4 trials).
+    #[arg(long, default_value_t = CvSettings::default().trials)]
     pub trials: usize,
     /// Test fraction of each split.
+    #[arg(long = "test-fraction", default_value_t = CvSettings::default().test_fraction)]
     pub test_fraction: f64,
-    /// Folds of the k-fold run (0: none).
+    /// Folds of the k-fold run (0 or 1: none).
+    #[arg(long, default_value_t = CvSettings::default().folds)]
     pub folds: usize,
     /// Seed of the splits (and, offset by the split index, of the GP restarts).
+    #[arg(id = "cv.seed", long = "cv-seed", default_value_t = CvSettings::default().seed)]
     pub seed: u64,
     /// GP restarts per fit.
+    #[arg(long, default_value_t = CvSettings::default().restarts)]
     pub restarts: usize,
-    /// The residual GP: `exact`, `sparse` or `auto` (exact up to
-    /// [`mpc::GpKind::AUTO_SPARSE_ABOVE`] training rows, sparse above).
+    /// The residual GP: exact, sparse, or auto (exact up to 2,000 training rows, sparse
+    /// above; the output says which).
+    #[arg(long, default_value_t = CvSettings::default().gp)]
     pub gp: mpc::GpKind,
     /// Inducing inputs of the sparse GP.
+    #[arg(long, default_value_t = CvSettings::default().inducing)]
     pub inducing: usize,
 }
 

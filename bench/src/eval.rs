@@ -38,8 +38,9 @@ pub use crate::stats::{wilson95, Cell, Pooled};
 use crate::BenchError;
 
 /// Where a run starts: a flat webbing, or one pre-bent on the cell's plant by a sequence of
-/// inputs before the controller takes over.
-#[derive(Debug, Clone, PartialEq)]
+/// inputs before the controller takes over. In files, one start per string (`pre:14,8.8`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
 pub enum Start {
     /// A virgin, flat webbing.
     Flat,
@@ -48,15 +49,12 @@ pub enum Start {
 }
 
 impl Start {
-    /// The starts of the issue.
+    /// The starts of the default grid, as the flag writes them.
+    pub const DEFAULT: &'static str = "flat,pre:8,pre:14,pre:14,8.8,pre:25,-8";
+
+    /// The starts of the default grid ([`Start::DEFAULT`]).
     pub fn all() -> Vec<Start> {
-        vec![
-            Start::Flat,
-            Start::Pre(vec![8.0]),
-            Start::Pre(vec![14.0]),
-            Start::Pre(vec![14.0, 8.8]),
-            Start::Pre(vec![25.0, -8.0]),
-        ]
+        Start::parse_list(Start::DEFAULT).unwrap_or_default()
     }
 
     /// Parses a comma-separated list of starts: a number continues the `pre:` list before
@@ -95,6 +93,33 @@ fn parse_pre(v: &str, all: &str) -> Result<f64, String> {
     }
 }
 
+impl FromStr for Start {
+    type Err = String;
+    /// One start (`flat`, `pre:14,8.8`).
+    fn from_str(s: &str) -> Result<Self, String> {
+        let mut v = Start::parse_list(s)?;
+        match v.len() {
+            1 => Ok(v.remove(0)),
+            n => Err(format!(
+                "'{s}' is {n} starts in one entry; write one per entry"
+            )),
+        }
+    }
+}
+
+impl TryFrom<String> for Start {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<Start> for String {
+    fn from(s: Start) -> String {
+        s.to_string()
+    }
+}
+
 impl fmt::Display for Start {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
@@ -125,6 +150,15 @@ pub enum Design {
     Full,
 }
 
+impl fmt::Display for Design {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Design::Oat => "oat",
+            Design::Full => "full",
+        })
+    }
+}
+
 impl FromStr for Design {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
@@ -136,35 +170,73 @@ impl FromStr for Design {
     }
 }
 
-/// Settings of an evaluation.
-#[derive(Debug, Clone, PartialEq)]
+/// Settings of an evaluation (`bench eval`'s flags and the `[eval]` section of its file).
+#[derive(Debug, Clone, PartialEq, clap::Args, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct EvalSettings {
-    /// Targets \[deg\]; those above [`INTERPOLATION_LIMIT_DEG`] are reported as extrapolation.
+    /// Targets, in deg, comma separated; those above 30 are reported as extrapolation.
+    #[arg(long = "targets-deg", value_delimiter = ',',
+          default_values_t = EvalSettings::default().targets_deg)]
     pub targets_deg: Vec<f64>,
-    /// Plant batches; the first is the core of the `oat` design.
+    /// Plant batches, comma separated (nominal, fine-mesh, free-gripper, S|t|E|d and a signed
+    /// percentage such as S-10%); the first is the core of the `oat` design.
+    #[arg(long, value_delimiter = ',', default_values_t = EvalSettings::default().batches)]
     pub batches: Vec<Batch>,
-    /// Starts; the first is the core.
-    pub starts: Vec<Start>,
-    /// Measurement noise standard deviations \[deg\]; the first is the core.
+    /// Starts, comma separated: flat, pre:U1[,U2...] (inputs in deg); the first is the core.
+    #[arg(long, value_parser = Start::parse_list, default_value = Start::DEFAULT)]
+    pub starts: ::std::vec::Vec<Start>,
+    /// Measurement noise sd, in deg, comma separated; the first is the core.
+    #[arg(long = "noise-deg", value_delimiter = ',',
+          default_values_t = EvalSettings::default().noise_deg)]
     pub noise_deg: Vec<f64>,
-    /// Controllers.
+    /// Controllers, comma separated: gardiner, gp, gph, MODEL-TAIL-qrN[-mM] (gardiner|gp|gph,
+    /// zero|hold), gp-chance, gp-chance-online, gph-chance, gph-chance-online,
+    /// gardiner-chance, oracle, secant (gph: the history-aware GP).
+    #[arg(long, value_delimiter = ',', default_values_t = EvalSettings::default().controllers)]
     pub controllers: Vec<ControllerId>,
     /// Runs per noisy cell (a noise-free cell is deterministic and runs once).
+    #[arg(long, default_value_t = EvalSettings::default().runs)]
     pub runs: usize,
     /// Seed of the noise streams.
+    #[arg(long, default_value_t = EvalSettings::default().seed)]
     pub seed: u64,
-    /// Tolerance \[deg\].
+    /// Tolerance, in deg.
+    #[arg(long = "tolerance-deg", default_value_t = mpc::defaults::TOLERANCE_DEG)]
     pub tolerance_deg: f64,
     /// Most bends per run.
+    #[arg(long = "max-bends", default_value_t = mpc::defaults::MAX_BENDS)]
     pub max_bends: usize,
-    /// How the axes are crossed.
+    /// oat: each axis varied alone around the core, crossed with every target; full: the
+    /// full factorial.
+    #[arg(long, default_value_t = Design::Oat)]
     pub design: Design,
+    /// GP restarts of the control model.
+    #[arg(long = "gp-restarts", default_value_t = mpc::GpEnhanced::DEFAULT_RESTARTS)]
+    pub gp_restarts: usize,
+    /// Seed of the control model's fit.
+    #[arg(long = "gp-seed", default_value_t = mpc::defaults::GP_SEED)]
+    pub gp_seed: u64,
+    /// The control models' GP: exact, sparse, or auto (exact up to 2,000 training rows).
+    #[arg(long, default_value_t = mpc::GpKind::Exact)]
+    pub gp: mpc::GpKind,
+    /// Inducing inputs of the sparse GP.
+    #[arg(long, default_value_t = mpc::GpFit::default().inducing)]
+    pub inducing: usize,
+    /// Worker threads (0: all cores); the results do not depend on it.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
     /// The plant the controllers bend: the beam (default) or the CalculiX solid (sim-to-real:
-    /// the controllers keep their beam-trained models).
+    /// the controllers keep their beam-trained models); `bench eval --plant` sets it.
+    #[arg(skip)]
+    #[serde(skip)]
     pub backend: Backend,
     /// The solid's settings (with `backend = Solid`).
+    #[arg(skip)]
+    #[serde(skip)]
     pub solid: SolidSettings,
 }
+
+pub use datagen::job::MAX_THREADS;
 
 impl Default for EvalSettings {
     fn default() -> Self {
@@ -179,6 +251,11 @@ impl Default for EvalSettings {
             tolerance_deg: mpc::defaults::TOLERANCE_DEG,
             max_bends: mpc::defaults::MAX_BENDS,
             design: Design::Oat,
+            gp_restarts: mpc::GpEnhanced::DEFAULT_RESTARTS,
+            gp_seed: mpc::defaults::GP_SEED,
+            gp: mpc::GpKind::Exact,
+            inducing: mpc::GpFit::default().inducing,
+            threads: 0,
             backend: Backend::Beam,
             solid: SolidSettings::default(),
         }
@@ -199,7 +276,7 @@ impl EvalSettings {
                 Batch::FreeGripper,
             ],
             starts: vec![Start::Flat, Start::Pre(vec![14.0, 8.8])],
-            noise_deg: vec![0.08],
+            noise_deg: vec![mpc::defaults::NOISE_DEG],
             runs: 5,
             ..Self::default()
         }
@@ -214,7 +291,7 @@ impl EvalSettings {
             targets_deg: vec![10.0, 20.0],
             batches: vec![Batch::Nominal],
             starts: vec![Start::Flat],
-            noise_deg: vec![0.08],
+            noise_deg: vec![mpc::defaults::NOISE_DEG],
             controllers: ["gardiner", "gp", "gp-chance", "gp-chance-online", "secant"]
                 .iter()
                 .filter_map(|c| c.parse().ok())
@@ -225,9 +302,29 @@ impl EvalSettings {
         }
     }
 
+    /// How the control models' GPs are fitted.
+    pub fn gp_fit(&self) -> Result<mpc::GpFit, BenchError> {
+        if self.inducing == 0 {
+            return Err(BenchError::Input(
+                "--inducing: the sparse GP needs at least 1 inducing input".into(),
+            ));
+        }
+        Ok(mpc::GpFit {
+            kind: self.gp,
+            inducing: self.inducing,
+        })
+    }
+
     /// Checks the settings before any work; messages name the flag and quote the value.
     pub fn validate(&self) -> Result<(), BenchError> {
         let bad = |m: String| Err(BenchError::Input(m));
+        if self.threads > MAX_THREADS {
+            return bad(format!(
+                "--threads: {} is above the maximum {MAX_THREADS}",
+                self.threads
+            ));
+        }
+        self.gp_fit()?;
         if self.targets_deg.is_empty()
             || self.batches.is_empty()
             || self.starts.is_empty()

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
-use bench::config::{BenchConfig, EvalConfig};
+use bench::config::BenchConfig;
 use bench::control::{self, ControlSettings};
 use bench::cv::{self, CvSettings};
 use bench::eval::{self, ControllerId, Design, EvalSettings, Start};
@@ -21,10 +21,9 @@ use bench::studies::{
     models_of, plate_study,
 };
 use bench::{data, report, timing, BenchError};
-use clap::{Args, Parser, Subcommand};
+use clap::{ArgMatches, Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 use datagen::PlantArgs;
-use mpc::Tail;
-use plate::{curve::Curve, PlateSettings, Strategy};
+use plate::{curve::Curve, PlateSettings};
 
 /// `println!` through [`datagen::cli_out::emit`]: a closed pipe ends quietly, a write error exits 1.
 macro_rules! outln {
@@ -94,53 +93,15 @@ impl DataArgs {
     }
 }
 
-/// Sets `$dst` to `$src` when the flag was given.
-macro_rules! over {
-    ($dst:expr, $src:expr) => {
-        if let Some(v) = $src.clone() {
-            $dst = v;
-        }
-    };
-}
-
-#[derive(Args, Clone)]
-struct CvArgs {
-    /// Random train/test splits [default: 4].
-    #[arg(long)]
-    trials: Option<usize>,
-    /// Test fraction of each split [default: 0.2].
-    #[arg(long)]
-    test_fraction: Option<f64>,
-    /// Folds of the k-fold run (0 or 1: none) [default: 5].
-    #[arg(long)]
-    folds: Option<usize>,
-    /// Seed of the splits and the GP restarts [default: 2024].
-    #[arg(long = "cv-seed")]
-    cv_seed: Option<u64>,
-    /// GP restarts per fit [default: 20].
-    #[arg(long)]
-    restarts: Option<usize>,
-    /// The residual GP: exact, sparse, or auto (exact up to 2,000 training rows, sparse
-    /// above; the output says which) [default: exact].
-    #[arg(long)]
-    gp: Option<mpc::GpKind>,
-    /// Inducing inputs of the sparse GP [default: 128].
-    #[arg(long)]
-    inducing: Option<usize>,
-}
-
-impl CvArgs {
-    fn settings(&self, cfg: &BenchConfig) -> CvSettings {
-        let mut s = cfg.cv;
-        over!(s.trials, self.trials);
-        over!(s.test_fraction, self.test_fraction);
-        over!(s.folds, self.folds);
-        over!(s.seed, self.cv_seed);
-        over!(s.restarts, self.restarts);
-        over!(s.gp, self.gp);
-        over!(s.inducing, self.inducing);
-        s
-    }
+/// `settings` (the parsed flags, every flag's default filled in) over the file's `section`:
+/// only the flags given on the command line replace the file's keys.
+fn layered<T: serde::Serialize + serde::de::DeserializeOwned>(
+    file: &T,
+    flags: &T,
+    m: &ArgMatches,
+    section: &str,
+) -> Result<T, BenchError> {
+    datagen::layers::over(file, flags, m, section).map_err(BenchError::Input)
 }
 
 /// Writes `v` as pretty JSON (with a final newline) to `path`, atomically.
@@ -181,156 +142,34 @@ fn say_assumed_c(d: &data::Data) {
     }
 }
 
-fn parse_list<T>(
-    flag: &str,
-    s: &str,
-    f: impl Fn(&str) -> Result<T, String>,
-) -> Result<Vec<T>, BenchError> {
-    s.split(',')
-        .map(|v| f(v.trim()).map_err(|e| BenchError::Input(format!("--{flag}: {e}"))))
-        .collect()
-}
-
-fn numbers(flag: &str, s: &str) -> Result<Vec<f64>, BenchError> {
-    parse_list(flag, s, |v| {
-        v.parse::<f64>()
-            .map_err(|_| format!("'{v}' is not a number"))
-    })
-}
-
 #[derive(Args, Clone)]
 struct MpcArgs {
-    /// Noisy runs per configuration [default: 10].
-    #[arg(long)]
-    runs: Option<usize>,
-    /// Target angle [deg] (also the upper state bound) [default: 20].
-    #[arg(long)]
-    target_deg: Option<f64>,
-    /// Tolerance [deg] [default: 0.65].
-    #[arg(long)]
-    tolerance_deg: Option<f64>,
-    /// Most bends per webbing [default: 5].
-    #[arg(long)]
-    max_bends: Option<usize>,
-    /// Measurement noise sd of the noisy runs [deg] [default: 0.08].
-    #[arg(long)]
-    noise_deg: Option<f64>,
-    /// Q/R values, comma separated (Q = Qf, R = 1) [default: 10,1000].
-    #[arg(long)]
-    qr: Option<String>,
-    /// Control-horizon conventions, comma separated: zero, hold [default: zero,hold].
-    #[arg(long)]
-    tail: Option<String>,
-    /// Models, comma separated: gardiner, gp [default: gardiner,gp].
-    #[arg(long)]
-    model: Option<String>,
-    /// Seed of the first noisy run [default: 1].
-    #[arg(long)]
-    seed: Option<u64>,
-    /// Prediction horizon P [default: 2].
-    #[arg(long)]
-    horizon: Option<usize>,
-    /// Control horizon M [default: 1].
-    #[arg(long)]
-    control_horizon: Option<usize>,
-    /// GP restarts of the control model [default: 10].
-    #[arg(long = "gp-restarts")]
-    gp_restarts: Option<usize>,
-    /// Seed of the control model's fit [default: 2024].
-    #[arg(long)]
-    gp_seed: Option<u64>,
+    #[command(flatten)]
+    settings: ControlSettings,
     /// Controller ids, comma separated, as `bench eval` names them (gp-chance,
     /// gp-chance-online, gph-chance, gph-chance-online, gardiner-chance, oracle, secant,
     /// gardiner, gp, gph, MODEL-TAIL-qrN[-mM]):
     /// run these on the matched plant instead of the model x tail x Q/R study, one noise-free
     /// and `--runs` noisy episodes each, with paired noise draws.
-    #[arg(long)]
-    controllers: Option<String>,
+    #[arg(long, value_delimiter = ',')]
+    controllers: Option<Vec<ControllerId>>,
 }
 
-impl MpcArgs {
-    fn settings(&self, cfg: &BenchConfig) -> Result<ControlSettings, BenchError> {
-        let mut s = cfg.mpc.clone();
-        over!(s.target_deg, self.target_deg);
-        over!(s.tolerance_deg, self.tolerance_deg);
-        over!(s.max_bends, self.max_bends);
-        over!(s.noise_deg, self.noise_deg);
-        over!(s.runs, self.runs);
-        over!(s.seed, self.seed);
-        if let Some(v) = &self.qr {
-            s.q_over_r = numbers("qr", v)?;
-        }
-        if let Some(v) = &self.tail {
-            s.tails = parse_list("tail", v, |t| t.parse::<Tail>())?;
-        }
-        if let Some(v) = &self.model {
-            s.models = parse_list("model", v, |m| m.parse::<control::ModelKind>())?;
-        }
-        over!(s.horizon, self.horizon);
-        over!(s.control_horizon, self.control_horizon);
-        over!(s.restarts, self.gp_restarts);
-        over!(s.gp_seed, self.gp_seed);
-        s.validate()?;
-        Ok(s)
-    }
+/// The closed-loop settings: the file's `[mpc]` with the given flags over it, checked.
+fn mpc_settings(
+    cfg: &BenchConfig,
+    flags: &ControlSettings,
+    m: &ArgMatches,
+) -> Result<ControlSettings, BenchError> {
+    let s = layered(&cfg.mpc, flags, m, "mpc")?;
+    s.validate()?;
+    Ok(s)
 }
 
 #[derive(Args, Clone)]
 struct EvalArgs {
-    /// Targets [deg], comma separated; those above 30 are reported as extrapolation
-    /// [default: 5,10,15,20,25,30,35,40].
-    #[arg(long = "targets-deg")]
-    targets_deg: Option<String>,
-    /// Plant batches, comma separated; the first is the core of the `oat` design [default:
-    /// nominal,S-10%,S+10%,S-20%,S+20%,t-5%,t+5%,E-5%,E+5%,d-20%,d+20%,fine-mesh,free-gripper].
-    #[arg(long)]
-    batches: Option<String>,
-    /// Starts, comma separated: flat, pre:U1[,U2...] (inputs in deg); the first is the core
-    /// [default: flat,pre:8,pre:14,pre:14,8.8,pre:25,-8].
-    #[arg(long)]
-    starts: Option<String>,
-    /// Measurement noise sd [deg], comma separated; the first is the core [default:
-    /// 0.08,0,0.2].
-    #[arg(long = "noise-deg")]
-    noise_deg: Option<String>,
-    /// Controllers, comma separated: gardiner, gp, gph, MODEL-TAIL-qrN[-mM] (gardiner|gp|gph,
-    /// zero|hold), gp-chance, gp-chance-online, gph-chance, gph-chance-online,
-    /// gardiner-chance, oracle, secant (gph: the history-aware GP) [default: the eight eq.-7
-    /// configurations, the five chance controllers, oracle, secant].
-    #[arg(long)]
-    controllers: Option<String>,
-    /// Runs per noisy cell (a noise-free cell is deterministic and runs once) [default: 100].
-    #[arg(long)]
-    runs: Option<usize>,
-    /// Seed of the noise streams [default: 1].
-    #[arg(long)]
-    seed: Option<u64>,
-    /// Tolerance [deg] [default: 0.65].
-    #[arg(long = "tolerance-deg")]
-    tolerance_deg: Option<f64>,
-    /// Most bends per run [default: 5].
-    #[arg(long = "max-bends")]
-    max_bends: Option<usize>,
-    /// oat: each axis varied alone around the core, crossed with every target; full: the
-    /// full factorial [default: oat].
-    #[arg(long)]
-    design: Option<String>,
-    /// GP restarts of the control model [default: 10].
-    #[arg(long = "gp-restarts")]
-    gp_restarts: Option<usize>,
-    /// Seed of the control model's fit [default: 2024].
-    #[arg(long = "gp-seed")]
-    gp_seed: Option<u64>,
-    /// The control models' GP: exact, sparse, or auto (exact up to 2,000 training rows)
-    /// [default: exact].
-    #[arg(long)]
-    gp: Option<mpc::GpKind>,
-    /// Inducing inputs of the sparse GP [default: 128].
-    #[arg(long)]
-    inducing: Option<usize>,
-    /// Worker threads (0: all cores) [default: 0].
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    grid: EvalSettings,
     /// The plant the controllers bend: beam, or solid (CalculiX; sim-to-real: the models stay
     /// beam-trained). `solid` has its own small grid: targets 10,20, batch nominal, start
     /// flat, noise 0.08, 3 runs, controllers gardiner,gp,gp-chance,gp-chance-online,secant;
@@ -352,33 +191,37 @@ struct EvalArgs {
 }
 
 impl EvalArgs {
-    /// `s` on the plant of `--plant`: for the solid, its small grid where no grid flag is given.
-    fn on_plant(&self, mut s: EvalSettings) -> Result<EvalSettings, BenchError> {
+    /// The file's `[eval]` with the given flags over it, on the plant of `--plant`: for the
+    /// solid, its small grid where no grid flag is given.
+    fn settings(&self, cfg: &BenchConfig, m: &ArgMatches) -> Result<EvalSettings, BenchError> {
+        let mut s = layered(&cfg.eval, &self.grid, m, "eval")?;
         if self.plant.as_deref() != Some("solid") {
             if self.solid_mesh.is_some() || self.ccx.is_some() {
                 return Err(BenchError::Input(
                     "--solid-mesh and --ccx apply to --plant solid".into(),
                 ));
             }
+            s.validate()?;
             return Ok(s);
         }
         let small = EvalSettings::solid();
-        if self.targets_deg.is_none() {
+        let flag = |id: &str| datagen::layers::given(m, id);
+        if !flag("targets_deg") {
             s.targets_deg = small.targets_deg;
         }
-        if self.batches.is_none() {
+        if !flag("batches") {
             s.batches = small.batches;
         }
-        if self.starts.is_none() {
+        if !flag("starts") {
             s.starts = small.starts;
         }
-        if self.noise_deg.is_none() {
+        if !flag("noise_deg") {
             s.noise_deg = small.noise_deg;
         }
-        if self.controllers.is_none() {
+        if !flag("controllers") {
             s.controllers = small.controllers;
         }
-        if self.runs.is_none() {
+        if !flag("runs") {
             s.runs = small.runs;
         }
         s.backend = fe_plant::Backend::Solid;
@@ -395,155 +238,46 @@ impl EvalArgs {
             .map_err(|e| BenchError::Input(format!("--ccx: {e}")))?;
         Ok(s)
     }
-
-    /// The file's (or the default) evaluation settings with the given flags over them.
-    fn config(&self, cfg: &BenchConfig) -> Result<EvalConfig, BenchError> {
-        let mut e = cfg.eval.clone();
-        let split = |s: &str| s.split(',').map(|v| v.trim().to_string()).collect();
-        if let Some(v) = &self.targets_deg {
-            e.targets_deg = numbers("targets-deg", v)?;
-        }
-        if let Some(v) = &self.batches {
-            e.batches = split(v);
-        }
-        if let Some(v) = &self.starts {
-            e.starts = Start::parse_list(v)
-                .map_err(|err| BenchError::Input(format!("--starts: {err}")))?
-                .iter()
-                .map(Start::to_string)
-                .collect();
-        }
-        if let Some(v) = &self.noise_deg {
-            e.noise_deg = numbers("noise-deg", v)?;
-        }
-        if let Some(v) = &self.controllers {
-            e.controllers = split(v);
-        }
-        over!(e.runs, self.runs);
-        over!(e.seed, self.seed);
-        over!(e.tolerance_deg, self.tolerance_deg);
-        over!(e.max_bends, self.max_bends);
-        if let Some(v) = &self.design {
-            e.design = v
-                .parse::<Design>()
-                .map_err(|err| BenchError::Input(format!("--design: {err}")))?;
-        }
-        over!(e.gp_restarts, self.gp_restarts);
-        over!(e.gp_seed, self.gp_seed);
-        over!(e.gp, self.gp);
-        over!(e.inducing, self.inducing);
-        over!(e.threads, self.threads);
-        Ok(e)
-    }
 }
 
 #[derive(Args, Clone)]
 struct PlateArgs {
-    /// The target curve: a CSV with the header `x_mm,y_mm`, or a built-in: arc, mandible,
-    /// s-curve (a file of such a name: write ./NAME) [default: mandible].
-    #[arg(long)]
-    curve: Option<String>,
-    /// The controller of every webbing, as `bench eval` names them [default:
-    /// gp-chance-online].
-    #[arg(long)]
-    controller: Option<String>,
-    /// Eyelets [default: as many as the curve holds].
-    #[arg(long)]
-    eyelets: Option<usize>,
-    /// Eyelet centre to centre on the flat plate, in mm [default: 8].
-    #[arg(long = "pitch-mm")]
-    pitch_mm: Option<f64>,
-    /// Eyelet centre to the webbing's hinge, in mm, at most half the pitch [default: half the
-    /// pitch].
-    #[arg(long = "hinge-mm")]
-    hinge_mm: Option<f64>,
-    /// Eyelet tolerance of the re-targeting strategies, in mm: each webbing's band is it
-    /// over the hinge's lever [default: 0.1].
-    #[arg(long = "tolerance-mm")]
-    tolerance_mm: Option<f64>,
-    /// Band of the `fixed` strategy, in deg [default: 0.65].
-    #[arg(long = "tolerance-deg")]
-    tolerance_deg: Option<f64>,
-    /// Largest target angle of a webbing, in deg [default: 30].
-    #[arg(long = "reach-deg")]
-    reach_deg: Option<f64>,
-    /// Most bends per webbing [default: 5].
-    #[arg(long = "max-bends")]
-    max_bends: Option<usize>,
-    /// Measurement noise sd, in deg [default: 0.08].
-    #[arg(long = "noise-deg")]
-    noise_deg: Option<f64>,
-    /// Measurements of a finished webbing averaged before re-targeting (independent noise
-    /// draws) [default: 1].
-    #[arg(long)]
-    measurements: Option<usize>,
-    /// Plates bent per strategy (noise seeds) [default: 10].
-    #[arg(long)]
-    runs: Option<usize>,
-    /// Seed of the noise streams and the scatter [default: 1].
-    #[arg(long)]
-    seed: Option<u64>,
-    /// Strategies, comma separated: retarget, fixed, reversed [default: all three].
-    #[arg(long)]
-    strategies: Option<String>,
-    /// The plate's material batch, as `bench eval` names them (the model stays nominal)
-    /// [default: nominal].
-    #[arg(long)]
-    batch: Option<String>,
-    /// Per-webbing scatter of the yield stress, sd in % [default: 0].
-    #[arg(long = "scatter-pct")]
-    scatter_pct: Option<f64>,
-    /// GP restarts of the control model [default: 10].
+    #[command(flatten)]
+    settings: PlateSettings,
+    /// GP restarts of the control model [default: the `[eval]` section's, 10].
     #[arg(long = "gp-restarts")]
     gp_restarts: Option<usize>,
-    /// Seed of the control model's fit [default: 2024].
+    /// Seed of the control model's fit [default: the `[eval]` section's, 2024].
     #[arg(long = "gp-seed")]
     gp_seed: Option<u64>,
     /// The control models' GP: exact, sparse, or auto (exact up to 2,000 training rows)
-    /// [default: exact].
+    /// [default: the `[eval]` section's, exact].
     #[arg(long)]
     gp: Option<mpc::GpKind>,
-    /// Inducing inputs of the sparse GP [default: 128].
+    /// Inducing inputs of the sparse GP [default: the `[eval]` section's, 128].
     #[arg(long)]
     inducing: Option<usize>,
 }
 
 impl PlateArgs {
-    /// The file's (or the default) plate settings with the given flags over them, and the
-    /// curve's name.
-    fn settings(&self, cfg: &BenchConfig) -> Result<(PlateSettings, String), BenchError> {
-        let mut s = cfg.plate.settings()?;
-        if let Some(c) = &self.controller {
-            s.controller = c
-                .parse::<ControllerId>()
-                .map_err(|e| BenchError::Input(format!("--controller: {e}")))?;
-        }
-        s.eyelets = self.eyelets.or(s.eyelets);
-        over!(s.pitch_mm, self.pitch_mm);
-        s.hinge_mm = self.hinge_mm.or(s.hinge_mm);
-        over!(s.tolerance_mm, self.tolerance_mm);
-        over!(s.tolerance_deg, self.tolerance_deg);
-        over!(s.reach_deg, self.reach_deg);
-        over!(s.max_bends, self.max_bends);
-        over!(s.noise_deg, self.noise_deg);
-        over!(s.measurements, self.measurements);
-        over!(s.runs, self.runs);
-        over!(s.seed, self.seed);
-        over!(s.scatter_pct, self.scatter_pct);
-        if let Some(v) = &self.strategies {
-            s.strategies = parse_list("strategies", v, |t| t.parse::<Strategy>())?;
-        }
-        if let Some(b) = &self.batch {
-            s.batch = b
-                .parse::<eval::Batch>()
-                .map_err(|e| BenchError::Input(format!("--batch: {e}")))?;
-        }
+    /// The file's `[plate]` with the given flags over it, checked.
+    fn settings(&self, cfg: &BenchConfig, m: &ArgMatches) -> Result<PlateSettings, BenchError> {
+        let s = layered(&cfg.plate, &self.settings, m, "plate")?;
         s.validate()?;
-        let curve = self
-            .curve
-            .clone()
-            .unwrap_or_else(|| cfg.plate.curve.clone());
-        Ok((s, curve))
+        Ok(s)
+    }
+
+    /// How the control model is fitted: these flags over the file's `[eval]`.
+    fn fit(&self, cfg: &BenchConfig) -> Result<EvalSettings, BenchError> {
+        let e = EvalSettings {
+            gp_restarts: self.gp_restarts.unwrap_or(cfg.eval.gp_restarts),
+            gp_seed: self.gp_seed.unwrap_or(cfg.eval.gp_seed),
+            gp: self.gp.unwrap_or(cfg.eval.gp),
+            inducing: self.inducing.unwrap_or(cfg.eval.inducing),
+            ..EvalSettings::default()
+        };
+        e.gp_fit()?;
+        Ok(e)
     }
 }
 
@@ -560,9 +294,9 @@ struct AllArgs {
     #[arg(long, short)]
     quiet: bool,
     #[command(flatten)]
-    cv: CvArgs,
+    cv: CvSettings,
     #[command(flatten)]
-    mpc: MpcArgs,
+    mpc: ControlSettings,
     /// Runs per noisy cell of the main job's reduced evaluation grid [default: 5].
     #[arg(long = "eval-runs")]
     eval_runs: Option<usize>,
@@ -578,7 +312,7 @@ enum Command {
         #[command(flatten)]
         data: DataArgs,
         #[command(flatten)]
-        cv: CvArgs,
+        cv: CvSettings,
         /// GP restarts per fit, as --restarts (the name `bench eval`, `bench plate` and `cell
         /// train` give it) [default: 20].
         #[arg(long = "gp-restarts", conflicts_with = "restarts")]
@@ -657,31 +391,37 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let matches = Cli::command().get_matches();
+    let cli = match Cli::from_arg_matches(&matches) {
+        Ok(c) => c,
+        Err(e) => e.exit(),
+    };
+    // The matches of the command that was run: a flag given there replaces the file's key.
+    let m = matches.subcommand().map_or(&matches, |(_, m)| m);
     let r = match cli.command {
-        None => run_all(&cli.all),
+        None => run_all(&cli.all, m),
         Some(Command::Cv {
             config,
             data,
-            mut cv,
+            cv,
             gp_restarts,
             json,
-        }) => {
-            if gp_restarts.is_some() {
-                cv.restarts = gp_restarts;
+        }) => config.load().and_then(|c| {
+            let mut s = layered(&c.cv, &cv, m, "cv")?;
+            if let Some(r) = gp_restarts {
+                s.restarts = r;
             }
-            config
-                .load()
-                .and_then(|c| run_cv(&c, &data, &cv, json.as_deref()))
-        }
+            run_cv(&c, &data, &s, json.as_deref())
+        }),
         Some(Command::Mpc {
             config,
             data,
             mpc,
             json,
-        }) => config
-            .load()
-            .and_then(|c| run_mpc(&c, &data, &mpc, json.as_deref())),
+        }) => config.load().and_then(|c| {
+            let s = mpc_settings(&c, &mpc.settings, m)?;
+            run_mpc(&c, &data, &s, mpc.controllers.as_deref(), json.as_deref())
+        }),
         Some(Command::Eval {
             config,
             data,
@@ -691,7 +431,8 @@ fn main() -> ExitCode {
             quiet,
         }) => config.load().and_then(|c| {
             let path = data.unwrap_or_else(|| c.data.clone());
-            run_eval(&c, &path, &eval, json.as_deref(), figures.as_deref(), quiet)
+            let s = eval.settings(&c, m)?;
+            run_eval(&path, &s, &eval, json.as_deref(), figures.as_deref(), quiet)
         }),
         Some(Command::Plate {
             config,
@@ -703,10 +444,12 @@ fn main() -> ExitCode {
             quiet,
         }) => config.load().and_then(|c| {
             let path = data.unwrap_or_else(|| c.data.clone());
+            let s = plate.settings(&c, m)?;
+            let fit = plate.fit(&c)?;
             run_plate(
-                &c,
                 &path,
-                &plate,
+                &s,
+                &fit,
                 &PlateOutputs {
                     json: json.as_deref(),
                     plan: plan.as_deref(),
@@ -736,14 +479,13 @@ fn print_cv(r: &cv::CvReport) {
 fn run_cv(
     cfg: &BenchConfig,
     d: &DataArgs,
-    a: &CvArgs,
+    s: &CvSettings,
     json: Option<&Path>,
 ) -> Result<(), BenchError> {
-    let s = a.settings(cfg);
     report::check_output_paths(json, None)?;
     let data = load_data(cfg, d)?;
     let h = cv_histories(&data, false);
-    let r = cv::run(&data.samples(), h.as_deref(), data.c, &s)?;
+    let r = cv::run(&data.samples(), h.as_deref(), data.c, s)?;
     let n_train = r
         .trials
         .first()
@@ -778,16 +520,16 @@ fn run_cv(
 fn run_mpc(
     cfg: &BenchConfig,
     d: &DataArgs,
-    a: &MpcArgs,
+    s: &ControlSettings,
+    controllers: Option<&[ControllerId]>,
     json: Option<&Path>,
 ) -> Result<(), BenchError> {
-    let s = a.settings(cfg)?;
     report::check_output_paths(json, None)?;
-    if let Some(ids) = &a.controllers {
-        return run_mpc_controllers(cfg, d, &s, ids, json);
+    if let Some(ids) = controllers {
+        return run_mpc_controllers(cfg, d, s, ids, json);
     }
     let data = load_data(cfg, d)?;
-    let (r, _) = control_study(&data, &s, false)?;
+    let (r, _) = control_study(&data, s, false)?;
     out!("{}", report::steps_table(&r));
     if let Some(h) = report::headline(&r) {
         outln!("{}", h.text);
@@ -807,17 +549,10 @@ fn run_mpc_controllers(
     cfg: &BenchConfig,
     d: &DataArgs,
     s: &ControlSettings,
-    ids: &str,
+    controllers: &[ControllerId],
     json: Option<&Path>,
 ) -> Result<(), BenchError> {
-    let controllers = ids
-        .split(',')
-        .map(|c| {
-            c.trim()
-                .parse::<ControllerId>()
-                .map_err(|e| BenchError::Input(format!("--controllers: {e}")))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let controllers = controllers.to_vec();
     let mut noise_deg = vec![s.noise_deg];
     if s.noise_deg != 0.0 {
         noise_deg.push(0.0);
@@ -858,15 +593,14 @@ fn run_mpc_controllers(
 }
 
 fn run_eval(
-    cfg: &BenchConfig,
     data_path: &Path,
+    s: &EvalSettings,
     a: &EvalArgs,
     json: Option<&Path>,
     figures: Option<&Path>,
     quiet: bool,
 ) -> Result<(), BenchError> {
-    let e = a.config(cfg)?;
-    let s = a.on_plant(e.settings()?)?;
+    let e = s;
     report::check_output_paths(json, figures)?;
     let data = data::load(data_path)?;
     say_assumed_c(&data);
@@ -920,7 +654,7 @@ fn run_eval(
             fit,
         )?);
     }
-    let mut r = eval_study(&data, &models_of(&data, gp, gph)?, &s, e.threads, quiet)?;
+    let mut r = eval_study(&data, &models_of(&data, gp, gph)?, s, e.threads, quiet)?;
     r.fidelity_data = fidelity;
     out!("{}", report::eval_markdown(&r));
     if let Some(dir) = figures {
@@ -941,29 +675,22 @@ struct PlateOutputs<'a> {
 }
 
 fn run_plate(
-    cfg: &BenchConfig,
     data_path: &Path,
-    a: &PlateArgs,
+    s: &PlateSettings,
+    e: &EvalSettings,
     out: &PlateOutputs<'_>,
     quiet: bool,
 ) -> Result<(), BenchError> {
-    let (s, curve) = a.settings(cfg)?;
     for p in [out.json, out.plan, out.figure].into_iter().flatten() {
         report::check_output_paths(Some(p), None)?;
     }
-    let curve = Curve::resolve(&curve)?;
+    let curve = Curve::resolve(&s.curve)?;
     // The plan (and the reach) is checked before the model is trained.
-    plate::plan(&curve, &s)?;
+    plate::plan(&curve, s)?;
     let data = data::load(data_path)?;
     say_assumed_c(&data);
-    let restarts = a.gp_restarts.unwrap_or(cfg.eval.gp_restarts);
-    let seed = a.gp_seed.unwrap_or(cfg.eval.gp_seed);
-    let fit = EvalConfig {
-        gp: a.gp.unwrap_or(cfg.eval.gp),
-        inducing: a.inducing.unwrap_or(cfg.eval.inducing),
-        ..EvalConfig::default()
-    }
-    .gp_fit()?;
+    let (restarts, seed) = (e.gp_restarts, e.gp_seed);
+    let fit = e.gp_fit()?;
     let gp = if s.controller.needs_gp() {
         log(
             quiet,
@@ -983,7 +710,7 @@ fn run_plate(
         None
     };
     let gph = history_gp_fit(&data, &[s.controller], restarts, seed, fit, quiet)?;
-    let r = plate_study(&data, &models_of(&data, gp, gph)?, &curve, &s, quiet)?;
+    let r = plate_study(&data, &models_of(&data, gp, gph)?, &curve, s, quiet)?;
     out!("{}", report::plate_table(&r));
     if let Some(p) = out.plan {
         report::write_atomic(p, r.plan_csv().as_bytes())?;
@@ -998,11 +725,11 @@ fn run_plate(
     Ok(())
 }
 
-fn run_all(a: &AllArgs) -> Result<(), BenchError> {
+fn run_all(a: &AllArgs, m: &ArgMatches) -> Result<(), BenchError> {
     let t0 = Instant::now();
     let cfg = a.config.load()?;
-    let cs = a.cv.settings(&cfg);
-    let ms = a.mpc.settings(&cfg)?;
+    let cs = layered(&cfg.cv, &a.cv, m, "cv")?;
+    let ms = mpc_settings(&cfg, &a.mpc, m)?;
     let out_dir = a.out.clone().unwrap_or_else(|| cfg.out.clone());
     let eval_runs = a.eval_runs.unwrap_or(cfg.main_eval_runs);
     let data = load_data(&cfg, &a.data)?;
@@ -1043,10 +770,10 @@ fn run_all(a: &AllArgs) -> Result<(), BenchError> {
     let ev = eval_study(&data, &models, &es, 0, a.quiet)?;
     let ps = PlateSettings {
         runs: cfg.main_plate_runs,
-        ..cfg.plate.settings()?
+        ..cfg.plate.clone()
     };
     ps.validate()?;
-    let curve = Curve::resolve(&cfg.plate.curve)?;
+    let curve = Curve::resolve(&ps.curve)?;
     let plate_r = plate_study(&data, &models, &curve, &ps, a.quiet)?;
     log(a.quiet, "timings");
     let episode_s = timing::median(

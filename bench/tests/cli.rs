@@ -442,7 +442,7 @@ fn bad_input_exits_2_with_a_named_flag() {
         (vec!["mpc", "--json", "no/such/dir/m.json"], "no/such/dir"),
         (
             vec!["mpc", "--controllers", "gp,pid"],
-            "--controllers: unknown controller 'pid'",
+            "'--controllers <CONTROLLERS>': unknown controller 'pid'",
         ),
         (vec!["cv", "--json", "no/such/dir/c.json"], "no/such/dir"),
         (vec!["eval", "--batches", "nominal,S-1O%"], "S-1O%"),

@@ -70,25 +70,33 @@ pub enum CellError {
     Internal(String),
 }
 
-/// `cell serve`'s settings (a TOML file with these keys, flags over it).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// `cell serve`'s settings: its flags and the keys of its TOML file (flags over the file).
+#[derive(Debug, Clone, PartialEq, clap::Args, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ServeConfig {
     /// Address to listen on (port 0: any free port, printed on start).
+    #[arg(long, default_value_t = ServeConfig::default().addr)]
     pub addr: String,
-    /// The journal.
+    /// The journal (SQLite).
+    #[arg(long, default_value_os_t = ServeConfig::default().db)]
     pub db: PathBuf,
     /// The file holding the bearer token (not readable by others).
+    #[arg(long = "token-file", default_value_os_t = ServeConfig::default().token_file)]
     pub token_file: PathBuf,
-    /// A trained model (`cell train` writes one); none: train from `data`.
+    /// A trained model (`cell train` writes one) [default: train on `data`].
+    #[arg(long)]
     pub model: Option<PathBuf>,
     /// The dataset the default model is trained on (`meta.json` beside it gives `c`).
+    #[arg(long, default_value_os_t = ServeConfig::default().data)]
     pub data: PathBuf,
     /// A folder of trained models (`cell train` writes them) that a session may name with
     /// `model: NAME.json`; none: a session may only use the served model.
+    #[arg(long = "models-dir")]
     pub models_dir: Option<PathBuf>,
     /// Serve the status page (`GET /`) without the token; refused unless `addr` is a
-    /// loopback address.
+    /// loopback address (otherwise the page asks for the token once and keeps a read-only
+    /// cookie).
+    #[arg(long = "public-status")]
     pub public_status: bool,
 }
 

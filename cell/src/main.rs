@@ -18,7 +18,7 @@ use std::time::Duration;
 use cell::drive::{self, DriveSettings};
 use cell::session::SessionSpec;
 use cell::{CellError, ServeConfig};
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 #[derive(Parser)]
 #[command(
@@ -36,31 +36,12 @@ struct Cli {
 enum Command {
     /// Serve the controller over HTTP/JSON, journaled in SQLite.
     Serve {
-        /// Settings file (TOML: addr, db, token_file, model, data, models_dir, public_status); flags override it.
+        /// Settings file (TOML: addr, db, token_file, model, data, models_dir, public_status);
+        /// flags given override it.
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Address to listen on [default: 127.0.0.1:8750].
-        #[arg(long)]
-        addr: Option<String>,
-        /// The journal [default: cell.sqlite].
-        #[arg(long)]
-        db: Option<PathBuf>,
-        /// The bearer token's file, not readable by others [default: TOKEN].
-        #[arg(long = "token-file")]
-        token_file: Option<PathBuf>,
-        /// A model `cell train` wrote [default: train on --data].
-        #[arg(long)]
-        model: Option<PathBuf>,
-        /// The dataset the default model is trained on [default: data/triplets.csv].
-        #[arg(long)]
-        data: Option<PathBuf>,
-        /// A folder of trained models a session may name (`"model": "NAME.json"`).
-        #[arg(long = "models-dir")]
-        models_dir: Option<PathBuf>,
-        /// Serve the status page without the token (loopback addresses only; otherwise the
-        /// page asks for the token once and keeps a read-only cookie).
-        #[arg(long = "public-status")]
-        public_status: bool,
+        #[command(flatten)]
+        serve: ServeConfig,
     },
     /// Train the default model (the main job's control GP) and save it.
     Train {
@@ -75,13 +56,13 @@ enum Command {
         history: bool,
         /// The GP: exact, sparse, or auto (exact up to 2,000 rows, sparse above; said on
         /// stderr).
-        #[arg(long, default_value = "exact")]
+        #[arg(long, default_value_t = mpc::GpKind::Exact)]
         gp: mpc::GpKind,
         /// Inducing inputs of the sparse GP.
-        #[arg(long, default_value_t = 128)]
+        #[arg(long, default_value_t = mpc::GpFit::default().inducing)]
         inducing: usize,
         /// Seeded restarts of the fit.
-        #[arg(long = "gp-restarts", default_value_t = 10)]
+        #[arg(long = "gp-restarts", default_value_t = mpc::GpEnhanced::DEFAULT_RESTARTS)]
         gp_restarts: usize,
     },
     /// A bounded load test of a running service: N robots for S seconds; prints requests/s
@@ -103,7 +84,7 @@ enum Command {
         #[arg(long, default_value = "gp-chance-online")]
         controller: String,
         /// Target angle, in deg.
-        #[arg(long = "target-deg", default_value_t = 20.0)]
+        #[arg(long = "target-deg", default_value_t = mpc::defaults::TARGET_DEG)]
         target_deg: f64,
         /// Each robot's wait between a decision and its next measurement (its bend), in ms
         /// (0: back to back).
@@ -129,7 +110,7 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         webbings: usize,
         /// Target angle, in deg.
-        #[arg(long = "target-deg", default_value_t = 20.0)]
+        #[arg(long = "target-deg", default_value_t = mpc::defaults::TARGET_DEG)]
         target_deg: f64,
         /// Controller id.
         #[arg(long, default_value = "gp-chance-online")]
@@ -138,7 +119,7 @@ enum Command {
         #[arg(long = "tolerance-deg", default_value_t = mpc::defaults::TOLERANCE_DEG)]
         tolerance_deg: f64,
         /// Most bends per webbing.
-        #[arg(long = "max-bends", default_value_t = 5)]
+        #[arg(long = "max-bends", default_value_t = mpc::defaults::MAX_BENDS)]
         max_bends: usize,
         /// Measurement noise sd, in deg.
         #[arg(long = "noise-deg", default_value_t = mpc::defaults::NOISE_DEG)]
@@ -152,41 +133,14 @@ enum Command {
     },
 }
 
-fn run(cli: Cli) -> Result<(), CellError> {
+fn run(cli: Cli, m: &clap::ArgMatches) -> Result<(), CellError> {
     match cli.command {
-        Command::Serve {
-            config,
-            addr,
-            db,
-            token_file,
-            model,
-            data,
-            models_dir,
-            public_status,
-        } => {
-            let mut c = match config {
+        Command::Serve { config, serve } => {
+            let file = match config {
                 Some(p) => ServeConfig::read(&p)?,
                 None => ServeConfig::default(),
             };
-            if let Some(v) = addr {
-                c.addr = v;
-            }
-            if let Some(v) = db {
-                c.db = v;
-            }
-            if let Some(v) = token_file {
-                c.token_file = v;
-            }
-            if model.is_some() {
-                c.model = model;
-            }
-            if let Some(v) = data {
-                c.data = v;
-            }
-            if models_dir.is_some() {
-                c.models_dir = models_dir;
-            }
-            c.public_status |= public_status;
+            let c = datagen::layers::over(&file, &serve, m, "serve").map_err(CellError::Io)?;
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .enable_all()
                 .build()
@@ -350,7 +304,14 @@ fn run(cli: Cli) -> Result<(), CellError> {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
+    let matches = Cli::command().get_matches();
+    let cli = match Cli::from_arg_matches(&matches) {
+        Ok(c) => c,
+        Err(e) => e.exit(),
+    };
+    // A flag given to the command that was run replaces its file's key.
+    let m = matches.subcommand().map_or(&matches, |(_, m)| m);
+    match run(cli, m) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("cell: error: {e}");

@@ -21,6 +21,7 @@ pub mod cli_out;
 pub mod dataset;
 pub mod generate;
 pub mod job;
+pub mod layers;
 pub mod plan;
 mod plant_args;
 pub mod slurm;

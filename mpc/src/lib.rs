@@ -85,6 +85,7 @@ pub use problem::{MpcProblem, Stopping, Tail};
 pub use secant::Secant;
 pub use select::{
     AnyController, Band, Choice, ControllerId, ControllerSpec, Learning, ModelKind, Models,
+    ProblemSettings,
 };
 pub use session::{Decided, DoneReason, Next, Policy, Session, Step};
 pub use solver::{SolveStatus, Solver, SolverSettings};

@@ -193,6 +193,12 @@ impl GpKind {
     }
 }
 
+impl std::fmt::Display for GpKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl std::str::FromStr for GpKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {

@@ -329,17 +329,31 @@ impl From<ControllerId> for String {
     }
 }
 
-/// A controller as a value: its id and the settings of the chance rules (the other rules
-/// ignore them), in files `{id = "gp-chance", chance = {epsilon = 0.05}}` (the chance
-/// settings' missing fields at their defaults) or just the id's string. Every caller that
-/// builds a controller ([`AnyController::new`], [`crate::Session::open`]) takes one; an id
-/// is a spec with the default settings.
+/// A controller as a value: its id, the settings of the chance rules and the eq.-7 problem's
+/// settings (each rule refuses the other's non-default settings), in files
+/// `{id = "gp-chance", chance = {epsilon = 0.05}}` or
+/// `{id = "gp-zero-qr1000", problem = {horizon = 4}}` (missing fields at their defaults) or
+/// just the id's string. Every caller that builds a controller ([`AnyController::new`],
+/// [`crate::Session::open`]) takes one; an id is a spec with the default settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ControllerSpec {
     /// The rule.
     pub id: ControllerId,
     /// The chance controllers' settings ([`ChanceSettings`]).
     pub chance: ChanceSettings,
+    /// The eq.-7 controllers' problem settings ([`ProblemSettings`]).
+    pub problem: ProblemSettings,
+}
+
+/// What an eq.-7 controller's problem takes beyond its id (which names the model, the tail,
+/// `Q/R` and the control horizon `M`): the prediction horizon and the solver.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProblemSettings {
+    /// Prediction horizon `P` (`M <= P <= 10`; `None`: `max(2, M)`, as [`mpc_problem`]).
+    pub horizon: Option<usize>,
+    /// The global solver's scan and refinement.
+    pub solver: SolverSettings,
 }
 
 /// A spec's table in a file.
@@ -349,16 +363,19 @@ struct SpecTable {
     id: ControllerId,
     #[serde(default)]
     chance: ChanceSettings,
+    #[serde(default)]
+    problem: ProblemSettings,
 }
 
 impl<'de> Deserialize<'de> for ControllerSpec {
-    /// The id's string, or a table `{id, chance}` (serde's messages name the bad field).
+    /// The id's string, or a table `{id, chance, problem}` (serde's messages name the bad
+    /// field).
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         struct Visitor;
         impl<'de> serde::de::Visitor<'de> for Visitor {
             type Value = ControllerSpec;
             fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-                f.write_str("a controller id, or a table {id, chance}")
+                f.write_str("a controller id, or a table {id, chance, problem}")
             }
             fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<ControllerSpec, E> {
                 v.parse::<ControllerId>().map(Into::into).map_err(E::custom)
@@ -371,6 +388,7 @@ impl<'de> Deserialize<'de> for ControllerSpec {
                 Ok(ControllerSpec {
                     id: t.id,
                     chance: t.chance,
+                    problem: t.problem,
                 })
             }
         }
@@ -383,14 +401,66 @@ impl From<ControllerId> for ControllerSpec {
         Self {
             id,
             chance: ChanceSettings::default(),
+            problem: ProblemSettings::default(),
         }
     }
 }
 
 impl ControllerSpec {
-    /// Checks the settings (the id is valid by construction).
+    /// Checks the settings (the id is valid by construction): the chance settings, and that
+    /// each part is left at its defaults by the rules that do not use it.
     pub fn validate(&self) -> Result<(), MpcError> {
-        self.chance.validate()
+        self.chance.validate()?;
+        let eq7 = matches!(
+            self.id,
+            ControllerId::Mpc { .. } | ControllerId::Paper { .. }
+        );
+        let chance = matches!(self.id, ControllerId::Chance { .. });
+        let unused = |part: &'static str, what: &str| {
+            Err(MpcError::Invalid {
+                field: part,
+                reason: format!("'{}' {what}; leave it out", self.id),
+            })
+        };
+        if !eq7 && self.problem != ProblemSettings::default() {
+            return unused("problem", "is not an eq.-7 MPC and has no problem settings");
+        }
+        if !chance && self.chance != ChanceSettings::default() {
+            return unused(
+                "chance",
+                "is not a chance controller and has no chance settings",
+            );
+        }
+        let s = &self.problem.solver;
+        if !(2..=1000).contains(&s.grid) {
+            return unused(
+                "problem.solver.grid",
+                &format!("needs 2..=1000, not {}", s.grid),
+            );
+        }
+        if !(s.tol_u.is_finite() && s.tol_u > 0.0 && s.tol_u < 1e-2) {
+            return unused(
+                "problem.solver.tol_u",
+                &format!("needs a value in (0, 0.01) rad, not {}", s.tol_u),
+            );
+        }
+        if !(1..=10_000).contains(&s.max_iter) {
+            return unused(
+                "problem.solver.max_iter",
+                &format!("needs 1..=10000, not {}", s.max_iter),
+            );
+        }
+        if let (Some(p), ControllerId::Mpc { m, .. }) = (self.problem.horizon, self.id) {
+            if !(m..=10).contains(&p) {
+                return unused(
+                    "problem.horizon",
+                    &format!(
+                        "has control horizon {m}: the prediction horizon needs {m}..=10, not {p}"
+                    ),
+                );
+            }
+        }
+        Ok(())
     }
 }
 
@@ -611,8 +681,13 @@ impl AnyController {
         models: &Models,
         lim: &Band,
     ) -> Result<Self, MpcError> {
-        let ControllerSpec { id, chance: cs } = spec.into();
-        cs.validate()?;
+        let spec = spec.into();
+        spec.validate()?;
+        let ControllerSpec {
+            id,
+            chance: cs,
+            problem: ps,
+        } = spec;
         let gp = |kind| {
             models
                 .gp_of(kind, id)
@@ -664,6 +739,7 @@ impl AnyController {
                             m: 1,
                         },
                         chance: cs,
+                        problem: ps,
                     },
                     models,
                     lim,
@@ -675,16 +751,15 @@ impl AnyController {
                 q_over_r,
                 m,
             } => {
-                let p = mpc_problem(lim.target, q_over_r, tail, m);
+                let mut p = mpc_problem(lim.target, q_over_r, tail, m);
+                if let Some(h) = ps.horizon {
+                    p.horizon = h;
+                }
                 match model {
-                    ModelKind::Gardiner => AnyController::Gardiner(Controller::new(
-                        models.gardiner,
-                        p,
-                        SolverSettings::default(),
-                    )?),
-                    kind => {
-                        AnyController::Gp(Controller::new(gp(kind)?, p, SolverSettings::default())?)
+                    ModelKind::Gardiner => {
+                        AnyController::Gardiner(Controller::new(models.gardiner, p, ps.solver)?)
                     }
+                    kind => AnyController::Gp(Controller::new(gp(kind)?, p, ps.solver)?),
                 }
             }
         })
@@ -726,6 +801,71 @@ mod tests {
         ] {
             assert!(bad.parse::<ControllerId>().is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn a_specs_problem_reaches_the_eq7_rule_and_is_refused_elsewhere() {
+        let models = Models::gardiner(Gardiner::new(0.024).unwrap());
+        let band = band_20();
+        let spec: ControllerSpec = serde_json::from_str(
+            r#"{"id": "gardiner-zero-qr10", "problem": {"horizon": 4, "solver": {"grid": 16}}}"#,
+        )
+        .unwrap();
+        assert_eq!(spec.problem.horizon, Some(4));
+        assert_eq!(spec.problem.solver.grid, 16);
+        assert_eq!(
+            spec.problem.solver.max_iter,
+            SolverSettings::default().max_iter
+        );
+        let AnyController::Gardiner(c) = AnyController::new(spec, &models, &band).unwrap() else {
+            panic!("gardiner-zero-qr10 is an eq.-7 MPC on Gardiner's model");
+        };
+        assert_eq!(c.problem().horizon, 4);
+        let id = |s: &str| ControllerId::from_str(s).unwrap();
+        let AnyController::Gardiner(d) =
+            AnyController::new(id("gardiner"), &models, &band).unwrap()
+        else {
+            panic!("gardiner is the paper's MPC");
+        };
+        assert_eq!(d.problem().horizon, 2);
+        for (bad, field) in [
+            (
+                r#"{"id": "gp-chance", "problem": {"horizon": 3}}"#,
+                "problem",
+            ),
+            (r#"{"id": "secant", "problem": {"horizon": 3}}"#, "problem"),
+            (
+                r#"{"id": "gardiner", "chance": {"epsilon": 0.2}}"#,
+                "chance",
+            ),
+            (
+                r#"{"id": "gardiner-zero-qr10-m3", "problem": {"horizon": 2}}"#,
+                "problem.horizon",
+            ),
+            (
+                r#"{"id": "gardiner", "problem": {"horizon": 11}}"#,
+                "problem.horizon",
+            ),
+            (
+                r#"{"id": "gardiner", "problem": {"solver": {"grid": 1}}}"#,
+                "problem.solver.grid",
+            ),
+            (
+                r#"{"id": "gardiner", "problem": {"solver": {"tol_u": 0}}}"#,
+                "problem.solver.tol_u",
+            ),
+        ] {
+            let spec: ControllerSpec = serde_json::from_str(bad).unwrap();
+            let e = AnyController::new(spec, &models, &band).err().unwrap();
+            assert!(
+                matches!(&e, MpcError::Invalid { field: f, .. } if *f == field),
+                "{bad}: {e}"
+            );
+        }
+        let e = serde_json::from_str::<ControllerSpec>(r#"{"id": "gp", "problem": {"horizn": 3}}"#)
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains("horizn"), "{e}");
     }
 
     #[test]

@@ -51,8 +51,9 @@ use crate::model::SpringbackModel;
 use crate::problem::{MpcProblem, Tail, MAX_CONTROL_HORIZON};
 use crate::MpcError;
 
-/// Solver settings.
+/// Solver settings; in files, a missing field takes its default.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SolverSettings {
     /// Grid intervals per input over the input box (the scan that makes the solver global).
     pub grid: usize,

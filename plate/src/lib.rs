@@ -106,49 +106,99 @@ impl FromStr for Strategy {
     }
 }
 
-/// Settings of a plate study.
-#[derive(Debug, Clone, PartialEq)]
+/// Settings of a plate study (`bench plate`'s flags and the `[plate]` section of its file).
+#[derive(Debug, Clone, PartialEq, clap::Args, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PlateSettings {
-    /// Eyelets (`None`: as many as the curve holds).
+    /// The target curve: a CSV with the header `x_mm,y_mm`, or a built-in: arc, mandible,
+    /// s-curve (a file of such a name: write ./NAME).
+    #[arg(long, default_value = DEFAULT_CURVE)]
+    pub curve: String,
+    /// The controller of every webbing, as `bench eval` names them.
+    #[arg(long, default_value_t = PlateSettings::default().controller)]
+    pub controller: ControllerId,
+    /// Eyelets [default: as many as the curve holds; 0 in a file].
+    #[arg(long)]
+    #[serde(with = "zero_is_none")]
     pub eyelets: Option<usize>,
-    /// Pitch \[mm\].
+    /// Eyelet centre to centre on the flat plate, in mm.
+    #[arg(long = "pitch-mm", default_value_t = PlateSettings::default().pitch_mm)]
     pub pitch_mm: f64,
-    /// Eyelet centre to hinge \[mm\] (`None`: half the pitch).
+    /// Eyelet centre to the webbing's hinge, in mm, at most half the pitch [default: half the
+    /// pitch; 0 in a file].
+    #[arg(long = "hinge-mm")]
+    #[serde(with = "zero_is_none")]
     pub hinge_mm: Option<f64>,
-    /// Eyelet tolerance of the re-targeting strategies \[mm\].
+    /// Eyelet tolerance of the re-targeting strategies, in mm: each webbing's band is it
+    /// over the hinge's lever.
+    #[arg(long = "tolerance-mm", default_value_t = PlateSettings::default().tolerance_mm)]
     pub tolerance_mm: f64,
-    /// Single-webbing band of `fixed` \[deg\].
+    /// Single-webbing band of the `fixed` strategy, in deg.
+    #[arg(long = "tolerance-deg", default_value_t = PlateSettings::default().tolerance_deg)]
     pub tolerance_deg: f64,
-    /// Largest target angle \[deg\] (the controllers' model covers loaded angles up to the
-    /// training data's).
+    /// Largest target angle of a webbing, in deg (the controllers' model covers loaded
+    /// angles up to the training data's).
+    #[arg(long = "reach-deg", default_value_t = PlateSettings::default().reach_deg)]
     pub reach_deg: f64,
     /// Most bends per webbing.
+    #[arg(long = "max-bends", default_value_t = PlateSettings::default().max_bends)]
     pub max_bends: usize,
-    /// Measurement noise sd \[deg\].
+    /// Measurement noise sd, in deg.
+    #[arg(long = "noise-deg", default_value_t = PlateSettings::default().noise_deg)]
     pub noise_deg: f64,
     /// Measurements of a finished webbing averaged for the re-targeting: the controller's
     /// last and `measurements - 1` more of the unmoved webbing (independent noise draws,
     /// as the noise model has them; a real camera's repeated images share its calibration
     /// error, which averaging does not remove).
+    #[arg(long, default_value_t = PlateSettings::default().measurements)]
     pub measurements: usize,
     /// Plates bent per strategy (noise seeds).
+    #[arg(long, default_value_t = PlateSettings::default().runs)]
     pub runs: usize,
     /// Seed of the noise streams and the per-webbing scatter.
+    #[arg(long, default_value_t = PlateSettings::default().seed)]
     pub seed: u64,
-    /// The controller of every webbing.
-    pub controller: ControllerId,
-    /// Strategies compared.
+    /// Strategies, comma separated: retarget, fixed, reversed.
+    #[arg(long, value_delimiter = ',', default_values_t = PlateSettings::default().strategies)]
     pub strategies: Vec<Strategy>,
-    /// The plate's material batch against the nominal plant the model was trained on.
+    /// The plate's material batch against the nominal plant the model was trained on, as
+    /// `bench eval` names them.
+    #[arg(long, default_value_t = PlateSettings::default().batch)]
     pub batch: Batch,
     /// Per-webbing scatter of the yield stress, sd in % of it (0: every webbing alike);
     /// draws are clamped to 3 sd.
+    #[arg(long = "scatter-pct", default_value_t = PlateSettings::default().scatter_pct)]
     pub scatter_pct: f64,
+}
+
+/// An optional count or length written as 0 in a file when it is absent.
+mod zero_is_none {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    /// A value that has a zero (`0`, `0.0`).
+    pub trait Zero: Copy + PartialEq + Default {}
+    impl Zero for usize {}
+    impl Zero for f64 {}
+
+    pub fn serialize<T: Zero + Serialize, S: Serializer>(
+        v: &Option<T>,
+        s: S,
+    ) -> Result<S::Ok, S::Error> {
+        v.unwrap_or_default().serialize(s)
+    }
+
+    pub fn deserialize<'de, T: Zero + Deserialize<'de>, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<Option<T>, D::Error> {
+        let v = T::deserialize(d)?;
+        Ok((v != T::default()).then_some(v))
+    }
 }
 
 impl Default for PlateSettings {
     fn default() -> Self {
         Self {
+            curve: DEFAULT_CURVE.to_string(),
             eyelets: None,
             pitch_mm: 8.0,
             hinge_mm: None,

@@ -20,8 +20,9 @@ use crate::PlateError;
 pub const INTERPOLATION_LIMIT_DEG: f64 = 30.0;
 
 /// A blind plant batch: how the cell's plant differs from the nominal one the model was
-/// trained on.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// trained on. In flags and files, its name (`nominal`, `S-10%`, ...).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "String", into = "String")]
 pub enum Batch {
     /// The nominal webbing.
     Nominal,
@@ -100,6 +101,19 @@ impl fmt::Display for Batch {
             Batch::FineMesh => write!(f, "fine-mesh"),
             Batch::FreeGripper => write!(f, "free-gripper"),
         }
+    }
+}
+
+impl TryFrom<String> for Batch {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<Batch> for String {
+    fn from(b: Batch) -> String {
+        b.to_string()
     }
 }
 

@@ -1,0 +1,121 @@
+//! One settings struct per command, read from defaults, a file and the flags.
+//!
+//! A command's settings are one struct that derives both `clap::Args` (the flags, their help
+//! and their defaults, taken from the struct's `Default`) and serde (its section of the TOML
+//! file). The layers are merged by [`over`]: start from the file's section (itself the
+//! defaults with the file's keys over them), then every flag **given on the command line**
+//! replaces its key. A flag is matched to its key by its clap id, which is the field's name
+//! (`#[arg(id = "cv.seed")]` keeps two flattened `seed` fields apart: the key is the part
+//! after the last `.`).
+
+use clap::parser::ValueSource;
+use clap::ArgMatches;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+/// `file` with the value of every field of `flags` whose flag was given on the command line
+/// (`matches`: the matches of the command that flattened the settings): defaults < file <
+/// flags. `section` names the settings in an error (`[eval]`).
+pub fn over<T: Serialize + DeserializeOwned>(
+    file: &T,
+    flags: &T,
+    matches: &ArgMatches,
+    section: &str,
+) -> Result<T, String> {
+    let table = |v: &T| match toml::Value::try_from(v) {
+        Ok(toml::Value::Table(t)) => Ok(t),
+        Ok(_) => Err(format!("[{section}]: the settings are not a table")),
+        Err(e) => Err(format!("[{section}]: {e}")),
+    };
+    let mut merged = table(file)?;
+    let given = table(flags)?;
+    for id in matches.ids() {
+        if matches.value_source(id.as_str()) != Some(ValueSource::CommandLine) {
+            continue;
+        }
+        let key = id.as_str().rsplit('.').next().unwrap_or(id.as_str());
+        // A flag of another struct flattened beside this one has no key here.
+        if let Some(v) = given.get(key) {
+            merged.insert(key.to_string(), v.clone());
+        }
+    }
+    toml::Value::Table(merged)
+        .try_into()
+        .map_err(|e: toml::de::Error| format!("[{section}]: {}", e.message()))
+}
+
+/// Whether the flag `id` was given on the command line (not taken from its default).
+pub fn given(matches: &ArgMatches, id: &str) -> bool {
+    matches
+        .try_get_raw(id)
+        .is_ok_and(|_| matches.value_source(id) == Some(ValueSource::CommandLine))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::{Args, FromArgMatches};
+    use serde::Deserialize;
+
+    #[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
+    #[serde(default, deny_unknown_fields)]
+    struct S {
+        /// A number.
+        #[arg(long, default_value_t = S::default().a)]
+        a: f64,
+        /// A list.
+        #[arg(long, value_delimiter = ',', default_values_t = S::default().b)]
+        b: Vec<u32>,
+        /// Optional.
+        #[arg(long)]
+        c: Option<usize>,
+        /// A seed kept apart from another struct's.
+        #[arg(id = "s.seed", long = "s-seed", default_value_t = S::default().seed)]
+        seed: u64,
+    }
+
+    impl Default for S {
+        fn default() -> Self {
+            Self {
+                a: 1.5,
+                b: vec![1, 2],
+                c: None,
+                seed: 7,
+            }
+        }
+    }
+
+    fn run(file: &str, argv: &[&str]) -> Result<S, String> {
+        let cmd = S::augment_args(clap::Command::new("t"));
+        let m = cmd
+            .try_get_matches_from(std::iter::once("t").chain(argv.iter().copied()))
+            .map_err(|e| e.to_string())?;
+        let flags = S::from_arg_matches(&m).map_err(|e| e.to_string())?;
+        let base: S = toml::from_str(file).map_err(|e| e.to_string())?;
+        over(&base, &flags, &m, "s")
+    }
+
+    #[test]
+    fn defaults_then_the_file_then_the_flags() {
+        assert_eq!(run("", &[]).unwrap(), S::default());
+        let f = run("a = 3.0\nb = [9]\nc = 4\nseed = 1\n", &[]).unwrap();
+        assert_eq!((f.a, f.b.clone(), f.c, f.seed), (3.0, vec![9], Some(4), 1));
+        // A flag given with the default's value still replaces the file's.
+        let g = run(
+            "a = 3.0\nb = [9]\nseed = 1\n",
+            &["--a", "1.5", "--b", "5,6", "--s-seed", "2"],
+        )
+        .unwrap();
+        assert_eq!((g.a, g.b, g.c, g.seed), (1.5, vec![5, 6], None, 2));
+        let h = run("c = 4\n", &["--c", "8"]).unwrap();
+        assert_eq!(h.c, Some(8));
+    }
+
+    #[test]
+    fn a_bad_flag_or_key_is_named() {
+        let e = run("", &["--a", "x"]).unwrap_err();
+        assert!(e.contains("--a"), "{e}");
+        let e = run("d = 1\n", &[]).unwrap_err();
+        assert!(e.contains('d'), "{e}");
+    }
+}

@@ -81,6 +81,26 @@ impl BenchConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::{Args, FromArgMatches};
+
+    /// `T` parsed from no flags: the defaults the help shows.
+    fn from_no_flags<T: Args + FromArgMatches>() -> T {
+        let m = T::augment_args(clap::Command::new("t"))
+            .try_get_matches_from(["t"])
+            .unwrap();
+        T::from_arg_matches(&m).unwrap()
+    }
+
+    #[test]
+    fn the_flags_defaults_are_the_settings_defaults() {
+        assert_eq!(from_no_flags::<CvSettings>(), CvSettings::default());
+        assert_eq!(
+            from_no_flags::<ControlSettings>(),
+            ControlSettings::default()
+        );
+        assert_eq!(from_no_flags::<EvalSettings>(), EvalSettings::default());
+        assert_eq!(from_no_flags::<PlateSettings>(), PlateSettings::default());
+    }
 
     #[test]
     fn the_printed_config_reads_back_and_a_partial_one_keeps_the_defaults() {

@@ -10,6 +10,7 @@
 
 use std::path::PathBuf;
 
+pub mod commands;
 pub mod config;
 pub mod control;
 pub mod cv;

@@ -319,3 +319,36 @@ fn main() -> ExitCode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_flags_are_consistent_and_serves_defaults_are_its_settings() {
+        Cli::command().debug_assert();
+        let m = Cli::command()
+            .try_get_matches_from(["cell", "serve"])
+            .unwrap();
+        let Command::Serve { serve, .. } = Cli::from_arg_matches(&m).unwrap().command else {
+            panic!("serve parses as Serve");
+        };
+        assert_eq!(serve, ServeConfig::default());
+        // A flag given replaces the file's key; the others keep the file's.
+        let file = ServeConfig {
+            db: "journal.sqlite".into(),
+            addr: "127.0.0.1:9000".into(),
+            ..ServeConfig::default()
+        };
+        let m = Cli::command()
+            .try_get_matches_from(["cell", "serve", "--addr", "127.0.0.1:8750"])
+            .unwrap();
+        let Command::Serve { serve, .. } = Cli::from_arg_matches(&m).unwrap().command else {
+            panic!("serve parses as Serve");
+        };
+        let sub = m.subcommand_matches("serve").unwrap();
+        let c = datagen::layers::over(&file, &serve, sub, "serve").unwrap();
+        assert_eq!(c.addr, "127.0.0.1:8750");
+        assert_eq!(c.db, std::path::PathBuf::from("journal.sqlite"));
+    }
+}

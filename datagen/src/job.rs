@@ -22,27 +22,38 @@ pub const DEFAULT_SAMPLES: usize = 238;
 
 /// Every setting of a dataset run: the TOML file of `--config` (unknown keys are an error) and
 /// what `datagen print-config` writes. Plan angles are in degrees, the plant in SI units.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The flags are the top-level keys' (the plant's and the backend's flags, in the user's
+/// units, are [`crate::PlantArgs`] and [`crate::BackendArgs`]).
+#[derive(Debug, Clone, PartialEq, clap::Args, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GenerateConfig {
     /// Output folder.
+    #[arg(long, default_value_os_t = GenerateConfig::default().out)]
     pub out: PathBuf,
     /// Number of triplets.
+    #[arg(long, default_value_t = GenerateConfig::default().samples)]
     pub samples: usize,
     /// Master seed; sequence `i` is drawn from stream `i` of ChaCha8 seeded with it.
+    #[arg(long, default_value_t = GenerateConfig::default().seed)]
     pub seed: u64,
     /// Worker threads; 0 means all cores.
+    #[arg(long, default_value_t = GenerateConfig::default().threads)]
     pub threads: usize,
     /// The sampling plan.
+    #[arg(skip)]
     pub plan: SamplingPlan,
     /// The plant.
+    #[arg(skip)]
     pub plant: PlantConfig,
     /// Which model bends it (`beam`, the default, or `solid`).
+    #[arg(skip)]
     pub backend: Backend,
     /// The CalculiX solid's settings (used with `backend = "solid"`).
+    #[arg(skip)]
     pub solid: SolidSettings,
-    /// Also write the history column `loaded_max_k_rad` (each webbing's largest loaded angle
-    /// before the bend; [`crate::dataset::add_history`]).
+    /// Also write the history column `loaded_max_k_rad`: each webbing's largest loaded angle
+    /// before the bend (the 5-column file stays the default; [`crate::dataset::add_history`]).
+    #[arg(long = "history-column")]
     pub history_column: bool,
 }
 

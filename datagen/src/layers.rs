@@ -16,7 +16,7 @@ use serde::Serialize;
 /// `file` with the value of every field of `flags` whose flag was given on the command line
 /// (`matches`: the matches of the command that flattened the settings): defaults < file <
 /// flags. `section` names the settings in an error (`[eval]`).
-pub fn over<T: Serialize + DeserializeOwned>(
+pub fn over<T: Serialize + DeserializeOwned + clap::Args>(
     file: &T,
     flags: &T,
     matches: &ArgMatches,
@@ -29,12 +29,16 @@ pub fn over<T: Serialize + DeserializeOwned>(
     };
     let mut merged = table(file)?;
     let given = table(flags)?;
-    for id in matches.ids() {
-        if matches.value_source(id.as_str()) != Some(ValueSource::CommandLine) {
+    // Only `T`'s own flags: another struct flattened beside it may reuse a key's name.
+    let own = T::augment_args(clap::Command::new("settings"));
+    for arg in own.get_arguments() {
+        let id = arg.get_id();
+        if matches.try_get_raw(id.as_str()).is_err()
+            || matches.value_source(id.as_str()) != Some(ValueSource::CommandLine)
+        {
             continue;
         }
         let key = id.as_str().rsplit('.').next().unwrap_or(id.as_str());
-        // A flag of another struct flattened beside this one has no key here.
         if let Some(v) = given.get(key) {
             merged.insert(key.to_string(), v.clone());
         }

@@ -19,7 +19,7 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Args, Parser, Subcommand};
+use clap::{ArgMatches, Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 use datagen::generate::{self, GenerateConfig, Progress, Shard};
 use datagen::{dataset, parse_inputs_deg, run_sequence_on, BackendArgs, DatagenError, PlantArgs};
 
@@ -52,20 +52,10 @@ struct Cli {
     generate: GenerateArgs,
 }
 
-#[derive(Args, Debug, Clone, Default)]
+#[derive(Args, Debug, Clone)]
 struct GenerateArgs {
-    /// Output folder [default: data].
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Number of triplets [default: 238].
-    #[arg(long)]
-    samples: Option<usize>,
-    /// Master seed [default: 2024].
-    #[arg(long)]
-    seed: Option<u64>,
-    /// Worker threads; 0 = all cores [default: 0].
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    settings: GenerateConfig,
     /// TOML file with every setting (see `datagen print-config`); flags override it.
     #[arg(long)]
     config: Option<PathBuf>,
@@ -76,10 +66,6 @@ struct GenerateArgs {
     /// (default: a quarter of the run's sequences).
     #[arg(long)]
     max_lost: Option<usize>,
-    /// Also write the history column `loaded_max_k_rad`: each webbing's largest loaded angle
-    /// before the bend (the 5-column file stays the default).
-    #[arg(long)]
-    history_column: bool,
     /// No progress output.
     #[arg(long, short)]
     quiet: bool,
@@ -155,8 +141,14 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    match run(cli) {
+    let matches = Cli::command().get_matches();
+    let cli = match Cli::from_arg_matches(&matches) {
+        Ok(c) => c,
+        Err(e) => e.exit(),
+    };
+    // The matches of the command that was run: a flag given there replaces the file's key.
+    let m = matches.subcommand().map_or(&matches, |(_, m)| m);
+    match run(cli, m) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("datagen: error: {e}");
@@ -165,39 +157,30 @@ fn main() -> ExitCode {
     }
 }
 
-/// Defaults, then the config file, then the flags.
-fn settings(a: &GenerateArgs) -> Result<GenerateConfig, DatagenError> {
-    let mut cfg = match &a.config {
+/// Defaults, then the config file, then the flags given (`m`: the command's matches).
+fn settings(a: &GenerateArgs, m: &ArgMatches) -> Result<GenerateConfig, DatagenError> {
+    let file = match &a.config {
         Some(path) => GenerateConfig::read(path)?,
         None => GenerateConfig::default(),
     };
-    if let Some(v) = &a.out {
-        cfg.out = v.clone();
-    }
-    if let Some(v) = a.samples {
-        cfg.samples = v;
-    }
-    if let Some(v) = a.seed {
-        cfg.seed = v;
-    }
-    if let Some(v) = a.threads {
-        cfg.threads = v;
-    }
-    if a.history_column {
-        cfg.history_column = true;
-    }
+    let mut cfg = datagen::layers::over(&file, &a.settings, m, "generate").map_err(|reason| {
+        DatagenError::ConfigFile {
+            path: a.config.clone().unwrap_or_default(),
+            reason,
+        }
+    })?;
     cfg.plant = a.plant.apply(cfg.plant)?;
     (cfg.backend, cfg.solid) = a.backend.apply(cfg.backend, cfg.solid)?;
     cfg.validate()?;
     Ok(cfg)
 }
 
-fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
+fn run(cli: Cli, m: &ArgMatches) -> Result<(), Box<dyn std::error::Error>> {
     match cli.command {
-        None => generate_cmd(&cli.generate),
-        Some(Command::Generate(a)) => generate_cmd(&a),
+        None => generate_cmd(&cli.generate, m),
+        Some(Command::Generate(a)) => generate_cmd(&a, m),
         Some(Command::PrintConfig(a)) => {
-            out!("{}", settings(&a)?.to_toml());
+            out!("{}", settings(&a, m)?.to_toml());
             Ok(())
         }
         Some(Command::Merge { dirs, out }) => {
@@ -244,8 +227,8 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         }) => {
             for (given, flag) in [
                 (generate.shard.is_some(), "shard"),
-                (generate.out.is_some(), "out"),
-                (generate.threads.is_some(), "threads"),
+                (datagen::layers::given(m, "out"), "out"),
+                (datagen::layers::given(m, "threads"), "threads"),
             ] {
                 if given {
                     return Err(DatagenError::Flag {
@@ -255,7 +238,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                     .into());
                 }
             }
-            let cfg = settings(&generate)?;
+            let cfg = settings(&generate, m)?;
             let datagen = match datagen_bin {
                 Some(p) => p,
                 None => std::env::current_exe().map_err(|e| DatagenError::Io {
@@ -321,8 +304,8 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     }
 }
 
-fn generate_cmd(a: &GenerateArgs) -> Result<(), Box<dyn std::error::Error>> {
-    let cfg = settings(a)?;
+fn generate_cmd(a: &GenerateArgs, m: &ArgMatches) -> Result<(), Box<dyn std::error::Error>> {
+    let cfg = settings(a, m)?;
     let shard: Option<Shard> = a.shard.as_deref().map(str::parse).transpose()?;
     generate::check_size(&cfg, shard)?;
     let claim = dataset::OutputClaim::take(&cfg.out)?;
@@ -451,4 +434,21 @@ fn print_summary(ds: &dataset::Dataset) {
         s.gardiner_rms_rad,
         s.gardiner_rms_rad.to_degrees()
     );
+}
+
+#[cfg(test)]
+mod cli_tests {
+    use super::*;
+
+    #[test]
+    fn the_flags_are_consistent_and_their_defaults_are_the_settings() {
+        Cli::command().debug_assert();
+        let m = Cli::command().try_get_matches_from(["datagen"]).unwrap();
+        let cli = Cli::from_arg_matches(&m).unwrap();
+        assert_eq!(cli.generate.settings, GenerateConfig::default());
+        assert_eq!(
+            settings(&cli.generate, &m).unwrap(),
+            GenerateConfig::default()
+        );
+    }
 }

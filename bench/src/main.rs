@@ -11,7 +11,7 @@
 use std::process::ExitCode;
 
 use bench::commands::{self, all::MainJob, ConfigArg};
-use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
 #[command(
@@ -54,13 +54,9 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let matches = Cli::command().get_matches();
-    let cli = match Cli::from_arg_matches(&matches) {
-        Ok(c) => c,
-        Err(e) => e.exit(),
-    };
     // The matches of the command that was run: a flag given there replaces the file's key.
-    let m = matches.subcommand().map_or(&matches, |(_, m)| m);
+    let (cli, m) = datagen::layers::parse::<Cli>();
+    let m = &m;
     let r = match cli.command {
         None => cli.all.run(m),
         Some(Command::Cv(c)) => c.run(m),
@@ -81,6 +77,7 @@ fn main() -> ExitCode {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::CommandFactory;
 
     #[test]
     fn the_flags_are_consistent() {

@@ -18,7 +18,7 @@ use std::time::Duration;
 use cell::drive::{self, DriveSettings};
 use cell::session::SessionSpec;
 use cell::{CellError, ServeConfig};
-use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
 #[command(
@@ -304,13 +304,9 @@ fn run(cli: Cli, m: &clap::ArgMatches) -> Result<(), CellError> {
 }
 
 fn main() -> ExitCode {
-    let matches = Cli::command().get_matches();
-    let cli = match Cli::from_arg_matches(&matches) {
-        Ok(c) => c,
-        Err(e) => e.exit(),
-    };
-    // A flag given to the command that was run replaces its file's key.
-    let m = matches.subcommand().map_or(&matches, |(_, m)| m);
+    // The matches of the command that was run: a flag given there replaces the file's key.
+    let (cli, m) = datagen::layers::parse::<Cli>();
+    let m = &m;
     match run(cli, m) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -323,6 +319,7 @@ fn main() -> ExitCode {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::{CommandFactory, FromArgMatches};
 
     #[test]
     fn the_flags_are_consistent_and_serves_defaults_are_its_settings() {

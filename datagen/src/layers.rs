@@ -48,6 +48,18 @@ pub fn over<T: Serialize + DeserializeOwned + clap::Args>(
         .map_err(|e: toml::de::Error| format!("[{section}]: {}", e.message()))
 }
 
+/// Parses the command line into `P` (bad flags exit with clap's message, code 2), with the
+/// matches of the subcommand that was run (the top level's without one): what [`over`] and
+/// [`given`] read to tell the flags given from their defaults.
+pub fn parse<P: clap::Parser>() -> (P, ArgMatches) {
+    let matches = P::command().get_matches();
+    let cli = P::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    let run = matches
+        .subcommand()
+        .map_or_else(|| matches.clone(), |(_, m)| m.clone());
+    (cli, run)
+}
+
 /// Whether the flag `id` was given on the command line (not taken from its default).
 pub fn given(matches: &ArgMatches, id: &str) -> bool {
     matches

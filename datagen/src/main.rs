@@ -19,7 +19,7 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{ArgMatches, Args, CommandFactory, FromArgMatches, Parser, Subcommand};
+use clap::{ArgMatches, Args, Parser, Subcommand};
 use datagen::generate::{self, GenerateConfig, Progress, Shard};
 use datagen::{dataset, parse_inputs_deg, run_sequence_on, BackendArgs, DatagenError, PlantArgs};
 
@@ -141,13 +141,9 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let matches = Cli::command().get_matches();
-    let cli = match Cli::from_arg_matches(&matches) {
-        Ok(c) => c,
-        Err(e) => e.exit(),
-    };
     // The matches of the command that was run: a flag given there replaces the file's key.
-    let m = matches.subcommand().map_or(&matches, |(_, m)| m);
+    let (cli, m) = datagen::layers::parse::<Cli>();
+    let m = &m;
     match run(cli, m) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -439,6 +435,7 @@ fn print_summary(ds: &dataset::Dataset) {
 #[cfg(test)]
 mod cli_tests {
     use super::*;
+    use clap::{CommandFactory, FromArgMatches};
 
     #[test]
     fn the_flags_are_consistent_and_their_defaults_are_the_settings() {

@@ -76,11 +76,14 @@ pub struct ControlSettings {
     #[arg(long = "control-horizon", default_value_t = ControlSettings::default().control_horizon)]
     pub control_horizon: usize,
     /// GP restarts of the control model's fit (trained on the whole dataset).
-    #[arg(id = "mpc.restarts", long = "gp-restarts", default_value_t = ControlSettings::default().restarts)]
+    #[arg(id = "mpc:restarts", long = "gp-restarts", default_value_t = ControlSettings::default().restarts)]
     pub restarts: usize,
     /// Seed of that fit.
     #[arg(long = "gp-seed", default_value_t = ControlSettings::default().gp_seed)]
     pub gp_seed: u64,
+    /// The chance controllers' risk (`[mpc.chance]` in a file).
+    #[command(flatten)]
+    pub chance: mpc::Risk,
 }
 
 impl Default for ControlSettings {
@@ -104,6 +107,7 @@ impl Default for ControlSettings {
             control_horizon: p.control_horizon,
             restarts: GpEnhanced::DEFAULT_RESTARTS,
             gp_seed: GpEnhanced::DEFAULT_SEED,
+            chance: mpc::Risk::default(),
         }
     }
 }
@@ -136,6 +140,7 @@ impl ControlSettings {
 
     /// Checks the settings before any work.
     pub fn validate(&self) -> Result<(), BenchError> {
+        self.chance.validate().map_err(BenchError::Input)?;
         if self.models.is_empty() || self.tails.is_empty() || self.q_over_r.is_empty() {
             return Err(BenchError::Input(
                 "--model, --tail and --qr each need at least one value".into(),

@@ -23,7 +23,7 @@ pub struct CvSettings {
     #[arg(long, default_value_t = CvSettings::default().folds)]
     pub folds: usize,
     /// Seed of the splits (and, offset by the split index, of the GP restarts).
-    #[arg(id = "cv.seed", long = "cv-seed", default_value_t = CvSettings::default().seed)]
+    #[arg(id = "cv:seed", long = "cv-seed", default_value_t = CvSettings::default().seed)]
     pub seed: u64,
     /// GP restarts per fit.
     #[arg(long, default_value_t = CvSettings::default().restarts)]

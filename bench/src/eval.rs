@@ -234,6 +234,9 @@ pub struct EvalSettings {
     #[arg(skip)]
     #[serde(skip)]
     pub solid: SolidSettings,
+    /// The chance controllers' risk (`[eval.chance]` in a file).
+    #[command(flatten)]
+    pub chance: mpc::Risk,
 }
 
 pub use datagen::job::MAX_THREADS;
@@ -258,6 +261,7 @@ impl Default for EvalSettings {
             threads: 0,
             backend: Backend::Beam,
             solid: SolidSettings::default(),
+            chance: mpc::Risk::default(),
         }
     }
 }
@@ -318,6 +322,7 @@ impl EvalSettings {
     /// Checks the settings before any work; messages name the flag and quote the value.
     pub fn validate(&self) -> Result<(), BenchError> {
         let bad = |m: String| Err(BenchError::Input(m));
+        self.chance.validate().map_err(BenchError::Input)?;
         if self.threads > MAX_THREADS {
             return bad(format!(
                 "--threads: {} is above the maximum {MAX_THREADS}",
@@ -476,6 +481,9 @@ pub struct EvalReport {
     /// controllers' model learned, and its rows (`bench eval --fidelity-data`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fidelity_data: Option<(String, usize)>,
+    /// The chance controllers' risk in force.
+    #[serde(default)]
+    pub chance: mpc::Risk,
     /// Wall time \[s\].
     pub wall_s: f64,
 }
@@ -675,9 +683,10 @@ pub fn run(
             // goes on to the next; each webbing has its own history.
             let mut session: Option<Session<AnyController>> = None;
             for &seed in &j.seeds {
+                let spec = s.chance.spec(j.controller)?;
                 let mut s = match session.take() {
-                    Some(s) => s.next_webbing(j.controller, models, lim, loaded_max)?,
-                    None => Session::open(j.controller, models, lim, loaded_max)?,
+                    Some(s) => s.next_webbing(spec, models, lim, loaded_max)?,
+                    None => Session::open(spec, models, lim, loaded_max)?,
                 };
                 out.push(run_closed_loop(
                     &mut s,
@@ -715,6 +724,7 @@ pub fn run(
         backend: s.backend,
         solid_mesh: (s.backend == Backend::Solid).then(|| s.solid.mesh.to_string()),
         fidelity_data: None,
+        chance: s.chance,
         wall_s: t0.elapsed().as_secs_f64(),
     })
 }

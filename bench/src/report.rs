@@ -975,12 +975,12 @@ pub fn write_eval_files(
         .map_err(|err| BenchError::Io(dir.to_path_buf(), err.to_string()))?;
     let mut files = Vec::new();
     let mut s = String::from(
-        "controller,batch,target_deg,start,noise_deg,extrapolation,start_deg,runs,overbent,overbent_lo,overbent_hi,success,success_lo,success_hi,bends_mean,bends_median,bends_p90,true_error_abs_mean_deg,false_converged,stalled,reverse_bends,plant_failed,plastic_work_mean_mj,plastic_rotation_mean_deg,solve_us_mean\n",
+        "controller,batch,target_deg,start,noise_deg,extrapolation,start_deg,runs,overbent,overbent_lo,overbent_hi,success,success_lo,success_hi,bends_mean,bends_median,bends_p90,true_error_abs_mean_deg,false_converged,stalled,reverse_bends,plant_failed,plastic_work_mean_mj,plastic_rotation_mean_deg,solve_us_mean,measurements_mean\n",
     );
     for c in &e.cells {
         let _ = writeln!(
             s,
-            "{},{},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             c.controller,
             c.batch,
             c.target_deg,
@@ -1005,14 +1005,15 @@ pub fn write_eval_files(
             c.plant_failed,
             c.plastic_work_mean_mj,
             c.plastic_rotation_mean_deg,
-            c.solve_us_mean
+            c.solve_us_mean,
+            c.measurements_mean
         );
     }
     let p = dir.join("eval_cells.csv");
     write_atomic(&p, s.as_bytes())?;
     files.push(p);
     let mut s = String::from(
-        "controller,batch,target_deg,start,noise_deg,run,bend,x_true_deg,x_measured_deg,u_deg,predicted_deg\n",
+        "controller,batch,target_deg,start,noise_deg,run,bend,x_true_deg,x_measured_deg,u_deg,predicted_deg,measurements,end\n",
     );
     for (c, runs) in e.cells.iter().zip(&e.runs) {
         for (i, r) in runs.iter().enumerate() {
@@ -1024,9 +1025,16 @@ pub fn write_eval_files(
                     .get(k)
                     .filter(|p| p.is_finite())
                     .map_or(String::new(), |p| p.to_string());
+                // Measurements of this state; the run's end on its last row.
+                let n = r.measured_counts.get(k).copied().unwrap_or(1);
+                let end = if k + 1 == r.states_deg.len() {
+                    r.end.as_str()
+                } else {
+                    ""
+                };
                 let _ = writeln!(
                     s,
-                    "{},{},{},\"{}\",{},{i},{k},{},{},{u},{p}",
+                    "{},{},{},\"{}\",{},{i},{k},{},{},{u},{p},{n},{end}",
                     c.controller,
                     c.batch,
                     c.target_deg,

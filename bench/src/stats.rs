@@ -60,6 +60,9 @@ pub struct Cell {
     pub plastic_work_mean_mj: f64,
     /// Mean solve time per decision \[us\].
     pub solve_us_mean: f64,
+    /// Mean measurements per run the controller asked for beyond the one after each bend
+    /// (`measure` decisions of the stopping test).
+    pub measurements_mean: f64,
 }
 
 /// Wilson score interval of `k` successes in `n` trials at 95 %.
@@ -160,6 +163,8 @@ pub(crate) fn summarise(
             done.iter().map(|r| r.plastic_work_mj).sum::<f64>() / done.len() as f64
         },
         solve_us_mean: runs.iter().map(|r| r.solve_s).sum::<f64>() * 1e6 / decisions.max(1) as f64,
+        measurements_mean: runs.iter().map(|r| r.measurements as f64).sum::<f64>()
+            / n.max(1) as f64,
     }
 }
 

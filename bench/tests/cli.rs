@@ -1123,9 +1123,10 @@ fn eval_aggregates_are_what_eval_runs_csv_holds() {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let tol = v["eval"]["tolerance_deg"].as_f64().unwrap();
-    // (controller, batch, target, start, noise) -> run -> [(x_true, x_measured, u)]
+    // (controller, batch, target, start, noise) -> run -> [(x_true, x_measured, u,
+    // measurements of the state, the run's end on its last state)]
     type Key = (String, String, String, String, String);
-    type Bend = (f64, f64, Option<f64>);
+    type Bend = (f64, f64, Option<f64>, usize, String);
     let mut runs: std::collections::BTreeMap<Key, Vec<Vec<Bend>>> = Default::default();
     let mut rdr = csv::Reader::from_path(figs.join("eval_runs.csv")).unwrap();
     for rec in rdr.records() {
@@ -1145,7 +1146,7 @@ fn eval_aggregates_are_what_eval_runs_csv_holds() {
             rs.push(Vec::new());
         }
         assert_eq!(rs[run].len(), bend, "bends in order");
-        rs[run].push((f(7), f(8), u));
+        rs[run].push((f(7), f(8), u, r[11].parse().unwrap(), r[12].to_string()));
     }
     let cells = v["eval"]["cells"].as_array().unwrap();
     assert_eq!(cells.len(), runs.len(), "one cell per CSV group");
@@ -1175,7 +1176,7 @@ fn eval_aggregates_are_what_eval_runs_csv_holds() {
             0,
             "{at}: the grid is inside the plant's range"
         );
-        let last = |r: &[Bend]| *r.last().unwrap();
+        let last = |r: &[Bend]| r.last().unwrap().clone();
         let over = rs
             .iter()
             .filter(|r| r.iter().any(|b| b.0 > target + tol))
@@ -1184,10 +1185,24 @@ fn eval_aggregates_are_what_eval_runs_csv_holds() {
             .iter()
             .filter(|r| (last(r).0 - target).abs() <= tol)
             .count();
+        // Declared in the band (the run's end), truly outside.
         let false_conv = rs
             .iter()
-            .filter(|r| (last(r).1 - target).abs() <= tol && (last(r).0 - target).abs() > tol)
+            .filter(|r| last(r).4 == "in-band" && (last(r).0 - target).abs() > tol)
             .count();
+        // Without the stopping test (one measurement a state), "in band" is the last
+        // measurement within tolerance.
+        for r in rs.iter().filter(|r| r.iter().all(|b| b.3 == 1)) {
+            let l = last(r);
+            if l.4 == "in-band" {
+                assert!((l.1 - target).abs() <= tol, "{at}: {r:?}");
+            }
+        }
+        let extra: usize = rs.iter().flatten().map(|b| b.3 - 1).sum();
+        assert!(
+            (num("measurements_mean") - extra as f64 / n as f64).abs() < 1e-12,
+            "{at}"
+        );
         assert_eq!(int("overbent"), over, "{at}");
         assert_eq!(int("success"), ok, "{at}");
         assert_eq!(int("false_converged"), false_conv, "{at}");

@@ -51,6 +51,11 @@ pub struct SessionSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(min_length = 1, max_length = 128)]
     pub request_id: Option<String>,
+    /// The chance controllers' risk (`epsilon`, `delta`, `noise_deg`, `batch_spread_pct`,
+    /// `max_measurements`; missing fields at their defaults); none: the defaults. Refused
+    /// for the other controllers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chance: Option<mpc::Risk>,
 }
 
 fn default_tolerance() -> f64 {
@@ -83,6 +88,23 @@ pub fn check_angle(name: &'static str, v: f64) -> Result<(), CellError> {
 }
 
 impl SessionSpec {
+    /// The chance controllers' risk in force (none for the other controllers).
+    pub fn chance_in_force(&self) -> Option<mpc::Risk> {
+        match self.controller.parse::<ControllerId>() {
+            Ok(ControllerId::Chance { .. }) => Some(self.chance.unwrap_or_default()),
+            _ => None,
+        }
+    }
+
+    /// The controller as a value: the id with the risk for a chance controller.
+    pub fn controller_spec(&self) -> Result<mpc::ControllerSpec, CellError> {
+        let id = self.validate()?;
+        self.chance
+            .unwrap_or_default()
+            .spec(id)
+            .map_err(|e| field("chance", e.to_string()))
+    }
+
     /// Checks every field and parses the controller id.
     pub fn validate(&self) -> Result<ControllerId, CellError> {
         check_angle("target_deg", self.target_deg)?;
@@ -128,16 +150,40 @@ impl SessionSpec {
                 "the oracle searches a simulated plant; a cell has none".into(),
             ));
         }
+        if let Some(r) = &self.chance {
+            if !matches!(id, ControllerId::Chance { .. }) {
+                return Err(field(
+                    "chance",
+                    format!("'{id}' is not a chance controller and takes no risk settings"),
+                ));
+            }
+            r.validate().map_err(|e| field("chance", e))?;
+        }
         Ok(id)
     }
 }
 
 pub use mpc::DoneReason;
 
+/// What the robot does after a decision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum DecisionKind {
+    /// Bend by `u_deg`, then measure.
+    Bend,
+    /// Measure the unmoved webbing again (`u_deg` is 0): the controller cannot yet tell
+    /// whether it is in the band (`mpc::confirm`).
+    Measure,
+    /// The session is finished (`reason` says why).
+    Done,
+}
+
 /// The reply to one measurement.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct Decision {
-    /// The bend to apply now \[deg\], signed as the target (0 when done).
+    /// What to do: bend, measure again, or nothing more.
+    pub kind: DecisionKind,
+    /// The bend to apply now \[deg\], signed as the target (0 when measuring or done).
     pub u_deg: f64,
     /// The controller's predicted angle after it \[deg\] (null when it states none).
     pub predicted_deg: Option<f64>,
@@ -145,10 +191,45 @@ pub struct Decision {
     pub p_overbend: Option<f64>,
     /// Whether the session is finished.
     pub done: bool,
-    /// The bend this decision asks for (1 for the first); when done, the bends made.
+    /// The bend this decision asks for (1 for the first); when measuring, the bends made so
+    /// far; when done, the bends made.
     pub bend: usize,
     /// Why it is finished.
     pub reason: Option<DoneReason>,
+}
+
+/// A decision as written; journals from before `kind` existed lack it (they hold only bends
+/// and ends, told apart by `done`).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DecisionFields {
+    #[serde(default)]
+    kind: Option<DecisionKind>,
+    u_deg: f64,
+    predicted_deg: Option<f64>,
+    p_overbend: Option<f64>,
+    done: bool,
+    bend: usize,
+    reason: Option<DoneReason>,
+}
+
+impl<'de> Deserialize<'de> for Decision {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let f = DecisionFields::deserialize(d)?;
+        Ok(Decision {
+            kind: f.kind.unwrap_or(if f.done {
+                DecisionKind::Done
+            } else {
+                DecisionKind::Bend
+            }),
+            u_deg: f.u_deg,
+            predicted_deg: f.predicted_deg,
+            p_overbend: f.p_overbend,
+            done: f.done,
+            bend: f.bend,
+            reason: f.reason,
+        })
+    }
 }
 
 impl Decision {
@@ -156,6 +237,7 @@ impl Decision {
     pub fn of(step: &Step) -> Self {
         match step.next {
             Next::Done(reason) => Decision {
+                kind: DecisionKind::Done,
                 u_deg: 0.0,
                 predicted_deg: None,
                 p_overbend: None,
@@ -163,9 +245,19 @@ impl Decision {
                 bend: step.bends,
                 reason: Some(reason),
             },
+            Next::Measure => Decision {
+                kind: DecisionKind::Measure,
+                u_deg: 0.0,
+                predicted_deg: None,
+                p_overbend: None,
+                done: false,
+                bend: step.bends,
+                reason: None,
+            },
             Next::Bend { u } => {
                 let c = step.decided.map(|d| d.choice);
                 Decision {
+                    kind: DecisionKind::Bend,
                     u_deg: u.to_degrees(),
                     predicted_deg: c
                         .map(|c| c.predicted)
@@ -205,6 +297,10 @@ pub struct SessionRecord {
     pub created_ms: i64,
     /// What was asked for.
     pub spec: SessionSpec,
+    /// The chance controllers' risk in force (the spec's, or the defaults; none for the
+    /// other controllers).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chance: Option<mpc::Risk>,
     /// Every measurement and decision, in order.
     pub history: Vec<Entry>,
 }

@@ -191,9 +191,14 @@ pub fn drive(s: &DriveSettings) -> Result<Vec<WebbingRun>, CellError> {
             expect(status, 200, &v, &format!("POST {path}"))?;
             let d: Decision = serde_json::from_value(v.clone())
                 .map_err(|e| CellError::Io(format!("POST {path}: {e}: {v}")))?;
-            if d.done {
-                run.reason = d.reason;
-                break;
+            match d.kind {
+                crate::api::DecisionKind::Done => {
+                    run.reason = d.reason;
+                    break;
+                }
+                // Measured again at the top of the loop, unmoved.
+                crate::api::DecisionKind::Measure => continue,
+                crate::api::DecisionKind::Bend => {}
             }
             let o = plant.bend(d.u_deg.to_radians())?;
             run.inputs_deg.push(d.u_deg);

@@ -143,7 +143,10 @@ impl Journal {
                 Work::Append(a) => Written::Appended(append_in(&tx, a, ts)?),
                 Work::Create(spec) => Written::Created(match create_in(&tx, spec) {
                     Err(e @ CellError::Conflict(_)) => Err(e),
-                    other => Ok(other?),
+                    other => {
+                        let (r, new) = other?;
+                        Ok((Box::new(r), new))
+                    }
                 }),
             });
         }
@@ -231,6 +234,7 @@ fn session_on(db: &Connection, id: &str) -> Result<Option<SessionRecord>, CellEr
     Ok(Some(SessionRecord {
         id: id.to_string(),
         created_ms,
+        chance: spec.chance_in_force(),
         spec,
         history,
     }))
@@ -277,6 +281,7 @@ fn create_in(db: &Connection, spec: &SessionSpec) -> Result<(SessionRecord, bool
         SessionRecord {
             id,
             created_ms,
+            chance: spec.chance_in_force(),
             spec: spec.clone(),
             history: Vec::new(),
         },
@@ -339,7 +344,7 @@ pub enum Written {
     Appended(Appended),
     /// The session created (`true`) or found under its request id (`false`), or the refusal
     /// of a request id journaled with another spec.
-    Created(Result<(SessionRecord, bool), CellError>),
+    Created(Result<(Box<SessionRecord>, bool), CellError>),
 }
 
 /// A measurement to journal.
@@ -458,7 +463,7 @@ impl Writer {
     /// disk.
     pub fn create(&self, spec: SessionSpec) -> Result<(SessionRecord, bool), CellError> {
         match self.write(Work::Create(spec))? {
-            Written::Created(o) => o,
+            Written::Created(o) => o.map(|(r, new)| (*r, new)),
             Written::Appended(_) => Err(CellError::Internal(
                 "the writer answered a measurement".into(),
             )),

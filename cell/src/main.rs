@@ -174,6 +174,7 @@ fn run(cli: Cli, m: &clap::ArgMatches) -> Result<(), CellError> {
                 max_bends: mpc::defaults::MAX_BENDS,
                 loaded_max_deg: None,
                 request_id: None,
+                chance: None,
             };
             let c = fe_plant::PlantConfig::default().gardiner_c();
             let r = cell::load::run(
@@ -275,6 +276,7 @@ fn run(cli: Cli, m: &clap::ArgMatches) -> Result<(), CellError> {
                     max_bends,
                     loaded_max_deg: None,
                     request_id: None,
+                    chance: None,
                 },
                 noise_deg,
                 seed,

@@ -11,7 +11,9 @@
 use mpc::select::{AnyController, Band, Models};
 use mpc::{MpcProblem, Session};
 
-pub use crate::api::{check_angle, Decision, DoneReason, SessionSpec, MAX_ANGLE_DEG, MAX_BENDS};
+pub use crate::api::{
+    check_angle, Decision, DecisionKind, DoneReason, SessionSpec, MAX_ANGLE_DEG, MAX_BENDS,
+};
 use crate::CellError;
 
 /// A session's controller between two measurements: the closed loop's state machine
@@ -25,7 +27,7 @@ pub struct Stepper {
 impl Stepper {
     /// A session's controller before its first measurement.
     pub fn new(spec: &SessionSpec, models: &Models) -> Result<Self, CellError> {
-        let id = spec.validate()?;
+        let controller = spec.controller_spec()?;
         let band = Band {
             target: spec.target_deg.to_radians(),
             tolerance: spec.tolerance_deg.to_radians(),
@@ -34,7 +36,7 @@ impl Stepper {
         };
         let loaded_max = spec.loaded_max_deg.unwrap_or(0.0).to_radians();
         Ok(Self {
-            session: Session::open(id, models, band, loaded_max)?,
+            session: Session::open(controller, models, band, loaded_max)?,
         })
     }
 
@@ -85,6 +87,7 @@ mod tests {
             max_bends: 5,
             loaded_max_deg: None,
             request_id: None,
+            chance: None,
         }
     }
 
@@ -112,6 +115,37 @@ mod tests {
         // A negative target: the same decisions, mirrored.
         let neg = replay(&spec(-20.0, "gardiner-chance"), &m, &[0.0]).unwrap();
         assert_eq!(neg[0].u_deg, -replay(&s, &m, &[0.0]).unwrap()[0].u_deg);
+    }
+
+    #[test]
+    fn the_session_bodys_risk_reaches_the_decision_and_the_record() {
+        let m = models();
+        let first = |chance: Option<mpc::Risk>| {
+            let s = SessionSpec {
+                chance,
+                ..spec(20.0, "gardiner-chance")
+            };
+            replay(&s, &m, &[0.0]).unwrap()[0].u_deg
+        };
+        let bold = mpc::Risk {
+            epsilon: 0.3,
+            ..mpc::Risk::default()
+        };
+        assert!(
+            first(Some(bold)) > first(None),
+            "a larger accepted risk bends further"
+        );
+        assert_eq!(first(Some(mpc::Risk::default())), first(None));
+        let s = SessionSpec {
+            chance: Some(bold),
+            ..spec(20.0, "gardiner-chance")
+        };
+        assert_eq!(s.chance_in_force(), Some(bold));
+        assert_eq!(
+            spec(20.0, "gp-chance").chance_in_force(),
+            Some(mpc::Risk::default())
+        );
+        assert_eq!(spec(20.0, "gp").chance_in_force(), None);
     }
 
     #[test]
@@ -163,6 +197,23 @@ mod tests {
                     ..spec(20.0, "gp")
                 },
                 "tolerance_deg",
+            ),
+            (
+                SessionSpec {
+                    chance: Some(mpc::Risk::default()),
+                    ..spec(20.0, "gp")
+                },
+                "chance",
+            ),
+            (
+                SessionSpec {
+                    chance: Some(mpc::Risk {
+                        delta: 0.0,
+                        ..mpc::Risk::default()
+                    }),
+                    ..spec(20.0, "gp-chance-online")
+                },
+                "chance",
             ),
         ] {
             match s.validate() {

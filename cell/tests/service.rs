@@ -181,6 +181,7 @@ fn settings(url: &str, webbings: usize, controller: &str, seed: u64) -> DriveSet
             max_bends: 5,
             loaded_max_deg: None,
             request_id: None,
+            chance: None,
         },
         noise_deg: 0.08,
         seed,
@@ -286,13 +287,24 @@ fn same_runs(a: &[WebbingRun], b: &[WebbingRun]) {
     }
 }
 
-/// Every session's journal: one measurement per bend plus the first, request ids unique.
+/// Every session's journal: one measurement per bend plus the first and each `measure`
+/// decision's, request ids unique.
 fn journal_is_tight(url: &str, runs: &[WebbingRun]) {
     let c = Client::new(url, TOKEN, Duration::ZERO);
     for r in runs {
         let (_, v) = c.get(&format!("/v1/sessions/{}", r.session)).unwrap();
         let h = v["history"].as_array().unwrap();
-        assert_eq!(h.len(), r.inputs_deg.len() + 1, "{}: {v}", r.session);
+        assert_eq!(h.len(), r.measured_deg.len(), "{}: {v}", r.session);
+        let measures = h
+            .iter()
+            .filter(|e| e["decision"]["kind"] == "measure")
+            .count();
+        assert_eq!(
+            h.len(),
+            r.inputs_deg.len() + 1 + measures,
+            "{}: {v}",
+            r.session
+        );
         let bends = h
             .iter()
             .filter(|e| e["decision"]["u_deg"].as_f64().unwrap() != 0.0)

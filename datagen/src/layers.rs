@@ -4,9 +4,10 @@
 //! and their defaults, taken from the struct's `Default`) and serde (its section of the TOML
 //! file). The layers are merged by [`over`]: start from the file's section (itself the
 //! defaults with the file's keys over them), then every flag **given on the command line**
-//! replaces its key. A flag is matched to its key by its clap id, which is the field's name
-//! (`#[arg(id = "cv.seed")]` keeps two flattened `seed` fields apart: the key is the part
-//! after the last `.`).
+//! replaces its key. A flag is matched to its key by its clap id, which is the field's name:
+//! `prefix:` keeps two flattened fields of one name apart (`#[arg(id = "cv:seed")]` is the
+//! key `seed`), and `.` walks into a table (`chance.epsilon` is the key `epsilon` of the
+//! table `chance`, a struct flattened into the flags and nested in the file).
 
 use clap::parser::ValueSource;
 use clap::ArgMatches;
@@ -38,14 +39,45 @@ pub fn over<T: Serialize + DeserializeOwned + clap::Args>(
         {
             continue;
         }
-        let key = id.as_str().rsplit('.').next().unwrap_or(id.as_str());
-        if let Some(v) = given.get(key) {
-            merged.insert(key.to_string(), v.clone());
+        let path = id.as_str().rsplit(':').next().unwrap_or(id.as_str());
+        let keys: Vec<&str> = path.split('.').collect();
+        if let Some(v) = lookup(&given, &keys) {
+            insert(&mut merged, &keys, v.clone());
         }
     }
     toml::Value::Table(merged)
         .try_into()
         .map_err(|e: toml::de::Error| format!("[{section}]: {}", e.message()))
+}
+
+/// The value at `keys` in nested tables.
+fn lookup<'a>(t: &'a toml::Table, keys: &[&str]) -> Option<&'a toml::Value> {
+    match keys {
+        [] => None,
+        [k] => t.get(*k),
+        [k, rest @ ..] => t.get(*k)?.as_table().and_then(|t| lookup(t, rest)),
+    }
+}
+
+/// Sets the value at `keys` in nested tables, making the tables on the way.
+fn insert(t: &mut toml::Table, keys: &[&str], v: toml::Value) {
+    match keys {
+        [] => {}
+        [k] => {
+            t.insert((*k).to_string(), v);
+        }
+        [k, rest @ ..] => {
+            let e = t
+                .entry((*k).to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if !e.is_table() {
+                *e = toml::Value::Table(toml::Table::new());
+            }
+            if let Some(inner) = e.as_table_mut() {
+                insert(inner, rest, v);
+            }
+        }
+    }
 }
 
 /// Parses the command line into `P` (bad flags exit with clap's message, code 2), with the
@@ -86,8 +118,27 @@ mod tests {
         #[arg(long)]
         c: Option<usize>,
         /// A seed kept apart from another struct's.
-        #[arg(id = "s.seed", long = "s-seed", default_value_t = S::default().seed)]
+        #[arg(id = "s:seed", long = "s-seed", default_value_t = S::default().seed)]
         seed: u64,
+        #[command(flatten)]
+        inner: Inner,
+    }
+
+    #[derive(Debug, Clone, Copy, PartialEq, Args, Serialize, Deserialize)]
+    #[serde(default, deny_unknown_fields)]
+    struct Inner {
+        /// A nested number.
+        #[arg(id = "inner.x", long = "x", default_value_t = Inner::default().x)]
+        x: f64,
+        /// Another.
+        #[arg(id = "inner.y", long = "y", default_value_t = Inner::default().y)]
+        y: f64,
+    }
+
+    impl Default for Inner {
+        fn default() -> Self {
+            Self { x: 1.0, y: 2.0 }
+        }
     }
 
     impl Default for S {
@@ -97,6 +148,7 @@ mod tests {
                 b: vec![1, 2],
                 c: None,
                 seed: 7,
+                inner: Inner::default(),
             }
         }
     }
@@ -125,6 +177,9 @@ mod tests {
         assert_eq!((g.a, g.b, g.c, g.seed), (1.5, vec![5, 6], None, 2));
         let h = run("c = 4\n", &["--c", "8"]).unwrap();
         assert_eq!(h.c, Some(8));
+        // A nested table: the flag replaces its key, the file keeps the others.
+        let n = run("[inner]\ny = 5.0\n", &["--x", "3"]).unwrap();
+        assert_eq!(n.inner, Inner { x: 3.0, y: 5.0 });
     }
 
     #[test]

@@ -154,6 +154,11 @@ pub struct ChanceSettings {
     /// grows with every bend it observes.
     #[serde(default = "default_extrapolation")]
     pub extrapolation: f64,
+    /// The stopping test's risk ([`crate::confirm`]): the largest accepted probability that a
+    /// webbing declared in the band is not.
+    pub delta: f64,
+    /// The stopping test's most measurements of one unmoved webbing (the first included).
+    pub max_measurements: usize,
 }
 
 fn default_extrapolation() -> f64 {
@@ -162,7 +167,8 @@ fn default_extrapolation() -> f64 {
 
 impl Default for ChanceSettings {
     /// `eps = 1 %`, the paper's sensor (0.08 deg), a 10 % batch spread of the springback,
-    /// `p_reach = 0.5`, `min_effect = 0.05 deg`, 48 scan points, 3 deg of extrapolation.
+    /// `p_reach = 0.5`, `min_effect = 0.05 deg`, 48 scan points, 3 deg of extrapolation;
+    /// the stopping test's `delta = 1 %` and at most 4 measurements per state.
     fn default() -> Self {
         Self {
             epsilon: 0.01,
@@ -172,11 +178,24 @@ impl Default for ChanceSettings {
             min_effect: 0.05f64.to_radians(),
             scan: 48,
             extrapolation: default_extrapolation(),
+            delta: crate::confirm::Confirm::default().delta,
+            max_measurements: crate::confirm::Confirm::default().max_measurements,
         }
     }
 }
 
 impl ChanceSettings {
+    /// The stopping test these settings give the session: `delta`, `max_measurements` and
+    /// the sensor sd `noise_sd`.
+    pub fn confirm(&self) -> crate::confirm::Confirm {
+        crate::confirm::Confirm {
+            delta: self.delta,
+            noise_sd: self.noise_sd,
+            max_measurements: self.max_measurements,
+            use_prediction: false,
+        }
+    }
+
     /// Checks every field; the message names it.
     pub fn validate(&self) -> Result<(), MpcError> {
         let unit = |field: &'static str, v: f64| {
@@ -212,6 +231,7 @@ impl ChanceSettings {
                 ),
             });
         }
+        self.confirm().validate()?;
         if !(4..=100_000).contains(&self.scan) {
             return Err(MpcError::Invalid {
                 field: "scan",
@@ -1104,12 +1124,14 @@ impl<M: SpringbackModel + crate::model::Memory> crate::session::Policy for Chanc
             ChanceMode::Done | ChanceMode::Stop => crate::select::Choice {
                 u: 0.0,
                 predicted: f64::NAN,
+                predicted_sd: None,
                 p_overbend: None,
                 status: None,
             },
             ChanceMode::Reach | ChanceMode::Approach => crate::select::Choice {
                 u: d.u,
                 predicted: d.predicted,
+                predicted_sd: Some(d.sd),
                 p_overbend: Some(d.p_overbend),
                 status: None,
             },

@@ -112,6 +112,7 @@ impl<M: SpringbackModel + Memory> Policy for Controller<M> {
         Ok(Choice {
             u: d.u,
             predicted: d.predicted,
+            predicted_sd: None,
             p_overbend: None,
             status: Some(d.status),
         })

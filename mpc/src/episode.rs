@@ -144,8 +144,14 @@ pub enum End {
 pub struct Trace {
     /// True angles, the start included.
     pub states: Vec<f64>,
-    /// Measured angles, one per state.
+    /// Measured angles, the first of each state.
     pub measured: Vec<f64>,
+    /// Every measurement in the order the session took it (the repeated measurements of an
+    /// unmoved webbing, [`Next::Measure`], included): what [`Session::replay`] takes.
+    pub measurements: Vec<f64>,
+    /// Measurements taken of each state (1, or more where the session asked to measure
+    /// again).
+    pub measured_counts: Vec<usize>,
     /// Inputs applied (a bend the plant failed on excluded).
     pub inputs: Vec<f64>,
     /// The rule's predicted angle after each input (NaN where it stated none).
@@ -173,16 +179,19 @@ pub fn simulate<P: Policy, W: Plant + ?Sized>(
     x0: f64,
     sensor: &mut Sensor,
 ) -> Result<Trace, MpcError> {
+    let first = sensor.measure(x0);
     let mut t = Trace {
         states: vec![x0],
-        measured: vec![sensor.measure(x0)],
+        measured: vec![first],
+        measurements: vec![first],
+        measured_counts: vec![1],
         inputs: Vec::new(),
         predicted: Vec::new(),
         decisions: Vec::new(),
         end: End::Done(DoneReason::OutOfBends),
     };
     loop {
-        let xm = t.measured.last().copied().unwrap_or(x0);
+        let xm = t.measurements.last().copied().unwrap_or(x0);
         let step = match session.step(xm) {
             Ok(s) => s,
             Err(MpcError::Plant { reason, .. }) => {
@@ -197,6 +206,13 @@ pub fn simulate<P: Policy, W: Plant + ?Sized>(
                 t.end = End::Done(reason);
                 return Ok(t);
             }
+            Next::Measure => {
+                t.measurements.push(sensor.measure(t.final_state()));
+                if let Some(n) = t.measured_counts.last_mut() {
+                    *n += 1;
+                }
+                continue;
+            }
             Next::Bend { u } => u,
         };
         match plant.bend(u) {
@@ -205,7 +221,10 @@ pub fn simulate<P: Policy, W: Plant + ?Sized>(
                 t.predicted
                     .push(step.decided.map_or(f64::NAN, |d| d.choice.predicted));
                 t.states.push(x);
-                t.measured.push(sensor.measure(x));
+                let m = sensor.measure(x);
+                t.measured.push(m);
+                t.measurements.push(m);
+                t.measured_counts.push(1);
             }
             Err(e) => {
                 t.end = End::PlantFailed(e.to_string());

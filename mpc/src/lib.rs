@@ -57,6 +57,7 @@
 
 pub mod brent;
 pub mod chance;
+pub mod confirm;
 pub mod controller;
 pub mod defaults;
 pub mod episode;
@@ -64,6 +65,7 @@ mod error;
 pub mod model;
 pub mod online;
 pub mod problem;
+pub mod risk;
 pub mod secant;
 pub mod select;
 pub mod session;
@@ -72,6 +74,7 @@ pub mod solver;
 pub use chance::{
     BatchScale, Calibration, ChanceController, ChanceDecision, ChanceMode, ChanceSettings,
 };
+pub use confirm::{Confirm, Posterior};
 pub use controller::{Controller, Decision};
 pub use episode::{
     run_episode, simulate, End, Episode, Outcome, Plant, Sensor, SolveRecord, Trace,
@@ -82,6 +85,7 @@ pub use model::{
 };
 pub use online::OnlineChance;
 pub use problem::{MpcProblem, Stopping, Tail};
+pub use risk::Risk;
 pub use secant::Secant;
 pub use select::{
     AnyController, Band, Choice, ControllerId, ControllerSpec, Learning, ModelKind, Models,

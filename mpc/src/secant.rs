@@ -25,6 +25,7 @@ impl Policy for Secant {
             } else {
                 f64::NAN
             },
+            predicted_sd: None,
             p_overbend: None,
             status: None,
         })

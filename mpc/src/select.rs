@@ -666,6 +666,10 @@ pub struct Choice {
     pub u: f64,
     /// The angle the rule expects after it (NaN when it states none).
     pub predicted: f64,
+    /// The standard deviation of the true angle after it, as the rule predicts it (the
+    /// chance rules: model, batch and measurement; `None` when the rule states none): the
+    /// prior of the stopping test ([`crate::confirm`]).
+    pub predicted_sd: Option<f64>,
     /// The chance controllers' predicted probability of passing `target + tolerance`.
     pub p_overbend: Option<f64>,
     /// The eq.-7 solve's status (`None` for the other rules).

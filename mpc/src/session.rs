@@ -22,7 +22,8 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use crate::select::{AnyController, Band, Choice, ControllerSpec, Models};
+use crate::confirm::{Confirm, Posterior};
+use crate::select::{AnyController, Band, Choice, ControllerId, ControllerSpec, Models};
 use crate::MpcError;
 
 /// A decision rule the session calls once per bend, in the rule's frame (targets and angles
@@ -102,6 +103,10 @@ pub enum Next {
         /// The input.
         u: f64,
     },
+    /// Measure the unmoved webbing again (the stopping test, [`crate::confirm`], cannot yet
+    /// tell whether it is in the band; a measurement is far cheaper than a bend and does
+    /// not fatigue the webbing).
+    Measure,
     /// The webbing is done.
     Done(DoneReason),
 }
@@ -143,10 +148,22 @@ pub struct Session<P> {
     band: Band,
     sign: f64,
     bends: usize,
-    /// The last measurement and input asked for, in the rule's frame, and whether it ended
-    /// the webbing.
+    /// The angle the last decision took (the measurement, or the posterior mean), the input
+    /// asked for (0 for a measure or an end), in the rule's frame, and whether it ended the
+    /// webbing.
     last: Option<(f64, f64, bool)>,
     taken: usize,
+    /// The stopping test, if any ([`crate::confirm`]).
+    confirm: Option<Confirm>,
+    /// The measurements of the unmoved webbing since the last bend, in the rule's frame.
+    repeats: Vec<f64>,
+    /// The rule's predicted mean and sd of the true angle after the last bend (the test's
+    /// prior), in the rule's frame.
+    prior: Option<(f64, f64)>,
+    /// Whether the last step asked for a measurement.
+    measuring: bool,
+    /// Measurements asked for ([`Next::Measure`]).
+    measures: usize,
 }
 
 /// Checks a band: finite target and input bound, positive tolerance and bound, a bend budget.
@@ -190,7 +207,33 @@ impl<P: Policy> Session<P> {
             bends: 0,
             last: None,
             taken: 0,
+            confirm: None,
+            repeats: Vec::new(),
+            prior: None,
+            measuring: false,
+            measures: 0,
         })
+    }
+
+    /// This session with the stopping test `c` ([`crate::confirm`]): in the band only when the
+    /// posterior probability of the true angle being there is at least
+    /// `1 - delta / max_measurements`, asking
+    /// for more measurements ([`Next::Measure`]) while it cannot tell. Without it a single
+    /// measurement in the band ends the webbing (the paper's rule).
+    pub fn with_confirm(mut self, c: Confirm) -> Result<Self, MpcError> {
+        c.validate()?;
+        self.confirm = Some(c);
+        Ok(self)
+    }
+
+    /// The stopping test in force.
+    pub fn confirm(&self) -> Option<&Confirm> {
+        self.confirm.as_ref()
+    }
+
+    /// Measurements asked for beyond the one after each bend ([`Next::Measure`]).
+    pub fn measures(&self) -> usize {
+        self.measures
     }
 
     /// A session for a signed target `band.target` (the plant's frame): a negative target
@@ -222,22 +265,69 @@ impl<P: Policy> Session<P> {
                     ),
                 });
             }
-            self.policy.observe(xm_prev, u_prev, xm)?;
+            if self.measuring {
+                self.repeats.push(xm);
+            } else {
+                self.policy.observe(xm_prev, u_prev, xm)?;
+                self.repeats.clear();
+                self.repeats.push(xm);
+            }
+        } else {
+            self.repeats.clear();
+            self.repeats.push(xm);
         }
         let done = |reason, bends| Step {
             next: Next::Done(reason),
             decided: None,
             bends,
         };
-        let step = if (xm - band.target).abs() <= band.tolerance {
-            done(DoneReason::InBand, self.bends)
-        } else if xm > band.target + band.tolerance {
-            done(DoneReason::Overbent, self.bends)
+        let (lo, hi) = (band.target - band.tolerance, band.target + band.tolerance);
+        // The angle decided on: the measurement, or with the stopping test the posterior
+        // mean of the repeated measurements, and whether the test ends or measures first.
+        let (x, test) = match self.confirm {
+            None => (
+                xm,
+                if (xm - band.target).abs() <= band.tolerance {
+                    Some(done(DoneReason::InBand, self.bends))
+                } else if xm > hi {
+                    Some(done(DoneReason::Overbent, self.bends))
+                } else {
+                    None
+                },
+            ),
+            Some(c) => {
+                let prior = self.prior.filter(|_| c.use_prediction);
+                let post =
+                    Posterior::of(prior, &self.repeats, c.noise_sd).ok_or(MpcError::Invalid {
+                        field: "measured",
+                        reason: "no measurement of the webbing".into(),
+                    })?;
+                let (p_in, p_over) = (post.p_between(lo, hi), post.p_above(hi));
+                let test = if p_in >= 1.0 - c.delta / c.max_measurements as f64 {
+                    Some(done(DoneReason::InBand, self.bends))
+                } else if p_over >= 1.0 - c.delta {
+                    Some(done(DoneReason::Overbent, self.bends))
+                } else if self.repeats.len() < c.max_measurements && p_in + p_over >= 0.5 {
+                    Some(Step {
+                        next: Next::Measure,
+                        decided: None,
+                        bends: self.bends,
+                    })
+                } else if post.mean > hi {
+                    Some(done(DoneReason::Overbent, self.bends))
+                } else {
+                    None
+                };
+                (post.mean, test)
+            }
+        };
+        let step = if let Some(t) = test {
+            t
         } else if self.bends >= band.max_bends {
             done(DoneReason::OutOfBends, self.bends)
         } else {
             let t = Instant::now();
-            let c = self.policy.choose(xm, &band)?;
+            let c = self.policy.choose(x, &band)?;
             let solve_s = t.elapsed().as_secs_f64();
             if !c.u.is_finite() {
                 return Err(MpcError::NotFinite {
@@ -260,6 +350,7 @@ impl<P: Policy> Session<P> {
                 }
             } else {
                 self.bends += 1;
+                self.prior = c.predicted_sd.map(|sd| (c.predicted, sd));
                 Step {
                     next: Next::Bend { u: sign * c.u },
                     decided,
@@ -269,9 +360,11 @@ impl<P: Policy> Session<P> {
         };
         let u = match step.next {
             Next::Bend { u } => sign * u,
-            Next::Done(_) => 0.0,
+            Next::Measure | Next::Done(_) => 0.0,
         };
-        self.last = Some((xm, u, step.is_done()));
+        self.measuring = step.next == Next::Measure;
+        self.measures += usize::from(self.measuring);
+        self.last = Some((x, u, step.is_done()));
         self.taken += 1;
         Ok(step)
     }
@@ -343,8 +436,10 @@ impl Session<AnyController> {
         loaded_max: f64,
     ) -> Result<Self, MpcError> {
         let (rule_band, sign) = rule_frame(band)?;
+        let spec = spec.into();
         Self::started(
             AnyController::new(spec, models, &rule_band)?,
+            &spec,
             rule_band,
             sign,
             loaded_max,
@@ -362,19 +457,26 @@ impl Session<AnyController> {
         loaded_max: f64,
     ) -> Result<Self, MpcError> {
         let (rule_band, sign) = rule_frame(band)?;
+        let spec = spec.into();
         let ctl = self.policy.next_webbing(spec, models, &rule_band)?;
-        Self::started(ctl, rule_band, sign, loaded_max)
+        Self::started(ctl, &spec, rule_band, sign, loaded_max)
     }
 
-    /// The session of `ctl` on a webbing with history `loaded_max`.
+    /// The session of `ctl` (built from `spec`) on a webbing with history `loaded_max`: the
+    /// chance rules with their stopping test ([`crate::chance::ChanceSettings::confirm`]).
     fn started(
         mut ctl: AnyController,
+        spec: &ControllerSpec,
         band: Band,
         sign: f64,
         loaded_max: f64,
     ) -> Result<Self, MpcError> {
         ctl.start_history(loaded_max)?;
-        Session::new(ctl, band, sign)
+        let s = Session::new(ctl, band, sign)?;
+        match spec.id {
+            ControllerId::Chance { .. } => s.with_confirm(spec.chance.confirm()),
+            _ => Ok(s),
+        }
     }
 }
 
@@ -417,6 +519,137 @@ mod tests {
             0.0,
         )
         .unwrap()
+    }
+
+    /// A rule that always bends by `u` and predicts `predicted` with spread `sd`.
+    #[derive(Debug, Clone, Copy)]
+    struct Fixed {
+        u: f64,
+        predicted: f64,
+        sd: Option<f64>,
+    }
+
+    impl Policy for Fixed {
+        fn choose(&mut self, _xm: f64, _band: &Band) -> Result<Choice, MpcError> {
+            Ok(Choice {
+                u: self.u,
+                predicted: self.predicted,
+                predicted_sd: self.sd,
+                p_overbend: None,
+                status: None,
+            })
+        }
+        fn observe(&mut self, _xm: f64, _u: f64, _xm_next: f64) -> Result<(), MpcError> {
+            Ok(())
+        }
+    }
+
+    /// A confirming session of [`Fixed`] (20 +- 0.65 deg, sensor 0.08 deg, delta 1 %,
+    /// at most 4 measurements per state), after its first bend from 0.
+    fn confirming(sd_deg: Option<f64>) -> Session<Fixed> {
+        let r = f64::to_radians;
+        let rule = Fixed {
+            u: r(22.0),
+            predicted: r(20.0),
+            sd: sd_deg.map(r),
+        };
+        let mut s = Session::new(rule, band(20.0), 1.0)
+            .unwrap()
+            .with_confirm(Confirm {
+                delta: 0.01,
+                noise_sd: r(0.08),
+                max_measurements: 4,
+                use_prediction: false,
+            })
+            .unwrap();
+        assert!(matches!(s.step(0.0).unwrap().next, Next::Bend { .. }));
+        s
+    }
+
+    #[test]
+    fn the_stopping_test_measures_until_the_posterior_can_tell() {
+        let r = f64::to_radians;
+        let steps = |s: &mut Session<Fixed>, m: f64, n: usize| -> Vec<Next> {
+            (0..n).map(|_| s.step(r(m)).unwrap().next).collect()
+        };
+        // 0.15 deg inside the upper edge: P_in = Phi(0.15 / (0.08 / sqrt n)) is 0.970, 0.996
+        // and 0.99942 for n = 1..3, against 1 - delta / 4 = 0.9975: two more measurements.
+        let mut s = confirming(None);
+        let got = steps(&mut s, 20.5, 3);
+        assert_eq!(
+            got,
+            [Next::Measure, Next::Measure, Next::Done(DoneReason::InBand)]
+        );
+        assert_eq!((s.measures(), s.bends(), s.taken()), (2, 1, 4));
+        // 0.03 deg inside: still unsure after 4 (Phi(0.75) = 0.77): the rule is asked and
+        // declines here; never "in band".
+        let mut s = Session::new(
+            Fixed {
+                u: 0.0,
+                ..*confirming(None).policy()
+            },
+            band(20.0),
+            1.0,
+        )
+        .unwrap()
+        .with_confirm(*confirming(None).confirm().unwrap())
+        .unwrap();
+        let got = steps(&mut s, 20.62, 4);
+        assert_eq!(got[..3], [Next::Measure; 3]);
+        assert_eq!(got[3], Next::Done(DoneReason::ControllerStopped));
+        // 0.1 deg past the edge: measured until the posterior says past it.
+        let mut s = confirming(None);
+        let got = steps(&mut s, 20.75, 4);
+        assert_eq!(got[3], Next::Done(DoneReason::Overbent), "{got:?}");
+        // Clearly short: the rule bends at once.
+        let mut s = confirming(None);
+        assert!(matches!(s.step(r(18.0)).unwrap().next, Next::Bend { .. }));
+        // With the rule's prediction (20 +- 0.1 deg) as the prior, a measurement 0.1 deg
+        // inside the edge is confirmed at once (posterior 20.335 +- 0.0625 deg); by default
+        // the prediction is not used.
+        let mut s = confirming(Some(0.1));
+        assert_eq!(s.step(r(20.55)).unwrap().next, Next::Measure);
+        let c = Confirm {
+            use_prediction: true,
+            ..*s.confirm().unwrap()
+        };
+        let mut s = Session::new(*confirming(Some(0.1)).policy(), band(20.0), 1.0)
+            .unwrap()
+            .with_confirm(c)
+            .unwrap();
+        s.step(0.0).unwrap();
+        assert_eq!(
+            s.step(r(20.55)).unwrap().next,
+            Next::Done(DoneReason::InBand)
+        );
+        // Without the test, one measurement in the band ends the webbing (the paper's rule).
+        let mut s = Session::new(*confirming(None).policy(), band(20.0), 1.0).unwrap();
+        s.step(0.0).unwrap();
+        assert_eq!(
+            s.step(r(20.62)).unwrap().next,
+            Next::Done(DoneReason::InBand)
+        );
+    }
+
+    #[test]
+    fn a_confirming_session_replays_its_measure_decisions() {
+        let r = f64::to_radians;
+        // n = 1: P_in = Phi(2.5) = 0.9938 < 0.9975; n = 2: mean 20.46, sd 0.057 deg,
+        // Phi(3.36): done on the last.
+        let measured = [0.0, r(20.45), r(20.47)];
+        let mut a = confirming(None);
+        // `confirming` took the first measurement: replay the rest on it and all on a fresh
+        // session of the same settings.
+        let rest = a.replay(&measured[1..]).unwrap();
+        let mut b = Session::new(*a.policy(), band(20.0), 1.0)
+            .unwrap()
+            .with_confirm(*a.confirm().unwrap())
+            .unwrap();
+        let all = b.replay(&measured).unwrap();
+        assert_eq!(all[1..], rest[..]);
+        assert_eq!(rest[0].next, Next::Measure);
+        assert_eq!(rest[1].next, Next::Done(DoneReason::InBand));
+        assert!(b.is_done() && b.step(r(20.0)).is_err());
     }
 
     #[test]

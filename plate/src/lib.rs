@@ -169,6 +169,9 @@ pub struct PlateSettings {
     /// draws are clamped to 3 sd.
     #[arg(long = "scatter-pct", default_value_t = PlateSettings::default().scatter_pct)]
     pub scatter_pct: f64,
+    /// The chance controllers' risk (`[plate.chance]` in a file).
+    #[command(flatten)]
+    pub chance: mpc::Risk,
 }
 
 /// An optional count or length written as 0 in a file when it is absent.
@@ -217,6 +220,7 @@ impl Default for PlateSettings {
             strategies: Strategy::all(),
             batch: Batch::Nominal,
             scatter_pct: 0.0,
+            chance: mpc::Risk::default(),
         }
     }
 }
@@ -224,6 +228,7 @@ impl Default for PlateSettings {
 impl PlateSettings {
     /// Checks every field, naming its flag.
     pub fn validate(&self) -> Result<(), PlateError> {
+        self.chance.validate().map_err(PlateError::Input)?;
         let bad = |flag: &str, what: String| Err(PlateError::Input(format!("--{flag}: {what}")));
         let pos = |v: f64| v.is_finite() && v > 0.0;
         if !pos(self.tolerance_mm) {
@@ -427,6 +432,9 @@ pub struct PlateReport {
     pub runs: Vec<PlateRun>,
     /// Every bend.
     pub plan: Vec<BendRow>,
+    /// The chance controllers' risk in force.
+    #[serde(default)]
+    pub chance: mpc::Risk,
     /// Wall time \[s\].
     pub wall_s: f64,
 }
@@ -548,8 +556,8 @@ fn bend_plate<W: Webbing>(
             run_closed_loop(&mut o, plant, 0.0, seed, None)?
         } else {
             let mut p = match session.take() {
-                Some(p) => p.next_webbing(s.controller, models, lim, 0.0)?,
-                None => Session::open(s.controller, models, lim, 0.0)?,
+                Some(p) => p.next_webbing(s.chance.spec(s.controller)?, models, lim, 0.0)?,
+                None => Session::open(s.chance.spec(s.controller)?, models, lim, 0.0)?,
             };
             let rec = run_closed_loop(&mut p, plant, s.noise_deg.to_radians(), seed, None)?;
             session = Some(p);
@@ -717,6 +725,7 @@ pub fn run(
         strategies,
         runs,
         plan: rows,
+        chance: s.chance,
         wall_s: t0.elapsed().as_secs_f64(),
     })
 }

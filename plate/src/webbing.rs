@@ -157,8 +157,14 @@ impl FromStr for Batch {
 pub struct RunRecord {
     /// True angles, start included \[deg\].
     pub states_deg: Vec<f64>,
-    /// Measured angles, one per state \[deg\].
+    /// Measured angles, the first of each state \[deg\].
     pub measured_deg: Vec<f64>,
+    /// Measurements taken of each state (more than 1 where the controller asked to measure
+    /// again).
+    pub measured_counts: Vec<usize>,
+    /// How the run ended: a [`mpc::DoneReason`]'s name (`in-band`, `overbent`, ...) or
+    /// `plant-failed`.
+    pub end: String,
     /// Inputs applied \[deg\].
     pub inputs_deg: Vec<f64>,
     /// The angle the controller expected after each input \[deg\] (NaN when it stated
@@ -182,6 +188,9 @@ pub struct RunRecord {
     pub solve_s: f64,
     /// Decisions taken.
     pub decisions: usize,
+    /// Measurements the controller asked for beyond the one after each bend (`measure`
+    /// decisions of the stopping test, [`mpc::confirm`]).
+    pub measurements: usize,
 }
 
 impl RunRecord {
@@ -375,8 +384,17 @@ pub fn run_closed_loop<W: Webbing, P: Policy>(
         plastic_work_mj: 1e3 * (bent.plant.plastic_work() - work0),
         solve_s: t.decisions.iter().map(|d| d.solve_s).sum(),
         decisions: t.decisions.len(),
+        measurements: session.measures(),
         states_deg,
         measured_deg: deg(&t.measured),
+        measured_counts: t.measured_counts.clone(),
+        end: match &t.end {
+            End::Done(r) => serde_json::to_value(r)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default(),
+            End::PlantFailed(_) => "plant-failed".into(),
+        },
         inputs_deg: deg(&t.inputs),
         predicted_deg: deg(&t.predicted),
     })
@@ -425,6 +443,7 @@ impl<W: Webbing> Policy for Oracle<W> {
         Ok(mpc::Choice {
             u,
             predicted: xn,
+            predicted_sd: None,
             p_overbend: None,
             status: None,
         })

@@ -105,6 +105,7 @@ fn run_mpc_controllers(
         tolerance_deg: s.tolerance_deg,
         max_bends: s.max_bends,
         design: Design::Oat,
+        chance: s.chance,
         ..EvalSettings::default()
     };
     es.validate()?;

@@ -8,7 +8,9 @@
 //!   often the FE plant overbent on that bend: each bin's mean stated probability must lie in
 //!   the Wilson 95 % interval of the observed frequency. The plants are drawn from the
 //!   uncertainty the controller assumes (a 10 % spread of the springback between webbings,
-//!   through the yield stress; the paper's 0.08-deg sensor), so the statement can be checked.
+//!   through the yield stress; the paper's 0.08-deg sensor), so the statement can be checked;
+//! * the stopping test's: of the webbings a chance controller declares in the band, at least
+//!   `1 - delta` truly are (Wilson 95 % interval), on plates 30 % either side of the model's.
 use std::path::{Path, PathBuf};
 
 use bench::eval::wilson95;
@@ -197,4 +199,53 @@ fn stated_overbend_probabilities_match_the_fe_plants_frequency() {
         );
     }
     assert!(failed.is_empty(), "{}", failed.join("\n"));
+}
+
+/// The stopping test's guarantee on the FE plant: of the webbings a chance controller
+/// declares in the band, at least `1 - delta` truly are (within the Wilson interval). The
+/// plates are drawn well outside what the model assumes (yield stress 0.7-1.3 times the
+/// nominal), because the test's posterior uses the measurements alone.
+#[test]
+fn a_webbing_declared_in_the_band_is_in_it_at_the_stated_rate() {
+    let (data, gp) = control_gp();
+    let models = Models::of(gp);
+    let id: ControllerId = "gp-chance".parse().unwrap();
+    let delta = mpc::ChanceSettings::default().delta;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2027);
+    let (mut declared, mut inside, mut measures) = (0usize, 0usize, 0usize);
+    let runs: u64 = 600;
+    for r in 0..runs {
+        let target = (5.0 + 25.0 * rand::Rng::random::<f64>(&mut rng)).to_radians();
+        let band = Band {
+            target,
+            tolerance: 0.65f64.to_radians(),
+            u_max: 30f64.to_radians(),
+            max_bends: 5,
+        };
+        let mut cfg = data.plant;
+        cfg.material.yield_stress *= 0.7 + 0.6 * rand::Rng::random::<f64>(&mut rng);
+        let mut plant = bench::control::FePlant::new(cfg).unwrap();
+        let mut session = mpc::Session::open(id, &models, band, 0.0).unwrap();
+        assert!(session.confirm().is_some(), "the chance ids confirm");
+        let mut sensor = mpc::Sensor::new(0.08f64.to_radians(), 9000 + r).unwrap();
+        let t = mpc::simulate(&mut session, &mut plant, 0.0, &mut sensor).unwrap();
+        measures += session.measures();
+        if t.end == mpc::End::Done(mpc::DoneReason::InBand) {
+            declared += 1;
+            inside += usize::from((t.final_state() - target).abs() <= band.tolerance);
+        }
+    }
+    let ci = wilson95(inside, declared);
+    println!(
+        "declared in band: {declared} of {runs}; truly inside {inside} (Wilson 95 % \
+         [{:.4}, {:.4}]); measure decisions {measures}",
+        ci[0], ci[1]
+    );
+    assert!(declared as u64 >= runs / 2, "{declared} of {runs} declared");
+    assert!(
+        ci[1] >= 1.0 - delta,
+        "{inside} of {declared} declared webbings inside: below 1 - delta = {}",
+        1.0 - delta
+    );
+    assert!(measures > 0, "some webbings needed another measurement");
 }

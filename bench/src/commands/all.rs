@@ -70,8 +70,10 @@ fn run_all(a: &MainJob, m: &ArgMatches) -> Result<(), BenchError> {
         Some(g) => g,
         None => control::train_gp(&data.samples(), data.c, ms.restarts, ms.gp_seed)?,
     };
+    // The risk flags ([mpc.chance]) reach every chance controller the main job runs.
     let es = EvalSettings {
         runs: eval_runs,
+        chance: ms.chance,
         ..EvalSettings::reduced()
     };
     let gph = history_gp(&data, &es.controllers, ms.restarts, ms.gp_seed, a.quiet)?;
@@ -83,6 +85,7 @@ fn run_all(a: &MainJob, m: &ArgMatches) -> Result<(), BenchError> {
     let ev = eval_study(&data, &models, &es, 0, a.quiet)?;
     let ps = PlateSettings {
         runs: cfg.main_plate_runs,
+        chance: ms.chance,
         ..cfg.plate.clone()
     };
     ps.validate()?;

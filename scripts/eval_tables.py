@@ -2,11 +2,12 @@
 """The two tables of docs/evaluation.md from a `bench eval` run's JSON.
 
     cargo run --release -p bench -- eval --threads 2 --json eval.json --figures eval/
-    python3 scripts/eval_tables.py eval.json [CONTROLLER,...]
+    python3 scripts/eval_tables.py eval.json [CONTROLLER,...] [BATCH,...]
 
 Each entry: overbent % [Wilson 95 %] / success % / mean bends, pooled over the cells of the
-core start and noise: per batch (targets up to 30 deg), then per target (every batch). The
-controllers default to the eight of the document.
+core start and noise: per batch (targets up to 30 deg), then per target (the batches
+listed, default every batch of the run). The controllers default to the eight of the
+document; `-` for either list keeps its default.
 """
 import json
 import math
@@ -38,16 +39,18 @@ def entry(cells):
             f"{100 * ok / n:.0f} / {bends:.2f}")
 
 
-def main(path, controllers):
+def main(path, controllers, batches):
     ev = json.load(open(path))
     ev = ev.get("eval", ev)
+    batches = batches or ev["batches"]
     core = [c for c in ev["cells"]
-            if c["start"] == ev["core_start"] and c["noise_deg"] == ev["core_noise_deg"]]
+            if c["start"] == ev["core_start"] and c["noise_deg"] == ev["core_noise_deg"]
+            and c["batch"] in batches]
     head = "| {} | " + " | ".join(controllers) + " |"
     rule = "|---|" + "---|" * len(controllers)
     print(head.format("batch"))
     print(rule)
-    for b in ev["batches"]:
+    for b in batches:
         row = [entry([c for c in core if c["controller"] == k and c["batch"] == b
                       and not c["extrapolation"]]) for k in controllers]
         print(f"| {b} | " + " | ".join(row) + " |")
@@ -64,4 +67,6 @@ def main(path, controllers):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2].split(",") if len(sys.argv) > 2 else DEFAULT)
+    def arg(i, default):
+        return sys.argv[i].split(",") if len(sys.argv) > i and sys.argv[i] != "-" else default
+    main(sys.argv[1], arg(2, DEFAULT), arg(3, None))

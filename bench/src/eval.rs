@@ -179,7 +179,8 @@ pub struct EvalSettings {
           default_values_t = EvalSettings::default().targets_deg)]
     pub targets_deg: Vec<f64>,
     /// Plant batches, comma separated (nominal, fine-mesh, free-gripper, S|t|E|d and a signed
-    /// percentage such as S-10%); the first is the core of the `oat` design.
+    /// percentage such as S-10%, factors joined by & such as S-20%&t+5%); the first is the
+    /// core of the `oat` design.
     #[arg(long, value_delimiter = ',', default_values_t = EvalSettings::default().batches)]
     pub batches: Vec<Batch>,
     /// Starts, comma separated: flat, pre:U1[,U2...] (inputs in deg); the first is the core.
@@ -274,10 +275,10 @@ impl EvalSettings {
         Self {
             targets_deg: vec![10.0, 20.0, 30.0, 35.0],
             batches: vec![
-                Batch::Nominal,
-                Batch::Yield(-20.0),
-                Batch::Yield(20.0),
-                Batch::FreeGripper,
+                Batch::NOMINAL,
+                Batch::yield_pct(-20.0),
+                Batch::yield_pct(20.0),
+                Batch::FREE_GRIPPER,
             ],
             starts: vec![Start::Flat, Start::Pre(vec![14.0, 8.8])],
             noise_deg: vec![mpc::defaults::NOISE_DEG],
@@ -293,7 +294,7 @@ impl EvalSettings {
     pub fn solid() -> Self {
         Self {
             targets_deg: vec![10.0, 20.0],
-            batches: vec![Batch::Nominal],
+            batches: vec![Batch::NOMINAL],
             starts: vec![Start::Flat],
             noise_deg: vec![mpc::defaults::NOISE_DEG],
             controllers: ["gardiner", "gp", "gp-chance", "gp-chance-online", "secant"]
@@ -383,7 +384,7 @@ impl EvalSettings {
             seen.push(id);
         }
         if self.backend == Backend::Solid {
-            if self.batches.contains(&Batch::FineMesh) {
+            if self.batches.iter().any(|b| b.fine_mesh) {
                 return bad(
                     "--batches: fine-mesh refines the beam's elements and fibers; the \
                             solid plant's mesh is --solid-mesh"
@@ -880,8 +881,12 @@ mod tests {
     #[test]
     fn designs_cross_the_axes_as_documented() {
         let s = EvalSettings::default();
+        let b = s.batches.len();
+        assert_eq!(b, 21);
         let oat = s.conditions();
-        assert_eq!(oat.len(), 13 + 4 + 2);
+        // Each batch at the core start and noise, the other 4 starts and 2 noise levels on
+        // the core batch.
+        assert_eq!(oat.len(), b + 4 + 2);
         assert!(oat.iter().all(|&(b, st, n)| [b != 0, st != 0, n != 0]
             .iter()
             .filter(|x| **x)
@@ -892,6 +897,6 @@ mod tests {
             ..s
         }
         .conditions();
-        assert_eq!(full.len(), 13 * 5 * 3);
+        assert_eq!(full.len(), b * 5 * 3);
     }
 }

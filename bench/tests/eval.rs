@@ -17,7 +17,7 @@ fn gp() -> (GpEnhanced, f64) {
 fn settings() -> EvalSettings {
     EvalSettings {
         targets_deg: vec![12.0, 35.0],
-        batches: vec![Batch::Nominal, Batch::Yield(-20.0)],
+        batches: vec![Batch::NOMINAL, Batch::yield_pct(-20.0)],
         starts: vec![Start::Flat, Start::Pre(vec![6.0])],
         noise_deg: vec![0.08, 0.0],
         controllers: vec![
@@ -191,7 +191,7 @@ fn a_plant_that_fails_counts_as_a_failure() {
     nominal.material.yield_stress *= 0.05;
     let s = EvalSettings {
         targets_deg: vec![12.0],
-        batches: vec![Batch::FreeGripper],
+        batches: vec![Batch::FREE_GRIPPER],
         starts: vec![Start::Flat],
         noise_deg: vec![0.0],
         controllers: vec![ControllerId::Secant, ControllerId::Oracle],

@@ -218,7 +218,7 @@ impl Default for PlateSettings {
                 learning: mpc::select::Learning::ONLINE,
             },
             strategies: Strategy::all(),
-            batch: Batch::Nominal,
+            batch: Batch::NOMINAL,
             scatter_pct: 0.0,
             chance: mpc::Risk::default(),
         }

@@ -20,68 +20,125 @@ use crate::PlateError;
 pub const INTERPOLATION_LIMIT_DEG: f64 = 30.0;
 
 /// A blind plant batch: how the cell's plant differs from the nominal one the model was
-/// trained on. In flags and files, its name (`nominal`, `S-10%`, ...).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+/// trained on, as factors applied together. In flags and files, its name: `nominal`, one
+/// factor (`S-10%` yield stress, `t+5%` thickness, `E-5%` Young's modulus, `d+20%` pivot
+/// distance, each a signed percentage; `fine-mesh`; `free-gripper`) or several joined by `&`
+/// (`S-20%&t+5%`), written in that order.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(try_from = "String", into = "String")]
-pub enum Batch {
-    /// The nominal webbing.
-    Nominal,
-    /// Yield stress scaled by `1 + pct/100` (`S-10%`, `S+20%`, ...).
-    Yield(f64),
-    /// Thickness scaled (`t-5%`, `t+5%`); the mesh keeps the nominal element count.
-    Thickness(f64),
-    /// Young's modulus scaled (`E-5%`, `E+5%`).
-    Youngs(f64),
-    /// Pivot distance scaled (`d-20%`, `d+20%`); pivot gripper only.
-    Pivot(f64),
-    /// The nominal webbing on a mesh refined 4x in elements and fibers.
-    FineMesh,
-    /// The nominal webbing held by a `free` gripper (pure end moment).
-    FreeGripper,
+pub struct Batch {
+    /// Yield stress change \[%\] (`S`).
+    pub yield_pct: f64,
+    /// Thickness change \[%\] (`t`); the mesh keeps the nominal element count.
+    pub thickness_pct: f64,
+    /// Young's modulus change \[%\] (`E`).
+    pub youngs_pct: f64,
+    /// Pivot distance change \[%\] (`d`); pivot gripper only.
+    pub pivot_pct: f64,
+    /// The mesh refined 4x in elements and fibers (`fine-mesh`).
+    pub fine_mesh: bool,
+    /// Held by a `free` gripper, a pure end moment (`free-gripper`).
+    pub free_gripper: bool,
 }
 
 impl Batch {
-    /// The batches of the issue, in their order.
-    pub fn all() -> Vec<Batch> {
-        vec![
-            Batch::Nominal,
-            Batch::Yield(-10.0),
-            Batch::Yield(10.0),
-            Batch::Yield(-20.0),
-            Batch::Yield(20.0),
-            Batch::Thickness(-5.0),
-            Batch::Thickness(5.0),
-            Batch::Youngs(-5.0),
-            Batch::Youngs(5.0),
-            Batch::Pivot(-20.0),
-            Batch::Pivot(20.0),
-            Batch::FineMesh,
-            Batch::FreeGripper,
-        ]
+    /// The nominal webbing.
+    pub const NOMINAL: Batch = Batch {
+        yield_pct: 0.0,
+        thickness_pct: 0.0,
+        youngs_pct: 0.0,
+        pivot_pct: 0.0,
+        fine_mesh: false,
+        free_gripper: false,
+    };
+    /// The nominal webbing on a mesh refined 4x in elements and fibers.
+    pub const FINE_MESH: Batch = Batch {
+        fine_mesh: true,
+        ..Batch::NOMINAL
+    };
+    /// The nominal webbing held by a `free` gripper.
+    pub const FREE_GRIPPER: Batch = Batch {
+        free_gripper: true,
+        ..Batch::NOMINAL
+    };
+
+    /// Yield stress scaled by `1 + pct/100`.
+    pub fn yield_pct(pct: f64) -> Batch {
+        Batch {
+            yield_pct: pct,
+            ..Batch::NOMINAL
+        }
     }
 
-    /// The cell's plant: `nominal` changed as the batch says.
+    /// Thickness scaled by `1 + pct/100`.
+    pub fn thickness_pct(pct: f64) -> Batch {
+        Batch {
+            thickness_pct: pct,
+            ..Batch::NOMINAL
+        }
+    }
+
+    /// Young's modulus scaled by `1 + pct/100`.
+    pub fn youngs_pct(pct: f64) -> Batch {
+        Batch {
+            youngs_pct: pct,
+            ..Batch::NOMINAL
+        }
+    }
+
+    /// Pivot distance scaled by `1 + pct/100`.
+    pub fn pivot_pct(pct: f64) -> Batch {
+        Batch {
+            pivot_pct: pct,
+            ..Batch::NOMINAL
+        }
+    }
+
+    /// The batches of the default grid, in their order: the nominal plate, yield stress
+    /// +-10, 20 and 30 %, thickness +-5 and 10 %, modulus +-5 and 10 %, pivot distance +-20
+    /// and 40 %, the fine mesh and the free gripper.
+    pub fn all() -> Vec<Batch> {
+        let mut v = vec![Batch::NOMINAL];
+        for p in [10.0, 20.0, 30.0] {
+            v.extend([Batch::yield_pct(-p), Batch::yield_pct(p)]);
+        }
+        for p in [5.0, 10.0] {
+            v.extend([Batch::thickness_pct(-p), Batch::thickness_pct(p)]);
+        }
+        for p in [5.0, 10.0] {
+            v.extend([Batch::youngs_pct(-p), Batch::youngs_pct(p)]);
+        }
+        for p in [20.0, 40.0] {
+            v.extend([Batch::pivot_pct(-p), Batch::pivot_pct(p)]);
+        }
+        v.extend([Batch::FINE_MESH, Batch::FREE_GRIPPER]);
+        v
+    }
+
+    /// The cell's plant: `nominal` changed by every factor (yield, thickness, modulus, pivot
+    /// distance, mesh, gripper).
     pub fn apply(&self, nominal: &PlantConfig) -> Result<PlantConfig, PlateError> {
         let mut c = *nominal;
         let f = |pct: f64| 1.0 + pct / 100.0;
-        match *self {
-            Batch::Nominal => {}
-            Batch::Yield(p) => c.material.yield_stress *= f(p),
-            Batch::Thickness(p) => c.thickness *= f(p),
-            Batch::Youngs(p) => c.material.youngs_modulus *= f(p),
-            Batch::Pivot(p) => match &mut c.gripper {
-                GripperMode::Pivot { distance } => *distance *= f(p),
-                GripperMode::Free => {
+        c.material.yield_stress *= f(self.yield_pct);
+        c.thickness *= f(self.thickness_pct);
+        c.material.youngs_modulus *= f(self.youngs_pct);
+        if self.pivot_pct != 0.0 {
+            match &mut c.gripper {
+                GripperMode::Pivot { distance } if !self.free_gripper => *distance *= f(self.pivot_pct),
+                _ => {
                     return Err(PlateError::Input(format!(
-                        "--batches: '{self}' scales the pivot distance, but the nominal plant's gripper is free"
+                        "--batches: '{self}' scales the pivot distance, but the plant's gripper is free"
                     )))
                 }
-            },
-            Batch::FineMesh => {
-                c.elements = (4 * c.elements).min(fe_plant::config::MAX_ELEMENTS);
-                c.fibers *= 4;
             }
-            Batch::FreeGripper => c.gripper = GripperMode::Free,
+        }
+        if self.fine_mesh {
+            c.elements = (4 * c.elements).min(fe_plant::config::MAX_ELEMENTS);
+            c.fibers *= 4;
+        }
+        if self.free_gripper {
+            c.gripper = GripperMode::Free;
         }
         c.validate()
             .map_err(|e| PlateError::Input(format!("--batches: '{self}': {e}")))?;
@@ -91,15 +148,27 @@ impl Batch {
 
 impl fmt::Display for Batch {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let pct = |f: &mut fmt::Formatter<'_>, q: &str, p: f64| write!(f, "{q}{p:+}%");
-        match *self {
-            Batch::Nominal => write!(f, "nominal"),
-            Batch::Yield(p) => pct(f, "S", p),
-            Batch::Thickness(p) => pct(f, "t", p),
-            Batch::Youngs(p) => pct(f, "E", p),
-            Batch::Pivot(p) => pct(f, "d", p),
-            Batch::FineMesh => write!(f, "fine-mesh"),
-            Batch::FreeGripper => write!(f, "free-gripper"),
+        let mut parts = Vec::new();
+        for (q, p) in [
+            ("S", self.yield_pct),
+            ("t", self.thickness_pct),
+            ("E", self.youngs_pct),
+            ("d", self.pivot_pct),
+        ] {
+            if p != 0.0 {
+                parts.push(format!("{q}{p:+}%"));
+            }
+        }
+        if self.fine_mesh {
+            parts.push("fine-mesh".into());
+        }
+        if self.free_gripper {
+            parts.push("free-gripper".into());
+        }
+        if parts.is_empty() {
+            f.write_str("nominal")
+        } else {
+            f.write_str(&parts.join("&"))
         }
     }
 }
@@ -119,36 +188,57 @@ impl From<Batch> for String {
 
 impl FromStr for Batch {
     type Err = String;
+    /// `nominal`, or factors joined by `&`, each at most once.
     fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "nominal" => return Ok(Batch::Nominal),
-            "fine-mesh" => return Ok(Batch::FineMesh),
-            "free-gripper" => return Ok(Batch::FreeGripper),
-            _ => {}
+        if s == "nominal" {
+            return Ok(Batch::NOMINAL);
         }
-        let bad = || {
+        let bad = |t: &str| {
             format!(
-                "unknown batch '{s}' (nominal, fine-mesh, free-gripper, or S|t|E|d followed by a signed percentage such as S-10%)"
+                "unknown batch '{t}' (nominal, fine-mesh, free-gripper, or S|t|E|d followed by a signed percentage such as S-10%; factors joined by &, e.g. S-20%&t+5%)"
             )
         };
-        let mut ch = s.chars();
-        let q = ch.next().ok_or_else(bad)?;
-        let rest = ch.as_str();
-        let num = rest.strip_suffix('%').ok_or_else(bad)?;
-        if !(num.starts_with('+') || num.starts_with('-')) {
-            return Err(bad());
+        let mut b = Batch::NOMINAL;
+        let mut seen = String::new();
+        for tok in s.split('&') {
+            let key = match tok {
+                "fine-mesh" => {
+                    b.fine_mesh = true;
+                    'm'
+                }
+                "free-gripper" => {
+                    b.free_gripper = true;
+                    'g'
+                }
+                _ => {
+                    let mut ch = tok.chars();
+                    let q = ch.next().ok_or_else(|| bad(tok))?;
+                    let num = ch.as_str().strip_suffix('%').ok_or_else(|| bad(tok))?;
+                    if !(num.starts_with('+') || num.starts_with('-')) {
+                        return Err(bad(tok));
+                    }
+                    let p: f64 = num.parse().map_err(|_| bad(tok))?;
+                    if !(p.is_finite() && p > -100.0) {
+                        return Err(format!("batch '{s}': the change must be above -100 %"));
+                    }
+                    match q {
+                        'S' => b.yield_pct = p,
+                        't' => b.thickness_pct = p,
+                        'E' => b.youngs_pct = p,
+                        'd' => b.pivot_pct = p,
+                        _ => return Err(bad(tok)),
+                    }
+                    q
+                }
+            };
+            if seen.contains(key) {
+                return Err(format!(
+                    "batch '{s}': '{tok}' changes what another factor changes"
+                ));
+            }
+            seen.push(key);
         }
-        let p: f64 = num.parse().map_err(|_| bad())?;
-        if !(p.is_finite() && p > -100.0) {
-            return Err(format!("batch '{s}': the change must be above -100 %"));
-        }
-        match q {
-            'S' => Ok(Batch::Yield(p)),
-            't' => Ok(Batch::Thickness(p)),
-            'E' => Ok(Batch::Youngs(p)),
-            'd' => Ok(Batch::Pivot(p)),
-            _ => Err(bad()),
-        }
+        Ok(b)
     }
 }
 
@@ -531,12 +621,35 @@ mod tests {
             "fine-mesh",
             "free-gripper",
         ];
-        let all: Vec<String> = Batch::all().iter().map(Batch::to_string).collect();
-        assert_eq!(all, names);
         for n in names {
             assert_eq!(n.parse::<Batch>().unwrap().to_string(), n);
         }
-        for bad in ["S10%", "S-10", "X-10%", "S-100%", "", "S+abc%"] {
+        let all: Vec<String> = Batch::all().iter().map(Batch::to_string).collect();
+        for n in names.iter().chain(&[
+            "S-30%", "S+30%", "t-10%", "t+10%", "E-10%", "E+10%", "d-40%", "d+40%",
+        ]) {
+            assert!(all.iter().any(|a| a == n), "{n} is in the default grid");
+        }
+        assert_eq!(all.len(), 21);
+        // Factors combine, in the canonical order, each at most once.
+        let c: Batch = "t+5%&S-20%&fine-mesh".parse().unwrap();
+        assert_eq!(c.to_string(), "S-20%&t+5%&fine-mesh");
+        assert_eq!(
+            (c.yield_pct, c.thickness_pct, c.fine_mesh),
+            (-20.0, 5.0, true)
+        );
+        for bad in [
+            "S10%",
+            "S-10",
+            "X-10%",
+            "S-100%",
+            "",
+            "S+abc%",
+            "S-10%&S+5%",
+            "S-10%&",
+            "nominal&S-10%",
+            "fine-mesh&fine-mesh",
+        ] {
             assert!(bad.parse::<Batch>().is_err(), "{bad}");
         }
     }
@@ -544,15 +657,30 @@ mod tests {
     #[test]
     fn batches_change_what_they_name() {
         let n = PlantConfig::default();
-        let s = Batch::Yield(-20.0).apply(&n).unwrap();
+        let s = Batch::yield_pct(-20.0).apply(&n).unwrap();
         assert!((s.material.yield_stress / n.material.yield_stress - 0.8).abs() < 1e-12);
-        let t = Batch::Thickness(5.0).apply(&n).unwrap();
+        let t = Batch::thickness_pct(5.0).apply(&n).unwrap();
         assert!((t.thickness / n.thickness - 1.05).abs() < 1e-12);
         assert_eq!(t.elements, n.elements);
-        let f = Batch::FineMesh.apply(&n).unwrap();
+        let f = Batch::FINE_MESH.apply(&n).unwrap();
         assert_eq!((f.elements, f.fibers), (4 * n.elements, 4 * n.fibers));
-        let g = Batch::FreeGripper.apply(&n).unwrap();
+        let g = Batch::FREE_GRIPPER.apply(&n).unwrap();
         assert_eq!(g.gripper, GripperMode::Free);
-        assert!(Batch::Pivot(20.0).apply(&g).is_err());
+        assert!(Batch::pivot_pct(20.0).apply(&g).is_err());
+        assert!("d+20%&free-gripper"
+            .parse::<Batch>()
+            .unwrap()
+            .apply(&n)
+            .is_err());
+        // A combination is its factors applied together.
+        let c = "S-20%&t+5%&E+10%"
+            .parse::<Batch>()
+            .unwrap()
+            .apply(&n)
+            .unwrap();
+        assert!((c.material.yield_stress / n.material.yield_stress - 0.8).abs() < 1e-12);
+        assert!((c.thickness / n.thickness - 1.05).abs() < 1e-12);
+        assert!((c.material.youngs_modulus / n.material.youngs_modulus - 1.1).abs() < 1e-12);
+        assert_eq!(Batch::NOMINAL.apply(&n).unwrap(), n);
     }
 }

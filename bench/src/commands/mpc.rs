@@ -96,7 +96,7 @@ fn run_mpc_controllers(
     }
     let es = EvalSettings {
         targets_deg: vec![s.target_deg],
-        batches: vec![eval::Batch::Nominal],
+        batches: vec![eval::Batch::NOMINAL],
         starts: vec![Start::Flat],
         noise_deg,
         controllers,

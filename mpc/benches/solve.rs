@@ -163,5 +163,38 @@ fn chance(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, solve, chance);
+/// One closed-loop step of a chance session with the stopping test: the first decision of a
+/// virgin webbing (the test, then the chance decision), and a measurement near the band's
+/// edge answered by the test alone (`measure`).
+fn session(c: &mut Criterion) {
+    let models = mpc::Models::of(gp_model());
+    let band = mpc::Band {
+        target: 20f64.to_radians(),
+        tolerance: Stopping::paper().tolerance,
+        u_max: MpcProblem::paper().u_max,
+        max_bends: 5,
+    };
+    let id: mpc::ControllerId = "gp-chance".parse().unwrap();
+    let fresh = mpc::Session::open(id, &models, band, 0.0).unwrap();
+    c.bench_function("gp_chance_session_step_virgin", |b| {
+        b.iter_batched(
+            || fresh.clone(),
+            |mut s| s.step(black_box(0.0)).unwrap(),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    let mut bent = fresh.clone();
+    bent.step(0.0).unwrap();
+    let edge = 20.5f64.to_radians();
+    assert_eq!(bent.clone().step(edge).unwrap().next, mpc::Next::Measure);
+    c.bench_function("gp_chance_session_step_measure", |b| {
+        b.iter_batched(
+            || bent.clone(),
+            |mut s| s.step(black_box(edge)).unwrap(),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+}
+
+criterion_group!(benches, solve, chance, session);
 criterion_main!(benches);

@@ -135,9 +135,7 @@ pub fn page(sessions: &[SessionRecord]) -> String {
             last.map_or("-".into(), |e| format!("{:.3}", e.angle_deg)),
             if r.done() {
                 last.and_then(|e| e.decision.reason)
-                    .and_then(|x| serde_json::to_value(x).ok())
-                    .and_then(|v| v.as_str().map(str::to_string))
-                    .unwrap_or_else(|| "done".into())
+                    .map_or_else(|| "done".into(), |r| r.name().to_string())
             } else {
                 "open".into()
             }

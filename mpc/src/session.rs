@@ -95,6 +95,19 @@ pub enum DoneReason {
     ControllerStopped,
 }
 
+impl DoneReason {
+    /// The name files and the cell's replies give it (`in-band`, `overbent`, `out-of-bends`,
+    /// `controller-stopped`).
+    pub fn name(self) -> &'static str {
+        match self {
+            DoneReason::InBand => "in-band",
+            DoneReason::Overbent => "overbent",
+            DoneReason::OutOfBends => "out-of-bends",
+            DoneReason::ControllerStopped => "controller-stopped",
+        }
+    }
+}
+
 /// What the loop does after a measurement.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Next {
@@ -650,6 +663,19 @@ mod tests {
         assert_eq!(rest[0].next, Next::Measure);
         assert_eq!(rest[1].next, Next::Done(DoneReason::InBand));
         assert!(b.is_done() && b.step(r(20.0)).is_err());
+    }
+
+    #[test]
+    fn a_reasons_name_is_its_serialised_form() {
+        for r in [
+            DoneReason::InBand,
+            DoneReason::Overbent,
+            DoneReason::OutOfBends,
+            DoneReason::ControllerStopped,
+        ] {
+            let v = serde_json::to_value(r).unwrap();
+            assert_eq!(v.as_str(), Some(r.name()));
+        }
     }
 
     #[test]

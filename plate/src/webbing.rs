@@ -479,10 +479,7 @@ pub fn run_closed_loop<W: Webbing, P: Policy>(
         measured_deg: deg(&t.measured),
         measured_counts: t.measured_counts.clone(),
         end: match &t.end {
-            End::Done(r) => serde_json::to_value(r)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_string))
-                .unwrap_or_default(),
+            End::Done(r) => r.name().into(),
             End::PlantFailed(_) => "plant-failed".into(),
         },
         inputs_deg: deg(&t.inputs),

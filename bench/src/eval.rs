@@ -499,24 +499,30 @@ struct Job {
     target: f64,
     noise_sd: f64,
     seeds: Vec<u64>,
+    /// The run is deterministic: made with the first seed, its record repeated per seed.
+    replicate: bool,
 }
 
-/// Number of runs [`run`] will make (for a progress bar): `runs` per noisy cell of a controller
-/// that sees the noise, one per other cell. An upper bound: a target that a pre-bent start
+/// Runs of one cell: `runs` for a controller that sees the noise at a noise level above 0
+/// and for every controller on a `random:N` batch (its runs bend the batch's plates in
+/// turn), one otherwise (a deterministic run).
+fn cell_runs(s: &EvalSettings, c: ControllerId, batch: usize, noise_deg: f64) -> usize {
+    if (c.sees_noise() && noise_deg > 0.0) || s.batches[batch].random > 0 {
+        s.runs
+    } else {
+        1
+    }
+}
+
+/// Number of runs [`run`] will make (for a progress bar): [`cell_runs`] per cell. An upper bound: a target that a pre-bent start
 /// already reaches (known only once the start is bent) is skipped.
 pub fn planned_runs(s: &EvalSettings) -> usize {
     s.conditions()
         .iter()
-        .map(|&(_, _, n)| {
+        .map(|&(b, _, n)| {
             s.controllers
                 .iter()
-                .map(|c| {
-                    if c.sees_noise() && s.noise_deg[n] > 0.0 {
-                        s.runs
-                    } else {
-                        1
-                    }
-                })
+                .map(|&c| cell_runs(s, c, b, s.noise_deg[n]))
                 .sum::<usize>()
         })
         .sum::<usize>()
@@ -533,6 +539,12 @@ pub fn run(
     tick: &(dyn Fn() + Sync),
 ) -> Result<EvalReport, BenchError> {
     s.validate()?;
+    // The chance controllers' batch spread in force: the user's, else the grade's.
+    let resolved = EvalSettings {
+        chance: s.chance.resolve(nominal.springback_spread()),
+        ..s.clone()
+    };
+    let s = &resolved;
     let t0 = Instant::now();
     if s.controllers.iter().any(ControllerId::needs_gp) && models.gp.is_none() {
         return Err(BenchError::Input(
@@ -544,23 +556,27 @@ pub fn run(
             "a history-aware controller (gph) is listed but no history-aware GP was trained".into(),
         ));
     }
-    let configs: Vec<PlantConfig> = s
+    // Each batch's plates: one, or a random:N batch's N.
+    let configs: Vec<Vec<PlantConfig>> = s
         .batches
         .iter()
-        .map(|b| b.apply(nominal))
+        .map(|b| b.plants(nominal, s.seed))
         .collect::<Result<_, _>>()?;
     let conditions = s.conditions();
-    // Start plants per (batch, start) the design uses.
-    let mut pairs: Vec<(usize, usize)> = conditions.iter().map(|&(b, st, _)| (b, st)).collect();
+    // Start plants per (batch, start, plate) the design uses.
+    let mut pairs: Vec<(usize, usize, usize)> = conditions
+        .iter()
+        .flat_map(|&(b, st, _)| (0..configs[b].len()).map(move |k| (b, st, k)))
+        .collect();
     pairs.sort_unstable();
     pairs.dedup();
     // Each start plant with its plastic history (the largest loaded angle of its pre-bends),
     // which the controllers are told as the cell's robot would know it.
     let starts: Vec<Result<(AnyPlant, f64), String>> = pairs
         .par_iter()
-        .map(|&(b, st)| -> Result<(AnyPlant, f64), String> {
+        .map(|&(b, st, k)| -> Result<(AnyPlant, f64), String> {
             let mut p =
-                AnyPlant::new(configs[b], s.backend, &s.solid).map_err(|e| e.to_string())?;
+                AnyPlant::new(configs[b][k], s.backend, &s.solid).map_err(|e| e.to_string())?;
             let mut loaded_max = 0.0f64;
             if let Start::Pre(us) = &s.starts[st] {
                 for &u in us {
@@ -572,29 +588,40 @@ pub fn run(
             Ok((p, loaded_max))
         })
         .collect();
-    let plant_of = |b: usize, st: usize| pairs.binary_search(&(b, st)).unwrap_or(0);
+    let plant_of = |b: usize, st: usize, k: usize| pairs.binary_search(&(b, st, k)).unwrap_or(0);
     let tol = s.tolerance_deg.to_radians();
-    let mut keys: Vec<(CellKey, f64, usize)> = Vec::new();
+    let mut keys: Vec<(CellKey, f64)> = Vec::new();
     let mut skipped = Vec::new();
     let mut jobs = Vec::new();
     for &(b, st, n) in &conditions {
         for &target_deg in &s.targets_deg {
-            let pi = plant_of(b, st);
             let (batch, start) = (s.batches[b].to_string(), s.starts[st].to_string());
-            let x0 = match &starts[pi] {
-                Ok((p, _)) => p.angle(),
-                Err(e) => {
-                    skipped.push(Skipped {
-                        batch,
-                        start,
-                        target_deg,
-                        reason: e.clone(),
-                    });
-                    continue;
+            // The batch's plates' start plants (one, or a random:N batch's N).
+            let plates: Vec<usize> = (0..configs[b].len()).map(|k| plant_of(b, st, k)).collect();
+            let mut x0s = Vec::with_capacity(plates.len());
+            let mut failed = None;
+            for &pi in &plates {
+                match &starts[pi] {
+                    Ok((p, _)) => x0s.push(p.angle()),
+                    Err(e) => {
+                        failed = Some(e.clone());
+                        break;
+                    }
                 }
-            };
+            }
+            if let Some(reason) = failed {
+                skipped.push(Skipped {
+                    batch,
+                    start,
+                    target_deg,
+                    reason,
+                });
+                continue;
+            }
+            let x0_max = x0s.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let x0 = x0s.iter().sum::<f64>() / x0s.len() as f64;
             let target = target_deg.to_radians();
-            if x0 >= target - tol {
+            if x0_max >= target - tol {
                 // One record per (batch, start, target), whatever the noise levels.
                 if !skipped.iter().any(|k: &Skipped| {
                     k.batch == batch && k.start == start && k.target_deg == target_deg
@@ -605,7 +632,7 @@ pub fn run(
                         target_deg,
                         reason: format!(
                             "the start is at {:.3} deg, not short of the band {target_deg} - {} deg",
-                            x0.to_degrees(),
+                            x0_max.to_degrees(),
                             s.tolerance_deg
                         ),
                     });
@@ -625,31 +652,37 @@ pub fn run(
                         noise_deg,
                     },
                     x0.to_degrees(),
-                    pi,
                 ));
-                let runs = if c.sees_noise() && noise_deg > 0.0 {
-                    s.runs
-                } else {
-                    1
-                };
-                let seeds: Vec<u64> = (0..runs)
-                    .map(|r| s.seed ^ fnv1a(&format!("{condition}|{r}")))
-                    .collect();
-                let mut push = |seeds: Vec<u64>| {
-                    jobs.push(Job {
-                        cell,
-                        controller: c,
-                        plant: pi,
-                        target,
-                        noise_sd: noise_deg.to_radians(),
-                        seeds,
-                    })
-                };
-                if c.learns() {
-                    push(seeds);
-                } else {
-                    for sd in seeds {
-                        push(vec![sd]);
+                let runs = cell_runs(s, c, b, noise_deg);
+                // A run that neither sees noise nor learns is the same on every visit of
+                // its plate: it is made once per plate and its record repeated.
+                let replicate = !(c.learns() || c.sees_noise() && noise_deg > 0.0);
+                // Run r bends plate r mod N; the cell's runs are listed plate by plate.
+                for (k, &pi) in plates.iter().enumerate() {
+                    let seeds: Vec<u64> = (k..runs)
+                        .step_by(plates.len())
+                        .map(|r| s.seed ^ fnv1a(&format!("{condition}|{r}")))
+                        .collect();
+                    if seeds.is_empty() {
+                        continue;
+                    }
+                    let mut push = |seeds: Vec<u64>| {
+                        jobs.push(Job {
+                            cell,
+                            controller: c,
+                            plant: pi,
+                            target,
+                            noise_sd: noise_deg.to_radians(),
+                            seeds,
+                            replicate,
+                        })
+                    };
+                    if c.learns() || replicate {
+                        push(seeds);
+                    } else {
+                        for sd in seeds {
+                            push(vec![sd]);
+                        }
                     }
                 }
             }
@@ -676,14 +709,22 @@ pub fn run(
             if j.controller == ControllerId::Oracle {
                 let oracle = Oracle::new(start.clone());
                 let mut session = Session::new(oracle, lim, 1.0)?;
-                out.push(run_closed_loop(&mut session, start.clone(), 0.0, 0, first)?);
-                tick();
+                let rec = run_closed_loop(&mut session, start.clone(), 0.0, 0, first)?;
+                for _ in &j.seeds {
+                    out.push(rec.clone());
+                    tick();
+                }
                 return Ok(out);
             }
             // A learning rule's runs are webbings of one batch, in order: what it learned
             // goes on to the next; each webbing has its own history.
             let mut session: Option<Session<AnyController>> = None;
             for &seed in &j.seeds {
+                if j.replicate && !out.is_empty() {
+                    out.push(out[0].clone());
+                    tick();
+                    continue;
+                }
                 let spec = s.chance.spec(j.controller)?;
                 let mut s = match session.take() {
                     Some(s) => s.next_webbing(spec, models, lim, loaded_max)?,
@@ -709,7 +750,7 @@ pub fn run(
     let cells = keys
         .iter()
         .zip(&per_cell)
-        .map(|((k, x0, _), runs)| summarise(k, *x0, runs, s.max_bends))
+        .map(|((k, x0), runs)| summarise(k, *x0, runs, s.max_bends))
         .collect();
     Ok(EvalReport {
         cells,
@@ -862,6 +903,71 @@ mod tests {
         );
         assert_eq!(after.angle().to_bits(), fresh.angle().to_bits());
         assert!(memo.bend(&plant, 0.5 * lim.u_max).is_none());
+    }
+
+    #[test]
+    fn a_random_batch_bends_its_plates_in_turn_with_the_grades_spread() {
+        let d = crate::data::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/triplets.csv"),
+        )
+        .unwrap();
+        let models = Models::gardiner(mpc::Gardiner::new(d.c).unwrap());
+        let s = EvalSettings {
+            targets_deg: vec![15.0],
+            batches: vec!["random:3".parse().unwrap()],
+            starts: vec![Start::Flat],
+            noise_deg: vec![0.08],
+            controllers: ["oracle", "secant"].map(|c| c.parse().unwrap()).to_vec(),
+            runs: 6,
+            ..EvalSettings::default()
+        };
+        assert_eq!(
+            planned_runs(&s),
+            12,
+            "every controller makes `runs` runs on the plates"
+        );
+        let r = run(&d.plant, &models, &s, &|| ()).unwrap();
+        assert_eq!(r.cells.len(), 2);
+        // The spread in force is the grade's, written to the report.
+        let want = 100.0 * d.plant.springback_spread().unwrap();
+        assert_eq!(r.chance.batch_spread_pct, Some(want));
+        let plates = Batch::plants(&s.batches[0], &d.plant, s.seed).unwrap();
+        for (cell, runs) in r.cells.iter().zip(&r.runs) {
+            assert_eq!(runs.len(), 6, "{}", cell.controller);
+            // Listed plate by plate: runs 2k and 2k+1 bend plate k; the plates differ, so
+            // their runs do.
+            if cell.controller == "oracle" {
+                for k in 0..3 {
+                    assert_eq!(
+                        runs[2 * k],
+                        runs[2 * k + 1],
+                        "the oracle is made once per plate"
+                    );
+                }
+            }
+            assert_ne!(
+                runs[0].states_deg, runs[2].states_deg,
+                "{}",
+                cell.controller
+            );
+            assert_ne!(
+                runs[2].states_deg, runs[4].states_deg,
+                "{}",
+                cell.controller
+            );
+        }
+        // Plate k's runs are the runs of that plate as the nominal one.
+        for k in 0..3 {
+            let alone = EvalSettings {
+                batches: vec![Batch::NOMINAL],
+                controllers: vec![ControllerId::Oracle],
+                ..s.clone()
+            };
+            let one = run(&plates[k], &models, &alone, &|| ()).unwrap();
+            let (mut a, mut b) = (one.runs[0][0].clone(), r.runs[0][2 * k].clone());
+            (a.solve_s, b.solve_s) = (0.0, 0.0);
+            assert_eq!(a, b, "plate {k}");
+        }
     }
 
     #[test]

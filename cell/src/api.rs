@@ -52,8 +52,8 @@ pub struct SessionSpec {
     #[schema(min_length = 1, max_length = 128)]
     pub request_id: Option<String>,
     /// The chance controllers' risk (`epsilon`, `delta`, `noise_deg`, `batch_spread_pct`,
-    /// `max_measurements`; missing fields at their defaults); none: the defaults. Refused
-    /// for the other controllers.
+    /// `max_measurements`; missing fields at their defaults, `batch_spread_pct` at the
+    /// served dataset's grade's); none: the defaults. Refused for the other controllers.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub chance: Option<mpc::Risk>,
 }
@@ -88,6 +88,19 @@ pub fn check_angle(name: &'static str, v: f64) -> Result<(), CellError> {
 }
 
 impl SessionSpec {
+    /// This spec with the risk in force written out for a chance controller: the given
+    /// fields, the defaults, and the batch spread given or else `grade_spread`
+    /// ([`mpc::Risk::resolve`]); the other controllers' specs unchanged.
+    pub fn resolved(self, grade_spread: Option<f64>) -> SessionSpec {
+        match self.chance_in_force() {
+            Some(r) => SessionSpec {
+                chance: Some(r.resolve(grade_spread)),
+                ..self
+            },
+            None => self,
+        }
+    }
+
     /// The chance controllers' risk in force (none for the other controllers).
     pub fn chance_in_force(&self) -> Option<mpc::Risk> {
         match self.controller.parse::<ControllerId>() {

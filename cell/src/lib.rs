@@ -263,6 +263,17 @@ pub fn read_token(path: &Path) -> Result<Vec<u8>, CellError> {
 pub fn state(cfg: &ServeConfig) -> Result<Arc<server::AppState>, CellError> {
     let token = read_token(&cfg.token_file)?;
     let status_cookie = status::cookie_value(&token);
+    let batch_spread = match &cfg.model {
+        Some(_) => None,
+        None => datagen::dataset::read_meta(
+            cfg.data
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(Path::new(".")),
+        )?
+        .plant
+        .springback_spread(),
+    };
     let models = match &cfg.model {
         Some(p) => Models::of(read_model(p)?),
         None => Models {
@@ -289,6 +300,7 @@ pub fn state(cfg: &ServeConfig) -> Result<Arc<server::AppState>, CellError> {
         writer,
         models,
         model_path: cfg.model.as_ref().map(|p| p.display().to_string()),
+        batch_spread,
         models_dir,
         named: Mutex::new(std::collections::HashMap::new()),
         token,

@@ -90,6 +90,10 @@ pub struct AppState {
     pub models: Models,
     /// The model file the service loaded (`None`: trained from the default data).
     pub model_path: Option<String>,
+    /// The relative springback spread of the served dataset's grade
+    /// (`fe_plant::PlantConfig::springback_spread`), the chance controllers' prior batch
+    /// spread when a session gives none; `None` (a model file, or a custom material): 10 %.
+    pub batch_spread: Option<f64>,
     /// The folder of models a session may name (canonical), if the service has one.
     pub models_dir: Option<std::path::PathBuf>,
     /// The named models loaded so far (each read once and kept for the process's life).
@@ -272,6 +276,8 @@ async fn create_session(
 ) -> Result<Response, ApiError> {
     let spec: SessionSpec = parse(body)?;
     spec.validate()?;
+    // The risk in force goes into the journaled spec, so that a replay needs nothing else.
+    let spec = spec.resolved(st.batch_spread);
     let st2 = Arc::clone(&st);
     // The controller must be buildable (a GP id needs the GP); a new session's is cached, so
     // its first measurement needs no journal read. The creation shares the writer's group

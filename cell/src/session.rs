@@ -146,6 +146,33 @@ mod tests {
             Some(mpc::Risk::default())
         );
         assert_eq!(spec(20.0, "gp").chance_in_force(), None);
+        // The served grade's spread fills a missing batch spread, and a wider prior makes
+        // the first bend more cautious; a given spread and a non-chance spec stay.
+        let ti = fe_plant::Grade::TiGrade2
+            .range()
+            .springback_spread(fe_plant::THICKNESS_TOLERANCE);
+        let r = spec(20.0, "gardiner-chance").resolved(Some(ti));
+        assert_eq!(r.chance.and_then(|c| c.batch_spread_pct), Some(100.0 * ti));
+        assert!(
+            first(r.chance) < first(None),
+            "a wider batch prior bends less at first"
+        );
+        let given = SessionSpec {
+            chance: Some(mpc::Risk {
+                batch_spread_pct: Some(3.0),
+                ..bold
+            }),
+            ..spec(20.0, "gardiner-chance")
+        };
+        assert_eq!(given.clone().resolved(Some(ti)), given);
+        assert_eq!(spec(20.0, "gp").resolved(Some(ti)), spec(20.0, "gp"));
+        assert_eq!(
+            spec(20.0, "gp-chance").resolved(None).chance_in_force(),
+            Some(mpc::Risk {
+                batch_spread_pct: Some(10.0),
+                ..mpc::Risk::default()
+            })
+        );
     }
 
     #[test]

@@ -662,6 +662,29 @@ fn bad_requests_get_their_status_and_name_the_field() {
     let (s, v) = raw(u, "POST", "/v1/sessions", t, Some(spec));
     assert_eq!(s, 201, "{v}");
     let id = v["id"].as_str().unwrap().to_string();
+    // The risk in force is journaled in full: a model file does not name its material, so
+    // the batch spread is the 10 % fallback unless the session gives one.
+    assert_eq!(v["session"]["chance"]["batch_spread_pct"], 10.0, "{v}");
+    assert_eq!(
+        v["session"]["spec"]["chance"]["batch_spread_pct"], 10.0,
+        "{v}"
+    );
+    let given =
+        r#"{"target_deg": 20, "controller": "gp-chance", "chance": {"batch_spread_pct": 14.5}}"#;
+    let (s, g) = raw(u, "POST", "/v1/sessions", t, Some(given));
+    assert_eq!(
+        (s, &g["session"]["chance"]["batch_spread_pct"]),
+        (201, &serde_json::json!(14.5)),
+        "{g}"
+    );
+    let (_, got) = raw(
+        u,
+        "GET",
+        &format!("/v1/sessions/{}", g["id"].as_str().unwrap()),
+        t,
+        None,
+    );
+    assert_eq!(got["chance"]["batch_spread_pct"], 14.5, "{got}");
     // A creation retried with its request id gets the same session; another spec under it
     // is 409 naming the field, and creates nothing.
     let keyed = r#"{"target_deg": 15, "controller": "gp-chance-online", "request_id": "c1"}"#;
@@ -674,7 +697,7 @@ fn bad_requests_get_their_status_and_name_the_field() {
     let (s, v) = raw(u, "POST", "/v1/sessions", t, Some(other));
     assert_eq!((s, v["field"].as_str()), (409, Some("request_id")), "{v}");
     let (_, page) = raw(u, "GET", "/v1/sessions", t, None);
-    assert_eq!(page["sessions"].as_array().map(Vec::len), Some(2), "{page}");
+    assert_eq!(page["sessions"].as_array().map(Vec::len), Some(3), "{page}");
     for (body, status, field) in [
         (
             r#"{"target_deg": 20, "controller": "pid"}"#,

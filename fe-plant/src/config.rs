@@ -256,6 +256,14 @@ impl PlantConfig {
             .find(|g| g.material() == self.material)
     }
 
+    /// The relative spread of the springback between lots of this plant's grade
+    /// ([`crate::GradeRange::springback_spread`] with the sheet's tolerance
+    /// [`crate::THICKNESS_TOLERANCE`]); `None` for a custom material.
+    pub fn springback_spread(&self) -> Option<f64> {
+        self.grade()
+            .map(|g| g.range().springback_spread(crate::THICKNESS_TOLERANCE))
+    }
+
     /// Checks every field; the error names the first invalid one.
     pub fn validate(&self) -> Result<(), FeError> {
         let m = &self.material;

@@ -38,6 +38,6 @@ pub use any::{AnyPlant, Backend};
 pub use config::{GripperMode, PlantConfig, SolverSettings, WidthProfile};
 pub use element::ElementKind;
 pub use error::{FeError, Phase};
-pub use material::{Grade, Hardening, Material, SectionKind};
+pub use material::{Grade, GradeRange, Hardening, Material, SectionKind, THICKNESS_TOLERANCE};
 pub use plant::{BendOutcome, BendingPlant, EndLoad, EndPose, PathPoint};
 pub use solid::{SolidMesh, SolidPlant, SolidSettings};

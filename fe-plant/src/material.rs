@@ -213,6 +213,102 @@ impl Grade {
             ..Material::AL6061
         }
     }
+
+    /// The grade's supply range: the lowest and highest yield stress and modulus a lot may
+    /// have. Where the standard sets a maximum yield stress it is used; where it sets only a
+    /// minimum, the upper end is the typical value plus the same margin
+    /// (`typical + (typical - minimum)`); the modulus is the table's value +-2 % (texture
+    /// and lot: CP titanium is quoted at 103-107 GPa). Sources:
+    ///
+    /// | id | S \[MPa\] | E \[GPa\] | source |
+    /// |---|---|---|---|
+    /// | `al6061` | 240-312 | 67.5-70.3 | ASTM B209 6061-T6 sheet minimum 240; typical 276 (ASM) |
+    /// | `ti-grade2` | 275-450 | 102.9-107.1 | ASTM B265 grade 2: 275 minimum, 450 maximum |
+    /// | `ti-grade4` | 483-655 | 102.9-107.1 | ASTM F67 grade 4 minimum 483; ASTM B265 grade 4 maximum 655 |
+    /// | `ti6al4v` | 795-965 | 111.5-116.1 | ASTM F136 minimum 795; typical 880 (ASM) |
+    /// | `ss316l` | 170-410 | 189.1-196.9 | ASTM F138 annealed minimum 170; annealed sheet typical 290 (AK Steel) |
+    pub fn range(self) -> GradeRange {
+        let (s, source) = match self {
+            Grade::Al6061 => (
+                [240e6, 312e6],
+                "ASTM B209 6061-T6 sheet minimum 240 MPa; typical 276 MPa (ASM)",
+            ),
+            Grade::TiGrade2 => (
+                [275e6, 450e6],
+                "ASTM B265 grade 2: 275 MPa minimum, 450 MPa maximum",
+            ),
+            Grade::TiGrade4 => (
+                [483e6, 655e6],
+                "ASTM F67 grade 4 minimum 483 MPa; ASTM B265 grade 4 maximum 655 MPa",
+            ),
+            Grade::Ti6Al4V => (
+                [795e6, 965e6],
+                "ASTM F136 minimum 795 MPa; typical 880 MPa (ASM)",
+            ),
+            Grade::Ss316L => (
+                [170e6, 410e6],
+                "ASTM F138 annealed minimum 170 MPa; annealed sheet typical 290 MPa (AK Steel)",
+            ),
+        };
+        let e = self.material().youngs_modulus;
+        GradeRange {
+            yield_stress: s,
+            youngs_modulus: [0.98 * e, 1.02 * e],
+            source,
+        }
+    }
+}
+
+/// The spread of one grade's supply: the yield stress and Young's modulus a lot may have
+/// ([`Grade::range`]), in Pa.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GradeRange {
+    /// Lowest and highest yield stress \[Pa\].
+    pub yield_stress: [f64; 2],
+    /// Lowest and highest Young's modulus \[Pa\].
+    pub youngs_modulus: [f64; 2],
+    /// Where the range comes from.
+    pub source: &'static str,
+}
+
+/// The thickness tolerance of a plate's sheet, relative (+-5 %), that [`GradeRange::springback_spread`]
+/// and the random plates of the blind evaluation assume.
+pub const THICKNESS_TOLERANCE: f64 = 0.05;
+
+impl GradeRange {
+    /// The relative spread (standard deviation of the log) of the springback of a lot drawn
+    /// from this range against any fixed plate of the grade, for a sheet thickness within
+    /// `+-thickness_tol`: the fully plastic springback of a webbing is
+    /// `M_p L / (E I) = 3 S L / (E t)`, so `ln(springback) = ln S - ln E - ln t + const`, and
+    /// with `S`, `E` and `t` independent and uniform over their ranges
+    ///
+    /// `sd = sqrt(var ln S + var ln E + var ln t)`, `var ln X = E[ln^2 X] - E[ln X]^2` for
+    /// `X ~ U[a, b]`, `E[ln X] = [x ln x - x]_a^b / (b - a)`,
+    /// `E[ln^2 X] = [x (ln^2 x - 2 ln x + 2)]_a^b / (b - a)`.
+    pub fn springback_spread(&self, thickness_tol: f64) -> f64 {
+        let t = thickness_tol.abs();
+        (log_uniform_var(self.yield_stress)
+            + log_uniform_var(self.youngs_modulus)
+            + log_uniform_var([1.0 - t, 1.0 + t]))
+        .sqrt()
+    }
+}
+
+/// `var ln X` for `X ~ U[a, b]`, `0 < a <= b` (zero for `a = b`).
+fn log_uniform_var([a, b]: [f64; 2]) -> f64 {
+    // Relative to the midpoint `m`, `X = m (1 + y)`, `y ~ U[-h, h]`; for a narrow range the
+    // primitives cancel, and the series `var ln(1 + y) = h^2 / 3 + 7 h^4 / 45 + O(h^6)` holds.
+    let m = 0.5 * (a + b);
+    let h = 0.5 * (b - a) / m;
+    if h < 1e-2 {
+        return h * h / 3.0 + 7.0 * h.powi(4) / 45.0;
+    }
+    let (a, b) = (a / m, b / m);
+    let m1 = |x: f64| x * x.ln() - x;
+    let m2 = |x: f64| x * (x.ln().powi(2) - 2.0 * x.ln() + 2.0);
+    let mean = (m1(b) - m1(a)) / (b - a);
+    let sq = (m2(b) - m2(a)) / (b - a);
+    (sq - mean * mean).max(0.0)
 }
 
 impl std::str::FromStr for Grade {
@@ -590,6 +686,56 @@ mod tests {
             }
             assert!(checked > 100);
         }
+    }
+
+    #[test]
+    fn grade_ranges_hold_the_table_and_their_spread_matches_quadrature() {
+        // var ln X of X ~ U[a, b] by the midpoint rule (an oracle independent of the
+        // closed-form primitives).
+        let quad = |[a, b]: [f64; 2]| {
+            let n = 20_000;
+            let xs: Vec<f64> = (0..n)
+                .map(|i| (a + (b - a) * (i as f64 + 0.5) / n as f64).ln())
+                .collect();
+            let m = xs.iter().sum::<f64>() / n as f64;
+            xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n as f64
+        };
+        for g in Grade::ALL {
+            let (r, m) = (g.range(), g.material());
+            assert!(r.yield_stress[0] <= m.yield_stress && m.yield_stress <= r.yield_stress[1]);
+            assert!(
+                r.youngs_modulus[0] < m.youngs_modulus && m.youngs_modulus < r.youngs_modulus[1]
+            );
+            assert!(!r.source.is_empty());
+            let t = THICKNESS_TOLERANCE;
+            let want =
+                (quad(r.yield_stress) + quad(r.youngs_modulus) + quad([1.0 - t, 1.0 + t])).sqrt();
+            let got = r.springback_spread(t);
+            assert!(
+                (got - want).abs() < 1e-6 * want,
+                "{}: {got} vs {want}",
+                g.id()
+            );
+        }
+        // A narrow range: var ln X -> (b - a)^2 / (12 m^2), no cancellation.
+        let narrow = GradeRange {
+            yield_stress: [1e8, 1e8 * (1.0 + 1e-6)],
+            youngs_modulus: [7e10, 7e10],
+            source: "test",
+        };
+        let sd = narrow.springback_spread(0.0);
+        assert!((sd - 1e-6 / 12f64.sqrt()).abs() < 1e-9, "{sd}");
+        // Either side of the switch to the series, and a wide range.
+        for h in [0.005, 0.0099, 0.0101, 0.3] {
+            let r = [1.0 - h, 1.0 + h];
+            let (got, want) = (log_uniform_var(r), quad(r));
+            assert!((got - want).abs() < 1e-6 * want, "h = {h}: {got} vs {want}");
+        }
+        // Titanium grade 2's wide yield range spreads its springback about 14.5 %.
+        let ti = Grade::TiGrade2
+            .range()
+            .springback_spread(THICKNESS_TOLERANCE);
+        assert!((0.14..0.15).contains(&ti), "{ti}");
     }
 
     #[test]

@@ -29,10 +29,15 @@ pub struct Risk {
     #[cfg_attr(feature = "cli", arg(id = "chance.noise_deg", long = "controller-noise-deg",
         default_value_t = Risk::default().noise_deg))]
     pub noise_deg: f64,
-    /// The prior batch-to-batch spread of the springback, sd in % of it.
-    #[cfg_attr(feature = "cli", arg(id = "chance.batch_spread_pct", long = "batch-spread-pct",
-        default_value_t = Risk::default().batch_spread_pct))]
-    pub batch_spread_pct: f64,
+    /// The prior lot-to-lot spread of the springback, sd in % of it [default: the spread of
+    /// the plant's grade (its specified yield stress and modulus ranges, thickness +-5 %);
+    /// 10 % for a custom material].
+    #[cfg_attr(
+        feature = "cli",
+        arg(id = "chance.batch_spread_pct", long = "batch-spread-pct")
+    )]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub batch_spread_pct: Option<f64>,
     /// Most measurements of one unmoved webbing before the controller decides without a
     /// confirmation (the first included).
     #[cfg_attr(feature = "cli", arg(id = "chance.max_measurements", long = "max-measurements",
@@ -41,20 +46,38 @@ pub struct Risk {
 }
 
 impl Default for Risk {
-    /// [`ChanceSettings::default`] in degrees and percent.
+    /// [`ChanceSettings::default`] in degrees and percent; the batch spread left to the
+    /// plant ([`Risk::resolve`]).
     fn default() -> Self {
         let c = ChanceSettings::default();
         Self {
             epsilon: c.epsilon,
             delta: c.delta,
             noise_deg: crate::defaults::NOISE_DEG,
-            batch_spread_pct: 100.0 * c.batch_rel_sd,
+            batch_spread_pct: None,
             max_measurements: c.max_measurements,
         }
     }
 }
 
 impl Risk {
+    /// These settings with the batch spread in force: the one given, else `grade_spread`
+    /// (the plant grade's relative springback spread, `fe_plant::PlantConfig::springback_spread`),
+    /// else [`ChanceSettings::default`]'s 10 %.
+    pub fn resolve(self, grade_spread: Option<f64>) -> Risk {
+        Risk {
+            batch_spread_pct: Some(self.batch_spread_pct.unwrap_or_else(|| {
+                100.0 * grade_spread.unwrap_or(ChanceSettings::default().batch_rel_sd)
+            })),
+            ..self
+        }
+    }
+
+    /// The batch spread these settings use, in % ([`Risk::resolve`] without a grade).
+    pub fn batch_spread(&self) -> f64 {
+        self.resolve(None).batch_spread_pct.unwrap_or_default()
+    }
+
     /// `base` with these settings (radians and fractions), checked; an error names the
     /// setting.
     pub fn settings(&self, base: ChanceSettings) -> Result<ChanceSettings, MpcError> {
@@ -62,14 +85,15 @@ impl Risk {
             epsilon: self.epsilon,
             delta: self.delta,
             noise_sd: self.noise_deg.to_radians(),
-            batch_rel_sd: self.batch_spread_pct / 100.0,
+            batch_rel_sd: self.batch_spread() / 100.0,
             max_measurements: self.max_measurements,
             ..base
         };
-        if !(self.batch_spread_pct.is_finite() && (0.0..=100.0).contains(&self.batch_spread_pct)) {
+        let spread = self.batch_spread();
+        if !(spread.is_finite() && (0.0..=100.0).contains(&spread)) {
             return Err(MpcError::Invalid {
                 field: "batch_spread_pct",
-                reason: format!("must be in [0, 100] %, got {}", self.batch_spread_pct),
+                reason: format!("must be in [0, 100] %, got {spread}"),
             });
         }
         if !(self.noise_deg.is_finite() && (0.0..=5.0).contains(&self.noise_deg)) {
@@ -131,7 +155,7 @@ mod tests {
             epsilon: 0.05,
             delta: 0.02,
             noise_deg: 0.2,
-            batch_spread_pct: 30.0,
+            batch_spread_pct: Some(30.0),
             max_measurements: 2,
         };
         let id = |s: &str| s.parse::<ControllerId>().unwrap();
@@ -159,7 +183,7 @@ mod tests {
             ),
             (
                 Risk {
-                    batch_spread_pct: 200.0,
+                    batch_spread_pct: Some(200.0),
                     ..d
                 },
                 "batch_spread_pct",
@@ -178,5 +202,23 @@ mod tests {
                 "{e}"
             );
         }
+    }
+
+    #[test]
+    fn the_batch_spread_is_the_users_else_the_grades_else_ten_percent() {
+        let d = Risk::default();
+        assert_eq!(d.batch_spread_pct, None);
+        assert_eq!(d.resolve(None).batch_spread_pct, Some(10.0));
+        let graded = d.resolve(Some(0.145));
+        assert!((graded.batch_spread_pct.unwrap() - 14.5).abs() < 1e-12);
+        let s = graded.settings(ChanceSettings::default()).unwrap();
+        assert!((s.batch_rel_sd - 0.145).abs() < 1e-15);
+        let given = Risk {
+            batch_spread_pct: Some(3.0),
+            ..d
+        };
+        assert_eq!(given.resolve(Some(0.145)), given);
+        // Resolved once, it stays: what results.json records is what the run used.
+        assert_eq!(graded.resolve(Some(0.5)), graded);
     }
 }

@@ -480,14 +480,15 @@ impl PlateReport {
     }
 }
 
-/// The plants of plate `run`: the batch's webbing, each with its yield scattered.
+/// The plants of plate `run`: the batch's webbing (for `random:N`, plate `run mod N` of
+/// it), each with its yield scattered.
 fn plants(
-    nominal: &PlantConfig,
+    lots: &[PlantConfig],
     s: &PlateSettings,
     run: usize,
     n: usize,
 ) -> Result<Vec<PlantConfig>, PlateError> {
-    let base = s.batch.apply(nominal)?;
+    let base = lots[run % lots.len()];
     (0..n)
         .map(|j| {
             let mut c = base;
@@ -654,8 +655,15 @@ pub fn run(
         )));
     }
     let n = placed.bends.len();
+    // The chance controllers' batch spread in force: the user's, else the grade's.
+    let resolved = PlateSettings {
+        chance: s.chance.resolve(nominal.springback_spread()),
+        ..s.clone()
+    };
+    let s = &resolved;
+    let lots = s.batch.plants(nominal, s.seed)?;
     let configs: Vec<Vec<PlantConfig>> = (0..s.runs)
-        .map(|r| plants(nominal, s, r, n))
+        .map(|r| plants(&lots, s, r, n))
         .collect::<Result<_, _>>()?;
     let jobs: Vec<(Strategy, usize)> = s
         .strategies

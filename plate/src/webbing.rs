@@ -10,6 +10,8 @@ use std::str::FromStr;
 use fe_plant::{AnyPlant, BendingPlant, GripperMode, PlantConfig};
 use mpc::select::Band as Limits;
 use mpc::{DoneReason, End, Policy, Session};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::PlateError;
@@ -23,7 +25,9 @@ pub const INTERPOLATION_LIMIT_DEG: f64 = 30.0;
 /// trained on, as factors applied together. In flags and files, its name: `nominal`, one
 /// factor (`S-10%` yield stress, `t+5%` thickness, `E-5%` Young's modulus, `d+20%` pivot
 /// distance, each a signed percentage; `fine-mesh`; `free-gripper`) or several joined by `&`
-/// (`S-20%&t+5%`), written in that order.
+/// (`S-20%&t+5%`), written in that order; or `random:N`, N plates each drawn from the
+/// nominal grade's supply ranges ([`Batch::plants`]), which combines with `d`, `fine-mesh`
+/// and `free-gripper` but not with the `S`, `t` and `E` it draws.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(try_from = "String", into = "String")]
 pub struct Batch {
@@ -39,6 +43,8 @@ pub struct Batch {
     pub fine_mesh: bool,
     /// Held by a `free` gripper, a pure end moment (`free-gripper`).
     pub free_gripper: bool,
+    /// Plates drawn from the grade's ranges (`random:N`); 0: the one plant of the factors.
+    pub random: usize,
 }
 
 impl Batch {
@@ -50,7 +56,10 @@ impl Batch {
         pivot_pct: 0.0,
         fine_mesh: false,
         free_gripper: false,
+        random: 0,
     };
+    /// Most plates of a `random:N` batch.
+    pub const MAX_RANDOM: usize = 10_000;
     /// The nominal webbing on a mesh refined 4x in elements and fibers.
     pub const FINE_MESH: Batch = Batch {
         fine_mesh: true,
@@ -115,6 +124,38 @@ impl Batch {
         v
     }
 
+    /// The batch's plates: the one plant of [`Batch::apply`], or for `random:N` N plates,
+    /// plate `i` of `nominal` with its yield stress `S`, modulus `E` (uniform over the
+    /// ranges of `nominal`'s grade, [`fe_plant::Grade::range`]) and thickness (uniform
+    /// within [`fe_plant::THICKNESS_TOLERANCE`] of the nominal) drawn from the stream
+    /// seeded `seed ^ fnv1a("random|i")`, then the other factors applied. A custom material
+    /// has no ranges: an error.
+    pub fn plants(&self, nominal: &PlantConfig, seed: u64) -> Result<Vec<PlantConfig>, PlateError> {
+        if self.random == 0 {
+            return Ok(vec![self.apply(nominal)?]);
+        }
+        let grade = nominal.grade().ok_or_else(|| {
+            PlateError::Input(format!(
+                "--batches: '{self}' draws plates from the ranges of the plant's grade, but \
+                 the plant's material is custom (no fe_plant::Grade has its constants)"
+            ))
+        })?;
+        let r = grade.range();
+        let t = fe_plant::THICKNESS_TOLERANCE;
+        let rest = Batch { random: 0, ..*self };
+        (0..self.random)
+            .map(|i| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed ^ fnv1a(&format!("random|{i}")));
+                let mut u = |[a, b]: [f64; 2]| a + (b - a) * rng.random::<f64>();
+                let mut c = *nominal;
+                c.material.yield_stress = u(r.yield_stress);
+                c.material.youngs_modulus = u(r.youngs_modulus);
+                c.thickness = nominal.thickness * u([1.0 - t, 1.0 + t]);
+                rest.apply(&c)
+            })
+            .collect()
+    }
+
     /// The cell's plant: `nominal` changed by every factor (yield, thickness, modulus, pivot
     /// distance, mesh, gripper).
     pub fn apply(&self, nominal: &PlantConfig) -> Result<PlantConfig, PlateError> {
@@ -165,6 +206,9 @@ impl fmt::Display for Batch {
         if self.free_gripper {
             parts.push("free-gripper".into());
         }
+        if self.random > 0 {
+            parts.insert(0, format!("random:{}", self.random));
+        }
         if parts.is_empty() {
             f.write_str("nominal")
         } else {
@@ -195,7 +239,7 @@ impl FromStr for Batch {
         }
         let bad = |t: &str| {
             format!(
-                "unknown batch '{t}' (nominal, fine-mesh, free-gripper, or S|t|E|d followed by a signed percentage such as S-10%; factors joined by &, e.g. S-20%&t+5%)"
+                "unknown batch '{t}' (nominal, fine-mesh, free-gripper, random:N, or S|t|E|d followed by a signed percentage such as S-10%; factors joined by &, e.g. S-20%&t+5%)"
             )
         };
         let mut b = Batch::NOMINAL;
@@ -209,6 +253,19 @@ impl FromStr for Batch {
                 "free-gripper" => {
                     b.free_gripper = true;
                     'g'
+                }
+                _ if tok.starts_with("random:") => {
+                    let n = &tok["random:".len()..];
+                    b.random = match n.parse::<usize>() {
+                        Ok(n) if (1..=Batch::MAX_RANDOM).contains(&n) => n,
+                        _ => {
+                            return Err(format!(
+                                "batch '{s}': random:N needs a plate count N in 1..={}, got '{n}'",
+                                Batch::MAX_RANDOM
+                            ))
+                        }
+                    };
+                    'r'
                 }
                 _ => {
                     let mut ch = tok.chars();
@@ -237,6 +294,12 @@ impl FromStr for Batch {
                 ));
             }
             seen.push(key);
+        }
+        if b.random > 0 && (b.yield_pct != 0.0 || b.thickness_pct != 0.0 || b.youngs_pct != 0.0) {
+            return Err(format!(
+                "batch '{s}': random:N draws the yield stress, modulus and thickness; it does \
+                 not combine with S, t or E factors"
+            ));
         }
         Ok(b)
     }
@@ -679,5 +742,74 @@ mod tests {
         assert!((c.thickness / n.thickness - 1.05).abs() < 1e-12);
         assert!((c.material.youngs_modulus / n.material.youngs_modulus - 1.1).abs() < 1e-12);
         assert_eq!(Batch::NOMINAL.apply(&n).unwrap(), n);
+    }
+
+    #[test]
+    fn random_batches_parse_and_draw_seeded_plates_within_the_grades_ranges() {
+        let r: Batch = "free-gripper&random:40".parse().unwrap();
+        assert_eq!((r.random, r.free_gripper), (40, true));
+        assert_eq!(r.to_string(), "random:40&free-gripper");
+        assert_eq!(r.to_string().parse::<Batch>().unwrap(), r);
+        for bad in [
+            "random:0",
+            "random:",
+            "random:-3",
+            "random:1.5",
+            "random:10001",
+            "random:5&S-10%",
+            "t+5%&random:5",
+            "random:5&E+1%",
+            "random:5&random:6",
+        ] {
+            let e = bad.parse::<Batch>().unwrap_err();
+            assert!(e.contains(bad) || e.contains("random"), "{bad}: {e}");
+        }
+        for g in fe_plant::Grade::ALL {
+            let n = PlantConfig::default().with_grade(g);
+            let range = g.range();
+            let batch: Batch = "random:200&d+10%".parse().unwrap();
+            let plates = batch.plants(&n, 7).unwrap();
+            assert_eq!(plates.len(), 200);
+            assert_eq!(plates, batch.plants(&n, 7).unwrap(), "seeded");
+            assert_ne!(plates, batch.plants(&n, 8).unwrap(), "the seed matters");
+            let tol = fe_plant::THICKNESS_TOLERANCE;
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for p in &plates {
+                let (s, e) = (p.material.yield_stress, p.material.youngs_modulus);
+                assert!(range.yield_stress[0] <= s && s <= range.yield_stress[1]);
+                assert!(range.youngs_modulus[0] <= e && e <= range.youngs_modulus[1]);
+                let dt = p.thickness / n.thickness - 1.0;
+                assert!(dt.abs() <= tol + 1e-12, "{dt}");
+                assert_eq!(p.material.poisson, n.material.poisson);
+                let d = match (p.gripper, n.gripper) {
+                    (GripperMode::Pivot { distance: a }, GripperMode::Pivot { distance: b }) => {
+                        a / b
+                    }
+                    _ => panic!("pivot gripper expected"),
+                };
+                assert!((d - 1.1).abs() < 1e-12);
+                lo = lo.min(s);
+                hi = hi.max(s);
+            }
+            // 200 uniform draws span nearly the whole range (each end within 5 % of it
+            // fails with probability 0.95^200 ~ 4e-5).
+            let w = range.yield_stress[1] - range.yield_stress[0];
+            assert!(lo < range.yield_stress[0] + 0.05 * w && hi > range.yield_stress[1] - 0.05 * w);
+        }
+        // A custom material has no ranges to draw from.
+        let mut custom = PlantConfig::default();
+        custom.material.yield_stress *= 1.01;
+        let e = "random:3"
+            .parse::<Batch>()
+            .unwrap()
+            .plants(&custom, 1)
+            .unwrap_err();
+        assert!(e.to_string().contains("custom"), "{e}");
+        // The one plant of any other batch.
+        let n = PlantConfig::default();
+        assert_eq!(
+            Batch::yield_pct(-10.0).plants(&n, 1).unwrap(),
+            vec![Batch::yield_pct(-10.0).apply(&n).unwrap()]
+        );
     }
 }

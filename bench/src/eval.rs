@@ -179,8 +179,8 @@ pub struct EvalSettings {
           default_values_t = EvalSettings::default().targets_deg)]
     pub targets_deg: Vec<f64>,
     /// Plant batches, comma separated (nominal, fine-mesh, free-gripper, S|t|E|d and a signed
-    /// percentage such as S-10%, factors joined by & such as S-20%&t+5%); the first is the
-    /// core of the `oat` design.
+    /// percentage such as S-10%, factors joined by & such as S-20%&t+5%, random:N for N
+    /// plates drawn from the grade's ranges); the first is the core of the `oat` design.
     #[arg(long, value_delimiter = ',', default_values_t = EvalSettings::default().batches)]
     pub batches: Vec<Batch>,
     /// Starts, comma separated: flat, pre:U1[,U2...] (inputs in deg); the first is the core.
@@ -557,10 +557,20 @@ pub fn run(
         ));
     }
     // Each batch's plates: one, or a random:N batch's N.
+    // A random:N batch of a custom material has no ranges to draw from: its conditions are
+    // skipped, with the reason (the default grid holds one), while any other batch that
+    // does not apply is an error before any work.
+    let custom = nominal.grade().is_none();
     let configs: Vec<Vec<PlantConfig>> = s
         .batches
         .iter()
-        .map(|b| b.plants(nominal, s.seed))
+        .map(|b| {
+            if b.random > 0 && custom {
+                Ok(Vec::new())
+            } else {
+                b.plants(nominal, s.seed)
+            }
+        })
         .collect::<Result<_, _>>()?;
     let conditions = s.conditions();
     // Start plants per (batch, start, plate) the design uses.
@@ -599,7 +609,11 @@ pub fn run(
             // The batch's plates' start plants (one, or a random:N batch's N).
             let plates: Vec<usize> = (0..configs[b].len()).map(|k| plant_of(b, st, k)).collect();
             let mut x0s = Vec::with_capacity(plates.len());
-            let mut failed = None;
+            let mut failed = plates.is_empty().then(|| {
+                "the plant's material is custom (no fe_plant::Grade has its constants): \
+                 there are no grade ranges to draw random plates from"
+                    .to_string()
+            });
             for &pi in &plates {
                 match &starts[pi] {
                     Ok((p, _)) => x0s.push(p.angle()),
@@ -968,6 +982,20 @@ mod tests {
             (a.solve_s, b.solve_s) = (0.0, 0.0);
             assert_eq!(a, b, "plate {k}");
         }
+        // On a custom material a random batch is skipped, naming why; the others run.
+        let mixed = EvalSettings {
+            batches: vec!["random:3".parse().unwrap(), Batch::NOMINAL],
+            ..s.clone()
+        };
+        let r = run(&plates[0], &models, &mixed, &|| ()).unwrap();
+        assert!(r.cells.iter().all(|c| c.batch == "nominal") && !r.cells.is_empty());
+        assert!(
+            r.skipped
+                .iter()
+                .any(|k| k.batch == "random:3" && k.reason.contains("custom")),
+            "{:?}",
+            r.skipped
+        );
     }
 
     #[test]
@@ -988,7 +1016,7 @@ mod tests {
     fn designs_cross_the_axes_as_documented() {
         let s = EvalSettings::default();
         let b = s.batches.len();
-        assert_eq!(b, 21);
+        assert_eq!(b, 22);
         let oat = s.conditions();
         // Each batch at the core start and noise, the other 4 starts and 2 noise levels on
         // the core batch.

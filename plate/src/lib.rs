@@ -162,7 +162,7 @@ pub struct PlateSettings {
     #[arg(long, value_delimiter = ',', default_values_t = PlateSettings::default().strategies)]
     pub strategies: Vec<Strategy>,
     /// The plate's material batch against the nominal plant the model was trained on, as
-    /// `bench eval` names them.
+    /// `bench eval` names them (`random:N`: plate `r` is lot `r mod N` of the grade).
     #[arg(long, default_value_t = PlateSettings::default().batch)]
     pub batch: Batch,
     /// Per-webbing scatter of the yield stress, sd in % of it (0: every webbing alike);

@@ -105,7 +105,8 @@ impl Batch {
 
     /// The batches of the default grid, in their order: the nominal plate, yield stress
     /// +-10, 20 and 30 %, thickness +-5 and 10 %, modulus +-5 and 10 %, pivot distance +-20
-    /// and 40 %, the fine mesh and the free gripper.
+    /// and 40 %, the fine mesh, the free gripper and 50 random plates of the grade
+    /// (`random:50`).
     pub fn all() -> Vec<Batch> {
         let mut v = vec![Batch::NOMINAL];
         for p in [10.0, 20.0, 30.0] {
@@ -121,6 +122,10 @@ impl Batch {
             v.extend([Batch::pivot_pct(-p), Batch::pivot_pct(p)]);
         }
         v.extend([Batch::FINE_MESH, Batch::FREE_GRIPPER]);
+        v.push(Batch {
+            random: 50,
+            ..Batch::NOMINAL
+        });
         v
     }
 
@@ -686,11 +691,19 @@ mod tests {
         }
         let all: Vec<String> = Batch::all().iter().map(Batch::to_string).collect();
         for n in names.iter().chain(&[
-            "S-30%", "S+30%", "t-10%", "t+10%", "E-10%", "E+10%", "d-40%", "d+40%",
+            "S-30%",
+            "S+30%",
+            "t-10%",
+            "t+10%",
+            "E-10%",
+            "E+10%",
+            "d-40%",
+            "d+40%",
+            "random:50",
         ]) {
             assert!(all.iter().any(|a| a == n), "{n} is in the default grid");
         }
-        assert_eq!(all.len(), 21);
+        assert_eq!(all.len(), 22);
         // Factors combine, in the canonical order, each at most once.
         let c: Batch = "t+5%&S-20%&fine-mesh".parse().unwrap();
         assert_eq!(c.to_string(), "S-20%&t+5%&fine-mesh");

@@ -249,3 +249,203 @@ fn a_webbing_declared_in_the_band_is_in_it_at_the_stated_rate() {
     );
     assert!(measures > 0, "some webbings needed another measurement");
 }
+
+/// Random lots of `plant`'s grade (`fe_plant::Grade::range`: Al 6061-T6 yield 240-312 MPa,
+/// CP titanium grade 2 275-450 MPa; modulus +-2 %, sheet +-5 %) and seeded targets 5-30 deg.
+fn grade_lots(plant: &PlantConfig, n: usize, seed: u64) -> Vec<(PlantConfig, f64)> {
+    let lots = format!("random:{n}")
+        .parse::<plate::webbing::Batch>()
+        .unwrap()
+        .plants(plant, seed)
+        .unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    lots.into_iter()
+        .map(|p| {
+            (
+                p,
+                (5.0 + 25.0 * rand::Rng::random::<f64>(&mut rng)).to_radians(),
+            )
+        })
+        .collect()
+}
+
+/// The committed plate (Al 6061-T6) and a titanium grade 2 plate, each with the control
+/// model trained on its own dataset (datagen's default plan, the committed data's seed).
+fn graded_plants() -> Vec<(&'static str, PlantConfig, Models)> {
+    let (data, gp) = control_gp();
+    let ti = PlantConfig::default().with_grade(fe_plant::Grade::TiGrade2);
+    let cfg = datagen::GenerateConfig {
+        plant: ti,
+        threads: 1,
+        ..Default::default()
+    };
+    let rows = datagen::generate::run(&cfg, None, datagen::generate::Progress::Quiet)
+        .unwrap()
+        .rows;
+    let samples: Vec<mpc::Sample> = rows
+        .iter()
+        .map(|r| mpc::Sample {
+            x: r.x_k,
+            u: r.u_k,
+            x_next: r.x_next,
+        })
+        .collect();
+    let ti_gp = bench::control::train_gp(
+        &samples,
+        ti.gardiner_c(),
+        GpEnhanced::DEFAULT_RESTARTS,
+        GpEnhanced::DEFAULT_SEED,
+    )
+    .unwrap();
+    vec![
+        ("al6061", data.plant, Models::of(gp)),
+        ("ti-grade2", ti, Models::of(ti_gp)),
+    ]
+}
+
+/// The chance controllers' risk with `plant`'s grade spread.
+fn graded_spec(plant: &PlantConfig, id: &str) -> mpc::ControllerSpec {
+    mpc::Risk::default()
+        .resolve(plant.springback_spread())
+        .spec(id.parse().unwrap())
+        .unwrap()
+}
+
+fn band_of(target: f64) -> Band {
+    Band {
+        target,
+        tolerance: 0.65f64.to_radians(),
+        u_max: 30f64.to_radians(),
+        max_bends: 5,
+    }
+}
+
+/// The first bend of a lot the controller knows only by its grade: with the prior batch
+/// spread of the grade's specified ranges, the first bend overbends at most `epsilon` of the
+/// time (the Wilson interval of the FE plant's frequency reaches down to `epsilon`), and the
+/// bends' stated probabilities are at most `epsilon`.
+#[test]
+fn the_first_bend_of_an_unknown_lot_of_the_grade_overbends_at_most_epsilon() {
+    for (grade, plant, models) in graded_plants() {
+        let spec = graded_spec(&plant, "gp-chance");
+        let eps = spec.chance.epsilon;
+        let (mut over, mut stated) = (0usize, 0.0f64);
+        let lots = grade_lots(&plant, 400, 31);
+        for (i, (cfg, target)) in lots.iter().enumerate() {
+            let band = band_of(*target);
+            let mut ctl = AnyController::new(spec, &models, &band).unwrap();
+            let mut sensor = mpc::Sensor::new(0.08f64.to_radians(), 500 + i as u64).unwrap();
+            let c = mpc::Policy::choose(&mut ctl, sensor.measure(0.0), &band).unwrap();
+            let p = c.p_overbend.unwrap();
+            assert!(p <= eps + 1e-12, "{grade}: stated {p}");
+            stated += p;
+            let mut plant = BendingPlant::new(*cfg).unwrap();
+            plant.bend(c.u).unwrap();
+            over += usize::from(plant.angle() > target + band.tolerance);
+        }
+        let ci = wilson95(over, lots.len());
+        println!(
+            "{grade} (batch spread {:.2} %): first bends of {} lots, {over} overbent (Wilson \
+             95 % [{:.4}, {:.4}]); mean stated probability {:.4}",
+            100.0 * spec.chance.batch_rel_sd,
+            lots.len(),
+            ci[0],
+            ci[1],
+            stated / lots.len() as f64
+        );
+        assert!(
+            ci[0] <= eps,
+            "{grade}: {over} of {} first bends overbent",
+            lots.len()
+        );
+    }
+}
+
+/// A policy that bends `fraction` of its rule's first choice (a probe that measures the lot),
+/// then leaves every decision to the rule, which observes the probe as any bend.
+struct Probe {
+    rule: AnyController,
+    fraction: f64,
+    probed: bool,
+}
+
+impl mpc::Policy for Probe {
+    fn choose(&mut self, xm: f64, band: &Band) -> Result<mpc::Choice, mpc::MpcError> {
+        let c = self.rule.choose(xm, band)?;
+        if self.probed {
+            return Ok(c);
+        }
+        self.probed = true;
+        Ok(mpc::Choice {
+            u: self.fraction * c.u,
+            predicted: f64::NAN,
+            predicted_sd: None,
+            p_overbend: None,
+            status: None,
+        })
+    }
+    fn observe(&mut self, xm: f64, u: f64, xm_next: f64) -> Result<(), mpc::MpcError> {
+        self.rule.observe(xm, u, xm_next)
+    }
+}
+
+/// Why the chance controllers never probe: on lots of the grade, a first bend that only
+/// measures the lot (a fraction of the cautious full bend the controller picks) costs more
+/// bends on average than the cautious bend, which measures the lot as well (its springback
+/// is as sensitive to the yield stress: the fully plastic springback is `3 S L / (E t)`) and
+/// ends nearer the band. Each lot is bent both ways with the same sensor stream.
+#[test]
+fn a_probe_first_bend_costs_bends_on_an_unknown_lot() {
+    for (grade, plant, models) in graded_plants() {
+        for id in ["gp-chance", "gp-chance-online"] {
+            let spec = graded_spec(&plant, id);
+            let lots = grade_lots(&plant, 60, 77);
+            let bends = |fraction: Option<f64>| -> (f64, usize) {
+                let (mut total, mut over) = (0usize, 0usize);
+                for (i, (cfg, target)) in lots.iter().enumerate() {
+                    let band = band_of(*target);
+                    let rule = AnyController::new(spec, &models, &band).unwrap();
+                    let mut plant = bench::control::FePlant::new(*cfg).unwrap();
+                    let mut sensor =
+                        mpc::Sensor::new(0.08f64.to_radians(), 700 + i as u64).unwrap();
+                    let t = match fraction {
+                        None => {
+                            let mut s = mpc::Session::new(rule, band, 1.0)
+                                .unwrap()
+                                .with_confirm(spec.chance.confirm())
+                                .unwrap();
+                            mpc::simulate(&mut s, &mut plant, 0.0, &mut sensor).unwrap()
+                        }
+                        Some(fraction) => {
+                            let probe = Probe {
+                                rule,
+                                fraction,
+                                probed: false,
+                            };
+                            let mut s = mpc::Session::new(probe, band, 1.0)
+                                .unwrap()
+                                .with_confirm(spec.chance.confirm())
+                                .unwrap();
+                            mpc::simulate(&mut s, &mut plant, 0.0, &mut sensor).unwrap()
+                        }
+                    };
+                    total += t.inputs.iter().filter(|u| **u != 0.0).count();
+                    over += usize::from(t.final_state() > target + band.tolerance);
+                }
+                (total as f64 / lots.len() as f64, over)
+            };
+            let (full, full_over) = bends(None);
+            for fraction in [0.3, 0.6, 0.85] {
+                let (probed, probed_over) = bends(Some(fraction));
+                println!(
+                    "{grade} {id}: cautious first bend {full:.3} bends ({full_over} overbent); \
+                     probe of {fraction} of it {probed:.3} ({probed_over} overbent)"
+                );
+                assert!(
+                    full <= probed,
+                    "{grade} {id}: a probe of {fraction} saves bends: {probed:.3} < {full:.3}"
+                );
+            }
+        }
+    }
+}

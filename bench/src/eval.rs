@@ -514,8 +514,10 @@ fn cell_runs(s: &EvalSettings, c: ControllerId, batch: usize, noise_deg: f64) ->
     }
 }
 
-/// Number of runs [`run`] will make (for a progress bar): [`cell_runs`] per cell. An upper bound: a target that a pre-bent start
-/// already reaches (known only once the start is bent) is skipped.
+/// Number of runs [`run`] will make (for a progress bar): `runs` per cell of a controller that
+/// sees the noise at a noise level above 0 or of a `random:N` batch, one per other cell. An
+/// upper bound: a target that a pre-bent start already reaches (known only once the start is
+/// bent) is skipped.
 pub fn planned_runs(s: &EvalSettings) -> usize {
     s.conditions()
         .iter()

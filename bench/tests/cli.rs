@@ -1359,3 +1359,14 @@ fn eval_and_plate_fit_the_gp_the_flags_name() {
     assert_eq!(code, 2);
     assert!(e.contains("--inducing"), "{e}");
 }
+
+#[test]
+fn a_mode_other_than_the_datasets_is_refused_naming_both() {
+    let (code, out, e) = bench(&["mpc", "--mode", "in-plane", "--runs", "1"]);
+    assert_ne!(code, 0);
+    assert!(out.is_empty(), "{out}");
+    assert!(
+        e.contains("--mode in-plane") && e.contains("out-of-plane") && e.contains("datagen --mode"),
+        "{e}"
+    );
+}

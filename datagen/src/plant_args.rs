@@ -68,6 +68,10 @@ pub struct PlantArgs {
     /// Fiber law: `uniaxial` (narrow strip, default) or `plane-strain` (wide webbing).
     #[arg(long, value_parser = ["uniaxial", "plane-strain"])]
     pub section: Option<String>,
+    /// Which way the webbing is bent: `out-of-plane` (about the width axis, the paper's,
+    /// default) or `in-plane` (about the thickness axis, the width as the depth).
+    #[arg(long, value_parser = ["out-of-plane", "in-plane"])]
+    pub mode: Option<String>,
 }
 
 /// The command-line flag that sets a [`PlantConfig`] field.
@@ -84,6 +88,7 @@ pub(crate) fn flag_of(field: &str) -> &'static str {
         "fibers" => "fibers",
         "pivot_distance" => "pivot-mm",
         "solver.verify_mesh" => "verify-mesh-pct",
+        "mode" => "mode",
         _ => "config",
     }
 }
@@ -107,6 +112,7 @@ impl PlantArgs {
             && self.fibers.is_none()
             && self.section.is_none()
             && self.verify_mesh_pct.is_none()
+            && self.mode.is_none()
     }
 
     /// Each numeric flag checked in the unit the user typed it in, so that a message quotes
@@ -215,6 +221,12 @@ impl PlantArgs {
         }
         if let Some(v) = self.verify_mesh_pct {
             cfg.solver.verify_mesh = v / 100.0;
+        }
+        if let Some(m) = &self.mode {
+            cfg.mode = m.parse().map_err(|reason| DatagenError::Flag {
+                flag: "mode",
+                reason,
+            })?;
         }
         if let Some(s) = &self.section {
             cfg.section = s

@@ -273,3 +273,29 @@ fn verify_mesh_flag_fails_a_mesh_sensitive_bend_with_exit_2() {
     assert_eq!(code, 2);
     assert!(stderr.contains("--verify-mesh-pct"), "{stderr}");
 }
+
+#[test]
+fn in_plane_bends_through_the_cli_match_gardiner_with_the_width_as_depth() {
+    // c = S L / (E b) with the default b = 2.5 mm.
+    let c = 276e6 * 6e-3 / (68.9e9 * 2.5e-3);
+    let x = released_deg(&[
+        "bend",
+        "--u-deg",
+        "10",
+        "--gripper",
+        "free",
+        "--mode",
+        "in-plane",
+    ]);
+    let a = 10f64.to_radians();
+    let g = (4.0 * c * c * c / (a * a) + a - 3.0 * c).to_degrees();
+    assert!((x - g).abs() < 0.01 * (10.0 - g), "{x} vs {g}");
+    // Out of plane is the default, and the flag says so.
+    assert_eq!(
+        released_deg(&["bend", "--u-deg", "10"]),
+        released_deg(&["bend", "--u-deg", "10", "--mode", "out-of-plane"])
+    );
+    let (code, _, stderr) = datagen(&["bend", "--u-deg", "10", "--mode", "twist"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("--mode"), "{stderr}");
+}

@@ -1,6 +1,6 @@
 //! One 20-degree bend + release of the default webbing (pivot gripper), from a virgin plant,
-//! the same in `free` mode, and on the evaluation's `fine-mesh` plant (4x the elements and
-//! the fibers). `cargo bench -p fe-plant`
+//! the same in `free` mode, on the evaluation's `fine-mesh` plant (4x the elements and the
+//! fibers), and bent in plane (pivot). `cargo bench -p fe-plant`
 use criterion::{criterion_group, criterion_main, Criterion};
 use fe_plant::{BendingPlant, PlantConfig};
 use std::hint::black_box;
@@ -15,6 +15,13 @@ fn bend(c: &mut Criterion) {
             c.fibers *= 4;
             c
         }),
+        (
+            "bend_20deg_pivot_in_plane",
+            PlantConfig {
+                mode: fe_plant::BendMode::InPlane,
+                ..PlantConfig::default()
+            },
+        ),
     ] {
         let virgin = BendingPlant::new(cfg).unwrap();
         c.bench_function(name, |b| {

@@ -43,6 +43,58 @@ impl WidthProfile {
     }
 }
 
+/// Which way the webbing is bent (`--mode`, `plant.mode`).
+///
+/// * `out-of-plane` (the default, the paper's bend): about the width axis, the fibers through
+///   the thickness `t`, the section's depth;
+/// * `in-plane`: about the thickness axis, in the plate's own plane: the depth is the width
+///   `b`, the fibers are integrated across it, each the full thickness `t` broad. The
+///   webbing is a thin strip in its plane stress state (the uniaxial fiber law), and with
+///   `L / b` about 2.4 a deep beam.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BendMode {
+    /// About the width axis (through the thickness).
+    #[default]
+    OutOfPlane,
+    /// About the thickness axis (across the width).
+    InPlane,
+}
+
+impl BendMode {
+    /// Every mode, in the order of the docs.
+    pub const ALL: [BendMode; 2] = [BendMode::OutOfPlane, BendMode::InPlane];
+
+    /// The id used on command lines and in files.
+    pub fn id(self) -> &'static str {
+        match self {
+            BendMode::OutOfPlane => "out-of-plane",
+            BendMode::InPlane => "in-plane",
+        }
+    }
+
+    /// Whether this is the default mode (`out-of-plane`; a file then omits it).
+    pub fn is_default(&self) -> bool {
+        *self == BendMode::OutOfPlane
+    }
+}
+
+impl std::fmt::Display for BendMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.id())
+    }
+}
+
+impl std::str::FromStr for BendMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        BendMode::ALL
+            .into_iter()
+            .find(|m| m.id() == s)
+            .ok_or_else(|| format!("unknown mode '{s}' (expected out-of-plane or in-plane)"))
+    }
+}
+
 /// How the bending gripper moves the end `s = L` (see DESIGN.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "mode", rename_all = "kebab-case")]
@@ -135,6 +187,9 @@ pub struct PlantConfig {
     pub gripper: GripperMode,
     /// Solver settings.
     pub solver: SolverSettings,
+    /// Which way the webbing is bent; a file without it: `out-of-plane`.
+    #[serde(default, skip_serializing_if = "BendMode::is_default")]
+    pub mode: BendMode,
 }
 
 /// Default number of elements (see the convergence study in the README and issue note).
@@ -193,6 +248,7 @@ impl Default for PlantConfig {
                 distance: 0.5 * length,
             },
             solver: SolverSettings::default(),
+            mode: BendMode::OutOfPlane,
         }
     }
 }
@@ -236,11 +292,32 @@ impl PlantConfig {
         self
     }
 
-    /// Gardiner constant `c = S L / (E t)` \[rad\], with the effective modulus and flow stress of
-    /// the section kind (`E/(1-nu^2)` and `2S/sqrt(3)` in plane strain).
+    /// The config in the bending plane's own frame, the one the beam and the solid are built
+    /// from: the section's depth (through which its fibers are integrated and about whose
+    /// mid-plane it bends) as `thickness`, its breadth as `width`, the mode `out-of-plane`.
+    /// Out of plane that is the config itself; in plane the width `b` is the depth and the
+    /// thickness `t` the breadth (a uniform width; [`PlantConfig::validate`] refuses a
+    /// tapered one in plane).
+    pub fn bending_frame(&self) -> PlantConfig {
+        match self.mode {
+            BendMode::OutOfPlane => *self,
+            BendMode::InPlane => PlantConfig {
+                width: WidthProfile::Uniform {
+                    width: self.thickness,
+                },
+                thickness: self.width.min(),
+                mode: BendMode::OutOfPlane,
+                ..*self
+            },
+        }
+    }
+
+    /// Gardiner constant `c = S L / (E h)` \[rad\] for the section's depth `h` (the thickness
+    /// `t` out of plane, the width `b` in plane), with the effective modulus and flow stress
+    /// of the section kind (`E/(1-nu^2)` and `2S/sqrt(3)` in plane strain).
     pub fn gardiner_c(&self) -> f64 {
         self.material.flow_stress(self.section) * self.length
-            / (self.material.effective_modulus(self.section) * self.thickness)
+            / (self.material.effective_modulus(self.section) * self.bending_frame().thickness)
     }
 
     /// The same config with the constants of `grade`.
@@ -296,6 +373,24 @@ impl PlantConfig {
             WidthProfile::Linear { start, end } => {
                 positive("width.start", start)?;
                 positive("width.end", end)?;
+            }
+        }
+        if self.mode == BendMode::InPlane {
+            if let WidthProfile::Linear { .. } = self.width {
+                return Err(FeError::InvalidConfig {
+                    field: "mode",
+                    reason: "in-plane bending needs a uniform width (a tapered webbing's depth \
+                             would vary along it)"
+                        .into(),
+                });
+            }
+            if self.section == SectionKind::PlaneStrain {
+                return Err(FeError::InvalidConfig {
+                    field: "mode",
+                    reason: "in-plane bending loads the thin strip in plane stress: use the \
+                             uniaxial section"
+                        .into(),
+                });
             }
         }
         if self.elements == 0 || self.elements > MAX_ELEMENTS {

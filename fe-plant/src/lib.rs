@@ -35,7 +35,7 @@ pub mod solid;
 mod test_util;
 
 pub use any::{AnyPlant, Backend};
-pub use config::{GripperMode, PlantConfig, SolverSettings, WidthProfile};
+pub use config::{BendMode, GripperMode, PlantConfig, SolverSettings, WidthProfile};
 pub use element::ElementKind;
 pub use error::{FeError, Phase};
 pub use material::{Grade, GradeRange, Hardening, Material, SectionKind, THICKNESS_TOLERANCE};

@@ -118,6 +118,9 @@ impl BendOutcome {
 #[derive(Debug, Clone)]
 pub struct BendingPlant {
     config: PlantConfig,
+    /// The config in the bending plane's frame ([`PlantConfig::bending_frame`]): what the
+    /// beam is built from and the physics reads.
+    frame: PlantConfig,
     beam: Beam,
     bends: usize,
     /// The 2x refined twin that mesh verification bends alongside (`solver.verify_mesh > 0`).
@@ -144,9 +147,11 @@ impl BendingPlant {
         } else {
             None
         };
+        let frame = config.bending_frame();
         Ok(Self {
-            beam: Beam::new(&config),
+            beam: Beam::new(&frame),
             config,
+            frame,
             bends: 0,
             shadow,
         })
@@ -194,7 +199,7 @@ impl BendingPlant {
 
     /// Basic forces `(N, M1, M2)` of every element at the committed state.
     pub fn element_forces(&self) -> Vec<[f64; 3]> {
-        (0..self.config.elements)
+        (0..self.frame.elements)
             .map(|e| {
                 let q = self.beam.basic_forces(e);
                 [q[0], q[1], q[2]]
@@ -235,7 +240,7 @@ impl BendingPlant {
         let Some(shadow) = self.shadow.as_mut() else {
             return Ok(out);
         };
-        let tol_of = |sb: f64| self.config.solver.verify_mesh * sb + 0.01f64.to_radians();
+        let tol_of = |sb: f64| self.frame.solver.verify_mesh * sb + 0.01f64.to_radians();
         match shadow.bend(out.u) {
             Err(e) => Err(FeError::MeshSensitive {
                 x_deg: out.x_after.to_degrees(),
@@ -268,7 +273,7 @@ impl BendingPlant {
         let mut stats = Stats::default();
         let mut path = Vec::new();
         let mut peak: f64 = 0.0;
-        let gripper = self.config.gripper;
+        let gripper = self.frame.gripper;
         let pivot = match gripper {
             GripperMode::Free => None,
             GripperMode::Pivot { distance } => Some(start.behind(distance)),
@@ -296,7 +301,7 @@ impl BendingPlant {
         if u != 0.0 {
             // Loading: prescribed end motion.
             let x0 = self.beam.end_node();
-            let n_inc = (u.abs() / self.config.max_increment()).ceil().max(1.0) as usize;
+            let n_inc = (u.abs() / self.frame.max_increment()).ceil().max(1.0) as usize;
             self.ramp(
                 Phase::Loading,
                 n_inc,
@@ -375,7 +380,7 @@ impl BendingPlant {
             .beam
             .end_stiffness()
             .unwrap_or_else(|| self.straight_end_stiffness());
-        let stiffness = match self.config.gripper {
+        let stiffness = match self.frame.gripper {
             GripperMode::Pivot { .. } => full,
             // Only the rotation is held: the stiffness against it with the translations free,
             // 1 / (S^-1)_thth.
@@ -390,13 +395,13 @@ impl BendingPlant {
                 m
             }
         };
-        let stiffness =
-            if stiffness.cholesky().is_some() || self.config.gripper == GripperMode::Free {
-                stiffness
-            } else {
-                Matrix3::from_diagonal(&stiffness.diagonal().abs())
-            };
-        let n_rel = self.config.solver.release_increments;
+        let stiffness = if stiffness.cholesky().is_some() || self.frame.gripper == GripperMode::Free
+        {
+            stiffness
+        } else {
+            Matrix3::from_diagonal(&stiffness.diagonal().abs())
+        };
+        let n_rel = self.frame.solver.release_increments;
         self.ramp(
             Phase::Release,
             n_rel,
@@ -423,7 +428,7 @@ impl BendingPlant {
     /// bending `12 EI/L^3`, `-6 EI/L^2`, `4 EI/L`, in global axes (the fallback when the
     /// loaded webbing's own is singular).
     fn straight_end_stiffness(&self) -> Matrix3<f64> {
-        let cfg = &self.config;
+        let cfg = &self.frame;
         let e = cfg.material.effective_modulus(cfg.section);
         let (b, t, l) = (cfg.width.min(), cfg.thickness, cfg.length);
         let ei = e * b * t.powi(3) / 12.0;
@@ -446,7 +451,7 @@ impl BendingPlant {
     /// `|a| = 2 n eps_y L / t` (`2 n c` for the uniaxial law), and the tangent of a fully
     /// plastic section is singular.
     fn check_resolution(&self, loaded: f64) -> Result<(), FeError> {
-        let cfg = &self.config;
+        let cfg = &self.frame;
         // With hardening a fully plastic section keeps a tangent: nothing to refuse.
         if cfg.gripper != GripperMode::Free || cfg.material.hardening_modulus > 0.0 {
             return Ok(());
@@ -473,7 +478,7 @@ impl BendingPlant {
     /// The loaded pose must be the commanded one (rotation always; position in pivot mode).
     fn check_loaded_pose(&self, got: &EndPose, want: &EndPose) -> Result<(), FeError> {
         let tol_angle = 1e-9;
-        let tol_pos = 1e-9 * self.config.length;
+        let tol_pos = 1e-9 * self.frame.length;
         let finite = got.x.is_finite() && got.y.is_finite() && got.theta.is_finite();
         let off = !finite
             || (got.theta - want.theta).abs() > tol_angle
@@ -519,7 +524,7 @@ impl BendingPlant {
         // The loosest the solver accepts: the tolerance in units of M_ref / l_e for forces
         // once Newton stalls at the fibers' kinks (or the rounding floor, if higher).
         let (residual, floor) = self.beam.unloaded_residual();
-        let tol = (self.config.solver.tolerance * self.config.elements as f64).max(floor);
+        let tol = (self.frame.solver.tolerance * self.frame.elements as f64).max(floor);
         if residual.is_nan() || residual > tol {
             return Err(FeError::Invariant {
                 check: "released-equilibrium",
@@ -527,7 +532,7 @@ impl BendingPlant {
                 detail: format!("scaled residual {residual:.3e} above tolerance {tol:.3e}"),
             });
         }
-        released_in_range(out, self.config.gripper, ANGLE_TOL_ABS)
+        released_in_range(out, self.frame.gripper, ANGLE_TOL_ABS)
     }
 
     /// Runs a phase `lambda: 0 -> 1` in `n` nominal increments, halving a failed step (and
@@ -540,7 +545,7 @@ impl BendingPlant {
         bc: impl Fn(f64) -> Conditions,
         mut on_step: impl FnMut(&Self, f64),
     ) -> Result<(), FeError> {
-        let s = self.config.solver;
+        let s = self.frame.solver;
         let nominal = 1.0 / n as f64;
         let min_step = nominal / 2f64.powi(s.max_cutbacks as i32);
         let mut lam = 0.0;

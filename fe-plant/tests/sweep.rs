@@ -1,7 +1,8 @@
 //! The randomised physics sweep: seeded configurations over the whole legal range a user can
 //! ask for (E 40-210 GPa, nu 0.25-0.40, S 100-1100 MPa, L/t 2-20, b/t 1-5, pivot d/L 0.1-1,
 //! both grippers and sections), each bent through 1 to 6 bends of up to 40 deg, a quarter of the
-//! later ones reversed; the mesh follows the default density (`config::elements_for`).
+//! later ones reversed; the mesh follows the default density (`config::elements_for`). The
+//! in-plane sweep bends the same webbings about their thickness axis (`L/b` 1.5-20).
 //!
 //! Every bend either fails with a clear error (the loaded angle is beyond the fiber resolution,
 //! with the fiber count that would do; or no convergence, with phase, increment and residual;
@@ -27,7 +28,7 @@
 //! and prints the tally.
 mod common;
 use common::*;
-use fe_plant::{FeError, GripperMode, Material, PlantConfig, SectionKind, WidthProfile};
+use fe_plant::{BendMode, FeError, GripperMode, Material, PlantConfig, SectionKind, WidthProfile};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -196,20 +197,45 @@ fn run_case(id: usize, case: &Case, tally: &mut Tally) {
     }
 }
 
+/// An in-plane case: the webbing of [`draw`] bent about its thickness axis (the uniaxial
+/// section, the width the depth), with `L/b` drawn over 1.5-20 as `L/t` is out of plane and
+/// the mesh at the default density in elements per depth.
+fn draw_in_plane(rng: &mut ChaCha8Rng) -> Case {
+    let mut case = draw(rng);
+    let width = case.cfg.width.min();
+    let length = width * rng.random_range(1.5..20.0);
+    case.cfg.length = length;
+    if let GripperMode::Pivot { distance } = &mut case.cfg.gripper {
+        *distance = length * rng.random_range(0.1..1.0);
+    }
+    case.cfg.section = SectionKind::Uniaxial;
+    case.cfg.mode = BendMode::InPlane;
+    case.cfg.elements = fe_plant::config::elements_for(length, width);
+    case
+}
+
 /// The first `cases` cases of `seed`, drawn in order (a case's draw does not depend on how
-/// the ones before it ran).
-fn cases(seed: u64, cases: usize) -> Vec<Case> {
+/// the ones before it ran); in plane if `in_plane`.
+fn cases(seed: u64, cases: usize, in_plane: bool) -> Vec<Case> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..cases).map(|_| draw(&mut rng)).collect()
+    (0..cases)
+        .map(|_| {
+            if in_plane {
+                draw_in_plane(&mut rng)
+            } else {
+                draw(&mut rng)
+            }
+        })
+        .collect()
 }
 
 /// Runs the first `n` cases of `seed` on rayon's threads (progress on stderr every 50) and
 /// merges their tallies in drawing order.
-fn sweep(seed: u64, n: usize) -> Tally {
+fn sweep(seed: u64, n: usize, in_plane: bool) -> Tally {
     use rayon::prelude::*;
     use std::sync::atomic::{AtomicUsize, Ordering};
     let done = AtomicUsize::new(0);
-    let tallies: Vec<Tally> = cases(seed, n)
+    let tallies: Vec<Tally> = cases(seed, n, in_plane)
         .par_iter()
         .enumerate()
         .map(|(id, case)| {
@@ -247,8 +273,13 @@ fn report(what: &str, t: &Tally) {
 }
 
 fn check(seed: u64) {
-    let t = sweep(seed, CASES_CI);
-    report(&format!("seed {seed}"), &t);
+    check_mode(seed, false);
+}
+
+fn check_mode(seed: u64, in_plane: bool) {
+    let t = sweep(seed, CASES_CI, in_plane);
+    let mode = if in_plane { "in-plane" } else { "out-of-plane" };
+    report(&format!("{mode} seed {seed}"), &t);
     // The sweep must exercise the plant, not only its refusals, in both gripper modes.
     assert!(t.compared >= t.bends / 2, "{t:?}");
     assert!(!t.pivot.is_empty(), "no pivot bend compared: {t:?}");
@@ -280,11 +311,23 @@ fn sweep_seed_4() {
 }
 
 #[test]
+fn sweep_in_plane_seed_5() {
+    check_mode(5, true);
+}
+
+#[test]
+fn sweep_in_plane_seed_6() {
+    check_mode(6, true);
+}
+
+#[test]
 #[ignore = "a thousand cases; run with --ignored --nocapture for the README tally"]
 fn sweep_full() {
     let start = std::time::Instant::now();
-    let t = sweep(2026, CASES_FULL);
+    let t = sweep(2026, CASES_FULL, false);
     report(&format!("{CASES_FULL} cases"), &t);
+    let t = sweep(2026, CASES_FULL, true);
+    report(&format!("{CASES_FULL} in-plane cases"), &t);
     println!(
         "{:.0} s on {} threads",
         start.elapsed().as_secs_f64(),

@@ -109,6 +109,17 @@ fn load_data(cfg: &BenchConfig, args: &DataArgs) -> Result<data::Data, BenchErro
         .measurement_tol_deg
         .unwrap_or(data::MEASUREMENT_TOL_DEG);
     let mut d = data::load_with(&path, tol)?;
+    // The rows were bent in their dataset's mode: a model of them cannot control another.
+    if let (Some(m), true) = (&args.plant.mode, d.sha256.is_some()) {
+        if *m != d.plant.mode.id() {
+            return Err(BenchError::Input(format!(
+                "--mode {m}: {} was bent {} (its meta.json); generate data of this mode with \
+                 `datagen --mode {m}` and pass it with --data",
+                path.display(),
+                d.plant.mode
+            )));
+        }
+    }
     if !args.plant.is_empty() {
         let plant = args.plant.apply(d.plant)?;
         d = d.with_plant(plant);

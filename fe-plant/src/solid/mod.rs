@@ -201,6 +201,9 @@ pub fn ccx_version(program: &str) -> Result<String, FeError> {
 #[derive(Debug, Clone)]
 pub struct SolidPlant {
     config: PlantConfig,
+    /// The config in the bending plane's frame ([`PlantConfig::bending_frame`]): the strip
+    /// the deck meshes, bent about its width axis (in plane: the strip `L x t x b`).
+    frame: PlantConfig,
     settings: SolidSettings,
     model: String,
     probes: Probes,
@@ -229,15 +232,18 @@ impl SolidPlant {
     /// [`FeError::Solid`] when the CalculiX binary cannot be run.
     ///
     /// Of the config, the solid uses the material, the geometry (a linear width profile
-    /// tapers the mesh) and the gripper; it has no fiber section (`section`: the 3-D stress
+    /// tapers the mesh), the mode (in plane it meshes the strip with its width as the
+    /// depth: [`PlantConfig::bending_frame`]) and the gripper; it has no fiber section (`section`: the 3-D stress
     /// state follows from the geometry), elements, fibers or beam solver settings.
     pub fn new(config: PlantConfig, settings: SolidSettings) -> Result<Self, FeError> {
         config.validate()?;
         settings.validate()?;
         ccx_version(&settings.ccx)?;
-        let (model, probes) = deck::model(&config, &settings.mesh);
+        let frame = config.bending_frame();
+        let (model, probes) = deck::model(&frame, &settings.mesh);
         Ok(Self {
             config,
+            frame,
             settings,
             model,
             probes,
@@ -285,7 +291,7 @@ impl SolidPlant {
     fn deck_of(&self, bends: &[DeckBend]) -> String {
         deck::deck(
             &self.model,
-            &self.config,
+            &self.frame,
             bends,
             self.settings.loading_increments,
             self.settings.release_increments,
@@ -405,7 +411,7 @@ impl SolidPlant {
         let loaded = x0 + u;
         let m = self.history.len();
         let (load_end, release_end) = ((2 * m + 1) as f64, (2 * m + 2) as f64);
-        let pivot = matches!(self.config.gripper, GripperMode::Pivot { .. });
+        let pivot = matches!(self.frame.gripper, GripperMode::Pivot { .. });
         let mut bends = self.history.clone();
         bends.push(DeckBend {
             loaded,
@@ -520,7 +526,7 @@ impl SolidPlant {
     /// Where the reference node is before the bend \[m\]: the pivot `d` behind the released
     /// face along its normal, or the face centre in free mode.
     fn reference_at_start(&self) -> [f64; 2] {
-        let d = match self.config.gripper {
+        let d = match self.frame.gripper {
             GripperMode::Free => 0.0,
             GripperMode::Pivot { distance } => distance,
         };
@@ -552,7 +558,7 @@ impl SolidPlant {
         let (moment_ref, force) = match ramp {
             Some((r, held)) => (r * held.moment_ref, [r * held.load.fx, r * held.load.fy]),
             None => {
-                let pivot = matches!(self.config.gripper, GripperMode::Pivot { .. });
+                let pivot = matches!(self.frame.gripper, GripperMode::Pivot { .. });
                 let fr = rf(p.reference);
                 let force = if pivot {
                     [2.0 * fr[0], 2.0 * fr[2]]
@@ -611,7 +617,7 @@ impl SolidPlant {
         }
         // The .dat file prints 7 significant digits: angles of order 1 rad to about 1e-7, a
         // face rotation from two nodes a thickness apart to about 1e-6 mm / t.
-        let t_mm = self.config.thickness * MM;
+        let t_mm = self.frame.thickness * MM;
         let print_angle = 1e-6;
         let print_face = 1e-5 + 2e-6 / t_mm;
         let print_pos = 1e-5 / MM;
@@ -634,7 +640,7 @@ impl SolidPlant {
         }
         let start = self.reference_at_start();
         let mut off = (loaded.end.theta - out.loaded_angle).abs() > print_angle;
-        if let GripperMode::Pivot { distance } = self.config.gripper {
+        if let GripperMode::Pivot { distance } = self.frame.gripper {
             let moved = (loaded.reference[0] - start[0]).hypot(loaded.reference[1] - start[1]);
             let radius =
                 (loaded.end.x - loaded.reference[0]).hypot(loaded.end.y - loaded.reference[1]);
@@ -658,6 +664,6 @@ impl SolidPlant {
                 ),
             });
         }
-        released_in_range(out, self.config.gripper, print_angle)
+        released_in_range(out, self.frame.gripper, print_angle)
     }
 }

@@ -2,8 +2,8 @@
 //! CalculiX solid side by side against Gardiner, the 10, 8, 5-deg sequence, and the solid's
 //! mesh convergence. Markdown on stdout; cases run two at a time, one `ccx` thread each.
 //!
-//! `cargo run --release -p fe-plant --example solid_study -- [angles] [pivot] [sequence] [mesh]`
-//! (all four without arguments). About 90 minutes on two cores.
+//! `cargo run --release -p fe-plant --example solid_study -- [angles] [pivot] [sequence] [mesh]
+//! [in-plane]` (all five without arguments). About 2 hours on two cores.
 
 use std::time::Instant;
 
@@ -201,6 +201,60 @@ fn mesh() {
     println!();
 }
 
+/// In-plane bending (`BendMode::InPlane`: the width the depth, L/b = 2.4): the beam (8
+/// elements, 48 fibers: under a pure moment 24 fibers resolve only 25 deg in plane) against
+/// the solid of the same strip, free on 24x2x4 and pivot on 24x2x8 (divisions through the
+/// depth `b` last), and the pivot solid at 20 deg on 24x2x12; springback differences as a
+/// fraction of the solid's.
+fn in_plane() {
+    let cfg = |free: bool| PlantConfig {
+        mode: fe_plant::BendMode::InPlane,
+        fibers: 48,
+        ..mode(free)
+    };
+    let fine = SolidMesh {
+        thickness: 12,
+        ..SolidMesh::default()
+    };
+    let mut cases: Vec<(bool, f64, SolidMesh)> = Vec::new();
+    for u in [5.0, 10.0, 20.0, 30.0] {
+        cases.push((true, u, MESH_4));
+        cases.push((false, u, SolidMesh::default()));
+    }
+    cases.push((false, 20.0, fine));
+    let rows: Vec<_> = cases
+        .par_iter()
+        .map(|&(free, u, mesh)| {
+            let (b, _) = run(cfg(free), None, &[u]);
+            let (s, ts) = run(cfg(free), Some(mesh), &[u]);
+            (free, u, mesh, b[0], s[0], ts)
+        })
+        .collect();
+    println!("### In-plane bends of the default webbing (the width 2.5 mm the depth)\n");
+    println!(
+        "| gripper | u [deg] | solid mesh | Gardiner x [deg] | beam x [deg] | solid x [deg] | beam springback vs solid | solid [s] |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for (free, u, mesh, b, s, ts) in rows {
+        let c = cfg(free).gardiner_c();
+        let g = gardiner(u.to_radians(), c).to_degrees();
+        let (sb_b, sb_s) = (u - b.to_degrees(), u - s.to_degrees());
+        println!(
+            "| {} | {u} | {mesh} | {} | {:.3} | {:.3} | {:+.2} % | {ts:.1} |",
+            if free { "free" } else { "pivot" },
+            if free {
+                format!("{g:.3}")
+            } else {
+                "(not Gardiner's)".into()
+            },
+            b.to_degrees(),
+            s.to_degrees(),
+            100.0 * (sb_b - sb_s) / sb_s
+        );
+    }
+    println!();
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let all = args.is_empty();
@@ -220,5 +274,8 @@ fn main() {
     }
     if want("mesh") {
         mesh();
+    }
+    if want("in-plane") {
+        in_plane();
     }
 }

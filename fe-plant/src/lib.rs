@@ -33,6 +33,7 @@ pub mod section;
 pub mod solid;
 #[cfg(test)]
 mod test_util;
+pub mod torsion;
 
 pub use any::{AnyPlant, Backend};
 pub use config::{BendMode, GripperMode, PlantConfig, SolverSettings, WidthProfile};

@@ -72,6 +72,10 @@ pub struct PlantArgs {
     /// default) or `in-plane` (about the thickness axis, the width as the depth).
     #[arg(long, value_parser = ["out-of-plane", "in-plane"])]
     pub mode: Option<String>,
+    /// Beam theory of the force-based element: `euler-bernoulli` (default) or `timoshenko`
+    /// (adds the elastic shear flexibility; for deep webbings, in plane).
+    #[arg(long, value_parser = ["euler-bernoulli", "timoshenko"])]
+    pub beam_theory: Option<String>,
 }
 
 /// The command-line flag that sets a [`PlantConfig`] field.
@@ -89,6 +93,7 @@ pub(crate) fn flag_of(field: &str) -> &'static str {
         "pivot_distance" => "pivot-mm",
         "solver.verify_mesh" => "verify-mesh-pct",
         "mode" => "mode",
+        "beam_theory" => "beam-theory",
         _ => "config",
     }
 }
@@ -113,6 +118,7 @@ impl PlantArgs {
             && self.section.is_none()
             && self.verify_mesh_pct.is_none()
             && self.mode.is_none()
+            && self.beam_theory.is_none()
     }
 
     /// Each numeric flag checked in the unit the user typed it in, so that a message quotes
@@ -221,6 +227,12 @@ impl PlantArgs {
         }
         if let Some(v) = self.verify_mesh_pct {
             cfg.solver.verify_mesh = v / 100.0;
+        }
+        if let Some(t) = &self.beam_theory {
+            cfg.beam_theory = t.parse().map_err(|reason| DatagenError::Flag {
+                flag: "beam-theory",
+                reason,
+            })?;
         }
         if let Some(m) = &self.mode {
             cfg.mode = m.parse().map_err(|reason| DatagenError::Flag {

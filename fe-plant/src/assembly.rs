@@ -114,6 +114,8 @@ pub(crate) struct Beam {
     moment_scale: f64,
     /// The last assembly's `(kinematics, q, k_b)` per element ([`Beam::assemble_tangent`]).
     element_tangents: Vec<(Corotational, Vector3<f64>, Matrix3<f64>)>,
+    /// Each element's shear flexibility `1 / (kappa G A L0)` (0 without Timoshenko's).
+    shear: Vec<f64>,
 }
 
 impl Beam {
@@ -147,6 +149,20 @@ impl Beam {
             cfg.material.effective_modulus(cfg.section) * b * t.powi(3) / 12.0 / cfg.length;
         let my = my.min(m_elastic);
         let ndof = DOF_PER_NODE * (ne + 1);
+        // Timoshenko: 1 / (kappa G A L0) per element, at the element's mid-length width,
+        // with Cowper's kappa of a rectangle.
+        let shear = (0..ne)
+            .map(|e| match cfg.beam_theory {
+                crate::config::BeamTheory::EulerBernoulli => 0.0,
+                crate::config::BeamTheory::Timoshenko => {
+                    let nu = cfg.material.poisson;
+                    let kappa = 10.0 * (1.0 + nu) / (12.0 + 11.0 * nu);
+                    let g = cfg.material.youngs_modulus / (2.0 * (1.0 + nu));
+                    let area = cfg.width.at((e as f64 + 0.5) / ne as f64) * cfg.thickness;
+                    1.0 / (kappa * g * area * le)
+                }
+            })
+            .collect();
         Self {
             nodes,
             kind,
@@ -165,6 +181,7 @@ impl Beam {
             force_scale: my / cfg.length,
             moment_scale: my,
             element_tangents: Vec::with_capacity(ne),
+            shear,
         }
     }
 
@@ -383,6 +400,7 @@ impl Beam {
                         trial_state,
                         committed_state,
                         m_ref,
+                        self.shear[e],
                     ) {
                         Some(b) => b,
                         None => {

@@ -95,6 +95,45 @@ impl std::str::FromStr for BendMode {
     }
 }
 
+/// The beam theory of the force-based element (`--beam-theory`, `plant.beam_theory`).
+///
+/// * `euler-bernoulli` (the default): sections stay normal to the axis; the shear force does
+///   no work;
+/// * `timoshenko`: each element adds the elastic shear flexibility of its constant shear
+///   force `V = (M_i + M_j) / L0`, complementary energy `V^2 L0 / (2 kappa G A)`, to its
+///   basic flexibility, with Cowper's `kappa = 10 (1 + nu) / (12 + 11 nu)` of a rectangle,
+///   `G = E / (2 (1 + nu))` and `A` the section's area. The shear stays elastic (the fiber
+///   law knows the axial stress alone): a deep webbing's elastic shear compliance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BeamTheory {
+    /// Plane sections normal to the axis.
+    #[default]
+    EulerBernoulli,
+    /// With the elastic shear flexibility.
+    Timoshenko,
+}
+
+impl BeamTheory {
+    /// Whether this is the default (`euler-bernoulli`; a file then omits it).
+    pub fn is_default(&self) -> bool {
+        *self == BeamTheory::EulerBernoulli
+    }
+}
+
+impl std::str::FromStr for BeamTheory {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "euler-bernoulli" => Ok(BeamTheory::EulerBernoulli),
+            "timoshenko" => Ok(BeamTheory::Timoshenko),
+            other => Err(format!(
+                "unknown beam theory '{other}' (expected euler-bernoulli or timoshenko)"
+            )),
+        }
+    }
+}
+
 /// How the bending gripper moves the end `s = L` (see DESIGN.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "mode", rename_all = "kebab-case")]
@@ -190,6 +229,9 @@ pub struct PlantConfig {
     /// Which way the webbing is bent; a file without it: `out-of-plane`.
     #[serde(default, skip_serializing_if = "BendMode::is_default")]
     pub mode: BendMode,
+    /// The force-based element's beam theory; a file without it: `euler-bernoulli`.
+    #[serde(default, skip_serializing_if = "BeamTheory::is_default")]
+    pub beam_theory: BeamTheory,
 }
 
 /// Default number of elements (see the convergence study in the README and issue note).
@@ -249,6 +291,7 @@ impl Default for PlantConfig {
             },
             solver: SolverSettings::default(),
             mode: BendMode::OutOfPlane,
+            beam_theory: BeamTheory::EulerBernoulli,
         }
     }
 }
@@ -374,6 +417,14 @@ impl PlantConfig {
                 positive("width.start", start)?;
                 positive("width.end", end)?;
             }
+        }
+        if self.beam_theory == BeamTheory::Timoshenko && self.element != ElementKind::Force {
+            return Err(FeError::InvalidConfig {
+                field: "beam_theory",
+                reason: "the Timoshenko shear flexibility is implemented in the force-based \
+                         element only; use --element force"
+                    .into(),
+            });
         }
         if self.mode == BendMode::InPlane {
             if let WidthProfile::Linear { .. } = self.width {

@@ -357,6 +357,7 @@ const FORCE_TOLERANCE: f64 = 1e-10;
 /// them for the state an increment converges to. `sections` and `rule` are the element's
 /// [`LOBATTO_POINTS`] points ([`ElementKind::Force`]'s rule). `None` if no start converges,
 /// or for any other number of points.
+#[allow(clippy::too_many_arguments)]
 pub fn force_element(
     sections: &[Section],
     rule: (&[f64], &[f64]),
@@ -366,9 +367,10 @@ pub fn force_element(
     state: &mut ForceState,
     committed_state: &ForceState,
     m_ref: f64,
+    shear: f64,
 ) -> Option<BasicResponse> {
     // A failed attempt leaves `q` and `e` as they were.
-    if let Some((r, _)) = force_iterations(sections, rule, l0, v, committed, state, m_ref) {
+    if let Some((r, _)) = force_iterations(sections, rule, l0, v, committed, state, m_ref, shear) {
         return Some(r);
     }
     state.forget();
@@ -380,13 +382,16 @@ pub fn force_element(
             * Vector2::new(committed_state.e[g][0], committed_state.e[g][1])
             * (w[g] * l0);
     }
+    let gamma = shear * (committed_state.q[1] + committed_state.q[2]);
+    v_c[1] += gamma;
+    v_c[2] += gamma;
     for n in [2usize, 4, 8, 16, 32] {
         let mut s = *committed_state;
         let mut last = None;
         for j in 1..=n {
             let vj = v_c + (v - v_c) * (j as f64 / n as f64);
-            last =
-                force_iterations(sections, rule, l0, vj, committed, &mut s, m_ref).map(|(r, _)| r);
+            last = force_iterations(sections, rule, l0, vj, committed, &mut s, m_ref, shear)
+                .map(|(r, _)| r);
             if last.is_none() {
                 break;
             }
@@ -444,7 +449,11 @@ pub fn force_element_trial(
     dissipation
 }
 
-/// The Newton iterations of [`force_element`] from `state`, and how many it took.
+/// The Newton iterations of [`force_element`] from `state`, and how many it took. `shear` is
+/// the element's shear flexibility `1 / (kappa G A L0)` (0: Euler-Bernoulli): the basic
+/// deformations gain `gamma (0, 1, 1)`, `gamma = shear (q1 + q2)`, and the flexibility
+/// `shear [[0, 0, 0], [0, 1, 1], [0, 1, 1]]`.
+#[allow(clippy::too_many_arguments)]
 fn force_iterations(
     sections: &[Section],
     (xi, w): (&[f64], &[f64]),
@@ -453,6 +462,7 @@ fn force_iterations(
     committed: Fibers<'_>,
     state: &mut ForceState,
     m_ref: f64,
+    shear: f64,
 ) -> Option<(BasicResponse, usize)> {
     // The element's five points as fixed arrays: every loop below has a constant trip count.
     let sections: &[Section; LOBATTO_POINTS] = sections.try_into().ok()?;
@@ -560,6 +570,11 @@ fn force_iterations(
         if !unbalance.is_finite() {
             return None;
         }
+        if shear != 0.0 {
+            let gamma = shear * (q[1] + q[2]);
+            v_e[1] += gamma;
+            v_e[2] += gamma;
+        }
         // The flexibility F = L0 sum_g w_g b_g^T f_s,g b_g changes only with a reference; its
         // upper triangle `f_el = (F00, F01, F02, F11, F12, F22)` (the f_s are symmetric).
         let k = match *stiffness {
@@ -577,6 +592,9 @@ fn force_iterations(
                     f_el[4] += f11 * (a * b);
                     f_el[5] += f11 * (b * b);
                 }
+                f_el[3] += shear;
+                f_el[4] += shear;
+                f_el[5] += shear;
                 let k = symmetric_inverse_3(&f_el)?;
                 *stiffness = Some(k);
                 k
@@ -858,6 +876,7 @@ mod tests {
             &mut state,
             start,
             0.115,
+            0.0,
         )
         .expect("element state determination converges")
     }
@@ -914,6 +933,7 @@ mod tests {
             &mut st,
             &ForceState::default(),
             0.115,
+            0.0,
         )
         .unwrap();
         force_element_trial(&force_sections(), zero.all(), &mut committed.all_mut(), &st);
@@ -971,6 +991,7 @@ mod tests {
                 state,
                 &ForceState::default(),
                 0.115,
+                0.0,
             )
             .expect("converges");
             force_element_trial(&secs, zero.all(), &mut trial.all_mut(), state);
@@ -1037,7 +1058,8 @@ mod tests {
         let secs = force_sections();
         let (rule, l0, m_ref) = (ElementKind::Force.rule(), 0.75e-3, 0.115);
         let determine = |v: Vector3<f64>, state: &mut ForceState| {
-            force_iterations(&secs, rule, l0, v, committed.all(), state, m_ref).expect("converges")
+            force_iterations(&secs, rule, l0, v, committed.all(), state, m_ref, 0.0)
+                .expect("converges")
         };
         let v1 = Vector3::new(-2.2e-6, -0.021, 0.031);
         let mut state = start;
@@ -1105,6 +1127,7 @@ mod tests {
             &mut state,
             &ForceState::default(),
             m_ref,
+            0.0,
         )
         .expect("converges");
         let mut committed = zero.clone();
@@ -1132,8 +1155,30 @@ mod tests {
         let v1 = v0 * (1.0 + 1e-4);
         let (mut a, mut b) = (kept, kept);
         b.forget();
-        let ra = force_element(&secs, rule, l0, v1, committed.all(), &mut a, &kept, m_ref).unwrap();
-        let rb = force_element(&secs, rule, l0, v1, committed.all(), &mut b, &kept, m_ref).unwrap();
+        let ra = force_element(
+            &secs,
+            rule,
+            l0,
+            v1,
+            committed.all(),
+            &mut a,
+            &kept,
+            m_ref,
+            0.0,
+        )
+        .unwrap();
+        let rb = force_element(
+            &secs,
+            rule,
+            l0,
+            v1,
+            committed.all(),
+            &mut b,
+            &kept,
+            m_ref,
+            0.0,
+        )
+        .unwrap();
         assert!(
             (ra.q - rb.q).amax() <= 1e-12 * rb.q.amax(),
             "{} against {}",
@@ -1186,6 +1231,7 @@ mod tests {
                 &mut state,
                 &ForceState::default(),
                 0.115,
+                0.0,
             )
             .unwrap();
             let mut got = zero.clone();

@@ -36,7 +36,7 @@ mod test_util;
 pub mod torsion;
 
 pub use any::{AnyPlant, Backend};
-pub use config::{BendMode, GripperMode, PlantConfig, SolverSettings, WidthProfile};
+pub use config::{BeamTheory, BendMode, GripperMode, PlantConfig, SolverSettings, WidthProfile};
 pub use element::ElementKind;
 pub use error::{FeError, Phase};
 pub use material::{Grade, GradeRange, Hardening, Material, SectionKind, THICKNESS_TOLERANCE};

@@ -161,3 +161,77 @@ fn in_plane_refuses_what_it_cannot_represent() {
     assert!(text.contains("\"mode\":\"in-plane\""), "{text}");
     assert_eq!(serde_json::from_str::<PlantConfig>(&text).unwrap(), ip);
 }
+
+/// The end load of a small elastic pivot bend (`d = 0.75 L`: the end also moves sideways, so
+/// the webbing carries a shear force) against the cantilever's closed form, clamped at 0,
+/// end rotation `theta` and end deflection `d theta`:
+/// `[L/EI, L^2/2EI; L^2/2EI, L^3/3EI + f_s] [M; V] = [theta; d theta]`, with the shear
+/// compliance `f_s = L / (kappa G A)` (Timoshenko, Cowper's `kappa`) or 0 (Euler-Bernoulli).
+/// In plane (depth 2.5 mm over 6 mm) the two theories differ by several percent, and each
+/// plant matches its own.
+#[test]
+fn timoshenkos_shear_flexibility_matches_the_deep_cantilever() {
+    let (l, b, t): (f64, f64, f64) = (6e-3, 2.5e-3, 1e-3);
+    let d = 0.75 * l;
+    let m = PlantConfig::default().material;
+    let (e, nu) = (m.youngs_modulus, m.poisson);
+    let ei = e * t * b.powi(3) / 12.0;
+    let kappa = 10.0 * (1.0 + nu) / (12.0 + 11.0 * nu);
+    let kga = kappa * e / (2.0 * (1.0 + nu)) * b * t;
+    let theta = 0.2 * (m.yield_stress * l / (e * b));
+    let closed = |fs: f64| {
+        let (a11, a12, a22) = (l / ei, l * l / (2.0 * ei), l.powi(3) / (3.0 * ei) + fs);
+        let det = a11 * a22 - a12 * a12;
+        let (rhs1, rhs2) = (theta, d * theta);
+        (
+            (a22 * rhs1 - a12 * rhs2) / det,
+            (a11 * rhs2 - a12 * rhs1) / det,
+        )
+    };
+    let mut got = Vec::new();
+    for (theory, fs) in [
+        (fe_plant::BeamTheory::EulerBernoulli, 0.0),
+        (fe_plant::BeamTheory::Timoshenko, l / kga),
+    ] {
+        let cfg = PlantConfig {
+            mode: BendMode::InPlane,
+            beam_theory: theory,
+            elements: 16,
+            gripper: GripperMode::Pivot { distance: d },
+            ..PlantConfig::default()
+        };
+        let o = plant(cfg).bend(theta).unwrap();
+        assert!(o.x_after.abs() < 1e-9, "elastic: {}", o.x_after);
+        let (mw, vw) = closed(fs);
+        let (mg, vg) = (o.reaction.moment.abs(), o.reaction.fy.abs());
+        // The end moment is a small difference here (`d = 0.75 L`): its tolerance is on the
+        // load's scale `V L` (the geometric nonlinearity of the 0.1-deg bend is 2e-5 N m).
+        assert_close(
+            &format!("{theory:?} moment"),
+            mg,
+            mw.abs(),
+            0.005 * vw.abs() * l,
+        );
+        assert_close(&format!("{theory:?} shear"), vg, vw.abs(), 0.01 * vw.abs());
+        got.push(vg);
+    }
+    assert!(
+        (got[0] / got[1] - 1.0).abs() > 0.03,
+        "the theories differ: {got:?}"
+    );
+    // Without a shear force (a pure moment) the two are one.
+    let free = |theory| {
+        let cfg = PlantConfig {
+            mode: BendMode::InPlane,
+            beam_theory: theory,
+            fibers: 48,
+            ..PlantConfig::default().free()
+        };
+        plant(cfg).bend(20f64.to_radians()).unwrap().x_after
+    };
+    let (a, b2) = (
+        free(fe_plant::BeamTheory::EulerBernoulli),
+        free(fe_plant::BeamTheory::Timoshenko),
+    );
+    assert!((a - b2).abs() < 1e-9, "{a} vs {b2}");
+}

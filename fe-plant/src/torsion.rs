@@ -20,6 +20,7 @@
 //! analogy, `T_p = tau_y t^2 (3 b - t) / 6`; the springback after a fully plastic twist,
 //! `T_p L / (G J)`.
 
+use faer::prelude::Reborrow;
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{FeError, Phase};
@@ -45,6 +46,72 @@ pub fn saint_venant_j(b: f64, t: f64) -> f64 {
 pub fn fully_plastic_torque(b: f64, t: f64, tau_y: f64) -> f64 {
     let (long, short) = if b >= t { (b, t) } else { (t, b) };
     tau_y * short * short * (3.0 * long - short) / 6.0
+}
+
+/// The grid's stiffness pattern (every pair of nodes that share an element, sorted per
+/// column) and its symbolic Cholesky factorisation, computed once per section.
+#[derive(Debug, Clone)]
+struct Pattern {
+    sym: faer::sparse::SymbolicSparseColMat<usize>,
+    llt: faer::sparse::linalg::solvers::SymbolicLlt<usize>,
+}
+
+impl Pattern {
+    fn new(ny: usize, nz: usize) -> Option<Self> {
+        let n = (ny + 1) * (nz + 1);
+        let mut cols: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for j in 0..=nz {
+            for i in 0..=ny {
+                let a = j * (ny + 1) + i;
+                for dj in -1i64..=1 {
+                    for di in -1i64..=1 {
+                        let (ii, jj) = (i as i64 + di, j as i64 + dj);
+                        if (0..=ny as i64).contains(&ii) && (0..=nz as i64).contains(&jj) {
+                            cols[a].push(jj as usize * (ny + 1) + ii as usize);
+                        }
+                    }
+                }
+            }
+        }
+        let mut col_ptr = vec![0usize];
+        let mut row_idx = Vec::new();
+        for c in &mut cols {
+            c.sort_unstable();
+            row_idx.extend_from_slice(c);
+            col_ptr.push(row_idx.len());
+        }
+        let sym = faer::sparse::SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        let llt = faer::sparse::linalg::solvers::SymbolicLlt::try_new(sym.rb(), faer::Side::Lower)
+            .ok()?;
+        Some(Self { sym, llt })
+    }
+
+    /// The numeric Cholesky factor of the symmetric `k` on this pattern (`k` is zero off it);
+    /// `None` if it is not positive definite.
+    fn factor(&self, k: &DMatrix<f64>) -> Option<faer::sparse::linalg::solvers::Llt<usize, f64>> {
+        let (cp, ri) = (self.sym.col_ptr(), self.sym.row_idx());
+        let mut val = Vec::with_capacity(ri.len());
+        for j in 0..cp.len() - 1 {
+            for &i in &ri[cp[j]..cp[j + 1]] {
+                val.push(k[(i, j)]);
+            }
+        }
+        let m = faer::sparse::SparseColMatRef::new(self.sym.rb(), &val);
+        faer::sparse::linalg::solvers::Llt::try_new_with_symbolic(
+            self.llt.clone(),
+            m,
+            faer::Side::Lower,
+        )
+        .ok()
+    }
+}
+
+/// `k^-1 r` with a factor of [`Pattern::factor`].
+fn solve(llt: &faer::sparse::linalg::solvers::Llt<usize, f64>, r: &DVector<f64>) -> DVector<f64> {
+    use faer::prelude::Solve;
+    let mut x = faer::Mat::<f64>::from_fn(r.len(), 1, |i, _| r[i]);
+    llt.solve_in_place(x.as_mut());
+    DVector::from_fn(r.len(), |i, _| x[(i, 0)])
 }
 
 /// The section's Newton iteration did not converge.
@@ -85,6 +152,8 @@ pub struct TorsionSection {
     w_unit: Vec<f64>,
     /// The elastic torsional stiffness `G J` of the grid \[N m^2\].
     gj: f64,
+    /// The stiffness pattern and its symbolic factorisation.
+    pattern: Pattern,
 }
 
 /// The section's response at a twist rate, before it is committed.
@@ -143,6 +212,10 @@ impl TorsionSection {
             k_committed: 0.0,
             w_unit: Vec::new(),
             gj: 0.0,
+            pattern: Pattern::new(ny, nz).ok_or(FeError::InvalidConfig {
+                field: "torsion.grid",
+                reason: format!("no symbolic factorisation of the {ny} x {nz} grid"),
+            })?,
         };
         // The elastic warping at a twist rate small enough to stay elastic, per unit rate.
         let k_small = 1e-6 * s.tau_y / (g * width.max(thickness));
@@ -329,7 +402,7 @@ impl TorsionSection {
             for i in 0..kk.nrows() {
                 kk[(i, i)] += 1e-8 * self.shear_modulus;
             }
-            let Some(chol) = kk.clone().cholesky() else {
+            let Some(chol) = self.pattern.factor(&kk) else {
                 return Err(no_convergence(Phase::Loading, it, norm / scale));
             };
             if norm <= 1e-10 * scale {
@@ -338,7 +411,7 @@ impl TorsionSection {
                 kc0[c] = 0.0;
                 let mut dtdw0 = dtdw;
                 dtdw0[c] = 0.0;
-                let x = chol.solve(&kc0);
+                let x = solve(&chol, &kc0);
                 let stiffness = dtdk - dtdw0.dot(&x);
                 return Ok(TorsionState {
                     rate: k,
@@ -350,7 +423,7 @@ impl TorsionSection {
                     gp,
                 });
             }
-            let dw = chol.solve(&res);
+            let dw = solve(&chol, &res);
             // Backtracking on the residual: the perfectly plastic tangent can overshoot.
             let mut step = 1.0;
             loop {
@@ -448,8 +521,11 @@ impl TwistOutcome {
     }
 }
 
-/// The largest twist-angle increment of a [`TwistPlant`]'s loading \[rad\] (0.25 deg).
-pub const TWIST_INCREMENT: f64 = 0.25 * std::f64::consts::PI / 180.0;
+/// The largest twist-angle increment of a [`TwistPlant`]'s loading \[rad\] (4 deg). The
+/// released angle converges linearly in the step: a 20-deg twist of the default webbing
+/// lands 2.1e-4 deg (0.006 % of its springback) from its 0.25-deg-step value at 4-deg steps,
+/// 6.4e-4 deg in one step (`cargo run --release -p fe-plant --example twist_steps`).
+pub const TWIST_INCREMENT: f64 = 4.0 * std::f64::consts::PI / 180.0;
 
 /// A webbing twisted about its own axis by a gripper that turns its end by `u` and lets go:
 /// uniform (free) Saint-Venant torsion of the free length `L` at the rate `k = theta / L`,

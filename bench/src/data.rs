@@ -26,17 +26,21 @@ pub struct Data {
     pub c_source: String,
 }
 
+/// Triplets as model training samples `(x[k], u[k], x[k+1])`.
+pub fn samples_of(rows: &[Triplet]) -> Vec<Sample> {
+    rows.iter()
+        .map(|r| Sample {
+            x: r.x_k,
+            u: r.u_k,
+            x_next: r.x_next,
+        })
+        .collect()
+}
+
 impl Data {
     /// The rows as model training samples.
     pub fn samples(&self) -> Vec<Sample> {
-        self.rows
-            .iter()
-            .map(|r| Sample {
-                x: r.x_k,
-                u: r.u_k,
-                x_next: r.x_next,
-            })
-            .collect()
+        samples_of(&self.rows)
     }
 
     /// Each row's plastic history `h[k]` (the webbing's largest loaded angle before the bend,

@@ -802,6 +802,27 @@ mod tests {
     }
 
     #[test]
+    fn a_random_batchs_plates_are_its_lots_in_turn() {
+        let s = PlateSettings {
+            batch: "random:2".parse().unwrap(),
+            scatter_pct: 0.0,
+            ..settings("gp-chance-online")
+        };
+        let nominal = PlantConfig::default();
+        let lots = s.batch.plants(&nominal, s.seed).unwrap();
+        assert_eq!(lots.len(), 2);
+        let plate = |r: usize| plants(&lots, &s, r, 3).unwrap();
+        assert_eq!(
+            plate(0),
+            vec![lots[0]; 3],
+            "every webbing of plate 0 is lot 0"
+        );
+        assert_eq!(plate(1), vec![lots[1]; 3]);
+        assert_eq!(plate(2), plate(0), "plate 2 is lot 0 again");
+        assert_ne!(lots[0], lots[1]);
+    }
+
+    #[test]
     fn a_plate_that_obeys_the_model_lands_on_the_curve() {
         let c = 0.024;
         let curve = Curve::builtin("s-curve").unwrap();

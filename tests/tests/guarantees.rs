@@ -282,14 +282,7 @@ fn graded_plants() -> Vec<(&'static str, PlantConfig, Models)> {
     let rows = datagen::generate::run(&cfg, None, datagen::generate::Progress::Quiet)
         .unwrap()
         .rows;
-    let samples: Vec<mpc::Sample> = rows
-        .iter()
-        .map(|r| mpc::Sample {
-            x: r.x_k,
-            u: r.u_k,
-            x_next: r.x_next,
-        })
-        .collect();
+    let samples = bench::data::samples_of(&rows);
     let ti_gp = bench::control::train_gp(
         &samples,
         ti.gardiner_c(),

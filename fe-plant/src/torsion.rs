@@ -250,29 +250,30 @@ impl TorsionSection {
     }
 
     /// Assembles, at twist rate `k` and nodal warping `w`, the residual `int B^T tau`, the
-    /// tangent `int B^T C B`, the coupling `int B^T C dg/dk`, the torque, `dT/dk` at fixed
-    /// warping, `dT/dw`, and the trial plastic state.
+    /// tangent `int B^T C B` (only if `tangent`; else 0 x 0), the coupling
+    /// `kc = int B^T C dg/dk` (which is also `dT/dw`: `C` is symmetric and the torque's arm
+    /// is `dg/dk`), the torque, `dT/dk` at fixed warping, and the trial plastic state.
     #[allow(clippy::type_complexity)]
     fn assemble(
         &self,
         k: f64,
         w: &[f64],
+        tangent: bool,
     ) -> (
         DVector<f64>,
         DMatrix<f64>,
         DVector<f64>,
         f64,
         f64,
-        DVector<f64>,
         Vec<[f64; 2]>,
         usize,
         f64,
     ) {
         let n = w.len();
         let mut r = DVector::zeros(n);
-        let mut kt = DMatrix::zeros(n, n);
+        let m_t = if tangent { n } else { 0 };
+        let mut kt = DMatrix::zeros(m_t, m_t);
         let mut kc = DVector::zeros(n);
-        let mut dtdw = DVector::zeros(n);
         let (mut torque, mut dtdk) = (0.0, 0.0);
         let mut gp_new = vec![[0.0; 2]; self.gp_committed.len()];
         let (mut plastic, mut tau_max) = (0usize, 0.0f64);
@@ -347,7 +348,9 @@ impl TorsionSection {
                         let bm = [dy[m], dz[m]];
                         r[nodes[m]] += det * (bm[0] * tau[0] + bm[1] * tau[1]);
                         kc[nodes[m]] += det * (bm[0] * c_arm[0] + bm[1] * c_arm[1]);
-                        dtdw[nodes[m]] += det * (c_arm[0] * bm[0] + c_arm[1] * bm[1]);
+                        if !tangent {
+                            continue;
+                        }
                         let cb = [
                             c[0][0] * bm[0] + c[0][1] * bm[1],
                             c[1][0] * bm[0] + c[1][1] * bm[1],
@@ -360,7 +363,7 @@ impl TorsionSection {
                 }
             }
         }
-        (r, kt, kc, torque, dtdk, dtdw, gp_new, plastic, tau_max)
+        (r, kt, kc, torque, dtdk, gp_new, plastic, tau_max)
     }
 
     /// The section's equilibrium at twist rate `k` from the committed state (its plastic
@@ -385,7 +388,7 @@ impl TorsionSection {
         // The residual's scale: a yield stress over an element's side, times its area.
         let scale = self.tau_y * self.thickness;
         for it in 0..60 {
-            let (r, kt, kc, torque, dtdk, dtdw, gp, plastic, tau_max) = self.assemble(k, &w);
+            let (r, kt, kc, torque, dtdk, gp, plastic, tau_max) = self.assemble(k, &w, true);
             let mut res = r.clone();
             res[c] = 0.0;
             let norm = res.amax();
@@ -409,10 +412,8 @@ impl TorsionSection {
                 // The condensed stiffness dT/dk = dT/dk|w - dT/dw K^-1 (K w_k), K w_k = kc.
                 let mut kc0 = kc;
                 kc0[c] = 0.0;
-                let mut dtdw0 = dtdw;
-                dtdw0[c] = 0.0;
                 let x = solve(&chol, &kc0);
-                let stiffness = dtdk - dtdw0.dot(&x);
+                let stiffness = dtdk - kc0.dot(&x);
                 return Ok(TorsionState {
                     rate: k,
                     torque,
@@ -432,7 +433,7 @@ impl TorsionSection {
                     .zip(dw.iter())
                     .map(|(wi, d)| wi - step * d)
                     .collect();
-                let (rc, ..) = self.assemble(k, &cand);
+                let (rc, ..) = self.assemble(k, &cand, false);
                 let mut rc = rc;
                 rc[c] = 0.0;
                 if rc.amax() < norm || step < 1.0 / 64.0 {
